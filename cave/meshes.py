@@ -1,0 +1,106 @@
+"""Triangle meshes: the generated built-ins and files read through trimesh.
+
+A :class:`Mesh` holds float64 vertices ``(V, 3)`` and int64 faces ``(F, 3)`` in the object's
+own frame (units as the file has them; the scene's ``scale`` maps them to metres). It is
+compared and hashed by identity, so per-mesh caches (topology, GPU buffers) can key on it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class MeshError(ValueError):
+    """A mesh file could not be read or holds no usable triangles."""
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = ""
+
+    @property
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """Centre (object frame) and radius of a sphere holding every vertex."""
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        return centre, float(np.linalg.norm(self.vertices - centre, axis=1).max())
+
+
+def make_mesh(vertices, faces, name: str = "") -> Mesh:
+    """Validate and wrap arrays; raises :class:`MeshError` naming the problem."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    where = f"mesh {name!r}" if name else "mesh"
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise MeshError(f"{where}: expected vertices of shape (V, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise MeshError(f"{where}: expected triangle faces of shape (F, 3), got {f.shape}")
+    if not np.isfinite(v).all():
+        bad = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
+        raise MeshError(f"{where}: vertex {bad} is not finite: {v[bad].tolist()}")
+    if f.min() < 0 or f.max() >= len(v):
+        raise MeshError(f"{where}: face indices must lie in [0, {len(v) - 1}], got {f.min()}..{f.max()}")
+    v.setflags(write=False)
+    f.setflags(write=False)
+    return Mesh(v, f, name)
+
+
+def torus(major_radius=1.0, minor_radius=0.4, major_sections=96, minor_sections=48) -> Mesh:
+    """A closed torus around the y axis (outward normals), 2 * major * minor faces."""
+    import trimesh
+
+    m = trimesh.creation.torus(
+        major_radius=major_radius,
+        minor_radius=minor_radius,
+        major_sections=major_sections,
+        minor_sections=minor_sections,
+    )
+    # trimesh builds it around z; turn it so the ring lies in the x-z plane (axis +y).
+    rot = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    return make_mesh(m.vertices @ rot.T, m.faces, "builtin:torus")
+
+
+def sphere(subdivisions: int = 4, radius: float = 1.0) -> Mesh:
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return make_mesh(m.vertices, m.faces, "builtin:sphere")
+
+
+def cube(size: float = 1.0) -> Mesh:
+    import trimesh
+
+    m = trimesh.creation.box(extents=(size, size, size))
+    return make_mesh(m.vertices, m.faces, "builtin:cube")
+
+
+def load_mesh(spec: str) -> Mesh:
+    """A built-in (``builtin:torus``, ``builtin:sphere``, ``builtin:cube``) or a mesh file.
+
+    Files are read with trimesh without merging vertices (``process=False``), so vertex counts
+    are those of the file; scenes with several geometries are concatenated.
+    """
+    if spec.startswith("builtin:"):
+        makers = {"builtin:torus": torus, "builtin:sphere": sphere, "builtin:cube": cube}
+        if spec not in makers:
+            raise MeshError(f"unknown builtin mesh {spec!r} (known: {', '.join(makers)})")
+        return makers[spec]()
+    import trimesh
+
+    path = Path(spec)
+    if not path.is_file():
+        raise MeshError(f"mesh file {spec!r} does not exist")
+    try:
+        loaded = trimesh.load(str(path), process=False, force="mesh")
+    except Exception as exc:  # trimesh raises many types for broken files
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MeshError(f"mesh file {spec!r} could not be read: {first}") from None
+    faces = getattr(loaded, "faces", None)
+    if faces is None or len(faces) == 0:
+        raise MeshError(f"mesh file {spec!r} holds no triangles")
+    return make_mesh(loaded.vertices, loaded.faces, path.name)

@@ -1,0 +1,127 @@
+"""The eye-switch model of Watanabe & Makino, §2.3: blink the highlight when the object moves.
+
+``theta_t`` is the angle between ``O_t`` (viewpoint -> object centre) and ``D_t`` (the head's
+line of sight). The paper writes it as ``acos(O.D / |O||D|)``; we compute
+``atan2(|O x D|, O.D)``, which is the same angle but keeps full precision near 0 and pi,
+where acos's slope is infinite (a float64 cosine rounds 1e-8 rad to 0; see the benchmark).
+``omega = |theta_{t+dt} - theta_t| / dt`` in rad/s, with ``dt`` in seconds of *sample* time.
+
+:class:`EyeSwitch` is a deterministic state machine per object. While ``omega`` exceeds the
+threshold (2 pi rad/s in the paper), one eye's image loses the highlight; which eye alternates
+left, right, left ... every ``step`` (0.2 s) of sample time counted from the moment switching
+began. Otherwise no eye is suppressed.
+
+Robustness:
+
+* ``dt <= 0`` (duplicate or out-of-order time stamps), non-finite input and zero-length
+  ``O`` or ``D`` leave the state unchanged and are counted; nothing divides by them.
+* Tracker noise: at 120 Hz a FASTRAK's 0.15 deg orientation jitter alone gives
+  ``omega ~ 0.0026 rad / (1/120 s) ~ 0.3 rad/s``, far below 2 pi, but the noise term grows as
+  1/dt, so samples closer than ``min_dt`` are not differenced: the reference sample is kept
+  until ``min_dt`` has passed (a 1e-9 s interval cannot fake a 10^6 rad/s turn).
+* ``hysteresis`` (a fraction of the threshold) keeps switching on until ``omega`` falls below
+  ``threshold * (1 - hysteresis)``; 0 reproduces the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+NO_EYE, LEFT, RIGHT = "none", "left", "right"
+
+
+def line_of_sight_angle(o, d) -> np.ndarray:
+    """Angle(s) in [0, pi] between vectors ``o`` and ``d`` (shape (..., 3)).
+
+    Raises ``ValueError`` when a vector has zero length or is not finite: the angle is then
+    undefined and callers must keep their previous state.
+    """
+    o = np.asarray(o, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    if not (np.isfinite(o).all() and np.isfinite(d).all()):
+        raise ValueError("line_of_sight_angle: vectors must be finite")
+    if (np.linalg.norm(o, axis=-1) == 0).any() or (np.linalg.norm(d, axis=-1) == 0).any():
+        raise ValueError("line_of_sight_angle: a zero-length vector has no direction")
+    # Scale each vector to its largest component first so |O x D| cannot overflow.
+    o = o / np.max(np.abs(o), axis=-1, keepdims=True)
+    d = d / np.max(np.abs(d), axis=-1, keepdims=True)
+    return np.arctan2(np.linalg.norm(np.cross(o, d), axis=-1), np.sum(o * d, axis=-1))
+
+
+def angle_acos(o, d) -> np.ndarray:
+    """The paper's formula (3), ``acos(O.D / |O||D|)``, kept for the precision benchmark."""
+    o = np.asarray(o)
+    d = np.asarray(d)
+    c = np.sum(o * d, axis=-1) / (np.linalg.norm(o, axis=-1) * np.linalg.norm(d, axis=-1))
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+@dataclass(frozen=True)
+class SwitchState:
+    """The eye-switch state of one object at one sample time."""
+
+    t: float = math.nan  # sample time of the last accepted update, s
+    omega: float = 0.0  # last measured angular velocity, rad/s
+    theta: float = math.nan  # last angle between line of sight and object direction, rad
+    switching: bool = False
+    suppressed: str = NO_EYE  # "none", "left" or "right"
+    since: float = math.nan  # sample time switching began, s
+
+
+class EyeSwitch:
+    """Deterministic eye-switch state machine for one object (see the module docstring)."""
+
+    def __init__(
+        self,
+        threshold: float = 2.0 * math.pi,
+        step: float = 0.2,
+        min_dt: float = 0.005,
+        hysteresis: float = 0.0,
+    ):
+        if not (threshold > 0 and step > 0 and min_dt >= 0 and 0 <= hysteresis < 1):
+            raise ValueError(
+                f"need threshold > 0, step > 0, min_dt >= 0, 0 <= hysteresis < 1; got "
+                f"{threshold}, {step}, {min_dt}, {hysteresis}"
+            )
+        self.threshold, self.step, self.min_dt, self.hysteresis = threshold, step, min_dt, hysteresis
+        self.state = SwitchState()
+        self._ref: tuple[float, float] | None = None  # (t, theta) of the differencing reference
+        self.rejected = 0  # updates ignored: bad input or dt <= 0
+
+    def _suppressed(self, t: float, since: float) -> str:
+        k = math.floor((t - since) / self.step + 1e-9)
+        return LEFT if k % 2 == 0 else RIGHT
+
+    def update(self, t: float, viewpoint, gaze, target) -> SwitchState:
+        """Advance to sample time ``t`` (s) with the eye midpoint, line of sight and object centre."""
+        try:
+            if not math.isfinite(t):
+                raise ValueError("time is not finite")
+            theta = float(line_of_sight_angle(np.asarray(target, float) - np.asarray(viewpoint, float), gaze))
+        except (ValueError, TypeError):
+            self.rejected += 1
+            return self.state
+        s = self.state
+        if self._ref is None:
+            self._ref = (t, theta)
+            self.state = SwitchState(t, 0.0, theta, False, NO_EYE, math.nan)
+            return self.state
+        dt = t - self._ref[0]
+        if dt <= 0.0 or (math.isfinite(s.t) and t <= s.t):
+            self.rejected += 1
+            return s
+        omega = s.omega
+        if dt >= self.min_dt:
+            omega = abs(theta - self._ref[1]) / dt
+            self._ref = (t, theta)
+        switching, since = s.switching, s.since
+        if not switching and omega > self.threshold:
+            switching, since = True, t
+        elif switching and omega <= self.threshold * (1.0 - self.hysteresis):
+            switching, since = False, math.nan
+        suppressed = self._suppressed(t, since) if switching else NO_EYE
+        self.state = SwitchState(t, omega, theta, switching, suppressed, since)
+        return self.state

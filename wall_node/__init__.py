@@ -1,0 +1,1 @@
+"""wall_node: see the README."""
