@@ -535,6 +535,7 @@ def _read_walls(r: _Reader, root: dict) -> tuple[Wall, ...]:
             lower_right=r.vector(cm, "lower_right", cp),
             upper_left=r.vector(cm, "upper_left", cp),
         )
+        corners_ok = len(r.errors) == n_errors
         resolution = r.vector(w, "resolution", p, size=2)
         res_ok = all(math.isfinite(v) for v in resolution)
         if res_ok and (min(resolution) < 1 or any(v != int(v) for v in resolution)):
@@ -557,17 +558,16 @@ def _read_walls(r: _Reader, root: dict) -> tuple[Wall, ...]:
             window=window,
         )
         walls.append(wall)
-        if len(r.errors) > n_errors:
+        if not corners_ok:
             continue
         try:
             basis = wall.basis
         except ScreenGeometryError as exc:
             r.error(cp, f"{exc}; got {_corner_text(corners)}")
             continue
-        bases.append((name, basis))
-    centre = _cave_centre([b for _, b in bases])
-    for name, basis in bases:
-        i = seen[name]
+        bases.append((i, name, basis))
+    centre = _cave_centre([b for _, _, b in bases])
+    for i, name, basis in bases:
         if (centre - basis.centre) @ basis.normal <= 0:
             r.error(
                 f"walls[{i}].corners",
@@ -575,9 +575,9 @@ def _read_walls(r: _Reader, root: dict) -> tuple[Wall, ...]:
                 f"{_fmt(basis.normal)}); list the corners as seen from inside: lower_left, "
                 "lower_right, upper_left",
             )
-    _seams, problems = find_seams(bases)
-    for problem in problems:
-        r.error(f"walls[{seen[problem.wall_a]}]/walls[{seen[problem.wall_b]}]", problem.message())
+    _seams, problems = find_seams([(name, b) for _, name, b in bases])
+    for pr in problems:
+        r.error(f"walls[{bases[pr.index_a][0]}]/walls[{bases[pr.index_b][0]}]", pr.message())
     return tuple(walls)
 
 

@@ -122,11 +122,13 @@ class SeamProblem:
     edge_b: str
     kind: str  # "gap" or "overlap"
     distance: float  # metres, the larger endpoint mismatch
+    index_a: int = 0  # positions of the two walls in the list given to find_seams
+    index_b: int = 0
 
     def message(self) -> str:
         return (
             f"walls '{self.wall_a}' ({self.edge_a} edge) and '{self.wall_b}' ({self.edge_b} edge)"
-            f" leave a {self.kind} of {self.distance * 1000:.1f} mm at their shared edge"
+            f" leave {'an' if self.kind == 'overlap' else 'a'} {self.kind} of {self.distance * 1000:.1f} mm at their shared edge"
             f" (tolerance {SEAM_TOLERANCE_M * 1000:.0f} mm)"
         )
 
@@ -150,7 +152,7 @@ def find_seams(named: list[tuple[str, ScreenBasis]]) -> tuple[list[Seam], list[S
     seams: list[Seam] = []
     problems: list[SeamProblem] = []
     for i, (name_a, a) in enumerate(named):
-        for name_b, b in named[i + 1 :]:
+        for j, (name_b, b) in enumerate(named[i + 1 :], start=i + 1):
             for edge_a, (a0, a1) in a.edges().items():
                 for edge_b, (b0, b1) in b.edges().items():
                     mismatch, cosine = _edge_mismatch(a0, a1, b0, b1)
@@ -162,7 +164,9 @@ def find_seams(named: list[tuple[str, ScreenBasis]]) -> tuple[list[Seam], list[S
                         seams.append(Seam(name_a, edge_a, name_b, edge_b, float(length), angle))
                     elif mismatch <= SEAM_SEARCH_FRACTION * length:
                         kind = _gap_or_overlap(a, b, 0.5 * (b0 + b1))
-                        problems.append(SeamProblem(name_a, edge_a, name_b, edge_b, kind, mismatch))
+                        problems.append(
+                            SeamProblem(name_a, edge_a, name_b, edge_b, kind, mismatch, i, j)
+                        )
     return seams, problems
 
 
