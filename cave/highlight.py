@@ -81,25 +81,71 @@ def barycentric_grid(k: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class SamplePoints:
-    """Sample positions and unit normals (object frame) with the per-point constants."""
+    """Sample positions and unit normals (object frame), sorted into spatial patches.
+
+    ``points``/``normals`` keep the caller's order; the evaluation arrays are sorted along a
+    Morton curve and padded to whole patches of ``block`` rows, ``order`` mapping each sorted
+    row back to its sample index. Each patch has a bounding sphere (``centre``, ``radius``)
+    and a normal cone (``axis``, half-angle ``cone`` in rad) for the culling bound.
+    """
 
     points: np.ndarray  # (S, 3)
     normals: np.ndarray  # (S, 3), unit or zero
-    n_dot_p: np.ndarray  # (S,)
-    p_dot_p: np.ndarray  # (S,)
-    stacked: np.ndarray  # (S, 6): points | normals, for one matrix product per call
+    order: np.ndarray  # (S_pad,) sample index of each sorted row
+    stacked: np.ndarray  # (S_pad, 6): points | normals, for one matrix product per call
+    n_dot_p: np.ndarray  # (S_pad,)
+    p_dot_p: np.ndarray  # (S_pad,)
+    block: int
+    centre: np.ndarray  # (P, 3)
+    radius: np.ndarray  # (P,)
+    axis: np.ndarray  # (P, 3)
+    cone: np.ndarray  # (P,)
 
 
-def _sample_points(points: np.ndarray, normals: np.ndarray) -> SamplePoints:
+PATCH_BLOCK = 64
+
+
+def _morton_order(points: np.ndarray) -> np.ndarray:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    q = ((points - lo) / np.maximum(hi - lo, 1e-300) * 1023.0).astype(np.uint64)
+
+    def spread(x):
+        x = (x | (x << np.uint64(16))) & np.uint64(0x030000FF)
+        x = (x | (x << np.uint64(8))) & np.uint64(0x0300F00F)
+        x = (x | (x << np.uint64(4))) & np.uint64(0x030C30C3)
+        return (x | (x << np.uint64(2))) & np.uint64(0x09249249)
+
+    code = spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
+    return np.argsort(code, kind="stable")
+
+
+def _sample_points(points: np.ndarray, normals: np.ndarray, patches: bool = True) -> SamplePoints:
     points = np.ascontiguousarray(points, dtype=np.float64)
     normals = np.ascontiguousarray(normals, dtype=np.float64)
+    count = len(points)
+    block = PATCH_BLOCK if patches else max(count, 1)
+    order = _morton_order(points) if patches and count > 1 else np.arange(count)
+    pad = (-count) % block
+    order = np.concatenate([order, np.repeat(order[-1:], pad)])
+    p, nrm = points[order], normals[order]
+    tiles_p = p.reshape(-1, block, 3)
+    tiles_n = nrm.reshape(-1, block, 3)
+    centre = 0.5 * (tiles_p.min(axis=1) + tiles_p.max(axis=1))
+    radius = np.linalg.norm(tiles_p - centre[:, None], axis=2).max(axis=1) * (1 + 1e-9) + 1e-12
+    mean = tiles_n.sum(axis=1)
+    mean_len = np.linalg.norm(mean, axis=1)
+    axis = np.divide(mean, mean_len[:, None], out=np.zeros_like(mean), where=mean_len[:, None] > 1e-9)
+    cosines = np.einsum("pbc,pc->pb", tiles_n, axis)
+    nonzero = np.linalg.norm(tiles_n, axis=2) > 0.5
+    cosines = np.where(nonzero, cosines, 1.0)
+    cone = np.arccos(np.clip(cosines.min(axis=1), -1.0, 1.0)) + 1e-9
+    cone = np.where(mean_len > 1e-9, cone, np.pi)
     return SamplePoints(
-        points,
-        normals,
-        np.einsum("ij,ij->i", normals, points),
-        np.einsum("ij,ij->i", points, points),
-        np.ascontiguousarray(np.hstack([points, normals])),
-    )
+        points, normals, order,
+        np.ascontiguousarray(np.hstack([p, nrm])),
+        np.einsum("ij,ij->i", nrm, p), np.einsum("ij,ij->i", p, p),
+        block, centre, radius, axis, cone,
+    )  # fmt: skip
 
 
 class PreparedMesh:
@@ -116,12 +162,16 @@ class PreparedMesh:
         self.vertex_normals = _unit_rows(acc)
         self.face_normals = _unit_rows(face_normals)
         self.n_vertices, self.n_faces = len(v), len(f)
-        centroids = tri.mean(axis=1)
-        centroid_normals = _unit_rows(self.vertex_normals[f].sum(axis=1))
-        self.samples = _sample_points(
-            np.vstack([v, centroids]), np.vstack([self.vertex_normals, centroid_normals])
+        self.centroids = tri.mean(axis=1)
+        self.centroid_normals = _unit_rows(self.vertex_normals[f].sum(axis=1))
+        # vertex -> faces (CSR), to turn saturated vertices into faces without a full gather
+        flat = f.ravel()
+        by_vertex = np.argsort(flat, kind="stable")
+        self._vertex_faces = (
+            np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=len(v)))]),
+            by_vertex // 3,
         )
-        self._grids: dict[int, SamplePoints] = {}
+        self._sets: dict[str, SamplePoints] = {}
         self._csr: tuple[np.ndarray, np.ndarray] | None = None
 
     # Topology ---------------------------------------------------------------------------
@@ -133,32 +183,54 @@ class PreparedMesh:
 
             tm = trimesh.Trimesh(self.mesh.vertices, self.mesh.faces, process=False, validate=False)
             pairs = np.asarray(tm.face_adjacency, dtype=np.int64).reshape(-1, 2)
-            both = np.vstack([pairs, pairs[:, ::-1]])
-            order = np.argsort(both[:, 0], kind="stable")
-            both = both[order]
-            counts = np.bincount(both[:, 0], minlength=self.n_faces)
-            indptr = np.concatenate([[0], np.cumsum(counts)])
-            self._csr = (indptr, np.ascontiguousarray(both[:, 1]))
+            self._csr = _csr(pairs, self.n_faces)
         return self._csr
 
-    def sample_set(self, mode: str) -> SamplePoints:
-        """The sample points of ``mode``: vertices first, then centroids (views, no copies)."""
-        s, nv = self.samples, self.n_vertices
-        if mode == "vertices+centroid":
-            return s
-        part = slice(0, nv) if mode == "vertices" else slice(nv, None)
-        return SamplePoints(s.points[part], s.normals[part], s.n_dot_p[part], s.p_dot_p[part], s.stacked[part])
+    def faces_of_vertices(self, vertex_ids: np.ndarray) -> np.ndarray:
+        """Indices of the faces that use any of the given vertices."""
+        indptr, faces = self._vertex_faces
+        return faces[_gather_ranges(indptr, vertex_ids)]
 
-    def grid_samples(self, k: int) -> SamplePoints:
-        """k*k barycentric samples per face, face-major (face i owns rows i*k*k ...)."""
-        if k not in self._grids:
-            w = barycentric_grid(k)
-            f = self.mesh.faces
-            tri = self.mesh.vertices[f]
-            pts = np.einsum("sk,fkc->fsc", w, tri).reshape(-1, 3)
-            nrm = _unit_rows(np.einsum("sk,fkc->fsc", w, self.vertex_normals[f]).reshape(-1, 3))
-            self._grids[k] = _sample_points(pts, nrm)
-        return self._grids[k]
+    def sample_set(self, mode: str) -> SamplePoints:
+        """Sample points of ``mode`` (``vertices``, ``centroid``, ``vertices+centroid`` or
+        ``grid:K``); built once. Sample ids: vertices first, then faces (or K*K per face)."""
+        if mode not in self._sets:
+            if mode == "vertices":
+                pts, nrm = self.mesh.vertices, self.vertex_normals
+            elif mode == "centroid":
+                pts, nrm = self.centroids, self.centroid_normals
+            elif mode == "vertices+centroid":
+                pts = np.vstack([self.mesh.vertices, self.centroids])
+                nrm = np.vstack([self.vertex_normals, self.centroid_normals])
+            elif mode.startswith("grid:") and mode[5:].isdigit():
+                w = barycentric_grid(int(mode[5:]))
+                f = self.mesh.faces
+                pts = np.einsum("sk,fkc->fsc", w, self.mesh.vertices[f]).reshape(-1, 3)
+                nrm = _unit_rows(np.einsum("sk,fkc->fsc", w, self.vertex_normals[f]).reshape(-1, 3))
+            else:
+                raise ValueError(
+                    f"samples must be one of {', '.join(SAMPLE_MODES)} or grid:K, got {mode!r}"
+                )
+            self._sets[mode] = _sample_points(pts, nrm)
+        return self._sets[mode]
+
+    @property
+    def samples(self) -> SamplePoints:
+        return self.sample_set("vertices+centroid")
+
+
+def _csr(pairs: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    both = np.vstack([pairs, pairs[:, ::-1]])
+    both = both[np.argsort(both[:, 0], kind="stable")]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(both[:, 0], minlength=count))])
+    return indptr, np.ascontiguousarray(both[:, 1])
+
+
+def _gather_ranges(indptr: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Concatenated ``range(indptr[i], indptr[i + 1])`` for every i in ids (vectorised)."""
+    starts, lengths = indptr[ids], indptr[ids + 1] - indptr[ids]
+    total = int(lengths.sum())
+    return np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(total)
 
 
 _PREPARED: weakref.WeakKeyDictionary[Mesh, PreparedMesh] = weakref.WeakKeyDictionary()
@@ -216,33 +288,78 @@ def _rv_threshold(kd, ks, ka, n, intensities) -> float | None:
     return threshold
 
 
-def saturated_points(samples: SamplePoints, eye, material, lights) -> np.ndarray:
-    """Boolean mask: which sample points' unclamped Phong colour reaches 1 in r, g and b.
+def _patch_candidates(samples: SamplePoints, eye: np.ndarray, lpos: np.ndarray, threshold: float) -> np.ndarray:
+    """Patches where some point may reach ``R.V >= threshold`` for some light (conservative).
 
-    ``eye`` and the light positions must be in the same frame as the samples.
+    For unit L, V and N with gamma = angle(L, V) and psi = angle(N, H), H = (L + V)/|L + V|:
+    ``R.V = 2 (N.L)(N.V) - L.V <= 1 - 2 cos^2(gamma/2) sin^2(psi)`` (AM-GM on the product).
+    Over a patch, L and V stay within asin(radius/distance) of their directions to the centre,
+    which bounds gamma from above and psi from below through the normal cone.
+    """
+    c, rho = samples.centre, samples.radius
+    v = eye - c
+    dv = np.linalg.norm(v, axis=1)
+    ok = np.zeros(len(c), dtype=bool)
+    for lp in lpos:
+        lv = lp - c
+        dl = np.linalg.norm(lv, axis=1)
+        inside = (dl <= rho) | (dv <= rho)
+        dl_s, dv_s = np.maximum(dl, rho), np.maximum(dv, rho)
+        spread_l = np.arcsin(np.minimum(rho / dl_s, 1.0))
+        spread_v = np.arcsin(np.minimum(rho / dv_s, 1.0))
+        lc, vc = lv / dl_s[:, None], v / dv_s[:, None]
+        gamma = np.arccos(np.clip(np.einsum("ij,ij->i", lc, vc), -1.0, 1.0))
+        gamma_max = np.minimum(np.pi, gamma + spread_l + spread_v)
+        h = lc + vc
+        h_len = np.linalg.norm(h, axis=1)
+        eps = 2.0 * np.sin(0.5 * spread_l) + 2.0 * np.sin(0.5 * spread_v)
+        spread_h = np.where(eps < h_len, np.arcsin(np.minimum(eps / np.maximum(h_len, 1e-300), 1.0)), np.pi)
+        hc = h / np.maximum(h_len, 1e-300)[:, None]
+        angle = np.arccos(np.clip(np.einsum("ij,ij->i", samples.axis, hc), -1.0, 1.0))
+        psi_min = np.maximum(0.0, angle - samples.cone - spread_h)
+        psi_max = np.minimum(np.pi, angle + samples.cone + spread_h)
+        sin2 = np.minimum(np.sin(psi_min) ** 2, np.sin(psi_max) ** 2)
+        bound = 1.0 - 2.0 * np.cos(0.5 * gamma_max) ** 2 * sin2
+        ok |= inside | (h_len < 1e-9) | (bound >= threshold - 1e-9)
+    return ok
+
+
+def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool = True) -> np.ndarray:
+    """Sorted sample indices whose unclamped Phong colour reaches 1 in r, g and b.
+
+    ``eye`` and the light positions must be in the samples' frame. ``cull=False`` evaluates
+    every point (the reference the culling is tested against).
     """
     kd, ks, ka, n = _material_arrays(material)
     lpos, lint = _light_arrays(lights)
     count = len(samples.points)
     if (ka >= 1.0).all():
-        return np.ones(count, dtype=bool)
+        return np.arange(count)
     threshold = _rv_threshold(kd, ks, ka, n, lint)
     if threshold is None or len(lpos) == 0:
-        return np.zeros(count, dtype=bool)
+        return np.zeros(0, dtype=np.int64)
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
     if not np.isfinite(eye).all() or not np.isfinite(lpos).all() or not np.isfinite(lint).all():
         raise ValueError("eye and light positions must be finite")
+    if cull and threshold > 0:
+        keep = _patch_candidates(samples, eye, lpos, threshold)
+        rows = np.flatnonzero(np.repeat(keep, samples.block))
+        stacked, npp, pp = samples.stacked[rows], samples.n_dot_p[rows], samples.p_dot_p[rows]
+        ids = samples.order[rows]
+    else:
+        stacked, npp, pp, ids = samples.stacked, samples.n_dot_p, samples.p_dot_p, samples.order
+    if len(ids) == 0:
+        return ids
     # One product gives p.e, n.e, p.lp and n.lp for every point and light.
     z = np.zeros(3)
     cols = [np.concatenate([eye, z]), np.concatenate([z, eye])]
     for lp in lpos:
         cols += [np.concatenate([lp, z]), np.concatenate([z, lp])]
-    dots = samples.stacked @ np.array(cols).T  # (S, 2 + 2L)
-    npp, pp = samples.n_dot_p, samples.p_dot_p
+    dots = stacked @ np.array(cols).T  # (rows, 2 + 2L)
     ndv = dots[:, 1] - npp
     vv = np.maximum(eye @ eye - 2.0 * dots[:, 0] + pp, 0.0)
     per_light = []
-    candidate = np.zeros(count, dtype=bool) if threshold > -np.inf else np.ones(count, dtype=bool)
+    candidate = np.zeros(len(ids), dtype=bool) if threshold > -np.inf else np.ones(len(ids), dtype=bool)
     for j, lp in enumerate(lpos):
         pl = dots[:, 2 + 2 * j]
         ndl = dots[:, 3 + 2 * j] - npp
@@ -258,7 +375,7 @@ def saturated_points(samples: SamplePoints, eye, material, lights) -> np.ndarray
                 candidate |= lit
     idx = np.flatnonzero(candidate)
     if len(idx) == 0:
-        return candidate
+        return idx
     vlen = np.sqrt(vv[idx])
     colour = np.broadcast_to(ka, (len(idx), 3)).copy()
     for (ndl, ll, x, lit), intensity in zip(per_light, lint):
@@ -268,9 +385,14 @@ def saturated_points(samples: SamplePoints, eye, material, lights) -> np.ndarray
         rv = np.divide(x[idx], llen * vlen, out=np.zeros(len(idx)), where=on & (vlen > 1e-12))
         spec = np.where(on, np.power(np.clip(rv, 0.0, 1.0), n), 0.0)
         colour += intensity * (kd * cos_d[:, None] + ks * spec[:, None])
-    result = np.zeros(count, dtype=bool)
-    result[idx] = (colour >= 1.0).all(axis=1)
-    return result
+    return np.unique(ids[idx[(colour >= 1.0).all(axis=1)]])
+
+
+def saturated_points(samples: SamplePoints, eye, material, lights, cull: bool = True) -> np.ndarray:
+    """Boolean mask over the samples (in their own order) of :func:`saturated_indices`."""
+    mask = np.zeros(len(samples.points), dtype=bool)
+    mask[saturated_indices(samples, eye, material, lights, cull)] = True
+    return mask
 
 
 def phong_colour(points, normals, eye, material, lights) -> np.ndarray:
@@ -318,13 +440,7 @@ def expand_rings(adjacency: tuple[np.ndarray, np.ndarray], highlighted: np.ndarr
     for _ in range(rings):
         if len(frontier) == 0:
             break
-        starts, ends = indptr[frontier], indptr[frontier + 1]
-        lengths = ends - starts
-        total = int(lengths.sum())
-        if total == 0:
-            break
-        offsets = np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(total)
-        near = np.unique(indices[offsets])
+        near = np.unique(indices[_gather_ranges(indptr, frontier)])
         frontier = near[~reached[near]]
         reached[frontier] = True
     return reached & ~highlighted
@@ -348,6 +464,7 @@ def classify(
     eye,
     rings: int = 1,
     samples: str = "vertices+centroid",
+    cull: bool = True,
 ) -> Classification:
     """Highlighted and neighbour faces of ``mesh`` placed by ``model`` (4x4, object -> CAVE).
 
@@ -360,36 +477,31 @@ def classify(
         raise ValueError("model matrix must be a finite 4x4 array")
     lpos, lint = _light_arrays(lights)
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
-    nf, nv = prepared.n_faces, prepared.n_vertices
-    if samples.startswith("grid:"):
-        k = int(samples[5:])
-        pts = prepared.grid_samples(k)
-    elif samples in SAMPLE_MODES:
-        pts = prepared.sample_set(samples)
-    else:
-        raise ValueError(f"samples must be one of {', '.join(SAMPLE_MODES)} or grid:K, got {samples!r}")
-
-    scale = _similarity(model)
-    if scale is not None:
+    pts = prepared.sample_set(samples)
+    if _similarity(model) is not None:
         inverse = np.linalg.inv(model)
         eye_o = inverse[:3, :3] @ eye + inverse[:3, 3]
         light_o = lpos @ inverse[:3, :3].T + inverse[:3, 3]
-        flags = saturated_points(pts, eye_o, material, (light_o, lint))
-    else:
+        ids = saturated_indices(pts, eye_o, material, (light_o, lint), cull)
+    else:  # non-uniform scale: angles change, so shade in the CAVE frame (no culling)
         normal_matrix = np.linalg.inv(model[:3, :3]).T
         world = _sample_points(
-            pts.points @ model[:3, :3].T + model[:3, 3], _unit_rows(pts.normals @ normal_matrix.T)
+            pts.points @ model[:3, :3].T + model[:3, 3],
+            _unit_rows(pts.normals @ normal_matrix.T),
+            patches=False,
         )
-        flags = saturated_points(world, eye, material, (lpos, lint))
+        ids = saturated_indices(world, eye, material, (lpos, lint), cull=False)
 
+    nf, nv = prepared.n_faces, prepared.n_vertices
+    highlighted = np.zeros(nf, dtype=bool)
     if samples.startswith("grid:"):
-        highlighted = flags.reshape(nf, -1).any(axis=1)
+        highlighted[ids // (len(pts.points) // nf)] = True
+    elif samples == "centroid":
+        highlighted[ids] = True
     else:
-        highlighted = np.zeros(nf, dtype=bool)
-        if "vertices" in samples:
-            highlighted |= flags[:nv][prepared.mesh.faces].any(axis=1)
-        if "centroid" in samples:
-            highlighted |= flags[-nf:]
+        vertex_ids = ids[ids < nv]
+        highlighted[prepared.faces_of_vertices(vertex_ids)] = True
+        highlighted[ids[ids >= nv] - nv] = True
     if rings > 0 and highlighted.any():
         neighbour = expand_rings(prepared.adjacency, highlighted, rings)
     else:

@@ -43,11 +43,13 @@ def line_of_sight_angle(o, d) -> np.ndarray:
     d = np.asarray(d, dtype=np.float64)
     if not (np.isfinite(o).all() and np.isfinite(d).all()):
         raise ValueError("line_of_sight_angle: vectors must be finite")
-    if (np.linalg.norm(o, axis=-1) == 0).any() or (np.linalg.norm(d, axis=-1) == 0).any():
+    o_max = np.max(np.abs(o), axis=-1, keepdims=True)
+    d_max = np.max(np.abs(d), axis=-1, keepdims=True)
+    if (o_max == 0).any() or (d_max == 0).any():
         raise ValueError("line_of_sight_angle: a zero-length vector has no direction")
-    # Scale each vector to its largest component first so |O x D| cannot overflow.
-    o = o / np.max(np.abs(o), axis=-1, keepdims=True)
-    d = d / np.max(np.abs(d), axis=-1, keepdims=True)
+    # Scale each vector by its largest component first so |O x D| cannot overflow.
+    o = o / o_max
+    d = d / d_max
     return np.arctan2(np.linalg.norm(np.cross(o, d), axis=-1), np.sum(o * d, axis=-1))
 
 

@@ -29,8 +29,8 @@ def reference_classify(mesh, model, material, lights, eye, samples):
     """Straightforward per-point evaluation in the world frame (no pruning, no object space)."""
     p = prepare(mesh)
     nv = p.n_vertices
-    pts = p.samples.points @ model[:3, :3].T + model[:3, 3]
-    nm = p.samples.normals @ np.linalg.inv(model[:3, :3])
+    pts = np.vstack([mesh.vertices, p.centroids]) @ model[:3, :3].T + model[:3, 3]
+    nm = np.vstack([p.vertex_normals, p.centroid_normals]) @ np.linalg.inv(model[:3, :3])
     nm = nm / np.maximum(np.linalg.norm(nm, axis=1, keepdims=True), 1e-300)
     sat = (phong_colour(pts, nm, eye, material, lights) >= 1.0).all(axis=1)
     out = np.zeros(len(mesh.faces), bool)
@@ -80,7 +80,7 @@ def test_highlight_sits_at_the_mirror_direction():
     eye = np.array([0.0, 1.2, 1.0])
     light = [Light((0.0, 1.2, 1.0))]  # light at the eye: the highlight faces the eye
     c = classify(mesh, placed(0.3), METAL, light, eye, rings=0)
-    centres = prepare(mesh).samples.points[prepare(mesh).n_vertices:][c.highlighted]
+    centres = prepare(mesh).centroids[c.highlighted]
     assert len(centres) > 0
     assert (centres[:, 2] > 0.9).all()  # all on the side of the sphere facing +z
 
@@ -120,7 +120,7 @@ def test_shininess_extremes_are_finite_and_sensible():
 def test_light_or_eye_on_the_surface_is_finite():
     mesh = sphere(2)
     p = prepare(mesh)
-    on_surface = p.samples.points[0]
+    on_surface = mesh.vertices[0]
     mat = Material(diffuse=(0.7, 0.7, 0.7), specular=(1, 1, 1), shininess=10)
     c1 = classify(mesh, np.eye(4), mat, [Light(tuple(on_surface))], [0, 0, 3])
     c2 = classify(mesh, np.eye(4), mat, [Light((0, 0, 3))], on_surface)
@@ -171,3 +171,20 @@ def test_pruning_bound_never_loses_a_saturated_point():
         got = saturated_points(p.samples, eye, mat, lights)
         want = (phong_colour(p.samples.points, p.samples.normals, eye, mat, lights) >= 1).all(axis=1)
         assert np.array_equal(got, want)
+        assert np.array_equal(saturated_points(p.samples, eye, mat, lights, cull=False), want)
+
+
+def test_patch_culling_is_exact_on_large_meshes_and_many_views():
+    mesh = torus(1.0, 0.4, 200, 100)
+    p = prepare(mesh)
+    rng = np.random.default_rng(9)
+    hits = 0
+    for _ in range(30):
+        mat = Material(shininess=float(rng.choice([5, 60, 600, 1e5])))
+        lights = [Light(tuple(rng.uniform(-4, 4, 3)))]
+        eye = rng.uniform(-4, 4, 3)
+        culled = saturated_points(p.samples, eye, mat, lights, cull=True)
+        full = saturated_points(p.samples, eye, mat, lights, cull=False)
+        assert np.array_equal(culled, full)
+        hits += int(full.sum())
+    assert hits > 0
