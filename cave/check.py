@@ -16,8 +16,10 @@ def _vec(v) -> str:
 
 def summary(config: Config) -> str:
     """A human-readable table of the walls, the seams between them and the warnings."""
-    lines = [f"{config.path}: {len(config.walls)} walls, {len(config.scene.objects)} objects, "
-             f"{len(config.scene.lights)} lights, tracking from {config.tracking.source}"]
+    lines = [
+        f"{config.path}: {len(config.walls)} walls, {len(config.scene.objects)} objects, "
+        f"{len(config.scene.lights)} lights, tracking from {config.tracking.source}"
+    ]
     head = f"{'wall':<10} {'size (m)':>11} {'normal':>20} {'resolution':>11} {'pixel (mm)':>11} {'stereo':<17} {'host'}"
     lines += ["", head, "-" * len(head)]
     bases = []
@@ -33,20 +35,29 @@ def summary(config: Config) -> str:
     seams, _ = find_seams(bases)
     lines += ["", f"seams: {len(seams)}"]
     for s in seams:
-        lines.append(f"  {s.wall_a}.{s.edge_a} = {s.wall_b}.{s.edge_b}: {s.length:.2f} m, "
-                     f"{s.angle_deg:.1f} deg between normals")
+        lines.append(
+            f"  {s.wall_a}.{s.edge_a} = {s.wall_b}.{s.edge_b}: {s.length:.2f} m, "
+            f"{s.angle_deg:.1f} deg between normals"
+        )
     h = config.highlight
     dark = "auto (paper's Table 2)" if h.darkening is None else f"{h.darkening:.3f}"
-    lines += ["", f"highlight: threshold {h.threshold_omega:.4f} rad/s, step {h.switch_step:g} s, "
-              f"darkening {dark}, {h.neighbour_rings} neighbour ring(s)"]
+    lines += [
+        "",
+        f"highlight: threshold {h.threshold_omega:.4f} rad/s, step {h.switch_step:g} s, "
+        f"darkening {dark}, {h.neighbour_rings} neighbour ring(s)",
+    ]
     lines += ["", f"warnings: {len(config.warnings)}"] + [f"  {w}" for w in config.warnings]
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cave check", description="Validate a walls.yaml and summarise it.")
-    parser.add_argument("config", nargs="?", default=str(default_config_path()),
-                        help="configuration file (default: the bundled config/walls.yaml)")
+    parser.add_argument(
+        "config",
+        nargs="?",
+        default=str(default_config_path()),
+        help="configuration file (default: the bundled config/walls.yaml)",
+    )
     args = parser.parse_args(argv)
     try:
         config = load_config(args.config)

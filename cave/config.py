@@ -337,8 +337,7 @@ def _read_viewer(r: _Reader, root: dict) -> Viewer:
     )
     if math.isfinite(viewer.eye_separation) and not 0.04 <= viewer.eye_separation <= 0.08:
         r.warnings.append(
-            f"viewer.eye_separation: {viewer.eye_separation:g} m is outside the usual adult "
-            "range 0.04-0.08 m"
+            f"viewer.eye_separation: {viewer.eye_separation:g} m is outside the usual adult range 0.04-0.08 m"
         )
     return viewer
 
@@ -471,7 +470,9 @@ def _read_scene(r: _Reader, root: dict, base: Path) -> Scene:
                 r.error(f"{p}.mesh", f"mesh file {str(path)!r} does not exist")
             mesh = str(path)
         elif mesh and mesh not in ("builtin:torus", "builtin:sphere", "builtin:cube"):
-            r.error(f"{p}.mesh", f"unknown builtin mesh {mesh!r} (builtin:torus, builtin:sphere, builtin:cube)")
+            r.error(
+                f"{p}.mesh", f"unknown builtin mesh {mesh!r} (builtin:torus, builtin:sphere, builtin:cube)"
+            )
         mm = r.section(o, "material", f"{p}.material", ("diffuse", "specular", "shininess", "ambient"))
         mp = f"{p}.material"
         material = Material(
@@ -592,7 +593,9 @@ def _fmt(v) -> str:
 
 
 def _corner_text(c: Corners) -> str:
-    return f"lower_left {list(c.lower_left)}, lower_right {list(c.lower_right)}, upper_left {list(c.upper_left)}"
+    return (
+        f"lower_left {list(c.lower_left)}, lower_right {list(c.lower_right)}, upper_left {list(c.upper_left)}"
+    )
 
 
 def _read_render(r: _Reader, root: dict) -> Render:

@@ -103,6 +103,8 @@ class SamplePoints:
 
 
 PATCH_BLOCK = 64
+#: Below this many samples the patch test costs more than it saves (see the benchmark).
+CULL_MIN_SAMPLES = 20000
 
 
 def _morton_order(points: np.ndarray) -> np.ndarray:
@@ -186,6 +188,12 @@ class PreparedMesh:
             self._csr = _csr(pairs, self.n_faces)
         return self._csr
 
+    def warm(self, samples: str = "vertices+centroid") -> PreparedMesh:
+        """Build the adjacency and the sample set now, so no frame pays for them."""
+        _ = self.adjacency
+        self.sample_set(samples)
+        return self
+
     def faces_of_vertices(self, vertex_ids: np.ndarray) -> np.ndarray:
         """Indices of the faces that use any of the given vertices."""
         indptr, faces = self._vertex_faces
@@ -208,9 +216,7 @@ class PreparedMesh:
                 pts = np.einsum("sk,fkc->fsc", w, self.mesh.vertices[f]).reshape(-1, 3)
                 nrm = _unit_rows(np.einsum("sk,fkc->fsc", w, self.vertex_normals[f]).reshape(-1, 3))
             else:
-                raise ValueError(
-                    f"samples must be one of {', '.join(SAMPLE_MODES)} or grid:K, got {mode!r}"
-                )
+                raise ValueError(f"samples must be one of {', '.join(SAMPLE_MODES)} or grid:K, got {mode!r}")
             self._sets[mode] = _sample_points(pts, nrm)
         return self._sets[mode]
 
@@ -288,7 +294,9 @@ def _rv_threshold(kd, ks, ka, n, intensities) -> float | None:
     return threshold
 
 
-def _patch_candidates(samples: SamplePoints, eye: np.ndarray, lpos: np.ndarray, threshold: float) -> np.ndarray:
+def _patch_candidates(
+    samples: SamplePoints, eye: np.ndarray, lpos: np.ndarray, threshold: float
+) -> np.ndarray:
     """Patches where some point may reach ``R.V >= threshold`` for some light (conservative).
 
     For unit L, V and N with gamma = angle(L, V) and psi = angle(N, H), H = (L + V)/|L + V|:
@@ -341,7 +349,7 @@ def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool =
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
     if not np.isfinite(eye).all() or not np.isfinite(lpos).all() or not np.isfinite(lint).all():
         raise ValueError("eye and light positions must be finite")
-    if cull and threshold > 0:
+    if cull and threshold > 0 and len(samples.order) >= CULL_MIN_SAMPLES:
         keep = _patch_candidates(samples, eye, lpos, threshold)
         rows = np.flatnonzero(np.repeat(keep, samples.block))
         stacked, npp, pp = samples.stacked[rows], samples.n_dot_p[rows], samples.p_dot_p[rows]

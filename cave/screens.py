@@ -81,9 +81,7 @@ def screen_basis(pa, pb, pc, tolerance: float = RECTANGLE_TOLERANCE_M) -> Screen
     width = float(np.linalg.norm(across))
     raw_height = float(np.linalg.norm(upward))
     if width < tolerance or raw_height < tolerance:
-        raise ScreenGeometryError(
-            f"degenerate corners: width {width:.6g} m, height {raw_height:.6g} m"
-        )
+        raise ScreenGeometryError(f"degenerate corners: width {width:.6g} m, height {raw_height:.6g} m")
     right = across / width
     along = float(upward @ right)
     up_vec = upward - along * right
@@ -164,9 +162,7 @@ def find_seams(named: list[tuple[str, ScreenBasis]]) -> tuple[list[Seam], list[S
                         seams.append(Seam(name_a, edge_a, name_b, edge_b, float(length), angle))
                     elif mismatch <= SEAM_SEARCH_FRACTION * length:
                         kind = _gap_or_overlap(a, b, 0.5 * (b0 + b1))
-                        problems.append(
-                            SeamProblem(name_a, edge_a, name_b, edge_b, kind, mismatch, i, j)
-                        )
+                        problems.append(SeamProblem(name_a, edge_a, name_b, edge_b, kind, mismatch, i, j))
     return seams, problems
 
 

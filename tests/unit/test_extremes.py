@@ -42,7 +42,11 @@ CASES = [
     ("n = 0", lambda: classify(MESH, MODEL, Material(shininess=0), LIGHT, [0, 0, 2]).highlighted, None),
     ("n = 1e6", lambda: classify(MESH, MODEL, Material(shininess=1e6), LIGHT, [0, 0, 2]).highlighted, None),
     ("n = inf", lambda: classify(MESH, MODEL, Material(shininess=math.inf), LIGHT, [0, 0, 2]), ValueError),
-    ("light NaN", lambda: classify(MESH, MODEL, Material(), [Light((math.nan, 0, 0))], [0, 0, 2]), ValueError),
+    (
+        "light NaN",
+        lambda: classify(MESH, MODEL, Material(), [Light((math.nan, 0, 0))], [0, 0, 2]),
+        ValueError,
+    ),
     ("model NaN", lambda: classify(MESH, MODEL * math.nan, Material(), LIGHT, [0, 0, 2]), ValueError),
     ("grey HLS", lambda: rgb_to_hls([[0.5, 0.5, 0.5], [1, 1, 1], [0, 0, 0]]), None),
     ("grey darken", lambda: darken([1, 1, 1 - 1e-16], 0.3), None),

@@ -72,7 +72,9 @@ def test_non_uniform_scale_takes_general_path_and_agrees():
     model[:3, :3] = np.diag([0.2, 0.4, 0.3])
     eye = np.array([0.3, 1.5, 0.6])
     got = classify(mesh, model, METAL, LIGHTS, eye, rings=0)
-    assert np.array_equal(got.highlighted, reference_classify(mesh, model, METAL, LIGHTS, eye, "vertices+centroid"))
+    assert np.array_equal(
+        got.highlighted, reference_classify(mesh, model, METAL, LIGHTS, eye, "vertices+centroid")
+    )
 
 
 def test_highlight_sits_at_the_mirror_direction():
@@ -92,7 +94,7 @@ def test_neighbour_rings():
     h[100] = True
     one = expand_rings(p.adjacency, h, 1)
     indptr, idx = p.adjacency
-    assert set(np.flatnonzero(one)) == set(idx[indptr[100]:indptr[101]])
+    assert set(np.flatnonzero(one)) == set(idx[indptr[100] : indptr[101]])
     assert one.sum() == 3 and not one[100]
     two = expand_rings(p.adjacency, h, 2)
     assert two.sum() > one.sum() and (two | ~one).all()
@@ -164,8 +166,12 @@ def test_pruning_bound_never_loses_a_saturated_point():
     p = prepare(mesh)
     rng = np.random.default_rng(5)
     for _ in range(20):
-        mat = Material(diffuse=tuple(rng.random(3)), specular=tuple(rng.random(3)),
-                       shininess=float(rng.choice([0, 1, 5, 50, 500])), ambient=tuple(rng.random(3) * 0.3))
+        mat = Material(
+            diffuse=tuple(rng.random(3)),
+            specular=tuple(rng.random(3)),
+            shininess=float(rng.choice([0, 1, 5, 50, 500])),
+            ambient=tuple(rng.random(3) * 0.3),
+        )
         lights = [Light(tuple(rng.uniform(-3, 3, 3)), tuple(rng.random(3) * 1.5)) for _ in range(2)]
         eye = rng.uniform(-3, 3, 3)
         got = saturated_points(p.samples, eye, mat, lights)

@@ -82,8 +82,12 @@ def test_shared_edge_lands_on_the_same_edge_of_both_walls():
 
 
 def test_eye_on_behind_and_within_a_millimetre():
-    for z, err in ((-1.5, EyeOnScreenError), (-1.5 + 1e-9, EyeOnScreenError),
-                   (-1.5 + 9e-4, EyeOnScreenError), (-1.6, EyeBehindScreenError)):
+    for z, err in (
+        (-1.5, EyeOnScreenError),
+        (-1.5 + 1e-9, EyeOnScreenError),
+        (-1.5 + 9e-4, EyeOnScreenError),
+        (-1.6, EyeBehindScreenError),
+    ):
         with pytest.raises(err):
             off_axis(PA, PB, PC, [0, 1, z], 0.05, 10)
     p, v = off_axis(PA, PB, PC, [0, 1, -1.5 + 1.1e-3], 0.0005, 10)
