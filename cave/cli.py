@@ -13,6 +13,7 @@ import sys
 #: subcommand -> (module with ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "check": ("cave.check", "validate a walls.yaml and print its walls, seams and warnings"),
+    "track": ("tracking.server", "tracking server: read a tracker, publish (ZeroMQ) and record its samples"),
 }
 
 

@@ -110,6 +110,8 @@ class HighlightConfig:
     sample_points: str = "vertices+centroid"
     omega_min_dt: float = 0.005  # s; shorter intervals are accumulated (see cave.switching)
     hysteresis: float = 0.0  # fraction of the threshold omega must fall below to stop switching
+    whole_steps: bool = True  # switching lasts whole switch_steps (see cave.switching)
+    omega_tau: float = 0.0  # s; exponential smoothing of omega, 0 = none
 
 
 @dataclass(frozen=True)
@@ -433,7 +435,7 @@ def _read_highlight(r: _Reader, root: dict) -> HighlightConfig:
     p = "highlight"
     keys = (
         "threshold_omega", "switch_step", "darkening", "neighbour_rings", "sample_points",
-        "omega_min_dt", "hysteresis",
+        "omega_min_dt", "hysteresis", "whole_steps", "omega_tau",
     )  # fmt: skip
     m = r.section(root, "highlight", p, keys)
     darkening_raw = m.get("darkening", "auto")
@@ -448,6 +450,8 @@ def _read_highlight(r: _Reader, root: dict) -> HighlightConfig:
         sample_points=r.string(m, "sample_points", p, "vertices+centroid", SAMPLE_POINTS),
         omega_min_dt=r.number(m, "omega_min_dt", p, 0.005, lo=0.0, hi=1.0),
         hysteresis=r.number(m, "hysteresis", p, 0.0, lo=0.0, hi=0.99),
+        whole_steps=r.boolean(m, "whole_steps", p, True),
+        omega_tau=r.number(m, "omega_tau", p, 0.0, lo=0.0, hi=5.0),
     )
 
 

@@ -21,6 +21,12 @@ Robustness:
   until ``min_dt`` has passed (a 1e-9 s interval cannot fake a 10^6 rad/s turn).
 * ``hysteresis`` (a fraction of the threshold) keeps switching on until ``omega`` falls below
   ``threshold * (1 - hysteresis)``; 0 reproduces the paper.
+* ``whole_steps`` (default on): switching, once started, lasts whole steps. It stops at the
+  first step boundary after the last sample whose ``omega`` was above the stop threshold, so
+  each eye loses the highlight for a full step, never for one noisy sample. This is how we
+  read the paper's "this switching ... is executed every step"; with it off, switching follows
+  every threshold crossing of the noisy ``omega``.
+* ``omega_tau`` (s, default 0 = off) low-passes ``omega`` exponentially with that time constant.
 """
 
 from __future__ import annotations
@@ -82,13 +88,17 @@ class EyeSwitch:
         step: float = 0.2,
         min_dt: float = 0.005,
         hysteresis: float = 0.0,
+        whole_steps: bool = True,
+        omega_tau: float = 0.0,
     ):
-        if not (threshold > 0 and step > 0 and min_dt >= 0 and 0 <= hysteresis < 1):
+        if not (threshold > 0 and step > 0 and min_dt >= 0 and 0 <= hysteresis < 1 and omega_tau >= 0):
             raise ValueError(
-                f"need threshold > 0, step > 0, min_dt >= 0, 0 <= hysteresis < 1; got "
-                f"{threshold}, {step}, {min_dt}, {hysteresis}"
+                f"need threshold > 0, step > 0, min_dt >= 0, 0 <= hysteresis < 1, omega_tau >= 0; got "
+                f"{threshold}, {step}, {min_dt}, {hysteresis}, {omega_tau}"
             )
         self.threshold, self.step, self.min_dt, self.hysteresis = threshold, step, min_dt, hysteresis
+        self.whole_steps, self.omega_tau = whole_steps, omega_tau
+        self._last_above = math.nan
         self.state = SwitchState()
         self._ref: tuple[float, float] | None = None  # (t, theta) of the differencing reference
         self.rejected = 0  # updates ignored: bad input or dt <= 0
@@ -117,13 +127,25 @@ class EyeSwitch:
             return s
         omega = s.omega
         if dt >= self.min_dt:
-            omega = abs(theta - self._ref[1]) / dt
+            raw = abs(theta - self._ref[1]) / dt
+            if self.omega_tau > 0:
+                omega = s.omega + (1.0 - math.exp(-dt / self.omega_tau)) * (raw - s.omega)
+            else:
+                omega = raw
             self._ref = (t, theta)
         switching, since = s.switching, s.since
+        low = self.threshold * (1.0 - self.hysteresis)
         if not switching and omega > self.threshold:
             switching, since = True, t
-        elif switching and omega <= self.threshold * (1.0 - self.hysteresis):
-            switching, since = False, math.nan
+        if switching and omega > low:
+            self._last_above = t
+        elif switching:
+            stop_at = t
+            if self.whole_steps:
+                k = math.floor((self._last_above - since) / self.step + 1e-9) + 1
+                stop_at = since + k * self.step
+            if t >= stop_at - 1e-9:
+                switching, since = False, math.nan
         suppressed = self._suppressed(t, since) if switching else NO_EYE
         self.state = SwitchState(t, omega, theta, switching, suppressed, since)
         return self.state

@@ -55,7 +55,7 @@ def test_fast_motion_alternates_every_step_from_the_left():
     angles[10:] = 0.01 + 10.0 * (t[10:] - t[10]) * 0.25  # 2.5 rad/s: below the threshold
     states = run(sw, t, angles)
     assert all(s.suppressed == NO_EYE for s in states)
-    sw = EyeSwitch(threshold=2 * math.pi, step=0.2, min_dt=0.0)
+    sw = EyeSwitch(threshold=2 * math.pi, step=0.2, min_dt=0.0, whole_steps=False)
     fast = 0.01 + 8.0 * t * (t < 0.35)  # 8 rad/s for 0.35 s, then still
     fast[t >= 0.35] = fast[t < 0.35][-1]
     states = run(sw, t, fast)
@@ -64,6 +64,22 @@ def test_fast_motion_alternates_every_step_from_the_left():
     by_time = {round(s.t, 2): s.suppressed for s in states}
     assert by_time[0.2] == LEFT and by_time[0.21] == RIGHT and by_time[0.34] == RIGHT
     assert by_time[0.36] == NO_EYE and by_time[0.9] == NO_EYE
+
+
+def test_whole_steps_hold_the_eye_to_the_step_boundary():
+    t = np.arange(0, 1.0, 0.01)
+    fast = 0.01 + 8.0 * t * (t < 0.25)  # fast for 0.25 s only
+    fast[t >= 0.25] = fast[t < 0.25][-1]
+    states = run(EyeSwitch(min_dt=0.0), t, fast)
+    by_time = {round(s.t, 2): s.suppressed for s in states}
+    # switching began at 0.01: steps end at 0.21, 0.41; omega fell at 0.25 -> stop at 0.41
+    assert by_time[0.2] == LEFT and by_time[0.3] == RIGHT and by_time[0.4] == RIGHT
+    assert by_time[0.41] == NO_EYE
+    noisy = 0.01 + 6.4 * t + np.where(np.arange(len(t)) % 2, 0.004, -0.004)  # jitter at threshold
+    plain = run(EyeSwitch(min_dt=0.0, whole_steps=False), t, noisy)
+    whole = run(EyeSwitch(min_dt=0.0), t, noisy)
+    flips = lambda ss: sum(a.switching != b.switching for a, b in zip(ss, ss[1:]))  # noqa: E731
+    assert flips(plain) > 10 and flips(whole) <= 2
 
 
 def test_bad_dt_and_inputs_leave_state_unchanged():
@@ -98,8 +114,8 @@ def test_hysteresis_keeps_switching_through_a_dip():
     t = np.arange(0, 0.4, 0.01)  # theta stays below pi: 0.01 + 0.4 * 7 < 3
     rate = np.where((t > 0.2) & (t < 0.25), 5.5, 7.0)  # dips just below 2 pi for 50 ms
     angles = 0.01 + np.concatenate([[0], np.cumsum(rate[1:] * 0.01)])
-    plain = run(EyeSwitch(min_dt=0.0), t, angles)
-    hyst = run(EyeSwitch(min_dt=0.0, hysteresis=0.2), t, angles)
+    plain = run(EyeSwitch(min_dt=0.0, whole_steps=False), t, angles)
+    hyst = run(EyeSwitch(min_dt=0.0, hysteresis=0.2, whole_steps=False), t, angles)
     assert any(not s.switching for s in plain[22:25])
     assert all(s.switching for s in hyst[1:])
 
