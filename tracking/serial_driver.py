@@ -29,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from cave.samples import TrackerSample
-from tracking.fastrak import CM, INCH, FastrakFormat, parse_fastrak, station_char
+from tracking.fastrak import CM, FastrakFormat, parse_fastrak
 from tracking.flock import COMMANDS, SCALE_PARAMETER, FlockFormat, parse_flock
 from tracking.records import LinkError, ParseResult, Record
 
@@ -75,6 +75,8 @@ def default_fastrak_format(protocol: str, binary: bool, stations) -> FastrakForm
 
 class SerialTracker:
     """A FASTRAK, IS-900 or Flock of Birds on a serial port, read as :class:`TrackerSample`."""
+
+    finished = False  # a live device never runs out
 
     def __init__(
         self,
@@ -274,8 +276,3 @@ class SerialTracker:
             return None
 
 
-def fastrak_units(unit_m: float) -> bytes:
-    return b"u" if unit_m == CM else b"U" if unit_m == INCH else b""
-
-
-__all__ = ["SerialTracker", "ClockMap", "default_fastrak_format", "station_char"]

@@ -1,0 +1,81 @@
+"""``cave track`` as a real process: replay -> publish + record, a FASTRAK on a pty, bad input."""
+
+import json
+import subprocess
+import sys
+
+import zmq
+
+from cave.protocol import decode
+from cave.samples import TrackerSample
+from cave.tracklog import read_log
+from tests.integration.helpers import ROOT, cave, free_port
+from tracking.emulator import Emulator
+
+DEMO = str(ROOT / "config" / "demo_tracklog.jsonl")
+
+
+def test_replay_publishes_and_records(tmp_path):
+    port = free_port()
+    ctx = zmq.Context()
+    sub = ctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    sub.setsockopt(zmq.LINGER, 0)
+    sub.connect(f"tcp://127.0.0.1:{port}")
+    out = tmp_path / "out.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cave.cli", "track", "--source", "replay", "--log", DEMO, "--speed", "2",
+         "--publish", f"tcp://127.0.0.1:{port}", "--record", str(out), "--count", "400"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    received = []
+    poller = zmq.Poller()
+    poller.register(sub, zmq.POLLIN)
+    while len(received) < 50 and poller.poll(5000):
+        received.append(decode(sub.recv()).body)
+    _, err = proc.communicate(timeout=30)
+    sub.close()
+    ctx.term()
+    assert proc.returncode == 0, err
+    assert len(received) == 50 and all(isinstance(s, TrackerSample) for s in received)
+    samples, problems = read_log(out)
+    assert len(samples) == 400 and problems.lines == []
+    original, _ = read_log(DEMO)
+    assert [s.sensor for s in samples] == [s.sensor for s in original[:400]]
+    assert samples[10].pos == original[10].pos  # CAVE-frame log, identity calibration
+    assert samples[-1].t - samples[0].t < (original[399].t - original[0].t)  # twice as fast
+
+
+def test_fastrak_on_a_pty_records_ten_samples(tmp_path):
+    emu = Emulator("fastrak")
+    out = tmp_path / "ten.jsonl"
+    try:
+        r = cave("track", "--source", "fastrak", "--port", emu.path, "--record", str(out), "--count", "10")
+    finally:
+        emu.close()
+    assert r.returncode == 0, r.stderr
+    samples, problems = read_log(out)
+    assert len(samples) == 10 and {s.sensor for s in samples} == {"head", "wand"}
+    assert json.loads(out.read_text().splitlines()[0])["source"] == "fastrak"
+
+
+def test_missing_port_is_one_clear_line():
+    r = cave("track", "--source", "fastrak", "--port", "/dev/does-not-exist", "--count", "1")
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "/dev/does-not-exist" in errors[0]
+
+
+def test_malformed_log_lines_are_reported_not_fatal(tmp_path):
+    log = tmp_path / "bad.jsonl"
+    lines = open(DEMO).read().splitlines()[:21]
+    lines[5] = '{"t": oops'
+    log.write_text("\n".join(lines) + "\n" + '{"t": 9.0, "sensor": "he')
+    out = tmp_path / "o.jsonl"
+    r = cave("track", "--source", "replay", "--log", str(log), "--speed", "0", "--record", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "bad.jsonl:6: invalid JSON" in r.stderr and "bad.jsonl:22: torn last line" in r.stderr
+    assert len(read_log(out)[0]) == 19
+    r = cave("track", "--source", "replay", "--log", str(tmp_path / "none.jsonl"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "cannot read" in r.stderr
