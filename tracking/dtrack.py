@@ -27,9 +27,6 @@ import socket
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from cave.poses import quat_from_matrix
 from tracking.records import LinkError, Record, TrackerError
 
 FLYSTICK_BASE = 100
@@ -50,21 +47,57 @@ class DTrackFrame:
 
 def _floats(text: str, line: str) -> list[float]:
     try:
-        values = [float(v) for v in text.split()]
+        values = list(map(float, text.split()))
     except ValueError:
         raise DTrackError(f"DTrack line {line[:40]!r}: non-numeric value") from None
-    if not all(math.isfinite(v) for v in values):
+    # one sum is finite exactly when every value is (or, rarely, when a finite sum overflows)
+    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
         raise DTrackError(f"DTrack line {line[:40]!r}: non-finite value")
     return values
 
 
 def _rotation(b: list[float], line: str) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of the column-major matrix ``b``; scalar code (hot path)."""
     if len(b) < 9:
         raise DTrackError(f"DTrack line {line[:40]!r}: rotation block needs 9 values, got {len(b)}")
-    r = np.array(b[:9]).reshape(3, 3).T  # column-major
-    if np.abs(r.T @ r - np.eye(3)).max() > 1e-2 or np.linalg.det(r) < 0:
+    # columns c0 = b0..b2, c1 = b3..b5, c2 = b6..b8: R[i][j] = b[3 j + i]
+    c0, c1, c2 = b[0:3], b[3:6], b[6:9]
+    dots = (
+        c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2] - 1.0,
+        c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2] - 1.0,
+        c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2] - 1.0,
+        c0[0] * c1[0] + c0[1] * c1[1] + c0[2] * c1[2],
+        c0[0] * c2[0] + c0[1] * c2[1] + c0[2] * c2[2],
+        c1[0] * c2[0] + c1[1] * c2[1] + c1[2] * c2[2],
+    )
+    det = (
+        c0[0] * (c1[1] * c2[2] - c1[2] * c2[1])
+        - c1[0] * (c0[1] * c2[2] - c0[2] * c2[1])
+        + c2[0] * (c0[1] * c1[2] - c0[2] * c1[1])
+    )
+    if max(dots) > 1e-2 or min(dots) < -1e-2 or det <= 0:
         raise DTrackError(f"DTrack line {line[:40]!r}: the rotation matrix is not a rotation")
-    return tuple(float(v) for v in quat_from_matrix(r))
+    return _quat_from_rows((c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2]))
+
+
+def _quat_from_rows(r0, r1, r2) -> tuple[float, float, float, float]:
+    """Shepperd's method on a rotation matrix given by rows (same as cave.poses.quat_from_matrix)."""
+    trace = r0[0] + r1[1] + r2[2]
+    if trace >= max(r0[0], r1[1], r2[2]):
+        s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
+        q = ((r2[1] - r1[2]) / s, (r0[2] - r2[0]) / s, (r1[0] - r0[1]) / s, s / 4)
+    elif r0[0] >= r1[1] and r0[0] >= r2[2]:
+        s = 2.0 * math.sqrt(max(1.0 + r0[0] - r1[1] - r2[2], 0.0))
+        q = (s / 4, (r0[1] + r1[0]) / s, (r0[2] + r2[0]) / s, (r2[1] - r1[2]) / s)
+    elif r1[1] >= r2[2]:
+        s = 2.0 * math.sqrt(max(1.0 - r0[0] + r1[1] - r2[2], 0.0))
+        q = ((r0[1] + r1[0]) / s, s / 4, (r1[2] + r2[1]) / s, (r0[2] - r2[0]) / s)
+    else:
+        s = 2.0 * math.sqrt(max(1.0 - r0[0] - r1[1] + r2[2], 0.0))
+        q = ((r0[2] + r2[0]) / s, (r1[2] + r2[1]) / s, s / 4, (r1[0] - r0[1]) / s)
+    n = math.sqrt(sum(v * v for v in q))
+    q = tuple(v / n for v in q)
+    return q if q[3] >= 0 else tuple(-v for v in q)
 
 
 def _bodies(line: str, per_body: int, skip_counts: int) -> list[list[list[float]]]:
@@ -92,11 +125,11 @@ def parse_dtrack(datagram: bytes) -> DTrackFrame:
     except UnicodeDecodeError:
         raise DTrackError("DTrack datagram is not ASCII") from None
     out = DTrackFrame()
-    for line in re.split(r"[\r\n]+", text):
+    for line in text.splitlines():  # any run of CR / LF separates lines
         line = line.strip()
         if not line:
             continue
-        kind = line.split(maxsplit=1)[0]
+        kind = line[: line.find(" ")] if " " in line else line
         if kind == "fr":
             parts = line.split()
             if len(parts) != 2 or not parts[1].isdigit():

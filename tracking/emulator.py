@@ -36,7 +36,9 @@ def demo_motion(t: float) -> dict[int, Record]:
 class Emulator:
     """A device on the master side of a pty; the driver opens :attr:`path`."""
 
-    def __init__(self, protocol: str = "fastrak", rate: float = 120.0, motion=demo_motion, clock=time.monotonic):
+    def __init__(
+        self, protocol: str = "fastrak", rate: float = 120.0, motion=demo_motion, clock=time.monotonic
+    ):
         self.protocol, self.rate, self.motion, self.clock = protocol, rate, motion, clock
         self.master, slave = os.openpty()
         tty.setraw(slave)
@@ -59,7 +61,9 @@ class Emulator:
     # -------------------------------------------------------------------------- formats
     def fastrak_format(self, station: int) -> FastrakFormat:
         items = self.items.get(station, (2, 4, 1))
-        return FastrakFormat(items=items, binary=self.binary, stations=frozenset({station}), unit_m=self.unit_m)
+        return FastrakFormat(
+            items=items, binary=self.binary, stations=frozenset({station}), unit_m=self.unit_m
+        )
 
     def flock_format(self) -> FlockFormat:
         return FlockFormat(mode=self.flock_mode, group=self.flock_group)

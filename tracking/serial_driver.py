@@ -274,5 +274,3 @@ class SerialTracker:
         except ValueError:
             self.stats.invalid += 1
             return None
-
-

@@ -30,5 +30,11 @@ def read_until(source, want: int, timeout: float = 5.0) -> list:
 def cave(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.run(
-        [sys.executable, "-m", "cave.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env, **kw
+        [sys.executable, "-m", "cave.cli", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        **kw,
     )

@@ -37,7 +37,9 @@ def emulators():
         e.close()
 
 
-@pytest.mark.parametrize("protocol,binary", [("fastrak", True), ("fastrak", False), ("isense", True), ("flock", True)])
+@pytest.mark.parametrize(
+    "protocol,binary", [("fastrak", True), ("fastrak", False), ("isense", True), ("flock", True)]
+)
 def test_driver_initialises_and_streams_over_a_pty(emulators, protocol, binary):
     emu = emulators(protocol)
     d = SerialTracker(emu.path, protocol, binary=binary)

@@ -128,7 +128,9 @@ def test_fastrak_rejects_broken_invariants():
 
 def test_is900_hex_station_and_buttons():
     fmt = FORMATS[4]
-    r = Record(12, (0.1, 0.2, 0.3), (0.0, 0.0, 0.0, 1.0), buttons=0b100001, axes=(1.0, -1.0), device_time=12.5)
+    r = Record(
+        12, (0.1, 0.2, 0.3), (0.0, 0.0, 0.0, 1.0), buttons=0b100001, axes=(1.0, -1.0), device_time=12.5
+    )
     data = encode_fastrak(r, fmt)
     assert data[1:2] == b"C"
     (got,) = parse_fastrak(data, fmt).records
@@ -138,7 +140,9 @@ def test_is900_hex_station_and_buttons():
 
 def test_euler_conversion_matches_cave_poses():
     for az, el, roll in ((10, 20, 30), (-170, 80, 5), (179, -89, -179)):
-        assert same_rotation(quat_from_zyx_deg(az, el, roll), quat_from_euler((az, el, roll), "zyx", True), 1e-12)
+        assert same_rotation(
+            quat_from_zyx_deg(az, el, roll), quat_from_euler((az, el, roll), "zyx", True), 1e-12
+        )
 
 
 @pytest.mark.parametrize("fmt", FLOCKS, ids=lambda f: f"{f.mode}-g{int(f.group)}-{f.full_scale_in:g}")
@@ -193,7 +197,9 @@ def mutate(stream: bytes, rng: random.Random, n: int) -> bytes:
     return bytes(data)
 
 
-@pytest.mark.parametrize("which", ["fastrak-bin", "fastrak-ascii", "isense-bin", "flock-quat", "flock-angles"])
+@pytest.mark.parametrize(
+    "which", ["fastrak-bin", "fastrak-ascii", "isense-bin", "flock-quat", "flock-angles"]
+)
 def test_fuzz_never_raises_and_never_invents_records(which):
     rng = random.Random(which)
     if which.startswith("flock"):

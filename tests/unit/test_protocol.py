@@ -24,19 +24,30 @@ from cave.samples import TrackerSample
 
 GOLDEN = {
     # header: "CAVE", version 1, type, flags (u16), frame (u64), send time (f64), all little-endian
-    "swap": (Message(Swap(), frame=7, send_time=1.5), "43415645" "01" "04" "0000" "0700000000000000" "000000000000f83f"),
-    "hello": (Message(Hello("front")), "43415645010100000000000000000000" "0000000000000000" "05" "66726f6e74" "01"),
-    "bye": (Message(Bye("left"), frame=3), "43415645010500000300000000000000" "0000000000000000" "04" "6c656674"),
+    "swap": (Message(Swap(), frame=7, send_time=1.5), "43415645010400000700000000000000000000000000f83f"),
+    "hello": (Message(Hello("front")), "4341564501010000000000000000000000000000000000000566726f6e7401"),
+    "bye": (Message(Bye("left"), frame=3), "434156450105000003000000000000000000000000000000046c656674"),
     "ready": (
         Message(Ready("left", 0xDEADBEEF, 2.0), frame=258, send_time=0.5, flags=1),
-        "43415645" "0103" "0100" "0201000000000000" "000000000000e03f" "efbeadde" "0000000000000040" "04" "6c656674",
+        "43415645010301000201000000000000000000000000e03fefbeadde0000000000000040046c656674",
     ),
     "sample": (
         Message(TrackerSample(1.0, "head", (0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0), 3, (0.5,)), frame=1),
-        "43415645010600000100000000000000" "0000000000000000"
-        "000000000000f03f" "0000000000000000" "000000000000f03f" "0000000000000000"
-        "0000000000000000" "0000000000000000" "0000000000000000" "000000000000f03f"
-        "03000000" "01" "000000000000e03f" "04" "68656164",
+        "43415645010600000100000000000000"
+        "0000000000000000"
+        "000000000000f03f"
+        "0000000000000000"
+        "000000000000f03f"
+        "0000000000000000"
+        "0000000000000000"
+        "0000000000000000"
+        "0000000000000000"
+        "000000000000f03f"
+        "03000000"
+        "01"
+        "000000000000e03f"
+        "04"
+        "68656164",
     ),
 }
 
@@ -45,7 +56,13 @@ IDENTITY = tuple(float(v) for v in (1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0,
 
 def a_frame(n_objects=2):
     objs = tuple(
-        ObjectState(IDENTITY[:3] + (0.1 * k,) + IDENTITY[4:], ("none", "left", "right")[k % 3], k % 2 == 1, k == 0, 7.5)
+        ObjectState(
+            IDENTITY[:3] + (0.1 * k,) + IDENTITY[4:],
+            ("none", "left", "right")[k % 3],
+            k % 2 == 1,
+            k == 0,
+            7.5,
+        )
         for k in range(n_objects)
     )
     return Frame(12.25, (0.0, 1.6, 0.3), (0.0, 0.0, 0.0, 1.0), (-0.032, 1.52, 0.25), (0.032, 1.52, 0.25),
@@ -63,10 +80,11 @@ def test_frame_layout_golden():
     data = encode(Message(a_frame(1), frame=9, send_time=2.0))
     assert len(data) == 24 + 8 * 21 + 4 + 1 + 1 + 2 + (16 * 8 + 1 + 1 + 2 + 8)
     assert data[24:32] == struct.pack("<d", 12.25)
-    assert data[24 + 8 * 21 : 24 + 8 * 21 + 8] == bytes.fromhex("01000000" "01" "01" "0100")
+    assert data[24 + 8 * 21 : 24 + 8 * 21 + 8] == bytes.fromhex("0100000001010100")
     # object 0: no eye suppressed (00), grabbed (flags bit1: 02), reserved 0000, omega 7.5
-    assert data[-12:] == bytes.fromhex("00" "02" "0000") + struct.pack("<d", 7.5)
+    assert data[-12:] == bytes.fromhex("00020000") + struct.pack("<d", 7.5)
     assert data[24 + 8 * 21 + 8 : 24 + 8 * 21 + 8 + 8 * 4] == struct.pack("<4d", 1, 0, 0, 0)  # model row 0
+
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 names = st.text(st.characters(min_codepoint=33, max_codepoint=126), min_size=1, max_size=20)
@@ -85,7 +103,19 @@ def test_round_trip_small_messages(frame, t, flags, name, digest, ms):
        st.lists(st.floats(-1, 1), max_size=4))  # fmt: skip
 def test_round_trip_frame_and_sample(n, t, pos, buttons, axes):
     f = a_frame(n)
-    f = Frame(t, tuple(pos), f.head_quat, f.eye_left, f.eye_right, f.wand_pos, f.wand_quat, buttons, 0, False, f.objects)
+    f = Frame(
+        t,
+        tuple(pos),
+        f.head_quat,
+        f.eye_left,
+        f.eye_right,
+        f.wand_pos,
+        f.wand_quat,
+        buttons,
+        0,
+        False,
+        f.objects,
+    )
     m = Message(f, frame=n)
     assert decode(encode(m)) == m
     s = Message(TrackerSample(t, "wand", tuple(pos), (0.0, 0.6, 0.0, 0.8), buttons, tuple(axes)))

@@ -98,7 +98,9 @@ def test_calibration_order_with_non_commuting_transforms():
     tip = tool_position(c, (0.0, 0.0, -0.1))
     r = quat_to_matrix(cal.rotation) @ quat_to_matrix(s.quat)
     assert tip == pytest.approx(np.array(c.pos) + r @ [0, 0, -0.1])
-    assert not np.allclose(tip, np.array(c.pos) + quat_to_matrix(s.quat) @ quat_to_matrix(cal.rotation) @ [0, 0, -0.1])
+    assert not np.allclose(
+        tip, np.array(c.pos) + quat_to_matrix(s.quat) @ quat_to_matrix(cal.rotation) @ [0, 0, -0.1]
+    )
     wrong = quat_to_matrix(cal.rotation) @ (np.array(s.pos) + [1, 0, 0]) * 0.5  # translate-first order
     assert not np.allclose(wrong, c.pos)
 
