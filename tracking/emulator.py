@@ -11,6 +11,7 @@ records of the demo motion (:mod:`tracking.demo`) at the device's rate.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import select
 import threading
@@ -114,10 +115,8 @@ class Emulator:
                 text = bytes(buf[1:end]).decode("ascii", "replace")
                 if c == ord("O"):
                     parts = [p for p in text.split(",") if p.strip()]
-                    try:
+                    with contextlib.suppress(ValueError):
                         self.items[int(parts[0], 16)] = tuple(int(p) for p in parts[1:])
-                    except ValueError:
-                        pass
                 elif text == "Z":
                     self.zero_time = self.clock()
                 del buf[: end + 1]
@@ -143,10 +142,8 @@ class Emulator:
     def _write(self, data: bytes) -> None:
         if self.silent or self.master < 0:
             return
-        try:
+        with contextlib.suppress(OSError):
             os.write(self.master, data)
-        except OSError:
-            pass
 
     def _run(self) -> None:
         pending = bytearray()
@@ -176,10 +173,8 @@ class Emulator:
         self._stop.set()
         self._thread.join(timeout=2)
         for fd in (self.master, self._slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
         self.master = -1
 
 

@@ -23,6 +23,7 @@ The port is opened with ``serial.serial_for_url``, so a device path, a pseudo-te
 from __future__ import annotations
 
 import collections
+import contextlib
 import logging
 import time
 from collections.abc import Callable
@@ -151,10 +152,8 @@ class SerialTracker:
                     self.port.write(b"c")
             except Exception:  # the port may already be gone
                 pass
-            try:
+            with contextlib.suppress(Exception):
                 self.port.close()
-            except Exception:
-                pass
         self.port = None
         self.status = "closed"
 

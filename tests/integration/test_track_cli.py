@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import zmq
 
@@ -69,7 +70,7 @@ def test_missing_port_is_one_clear_line():
 
 def test_malformed_log_lines_are_reported_not_fatal(tmp_path):
     log = tmp_path / "bad.jsonl"
-    lines = open(DEMO).read().splitlines()[:21]
+    lines = Path(DEMO).read_text().splitlines()[:21]
     lines[5] = '{"t": oops'
     log.write_text("\n".join(lines) + "\n" + '{"t": 9.0, "sensor": "he')
     out = tmp_path / "o.jsonl"
