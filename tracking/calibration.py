@@ -117,21 +117,34 @@ class OneEuro:
 
 
 class PoseFilters:
-    """One filter per sensor, built from ``tracking.filter`` (``kind: none`` passes through)."""
+    """One filter per sensor, built from ``tracking.filter`` (``kind: none`` passes through).
 
-    def __init__(self, kind: str = "none", min_cutoff: float = 1.0, beta: float = 0.5, d_cutoff: float = 1.0):
+    With ``predict_s > 0`` (``tracking.predict_s``) each output is the filter's constant-velocity
+    extrapolation that far ahead, stamped with the sample's own time (so ages stay honest).
+    """
+
+    def __init__(self, kind: str = "none", min_cutoff: float = 1.0, beta: float = 0.5, d_cutoff: float = 1.0,
+                 predict_s: float = 0.0):  # fmt: skip
         self.kind = kind
         self.params = (min_cutoff, beta, d_cutoff)
+        self.predict_s = predict_s
         self.filters: dict[str, OneEuro] = {}
 
     @classmethod
     def from_config(cls, tracking: Tracking) -> PoseFilters:
         f = tracking.filter
-        return cls(f.kind, f.min_cutoff, f.beta, f.d_cutoff)
+        return cls(f.kind, f.min_cutoff, f.beta, f.d_cutoff, tracking.predict_s)
 
     def __call__(self, s: TrackerSample) -> TrackerSample:
-        if self.kind == "none":
+        if self.kind == "none" and self.predict_s <= 0:
             return s
         if s.sensor not in self.filters:
-            self.filters[s.sensor] = OneEuro(*self.params)
-        return self.filters[s.sensor](s)
+            # prediction without smoothing: a filter that passes position through (huge cutoff)
+            params = self.params if self.kind != "none" else (1e6, 0.0, 30.0)
+            self.filters[s.sensor] = OneEuro(*params)
+        f = self.filters[s.sensor]
+        out = f(s)
+        if self.predict_s > 0:
+            ahead = f.predict(self.predict_s)
+            out = replace(ahead, t=out.t) if ahead is not None else out
+        return out

@@ -131,3 +131,15 @@ def test_one_euro_reduces_noise_and_beta_reduces_lag():
     assert f(TrackerSample(last.t - 1, "head", (9.0, 9.0, 9.0))) is last
     p = f.predict(0.02)
     assert p.t == pytest.approx(last.t + 0.02) and np.isfinite(p.pos).all()
+
+
+def test_prediction_leads_a_moving_sensor():
+    from tracking.calibration import PoseFilters
+
+    f = PoseFilters("none", predict_s=0.05)
+    out = None
+    for k in range(240):
+        out = f(TrackerSample(k / 120, "head", (0.5 * k / 120, 1.6, 0.0)))
+    assert out.t == pytest.approx(239 / 120)
+    assert out.pos[0] == pytest.approx(0.5 * 239 / 120 + 0.5 * 0.05, abs=2e-3)  # 50 ms ahead
+    assert PoseFilters("none")(TrackerSample(0.0, "head", (1.0, 2.0, 3.0))).pos == (1.0, 2.0, 3.0)
