@@ -14,6 +14,9 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "check": ("cave.check", "validate a walls.yaml and print its walls, seams and warnings"),
     "track": ("tracking.server", "tracking server: read a tracker, publish (ZeroMQ) and record its samples"),
+    "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),
+    "wall": ("wall_node.main", "one wall node: frustum, highlight classification, stereo output"),
+    "keys": ("master.keys", "generate CURVE key pairs for the master and every wall"),
 }
 
 

@@ -83,7 +83,9 @@ def load_mesh(spec: str) -> Mesh:
     """A built-in (``builtin:torus``, ``builtin:sphere``, ``builtin:cube``) or a mesh file.
 
     Files are read with trimesh without merging vertices (``process=False``), so vertex counts
-    are those of the file; scenes with several geometries are concatenated.
+    are those of the file; scenes with several geometries are concatenated. File meshes are
+    moved so that their bounding-box centre is the object origin: an object's ``position`` in
+    walls.yaml is where its centre goes (the built-ins are centred already).
     """
     if spec.startswith("builtin:"):
         makers = {"builtin:torus": torus, "builtin:sphere": sphere, "builtin:cube": cube}
@@ -103,4 +105,7 @@ def load_mesh(spec: str) -> Mesh:
     faces = getattr(loaded, "faces", None)
     if faces is None or len(faces) == 0:
         raise MeshError(f"mesh file {spec!r} holds no triangles")
-    return make_mesh(loaded.vertices, loaded.faces, path.name)
+    vertices = np.asarray(loaded.vertices, dtype=np.float64)
+    if len(vertices) and np.isfinite(vertices).all():
+        vertices = vertices - 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    return make_mesh(vertices, loaded.faces, path.name)

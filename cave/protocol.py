@@ -17,7 +17,10 @@ Bodies (all little-endian; ``str`` = u8 byte length + UTF-8, at most 64 bytes, p
     HELLO   str name, u8 role (1 wall, 2 tracker, 3 monitor)
     BYE     str name
     SWAP    (empty)
-    READY   u32 digest, f64 render_ms, str wall name
+    READY   u32 digest, f64 render_ms, str wall name, u16 n_entries, then per entry:
+            u16 object index, u8 eye (0 left, 1 right, 2 centre), u32 classification digest
+            (one entry per object and eye the wall classified: walls that both classified the
+            same object for the same eye must agree). ``digest`` is the CRC-32 of the entries.
             flags bit0: a frustum was kept (an eye was unusable), bit1: the frame was stale
     SAMPLE  f64 t, f64 pos[3], f64 quat[4] (x, y, z, w), u32 buttons, u8 n_axes,
             f64 axes[n_axes], str sensor
@@ -59,6 +62,8 @@ SUPPRESSED = ("none", "left", "right")
 _FRAME_FIXED = struct.Struct("<d3d4d3d3d3d4dIBBH")
 _OBJECT = struct.Struct("<16dBBHd")
 _READY = struct.Struct("<Id")
+_ENTRY = struct.Struct("<HBI")
+EYE_CODES = {"left": 0, "right": 1, "centre": 2}
 _SAMPLE = struct.Struct("<d3d4dIB")
 
 
@@ -114,6 +119,7 @@ class Ready:
     name: str
     digest: int
     render_ms: float
+    entries: tuple[tuple[int, int, int], ...] = ()  # (object index, eye 0/1/2, digest)
 
 
 @dataclass(frozen=True)
@@ -180,7 +186,17 @@ def encode(message: Message) -> bytes:
         body = b""
     elif isinstance(b, Ready):
         _finite([b.render_ms], "READY render_ms")
-        body = _READY.pack(b.digest & 0xFFFFFFFF, b.render_ms) + _str(b.name)
+        if len(b.entries) > MAX_OBJECTS * 3:
+            raise ProtocolError(f"READY: {len(b.entries)} entries, at most {MAX_OBJECTS * 3}")
+        entries = b"".join(_ENTRY.pack(o, e, d & 0xFFFFFFFF) for o, e, d in b.entries)
+        if any(e > 2 for _, e, _ in b.entries):
+            raise ProtocolError("READY: eye codes are 0, 1 or 2")
+        body = (
+            _READY.pack(b.digest & 0xFFFFFFFF, b.render_ms)
+            + _str(b.name)
+            + struct.pack("<H", len(b.entries))
+            + entries
+        )
     elif isinstance(b, TrackerSample):
         try:
             b.validate()
@@ -285,7 +301,14 @@ def decode(data: bytes) -> Message:
         digest, render_ms = _READY.unpack_from(data, at)
         _check(math.isfinite(render_ms), "READY: non-finite render time")
         name, at = _read_str(data, at + _READY.size, what)
-        body = Ready(name, digest, render_ms)
+        _check(len(data) >= at + 2, "READY: missing entry count")
+        (count,) = struct.unpack_from("<H", data, at)
+        at += 2
+        _check(len(data) == at + count * _ENTRY.size, f"READY: length does not match {count} entries")
+        entries = tuple(_ENTRY.unpack_from(data, at + k * _ENTRY.size) for k in range(count))
+        _check(all(e <= 2 for _, e, _ in entries), "READY: bad eye code")
+        at += count * _ENTRY.size
+        body = Ready(name, digest, render_ms, entries)
     elif kind == SAMPLE:
         body, at = _decode_sample(data, at)
     else:

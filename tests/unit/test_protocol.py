@@ -29,7 +29,7 @@ GOLDEN = {
     "bye": (Message(Bye("left"), frame=3), "434156450105000003000000000000000000000000000000046c656674"),
     "ready": (
         Message(Ready("left", 0xDEADBEEF, 2.0), frame=258, send_time=0.5, flags=1),
-        "43415645010301000201000000000000000000000000e03fefbeadde0000000000000040046c656674",
+        "43415645010301000201000000000000000000000000e03fefbeadde0000000000000040046c6566740000",
     ),
     "sample": (
         Message(TrackerSample(1.0, "head", (0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0), 3, (0.5,)), frame=1),
@@ -93,7 +93,13 @@ names = st.text(st.characters(min_codepoint=33, max_codepoint=126), min_size=1, 
 @settings(max_examples=200, deadline=None)
 @given(st.integers(0, 2**64 - 1), finite, st.integers(0, 65535), names, st.integers(0, 2**32 - 1), finite)
 def test_round_trip_small_messages(frame, t, flags, name, digest, ms):
-    for body in (Swap(), Hello(name), Bye(name), Ready(name, digest, ms)):
+    for body in (
+        Swap(),
+        Hello(name),
+        Bye(name),
+        Ready(name, digest, ms),
+        Ready(name, digest, ms, ((1, 2, digest),)),
+    ):
         m = Message(body, frame=frame, send_time=t, flags=flags)
         assert decode(encode(m)) == m
 

@@ -1,0 +1,46 @@
+"""``cave keys DIR``: CURVE key pairs for the master and every configured wall.
+
+Writes ``DIR/master.key`` and ``DIR/master.key_secret``, and ``DIR/walls/<wall>.key`` and
+``DIR/walls/<wall>.key_secret`` for each wall of the configuration. Copy the master's secret
+only to the master host and each wall's secret only to its render node; every host needs
+``master.key`` (public) and the master needs all of ``walls/*.key``. Then set, in walls.yaml,
+``cluster.security: {curve: true, master_key: DIR/master, wall_keys: DIR/walls}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cave.config import ConfigError, default_config_path, load_config
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="cave keys", description="Generate CURVE key pairs for the cluster.")
+    p.add_argument("dir", help="folder to write the keys into")
+    p.add_argument("--config", default=str(default_config_path()), help="walls.yaml naming the walls")
+    p.add_argument("--force", action="store_true", help="overwrite existing keys")
+    a = p.parse_args(argv)
+    try:
+        config = load_config(a.config)
+    except ConfigError as exc:
+        for line in exc.errors:
+            print(f"error: {line}", file=sys.stderr)
+        return 2
+    import zmq.auth
+
+    root = Path(a.dir)
+    walls = root / "walls"
+    if (root / "master.key_secret").exists() and not a.force:
+        print(f"error: {root / 'master.key_secret'} exists; use --force to replace the keys", file=sys.stderr)
+        return 2
+    walls.mkdir(parents=True, exist_ok=True)
+    zmq.auth.create_certificates(str(root), "master")
+    for wall in config.walls:
+        zmq.auth.create_certificates(str(walls), wall.name)
+    print(f"wrote keys for the master and {len(config.walls)} walls to {root}")
+    print(
+        f"set in walls.yaml: cluster.security: {{curve: true, master_key: {root / 'master'}, wall_keys: {walls}}}"
+    )
+    return 0

@@ -1,0 +1,91 @@
+"""``cave master``: run the master on the host with the tracker (or a recorded log)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+
+from cave.config import ConfigError, default_config_path, load_config
+from cave.tracklog import TrackLogError
+from tracking.records import LinkError
+
+log = logging.getLogger("cave.master")
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(
+        prog="cave master", description="The CAVE master: tracking in, FRAME and SWAP out."
+    )
+    p.add_argument(
+        "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
+    )
+    p.add_argument("--source", help="override tracking.source (replay, server, fastrak, ...)")
+    p.add_argument("--port", help="override the tracker port / address")
+    p.add_argument("--log", help="tracking log to replay (source replay)")
+    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
+    p.add_argument("--loop", action="store_true", help="replay the log in a loop")
+    p.add_argument("--frames", type=int, help="stop after this many frames")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--stats", help="write per-frame statistics (JSON Lines) here")
+    p.add_argument(
+        "--wait-walls", type=float, default=0.0, metavar="S", help="wait up to S s for every wall's HELLO"
+    )
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    try:
+        config = load_config(a.config)
+    except ConfigError as exc:
+        for line in exc.errors:
+            print(f"error: {line}", file=sys.stderr)
+        return 2
+    import zmq
+
+    from master.master import Master
+    from master.net import SecurityError, master_sockets
+    from tracking.sources import open_source
+
+    try:
+        source = open_source(config, a.source, a.port, a.log, a.speed, loop=a.loop)
+    except (TrackLogError, LinkError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    ctx = zmq.Context()
+    try:
+        pub, pull, auth = master_sockets(ctx, config.cluster)
+    except (SecurityError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        source.close()
+        ctx.term()
+        return 2
+    stop = {"now": False}
+    signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
+    master = Master(config, source, pub, pull, stats_path=a.stats)
+    log.info("master publishing on %s, collecting READY on %s%s", config.cluster.master, config.cluster.ready,
+             " (CURVE)" if config.cluster.security.curve else "")  # fmt: skip
+    try:
+        if a.wait_walls > 0:
+            missing = master.wait_for_walls(a.wait_walls)
+            if missing:
+                log.warning(
+                    "starting without walls %s (no HELLO within %.1f s)", ", ".join(missing), a.wait_walls
+                )
+        master.run(a.frames, a.duration, should_stop=lambda: stop["now"])
+    except KeyboardInterrupt:
+        pass
+    finally:
+        master.close()
+        source.close()
+        pub.close()
+        pull.close()
+        if auth:
+            auth.stop()
+        ctx.term()
+    s = master.stats
+    log.info("%d frames; late walls %s; %d divergences; %d bad messages", s.frames, s.late or "none", s.divergences,
+             s.bad_messages)  # fmt: skip
+    return 0

@@ -1,0 +1,263 @@
+"""The master: tracker samples in, one FRAME per frame out, SWAP when the walls are ready.
+
+Per frame (DESIGN §1, §4):
+
+1. wait for the frame's time (``cluster.frame_rate``; a slow barrier paces it instead), reading
+   the tracker meanwhile and keeping only the newest sample per sensor (the data lock);
+2. head pose -> eyes (``viewer``), wand -> tip (``tracking.wand_to_tip``) -> grab interaction,
+   omega and the eye-switch state of every object (:mod:`cave.switching`, on head sample time);
+3. publish FRAME (the full state: a wall that joins late is right from its first FRAME);
+4. collect READY from every live wall, up to ``cluster.barrier_timeout_ms``; walls that miss it
+   are reported and left out until they answer again; digests that disagree are reported;
+5. publish SWAP; write the frame's statistics as one JSON line.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import zmq
+
+from cave.config import Config
+from cave.poses import eye_positions, gaze_direction
+from cave.protocol import (
+    BYE,
+    HELLO,
+    READY,
+    Bye,
+    Frame,
+    Message,
+    ObjectState,
+    ProtocolError,
+    Swap,
+    decode,
+    encode,
+)
+from cave.samples import TrackerSample
+from cave.switching import EyeSwitch
+from master.barrier import Barrier, BarrierResult
+from master.scene import SceneState
+from tracking.calibration import tool_position
+
+log = logging.getLogger("cave.master")
+DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))
+SESSION_OVER = 1  # BYE flag: the run is finished, walls started for it may exit
+
+
+@dataclass
+class MasterStats:
+    frames: int = 0
+    bad_messages: int = 0
+    divergences: int = 0
+    late: dict[str, int] = field(default_factory=dict)
+    switch_events: list[dict] = field(default_factory=list)
+
+
+class Master:
+    def __init__(
+        self,
+        config: Config,
+        source,
+        pub,
+        pull,
+        clock: Callable[[], float] = time.monotonic,
+        stats_path: str | None = None,
+    ):
+        self.config, self.source, self.pub, self.pull, self.clock = config, source, pub, pull, clock
+        h = config.highlight
+        self.scene = SceneState(config.scene)
+        self.switches = [
+            EyeSwitch(
+                h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis, h.whole_steps, h.omega_tau
+            )
+            for _ in config.scene.objects
+        ]
+        self.barrier = Barrier([w.name for w in config.walls], config.cluster.barrier_timeout_ms / 1000.0)
+        self.latest: dict[str, TrackerSample] = {}
+        self.frame_number = 0
+        self._last_head_t = -math.inf
+        self._states = [None] * len(config.scene.objects)
+        self.stats = MasterStats()
+        self._stats_file = open(stats_path, "w", encoding="utf-8") if stats_path else None  # noqa: SIM115
+        self.poller = zmq.Poller()
+        self.poller.register(pull, zmq.POLLIN)
+        self.process_us: list[float] = []
+
+    # ------------------------------------------------------------------ incoming
+    def _handle(self, data: bytes, now: float) -> None:
+        try:
+            m = decode(data)
+        except ProtocolError as exc:
+            self.stats.bad_messages += 1
+            log.warning("bad message from a wall ignored (%s); %d so far", exc, self.stats.bad_messages)
+            return
+        if m.kind == HELLO:
+            self.barrier.join(m.body.name)
+        elif m.kind == READY:
+            self.barrier.ready(m.frame, m.body, now)
+        elif m.kind == BYE:
+            self.barrier.live.discard(m.body.name)
+            log.info("wall %s left", m.body.name)
+
+    def drain(self, timeout: float = 0.0) -> None:
+        """Handle every waiting wall message (waiting up to ``timeout`` s for the first)."""
+        if not self.poller.poll(int(timeout * 1000)):
+            return
+        while True:
+            try:
+                data = self.pull.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            self._handle(data, self.clock())
+
+    def wait_for_walls(self, timeout: float) -> list[str]:
+        """Wait until every configured wall said HELLO (or the timeout); returns the missing."""
+        deadline = self.clock() + timeout
+        while set(self.barrier.known) - self.barrier.live and self.clock() < deadline:
+            self.drain(min(0.1, max(0.0, deadline - self.clock())))
+        return sorted(set(self.barrier.known) - self.barrier.live)
+
+    # ------------------------------------------------------------------ one frame
+    def _read_tracker(self, until: float) -> None:
+        """Until ``until``: keep the newest sample per sensor and serve the walls' messages."""
+        while True:
+            remaining = until - self.clock()
+            if self.source.finished:
+                self.drain(max(0.0, remaining))
+            else:
+                for s in self.source.read(max(0.0, min(remaining, 0.05))):
+                    self.latest[s.sensor] = s
+                self.drain(0.0)
+            if self.clock() >= until:
+                return
+
+    def compose(self) -> Frame:
+        """The FRAME for the newest samples (pure given ``latest``; updates grab and switch state)."""
+        v, t = self.config.viewer, self.config.tracking
+        head = self.latest.get("head")
+        valid = head is not None
+        head = head or DEFAULT_HEAD
+        eyes = eye_positions(head.pos, head.quat, v.eye_separation, v.head_to_eyes)
+        wand = self.latest.get("wand")
+        events = []
+        if wand is not None:
+            events = self.scene.update_wand(
+                tool_position(wand, t.wand_to_tip), wand.pos, wand.quat, wand.buttons
+            )
+        fresh_head = valid and head.t > self._last_head_t
+        gaze = gaze_direction(head.quat)
+        objects = []
+        for i, (pose, switch) in enumerate(zip(self.scene.objects, self.switches)):
+            before = switch.state
+            state = switch.update(head.t, eyes["centre"], gaze, pose.position) if fresh_head else before
+            if state.suppressed != before.suppressed:
+                self.stats.switch_events.append(
+                    {
+                        "t": head.t,
+                        "frame": self.frame_number,
+                        "object": pose.name,
+                        "suppressed": state.suppressed,
+                    }
+                )
+            objects.append(
+                ObjectState(
+                    tuple(pose.model.ravel().tolist()),
+                    state.suppressed,
+                    state.switching,
+                    pose.grabbed,
+                    state.omega,
+                )
+            )
+        if fresh_head:
+            self._last_head_t = head.t
+        for e in events:
+            log.info("%s", e)
+        w = wand or TrackerSample(head.t, "wand", (0.0, 0.0, 0.0))
+        return Frame(
+            head.t, head.pos, head.quat, tuple(eyes["left"].tolist()), tuple(eyes["right"].tolist()),
+            w.pos, w.quat, w.buttons, self.frame_number % 2, valid, tuple(objects),
+        )  # fmt: skip
+
+    def step(self, frame_time: float) -> BarrierResult:
+        self._read_tracker(frame_time)
+        started = self.clock()
+        frame = self.compose()
+        number = self.frame_number
+        sent = self.clock()
+        self.pub.send(encode(Message(frame, frame=number, send_time=sent)))
+        self.process_us.append((sent - started) * 1e6)
+        self.barrier.open(number, sent)
+        while not self.barrier.complete(self.clock()):
+            self.drain(self.barrier.remaining(self.clock()))
+        result = self.barrier.close(self.clock())
+        self.pub.send(encode(Message(Swap(), frame=number, send_time=self.clock())))
+        for line in result.divergence:
+            log.warning("divergence: %s", line)
+        self.stats.divergences += len(result.divergence)
+        for name in result.late:
+            self.stats.late[name] = self.stats.late.get(name, 0) + 1
+        self._write_stats(frame, number, sent, result)
+        self.frame_number += 1
+        self.stats.frames += 1
+        return result
+
+    def _write_stats(self, frame: Frame, number: int, sent: float, r: BarrierResult) -> None:
+        if not self._stats_file:
+            return
+        row = {
+            "frame": number,
+            "publish_t": round(sent, 6),
+            "sample_t": round(frame.sample_time, 6) if frame.head_valid else None,
+            "sample_age_ms": round((sent - frame.sample_time) * 1e3, 3) if frame.head_valid else None,
+            "barrier_wait_ms": round(r.wait_s * 1e3, 3),
+            "swap_skew_ms": round(r.skew_s * 1e3, 3),
+            "ready_ms": {k: round(v * 1e3, 3) for k, v in r.arrivals.items()},
+            "render_ms": {k: round(v, 3) for k, v in r.render_ms.items()},
+            "late": r.late,
+            "rejoined": r.rejoined,
+            "live": sorted(self.barrier.live),
+            "divergence": r.divergence,
+            "objects": [
+                {
+                    "name": o.name,
+                    "omega": round(s.omega, 4),
+                    "suppressed": s.suppressed,
+                    "switching": s.switching,
+                    "grabbed": s.grabbed,
+                }
+                for o, s in zip(self.config.scene.objects, frame.objects)
+            ],  # fmt: skip
+        }
+        self._stats_file.write(json.dumps(row) + "\n")
+        self._stats_file.flush()
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, frames: int | None = None, duration: float | None = None, should_stop=lambda: False) -> int:
+        period = 1.0 / self.config.cluster.frame_rate
+        start = next_t = self.clock()
+        while not should_stop():
+            if frames is not None and self.stats.frames >= frames:
+                break
+            if duration is not None and self.clock() - start >= duration:
+                break
+            if self.source.finished and frames is None:
+                break
+            self.step(next_t)
+            next_t += period
+            now = self.clock()
+            if next_t < now - period:  # the barrier was slower than a frame: no catch-up burst
+                next_t = now
+        return 0
+
+    def close(self) -> None:
+        try:
+            self.pub.send(encode(Message(Bye("master"), frame=self.frame_number, flags=SESSION_OVER)))
+        except zmq.ZMQError:
+            pass
+        if self._stats_file:
+            self._stats_file.close()

@@ -1,0 +1,74 @@
+"""The master's scene state: object poses and the wand's grab interaction (pure, no I/O).
+
+An object's model matrix maps its (centred) mesh into the CAVE frame:
+``M = T(position) @ R(orientation) @ S(scale)``. A press of wand button 0 while the wand tip is
+within an object's ``grab_radius`` of its centre grabs the nearest such object: from then on
+``T_object = T_wand @ (T_wand_at_grab^-1 @ T_object_at_grab)``, so the grab offset is kept; the
+release leaves the object where it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cave.config import Scene
+from cave.poses import pose_matrix, quat_multiply, quat_normalize, quat_to_matrix, rotation_deg_xyz
+
+GRAB_BUTTON = 1  # bitmask of wand button 0
+
+
+@dataclass
+class ObjectPose:
+    name: str
+    position: np.ndarray
+    orientation: np.ndarray  # quaternion x, y, z, w
+    scale: float
+    grab_radius: float
+    grabbed: bool = False
+    offset_pos: np.ndarray | None = None  # object pose in the wand's frame while grabbed
+    offset_quat: np.ndarray | None = None
+
+    @property
+    def model(self) -> np.ndarray:
+        return pose_matrix(self.position, self.orientation, self.scale)
+
+
+class SceneState:
+    def __init__(self, scene: Scene):
+        self.objects = [
+            ObjectPose(
+                o.name, np.array(o.position, float), rotation_deg_xyz(o.rotate_deg), o.scale, o.grab_radius
+            )
+            for o in scene.objects
+        ]
+        self._pressed = False
+
+    def update_wand(self, tip, wand_pos, wand_quat, buttons: int) -> list[str]:
+        """Apply the wand; returns events like ``"grab metal"`` / ``"release metal"``."""
+        events = []
+        pressed = bool(buttons & GRAB_BUTTON)
+        wand_pos = np.asarray(wand_pos, float)
+        wand_quat = quat_normalize(wand_quat)
+        r_wand = quat_to_matrix(wand_quat)
+        if pressed and not self._pressed:
+            near = [(np.linalg.norm(o.position - tip), o) for o in self.objects]
+            near = [(d, o) for d, o in near if d <= o.grab_radius]
+            if near:
+                _, o = min(near, key=lambda x: x[0])
+                o.grabbed = True
+                o.offset_pos = r_wand.T @ (o.position - wand_pos)
+                o.offset_quat = quat_multiply(np.concatenate([-wand_quat[:3], wand_quat[3:]]), o.orientation)
+                events.append(f"grab {o.name}")
+        elif not pressed and self._pressed:
+            for o in self.objects:
+                if o.grabbed:
+                    o.grabbed = False
+                    events.append(f"release {o.name}")
+        self._pressed = pressed
+        for o in self.objects:
+            if o.grabbed:
+                o.position = wand_pos + r_wand @ o.offset_pos
+                o.orientation = quat_normalize(quat_multiply(wand_quat, o.offset_quat))
+        return events

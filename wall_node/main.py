@@ -1,0 +1,96 @@
+"""``cave wall NAME``: run one wall's node (usually one per render host)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+
+from cave.config import ConfigError, default_config_path, load_config
+from cave.meshes import MeshError
+
+log = logging.getLogger("cave.wall")
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(
+        prog="cave wall", description="One wall of the CAVE: frustum, highlight, stereo output."
+    )
+    p.add_argument("name", help="the wall's name in walls.yaml")
+    p.add_argument(
+        "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
+    )
+    p.add_argument(
+        "--renderer", choices=("gl", "null"), default="gl", help="gl (moderngl) or null (cluster tests)"
+    )
+    p.add_argument(
+        "--headless", action="store_true", help="render offscreen (EGL) whatever the wall's display says"
+    )
+    p.add_argument("--window", action="store_true", help="open a window whatever the wall's display says")
+    p.add_argument("--resolution", help="override the wall's resolution, WxH (previews, tests)")
+    p.add_argument("--out", help="folder for PNG images of presented frames (headless)")
+    p.add_argument("--every", type=int, default=1, help="write every K-th presented frame")
+    p.add_argument("--presented", help="log each presented frame number here (JSON Lines)")
+    p.add_argument("--max-frames", type=int, help="exit after presenting this many frames")
+    p.add_argument("--exit-on-bye", action="store_true", help="exit when the master ends its session")
+    return p.parse_args(argv)
+
+
+def make_renderer(a, config, wall):
+    if a.renderer == "null":
+        from wall_node.renderer import NullRenderer
+
+        return NullRenderer(a.presented)
+    from wall_node.gl import make_gl_renderer
+
+    return make_gl_renderer(a, config, wall)
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    try:
+        config = load_config(a.config)
+        wall = config.wall(a.name)
+    except ConfigError as exc:
+        for line in exc.errors:
+            print(f"error: {line}", file=sys.stderr)
+        return 2
+    import zmq
+
+    from master.net import SecurityError, wall_sockets
+    from wall_node.node import WallNode
+
+    ctx = zmq.Context()
+    try:
+        sub, push = wall_sockets(ctx, config.cluster, wall.name)
+    except SecurityError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        ctx.term()
+        return 2
+    try:
+        renderer = make_renderer(a, config, wall)
+        node = WallNode(config, wall.name, sub, push, renderer, exit_on_bye=a.exit_on_bye)
+    except (MeshError, RuntimeError, ValueError, OSError) as exc:
+        print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
+        sub.close()
+        push.close()
+        ctx.term()
+        return 2
+    stop = {"now": False}
+    signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
+    log.info(
+        "wall %s: %dx%d %s, connecting to %s", wall.name, *wall.resolution, wall.stereo, config.cluster.master
+    )
+    try:
+        node.run(a.max_frames, should_stop=lambda: stop["now"])
+    except KeyboardInterrupt:
+        pass
+    finally:
+        renderer.close()
+        sub.close()
+        push.close()
+        ctx.term()
+    log.info("wall %s: presented %d frames, %d stale, %d bad messages", wall.name, node.presented,
+             node.stale_frames, node.bad_messages)  # fmt: skip
+    return 0

@@ -1,0 +1,152 @@
+"""The wall node's loop: FRAME in -> compute and draw -> READY out -> present on SWAP.
+
+* Every FRAME carries the full state, so a wall that starts late or restarts draws correct
+  frames from the first FRAME it receives; when several FRAMEs wait (a slow wall), only the
+  newest is drawn (the others are stale: conflation by the reader).
+* SWAP N presents frame N only if N is the frame this wall drew; any other SWAP is ignored.
+* No FRAME for ``master_timeout_s``: the wall shows "waiting for the master" and repeats HELLO
+  every second, so a restarted master finds it; it recovers with the next FRAME.
+* A malformed message is logged at WARNING with a counter and dropped; the wall keeps running.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+
+import zmq
+
+from cave.config import Config
+from cave.protocol import (
+    BYE,
+    FRAME,
+    READY_KEPT_FRUSTUM,
+    SWAP,
+    Bye,
+    Hello,
+    Message,
+    ProtocolError,
+    Ready,
+    decode,
+    encode,
+)
+from wall_node.compute import WallComputer, load_scene
+from wall_node.renderer import Renderer
+
+log = logging.getLogger("cave.wall")
+SESSION_OVER = 1
+
+
+class WallNode:
+    def __init__(
+        self,
+        config: Config,
+        name: str,
+        sub,
+        push,
+        renderer: Renderer,
+        clock: Callable[[], float] = time.monotonic,
+        master_timeout_s: float = 1.0,
+        exit_on_bye: bool = False,
+    ):
+        self.config, self.name, self.sub, self.push, self.renderer, self.clock = (
+            config,
+            name,
+            sub,
+            push,
+            renderer,
+            clock,
+        )
+        self.wall = config.wall(name)
+        self.computer = WallComputer(config, self.wall, load_scene(config))
+        self.master_timeout_s, self.exit_on_bye = master_timeout_s, exit_on_bye
+        self.poller = zmq.Poller()
+        self.poller.register(sub, zmq.POLLIN)
+        self.drawn: int | None = None
+        self.last_frame_at = -1e9
+        self.last_hello = -1e9
+        self.bad_messages = 0
+        self.stale_frames = 0
+        self.presented = 0
+        self.state = "starting"
+
+    def _send(self, body, frame: int = 0, flags: int = 0) -> None:
+        try:
+            self.push.send(
+                encode(Message(body, frame=frame, send_time=self.clock(), flags=flags)), zmq.NOBLOCK
+            )
+        except zmq.Again:
+            pass  # no master connected (IMMEDIATE) or its queue is full: READY is only useful now
+
+    def hello(self) -> None:
+        self._send(Hello(self.name))
+        self.last_hello = self.clock()
+
+    def _frame(self, m: Message) -> None:
+        started = self.clock()
+        wf = self.computer.compute(m.frame, m.body)
+        self.renderer.render(wf)
+        ms = (self.clock() - started) * 1e3
+        self.drawn = m.frame
+        flags = READY_KEPT_FRUSTUM if wf.kept_frustum else 0
+        self._send(Ready(self.name, wf.digest, ms, wf.entries), frame=m.frame, flags=flags)
+
+    def poll(self, timeout: float) -> bool:
+        """Handle what arrives within ``timeout`` s; False when the session is over."""
+        now = self.clock()
+        if now - self.last_frame_at > self.master_timeout_s:
+            if self.state != "waiting":
+                log.warning("wall %s: no FRAME for %.1f s; waiting for the master at %s", self.name,
+                            self.master_timeout_s, self.config.cluster.master)  # fmt: skip
+            self.state = "waiting"
+            self.renderer.waiting(f"waiting for the master at {self.config.cluster.master}")
+            if now - self.last_hello >= 1.0:
+                self.hello()
+        if not self.poller.poll(int(timeout * 1000)):
+            return True
+        batch: list[Message] = []
+        while True:
+            try:
+                data = self.sub.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            try:
+                batch.append(decode(data))
+            except ProtocolError as exc:
+                self.bad_messages += 1
+                log.warning("wall %s: bad message ignored (%s); %d so far", self.name, exc, self.bad_messages)
+        last_frame = max((k for k, m in enumerate(batch) if m.kind == FRAME), default=-1)
+        for k, m in enumerate(batch):
+            if m.kind == FRAME:
+                self.last_frame_at = self.clock()
+                if self.state != "running":
+                    log.info("wall %s: drawing from frame %d", self.name, m.frame)
+                    self.state = "running"
+                if k < last_frame:
+                    self.stale_frames += 1
+                    continue
+                try:
+                    self._frame(m)
+                except ValueError as exc:  # a FRAME that does not fit this wall's scene
+                    self.bad_messages += 1
+                    log.warning("wall %s: FRAME %d ignored: %s", self.name, m.frame, exc)
+            elif m.kind == SWAP:
+                if m.frame == self.drawn:
+                    self.renderer.present(m.frame)
+                    self.presented += 1
+                    self.drawn = None
+            elif m.kind == BYE and isinstance(m.body, Bye) and m.flags & SESSION_OVER and self.exit_on_bye:
+                log.info("wall %s: the master ended the session", self.name)
+                return False
+        return True
+
+    def run(self, max_frames: int | None = None, should_stop=lambda: False) -> int:
+        self.hello()
+        while not should_stop():
+            if max_frames is not None and self.presented >= max_frames:
+                break
+            if not self.poll(0.1):
+                break
+        self._send(Bye(self.name))
+        return 0
