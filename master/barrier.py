@@ -40,6 +40,7 @@ class Barrier:
         self.known = list(walls)
         self.timeout_s = timeout_s
         self.live: set[str] = set()
+        self.dropped: set[str] = set()
         self.frame = -1
         self._opened = 0.0
         self._waiting: set[str] = set()
@@ -52,12 +53,17 @@ class Barrier:
         """A HELLO: the wall takes part from the next frame on."""
         if name in self.known and name not in self.live:
             self.live.add(name)
-            log.info("wall %s joined", name)
+            if name in self.dropped:
+                self.dropped.discard(name)
+                self._rejoined.append(name)
+                log.info("wall %s is back (HELLO)", name)
+            else:
+                log.info("wall %s joined", name)
 
     def open(self, frame: int, now: float) -> None:
         self.frame, self._opened = frame, now
         self._waiting = set(self.live)
-        self._arrivals, self._render, self._entries, self._rejoined = {}, {}, {}, []
+        self._arrivals, self._render, self._entries = {}, {}, {}
 
     def ready(self, frame: int, body: Ready, now: float) -> bool:
         """Record a READY; False if it is for another frame or from an unknown wall."""
@@ -68,6 +74,7 @@ class Barrier:
         self._entries[body.name] = body.entries
         if body.name not in self.live:
             self.live.add(body.name)
+            self.dropped.discard(body.name)
             self._rejoined.append(body.name)
             log.info("wall %s is back (READY for frame %d)", body.name, frame)
         return True
@@ -82,11 +89,13 @@ class Barrier:
         late = sorted(self._waiting - set(self._arrivals))
         for name in late:
             self.live.discard(name)
+            self.dropped.add(name)
             log.warning("wall %s missed the %.0f ms barrier of frame %d; left out until it answers",
                         name, self.timeout_s * 1000, self.frame)  # fmt: skip
+        rejoined, self._rejoined = self._rejoined, []
         return BarrierResult(
             self.frame, now - self._opened, dict(self._arrivals), dict(self._render), late,
-            list(self._rejoined), self._divergence(),
+            rejoined, self._divergence(),
         )  # fmt: skip
 
     def _divergence(self) -> list[str]:

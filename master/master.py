@@ -152,7 +152,7 @@ class Master:
         fresh_head = valid and head.t > self._last_head_t
         gaze = gaze_direction(head.quat)
         objects = []
-        for i, (pose, switch) in enumerate(zip(self.scene.objects, self.switches)):
+        for pose, switch in zip(self.scene.objects, self.switches):
             before = switch.state
             state = switch.update(head.t, eyes["centre"], gaze, pose.position) if fresh_head else before
             if state.suppressed != before.suppressed:
@@ -255,7 +255,9 @@ class Master:
         return 0
 
     def close(self) -> None:
+        """Tell the walls the session is over (BYE; kept up to 0.5 s to reach them)."""
         try:
+            self.pub.setsockopt(zmq.LINGER, 500)
             self.pub.send(encode(Message(Bye("master"), frame=self.frame_number, flags=SESSION_OVER)))
         except zmq.ZMQError:
             pass

@@ -63,19 +63,19 @@ def main(argv: list[str] | None = None) -> int:
 
     ctx = zmq.Context()
     try:
-        sub, push = wall_sockets(ctx, config.cluster, wall.name)
+        for sock in wall_sockets(ctx, config.cluster, wall.name):  # check the keys once, up front
+            sock.close()
     except SecurityError as exc:
         print(f"error: {exc}", file=sys.stderr)
         ctx.term()
         return 2
     try:
         renderer = make_renderer(a, config, wall)
-        node = WallNode(config, wall.name, sub, push, renderer, exit_on_bye=a.exit_on_bye)
+        node = WallNode(config, wall.name, lambda: wall_sockets(ctx, config.cluster, wall.name), renderer,
+                        exit_on_bye=a.exit_on_bye)  # fmt: skip
     except (MeshError, RuntimeError, ValueError, OSError) as exc:
         print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
-        sub.close()
-        push.close()
-        ctx.term()
+        ctx.destroy(linger=0)
         return 2
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
@@ -88,8 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         renderer.close()
-        sub.close()
-        push.close()
+        node.close_sockets()
         ctx.term()
     log.info("wall %s: presented %d frames, %d stale, %d bad messages", wall.name, node.presented,
              node.stale_frames, node.bad_messages)  # fmt: skip

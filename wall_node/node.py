@@ -5,7 +5,10 @@
   newest is drawn (the others are stale: conflation by the reader).
 * SWAP N presents frame N only if N is the frame this wall drew; any other SWAP is ignored.
 * No FRAME for ``master_timeout_s``: the wall shows "waiting for the master" and repeats HELLO
-  every second, so a restarted master finds it; it recovers with the next FRAME.
+  every second, so a restarted master finds it; it recovers with the next FRAME. While waiting
+  it rebuilds its sockets every ``reconnect_s``: libzmq ends a connection for good after a
+  handshake error (a rogue or misconfigured peer on the master's address), so a wall that only
+  waited could never see the real master again.
 * A malformed message is logged at WARNING with a counter and dropped; the wall keeps running.
 """
 
@@ -36,6 +39,7 @@ from wall_node.renderer import Renderer
 
 log = logging.getLogger("cave.wall")
 SESSION_OVER = 1
+PROGRESS_EVERY = 60  # log progress every this many presented frames
 
 
 class WallNode:
@@ -43,26 +47,23 @@ class WallNode:
         self,
         config: Config,
         name: str,
-        sub,
-        push,
+        connect: Callable[[], tuple],
         renderer: Renderer,
         clock: Callable[[], float] = time.monotonic,
         master_timeout_s: float = 1.0,
         exit_on_bye: bool = False,
+        reconnect_s: float = 3.0,
     ):
-        self.config, self.name, self.sub, self.push, self.renderer, self.clock = (
-            config,
-            name,
-            sub,
-            push,
-            renderer,
-            clock,
-        )
+        """``connect()`` returns a new (SUB, PUSH) pair connected to the master."""
+        self.config, self.name, self.renderer, self.clock = config, name, renderer, clock
+        self.connect, self.reconnect_s = connect, reconnect_s
+        self.sub, self.push = connect()
+        self.connected_at = clock()
         self.wall = config.wall(name)
         self.computer = WallComputer(config, self.wall, load_scene(config))
         self.master_timeout_s, self.exit_on_bye = master_timeout_s, exit_on_bye
         self.poller = zmq.Poller()
-        self.poller.register(sub, zmq.POLLIN)
+        self.poller.register(self.sub, zmq.POLLIN)
         self.drawn: int | None = None
         self.last_frame_at = -1e9
         self.last_hello = -1e9
@@ -78,6 +79,18 @@ class WallNode:
             )
         except zmq.Again:
             pass  # no master connected (IMMEDIATE) or its queue is full: READY is only useful now
+
+    def _reconnect(self) -> None:
+        self.poller.unregister(self.sub)
+        self.close_sockets()
+        self.sub, self.push = self.connect()
+        self.poller.register(self.sub, zmq.POLLIN)
+        self.connected_at = self.clock()
+        log.debug("wall %s: sockets rebuilt while waiting", self.name)
+
+    def close_sockets(self) -> None:
+        self.sub.close()
+        self.push.close()
 
     def hello(self) -> None:
         self._send(Hello(self.name))
@@ -101,6 +114,8 @@ class WallNode:
                             self.master_timeout_s, self.config.cluster.master)  # fmt: skip
             self.state = "waiting"
             self.renderer.waiting(f"waiting for the master at {self.config.cluster.master}")
+            if now - self.connected_at >= self.reconnect_s and now - self.last_frame_at >= self.reconnect_s:
+                self._reconnect()
             if now - self.last_hello >= 1.0:
                 self.hello()
         if not self.poller.poll(int(timeout * 1000)):
@@ -136,6 +151,10 @@ class WallNode:
                     self.renderer.present(m.frame)
                     self.presented += 1
                     self.drawn = None
+                    if self.presented % PROGRESS_EVERY == 0:
+                        log.info(
+                            "wall %s: presented %d frames (frame %d)", self.name, self.presented, m.frame
+                        )
             elif m.kind == BYE and isinstance(m.body, Bye) and m.flags & SESSION_OVER and self.exit_on_bye:
                 log.info("wall %s: the master ended the session", self.name)
                 return False

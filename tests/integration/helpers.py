@@ -38,3 +38,101 @@ def cave(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess
         env=env,
         **kw,
     )
+
+
+import json  # noqa: E402
+import queue  # noqa: E402
+import re  # noqa: E402
+import signal  # noqa: E402
+import threading  # noqa: E402
+
+import yaml  # noqa: E402
+
+
+def cluster_config(tmp_path, **overrides) -> Path:
+    """The bundled config with random loopback ports (and any top-level section overrides)."""
+    data = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())
+    data["cluster"]["master"] = f"tcp://127.0.0.1:{free_port()}"
+    data["cluster"]["ready"] = f"tcp://127.0.0.1:{free_port()}"
+    data["tracking"]["log"] = str(ROOT / "config" / "demo_tracklog.jsonl")
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key].update(value)
+        else:
+            data[key] = value
+    path = tmp_path / "walls.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+class Proc:
+    """A ``cave`` subprocess whose stderr lines can be awaited (no sleeping)."""
+
+    def __init__(self, *args: str):
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.args = args
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "cave.cli", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE, text=True, env=env,
+        )  # fmt: skip
+        self.lines: list[str] = []
+        self._q: queue.Queue[str | None] = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        for line in self.p.stderr:
+            self._q.put(line.rstrip("\n"))
+        self._q.put(None)
+
+    def expect(self, pattern: str, timeout: float = 15.0) -> str:
+        """Wait for a stderr line matching ``pattern``; fail the test after ``timeout`` s."""
+        rx = re.compile(pattern)
+        for line in self.lines:
+            if rx.search(line):
+                return line
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise AssertionError(
+                    f"{self.args[:2]}: no line matching {pattern!r} in {timeout} s; got:\n"
+                    + "\n".join(self.lines[-20:])
+                )
+            try:
+                line = self._q.get(timeout=remaining)
+            except queue.Empty:
+                continue
+            if line is None:
+                raise AssertionError(
+                    f"{self.args[:2]} exited ({self.p.wait()}) before {pattern!r}:\n"
+                    + "\n".join(self.lines[-20:])
+                )
+            self.lines.append(line)
+            if rx.search(line):
+                return line
+
+    def wait(self, timeout: float = 30.0) -> int:
+        rc = self.p.wait(timeout)
+        while True:  # collect the rest of stderr
+            try:
+                line = self._q.get(timeout=2.0)
+            except queue.Empty:
+                break
+            if line is None:
+                break
+            self.lines.append(line)
+        return rc
+
+    def kill(self, sig=signal.SIGKILL) -> None:
+        if self.p.poll() is None:
+            self.p.send_signal(sig)
+            self.p.wait(10)
+
+    @property
+    def text(self) -> str:
+        return "\n".join(self.lines)
+
+
+def jsonl(path) -> list[dict]:
+    p = Path(path)
+    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()] if p.exists() else []

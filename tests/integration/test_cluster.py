@@ -1,0 +1,203 @@
+"""The cluster as real processes over 127.0.0.1: lockstep, faults, late join, restarts, CURVE."""
+
+import pytest
+import zmq
+
+from cave.protocol import Frame, Message, ObjectState, Swap, encode
+from tests.integration.helpers import Proc, cave, cluster_config, jsonl
+
+WALLS = ("left", "front", "right")
+
+
+@pytest.fixture
+def procs():
+    started: list[Proc] = []
+
+    def start(*args):
+        p = Proc(*args)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        p.kill()
+
+
+def wall(start, config, name, tmp_path, *extra, tag=""):
+    return start("wall", name, "--config", str(config), "--renderer", "null",
+                 "--presented", str(tmp_path / f"presented_{name}{tag}.jsonl"), *extra)  # fmt: skip
+
+
+def presented(tmp_path, name, tag=""):
+    return [r for r in jsonl(tmp_path / f"presented_{name}{tag}.jsonl") if "frame" in r]
+
+
+def test_three_walls_stay_in_lockstep(procs, tmp_path):
+    config = cluster_config(tmp_path)
+    walls = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in WALLS]
+    master = procs("master", "--config", str(config), "--frames", "90", "--wait-walls", "20",
+                   "--stats", str(tmp_path / "stats.jsonl"))  # fmt: skip
+    assert master.wait(60) == 0, master.text
+    for w in walls:
+        assert w.wait(30) == 0, w.text
+    frames = {n: [r["frame"] for r in presented(tmp_path, n)] for n in WALLS}
+    assert frames["left"] == frames["front"] == frames["right"] == list(range(90))
+    stats = jsonl(tmp_path / "stats.jsonl")
+    assert len(stats) == 90 and all(not s["late"] and set(s["ready_ms"]) == set(WALLS) for s in stats)
+    # no SWAP before every live wall's READY: each wall presented frame N only after all drew N
+    logs = {n: {r["frame"]: r["t"] for r in presented(tmp_path, n)} for n in WALLS}
+    rendered = {n: {r["frame"]: r["rendered_t"] for r in presented(tmp_path, n)} for n in WALLS}
+    for f in range(90):
+        assert min(logs[n][f] for n in WALLS) >= max(rendered[n][f] for n in WALLS)
+
+
+def test_killed_wall_is_dropped_and_rejoins_after_restart(procs, tmp_path):
+    config = cluster_config(tmp_path)
+    others = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in ("front", "right")]
+    victim = wall(procs, config, "left", tmp_path, "--exit-on-bye")
+    master = procs("master", "--config", str(config), "--frames", "420", "--wait-walls", "20",
+                   "--stats", str(tmp_path / "stats.jsonl"))  # fmt: skip
+    master.expect("wall left joined")
+    victim.expect("presented 60 frames")
+    victim.kill()
+    master.expect("wall left missed the 200 ms barrier")
+    again = wall(procs, config, "left", tmp_path, "--exit-on-bye", tag="2")
+    master.expect("wall left is back", timeout=20)
+    again.expect("drawing from frame")
+    assert master.wait(60) == 0
+    for w in others + [again]:
+        assert w.wait(30) == 0
+    stats = jsonl(tmp_path / "stats.jsonl")
+    dropped = [s for s in stats if "left" in s["late"]]
+    assert len(dropped) == 1  # reported once, then left out of the barrier
+    k = stats.index(dropped[0])
+    assert 200 <= dropped[0]["barrier_wait_ms"] < 400
+    assert all("left" not in s["live"] for s in stats[k : k + 5])
+    after = [s["barrier_wait_ms"] for s in stats[k + 1 : k + 30]]
+    assert max(after) < 200  # the others go on without waiting for the dead wall
+    back = [s for s in stats if s["rejoined"] == ["left"]]
+    assert back and all("left" in s["ready_ms"] for s in stats[stats.index(back[0]) :])
+    front = {r["frame"] for r in presented(tmp_path, "front")}
+    rejoined = [r["frame"] for r in presented(tmp_path, "left", "2")]
+    assert rejoined and set(rejoined) <= front and max(front) == 419
+
+
+def test_late_wall_draws_from_its_first_frame(procs, tmp_path):
+    config = cluster_config(tmp_path)
+    early = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in ("left", "front")]
+    master = procs("master", "--config", str(config), "--frames", "300", "--wait-walls", "3")
+    master.expect("starting without walls right")
+    late = wall(procs, config, "right", tmp_path, "--exit-on-bye")
+    first = int(late.expect(r"drawing from frame (\d+)").rsplit(" ", 1)[1])
+    master.expect("wall right (joined|is back)")
+    assert master.wait(60) == 0
+    for w in early + [late]:
+        assert w.wait(30) == 0
+    mine = [r["frame"] for r in presented(tmp_path, "right")]
+    assert mine and mine[0] >= first > 0
+    assert set(mine) <= {r["frame"] for r in presented(tmp_path, "front")}
+
+
+def front_only(tmp_path, **overrides):
+    import yaml
+
+    from tests.integration.helpers import ROOT
+
+    walls = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())["walls"]
+    return cluster_config(tmp_path, walls=[w for w in walls if w["name"] == "front"], **overrides)
+
+
+def test_walls_wait_for_a_restarted_master(procs, tmp_path):
+    config = front_only(tmp_path)
+    w = wall(procs, config, "front", tmp_path)
+    first = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", "20")
+    w.expect("drawing from frame 0")
+    assert first.wait(30) == 0
+    w.expect("waiting for the master")
+    second = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", "20")
+    w.expect("drawing from frame 0")  # again, from the new master
+    assert second.wait(30) == 0
+    w.kill(sig=15)
+    frames = [r["frame"] for r in presented(tmp_path, "front")]
+    assert frames.count(0) == 2 and len(frames) == 60
+    assert any("waiting" in r for r in jsonl(tmp_path / "presented_front.jsonl"))
+
+
+def rogue_frames(address, wall_proc, count=60, curve_keys=None) -> bool:
+    """Bind a publisher where the master should be and send valid FRAME + SWAP pairs.
+
+    Between sends it waits up to 50 ms for the wall to log that it draws; returns whether it did.
+    """
+    ctx = zmq.Context()
+    pub = ctx.socket(zmq.PUB)
+    pub.setsockopt(zmq.LINGER, 0)
+    if curve_keys:
+        pub.curve_publickey, pub.curve_secretkey = curve_keys
+        pub.curve_server = True
+    pub.bind(address)
+    ident = tuple(float(v) for v in (1, 0, 0, 0, 0, 1, 0, 1.2, 0, 0, 1, -0.5, 0, 0, 0, 1))
+    frame = Frame(
+        0.0, (0, 1.6, 0.3), (0, 0, 0, 1), (-0.03, 1.5, 0.3), (0.03, 1.5, 0.3), objects=(ObjectState(ident),)
+    )
+    drew = False
+    try:
+        for k in range(count):
+            pub.send(encode(Message(frame, frame=k)))
+            pub.send(encode(Message(Swap(), frame=k)))
+            try:
+                wall_proc.expect("drawing from frame", timeout=0.05)
+                drew = True
+            except AssertionError:
+                continue
+            break
+    finally:
+        pub.close()
+        ctx.term()
+    return drew
+
+
+def test_malformed_messages_are_logged_and_the_wall_keeps_running(procs, tmp_path):
+    config = cluster_config(tmp_path)
+    w = wall(procs, config, "front", tmp_path)
+    w.expect("waiting for the master")
+    address = [line for line in config.read_text().splitlines() if "master:" in line][0].split()[-1]
+    ctx = zmq.Context()
+    pub = ctx.socket(zmq.PUB)
+    pub.setsockopt(zmq.LINGER, 0)
+    pub.bind(address)
+    poller = zmq.Poller()
+    for _ in range(200):
+        pub.send(b"CAVE\x01\x02garbage")
+        pub.send(b"\x00" * 7)
+        poller.poll(5)
+        if any("bad message ignored" in line for line in w.lines):
+            break
+        try:
+            w.expect("bad message ignored", timeout=0.05)
+            break
+        except AssertionError:
+            continue
+    pub.close()
+    ctx.term()
+    w.expect("bad message ignored")
+    assert rogue_frames(address, w)  # the wall still works: it draws what a good publisher sends
+    w.kill(sig=15)
+
+
+def test_curve_only_the_master_key_can_drive_a_wall(procs, tmp_path):
+    keys = tmp_path / "keys"
+    r = cave("keys", str(keys))
+    assert r.returncode == 0, r.stderr
+    config = front_only(tmp_path, cluster={"security": {"curve": True, "master_key": str(keys / "master"),
+                                                        "wall_keys": str(keys / "walls")}})  # fmt: skip
+    address = [line for line in config.read_text().splitlines() if "master:" in line][0].split()[-1]
+    w = wall(procs, config, "front", tmp_path, "--exit-on-bye")
+    w.expect("waiting for the master")
+    assert not rogue_frames(address, w, 40)  # plain publisher: refused
+    assert not rogue_frames(address, w, 40, curve_keys=zmq.curve_keypair())  # CURVE, not the master's key
+    assert presented(tmp_path, "front") == []
+    assert w.p.poll() is None  # still running
+    master = procs("master", "--config", str(config), "--frames", "20", "--wait-walls", "20")
+    assert master.wait(30) == 0, master.text
+    assert w.wait(30) == 0
+    assert [r["frame"] for r in presented(tmp_path, "front")] == list(range(20))

@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+from cave.config import load_config
+from cave.poses import quat_from_axis_angle
+from cave.protocol import Ready
+from master.barrier import Barrier
+from master.scene import SceneState
+
+
+def test_barrier_waits_for_live_walls_then_drops_the_late():
+    b = Barrier(["left", "front", "right"], timeout_s=0.2)
+    for w in ("left", "front", "right"):
+        b.join(w)
+    b.open(1, now=10.0)
+    assert b.ready(1, Ready("left", 0, 1.0), 10.01) and b.ready(1, Ready("front", 0, 2.0), 10.03)
+    assert not b.complete(10.05)
+    assert not b.ready(0, Ready("right", 0, 1.0), 10.06)  # an old frame does not count
+    assert b.complete(10.21)
+    r = b.close(10.21)
+    assert r.late == ["right"] and r.skew_s == pytest.approx(0.02) and b.live == {"left", "front"}
+    b.open(2, now=11.0)
+    assert b.ready(2, Ready("left", 0, 1), 11.0) and b.ready(2, Ready("front", 0, 1), 11.0)
+    assert b.complete(11.0)  # the dropped wall is not waited for
+    b.close(11.0)
+    b.open(3, now=12.0)
+    b.ready(3, Ready("right", 0, 1), 12.0)  # answers for the current frame: back in
+    r = b.close(12.1)
+    assert r.rejoined == ["right"] and "right" in b.live and r.late == ["front", "left"]
+
+
+def test_barrier_reports_diverging_classifications_only_where_walls_overlap():
+    b = Barrier(["a", "b", "c"], 1.0)
+    for w in "abc":
+        b.join(w)
+    b.open(5, 0.0)
+    b.ready(5, Ready("a", 0, 1, ((0, 0, 111), (0, 1, 222))), 0.0)
+    b.ready(5, Ready("b", 0, 1, ((0, 0, 111), (0, 1, 999))), 0.0)
+    b.ready(5, Ready("c", 0, 1, ((1, 0, 5),)), 0.0)  # object 1 only c saw: nothing to compare
+    (line,) = b.close(0.1).divergence
+    assert "object 0 right eye" in line and "000003e7" in line
+    b.ready(5, Ready("unknown", 0, 1), 0.0)
+    assert "unknown" not in b.live
+
+
+def test_grab_keeps_the_offset_and_release_drops():
+    c = load_config("config/walls.yaml")
+    s = SceneState(c.scene)
+    o = s.objects[0]
+    start = o.position.copy()
+    wand = start + np.array([0.1, 0.0, 0.25])
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    assert s.update_wand(start + [0.5, 0, 0], wand, q, 1) == []  # tip too far: no grab
+    s.update_wand(start + [0.5, 0, 0], wand, q, 0)
+    assert s.update_wand(start + [0.1, 0, 0.15], wand, q, 1) == ["grab metal"]
+    turn = quat_from_axis_angle([0, 1, 0], np.pi / 2)
+    s.update_wand(None, wand + [0.2, 0, 0], turn, 1)  # move and turn the wand
+    # the object keeps its offset (0.1, 0, 0.25) from the wand, turned with it
+    offset = o.position - (wand + [0.2, 0, 0])
+    assert np.linalg.norm(offset) == pytest.approx(np.linalg.norm([0.1, 0, 0.25]))
+    assert offset == pytest.approx([-0.25, 0.0, 0.1], abs=1e-9)
+    assert s.update_wand(None, wand, q, 0) == ["release metal"]
+    kept = o.position.copy()
+    s.update_wand(None, wand + [1, 1, 1], q, 0)
+    assert o.position == pytest.approx(kept)  # released: stays
