@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cave.screens import screen_basis
+from cave.screens import ScreenBasis, screen_basis
 
 #: Eyes closer to the screen plane than this (metres) get no new frustum.
 MIN_EYE_DISTANCE = 1e-3
@@ -70,12 +70,16 @@ def off_axis(pa, pb, pc, eye, near: float, far: float, min_distance: float = MIN
     least ``min_distance`` in front of the screen, and :class:`FrustumError` for non-finite
     input or a bad near/far pair. Corners out of square within 1 mm are orthogonalised.
     """
+    return off_axis_basis(screen_basis(pa, pb, pc), eye, near, far, min_distance)
+
+
+def off_axis_basis(basis: ScreenBasis, eye, near: float, far: float, min_distance: float = MIN_EYE_DISTANCE):
+    """:func:`off_axis` for a screen basis computed once (a wall's screen does not move)."""
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
     if not np.isfinite(eye).all():
         raise FrustumError(f"eye position is not finite: {eye.tolist()}")
     if not (np.isfinite(near) and np.isfinite(far) and 0.0 < near < far):
         raise FrustumError(f"need 0 < near < far, got near={near}, far={far}")
-    basis = screen_basis(pa, pb, pc)
     vr, vu, vn = basis.right, basis.up, basis.normal
     # Screen corners relative to the eye, on the orthogonalised rectangle.
     va = basis.pa - eye
@@ -120,16 +124,15 @@ class FrustumTracker:
     """
 
     def __init__(self, pa, pb, pc, near: float, far: float):
-        self.corners = (np.asarray(pa, float), np.asarray(pb, float), np.asarray(pc, float))
+        self.basis = screen_basis(pa, pb, pc)
         self.near, self.far = near, far
-        basis = screen_basis(pa, pb, pc)
-        default_eye = basis.centre + basis.normal * 1.2
-        self._last = off_axis(*self.corners, default_eye, near, far)
+        default_eye = self.basis.centre + self.basis.normal * 1.2
+        self._last = off_axis_basis(self.basis, default_eye, near, far)
         self.rejected = 0
 
     def update(self, eye) -> FrustumResult:
         try:
-            self._last = off_axis(*self.corners, eye, self.near, self.far)
+            self._last = off_axis_basis(self.basis, eye, self.near, self.far)
         except FrustumError as exc:
             self.rejected += 1
             return FrustumResult(self._last[0], self._last[1], False, str(exc))

@@ -214,6 +214,7 @@ class Master:
             "publish_t": round(sent, 6),
             "sample_t": round(frame.sample_time, 6) if frame.head_valid else None,
             "sample_age_ms": round((sent - frame.sample_time) * 1e3, 3) if frame.head_valid else None,
+            "master_us": round(self.process_us[-1], 1),
             "barrier_wait_ms": round(r.wait_s * 1e3, 3),
             "swap_skew_ms": round(r.skew_s * 1e3, 3),
             "ready_ms": {k: round(v * 1e3, 3) for k, v in r.arrivals.items()},

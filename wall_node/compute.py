@@ -71,6 +71,8 @@ class WallFrame:
     number: int
     frame: Frame
     eyes: list[EyeView]
+    received_t: float = 0.0  # when the wall received the FRAME (its monotonic clock)
+    sent_t: float = 0.0  # when the master sent it (the master's monotonic clock)
 
     @property
     def entries(self) -> tuple[tuple[int, int, int], ...]:

@@ -96,9 +96,10 @@ class WallNode:
         self._send(Hello(self.name))
         self.last_hello = self.clock()
 
-    def _frame(self, m: Message) -> None:
+    def _frame(self, m: Message, received: float) -> None:
         started = self.clock()
         wf = self.computer.compute(m.frame, m.body)
+        wf.received_t, wf.sent_t = received, m.send_time
         self.renderer.render(wf)
         ms = (self.clock() - started) * 1e3
         self.drawn = m.frame
@@ -121,6 +122,7 @@ class WallNode:
         if not self.poller.poll(int(timeout * 1000)):
             return True
         batch: list[Message] = []
+        received = self.clock()
         while True:
             try:
                 data = self.sub.recv(zmq.NOBLOCK)
@@ -142,7 +144,7 @@ class WallNode:
                     self.stale_frames += 1
                     continue
                 try:
-                    self._frame(m)
+                    self._frame(m, received)
                 except ValueError as exc:  # a FRAME that does not fit this wall's scene
                     self.bad_messages += 1
                     log.warning("wall %s: FRAME %d ignored: %s", self.name, m.frame, exc)

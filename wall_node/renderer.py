@@ -32,19 +32,29 @@ class NullRenderer:
         self.rendered: list[int] = []
         self.waiting_text = ""
         self._rendered_t = 0.0
+        self._latency = 0.0
         self.clock = clock
         self._log = open(log_path, "w", encoding="utf-8") if log_path else None  # noqa: SIM115
 
     def render(self, wf: WallFrame) -> None:
         self.rendered.append(wf.number)
         self._rendered_t = self.clock()
+        self._latency = wf.received_t - wf.sent_t
         self.waiting_text = ""
 
     def present(self, number: int) -> None:
         self.presented.append(number)
         if self._log:
             self._log.write(
-                json.dumps({"frame": number, "t": self.clock(), "rendered_t": self._rendered_t}) + "\n"
+                json.dumps(
+                    {
+                        "frame": number,
+                        "t": self.clock(),
+                        "rendered_t": self._rendered_t,
+                        "frame_latency_s": self._latency,
+                    }
+                )
+                + "\n"
             )
             self._log.flush()
 

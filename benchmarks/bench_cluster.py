@@ -1,0 +1,201 @@
+"""Benchmark of the cluster (issue 4): master time, FRAME latency, barrier round trip, max rate, memory.
+
+    python benchmarks/bench_cluster.py [--quick]
+
+Real processes on this machine (2 cores): one master and N wall nodes with the null renderer,
+over ZeroMQ on 127.0.0.1. The scene's object is made matte so that walls do no highlight
+classification: what is measured is the synchronisation. The bare ZeroMQ loopback round trip is
+measured in the same run for comparison.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+import zmq
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from tests.integration.helpers import free_port  # noqa: E402
+
+
+def pct(values, q):
+    values = sorted(values)
+    return values[min(len(values) - 1, int(q * len(values)))] if values else math.nan
+
+
+def config_for(tmp: Path, n_walls: int, frame_rate: float) -> Path:
+    data = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())
+    data["cluster"].update(master=f"tcp://127.0.0.1:{free_port()}", ready=f"tcp://127.0.0.1:{free_port()}",
+                           frame_rate=frame_rate)  # fmt: skip
+    data["tracking"]["log"] = str(ROOT / "config" / "demo_tracklog.jsonl")
+    data["scene"]["objects"][0]["material"]["specular"] = [0.0, 0.0, 0.0]
+    if n_walls != 3:  # panels on a circle facing the centre, 1 m wide, not touching
+        walls = []
+        for k in range(n_walls):
+            a = 2 * math.pi * k / n_walls
+            c, s = math.cos(a), math.sin(a)
+            centre = (2.0 * s, 1.2, -2.0 * c)
+            right = (c, 0.0, s)  # seen from inside, facing the panel
+            ll = [centre[0] - 0.5 * right[0], 0.7, centre[2] - 0.5 * right[2]]
+            lr = [centre[0] + 0.5 * right[0], 0.7, centre[2] + 0.5 * right[2]]
+            walls.append({"name": f"w{k}", "corners": {"lower_left": ll, "lower_right": lr,
+                          "upper_left": [ll[0], 1.7, ll[2]]}, "resolution": [320, 320], "stereo": "quad_buffer"})  # fmt: skip
+        data["walls"] = walls
+    path = tmp / f"walls{n_walls}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float):
+    config = config_for(tmp, n_walls, frame_rate)
+    names = [w["name"] for w in yaml.safe_load(config.read_text())["walls"]]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    walls = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "cave.cli",
+                "wall",
+                n,
+                "--config",
+                str(config),
+                "--renderer",
+                "null",
+                "--exit-on-bye",
+                "--presented",
+                str(tmp / f"p_{n}.jsonl"),
+            ],
+            cwd=ROOT,
+            env=env,
+            stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        for n in names
+    ]
+    stats = tmp / f"stats{n_walls}.jsonl"
+    t0 = time.monotonic()
+    subprocess.run([sys.executable, "-m", "cave.cli", "master", "--config", str(config), "--frames", str(frames),
+                    "--wait-walls", "30", "--stats", str(stats)], cwd=ROOT, env=env, stderr=subprocess.DEVNULL,
+                   check=True, timeout=600)  # fmt: skip
+    for w in walls:
+        w.wait(30)
+    rows = [json.loads(x) for x in stats.read_text().splitlines()]
+    elapsed = rows[-1]["publish_t"] - rows[0]["publish_t"]
+    latencies = []
+    for n in names:
+        for line in (tmp / f"p_{n}.jsonl").read_text().splitlines():
+            r = json.loads(line)
+            if "frame_latency_s" in r:
+                latencies.append(r["frame_latency_s"] * 1e6)
+    return rows, latencies, (len(rows) - 1) / elapsed, time.monotonic() - t0
+
+
+def loopback_rtt(n=2000):
+    """Round trip of one small ZeroMQ message to an echo process and back (PUSH/PULL pairs)."""
+    a, b = free_port(), free_port()
+    echo = (
+        "import zmq,sys\nc=zmq.Context()\ni=c.socket(zmq.PULL);i.connect(sys.argv[1])\n"
+        "o=c.socket(zmq.PUSH);o.connect(sys.argv[2])\nwhile True:\n m=i.recv()\n o.send(m)\n if m==b'q':break\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", echo, f"tcp://127.0.0.1:{a}", f"tcp://127.0.0.1:{b}"])
+    ctx = zmq.Context()
+    out, back = ctx.socket(zmq.PUSH), ctx.socket(zmq.PULL)
+    out.bind(f"tcp://127.0.0.1:{a}")
+    back.bind(f"tcp://127.0.0.1:{b}")
+    rtts = []
+    for k in range(n + 100):
+        t = time.perf_counter()
+        out.send(b"x" * 64)
+        back.recv()
+        if k >= 100:
+            rtts.append((time.perf_counter() - t) * 1e6)
+    out.send(b"q")
+    back.recv()
+    p.wait(10)
+    ctx.destroy(linger=0)
+    return rtts
+
+
+def master_memory(tmp: Path, seconds: float):
+    """Master RSS while one of three walls is stopped (SIGSTOP: it never reads again)."""
+    config = config_for(tmp, 3, 60.0)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    walls = [subprocess.Popen([sys.executable, "-m", "cave.cli", "wall", n, "--config", str(config), "--renderer",
+                               "null", "--exit-on-bye"], cwd=ROOT, env=env, stderr=subprocess.DEVNULL)
+             for n in ("left", "front", "right")]  # fmt: skip
+    master = subprocess.Popen([sys.executable, "-m", "cave.cli", "master", "--config", str(config), "--duration",
+                               str(seconds + 5), "--loop", "--wait-walls", "30"], cwd=ROOT, env=env,
+                              stderr=subprocess.DEVNULL)  # fmt: skip
+    rss = []
+
+    def sample():
+        for line in Path(f"/proc/{master.pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS"):
+                return int(line.split()[1]) / 1024.0
+        return math.nan
+
+    poller = zmq.Poller()
+    poller.poll(4000)  # let it start (nothing registered: a bounded wait)
+    walls[0].send_signal(signal.SIGSTOP)
+    start = time.monotonic()
+    while time.monotonic() - start < seconds:
+        rss.append((time.monotonic() - start, sample()))
+        poller.poll(1000)
+    walls[0].send_signal(signal.SIGCONT)
+    master.wait(60)
+    for w in walls:
+        w.wait(30)
+    return rss
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true")
+    a = p.parse_args()
+    frames = 300 if a.quick else 1200
+    tmp = Path(tempfile.mkdtemp(prefix="cave-bench-"))
+    rtt = loopback_rtt(500 if a.quick else 3000)
+    print("\nTable 1. Bare ZeroMQ loopback round trip (64-byte message to an echo process and back)")
+    print(f"{'p50 us':>8} {'p99 us':>8}\n{pct(rtt, 0.5):>8.0f} {pct(rtt, 0.99):>8.0f}")
+    print(f"\nTable 2. Synchronisation at 60 Hz, null renderers, {frames} frames")
+    print(f"{'walls':>5} {'master us p50':>14} {'p99':>6} {'FRAME->wall us p50':>19} {'p99':>6} "
+          f"{'barrier us p50':>15} {'p99':>7} {'p99 / loopback p99':>19} {'late':>5}")  # fmt: skip
+    for n in (3, 8):
+        rows, lat, _, _ = run_cluster(tmp, n, frames, 60.0)
+        waits = [r["barrier_wait_ms"] * 1e3 for r in rows]
+        late = sum(len(r["late"]) for r in rows)
+        master_us = _master_times(rows)
+        print(f"{n:>5} {pct(master_us, 0.5):>14.0f} {pct(master_us, 0.99):>6.0f} {pct(lat, 0.5):>19.0f} "
+              f"{pct(lat, 0.99):>6.0f} {pct(waits, 0.5):>15.0f} {pct(waits, 0.99):>7.0f} "
+              f"{pct(waits, 0.99) / pct(rtt, 0.99):>18.1f}x {late:>5}")  # fmt: skip
+    rows, _, fps, _ = run_cluster(tmp, 3, frames, 1000.0)
+    print("\nTable 3. Highest frame rate the synchronisation alone sustains (3 walls, frame_rate 1000)")
+    print(f"{'frames':>7} {'fps':>8} {'barrier p50 us':>15}")
+    print(f"{len(rows):>7} {fps:>8.0f} {pct([r['barrier_wait_ms'] * 1e3 for r in rows], 0.5):>15.0f}")
+    seconds = 15.0 if a.quick else 60.0
+    rss = master_memory(tmp, seconds)
+    print(f"\nTable 4. Master memory with one of three walls stalled (SIGSTOP) for {seconds:.0f} s")
+    print(f"{'t s':>5} {'RSS MiB':>8}")
+    for t, m in rss[:: max(1, len(rss) // 8)] + [rss[-1]]:
+        print(f"{t:>5.0f} {m:>8.1f}")
+    return 0
+
+
+def _master_times(rows):
+    """Master processing per frame: compose the state, encode and publish FRAME (us)."""
+    return [r["master_us"] for r in rows]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
