@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,7 +23,6 @@ from dataclasses import dataclass, field
 import zmq
 
 from cave.config import Config
-from cave.poses import eye_positions, gaze_direction
 from cave.protocol import (
     BYE,
     HELLO,
@@ -32,20 +30,15 @@ from cave.protocol import (
     Bye,
     Frame,
     Message,
-    ObjectState,
     ProtocolError,
     Swap,
     decode,
     encode,
 )
-from cave.samples import TrackerSample
-from cave.switching import EyeSwitch
 from master.barrier import Barrier, BarrierResult
-from master.scene import SceneState
-from tracking.calibration import tool_position
+from master.compose import FrameComposer
 
 log = logging.getLogger("cave.master")
-DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))
 SESSION_OVER = 1  # BYE flag: the run is finished, walls started for it may exit
 
 
@@ -55,7 +48,6 @@ class MasterStats:
     bad_messages: int = 0
     divergences: int = 0
     late: dict[str, int] = field(default_factory=dict)
-    switch_events: list[dict] = field(default_factory=list)
 
 
 class Master:
@@ -69,19 +61,9 @@ class Master:
         stats_path: str | None = None,
     ):
         self.config, self.source, self.pub, self.pull, self.clock = config, source, pub, pull, clock
-        h = config.highlight
-        self.scene = SceneState(config.scene)
-        self.switches = [
-            EyeSwitch(
-                h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis, h.whole_steps, h.omega_tau
-            )
-            for _ in config.scene.objects
-        ]
+        self.composer = FrameComposer(config)
         self.barrier = Barrier([w.name for w in config.walls], config.cluster.barrier_timeout_ms / 1000.0)
-        self.latest: dict[str, TrackerSample] = {}
         self.frame_number = 0
-        self._last_head_t = -math.inf
-        self._states = [None] * len(config.scene.objects)
         self.stats = MasterStats()
         self._stats_file = open(stats_path, "w", encoding="utf-8") if stats_path else None  # noqa: SIM115
         self.poller = zmq.Poller()
@@ -131,57 +113,17 @@ class Master:
                 self.drain(max(0.0, remaining))
             else:
                 for s in self.source.read(max(0.0, min(remaining, 0.05))):
-                    self.latest[s.sensor] = s
+                    self.composer.update(s)
                 self.drain(0.0)
             if self.clock() >= until:
                 return
 
     def compose(self) -> Frame:
-        """The FRAME for the newest samples (pure given ``latest``; updates grab and switch state)."""
-        v, t = self.config.viewer, self.config.tracking
-        head = self.latest.get("head")
-        valid = head is not None
-        head = head or DEFAULT_HEAD
-        eyes = eye_positions(head.pos, head.quat, v.eye_separation, v.head_to_eyes)
-        wand = self.latest.get("wand")
-        events = []
-        if wand is not None:
-            events = self.scene.update_wand(
-                tool_position(wand, t.wand_to_tip), wand.pos, wand.quat, wand.buttons
-            )
-        fresh_head = valid and head.t > self._last_head_t
-        gaze = gaze_direction(head.quat)
-        objects = []
-        for pose, switch in zip(self.scene.objects, self.switches):
-            before = switch.state
-            state = switch.update(head.t, eyes["centre"], gaze, pose.position) if fresh_head else before
-            if state.suppressed != before.suppressed:
-                self.stats.switch_events.append(
-                    {
-                        "t": head.t,
-                        "frame": self.frame_number,
-                        "object": pose.name,
-                        "suppressed": state.suppressed,
-                    }
-                )
-            objects.append(
-                ObjectState(
-                    tuple(pose.model.ravel().tolist()),
-                    state.suppressed,
-                    state.switching,
-                    pose.grabbed,
-                    state.omega,
-                )
-            )
-        if fresh_head:
-            self._last_head_t = head.t
-        for e in events:
+        frame = self.composer.compose(self.frame_number)
+        for e in self.composer.interaction_events:
             log.info("%s", e)
-        w = wand or TrackerSample(head.t, "wand", (0.0, 0.0, 0.0))
-        return Frame(
-            head.t, head.pos, head.quat, tuple(eyes["left"].tolist()), tuple(eyes["right"].tolist()),
-            w.pos, w.quat, w.buttons, self.frame_number % 2, valid, tuple(objects),
-        )  # fmt: skip
+        self.composer.interaction_events.clear()
+        return frame
 
     def step(self, frame_time: float) -> BarrierResult:
         self._read_tracker(frame_time)
