@@ -30,6 +30,7 @@ STEREO_MODES = ("quad_buffer", "frame_sequential", "side_by_side", "mono")
 DISPLAYS = ("window", "headless")
 FILTER_KINDS = ("none", "one_euro")
 SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid")
+BUILTIN_MESHES = ("builtin:torus", "builtin:ring", "builtin:beads", "builtin:sphere", "builtin:cube")
 
 
 class ConfigError(ValueError):
@@ -473,10 +474,8 @@ def _read_scene(r: _Reader, root: dict, base: Path) -> Scene:
             if not path.is_file():
                 r.error(f"{p}.mesh", f"mesh file {str(path)!r} does not exist")
             mesh = str(path)
-        elif mesh and mesh not in ("builtin:torus", "builtin:sphere", "builtin:cube"):
-            r.error(
-                f"{p}.mesh", f"unknown builtin mesh {mesh!r} (builtin:torus, builtin:sphere, builtin:cube)"
-            )
+        elif mesh and mesh not in BUILTIN_MESHES:
+            r.error(f"{p}.mesh", f"unknown builtin mesh {mesh!r} ({', '.join(BUILTIN_MESHES)})")
         mm = r.section(o, "material", f"{p}.material", ("diffuse", "specular", "shininess", "ambient"))
         mp = f"{p}.material"
         material = Material(

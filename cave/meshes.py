@@ -65,6 +65,29 @@ def torus(major_radius=1.0, minor_radius=0.4, major_sections=96, minor_sections=
     return make_mesh(m.vertices @ rot.T, m.faces, "builtin:torus")
 
 
+def ring(major_radius=1.0, minor_radius=0.09, major_sections=256, minor_sections=32) -> Mesh:
+    """A thin torus (a metal ring), 1 m across by default: big enough to surround the viewer."""
+    m = torus(major_radius, minor_radius, major_sections, minor_sections)
+    return Mesh(m.vertices, m.faces, "builtin:ring")
+
+
+def beads(count: int = 10, circle_radius: float = 1.0, bead_radius: float = 0.15, subdivisions: int = 3) -> Mesh:
+    """Metal beads on a horizontal circle around the viewer (one object, one mesh).
+
+    Each bead is a sphere, so each shows its own highlight from any light and eye: the object
+    appears, highlighted, on every wall around the user.
+    """
+    import trimesh
+
+    ball = trimesh.creation.icosphere(subdivisions=subdivisions, radius=bead_radius)
+    verts, faces = [], []
+    for k in range(count):
+        a = 2 * np.pi * (k + 0.5) / count
+        verts.append(ball.vertices + [circle_radius * np.sin(a), 0.0, -circle_radius * np.cos(a)])
+        faces.append(ball.faces + k * len(ball.vertices))
+    return make_mesh(np.vstack(verts), np.vstack(faces), "builtin:beads")
+
+
 def sphere(subdivisions: int = 4, radius: float = 1.0) -> Mesh:
     import trimesh
 
@@ -88,7 +111,10 @@ def load_mesh(spec: str) -> Mesh:
     walls.yaml is where its centre goes (the built-ins are centred already).
     """
     if spec.startswith("builtin:"):
-        makers = {"builtin:torus": torus, "builtin:sphere": sphere, "builtin:cube": cube}
+        makers = {
+            "builtin:torus": torus, "builtin:ring": ring, "builtin:beads": beads,
+            "builtin:sphere": sphere, "builtin:cube": cube,
+        }  # fmt: skip
         if spec not in makers:
             raise MeshError(f"unknown builtin mesh {spec!r} (known: {', '.join(makers)})")
         return makers[spec]()

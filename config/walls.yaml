@@ -41,12 +41,15 @@ render:
 scene:
   objects:
     - name: metal
-      mesh: builtin:torus            # generated; or a path to any mesh file trimesh reads
-      position: [0.0, 1.2, -0.5]
-      rotate_deg: [60.0, 0.0, 0.0]
-      scale: 0.3
-      grab_radius: 0.35
-      material: {diffuse: [0.7, 0.7, 0.7], specular: [1.0, 1.0, 1.0], shininess: 60}
+      # Ten metal beads on a 1 m circle around the user, generated (builtin:torus, builtin:ring,
+      # builtin:sphere and builtin:cube exist too, or give a path to any mesh file trimesh
+      # reads): every wall shows some of them, each with its own emphasised highlight.
+      mesh: builtin:beads
+      position: [0.0, 1.3, -0.2]     # the circle's centre; grab it there with the wand
+      rotate_deg: [0.0, 0.0, 0.0]
+      scale: 1.0
+      grab_radius: 0.3
+      material: {diffuse: [0.7, 0.7, 0.7], specular: [1.0, 1.0, 1.0], shininess: 40}
   lights:
     - position: [0.0, 2.8, 0.5]
       intensity: [1.0, 1.0, 1.0]

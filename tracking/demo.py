@@ -2,7 +2,7 @@
 
     python -m tracking.demo [--out config/demo_tracklog.jsonl] [--seconds 30] [--rate 120] [--seed 7]
 
-The motion model (CAVE frame, the metallic object of the default scene at (0, 1.2, -0.5)):
+The motion model (CAVE frame, the metallic object of the default scene centred at (0, 1.3, -0.2)):
 
 * **Head** (120 Hz): the user walks slowly on an ellipse (0.25 m x 0.2 m, 20 s period) with a
   small gait bob, looks at the object, and looks around slowly (0.4 rad yaw, 7 s period:
@@ -10,7 +10,7 @@ The motion model (CAVE frame, the metallic object of the default scene at (0, 1.
   then back) take omega above 2 pi rad/s; one *slow turn* (1.4 rad over 1.2 s, peak 1.75 rad/s)
   stays below it.
 * **Wand** (120 Hz): held at the right hip; from 10 s it reaches to the object, presses button 0
-  at 12 s with its tip 0.18 m from the object's centre (inside the 0.35 m grab radius), moves it
+  at 12 s with its tip 0.21 m from the object's centre (inside the 0.3 m grab radius), moves it
   on a 0.15 m circle while rolling it by up to 90 deg, releases at 18 s and returns by 20 s.
 * **Noise**: the FASTRAK's specified static accuracy, 0.08 cm RMS in position and 0.15 deg RMS
   in orientation, as independent Gaussian noise per sample (seeded, reproducible).
@@ -30,7 +30,7 @@ from cave.poses import quat_from_axis_angle, quat_multiply, quat_normalize
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 
-OBJECT = np.array([0.0, 1.2, -0.5])
+OBJECT = np.array([0.0, 1.3, -0.2])
 FAST_TURNS = (5.0, 8.5, 15.0, 22.5, 26.5)  # start times, s
 FAST_AMPLITUDE, FAST_RAMP, HOLD = 1.4, 0.22, 0.6
 SLOW_TURN, SLOW_RAMP = 24.0, 1.2  # a turn that stays below 2 pi rad/s
@@ -82,7 +82,7 @@ def head_truth(t: float) -> tuple[np.ndarray, np.ndarray]:
 def wand_truth(t: float) -> tuple[np.ndarray, np.ndarray, int]:
     head, _ = head_truth(t)
     rest = head + np.array([0.22, -0.55, -0.25])
-    hold = OBJECT + np.array([0.1, 0.0, 0.28])  # tip (0.1 m along -z) 0.2 m from the centre
+    hold = OBJECT + np.array([0.1, 0.0, 0.28])  # tip (0.1 m along -z) 0.21 m from the centre
     reach = _smoothstep((t - 10.0) / 2.0) - _smoothstep((t - RELEASE) / 2.0)
     pos = rest + reach * (hold - rest)
     roll = 0.0

@@ -37,14 +37,14 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
-def make_renderer(a, config, wall):
+def make_renderer(a, config, wall, items):
     if a.renderer == "null":
         from wall_node.renderer import NullRenderer
 
         return NullRenderer(a.presented)
     from wall_node.gl import make_gl_renderer
 
-    return make_gl_renderer(a, config, wall)
+    return make_gl_renderer(a, config, wall, items)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     import zmq
 
     from master.net import SecurityError, wall_sockets
+    from wall_node.compute import load_scene
     from wall_node.node import WallNode
 
     ctx = zmq.Context()
@@ -70,9 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         ctx.term()
         return 2
     try:
-        renderer = make_renderer(a, config, wall)
+        items = load_scene(config)
+        renderer = make_renderer(a, config, wall, items)
         node = WallNode(config, wall.name, lambda: wall_sockets(ctx, config.cluster, wall.name), renderer,
-                        exit_on_bye=a.exit_on_bye)  # fmt: skip
+                        exit_on_bye=a.exit_on_bye, scene=items)  # fmt: skip
     except (MeshError, RuntimeError, ValueError, OSError) as exc:
         print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
         ctx.destroy(linger=0)

@@ -53,6 +53,7 @@ class WallNode:
         master_timeout_s: float = 1.0,
         exit_on_bye: bool = False,
         reconnect_s: float = 3.0,
+        scene=None,
     ):
         """``connect()`` returns a new (SUB, PUSH) pair connected to the master."""
         self.config, self.name, self.renderer, self.clock = config, name, renderer, clock
@@ -60,7 +61,7 @@ class WallNode:
         self.sub, self.push = connect()
         self.connected_at = clock()
         self.wall = config.wall(name)
-        self.computer = WallComputer(config, self.wall, load_scene(config))
+        self.computer = WallComputer(config, self.wall, scene if scene is not None else load_scene(config))
         self.master_timeout_s, self.exit_on_bye = master_timeout_s, exit_on_bye
         self.poller = zmq.Poller()
         self.poller.register(self.sub, zmq.POLLIN)

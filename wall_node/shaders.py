@@ -1,0 +1,166 @@
+"""GLSL sources of the wall renderer (OpenGL 3.3 core).
+
+Everything is eye-relative: positions and lights are passed with the eye at the origin
+(``T(-eye) @ model`` composed in float64, then cast), so large CAVE coordinates keep their
+precision. Shading is Phong, per fragment (or per vertex for the ``PER_VERTEX`` variant), the
+same formula as :mod:`cave.highlight`. With ``EMPHASIS`` defined the fragment shader reads the
+face's class (0 plain, 1 highlighted, 2 neighbour) from an integer texture indexed by
+``gl_PrimitiveID``: neighbours are darkened by lowering HLS lightness (the same conversion as
+:mod:`cave.color`, including the near-grey rule), and for the suppressed eye the specular term
+is removed on highlighted faces and nothing is darkened. Colours are clamped to [0, 1] before
+the darkening, as in the paper.
+"""
+
+VERTEX = """
+#version 330
+uniform mat4 mvp;            // projection @ view @ model
+uniform mat4 model_rel;      // T(-eye) @ model
+uniform mat3 normal_matrix;  // inverse transpose of model's 3x3
+in vec3 in_pos;
+in vec3 in_normal;
+out vec3 v_pos;              // eye-relative position
+out vec3 v_normal;
+#ifdef PER_VERTEX
+out vec3 v_diffuse;
+out vec3 v_specular;
+#endif
+SHADING
+void main() {
+    gl_Position = mvp * vec4(in_pos, 1.0);
+    v_pos = (model_rel * vec4(in_pos, 1.0)).xyz;
+    v_normal = normal_matrix * in_normal;
+#ifdef PER_VERTEX
+    phong(v_pos, normalize(v_normal), v_diffuse, v_specular);
+#endif
+}
+"""
+
+SHADING = """
+uniform int n_lights;
+uniform vec3 light_pos[8];   // eye-relative
+uniform vec3 light_int[8];
+uniform vec3 kd;
+uniform vec3 ks;
+uniform vec3 ka;
+uniform float shininess;
+void phong(vec3 p, vec3 n, out vec3 diffuse, out vec3 specular) {
+    vec3 v = -p;
+    float vl = length(v);
+    v = vl > 1e-12 ? v / vl : vec3(0.0);
+    diffuse = ka;
+    specular = vec3(0.0);
+    for (int i = 0; i < n_lights; ++i) {
+        vec3 l = light_pos[i] - p;
+        float ll = length(l);
+        if (ll < 1e-12) continue;
+        l /= ll;
+        float ndl = dot(n, l);
+        if (ndl <= 0.0) continue;
+        vec3 r = 2.0 * ndl * n - l;
+        float rv = clamp(dot(r, v), 0.0, 1.0);
+        float s = shininess == 0.0 ? 1.0 : (rv > 0.0 ? pow(rv, shininess) : 0.0);
+        diffuse += light_int[i] * kd * ndl;
+        specular += light_int[i] * ks * s;
+    }
+}
+"""
+
+FRAGMENT = """
+#version 330
+in vec3 v_pos;
+in vec3 v_normal;
+#ifdef PER_VERTEX
+in vec3 v_diffuse;
+in vec3 v_specular;
+#endif
+out vec4 frag_color;
+SHADING
+#ifdef EMPHASIS
+uniform usampler2D face_class;
+uniform int class_width;
+uniform float darkening;
+uniform int suppressed;      // 1: this eye sees the object without its highlight
+const float GREY_EPS = 1e-6;
+
+vec3 rgb_to_hls(vec3 c) {
+    float maxc = max(c.r, max(c.g, c.b));
+    float minc = min(c.r, min(c.g, c.b));
+    float sumc = maxc + minc;
+    float rangec = maxc - minc;
+    float l = sumc * 0.5;
+    if (rangec < GREY_EPS) return vec3(0.0, l, 0.0);
+    float s = l <= 0.5 ? rangec / sumc : rangec / (2.0 - maxc - minc);
+    float rc = (maxc - c.r) / rangec;
+    float gc = (maxc - c.g) / rangec;
+    float bc = (maxc - c.b) / rangec;
+    float h;
+    if (c.r == maxc) h = bc - gc;
+    else if (c.g == maxc) h = 2.0 + rc - bc;
+    else h = 4.0 + gc - rc;
+    return vec3(fract(h / 6.0), l, s);
+}
+
+float hls_v(float m1, float m2, float hue) {
+    hue = fract(hue);
+    if (hue < 1.0 / 6.0) return m1 + (m2 - m1) * hue * 6.0;
+    if (hue < 0.5) return m2;
+    if (hue < 2.0 / 3.0) return m1 + (m2 - m1) * (2.0 / 3.0 - hue) * 6.0;
+    return m1;
+}
+
+vec3 hls_to_rgb(vec3 hls) {
+    float h = hls.x, l = hls.y, s = hls.z;
+    if (s == 0.0) return vec3(l);
+    float m2 = l <= 0.5 ? l * (1.0 + s) : l + s - l * s;
+    float m1 = 2.0 * l - m2;
+    return vec3(hls_v(m1, m2, h + 1.0 / 3.0), hls_v(m1, m2, h), hls_v(m1, m2, h - 1.0 / 3.0));
+}
+#endif
+
+void main() {
+    vec3 diffuse, specular;
+#ifdef PER_VERTEX
+    diffuse = v_diffuse;
+    specular = v_specular;
+#else
+    phong(v_pos, normalize(v_normal), diffuse, specular);
+#endif
+#ifdef EMPHASIS
+    uint cls = texelFetch(face_class, ivec2(gl_PrimitiveID % class_width, gl_PrimitiveID / class_width), 0).r;
+    if (suppressed == 1 && cls == 1u) specular = vec3(0.0);
+    vec3 c = clamp(diffuse + specular, 0.0, 1.0);
+    if (suppressed == 0 && cls == 2u) {
+        vec3 hls = rgb_to_hls(c);
+        hls.y *= 1.0 - darkening;
+        c = clamp(hls_to_rgb(hls), 0.0, 1.0);
+    }
+#else
+    vec3 c = clamp(diffuse + specular, 0.0, 1.0);
+#endif
+    frag_color = vec4(c, 1.0);
+}
+"""
+
+FLAT = """
+#version 330
+uniform mat4 mvp;
+in vec3 in_pos;
+void main() { gl_Position = mvp * vec4(in_pos, 1.0); }
+"""
+
+FACE_ID = """
+#version 330
+uniform int object_id;
+out vec4 frag_color;
+void main() {  // face index + 1 in r, g, b (24 bits); alpha 1 marks the object
+    int id = gl_PrimitiveID + 1;
+    frag_color = vec4(float(id & 255) / 255.0, float((id >> 8) & 255) / 255.0, float((id >> 16) & 255) / 255.0,
+                      float(object_id + 1) / 255.0);
+}
+"""
+
+
+def source(template: str, defines: tuple[str, ...] = ()) -> str:
+    head, rest = template.strip().split("\n", 1)
+    text = head + "\n" + "".join(f"#define {d}\n" for d in defines) + rest
+    return text.replace("SHADING", SHADING)
