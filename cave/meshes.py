@@ -71,7 +71,9 @@ def ring(major_radius=1.0, minor_radius=0.09, major_sections=256, minor_sections
     return Mesh(m.vertices, m.faces, "builtin:ring")
 
 
-def beads(count: int = 10, circle_radius: float = 1.0, bead_radius: float = 0.15, subdivisions: int = 3) -> Mesh:
+def beads(
+    count: int = 10, circle_radius: float = 1.0, bead_radius: float = 0.15, subdivisions: int = 3
+) -> Mesh:
     """Metal beads on a horizontal circle around the viewer (one object, one mesh).
 
     Each bead is a sphere, so each shows its own highlight from any light and eye: the object

@@ -31,6 +31,7 @@ class SceneItem:
     prepared: PreparedMesh
     radius: float  # bounding-sphere radius of the mesh, object units
     darkening: float  # fraction of HLS lightness removed on neighbour faces
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.0)  # bounding-sphere centre, object frame
 
     @property
     def specular(self) -> bool:
@@ -115,8 +116,8 @@ class WallComputer:
             visible, classes = [], []
             for item, state in zip(self.scene, frame.objects):
                 model = state.matrix
-                centre = model[:3, 3]
-                scale = float(np.linalg.norm(model[:3, 0]))
+                centre = model[:3, :3] @ np.asarray(item.centre) + model[:3, 3]
+                scale = float(np.linalg.norm(model[:3, :3], axis=0).max())  # the largest axis scale
                 seen = sphere_visible(planes, centre, item.radius * scale)
                 visible.append(seen)
                 if seen and item.specular:

@@ -48,6 +48,21 @@ def standalone_context() -> moderngl.Context:
         raise RuntimeError(f"cannot create a headless OpenGL context through EGL: {exc}") from None
 
 
+_PARKING: dict[int, moderngl.Framebuffer] = {}
+
+
+def park(ctx: moderngl.Context) -> None:
+    """Bind a tiny framebuffer kept for this purpose before releasing the one in use.
+
+    A standalone context has no default framebuffer, and moderngl restores the binding it found
+    when it creates the next framebuffer: had that one been released, GL reports an error.
+    """
+    fbo = _PARKING.get(id(ctx))
+    if fbo is None:
+        fbo = _PARKING[id(ctx)] = ctx.framebuffer(color_attachments=[ctx.renderbuffer((1, 1))])
+    fbo.use()
+
+
 @dataclass
 class GLObject:
     vbo: moderngl.Buffer
@@ -82,7 +97,11 @@ class GLScene:
             ibo = ctx.buffer(item.mesh.faces.astype("u4").tobytes())
             vaos = {}
             for name, prog in self.programs.items():
-                layout = [(vbo, "3f 3f", "in_pos", "in_normal")] if name != "face_id" else [(vbo, "3f 12x", "in_pos")]
+                layout = (
+                    [(vbo, "3f 3f", "in_pos", "in_normal")]
+                    if name != "face_id"
+                    else [(vbo, "3f 12x", "in_pos")]
+                )
                 vaos[name] = ctx.vertex_array(prog, layout, index_buffer=ibo, index_element_size=4)
             n = len(item.mesh.faces)
             height = (n + CLASS_WIDTH - 1) // CLASS_WIDTH
@@ -199,8 +218,11 @@ class OffscreenTarget:
         return img[::-1].copy()  # GL rows go bottom-up
 
     def release(self) -> None:
+        park(self.ctx)
         for fbo in (self.resolved, self.multi):
             if fbo is not None:
+                for a in (*fbo.color_attachments, fbo.depth_attachment):
+                    a.release()
                 fbo.release()
 
 
@@ -312,7 +334,9 @@ class WindowOutput:
 
         self.glfw, self.wall, self.stereo = glfw, wall, wall.stereo
         if not glfw.init():
-            raise RuntimeError("cannot initialise GLFW: no display (set DISPLAY, or run the wall with --headless)")
+            raise RuntimeError(
+                "cannot initialise GLFW: no display (set DISPLAY, or run the wall with --headless)"
+            )
         glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
@@ -373,7 +397,9 @@ class WindowOutput:
 
     def read(self) -> np.ndarray:
         w, h = self.size
-        img = np.frombuffer(self.ctx.screen.read(viewport=(0, 0, w, h), components=3), np.uint8).reshape(h, w, 3)
+        img = np.frombuffer(self.ctx.screen.read(viewport=(0, 0, w, h), components=3), np.uint8).reshape(
+            h, w, 3
+        )
         return img[::-1].copy()
 
     def swap(self) -> None:
