@@ -221,3 +221,21 @@ def test_degenerate_mesh_and_bad_eye_do_not_break_rendering(ctx):
     r = renderer(ctx, cfg, "front", items)
     r.render(wf)
     assert ctx.error == "GL_NO_ERROR"
+
+
+def test_cave_render_writes_every_wall_eye_and_the_preview(tmp_path):
+    from PIL import Image
+
+    from tests.integration.helpers import cave
+
+    r = cave("render", "--out", str(tmp_path), "--resolution", "64x48", "--head", "0.1,1.6,0.3")
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in tmp_path.iterdir())
+    walls = [f"{w}_{e}.png" for w in ("front", "left", "right") for e in ("left", "right")]
+    assert names == sorted(walls + ["preview.png", "preview_right.png"])
+    preview = Image.open(tmp_path / "preview.png")
+    assert preview.size == (3 * 64 + 2 * 4, round(2.4 * 64 / 3.0))  # true proportions, 4 px gaps
+    lit = [np.asarray(Image.open(tmp_path / n)).max() for n in walls]
+    assert min(lit) > 100  # the beads show on every wall
+    bad = cave("render", "--out", str(tmp_path), "--head", "1,2")
+    assert bad.returncode == 2 and bad.stderr.strip().startswith("error: --head") and "Traceback" not in bad.stderr

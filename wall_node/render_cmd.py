@@ -1,0 +1,107 @@
+"""``cave render``: one frame of every wall and eye as PNG, plus the unfolded preview.
+
+The quickest way to see what the CAVE shows: no cluster, no window, one headless GL context.
+The head pose comes from ``--head x,y,z[,qx,qy,qz,qw]`` (default: standing at the centre,
+looking at the front wall) or from a tracking log at ``--time T`` seconds (the eye-switch and
+grab state then evolve over the log up to T, as in a run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cave.config import ConfigError, default_config_path, load_config
+from cave.meshes import MeshError
+from cave.samples import SampleError, make_sample
+from cave.tracklog import TrackLogError, iter_log
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="cave render", description="Render one frame of every wall to PNG files.")
+    p.add_argument("--config", default=str(default_config_path()), help="walls.yaml")
+    p.add_argument("--head", help="head pose x,y,z[,qx,qy,qz,qw] in the CAVE frame (m; quaternion x y z w)")
+    p.add_argument("--log", help="tracking log to take the head and wand from")
+    p.add_argument("--time", type=float, default=0.0, help="seconds into --log")
+    p.add_argument("--out", required=True, help="folder for the images")
+    p.add_argument("--resolution", help="override every wall's resolution, WxH")
+    p.add_argument("--msaa", type=int, help="override render.msaa")
+    return p.parse_args(argv)
+
+
+def head_sample(text: str | None):
+    if not text:
+        return make_sample(0.0, "head", (0.0, 1.65, 0.3))
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--head must be numbers x,y,z[,qx,qy,qz,qw], got {text!r}") from None
+    if len(values) not in (3, 7):
+        raise ValueError(f"--head needs 3 or 7 numbers, got {len(values)}")
+    quat = values[3:] if len(values) == 7 else (0.0, 0.0, 0.0, 1.0)
+    try:
+        return make_sample(0.0, "head", values[:3], quat)
+    except SampleError as exc:
+        raise ValueError(f"--head: {exc}") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    try:
+        config = load_config(a.config)
+    except ConfigError as exc:
+        for line in exc.errors:
+            print(f"error: {line}", file=sys.stderr)
+        return 2
+    from PIL import Image
+
+    from master.compose import FrameComposer
+    from wall_node.compute import WallComputer, load_scene
+    from wall_node.gl import GLRenderer, standalone_context
+    from wall_node.preview import unfolded
+
+    composer = FrameComposer(config)
+    try:
+        if a.log:
+            first = None
+            for s in iter_log(a.log):
+                first = s.t if first is None else first
+                if s.t - first > a.time:
+                    break
+                composer.update(s)
+                if s.sensor == "head":
+                    composer.compose(0)  # advance grab and eye-switch state as a run would
+        else:
+            composer.update(head_sample(a.head))
+        size = None
+        if a.resolution:
+            w, h = (int(v) for v in a.resolution.lower().split("x"))
+            size = (w, h)
+        items = load_scene(config)
+        ctx = standalone_context()
+    except (ValueError, TrackLogError, MeshError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    frame = composer.compose(0)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    by_eye: dict[str, dict] = {}
+    for wall in config.walls:
+        wf = WallComputer(config, wall, items).compute(0, frame)
+        r = GLRenderer(config, wall, items, ctx=ctx, size=size, msaa=a.msaa)
+        r.render(wf)
+        for ev in wf.eyes:
+            img = r.image(ev.eye)
+            path = out / f"{wall.name}_{ev.eye}.png"
+            Image.fromarray(img).save(path)
+            print(path)
+            by_eye.setdefault("left" if ev.eye == "centre" else ev.eye, {})[wall.name] = img
+            if ev.eye == "centre":
+                by_eye.setdefault("right", {})[wall.name] = img
+        r.close()
+    for eye, images in by_eye.items():
+        path = out / ("preview.png" if eye == "left" else f"preview_{eye}.png")
+        Image.fromarray(unfolded(config, images)).save(path)
+        print(path)
+    return 0
