@@ -17,7 +17,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),
     "wall": ("wall_node.main", "one wall node: frustum, highlight classification, stereo output"),
     "keys": ("master.keys", "generate CURVE key pairs for the master and every wall"),
-    "render": ("wall_node.render_cmd", "render one frame of every wall and eye to PNG, plus the unfolded preview"),
+    "render": (
+        "wall_node.render_cmd",
+        "render one frame of every wall and eye to PNG, plus the unfolded preview",
+    ),
 }
 
 

@@ -1,9 +1,13 @@
-"""Frame composition: newest samples -> the FRAME state (pure: no sockets, no clocks).
+"""Frame composition: tracker samples -> the FRAME state (pure: no sockets, no clocks).
 
-Used by the master every frame and by ``cave render`` for a single frame. Head pose -> eyes
-(``viewer``); wand -> tip (``tracking.wand_to_tip``) -> grab interaction; omega and the
-eye-switch state of every object (:mod:`cave.switching`), advanced only by new head samples
-(on their own time stamps).
+Used by the master every frame and by ``cave render`` for a single frame.
+
+* :meth:`FrameComposer.update` takes *every* sample, in order: a wand sample applies the grab
+  interaction (wand -> tip via ``tracking.wand_to_tip``), a head sample advances omega and the
+  eye-switch state of every object (:mod:`cave.switching`) on the sample's own time. So the
+  switching depends only on the sample stream, never on when frames happen to be drawn.
+* :meth:`FrameComposer.compose` reads the newest state: head pose -> eyes (``viewer``), object
+  poses, switch states (the data lock: one consistent state per frame).
 """
 
 from __future__ import annotations
@@ -38,42 +42,38 @@ class FrameComposer:
         self.interaction_events: list[str] = []
 
     def update(self, sample: TrackerSample) -> None:
-        """Latch the newest sample of its sensor (the data lock)."""
+        """Latch the sample and advance the interaction or the eye-switch state with it."""
         self.latest[sample.sensor] = sample
+        v, t = self.config.viewer, self.config.tracking
+        if sample.sensor == "wand":
+            tip = tool_position(sample, t.wand_to_tip)
+            self.interaction_events += self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons)
+        elif sample.sensor == "head" and sample.t > self._last_head_t:
+            self._last_head_t = sample.t
+            centre = eye_positions(sample.pos, sample.quat, v.eye_separation, v.head_to_eyes)["centre"]
+            gaze = gaze_direction(sample.quat)
+            for pose, switch in zip(self.scene.objects, self.switches):
+                before = switch.state.suppressed
+                state = switch.update(sample.t, centre, gaze, pose.position)
+                if state.suppressed != before:
+                    self.switch_events.append(
+                        {"t": sample.t, "object": pose.name, "suppressed": state.suppressed}
+                    )
 
     def compose(self, number: int) -> Frame:
-        v, t = self.config.viewer, self.config.tracking
+        v = self.config.viewer
         head = self.latest.get("head")
         valid = head is not None
         head = head or DEFAULT_HEAD
         eyes = eye_positions(head.pos, head.quat, v.eye_separation, v.head_to_eyes)
-        wand = self.latest.get("wand")
-        if wand is not None:
-            tip = tool_position(wand, t.wand_to_tip)
-            self.interaction_events += self.scene.update_wand(tip, wand.pos, wand.quat, wand.buttons)
-        fresh = valid and head.t > self._last_head_t
-        gaze = gaze_direction(head.quat)
-        objects = []
-        for pose, switch in zip(self.scene.objects, self.switches):
-            before = switch.state
-            state = switch.update(head.t, eyes["centre"], gaze, pose.position) if fresh else before
-            if state.suppressed != before.suppressed:
-                self.switch_events.append(
-                    {"t": head.t, "frame": number, "object": pose.name, "suppressed": state.suppressed}
-                )
-            objects.append(
-                ObjectState(
-                    tuple(pose.model.ravel().tolist()),
-                    state.suppressed,
-                    state.switching,
-                    pose.grabbed,
-                    state.omega,
-                )
+        objects = tuple(
+            ObjectState(
+                tuple(pose.model.ravel().tolist()), st.suppressed, st.switching, pose.grabbed, st.omega
             )
-        if fresh:
-            self._last_head_t = head.t
-        w = wand or TrackerSample(head.t, "wand", (0.0, 0.0, 0.0))
+            for pose, st in ((p, sw.state) for p, sw in zip(self.scene.objects, self.switches))
+        )
+        w = self.latest.get("wand") or TrackerSample(head.t, "wand", (0.0, 0.0, 0.0))
         return Frame(
             head.t, head.pos, head.quat, tuple(eyes["left"].tolist()), tuple(eyes["right"].tolist()),
-            w.pos, w.quat, w.buttons, number % 2, valid, tuple(objects),
+            w.pos, w.quat, w.buttons, number % 2, valid, objects,
         )  # fmt: skip

@@ -29,6 +29,7 @@ def parse_args(argv):
     p.add_argument("--frames", type=int, help="stop after this many frames")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--stats", help="write per-frame statistics (JSON Lines) here")
+    p.add_argument("--summary", help="write a JSON summary (eye-switch events, late walls, ...) here at the end")
     p.add_argument(
         "--wait-walls", type=float, default=0.0, metavar="S", help="wait up to S s for every wall's HELLO"
     )
@@ -86,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
             auth.stop()
         ctx.term()
     s = master.stats
+    if a.summary:
+        master.write_summary(a.summary)
     log.info("%d frames; late walls %s; %d divergences; %d bad messages", s.frames, s.late or "none", s.divergences,
              s.bad_messages)  # fmt: skip
     return 0

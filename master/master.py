@@ -19,6 +19,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import zmq
 
@@ -64,6 +65,8 @@ class Master:
         self.composer = FrameComposer(config)
         self.barrier = Barrier([w.name for w in config.walls], config.cluster.barrier_timeout_ms / 1000.0)
         self.frame_number = 0
+        self.first_head_t: float | None = None
+        self.interaction_log: list[dict] = []
         self.stats = MasterStats()
         self._stats_file = open(stats_path, "w", encoding="utf-8") if stats_path else None  # noqa: SIM115
         self.poller = zmq.Poller()
@@ -113,6 +116,8 @@ class Master:
                 self.drain(max(0.0, remaining))
             else:
                 for s in self.source.read(max(0.0, min(remaining, 0.05))):
+                    if self.first_head_t is None and s.sensor == "head":
+                        self.first_head_t = s.t
                     self.composer.update(s)
                 self.drain(0.0)
             if self.clock() >= until:
@@ -122,6 +127,7 @@ class Master:
         frame = self.composer.compose(self.frame_number)
         for e in self.composer.interaction_events:
             log.info("%s", e)
+            self.interaction_log.append({"frame": self.frame_number, "event": e})
         self.composer.interaction_events.clear()
         return frame
 
@@ -196,6 +202,21 @@ class Master:
             if next_t < now - period:  # the barrier was slower than a frame: no catch-up burst
                 next_t = now
         return 0
+
+    def write_summary(self, path: str) -> None:
+        """The run's outcome as one JSON object (read by ``cave run`` and its tests)."""
+        c = self.composer
+        summary = {
+            "frames": self.stats.frames,
+            "late": self.stats.late,
+            "divergences": self.stats.divergences,
+            "bad_messages": self.stats.bad_messages,
+            "first_head_t": self.first_head_t,
+            "last_head_t": c.latest["head"].t if "head" in c.latest else None,
+            "switch_events": c.switch_events,
+            "interaction_events": self.interaction_log,
+        }
+        Path(path).write_text(json.dumps(summary, indent=1))
 
     def close(self) -> None:
         """Tell the walls the session is over (BYE; kept up to 0.5 s to reach them)."""

@@ -41,7 +41,7 @@ def make_renderer(a, config, wall, items):
     if a.renderer == "null":
         from wall_node.renderer import NullRenderer
 
-        return NullRenderer(a.presented)
+        return NullRenderer()
     from wall_node.gl import make_gl_renderer
 
     return make_gl_renderer(a, config, wall, items)
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         items = load_scene(config)
         renderer = make_renderer(a, config, wall, items)
         node = WallNode(config, wall.name, lambda: wall_sockets(ctx, config.cluster, wall.name), renderer,
-                        exit_on_bye=a.exit_on_bye, scene=items)  # fmt: skip
+                        exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented)  # fmt: skip
     except (MeshError, RuntimeError, ValueError, OSError) as exc:
         print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
         ctx.destroy(linger=0)

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections.abc import Callable
@@ -54,6 +55,7 @@ class WallNode:
         exit_on_bye: bool = False,
         reconnect_s: float = 3.0,
         scene=None,
+        presented_log: str | None = None,
     ):
         """``connect()`` returns a new (SUB, PUSH) pair connected to the master."""
         self.config, self.name, self.renderer, self.clock = config, name, renderer, clock
@@ -72,6 +74,9 @@ class WallNode:
         self.stale_frames = 0
         self.presented = 0
         self.state = "starting"
+        self._log = open(presented_log, "w", encoding="utf-8") if presented_log else None  # noqa: SIM115
+        self._rendered_t = 0.0
+        self._latency = 0.0
 
     def _send(self, body, frame: int = 0, flags: int = 0) -> None:
         try:
@@ -93,6 +98,11 @@ class WallNode:
         self.sub.close()
         self.push.close()
 
+    def _note(self, row: dict) -> None:
+        if self._log:
+            self._log.write(json.dumps(row) + "\n")
+            self._log.flush()
+
     def hello(self) -> None:
         self._send(Hello(self.name))
         self.last_hello = self.clock()
@@ -102,6 +112,7 @@ class WallNode:
         wf = self.computer.compute(m.frame, m.body)
         wf.received_t, wf.sent_t = received, m.send_time
         self.renderer.render(wf)
+        self._rendered_t, self._latency = self.clock(), received - m.send_time
         ms = (self.clock() - started) * 1e3
         self.drawn = m.frame
         flags = READY_KEPT_FRUSTUM if wf.kept_frustum else 0
@@ -114,6 +125,8 @@ class WallNode:
             if self.state != "waiting":
                 log.warning("wall %s: no FRAME for %.1f s; waiting for the master at %s", self.name,
                             self.master_timeout_s, self.config.cluster.master)  # fmt: skip
+            if self.state != "waiting":
+                self._note({"waiting": f"waiting for the master at {self.config.cluster.master}", "t": now})
             self.state = "waiting"
             self.renderer.waiting(f"waiting for the master at {self.config.cluster.master}")
             if now - self.connected_at >= self.reconnect_s and now - self.last_frame_at >= self.reconnect_s:
@@ -153,6 +166,8 @@ class WallNode:
                 if m.frame == self.drawn:
                     self.renderer.present(m.frame)
                     self.presented += 1
+                    self._note({"frame": m.frame, "t": self.clock(), "rendered_t": self._rendered_t,
+                                "frame_latency_s": self._latency})  # fmt: skip
                     self.drawn = None
                     if self.presented % PROGRESS_EVERY == 0:
                         log.info(
@@ -171,4 +186,6 @@ class WallNode:
             if not self.poll(0.1):
                 break
         self._send(Bye(self.name))
+        if self._log:
+            self._log.close()
         return 0

@@ -15,7 +15,9 @@ import numpy as np
 from cave.config import Config
 
 
-def unfolded(config: Config, images: dict[str, np.ndarray], gap: int = 4, background=(40, 40, 48)) -> np.ndarray:
+def unfolded(
+    config: Config, images: dict[str, np.ndarray], gap: int = 4, background=(40, 40, 48)
+) -> np.ndarray:
     from PIL import Image
 
     walls = [w for w in config.walls if w.name in images]

@@ -19,7 +19,9 @@ from cave.tracklog import TrackLogError, iter_log
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(prog="cave render", description="Render one frame of every wall to PNG files.")
+    p = argparse.ArgumentParser(
+        prog="cave render", description="Render one frame of every wall to PNG files."
+    )
     p.add_argument("--config", default=str(default_config_path()), help="walls.yaml")
     p.add_argument("--head", help="head pose x,y,z[,qx,qy,qz,qw] in the CAVE frame (m; quaternion x y z w)")
     p.add_argument("--log", help="tracking log to take the head and wand from")
@@ -69,9 +71,7 @@ def main(argv: list[str] | None = None) -> int:
                 first = s.t if first is None else first
                 if s.t - first > a.time:
                     break
-                composer.update(s)
-                if s.sensor == "head":
-                    composer.compose(0)  # advance grab and eye-switch state as a run would
+                composer.update(s)  # grab and eye-switch state evolve as in a run
         else:
             composer.update(head_sample(a.head))
         size = None

@@ -238,4 +238,8 @@ def test_cave_render_writes_every_wall_eye_and_the_preview(tmp_path):
     lit = [np.asarray(Image.open(tmp_path / n)).max() for n in walls]
     assert min(lit) > 100  # the beads show on every wall
     bad = cave("render", "--out", str(tmp_path), "--head", "1,2")
-    assert bad.returncode == 2 and bad.stderr.strip().startswith("error: --head") and "Traceback" not in bad.stderr
+    assert (
+        bad.returncode == 2
+        and bad.stderr.strip().startswith("error: --head")
+        and "Traceback" not in bad.stderr
+    )
