@@ -12,6 +12,7 @@ import sys
 
 #: subcommand -> (module with ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("master.run", "the whole CAVE on this machine from a recorded tracking log (the main job)"),
     "check": ("cave.check", "validate a walls.yaml and print its walls, seams and warnings"),
     "track": ("tracking.server", "tracking server: read a tracker, publish (ZeroMQ) and record its samples"),
     "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),

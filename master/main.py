@@ -29,7 +29,9 @@ def parse_args(argv):
     p.add_argument("--frames", type=int, help="stop after this many frames")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--stats", help="write per-frame statistics (JSON Lines) here")
-    p.add_argument("--summary", help="write a JSON summary (eye-switch events, late walls, ...) here at the end")
+    p.add_argument(
+        "--summary", help="write a JSON summary (eye-switch events, late walls, ...) here at the end"
+    )
     p.add_argument(
         "--wait-walls", type=float, default=0.0, metavar="S", help="wait up to S s for every wall's HELLO"
     )
@@ -75,6 +77,9 @@ def main(argv: list[str] | None = None) -> int:
                 log.warning(
                     "starting without walls %s (no HELLO within %.1f s)", ", ".join(missing), a.wait_walls
                 )
+        replay = getattr(source, "inner", source)
+        if isinstance(replay, ReplaySource):
+            replay.restart_clock()  # the session starts now, not when the log was opened
         master.run(a.frames, a.duration, should_stop=lambda: stop["now"])
     except KeyboardInterrupt:
         pass

@@ -138,6 +138,11 @@ class ReplaySource:
             if self.speed <= 0 and len(out) >= 256:
                 return out
 
+    def restart_clock(self) -> None:
+        """Count the pacing from now (before the first read), e.g. once every wall is ready."""
+        if self.count == 0:
+            self._t0_host = self.clock()
+
     def close(self) -> None:
         self.finished = True
 

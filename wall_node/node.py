@@ -178,7 +178,27 @@ class WallNode:
                 return False
         return True
 
+    def warm_up(self) -> None:
+        """Draw one frame of the scene's start pose before joining, off the record.
+
+        Shader compilation and the first upload happen here (on software GL they take longer than
+        a barrier timeout), not in the first frame the master waits for.
+        """
+        from cave.protocol import Frame, ObjectState
+        from master.scene import SceneState
+
+        v = self.config.viewer
+        objects = tuple(
+            ObjectState(tuple(o.model.ravel().tolist())) for o in SceneState(self.config.scene).objects
+        )
+        half = v.eye_separation / 2
+        frame = Frame(
+            0.0, (0.0, 1.65, 0.3), (0.0, 0.0, 0.0, 1.0), (-half, 1.6, 0.3), (half, 1.6, 0.3), objects=objects
+        )
+        self.renderer.render(self.computer.compute(-1, frame))
+
     def run(self, max_frames: int | None = None, should_stop=lambda: False) -> int:
+        self.warm_up()
         self.hello()
         while not should_stop():
             if max_frames is not None and self.presented >= max_frames:
