@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from master.master import Master
     from master.net import SecurityError, master_sockets
-    from tracking.sources import open_source
+    from tracking.sources import ReplaySource, open_source
 
     try:
         source = open_source(config, a.source, a.port, a.log, a.speed, loop=a.loop)
