@@ -7,7 +7,8 @@ same formula as :mod:`cave.highlight`. With ``EMPHASIS`` defined the fragment sh
 face's class (0 plain, 1 highlighted, 2 neighbour) from an integer texture indexed by
 ``gl_PrimitiveID``: neighbours are darkened by lowering HLS lightness (the same conversion as
 :mod:`cave.color`, including the near-grey rule), and for the suppressed eye the specular term
-is removed on highlighted faces and nothing is darkened. Colours are clamped to [0, 1] before
+is removed on highlighted and neighbour faces (and on any fragment that would still saturate)
+and nothing is darkened. Colours are clamped to [0, 1] before
 the darkening, as in the paper.
 """
 
@@ -127,7 +128,10 @@ void main() {
 #endif
 #ifdef EMPHASIS
     uint cls = texelFetch(face_class, ivec2(gl_PrimitiveID % class_width, gl_PrimitiveID / class_width), 0).r;
-    if (suppressed == 1 && cls == 1u) specular = vec3(0.0);
+    // The suppressed eye sees the object without its highlight: the emphasised region (highlighted
+    // faces and their neighbours) loses the specular term, and so does any fragment that would
+    // still saturate (a rim face the classification's sample points missed).
+    if (suppressed == 1 && (cls != 0u || all(greaterThanEqual(diffuse + specular, vec3(1.0))))) specular = vec3(0.0);
     vec3 c = clamp(diffuse + specular, 0.0, 1.0);
     if (suppressed == 0 && cls == 2u) {
         vec3 hls = rgb_to_hls(c);

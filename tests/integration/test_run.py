@@ -1,0 +1,180 @@
+"""``cave run`` as a user runs it: the whole CAVE on this machine from the demo log."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cave.config import load_config
+from cave.poses import eye_positions, gaze_direction
+from cave.switching import EyeSwitch
+from cave.tracklog import read_log
+from master.scene import SceneState
+from tests.integration.helpers import ROOT, cave
+from tracking.calibration import tool_position
+
+pytestmark = pytest.mark.gl
+
+
+def children_of(run_dir: Path) -> list[int]:
+    """Live processes whose command line names this run's folder."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                continue
+            if str(run_dir) in cmd and int(d.name) != os.getpid():
+                out.append(int(d.name))
+    return out
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    r = cave(
+        "run", "--duration", "7", "--resolution", "160x128", "--every", "1", "--out", str(out), timeout=300
+    )
+    return r, out
+
+
+def test_run_completes_and_every_wall_presented_the_same_frames(run):
+    r, out = run
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert "cave run summary" in r.stdout and "every wall presented the same frames: yes" in r.stdout
+    presented = {w: [json.loads(x)["frame"] for x in (out / "logs" / f"presented_{w}.jsonl").read_text().splitlines()
+                     if "frame" in json.loads(x)] for w in ("left", "front", "right")}  # fmt: skip
+    assert presented["left"] == presented["front"] == presented["right"] and len(presented["left"]) > 30
+    assert children_of(out) == []
+
+
+def test_images_stats_and_plots_are_valid(run):
+    from PIL import Image
+
+    _, out = run
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["frames"] == len(stats["per_frame"]) > 30 and stats["same_frames_on_every_wall"]
+    lat = stats["latency_ms"]
+    assert 0 <= lat["sample_to_publish"]["p50"] <= lat["sample_to_publish"]["max"]
+    assert lat["publish_to_ready"]["p50"] <= lat["publish_to_swap"]["max"]
+    for name in ("latency.png", "omega.png", "preview.gif"):
+        assert Image.open(out / name).size[0] > 100
+    pngs = sorted((out / "frames" / "front").glob("*.png"))
+    assert len(pngs) == 2 * stats["frames"]
+    assert Image.open(pngs[0]).size == (160, 128)
+    assert len(list((out / "preview").glob("*.png"))) == stats["frames"]
+
+
+def direct_switch_events(config, log, until_rel):
+    """cave.switching over the log's head samples, the object moved by the wand as in the master."""
+    samples, _ = read_log(log)
+    scene = SceneState(config.scene)
+    h, v = config.highlight, config.viewer
+    switch = EyeSwitch(
+        h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis, h.whole_steps, h.omega_tau
+    )
+    t0 = next(s.t for s in samples if s.sensor == "head")
+    events, before = [], "none"
+    for s in samples:
+        if s.t - t0 > until_rel + 1e-9:
+            break
+        if s.sensor == "wand":
+            scene.update_wand(tool_position(s, config.tracking.wand_to_tip), s.pos, s.quat, s.buttons)
+            continue
+        centre = eye_positions(s.pos, s.quat, v.eye_separation, v.head_to_eyes)["centre"]
+        state = switch.update(s.t, centre, gaze_direction(s.quat), scene.objects[0].position)
+        if state.suppressed != before:
+            events.append((round(s.t - t0, 6), state.suppressed))
+            before = state.suppressed
+    return events
+
+
+def test_eye_switch_events_equal_a_direct_evaluation_of_the_log(run):
+    _, out = run
+    stats = json.loads((out / "stats.json").read_text())
+    config = load_config(ROOT / "config" / "walls.yaml")
+    span = stats["last_head_t"] - stats["first_head_t"]
+    want = direct_switch_events(config, config.tracking.log, span)
+    got = [(round(e["t_rel"], 6), e["suppressed"]) for e in stats["switch_events"]]
+    assert len(want) >= 2 and [e for _, e in got] == [e for _, e in want]
+    assert np.allclose([t for t, _ in got], [t for t, _ in want], atol=1e-6)
+
+
+def test_highlight_shows_and_the_suppressed_eye_lacks_it(run):
+    from PIL import Image
+
+    _, out = run
+    stats = json.loads((out / "stats.json").read_text())
+
+    def saturated(wall, frame, eye):
+        img = np.asarray(Image.open(out / "frames" / wall / f"frame{frame:06d}_{eye}.png"))
+        return int((img >= 250).all(axis=-1).sum())
+
+    switching = [r["frame"] for r in stats["per_frame"] if r["objects"][0]["suppressed"] == "left"]
+    calm = [r["frame"] for r in stats["per_frame"] if r["objects"][0]["suppressed"] == "none"]
+    assert switching and calm
+    walls = ("left", "front", "right")
+    for f in switching:
+        assert all(saturated(w, f, "left") == 0 for w in walls)  # no highlight for the suppressed eye
+        assert sum(saturated(w, f, "right") > 0 for w in walls) >= 2  # the other eye keeps it
+    f = calm[len(calm) // 2]
+    assert all(saturated(w, f, "left") > 0 and saturated(w, f, "right") > 0 for w in walls)  # on three walls
+
+
+def wall_pid(out: Path, name: str) -> int:
+    for pid in children_of(out):
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        if b"wall" in cmd and name.encode() in cmd:
+            return pid
+    raise AssertionError(f"no wall {name} process")
+
+
+def started_run(out, *extra):
+    proc = subprocess.Popen([sys.executable, "-m", "cave.cli", "run", "--renderer", "null", "--out", str(out), *extra],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    log = out / "logs" / "presented_front.jsonl"
+    for _line in proc.stderr:  # progress lines (every 5 s): wait until the walls present frames
+        if log.exists() and '"frame"' in log.read_text():
+            break
+    return proc
+
+
+def test_a_crashed_wall_is_reported_with_its_status(tmp_path):
+    proc = started_run(tmp_path, "--duration", "30")
+    os.kill(wall_pid(tmp_path, "front"), signal.SIGKILL)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1
+    assert "error: wall front exited with status -9" in err
+    assert children_of(tmp_path) == []
+
+
+def test_a_crashed_wall_is_restarted_when_asked(tmp_path):
+    proc = started_run(tmp_path, "--duration", "8", "--on-crash", "restart")
+    os.kill(wall_pid(tmp_path, "front"), signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "wall front exited with status -9; restarting it" in err
+    assert children_of(tmp_path) == []
+
+
+def test_ctrl_c_stops_every_child(tmp_path):
+    proc = started_run(tmp_path, "--duration", "60")
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err
+    assert children_of(tmp_path) == []
+
+
+def test_bad_input_is_one_clear_line(tmp_path):
+    r = cave("run", "--log", str(tmp_path / "missing.jsonl"), "--out", str(tmp_path))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "cannot read the tracking log" in r.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("walls: 3\n")
+    r = cave("run", "--config", str(bad), "--out", str(tmp_path))
+    assert r.returncode == 2 and r.stderr.startswith("error: ")
