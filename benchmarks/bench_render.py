@@ -114,8 +114,12 @@ def table_peer(ctx, path, sizes, repeat):
     cfg = scene_config(path)
     items = load_scene(cfg)
     mesh = pv.read(str(path))
+    # ours first for every size: VTK makes its own GL context current once it renders
+    ours_ms = {
+        size: time_wall(ctx, cfg, items, size, repeat, emphasis=True, readback=True)[0] for size in sizes
+    }
     for size in sizes:
-        ours, _ = time_wall(ctx, cfg, items, size, repeat, emphasis=True, readback=True)
+        ours = ours_ms[size]
         p = pv.Plotter(off_screen=True, window_size=size)
         p.add_mesh(mesh, color=(0.7, 0.7, 0.7), specular=1.0, specular_power=40, smooth_shading=True)
         p.enable_anti_aliasing("msaa", multi_samples=4)

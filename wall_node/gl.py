@@ -70,6 +70,8 @@ class GLObject:
     vaos: dict
     classes: moderngl.Texture
     n_faces: int
+    emph_ibo: moderngl.Buffer  # this eye's emphasised faces (rewritten per eye)
+    emph_vaos: dict
 
 
 class GLScene:
@@ -77,8 +79,10 @@ class GLScene:
 
     VARIANTS = {
         "plain": (),
+        "suppress": ("SUPPRESS",),
         "emphasis": ("EMPHASIS",),
         "plain_vertex": ("PER_VERTEX",),
+        "suppress_vertex": ("SUPPRESS", "PER_VERTEX"),
         "emphasis_vertex": ("EMPHASIS", "PER_VERTEX"),
     }
 
@@ -107,12 +111,19 @@ class GLScene:
             height = (n + CLASS_WIDTH - 1) // CLASS_WIDTH
             tex = ctx.texture((CLASS_WIDTH, height), 1, dtype="u1")
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            self.objects.append(GLObject(vbo, ibo, vaos, tex, n))
+            emph = ctx.buffer(reserve=max(12, n * 12), dynamic=True)
+            emph_vaos = {
+                name: ctx.vertex_array(self.programs[name], [(vbo, "3f 3f", "in_pos", "in_normal")],
+                                       index_buffer=emph, index_element_size=4)
+                for name in ("emphasis", "emphasis_vertex")
+            }  # fmt: skip
+            self.objects.append(GLObject(vbo, ibo, vaos, tex, n, emph, emph_vaos))
 
     def release(self) -> None:
         for o in self.objects:
-            for vao in o.vaos.values():
+            for vao in (*o.vaos.values(), *o.emph_vaos.values()):
                 vao.release()
+            o.emph_ibo.release()
             o.vbo.release()
             o.ibo.release()
             o.classes.release()
@@ -158,35 +169,53 @@ class EyeRenderer:
                 drawn += 1
                 continue
             classification = ev.classes[i]
-            emphasis = self.emphasis and classification is not None
-            name = ("emphasis" if emphasis else "plain") + ("_vertex" if self.per_vertex else "")
-            prog = self.scene.programs[name]
-            rel = model.copy()
-            rel[:3, 3] -= eye
-            prog["mvp"].write(_mat4(mvp))
-            prog["model_rel"].write(_mat4(rel))
-            normal = np.linalg.inv(model[:3, :3]).T
-            prog["normal_matrix"].write(np.ascontiguousarray(normal.T, dtype="f4").tobytes())
-            prog["n_lights"].value = self.n_lights
-            prog["light_pos"].write((self._light_pos - eye).astype("f4").tobytes())
-            prog["light_int"].write(self._light_int.tobytes())
-            m = item.spec.material
-            prog["kd"].value, prog["ks"].value, prog["ka"].value = m.diffuse, m.specular, m.ambient
-            prog["shininess"].value = m.shininess
-            if emphasis:
-                cls = np.zeros(gobj.classes.size[0] * gobj.classes.size[1], dtype=np.uint8)
-                cls[: gobj.n_faces][classification.neighbour] = 2
-                cls[: gobj.n_faces][classification.highlighted] = 1
-                gobj.classes.write(cls.tobytes())
-                gobj.classes.use(0)
-                prog["face_class"].value = 0
-                prog["class_width"].value = CLASS_WIDTH
-                prog["darkening"].value = item.darkening
-                prog["suppressed"].value = int(state.suppressed == ev.eye)
-            gobj.vaos[name].render()
+            suppressed = state.suppressed == ev.eye
+            suffix = "_vertex" if self.per_vertex else ""
+            base = self.scene.programs[("suppress" if suppressed else "plain") + suffix]
+            self._uniforms(base, item, model, mvp, eye)
+            ctx.depth_func = "<"
+            gobj.vaos[("suppress" if suppressed else "plain") + suffix].render()
+            if self.emphasis and classification is not None:
+                self._emphasis_pass(gobj, item, classification, model, mvp, eye, suppressed, suffix)
             self.draws[(ev.eye, i)] = self.draws.get((ev.eye, i), 0) + 1
             drawn += 1
+        ctx.depth_func = "<"
         return drawn
+
+    def _uniforms(self, prog, item, model, mvp, eye) -> None:
+        rel = model.copy()
+        rel[:3, 3] -= eye
+        prog["mvp"].write(_mat4(mvp))
+        prog["model_rel"].write(_mat4(rel))
+        normal = np.linalg.inv(model[:3, :3]).T
+        prog["normal_matrix"].write(np.ascontiguousarray(normal.T, dtype="f4").tobytes())
+        prog["n_lights"].value = self.n_lights
+        prog["light_pos"].write((self._light_pos - eye).astype("f4").tobytes())
+        prog["light_int"].write(self._light_int.tobytes())
+        m = item.spec.material
+        prog["kd"].value, prog["ks"].value, prog["ka"].value = m.diffuse, m.specular, m.ambient
+        prog["shininess"].value = m.shininess
+
+    def _emphasis_pass(self, gobj, item, classification, model, mvp, eye, suppressed, suffix) -> None:
+        """Redraw only the highlighted and neighbour faces, at equal depth, with the emphasis."""
+        faces = np.flatnonzero(classification.highlighted | classification.neighbour)
+        if len(faces) == 0:
+            return
+        indices = item.mesh.faces[faces].astype("u4")
+        gobj.emph_ibo.write(indices.tobytes())
+        classes = np.where(classification.highlighted[faces], 1, 2).astype(np.uint8)
+        padded = np.zeros(gobj.classes.size[0] * gobj.classes.size[1], dtype=np.uint8)
+        padded[: len(classes)] = classes
+        gobj.classes.write(padded.tobytes())
+        prog = self.scene.programs["emphasis" + suffix]
+        self._uniforms(prog, item, model, mvp, eye)
+        gobj.classes.use(0)
+        prog["face_class"].value = 0
+        prog["class_width"].value = CLASS_WIDTH
+        prog["darkening"].value = item.darkening
+        prog["suppressed"].value = int(suppressed)
+        self.scene.ctx.depth_func = "<="
+        gobj.emph_vaos["emphasis" + suffix].render(vertices=3 * len(faces))
 
 
 class OffscreenTarget:

@@ -3,9 +3,11 @@
 Everything is eye-relative: positions and lights are passed with the eye at the origin
 (``T(-eye) @ model`` composed in float64, then cast), so large CAVE coordinates keep their
 precision. Shading is Phong, per fragment (or per vertex for the ``PER_VERTEX`` variant), the
-same formula as :mod:`cave.highlight`. With ``EMPHASIS`` defined the fragment shader reads the
-face's class (0 plain, 1 highlighted, 2 neighbour) from an integer texture indexed by
-``gl_PrimitiveID``: neighbours are darkened by lowering HLS lightness (the same conversion as
+same formula as :mod:`cave.highlight`. The emphasis is a second pass over the emphasised faces
+only (highlighted and neighbours, at equal depth: ``invariant gl_Position``), so its cost
+scales with the highlight's area, not the screen's. With ``EMPHASIS`` defined the fragment
+shader reads the face's class (1 highlighted, 2 neighbour) from an integer texture indexed by
+``gl_PrimitiveID`` of that pass: neighbours are darkened by lowering HLS lightness (the same conversion as
 :mod:`cave.color`, including the near-grey rule), and for the suppressed eye the specular term
 is removed on highlighted and neighbour faces (and on any fragment that would still saturate)
 and nothing is darkened. Colours are clamped to [0, 1] before
@@ -21,6 +23,7 @@ in vec3 in_pos;
 in vec3 in_normal;
 out vec3 v_pos;              // eye-relative position
 out vec3 v_normal;
+invariant gl_Position;       // both passes put the same faces at the same depth
 #ifdef PER_VERTEX
 out vec3 v_diffuse;
 out vec3 v_specular;
@@ -139,6 +142,10 @@ void main() {
         c = clamp(hls_to_rgb(hls), 0.0, 1.0);
     }
 #else
+#ifdef SUPPRESS
+    // the suppressed eye, outside the emphasised region: no fragment may saturate
+    if (all(greaterThanEqual(diffuse + specular, vec3(1.0)))) specular = vec3(0.0);
+#endif
     vec3 c = clamp(diffuse + specular, 0.0, 1.0);
 #endif
     frag_color = vec4(c, 1.0);
@@ -149,6 +156,7 @@ FLAT = """
 #version 330
 uniform mat4 mvp;
 in vec3 in_pos;
+invariant gl_Position;
 void main() { gl_Position = mvp * vec4(in_pos, 1.0); }
 """
 
