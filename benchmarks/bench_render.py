@@ -197,18 +197,24 @@ def table_savings(ctx, path, repeat):
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--tables", default="1234", help="which tables to run, e.g. 1 or 24")
+    p.add_argument("--repeat", type=int, help="timing repeats (default 7, quick 3)")
     a = p.parse_args()
     if not COW.is_file():
         print(f"the cow is not at {COW}")
         return 1
     ctx = standalone_context()
     print(f"GL: {ctx.info['GL_RENDERER']}")
-    repeat = 3 if a.quick else 7
+    repeat = a.repeat or (3 if a.quick else 7)
     sizes = [(640, 512)] if a.quick else [(640, 512), (1280, 1024), (1920, 1200)]
-    table_emphasis(ctx, str(COW), sizes, repeat)
-    table_error(ctx, str(COW), repeat)
-    table_savings(ctx, str(COW), repeat)
-    table_peer(ctx, str(COW), sizes, repeat)  # last: VTK makes its own GL context current
+    if "1" in a.tables:
+        table_emphasis(ctx, str(COW), sizes, repeat)
+    if "3" in a.tables:
+        table_error(ctx, str(COW), repeat)
+    if "4" in a.tables:
+        table_savings(ctx, str(COW), repeat)
+    if "2" in a.tables:
+        table_peer(ctx, str(COW), sizes, repeat)  # last: VTK makes its own GL context current
     return 0
 
 

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
-from cave.config import Config, ConfigError, default_config_path, load_config
+from cave.config import Config, default_config_path, load_config_or_report
 from cave.screens import find_seams
 
 
@@ -59,11 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         help="configuration file (default: the bundled config/walls.yaml)",
     )
     args = parser.parse_args(argv)
-    try:
-        config = load_config(args.config)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"error: {line}")
+    config = load_config_or_report(args.config, sys.stdout)
+    if config is None:
         return 2
     print(summary(config))
     return 0

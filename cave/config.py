@@ -668,6 +668,18 @@ def load_config(path: str | Path) -> Config:
     return parse_config(data, base=path.resolve().parent, path=str(path))
 
 
+def load_config_or_report(path: str | Path, stream=None) -> Config | None:
+    """For commands: the configuration, or None after printing one ``error:`` line per problem."""
+    import sys
+
+    try:
+        return load_config(path)
+    except ConfigError as exc:
+        for line in exc.errors:
+            print(f"error: {line}", file=stream or sys.stderr)
+        return None
+
+
 def default_config_path() -> Path:
     """The bundled ``config/walls.yaml`` of this checkout."""
     return Path(__file__).resolve().parent.parent / "config" / "walls.yaml"

@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cave.config import ConfigError, default_config_path, load_config
+from cave.config import default_config_path, load_config_or_report
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -22,11 +22,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", default=str(default_config_path()), help="walls.yaml naming the walls")
     p.add_argument("--force", action="store_true", help="overwrite existing keys")
     a = p.parse_args(argv)
-    try:
-        config = load_config(a.config)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"error: {line}", file=sys.stderr)
+    config = load_config_or_report(a.config)
+    if config is None:
         return 2
     import zmq.auth
 

@@ -7,7 +7,7 @@ import logging
 import signal
 import sys
 
-from cave.config import ConfigError, default_config_path, load_config
+from cave.config import default_config_path, load_config_or_report
 from cave.tracklog import TrackLogError
 from tracking.records import LinkError
 
@@ -40,11 +40,8 @@ def parse_args(argv):
 
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
-    try:
-        config = load_config(a.config)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"error: {line}", file=sys.stderr)
+    config = load_config_or_report(a.config)
+    if config is None:
         return 2
     import zmq
 

@@ -14,6 +14,7 @@ Per frame (DESIGN §1, §4):
 
 from __future__ import annotations
 
+import collections
 import json
 import logging
 import time
@@ -71,7 +72,7 @@ class Master:
         self._stats_file = open(stats_path, "w", encoding="utf-8") if stats_path else None  # noqa: SIM115
         self.poller = zmq.Poller()
         self.poller.register(pull, zmq.POLLIN)
-        self.process_us: list[float] = []
+        self.process_us: collections.deque[float] = collections.deque(maxlen=4096)  # bounded
 
     # ------------------------------------------------------------------ incoming
     def _handle(self, data: bytes, now: float) -> None:

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import yaml
 
-from cave.config import ConfigError, default_config_path, load_config
+from cave.config import ConfigError, default_config_path, load_config, load_config_or_report
 from cave.tracklog import TrackLogError, read_header
 
 log = logging.getLogger("cave.run")
@@ -279,11 +279,8 @@ def _count_lines(path: Path) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
-    try:
-        config = load_config(a.config)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"error: {line}", file=sys.stderr)
+    config = load_config_or_report(a.config)
+    if config is None:
         return 2
     if a.every < 1 or (a.frames is not None and a.frames < 1) or a.speed <= 0:
         print("error: --every and --frames must be positive and --speed above 0", file=sys.stderr)

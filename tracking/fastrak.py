@@ -32,7 +32,7 @@ import re
 import struct
 from dataclasses import dataclass
 
-from tracking.records import ParseResult, Record, quat_from_zyx_deg, unit_quat, zyx_deg_from_quat
+from tracking.records import ParseResult, Record, quat_from_zyx_deg, scan, unit_quat, zyx_deg_from_quat
 
 BINARY_SIZES = {0: 1, 1: 2, 2: 12, 4: 12, 11: 16, 16: 2, 21: 4, 22: 1, 23: 2}
 ASCII_SIZES = {0: 1, 1: 2, 2: 21, 4: 21, 11: 28, 16: 2, 21: 14, 22: 5, 23: 8}
@@ -177,43 +177,15 @@ def _decode_at(buf, i: int, fmt: FastrakFormat, layout) -> Record | None:
     return Record(station, pos, quat, buttons, axes, device_time, chr(err))
 
 
+def _next_zero(buf, i: int) -> int:
+    j = buf.find(b"0", i)
+    return len(buf) if j < 0 else j
+
+
 def parse_fastrak(buf, fmt: FastrakFormat) -> ParseResult:
     """Decode every complete record in ``buf`` (bytes or bytearray) for output format ``fmt``."""
-    result = ParseResult()
     layout = _layout(fmt)
-    size = fmt.record_size
-    n = len(buf)
-    i = 0
-    lost = False
-    while True:
-        j = buf.find(b"0", i)
-        if j < 0:
-            result.skipped += n - i
-            if n > i and not lost:
-                result.resyncs += 1
-            i = n
-            break
-        if j > i:
-            result.skipped += j - i
-            if not lost:
-                result.resyncs += 1
-            lost = True
-            i = j
-        if n - i < size:
-            break
-        record = _decode_at(buf, i, fmt, layout)
-        if record is None:
-            if not lost:
-                result.resyncs += 1
-            lost = True
-            result.skipped += 1
-            i += 1
-            continue
-        lost = False
-        result.records.append(record)
-        i += size
-    result.consumed = i
-    return result
+    return scan(buf, fmt.record_size, _next_zero, lambda b, i: _decode_at(b, i, fmt, layout))
 
 
 def encode_fastrak(record: Record, fmt: FastrakFormat) -> bytes:

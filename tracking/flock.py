@@ -17,9 +17,10 @@ the address is in range and |q| ~ 1; otherwise the parser moves to the next byte
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
-from tracking.records import ParseResult, Record, quat_from_zyx_deg, unit_quat, zyx_deg_from_quat
+from tracking.records import ParseResult, Record, quat_from_zyx_deg, scan, unit_quat, zyx_deg_from_quat
 
 INCH = 0.0254
 POSITION_ANGLES, POSITION_QUATERNION = "position/angles", "position/quaternion"
@@ -85,39 +86,17 @@ def _decode_at(buf, i: int, fmt: FlockFormat) -> Record | None:
     return Record(station, pos, quat)
 
 
+_PHASING = re.compile(rb"[\x80-\xff]")
+
+
+def _next_phasing(buf, i: int) -> int:
+    m = _PHASING.search(buf, i)
+    return len(buf) if m is None else m.start()
+
+
 def parse_flock(buf, fmt: FlockFormat) -> ParseResult:
     """Decode every complete record in ``buf``; see the module docstring for the rules."""
-    result = ParseResult()
-    size = fmt.record_size
-    n = len(buf)
-    i = 0
-    lost = False
-    while i < n:
-        if not buf[i] & 0x80:  # not a record start: skip to the next phasing byte
-            j = i + 1
-            while j < n and not buf[j] & 0x80:
-                j += 1
-            result.skipped += j - i
-            if not lost:
-                result.resyncs += 1
-            lost = True
-            i = j
-            continue
-        if n - i < size:
-            break
-        record = _decode_at(buf, i, fmt)
-        if record is None:
-            if not lost:
-                result.resyncs += 1
-            lost = True
-            result.skipped += 1
-            i += 1
-            continue
-        lost = False
-        result.records.append(record)
-        i += size
-    result.consumed = i
-    return result
+    return scan(buf, fmt.record_size, _next_phasing, lambda b, i: _decode_at(b, i, fmt))
 
 
 def _split(word: int) -> tuple[int, int]:

@@ -45,6 +45,43 @@ class ParseResult:
     skipped: int = 0  # bytes it skipped while searching
 
 
+def scan(buf, size: int, find_start, decode) -> ParseResult:
+    """The resynchronising loop every fixed-size record parser shares.
+
+    ``find_start(buf, i)`` is the index of the next byte at or after ``i`` that can start a
+    record (``len(buf)`` if none); ``decode(buf, i)`` is the record starting at ``i`` or None
+    when an invariant fails, and then the scan moves on by one byte. An incomplete record at the
+    end is left unconsumed for the next call.
+    """
+    result = ParseResult()
+    n = len(buf)
+    i = 0
+    lost = False
+    while i < n:
+        j = find_start(buf, i)
+        if j > i:
+            result.skipped += j - i
+            result.resyncs += not lost
+            lost = True
+            i = j
+            if i >= n:
+                break
+        if n - i < size:
+            break
+        record = decode(buf, i)
+        if record is None:
+            result.resyncs += not lost
+            lost = True
+            result.skipped += 1
+            i += 1
+            continue
+        lost = False
+        result.records.append(record)
+        i += size
+    result.consumed = i
+    return result
+
+
 def quat_from_zyx_deg(az: float, el: float, roll: float) -> tuple[float, float, float, float]:
     """``Rz(az) @ Ry(el) @ Rx(roll)`` as (x, y, z, w), angles in degrees (scalar, fast)."""
     hz, hy, hx = math.radians(az) * 0.5, math.radians(el) * 0.5, math.radians(roll) * 0.5

@@ -13,7 +13,7 @@ import signal
 import sys
 import time
 
-from cave.config import ConfigError, default_config_path, load_config
+from cave.config import default_config_path, load_config_or_report
 from cave.protocol import Message, encode
 from cave.tracklog import TrackLogError, TrackLogWriter
 from tracking.records import LinkError
@@ -72,11 +72,8 @@ def parse_args(argv):
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    try:
-        config = load_config(args.config)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"error: {line}", file=sys.stderr)
+    config = load_config_or_report(args.config)
+    if config is None:
         return 2
     kind = args.source or config.tracking.source
     if kind == "replay" and not (args.log or config.tracking.log):

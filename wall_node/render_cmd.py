@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cave.config import ConfigError, default_config_path, load_config
+from cave.config import default_config_path, load_config_or_report
 from cave.meshes import MeshError
 from cave.samples import SampleError, make_sample
 from cave.tracklog import TrackLogError, iter_log
@@ -50,11 +50,8 @@ def head_sample(text: str | None):
 
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
-    try:
-        config = load_config(a.config)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"error: {line}", file=sys.stderr)
+    config = load_config_or_report(a.config)
+    if config is None:
         return 2
     from PIL import Image
 
