@@ -154,7 +154,7 @@ def table_savings(ctx, path, repeat):
     print(
         "\nTable 4. Leaving out what the scene does not need (640x512, MSAA 4; compute + draw per wall frame)"
     )
-    print(f"{'case':<44} {'ms':>7} {'vs full':>8}")
+    print(f"{'case':<52} {'ms':>7} {'vs ref':>8}   (ref: the full case above it)")
     size = (640, 512)
     full_cfg = scene_config(path, stereo="quad_buffer")
     full, _ = time_wall(ctx, full_cfg, load_scene(full_cfg), size, repeat)
@@ -189,9 +189,19 @@ def table_savings(ctx, path, repeat):
     rows.append(
         ("  160k-face torus, non-specular", time_wall(ctx, big_matte, load_scene(big_matte), size, repeat)[0])
     )
+    for label, c in (
+        ("  160k torus, specular: compute only", big_cfg),
+        ("  160k torus, non-specular: compute only", big_matte),
+    ):
+        computer = WallComputer(c, c.walls[0], load_scene(c))
+        frame = one_frame(c)
+        rows.append(
+            (label, median_ms(lambda computer=computer, frame=frame: computer.compute(0, frame), repeat))
+        )
+    compute_ref = rows[-2][1]
     for name, ms in rows:
-        ref = big_ms if name.startswith("  ") and "non-" in name else full
-        print(f"{name:<44} {ms:>7.2f} {ms / ref:>7.2f}x")
+        ref = compute_ref if "compute only" in name else big_ms if name.startswith("  ") else full
+        print(f"{name:<52} {ms:>7.2f} {ms / ref:>7.2f}x")
 
 
 def main() -> int:
