@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),
     "wall": ("wall_node.main", "one wall node: frustum, highlight classification, stereo output"),
     "keys": ("master.keys", "generate CURVE key pairs for the master and every wall"),
+    "bench": ("cave.bench", "run the benchmark scripts (core, tracking, cluster, render); they print tables"),
     "render": (
         "wall_node.render_cmd",
         "render one frame of every wall and eye to PNG, plus the unfolded preview",

@@ -226,6 +226,9 @@ class Run:
                 f"master exited with status {self.master.proc.returncode} (log: {self.master.log_path})"
             )
         for child in self.children:  # walls leave on the master's BYE; give them time, then insist
+            if child.name == "tracking server":
+                child.stop()  # it would replay to the end of the log; nobody listens any more
+                continue
             try:
                 child.proc.wait(20)
             except subprocess.TimeoutExpired:

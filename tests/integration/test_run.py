@@ -171,6 +171,34 @@ def test_ctrl_c_stops_every_child(tmp_path):
     assert children_of(tmp_path) == []
 
 
+def test_run_with_a_tracking_server_in_the_loop(tmp_path):
+    import yaml
+
+    data = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())
+    data["tracking"]["source"] = "server"
+    data["tracking"]["log"] = str(ROOT / "config" / "demo_tracklog.jsonl")
+    config = tmp_path / "walls.yaml"
+    config.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    r = cave(
+        "run",
+        "--config",
+        str(config),
+        "--renderer",
+        "null",
+        "--duration",
+        "3",
+        "--out",
+        str(out),
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "tracking from replay, publishing on tcp://127.0.0.1:" in (out / "logs" / "track.log").read_text()
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["frames"] > 10 and stats["latency_ms"]["sample_to_publish"]["n"] > 10
+    assert children_of(out) == []
+
+
 def test_bad_input_is_one_clear_line(tmp_path):
     r = cave("run", "--log", str(tmp_path / "missing.jsonl"), "--out", str(tmp_path))
     assert r.returncode == 2 and "Traceback" not in r.stderr and "cannot read the tracking log" in r.stderr

@@ -1,0 +1,36 @@
+"""``cave bench [core|tracking|cluster|render|all] [--quick]``: run the benchmark scripts.
+
+The benchmarks are scripts in ``benchmarks/`` that print tables (they are never timed tests);
+this command runs them from a checkout, one after another.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+PARTS = ("core", "tracking", "cluster", "render")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="cave bench", description="Run the benchmark scripts (they print tables)."
+    )
+    p.add_argument("part", nargs="?", default="all", choices=(*PARTS, "all"))
+    p.add_argument("--quick", action="store_true", help="smaller sizes, fewer repeats")
+    a = p.parse_args(argv)
+    folder = Path(__file__).resolve().parent.parent / "benchmarks"
+    if not folder.is_dir():
+        print(
+            f"error: no benchmarks folder at {folder} (run from a checkout of the repository)",
+            file=sys.stderr,
+        )
+        return 2
+    status = 0
+    for part in PARTS if a.part == "all" else (a.part,):
+        print(f"== benchmarks/bench_{part}.py", flush=True)
+        args = [sys.executable, str(folder / f"bench_{part}.py")] + (["--quick"] if a.quick else [])
+        status |= subprocess.call(args)
+    return status
