@@ -379,9 +379,11 @@ def _read_tracking(r: _Reader, root: dict, base: Path) -> Tracking:
         beta=r.number(fm, "beta", fp, 0.5, lo=0.0),
         d_cutoff=r.number(fm, "d_cutoff", fp, 1.0, positive=True),
     )
-    log = r.string(m, "log", p, "demo_tracklog.jsonl")
+    log = r.string(m, "log", p, "")
     if log:
         log = str((base / log).resolve()) if not Path(log).is_absolute() else log
+    else:  # no log named: the bundled demo session
+        log = str(Path(__file__).resolve().parent.parent / "config" / "demo_tracklog.jsonl")
     return Tracking(
         source=r.string(m, "source", p, "replay", SOURCES),
         port=r.string(m, "port", p, "/dev/ttyUSB0"),

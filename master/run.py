@@ -152,19 +152,21 @@ class Run:
     def plan(self, run_config: Path) -> None:
         a, c = self.a, self.config
         window = a.window
-        resolution = a.resolution or (None if window else HEADLESS_RESOLUTION)
+        resolution = a.resolution or HEADLESS_RESOLUTION
         frames_dir = self.out / "frames"
-        for wall in c.walls:
+        try:
+            width = int(resolution.lower().split("x")[0])
+        except ValueError:
+            width = 480  # the wall reports the bad --resolution itself
+        for k, wall in enumerate(c.walls):
             args = ["wall", wall.name, "--config", str(run_config), "--exit-on-bye", "--renderer", a.renderer,
                     "--presented", str(self.logs / f"presented_{wall.name}.jsonl")]  # fmt: skip
             if a.renderer == "gl":
-                args += (
-                    ["--window"]
-                    if window
-                    else ["--headless", "--out", str(frames_dir), "--every", str(a.every)]
-                )
-                if resolution:
-                    args += ["--resolution", resolution]
+                if window:  # desktop windows side by side, in the walls' order
+                    args += ["--window", "--window-at", f"{20 + k * (width + 16)},40"]
+                else:
+                    args += ["--headless", "--out", str(frames_dir), "--every", str(a.every)]
+                args += ["--resolution", resolution]
             self.children.append(Child(f"wall {wall.name}", args, self.logs / f"wall_{wall.name}.log"))
         margs = ["master", "--config", str(run_config), "--speed", str(a.speed), "--wait-walls", "120",
                  "--stats", str(self.logs / "frames.jsonl"), "--summary", str(self.logs / "summary.json")]  # fmt: skip

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import moderngl
@@ -204,9 +204,10 @@ class EyeRenderer:
         indices = item.mesh.faces[faces].astype("u4")
         gobj.emph_ibo.write(indices.tobytes())
         classes = np.where(classification.highlighted[faces], 1, 2).astype(np.uint8)
-        padded = np.zeros(gobj.classes.size[0] * gobj.classes.size[1], dtype=np.uint8)
+        rows = (len(classes) + CLASS_WIDTH - 1) // CLASS_WIDTH  # upload only the rows this pass reads
+        padded = np.zeros(rows * CLASS_WIDTH, dtype=np.uint8)
         padded[: len(classes)] = classes
-        gobj.classes.write(padded.tobytes())
+        gobj.classes.write(padded.tobytes(), viewport=(0, 0, CLASS_WIDTH, rows))
         prog = self.scene.programs["emphasis" + suffix]
         self._uniforms(prog, item, model, mvp, eye)
         gobj.classes.use(0)
@@ -384,8 +385,8 @@ class WindowOutput:
         if not self.window:
             glfw.terminate()
             if self.stereo == "quad_buffer":
-                raise RuntimeError(f"wall {wall.name}: {QUAD_BUFFER_UNAVAILABLE}")
-            raise RuntimeError(f"wall {wall.name}: the display refused an OpenGL 3.3 window of {w}x{h}")
+                raise RuntimeError(QUAD_BUFFER_UNAVAILABLE)
+            raise RuntimeError(f"the display refused an OpenGL 3.3 window of {w}x{h}")
         if monitor is None:
             glfw.set_window_pos(self.window, x, y)
         glfw.make_context_current(self.window)
@@ -456,5 +457,13 @@ def make_gl_renderer(args, config: Config, wall: Wall, items: list[SceneItem]) -
             raise ValueError(f"--resolution must look like 640x512, got {args.resolution!r}") from None
     window_mode = args.window or (wall.display == "window" and not args.headless)
     if window_mode:
+        at = getattr(args, "window_at", None)
+        if at:
+            try:
+                x, y = (int(v) for v in at.split(","))
+            except ValueError:
+                raise ValueError(f"--window-at must look like 40,60, got {at!r}") from None
+            w, h = size or wall.resolution
+            wall = replace(wall, window=(x, y, w, h))
         return GLRenderer(config, wall, items, window=WindowOutput(wall, size))
     return GLRenderer(config, wall, items, size=size, out_dir=args.out, every=args.every)

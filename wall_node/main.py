@@ -29,6 +29,9 @@ def parse_args(argv):
     )
     p.add_argument("--window", action="store_true", help="open a window whatever the wall's display says")
     p.add_argument("--resolution", help="override the wall's resolution, WxH (previews, tests)")
+    p.add_argument(
+        "--window-at", metavar="X,Y", help="with --window: a desktop window at X,Y instead of full screen"
+    )
     p.add_argument("--out", help="folder for PNG images of presented frames (headless)")
     p.add_argument("--every", type=int, default=1, help="write every K-th presented frame")
     p.add_argument("--presented", help="log each presented frame number here (JSON Lines)")
