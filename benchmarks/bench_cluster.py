@@ -101,8 +101,11 @@ def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float):
     return rows, latencies, (len(rows) - 1) / elapsed, time.monotonic() - t0
 
 
-def loopback_rtt(n=2000):
-    """Round trip of one small ZeroMQ message to an echo process and back (PUSH/PULL pairs)."""
+def loopback_rtt(n=2000, gap_s=0.0):
+    """Round trip of one small ZeroMQ message to an echo process and back (PUSH/PULL pairs).
+
+    ``gap_s`` idles between pings (1/60 s: both processes sleep between frames, as walls do).
+    """
     a, b = free_port(), free_port()
     echo = (
         "import zmq,sys\nc=zmq.Context()\ni=c.socket(zmq.PULL);i.connect(sys.argv[1])\n"
@@ -114,7 +117,10 @@ def loopback_rtt(n=2000):
     out.bind(f"tcp://127.0.0.1:{a}")
     back.bind(f"tcp://127.0.0.1:{b}")
     rtts = []
+    idle = zmq.Poller()
     for k in range(n + 100):
+        if gap_s:
+            idle.poll(int(gap_s * 1000))  # nothing registered: a bounded idle wait
         t = time.perf_counter()
         out.send(b"x" * 64)
         back.recv()
@@ -166,11 +172,14 @@ def main() -> int:
     frames = 300 if a.quick else 1200
     tmp = Path(tempfile.mkdtemp(prefix="cave-bench-"))
     rtt = loopback_rtt(500 if a.quick else 3000)
+    paced = loopback_rtt(150 if a.quick else 600, gap_s=1 / 60)
     print("\nTable 1. Bare ZeroMQ loopback round trip (64-byte message to an echo process and back)")
-    print(f"{'p50 us':>8} {'p99 us':>8}\n{pct(rtt, 0.5):>8.0f} {pct(rtt, 0.99):>8.0f}")
+    print(f"{'pacing':<22} {'p50 us':>8} {'p99 us':>8}")
+    print(f"{'back to back':<22} {pct(rtt, 0.5):>8.0f} {pct(rtt, 0.99):>8.0f}")
+    print(f"{'one per 1/60 s':<22} {pct(paced, 0.5):>8.0f} {pct(paced, 0.99):>8.0f}")
     print(f"\nTable 2. Synchronisation at 60 Hz, null renderers, {frames} frames")
     print(f"{'walls':>5} {'master us p50':>14} {'p99':>6} {'FRAME->wall us p50':>19} {'p99':>6} "
-          f"{'barrier us p50':>15} {'p99':>7} {'p99 / loopback p99':>19} {'late':>5}")  # fmt: skip
+          f"{'barrier us p50':>15} {'p99':>7} {'p99 / paced loopback p99':>25} {'late':>5}")  # fmt: skip
     for n in (3, 8):
         rows, lat, _, _ = run_cluster(tmp, n, frames, 60.0)
         waits = [r["barrier_wait_ms"] * 1e3 for r in rows]
@@ -178,7 +187,7 @@ def main() -> int:
         master_us = _master_times(rows)
         print(f"{n:>5} {pct(master_us, 0.5):>14.0f} {pct(master_us, 0.99):>6.0f} {pct(lat, 0.5):>19.0f} "
               f"{pct(lat, 0.99):>6.0f} {pct(waits, 0.5):>15.0f} {pct(waits, 0.99):>7.0f} "
-              f"{pct(waits, 0.99) / pct(rtt, 0.99):>18.1f}x {late:>5}")  # fmt: skip
+              f"{pct(waits, 0.99) / pct(paced, 0.99):>24.1f}x {late:>5}")  # fmt: skip
     rows, _, fps, _ = run_cluster(tmp, 3, frames, 1000.0)
     print("\nTable 3. Highest frame rate the synchronisation alone sustains (3 walls, frame_rate 1000)")
     print(f"{'frames':>7} {'fps':>8} {'barrier p50 us':>15}")
