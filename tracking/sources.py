@@ -248,6 +248,8 @@ def open_source(
     if kind == "dtrack":
         from tracking.dtrack import DTrackReceiver
 
+        if port and not (port.isdigit() and 0 < int(port) < 65536):
+            raise ValueError(f"DTrack --port must be a UDP port number (1-65535), got {port!r}")
         udp = int(port) if port else t.udp_port
         return CalibratedSource(RecordSource(DTrackReceiver(udp), roles), calibration, filters)
     if kind == "vrpn":
