@@ -38,6 +38,7 @@ QUAD_BUFFER_UNAVAILABLE = (
     "offers none; set the wall's stereo to frame_sequential, side_by_side or mono"
 )
 GL_BACK_LEFT, GL_BACK_RIGHT, GL_BACK = 0x0402, 0x0403, 0x0405
+GL_COLOR_BUFFER_BIT, GL_DEPTH_BUFFER_BIT = 0x4000, 0x0100
 
 
 def standalone_context() -> moderngl.Context:
@@ -393,9 +394,12 @@ class WindowOutput:
         glfw.swap_interval(1)  # vsync: frame-sequential stereo depends on it
         self.ctx = moderngl.create_context(require=330)
         self.size = glfw.get_framebuffer_size(self.window)
-        self._draw_buffer = None
-        if self.stereo == "quad_buffer":
-            self._draw_buffer = ctypes.CDLL("libGL.so.1").glDrawBuffer
+        self._gl = None
+        if self.stereo == "quad_buffer":  # raw GL: select GL_BACK_LEFT / GL_BACK_RIGHT and clear it
+            self._gl = ctypes.CDLL("libGL.so.1")
+            self._gl.glDrawBuffer.argtypes = [ctypes.c_uint]
+            self._gl.glClear.argtypes = [ctypes.c_uint]
+            self._gl.glClearColor.argtypes = [ctypes.c_float] * 4
         self.shown: list[str] = []  # the eye(s) drawn per swap, for tests
 
     def draw(self, r: GLRenderer, wf: WallFrame, bg) -> None:
@@ -404,11 +408,15 @@ class WindowOutput:
         screen = self.ctx.screen
         screen.use()
         if self.stereo == "quad_buffer":
+            # no moderngl framebuffer call between glDrawBuffer and the draw: it could rebind
+            # the default framebuffer's draw buffers behind our back
+            gl = self._gl
             for eye, buffer in (("left", GL_BACK_LEFT), ("right", GL_BACK_RIGHT)):
-                self._draw_buffer(buffer)
-                screen.clear(*bg, 1.0, depth=1.0)
+                gl.glDrawBuffer(buffer)
+                gl.glClearColor(*bg, 1.0)
+                gl.glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT)
                 r.draw_eye_into_viewport(wf, eyes[eye], (0, 0, w, h))
-            self._draw_buffer(GL_BACK)
+            gl.glDrawBuffer(GL_BACK)
             self.shown.append("left+right")
         elif self.stereo == "side_by_side":
             screen.clear(*bg, 1.0, depth=1.0)
