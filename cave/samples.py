@@ -56,7 +56,7 @@ def make_sample(t, sensor, pos, quat=(0.0, 0.0, 0.0, 1.0), buttons=0, axes=()) -
     """Build a validated sample from any numeric sequences (quaternion renormalised)."""
     q = np.asarray(quat, dtype=np.float64)
     n = float(np.linalg.norm(q))
-    if math.isfinite(n) and abs(n - 1.0) <= UNIT_TOLERANCE and n > 0:
+    if math.isfinite(n) and 1e-12 < abs(n - 1.0) <= UNIT_TOLERANCE:  # unit already: keep it exactly
         q = q / n
     return TrackerSample(
         float(t),

@@ -56,16 +56,11 @@ class TrackLogWriter:
         self._file.flush()
 
     def write(self, s: TrackerSample) -> None:
+        """One line; floats keep Python's shortest exact repr, so reading gives the same sample."""
         self._write(
-            {
-                "t": round(s.t, 9),
-                "sensor": s.sensor,
-                "pos": [round(v, 9) for v in s.pos],
-                "quat": [round(v, 12) for v in s.quat],
-                "buttons": s.buttons,
-                "axes": list(s.axes),
-            }
-        )
+            {"t": s.t, "sensor": s.sensor, "pos": list(s.pos), "quat": list(s.quat), "buttons": s.buttons,
+             "axes": list(s.axes)}
+        )  # fmt: skip
         self.count += 1
 
     def close(self) -> None:

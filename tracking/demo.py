@@ -109,11 +109,15 @@ def truth(t: float) -> dict[str, TrackerSample]:
 
 
 def _noisy(s: TrackerSample, rng: np.random.Generator) -> TrackerSample:
+    """The sample as a tracker reports it: noise added, then rounded (1 um, 1e-9 s, 1e-9)."""
     pos = np.asarray(s.pos) + rng.normal(0.0, POSITION_NOISE_M, 3)
     axis = rng.normal(size=3)
     angle = rng.normal(0.0, ORIENTATION_NOISE_RAD)
     quat = quat_normalize(quat_multiply(quat_from_axis_angle(axis, angle), s.quat))
-    return TrackerSample(s.t, s.sensor, tuple(pos.tolist()), tuple(quat.tolist()), s.buttons, s.axes)
+    quat = quat_normalize(np.round(quat, 9))
+    return TrackerSample(
+        round(s.t, 9), s.sensor, tuple(np.round(pos, 6).tolist()), tuple(quat.tolist()), s.buttons, s.axes
+    )
 
 
 def generate(seconds: float = 30.0, rate: float = 120.0, seed: int = 7):

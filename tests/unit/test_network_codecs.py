@@ -117,3 +117,37 @@ def test_vrpn_messages_map_names_and_decode_pos_quat():
 def test_vrpn_impossible_length_is_an_error():
     with pytest.raises(VrpnError):
         parse_messages(struct.pack(">IiiiiI", 3, 0, 0, 0, 0, 0))
+
+
+def test_vrpn_fuzz_raises_only_its_error_and_yields_only_valid_records():
+    rng = random.Random(5)
+    good = encode_description(0, SENDER_DESCRIPTION, "Tracker0") + encode_description(
+        7, TYPE_DESCRIPTION, POS_QUAT_TYPE
+    )
+    good += b"".join(
+        encode_pos_quat(0, 7, k % 3, (0.1 * k, 1.6, 0.0), (0.0, 0.0, 0.6, 0.8)) for k in range(1500)
+    )
+    streams = [bytes(rng.randrange(256) for _ in range(100_000))]
+    for _ in range(20):
+        data = bytearray(good)
+        for _ in range(30):
+            data[rng.randrange(len(data))] = rng.randrange(256)
+        streams.append(bytes(data))
+    total = 0
+    for stream in streams:
+        tracker = VrpnTracker("Tracker0")
+        buf = stream
+        try:
+            msgs, used = parse_messages(buf)
+        except VrpnError:
+            continue
+        assert 0 <= used <= len(buf)
+        for m in msgs:
+            try:
+                r = tracker.handle(m)
+            except VrpnError:
+                continue
+            if r is not None:
+                total += 1
+                assert r.station >= 1 and abs(np.linalg.norm(r.quat) - 1) < 1e-9 and np.isfinite(r.pos).all()
+    assert sum(len(s) for s in streams) >= 100_000 and total > 1000

@@ -23,11 +23,7 @@ def test_log_round_trip_is_identical(tmp_path):
             w.write(s)
     back, problems = read_log(p)
     assert problems.lines == []
-    assert len(back) == 50
-    for a, b in zip(samples(), back):
-        assert a.sensor == b.sensor and a.buttons == b.buttons and a.axes == b.axes
-        assert a.t == pytest.approx(b.t, abs=1e-9) and np.allclose(a.pos, b.pos, atol=1e-9)
-        assert np.allclose(a.quat, b.quat, atol=1e-11)
+    assert back == samples()  # identical, to the last bit
 
 
 def test_torn_last_line_is_reported_and_every_earlier_line_kept(tmp_path):
