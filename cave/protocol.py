@@ -15,6 +15,9 @@ Header (``<4sBBHQd``)::
 Bodies (all little-endian; ``str`` = u8 byte length + UTF-8, at most 64 bytes, printable)::
 
     HELLO   str name, u8 role (1 wall, 2 tracker, 3 monitor)
+            flags bit0 (walls): the wall already receives the master's messages, so it can
+            take part in the barrier; the master sends HELLO "master" as a heartbeat while it
+            waits for walls
     BYE     str name
     SWAP    (empty)
     READY   u32 digest, f64 render_ms, str wall name, u16 n_entries, then per entry:
@@ -57,6 +60,7 @@ MAX_NAME = 64
 MAX_OBJECTS = 1024
 MAX_AXES = 16
 READY_KEPT_FRUSTUM, READY_STALE = 1, 2
+HELLO_RECEIVING = 1
 SUPPRESSED = ("none", "left", "right")
 
 _FRAME_FIXED = struct.Struct("<d3d4d3d3d3d4dIBBH")

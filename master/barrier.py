@@ -41,6 +41,7 @@ class Barrier:
         self.timeout_s = timeout_s
         self.live: set[str] = set()
         self.dropped: set[str] = set()
+        self.connected: set[str] = set()  # said HELLO, not yet receiving
         self.frame = -1
         self._opened = 0.0
         self._waiting: set[str] = set()
@@ -49,8 +50,17 @@ class Barrier:
         self._entries: dict[str, tuple] = {}
         self._rejoined: list[str] = []
 
-    def join(self, name: str) -> None:
-        """A HELLO: the wall takes part from the next frame on."""
+    def join(self, name: str, receiving: bool = True) -> None:
+        """A HELLO. A wall that already receives frames takes part from the next frame on; one
+        that does not yet (its subscription may still be connecting) is only registered, and
+        joins with its first READY: waiting for it would cost a barrier timeout."""
+        if name not in self.known or name in self.live:
+            return
+        if not receiving:
+            if name not in self.connected:
+                self.connected.add(name)
+                log.info("wall %s connected; it joins the barrier once it receives frames", name)
+            return
         if name in self.known and name not in self.live:
             self.live.add(name)
             if name in self.dropped:
@@ -66,8 +76,21 @@ class Barrier:
         self._arrivals, self._render, self._entries = {}, {}, {}
 
     def ready(self, frame: int, body: Ready, now: float) -> bool:
-        """Record a READY; False if it is for another frame or from an unknown wall."""
-        if frame != self.frame or body.name not in self.known or body.name in self._arrivals:
+        """Record a READY; False if it is for another frame or from an unknown wall.
+
+        A READY for a recent frame from a wall outside the barrier proves it receives frames and
+        answers: it takes part from the next frame on.
+        """
+        if body.name not in self.known:
+            return False
+        if frame != self.frame:
+            if body.name not in self.live and self.frame - 3 <= frame < self.frame:
+                self.live.add(body.name)
+                self.dropped.discard(body.name)
+                self._rejoined.append(body.name)
+                log.info("wall %s is back (READY for frame %d)", body.name, frame)
+            return False
+        if body.name in self._arrivals:
             return False
         self._arrivals[body.name] = now - self._opened
         self._render[body.name] = body.render_ms

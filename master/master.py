@@ -28,9 +28,12 @@ from cave.config import Config
 from cave.protocol import (
     BYE,
     HELLO,
+    HELLO_RECEIVING,
     READY,
+    ROLE_MONITOR,
     Bye,
     Frame,
+    Hello,
     Message,
     ProtocolError,
     Swap,
@@ -83,7 +86,7 @@ class Master:
             log.warning("bad message from a wall ignored (%s); %d so far", exc, self.stats.bad_messages)
             return
         if m.kind == HELLO:
-            self.barrier.join(m.body.name)
+            self.barrier.join(m.body.name, bool(m.flags & HELLO_RECEIVING))
         elif m.kind == READY:
             self.barrier.ready(m.frame, m.body, now)
         elif m.kind == BYE:
@@ -105,6 +108,8 @@ class Master:
         """Wait until every configured wall said HELLO (or the timeout); returns the missing."""
         deadline = self.clock() + timeout
         while set(self.barrier.known) - self.barrier.live and self.clock() < deadline:
+            # a heartbeat the walls can receive: they answer HELLO flagged "receiving"
+            self.pub.send(encode(Message(Hello("master", ROLE_MONITOR), send_time=self.clock())))
             self.drain(min(0.1, max(0.0, deadline - self.clock())))
         return sorted(set(self.barrier.known) - self.barrier.live)
 

@@ -25,6 +25,7 @@ from cave.config import Config
 from cave.protocol import (
     BYE,
     FRAME,
+    HELLO_RECEIVING,
     READY_KEPT_FRUSTUM,
     SWAP,
     Bye,
@@ -74,6 +75,7 @@ class WallNode:
         self.stale_frames = 0
         self.presented = 0
         self.state = "starting"
+        self.last_message_at = -1e9  # when the subscription last delivered anything
         self._log = open(presented_log, "w", encoding="utf-8") if presented_log else None  # noqa: SIM115
         self._rendered_t = 0.0
         self._latency = 0.0
@@ -103,8 +105,13 @@ class WallNode:
             self._log.write(json.dumps(row) + "\n")
             self._log.flush()
 
+    @property
+    def receiving(self) -> bool:
+        """Whether the master's messages reached this wall within the last second."""
+        return self.clock() - self.last_message_at < 1.0
+
     def hello(self) -> None:
-        self._send(Hello(self.name))
+        self._send(Hello(self.name), flags=HELLO_RECEIVING if self.receiving else 0)
         self.last_hello = self.clock()
 
     def _frame(self, m: Message, received: float) -> None:
@@ -144,6 +151,10 @@ class WallNode:
                 break
             try:
                 batch.append(decode(data))
+                fresh = not self.receiving
+                self.last_message_at = self.clock()
+                if fresh:
+                    self.hello()  # receiving (again): now the master may count on this wall
             except ProtocolError as exc:
                 self.bad_messages += 1
                 log.warning("wall %s: bad message ignored (%s); %d so far", self.name, exc, self.bad_messages)

@@ -63,3 +63,24 @@ def test_grab_keeps_the_offset_and_release_drops():
     kept = o.position.copy()
     s.update_wand(None, wand + [1, 1, 1], q, 0)
     assert o.position == pytest.approx(kept)  # released: stays
+
+
+def test_a_wall_that_does_not_receive_yet_is_not_waited_for_and_joins_with_its_first_ready():
+    b = Barrier(["left", "front"], timeout_s=0.2)
+    b.join("left")
+    b.join("front", receiving=False)  # its subscription may still be connecting
+    assert b.live == {"left"} and "front" in b.connected
+    b.open(7, 0.0)
+    b.ready(7, Ready("left", 0, 1), 0.01)
+    assert b.complete(0.01)  # front is not waited for
+    b.close(0.01)
+    b.open(8, 0.02)
+    assert not b.ready(7, Ready("front", 0, 1), 0.03)  # a late READY does not count for frame 8...
+    assert "front" in b.live  # ...but proves front receives: it takes part from the next frame
+    b.ready(8, Ready("left", 0, 1), 0.03)
+    r = b.close(0.03)
+    assert r.late == [] and r.rejoined == ["front"]
+    b.open(9, 0.04)
+    b.ready(9, Ready("left", 0, 1), 0.05)
+    assert not b.complete(0.05)  # now front is waited for
+    assert not b.ready(1, Ready("front", 0, 1), 0.06)  # a READY from long ago proves nothing new
