@@ -76,7 +76,8 @@ def test_killed_wall_is_dropped_and_rejoins_after_restart(procs, tmp_path):
     after = [s["barrier_wait_ms"] for s in stats[k + 1 : k + 30]]
     assert max(after) < 200  # the others go on without waiting for the dead wall
     back = [s for s in stats if s["rejoined"] == ["left"]]
-    assert back and all("left" in s["ready_ms"] for s in stats[stats.index(back[0]) :])
+    # back in: from the frame after its return, every barrier includes it again
+    assert back and all("left" in s["ready_ms"] for s in stats[stats.index(back[0]) + 1 :])
     front = {r["frame"] for r in presented(tmp_path, "front")}
     rejoined = [r["frame"] for r in presented(tmp_path, "left", "2")]
     assert rejoined and set(rejoined) <= front and max(front) == 419
