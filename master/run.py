@@ -76,6 +76,8 @@ def parse_args(argv):
     view.add_argument(
         "--headless", action="store_true", help="render offscreen (the default without a display)"
     )
+    p.add_argument("--stereo", choices=("quad_buffer", "frame_sequential", "side_by_side", "mono"),
+                   help="override every wall's stereo mode for this run (desktops: --window --stereo side_by_side)")  # fmt: skip
     p.add_argument(
         "--on-crash", choices=("stop", "restart"), default="stop", help="what to do when a child crashes"
     )
@@ -127,6 +129,9 @@ class Run:
             raw["cluster"]["barrier_timeout_ms"] = RUN_BARRIER_MS  # software GL, many walls on few cores
         raw["cluster"]["master"] = f"tcp://127.0.0.1:{free_port()}"
         raw["cluster"]["ready"] = f"tcp://127.0.0.1:{free_port()}"
+        if self.a.stereo:
+            for wall in raw.get("walls", []) or []:
+                wall["stereo"] = self.a.stereo
         raw.setdefault("tracking", {})
         self.log_path = str(Path(self.a.log).resolve()) if self.a.log else self.config.tracking.log
         raw["tracking"]["log"] = self.log_path
