@@ -360,7 +360,8 @@ class GLRenderer:
 class WindowOutput:
     """A glfw window for one wall, with the wall's stereo mode."""
 
-    def __init__(self, wall: Wall, size: tuple[int, int] | None = None, fullscreen: bool | None = None):
+    def __init__(self, wall: Wall, size: tuple[int, int] | None = None, fullscreen: bool | None = None,
+                 msaa: int = 0):  # fmt: skip
         import glfw
 
         self.glfw, self.wall, self.stereo = glfw, wall, wall.stereo
@@ -373,6 +374,7 @@ class WindowOutput:
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
         glfw.window_hint(glfw.STEREO, self.stereo == "quad_buffer")
+        glfw.window_hint(glfw.SAMPLES, msaa if msaa > 1 else 0)
         monitor = None
         if fullscreen if fullscreen is not None else wall.window is None:
             monitors = glfw.get_monitors() or []
@@ -473,5 +475,5 @@ def make_gl_renderer(args, config: Config, wall: Wall, items: list[SceneItem]) -
                 raise ValueError(f"--window-at must look like 40,60, got {at!r}") from None
             w, h = size or wall.resolution
             wall = replace(wall, window=(x, y, w, h))
-        return GLRenderer(config, wall, items, window=WindowOutput(wall, size))
+        return GLRenderer(config, wall, items, window=WindowOutput(wall, size, msaa=config.render.msaa))
     return GLRenderer(config, wall, items, size=size, out_dir=args.out, every=args.every)
