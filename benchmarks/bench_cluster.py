@@ -26,7 +26,7 @@ import zmq
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from tests.integration.helpers import free_port  # noqa: E402
+from master.net import free_port  # noqa: E402
 
 
 def pct(values, q):

@@ -61,14 +61,18 @@ class Barrier:
                 self.connected.add(name)
                 log.info("wall %s connected; it joins the barrier once it receives frames", name)
             return
-        if name in self.known and name not in self.live:
+        if name in self.dropped:
+            self._admit(name, "HELLO")
+        else:
             self.live.add(name)
-            if name in self.dropped:
-                self.dropped.discard(name)
-                self._rejoined.append(name)
-                log.info("wall %s is back (HELLO)", name)
-            else:
-                log.info("wall %s joined", name)
+            log.info("wall %s joined", name)
+
+    def _admit(self, name: str, why: str) -> None:
+        """Take a wall (back) into the barrier: it is waited for from the next frame on."""
+        self.live.add(name)
+        self.dropped.discard(name)
+        self._rejoined.append(name)
+        log.info("wall %s is back (%s)", name, why)
 
     def open(self, frame: int, now: float) -> None:
         self.frame, self._opened = frame, now
@@ -85,10 +89,7 @@ class Barrier:
             return False
         if frame != self.frame:
             if body.name not in self.live and self.frame - 3 <= frame < self.frame:
-                self.live.add(body.name)
-                self.dropped.discard(body.name)
-                self._rejoined.append(body.name)
-                log.info("wall %s is back (READY for frame %d)", body.name, frame)
+                self._admit(body.name, f"READY for frame {frame}")
             return False
         if body.name in self._arrivals:
             return False
@@ -96,10 +97,7 @@ class Barrier:
         self._render[body.name] = body.render_ms
         self._entries[body.name] = body.entries
         if body.name not in self.live:
-            self.live.add(body.name)
-            self.dropped.discard(body.name)
-            self._rejoined.append(body.name)
-            log.info("wall %s is back (READY for frame %d)", body.name, frame)
+            self._admit(body.name, f"READY for frame {frame}")
         return True
 
     def complete(self, now: float) -> bool:

@@ -47,6 +47,15 @@ def _load(path: Path, secret: bool):
     return public, private
 
 
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that is free on ``host`` now (for local runs and tests)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
 def master_key_path(cluster: Cluster) -> Path:
     return Path(cluster.security.master_key + ".key")
 

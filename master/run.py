@@ -28,27 +28,20 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
 from cave.config import ConfigError, default_config_path, load_config, load_config_or_report
 from cave.tracklog import TrackLogError, read_header
+from master.net import free_port
 
 log = logging.getLogger("cave.run")
 HEADLESS_RESOLUTION = "480x384"
 #: Offscreen runs share this machine's cores among all walls (and often render in software):
 #: the barrier waits this long before it leaves a wall out, instead of a real CAVE's 200 ms.
 RUN_BARRIER_MS = 2000.0
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def parse_args(argv):
@@ -92,7 +85,6 @@ class Child:
     log_path: Path
     proc: subprocess.Popen | None = None
     restarts: int = 0
-    exit_codes: list[int] = field(default_factory=list)
 
     def start(self, env) -> None:
         f = self.log_path.open("a", encoding="utf-8")
@@ -196,7 +188,7 @@ class Run:
             child.start(env)
         self.master.start(env)
         start = time.monotonic()
-        total = self.expected_frames()
+        total_s = self.expected_seconds()
         tty = sys.stdout.isatty()
         last_report = 0.0
         while True:
@@ -206,7 +198,6 @@ class Run:
             for child in self.children:
                 rc = child.proc.poll()
                 if rc is not None and code is None:
-                    child.exit_codes.append(rc)
                     if rc != 0 and self.a.on_crash == "restart" and child.restarts < 5:
                         log.warning("%s exited with status %d; restarting it", child.name, rc)
                         child.restarts += 1
@@ -219,7 +210,7 @@ class Run:
             now = time.monotonic()
             if now - last_report >= (0.5 if tty else 5.0):
                 last_report = now
-                self.progress(now - start, total, tty)
+                self.progress(now - start, total_s, tty)
             try:
                 self.master.proc.wait(0.2)
             except subprocess.TimeoutExpired:
@@ -250,24 +241,23 @@ class Run:
                 self.failed.append(f"{child.name} exited with status {rc} (log: {child.log_path})")
         return 0 if not self.failed else 1
 
-    def expected_frames(self) -> float:
+    def expected_seconds(self) -> float:
+        """How long the run should take (nan when unknown; --frames runs estimate from fps)."""
+        if self.a.duration:
+            return self.a.duration
         if self.a.frames:
-            return float(self.a.frames)
-        seconds = self.a.duration
-        if seconds is None:
-            header = read_header(self.log_path)
-            seconds = float(header.get("seconds", math.nan)) / max(self.a.speed, 1e-9)
-        return seconds * self.config.cluster.frame_rate
+            return math.nan
+        header = read_header(self.log_path)
+        return float(header.get("seconds", math.nan)) / self.a.speed
 
-    def progress(self, elapsed: float, total: float, tty: bool) -> None:
+    def progress(self, elapsed: float, total_s: float, tty: bool) -> None:
         frames = _count_lines(self.logs / "frames.jsonl")
         fps = frames / elapsed if elapsed > 0 else 0.0
         left = ""
-        if math.isfinite(total) and fps > 0 and self.a.frames:
-            left = f", {max(0.0, (total - frames) / fps):.0f} s left"
-        elif self.a.duration or math.isfinite(total):
-            seconds = self.a.duration or total / self.config.cluster.frame_rate
-            left = f", {max(0.0, seconds - elapsed):.0f} s left"
+        if self.a.frames and fps > 0:
+            left = f", {max(0.0, (self.a.frames - frames) / fps):.0f} s left"
+        elif math.isfinite(total_s):
+            left = f", {max(0.0, total_s - elapsed):.0f} s left"
         text = f"cave run: {frames} frames, {fps:.1f} fps, {elapsed:.0f} s{left}"
         if tty:
             print("\r" + text.ljust(70), end="", flush=True)

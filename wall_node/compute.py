@@ -108,17 +108,20 @@ class WallComputer:
             raise ValueError(
                 f"FRAME has {len(frame.objects)} objects, this wall's scene has {len(self.scene)}"
             )
+        bounds = []  # (model, bounding-sphere centre, radius) in the CAVE frame, once per frame
+        for item, state in zip(self.scene, frame.objects):
+            model = state.matrix
+            centre = model[:3, :3] @ np.asarray(item.centre) + model[:3, 3]
+            scale = float(np.linalg.norm(model[:3, :3], axis=0).max())  # the largest axis scale
+            bounds.append((model, centre, item.radius * scale))
         eyes = []
         for eye in self.wall.eyes:
             position = frame.eye(eye)
             result = self.trackers[eye].update(position)
             planes = frustum_planes(result.projection, result.view)
             visible, classes = [], []
-            for item, state in zip(self.scene, frame.objects):
-                model = state.matrix
-                centre = model[:3, :3] @ np.asarray(item.centre) + model[:3, 3]
-                scale = float(np.linalg.norm(model[:3, :3], axis=0).max())  # the largest axis scale
-                seen = sphere_visible(planes, centre, item.radius * scale)
+            for item, (model, centre, radius) in zip(self.scene, bounds):
+                seen = sphere_visible(planes, centre, radius)
                 visible.append(seen)
                 if seen and item.specular:
                     classes.append(classify(item.prepared, model, item.spec.material, lights, position,

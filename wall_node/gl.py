@@ -172,45 +172,58 @@ class EyeRenderer:
             classification = ev.classes[i]
             suppressed = state.suppressed == ev.eye
             suffix = "_vertex" if self.per_vertex else ""
-            base = self.scene.programs[("suppress" if suppressed else "plain") + suffix]
-            self._uniforms(base, item, model, mvp, eye)
+            values = self._object_uniforms(item, model, mvp, eye)
+            name = ("suppress" if suppressed else "plain") + suffix
+            self._apply(self.scene.programs[name], values)
             ctx.depth_func = "<"
-            gobj.vaos[("suppress" if suppressed else "plain") + suffix].render()
+            gobj.vaos[name].render()
             if self.emphasis and classification is not None:
-                self._emphasis_pass(gobj, item, classification, model, mvp, eye, suppressed, suffix)
+                self._emphasis_pass(gobj, item, classification, values, suppressed, suffix)
             self.draws[(ev.eye, i)] = self.draws.get((ev.eye, i), 0) + 1
             drawn += 1
         ctx.depth_func = "<"
         return drawn
 
-    def _uniforms(self, prog, item, model, mvp, eye) -> None:
+    def _object_uniforms(self, item, model, mvp, eye) -> dict:
+        """The uniforms both passes share, computed once per object and eye."""
         rel = model.copy()
         rel[:3, 3] -= eye
-        prog["mvp"].write(_mat4(mvp))
-        prog["model_rel"].write(_mat4(rel))
         normal = np.linalg.inv(model[:3, :3]).T
-        prog["normal_matrix"].write(np.ascontiguousarray(normal.T, dtype="f4").tobytes())
-        prog["n_lights"].value = self.n_lights
-        prog["light_pos"].write((self._light_pos - eye).astype("f4").tobytes())
-        prog["light_int"].write(self._light_int.tobytes())
         m = item.spec.material
-        prog["kd"].value, prog["ks"].value, prog["ka"].value = m.diffuse, m.specular, m.ambient
-        prog["shininess"].value = m.shininess
+        return {
+            "mvp": _mat4(mvp),
+            "model_rel": _mat4(rel),
+            "normal_matrix": np.ascontiguousarray(normal.T, dtype="f4").tobytes(),
+            "light_pos": (self._light_pos - eye).astype("f4").tobytes(),
+            "light_int": self._light_int.tobytes(),
+            "n_lights": self.n_lights,
+            "kd": m.diffuse,
+            "ks": m.specular,
+            "ka": m.ambient,
+            "shininess": m.shininess,
+        }
 
-    def _emphasis_pass(self, gobj, item, classification, model, mvp, eye, suppressed, suffix) -> None:
+    @staticmethod
+    def _apply(prog, values: dict) -> None:
+        for key, value in values.items():
+            if isinstance(value, bytes):
+                prog[key].write(value)
+            else:
+                prog[key].value = value
+
+    def _emphasis_pass(self, gobj, item, classification, values, suppressed, suffix) -> None:
         """Redraw only the highlighted and neighbour faces, at equal depth, with the emphasis."""
         faces = np.flatnonzero(classification.highlighted | classification.neighbour)
         if len(faces) == 0:
             return
-        indices = item.mesh.faces[faces].astype("u4")
-        gobj.emph_ibo.write(indices.tobytes())
+        gobj.emph_ibo.write(item.mesh.faces[faces].astype("u4").tobytes())
         classes = np.where(classification.highlighted[faces], 1, 2).astype(np.uint8)
         rows = (len(classes) + CLASS_WIDTH - 1) // CLASS_WIDTH  # upload only the rows this pass reads
         padded = np.zeros(rows * CLASS_WIDTH, dtype=np.uint8)
         padded[: len(classes)] = classes
         gobj.classes.write(padded.tobytes(), viewport=(0, 0, CLASS_WIDTH, rows))
         prog = self.scene.programs["emphasis" + suffix]
-        self._uniforms(prog, item, model, mvp, eye)
+        self._apply(prog, values)
         gobj.classes.use(0)
         prog["face_class"].value = 0
         prog["class_width"].value = CLASS_WIDTH
@@ -288,7 +301,6 @@ class GLRenderer:
             self.targets = {eye: OffscreenTarget(self.ctx, self.size, self.msaa) for eye in wall.eyes}
         self.last: WallFrame | None = None
         self.eye_passes = 0
-        self.written: list[Path] = []
 
     # ------------------------------------------------------------------ drawing
     def render(self, wf: WallFrame) -> None:
@@ -342,7 +354,6 @@ class GLRenderer:
             path = folder / f"frame{number:06d}_{eye}.png"
             Image.fromarray(self.image(eye)).save(path, compress_level=1)
             paths.append(path)
-        self.written += paths
         return paths
 
     def waiting(self, text: str) -> None:

@@ -23,19 +23,19 @@ class Renderer(Protocol):
 
 
 class NullRenderer:
-    """Draws nothing; remembers what it was asked to draw and present (cluster tests)."""
+    """Draws nothing; counts what it was asked to draw and present (cluster tests)."""
 
     def __init__(self):
-        self.presented: list[int] = []
-        self.rendered: list[int] = []
+        self.rendered = 0
+        self.presented = 0
         self.waiting_text = ""
 
     def render(self, wf: WallFrame) -> None:
-        self.rendered.append(wf.number)
+        self.rendered += 1
         self.waiting_text = ""
 
     def present(self, number: int) -> None:
-        self.presented.append(number)
+        self.presented += 1
 
     def waiting(self, text: str) -> None:
         self.waiting_text = text
