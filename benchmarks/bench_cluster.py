@@ -26,7 +26,7 @@ import zmq
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from master.net import free_port  # noqa: E402
+from cluster.sockets import free_port  # noqa: E402
 
 
 def pct(values, q):
@@ -66,7 +66,7 @@ def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float):
             [
                 sys.executable,
                 "-m",
-                "cave.cli",
+                "tools.cli",
                 "wall",
                 n,
                 "--config",
@@ -85,7 +85,7 @@ def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float):
     ]
     stats = tmp / f"stats{n_walls}.jsonl"
     t0 = time.monotonic()
-    subprocess.run([sys.executable, "-m", "cave.cli", "master", "--config", str(config), "--frames", str(frames),
+    subprocess.run([sys.executable, "-m", "tools.cli", "master", "--config", str(config), "--frames", str(frames),
                     "--wait-walls", "30", "--stats", str(stats)], cwd=ROOT, env=env, stderr=subprocess.DEVNULL,
                    check=True, timeout=600)  # fmt: skip
     for w in walls:
@@ -137,10 +137,10 @@ def master_memory(tmp: Path, seconds: float):
     """Master RSS while one of three walls is stopped (SIGSTOP: it never reads again)."""
     config = config_for(tmp, 3, 60.0)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    walls = [subprocess.Popen([sys.executable, "-m", "cave.cli", "wall", n, "--config", str(config), "--renderer",
+    walls = [subprocess.Popen([sys.executable, "-m", "tools.cli", "wall", n, "--config", str(config), "--renderer",
                                "null", "--exit-on-bye"], cwd=ROOT, env=env, stderr=subprocess.DEVNULL)
              for n in ("left", "front", "right")]  # fmt: skip
-    master = subprocess.Popen([sys.executable, "-m", "cave.cli", "master", "--config", str(config), "--duration",
+    master = subprocess.Popen([sys.executable, "-m", "tools.cli", "master", "--config", str(config), "--duration",
                                str(seconds + 5), "--loop", "--wait-walls", "30"], cwd=ROOT, env=env,
                               stderr=subprocess.DEVNULL)  # fmt: skip
     rss = []

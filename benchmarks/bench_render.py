@@ -24,9 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 COW = ROOT.parent / "shared" / "data" / "cow.obj"
 
+from cave.compose import FrameComposer  # noqa: E402
 from cave.config import parse_config  # noqa: E402
 from cave.meshes import load_mesh, torus  # noqa: E402
-from master.compose import FrameComposer  # noqa: E402
 from wall_node.compute import WallComputer, load_scene  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
 

@@ -90,22 +90,21 @@ def table_parsers(n):
 
 def table_server_latency(count):
     """Arrival (driver time stamp) -> published, through the real driver, codec and PUB socket."""
-    import zmq
-
+    from cave.protocol import Message
+    from cluster.sockets import new_context, sample_publisher
     from tracking.emulator import Emulator
     from tracking.serial_driver import SerialTracker
-    from tracking.server import Publisher
 
     emu = Emulator("fastrak", rate=240.0)
     d = SerialTracker(emu.path, "fastrak")
     d.open()
-    ctx = zmq.Context()
-    pub = Publisher("tcp://127.0.0.1:*", ctx)
+    ctx = new_context()
+    pub = sample_publisher(ctx, "tcp://127.0.0.1:*")
     lat = []
     while len(lat) < count:
         for s in d.read(0.05):
             now = time.monotonic()
-            pub.publish(s, now)
+            pub.send(Message(s, frame=len(lat), send_time=now))
             lat.append((time.monotonic() - s.t) * 1e6)
     d.close()
     emu.close()

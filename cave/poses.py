@@ -164,6 +164,11 @@ def rotation_deg_xyz(rotate_deg) -> np.ndarray:
     return quat_from_euler((z, y, x), "zyx", degrees=True)
 
 
+def tool_position(pos, quat, offset) -> np.ndarray:
+    """Position (m) of a tool point fixed at ``offset`` (m) in the frame of a sensor at ``pos, quat``."""
+    return np.asarray(pos, dtype=np.float64) + quat_to_matrix(quat) @ np.asarray(offset, dtype=np.float64)
+
+
 def eye_positions(head_pos, head_quat, eye_separation: float, head_to_eyes) -> dict[str, np.ndarray]:
     """Left, right and centre eye positions (CAVE frame) of a head sensor pose.
 

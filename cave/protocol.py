@@ -61,6 +61,8 @@ MAX_OBJECTS = 1024
 MAX_AXES = 16
 READY_KEPT_FRUSTUM, READY_STALE = 1, 2
 HELLO_RECEIVING = 1
+#: BYE flag from the master: the run is finished, walls started for it may exit.
+SESSION_OVER = 1
 SUPPRESSED = ("none", "left", "right")
 
 _FRAME_FIXED = struct.Struct("<d3d4d3d3d3d4dIBBH")

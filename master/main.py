@@ -43,20 +43,19 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    import zmq
-
+    from cluster.sockets import SecurityError, master_link, new_context
     from master.master import Master
-    from master.net import SecurityError, master_sockets
     from tracking.sources import ReplaySource, open_source
 
+    ctx = new_context()
     try:
-        source = open_source(config, a.source, a.port, a.log, a.speed, loop=a.loop)
+        source = open_source(config, a.source, a.port, a.log, a.speed, loop=a.loop, context=ctx)
     except (TrackLogError, LinkError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        ctx.term()
         return 2
-    ctx = zmq.Context()
     try:
-        pub, pull, auth = master_sockets(ctx, config.cluster)
+        link = master_link(ctx, config.cluster, [w.name for w in config.walls])
     except (SecurityError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         source.close()
@@ -64,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
-    master = Master(config, source, pub, pull, stats_path=a.stats)
+    master = Master(config, source, link, stats_path=a.stats)
     log.info("master publishing on %s, collecting READY on %s%s", config.cluster.master, config.cluster.ready,
              " (CURVE)" if config.cluster.security.curve else "")  # fmt: skip
     try:
@@ -83,10 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         master.close()
         source.close()
-        pub.close()
-        pull.close()
-        if auth:
-            auth.stop()
+        link.close()
         ctx.term()
     s = master.stats
     if a.summary:

@@ -22,8 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import zmq
-
+from cave.compose import FrameComposer
 from cave.config import Config
 from cave.protocol import (
     BYE,
@@ -31,20 +30,17 @@ from cave.protocol import (
     HELLO_RECEIVING,
     READY,
     ROLE_MONITOR,
+    SESSION_OVER,
     Bye,
     Frame,
     Hello,
     Message,
-    ProtocolError,
     Swap,
-    decode,
-    encode,
 )
+from cluster.sockets import MasterLink
 from master.barrier import Barrier, BarrierResult
-from master.compose import FrameComposer
 
 log = logging.getLogger("cave.master")
-SESSION_OVER = 1  # BYE flag: the run is finished, walls started for it may exit
 
 
 @dataclass
@@ -60,12 +56,11 @@ class Master:
         self,
         config: Config,
         source,
-        pub,
-        pull,
+        link: MasterLink,
         clock: Callable[[], float] = time.monotonic,
         stats_path: str | None = None,
     ):
-        self.config, self.source, self.pub, self.pull, self.clock = config, source, pub, pull, clock
+        self.config, self.source, self.link, self.clock = config, source, link, clock
         self.composer = FrameComposer(config)
         self.barrier = Barrier([w.name for w in config.walls], config.cluster.barrier_timeout_ms / 1000.0)
         self.frame_number = 0
@@ -73,18 +68,10 @@ class Master:
         self.interaction_log: list[dict] = []
         self.stats = MasterStats()
         self._stats_file = open(stats_path, "w", encoding="utf-8") if stats_path else None  # noqa: SIM115
-        self.poller = zmq.Poller()
-        self.poller.register(pull, zmq.POLLIN)
         self.process_us: collections.deque[float] = collections.deque(maxlen=4096)  # bounded
 
     # ------------------------------------------------------------------ incoming
-    def _handle(self, data: bytes, now: float) -> None:
-        try:
-            m = decode(data)
-        except ProtocolError as exc:
-            self.stats.bad_messages += 1
-            log.warning("bad message from a wall ignored (%s); %d so far", exc, self.stats.bad_messages)
-            return
+    def _handle(self, m: Message, now: float) -> None:
         if m.kind == HELLO:
             self.barrier.join(m.body.name, bool(m.flags & HELLO_RECEIVING))
         elif m.kind == READY:
@@ -95,21 +82,16 @@ class Master:
 
     def drain(self, timeout: float = 0.0) -> None:
         """Handle every waiting wall message (waiting up to ``timeout`` s for the first)."""
-        if not self.poller.poll(int(timeout * 1000)):
-            return
-        while True:
-            try:
-                data = self.pull.recv(zmq.NOBLOCK)
-            except zmq.Again:
-                return
-            self._handle(data, self.clock())
+        for r in self.link.inbox.drain(timeout):
+            self._handle(r.message, self.clock())
+        self.stats.bad_messages = self.link.inbox.bad
 
     def wait_for_walls(self, timeout: float) -> list[str]:
         """Wait until every configured wall said HELLO (or the timeout); returns the missing."""
         deadline = self.clock() + timeout
         while set(self.barrier.known) - self.barrier.live and self.clock() < deadline:
             # a heartbeat the walls can receive: they answer HELLO flagged "receiving"
-            self.pub.send(encode(Message(Hello("master", ROLE_MONITOR), send_time=self.clock())))
+            self.link.out.send(Message(Hello("master", ROLE_MONITOR), send_time=self.clock()))
             self.drain(min(0.1, max(0.0, deadline - self.clock())))
         return sorted(set(self.barrier.known) - self.barrier.live)
 
@@ -143,13 +125,13 @@ class Master:
         frame = self.compose()
         number = self.frame_number
         sent = self.clock()
-        self.pub.send(encode(Message(frame, frame=number, send_time=sent)))
+        self.link.out.send(Message(frame, frame=number, send_time=sent))
         self.process_us.append((sent - started) * 1e6)
         self.barrier.open(number, sent)
         while not self.barrier.complete(self.clock()):
             self.drain(self.barrier.remaining(self.clock()))
         result = self.barrier.close(self.clock())
-        self.pub.send(encode(Message(Swap(), frame=number, send_time=self.clock())))
+        self.link.out.send(Message(Swap(), frame=number, send_time=self.clock()))
         for line in result.divergence:
             log.warning("divergence: %s", line)
         self.stats.divergences += len(result.divergence)
@@ -226,10 +208,6 @@ class Master:
 
     def close(self) -> None:
         """Tell the walls the session is over (BYE; kept up to 0.5 s to reach them)."""
-        try:
-            self.pub.setsockopt(zmq.LINGER, 500)
-            self.pub.send(encode(Message(Bye("master"), frame=self.frame_number, flags=SESSION_OVER)))
-        except zmq.ZMQError:
-            pass
+        self.link.out.send_last(Message(Bye("master"), frame=self.frame_number, flags=SESSION_OVER))
         if self._stats_file:
             self._stats_file.close()

@@ -10,7 +10,7 @@ Composition, in this one order (each report is the sensor's pose in the tracker 
   once, so every pose that leaves it is in the CAVE frame.
 * ``T_sensor<-tool`` is a fixed offset in the sensor's own frame: ``viewer.head_to_eyes`` for
   the head (applied by :func:`cave.poses.eye_positions`) and ``tracking.wand_to_tip`` for the
-  wand (:func:`tool_position`).
+  wand (:func:`cave.poses.tool_position`).
 """
 
 from __future__ import annotations
@@ -50,11 +50,6 @@ class Calibration:
         pos = r @ (np.asarray(s.pos) * self.scale) + np.asarray(self.translate)
         quat = quat_normalize(quat_multiply(self.rotation, s.quat))
         return replace(s, pos=tuple(float(v) for v in pos), quat=tuple(float(v) for v in quat))
-
-
-def tool_position(s: TrackerSample, offset) -> np.ndarray:
-    """Position of a tool point fixed at ``offset`` (m) in the sensor's frame."""
-    return np.asarray(s.pos) + quat_to_matrix(s.quat) @ np.asarray(offset, dtype=np.float64)
 
 
 def _alpha(cutoff: float, dt: float) -> float:

@@ -14,35 +14,14 @@ import sys
 import time
 
 from cave.config import default_config_path, load_config_or_report
-from cave.protocol import Message, encode
+from cave.protocol import Message
 from cave.tracklog import TrackLogError, TrackLogWriter
+from cluster.sockets import new_context, sample_publisher
 from tracking.records import LinkError
 from tracking.sources import open_source
 
 log = logging.getLogger("cave.track")
 SOURCES = ("fastrak", "isense", "flock", "dtrack", "vrpn", "replay")
-
-
-class Publisher:
-    """A bounded ZeroMQ PUB socket sending SAMPLE messages."""
-
-    def __init__(self, address: str, context=None):
-        import zmq
-
-        self.zmq = zmq
-        self.context = context or zmq.Context.instance()
-        self.sock = self.context.socket(zmq.PUB)
-        self.sock.setsockopt(zmq.LINGER, 0)
-        self.sock.setsockopt(zmq.SNDHWM, 1000)
-        self.sock.bind(address)
-        self.sequence = 0
-
-    def publish(self, sample, now: float) -> None:
-        self.sock.send(encode(Message(sample, frame=self.sequence, send_time=now)))
-        self.sequence += 1
-
-    def close(self) -> None:
-        self.sock.close()
 
 
 def parse_args(argv):
@@ -93,18 +72,23 @@ def main(argv: list[str] | None = None) -> int:
         source.close()
         return 2
     publisher = writer = None
+    ctx = new_context() if args.publish else None
     try:
-        publisher = Publisher(args.publish) if args.publish else None
+        publisher = sample_publisher(ctx, args.publish) if ctx is not None and args.publish else None
         writer = TrackLogWriter(args.record, frame="cave", source=kind) if args.record else None
-    except Exception as exc:  # zmq.ZMQError (address in use), OSError (cannot write)
+    except OSError as exc:  # address in use, cannot write
         print(f"error: {exc}", file=sys.stderr)
         source.close()
+        if publisher:
+            publisher.close()
+        if ctx is not None:
+            ctx.term()
         return 2
+    sequence = 0
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     start = time.monotonic()
     count = 0
-    latencies: list[float] = []
     log.info("tracking from %s%s%s", kind, f", publishing on {args.publish}" if publisher else "",
              f", recording to {args.record}" if writer else "")  # fmt: skip
     try:
@@ -114,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
             for s in source.read(0.05):
                 now = time.monotonic()
                 if publisher:
-                    publisher.publish(s, now)
-                    latencies.append(now - s.t)
+                    publisher.send(Message(s, frame=sequence, send_time=now))
+                    sequence += 1
                 if writer:
                     writer.write(s)
                 count += 1
@@ -132,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
             writer.close()
         if publisher:
             publisher.close()
+        if ctx is not None:
+            ctx.term()
     problems = getattr(getattr(source, "inner", None), "problems", None)
     for line in getattr(problems, "lines", []):
         log.warning("%s", line)

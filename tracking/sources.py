@@ -152,43 +152,20 @@ class ServerSource:
 
     finished = False
 
-    def __init__(self, address: str, context=None, max_message_bytes: int = 1 << 16):
-        import zmq
+    def __init__(self, address: str, context):
+        from cluster.sockets import sample_subscriber
 
-        from cave.protocol import ProtocolError, decode
+        self.inbox = sample_subscriber(context, address)
 
-        self._zmq, self._decode, self._error = zmq, decode, ProtocolError
-        self.context = context or zmq.Context.instance()
-        self.sock = self.context.socket(zmq.SUB)
-        self.sock.setsockopt(zmq.LINGER, 0)
-        self.sock.setsockopt(zmq.MAXMSGSIZE, max_message_bytes)
-        self.sock.setsockopt(zmq.RCVHWM, 1000)
-        self.sock.setsockopt(zmq.SUBSCRIBE, b"")
-        self.sock.connect(address)
-        self.poller = zmq.Poller()
-        self.poller.register(self.sock, zmq.POLLIN)
-        self.bad = 0
+    @property
+    def bad(self) -> int:
+        return self.inbox.bad
 
     def read(self, timeout: float) -> list[TrackerSample]:
-        out: list[TrackerSample] = []
-        if not self.poller.poll(int(timeout * 1000)):
-            return out
-        while True:
-            try:
-                data = self.sock.recv(self._zmq.NOBLOCK)
-            except self._zmq.Again:
-                return out
-            try:
-                m = self._decode(data)
-            except self._error as exc:
-                self.bad += 1
-                log.warning("tracking server: bad message ignored (%s); %d so far", exc, self.bad)
-                continue
-            if isinstance(m.body, TrackerSample):
-                out.append(m.body)
+        return [r.message.body for r in self.inbox.drain(timeout) if isinstance(r.message.body, TrackerSample)]
 
     def close(self) -> None:
-        self.sock.close()
+        self.inbox.close()
 
 
 class CalibratedSource:
@@ -218,8 +195,13 @@ def open_source(
     binary: bool | None = None,
     baudrate: int | None = None,
     loop: bool = False,
+    context=None,
 ) -> TrackerSource:
-    """The configured source (or the one named), calibrated into the CAVE frame."""
+    """The configured source (or the one named), calibrated into the CAVE frame.
+
+    ``context`` is the process's ZeroMQ context (:func:`cluster.sockets.new_context`), needed
+    only by the ``server`` source.
+    """
     t = config.tracking
     kind = source or t.source
     roles = {station: role for role, station in t.sensors.items()}
@@ -232,7 +214,9 @@ def open_source(
             return CalibratedSource(replay, Calibration(), filters)
         return CalibratedSource(replay, calibration, filters)
     if kind == "server":
-        return ServerSource(port or t.server)
+        if context is None:
+            raise ValueError("tracking source 'server' needs a ZeroMQ context")
+        return ServerSource(port or t.server, context)
     if kind in ("fastrak", "isense", "flock"):
         from tracking.serial_driver import SerialTracker
 

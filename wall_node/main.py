@@ -59,16 +59,13 @@ def main(argv: list[str] | None = None) -> int:
         for line in exc.errors:
             print(f"error: {line}", file=sys.stderr)
         return 2
-    import zmq
-
-    from master.net import SecurityError, wall_sockets
+    from cluster.sockets import SecurityError, new_context, wall_link
     from wall_node.compute import load_scene
     from wall_node.node import WallNode
 
-    ctx = zmq.Context()
+    ctx = new_context()
     try:
-        for sock in wall_sockets(ctx, config.cluster, wall.name):  # check the keys once, up front
-            sock.close()
+        wall_link(ctx, config.cluster, wall.name).close()  # check the keys once, up front
     except SecurityError as exc:
         print(f"error: {exc}", file=sys.stderr)
         ctx.term()
@@ -76,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         items = load_scene(config)
         renderer = make_renderer(a, config, wall, items)
-        node = WallNode(config, wall.name, lambda: wall_sockets(ctx, config.cluster, wall.name), renderer,
+        node = WallNode(config, wall.name, lambda: wall_link(ctx, config.cluster, wall.name), renderer,
                         exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented)  # fmt: skip
     except (MeshError, RuntimeError, ValueError, OSError) as exc:
         print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
@@ -93,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         renderer.close()
-        node.close_sockets()
+        node.link.close()
         ctx.term()
     log.info("wall %s: presented %d frames, %d stale, %d bad messages", wall.name, node.presented,
              node.stale_frames, node.bad_messages)  # fmt: skip

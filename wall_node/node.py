@@ -19,28 +19,24 @@ import logging
 import time
 from collections.abc import Callable
 
-import zmq
-
 from cave.config import Config
 from cave.protocol import (
     BYE,
     FRAME,
     HELLO_RECEIVING,
     READY_KEPT_FRUSTUM,
+    SESSION_OVER,
     SWAP,
     Bye,
     Hello,
     Message,
-    ProtocolError,
     Ready,
-    decode,
-    encode,
 )
+from cluster.sockets import WallLink
 from wall_node.compute import WallComputer, load_scene
 from wall_node.renderer import Renderer
 
 log = logging.getLogger("cave.wall")
-SESSION_OVER = 1
 PROGRESS_EVERY = 60  # log progress every this many presented frames
 
 
@@ -49,7 +45,7 @@ class WallNode:
         self,
         config: Config,
         name: str,
-        connect: Callable[[], tuple],
+        connect: Callable[[], WallLink],
         renderer: Renderer,
         clock: Callable[[], float] = time.monotonic,
         master_timeout_s: float = 1.0,
@@ -58,16 +54,14 @@ class WallNode:
         scene=None,
         presented_log: str | None = None,
     ):
-        """``connect()`` returns a new (SUB, PUSH) pair connected to the master."""
+        """``connect()`` returns a new :class:`cluster.sockets.WallLink` connected to the master."""
         self.config, self.name, self.renderer, self.clock = config, name, renderer, clock
         self.connect, self.reconnect_s = connect, reconnect_s
-        self.sub, self.push = connect()
+        self.link = connect()
         self.connected_at = clock()
         self.wall = config.wall(name)
         self.computer = WallComputer(config, self.wall, scene if scene is not None else load_scene(config))
         self.master_timeout_s, self.exit_on_bye = master_timeout_s, exit_on_bye
-        self.poller = zmq.Poller()
-        self.poller.register(self.sub, zmq.POLLIN)
         self.drawn: int | None = None
         self.last_frame_at = -1e9
         self.last_hello = -1e9
@@ -81,24 +75,13 @@ class WallNode:
         self._latency = 0.0
 
     def _send(self, body, frame: int = 0, flags: int = 0) -> None:
-        try:
-            self.push.send(
-                encode(Message(body, frame=frame, send_time=self.clock(), flags=flags)), zmq.NOBLOCK
-            )
-        except zmq.Again:
-            pass  # no master connected (IMMEDIATE) or its queue is full: READY is only useful now
+        self.link.out.send(Message(body, frame=frame, send_time=self.clock(), flags=flags))
 
     def _reconnect(self) -> None:
-        self.poller.unregister(self.sub)
-        self.close_sockets()
-        self.sub, self.push = self.connect()
-        self.poller.register(self.sub, zmq.POLLIN)
+        self.link.close()
+        self.link = self.connect()
         self.connected_at = self.clock()
         log.debug("wall %s: sockets rebuilt while waiting", self.name)
-
-    def close_sockets(self) -> None:
-        self.sub.close()
-        self.push.close()
 
     def _note(self, row: dict) -> None:
         if self._log:
@@ -140,24 +123,16 @@ class WallNode:
                 self._reconnect()
             if now - self.last_hello >= 1.0:
                 self.hello()
-        if not self.poller.poll(int(timeout * 1000)):
+        bad_before = self.link.inbox.bad
+        batch = [r.message for r in self.link.inbox.drain(timeout)]
+        self.bad_messages += self.link.inbox.bad - bad_before
+        if not batch:
             return True
-        batch: list[Message] = []
         received = self.clock()
-        while True:
-            try:
-                data = self.sub.recv(zmq.NOBLOCK)
-            except zmq.Again:
-                break
-            try:
-                batch.append(decode(data))
-                fresh = not self.receiving
-                self.last_message_at = self.clock()
-                if fresh:
-                    self.hello()  # receiving (again): now the master may count on this wall
-            except ProtocolError as exc:
-                self.bad_messages += 1
-                log.warning("wall %s: bad message ignored (%s); %d so far", self.name, exc, self.bad_messages)
+        fresh = not self.receiving
+        self.last_message_at = received
+        if fresh:
+            self.hello()  # receiving (again): now the master may count on this wall
         last_frame = max((k for k, m in enumerate(batch) if m.kind == FRAME), default=-1)
         for k, m in enumerate(batch):
             if m.kind == FRAME:
@@ -196,7 +171,7 @@ class WallNode:
         a barrier timeout), not in the first frame the master waits for.
         """
         from cave.protocol import Frame, ObjectState
-        from master.scene import SceneState
+        from cave.scene import SceneState
 
         v = self.config.viewer
         objects = tuple(

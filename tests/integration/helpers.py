@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from master.net import free_port  # noqa: E402,F401  (tests import it from here)
+from cluster.sockets import free_port  # noqa: E402,F401  (tests import it from here)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -25,7 +25,7 @@ def read_until(source, want: int, timeout: float = 5.0) -> list:
 def cave(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.run(
-        [sys.executable, "-m", "cave.cli", *args],
+        [sys.executable, "-m", "tools.cli", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -67,7 +67,7 @@ class Proc:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.args = args
         self.p = subprocess.Popen(
-            [sys.executable, "-m", "cave.cli", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+            [sys.executable, "-m", "tools.cli", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE, text=True, env=env,
         )  # fmt: skip
         self.lines: list[str] = []

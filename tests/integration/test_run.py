@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 
 from cave.config import load_config
-from cave.poses import eye_positions, gaze_direction
+from cave.poses import eye_positions, gaze_direction, tool_position
+from cave.scene import SceneState
 from cave.switching import EyeSwitch
 from cave.tracklog import read_log
-from master.scene import SceneState
 from tests.integration.helpers import ROOT, cave
-from tracking.calibration import tool_position
 
 pytestmark = pytest.mark.gl
 
@@ -85,7 +84,7 @@ def direct_switch_events(config, log, until_rel):
         if s.t - t0 > until_rel + 1e-9:
             break
         if s.sensor == "wand":
-            scene.update_wand(tool_position(s, config.tracking.wand_to_tip), s.pos, s.quat, s.buttons)
+            scene.update_wand(tool_position(s.pos, s.quat, config.tracking.wand_to_tip), s.pos, s.quat, s.buttons)
             continue
         centre = eye_positions(s.pos, s.quat, v.eye_separation, v.head_to_eyes)["centre"]
         state = switch.update(s.t, centre, gaze_direction(s.quat), scene.objects[0].position)
@@ -136,7 +135,7 @@ def wall_pid(out: Path, name: str) -> int:
 
 
 def started_run(out, *extra):
-    proc = subprocess.Popen([sys.executable, "-m", "cave.cli", "run", "--renderer", "null", "--out", str(out), *extra],
+    proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "run", "--renderer", "null", "--out", str(out), *extra],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     log = out / "logs" / "presented_front.jsonl"
     for _line in proc.stderr:  # progress lines (every 5 s): wait until the walls present frames

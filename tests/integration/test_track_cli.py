@@ -25,7 +25,7 @@ def test_replay_publishes_and_records(tmp_path):
     sub.connect(f"tcp://127.0.0.1:{port}")
     out = tmp_path / "out.jsonl"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cave.cli", "track", "--source", "replay", "--log", DEMO, "--speed", "2",
+        [sys.executable, "-m", "tools.cli", "track", "--source", "replay", "--log", DEMO, "--speed", "2",
          "--publish", f"tcp://127.0.0.1:{port}", "--record", str(out), "--count", "400"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip

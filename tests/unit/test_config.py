@@ -5,8 +5,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from cave.check import main as check_main
 from cave.config import ConfigError, load_config, parse_config
+from tools.check import main as check_main
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = ROOT / "config" / "walls.yaml"

@@ -4,8 +4,8 @@ import pytest
 from cave.config import load_config
 from cave.poses import quat_from_axis_angle
 from cave.protocol import Ready
+from cave.scene import SceneState
 from master.barrier import Barrier
-from master.scene import SceneState
 
 
 def test_barrier_waits_for_live_walls_then_drops_the_late():

@@ -20,7 +20,7 @@ def test_core_imports_without_heavy_packages():
         import pkgutil, importlib, cave
         for m in pkgutil.iter_modules(cave.__path__):
             importlib.import_module('cave.' + m.name)
-        from cave.check import main
+        from tools.check import main
         assert main([]) == 0
         print('PURE-OK')
         """

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from cave.poses import quat_from_axis_angle, quat_to_matrix
+from cave.poses import quat_from_axis_angle, quat_to_matrix, tool_position
 from cave.samples import TrackerSample, make_sample
 from cave.tracklog import TrackLogError, TrackLogWriter, read_log
-from tracking.calibration import Calibration, OneEuro, tool_position
+from tracking.calibration import Calibration, OneEuro
 from tracking.sources import ReplaySource
 
 
@@ -91,7 +91,7 @@ def test_calibration_order_with_non_commuting_transforms():
     # scale first (2 -> 1), then rotate about z (x -> y), then translate: (1, 1, 0)
     assert c.pos == pytest.approx((1.0, 1.0, 0.0))
     # the tool offset is in the sensor frame: sensor rotated about y then the CAVE rotation about z
-    tip = tool_position(c, (0.0, 0.0, -0.1))
+    tip = tool_position(c.pos, c.quat, (0.0, 0.0, -0.1))
     r = quat_to_matrix(cal.rotation) @ quat_to_matrix(s.quat)
     assert tip == pytest.approx(np.array(c.pos) + r @ [0, 0, -0.1])
     assert not np.allclose(

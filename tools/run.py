@@ -35,7 +35,7 @@ import yaml
 
 from cave.config import ConfigError, default_config_path, load_config, load_config_or_report
 from cave.tracklog import TrackLogError, read_header
-from master.net import free_port
+from cluster.sockets import free_port
 
 log = logging.getLogger("cave.run")
 HEADLESS_RESOLUTION = "480x384"
@@ -88,7 +88,7 @@ class Child:
 
     def start(self, env) -> None:
         f = self.log_path.open("a", encoding="utf-8")
-        self.proc = subprocess.Popen([sys.executable, "-m", "cave.cli", *self.args], stdout=f, stderr=subprocess.STDOUT,
+        self.proc = subprocess.Popen([sys.executable, "-m", "tools.cli", *self.args], stdout=f, stderr=subprocess.STDOUT,
                                      env=env, start_new_session=True)  # fmt: skip
         f.close()
 
@@ -311,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         for s, h in previous.items():
             signal.signal(s, h)
     interrupted = run.stop_requested and not run.failed
-    from master.report import write_report
+    from tools.report import write_report
 
     try:
         summary = write_report(run.out, config, a)

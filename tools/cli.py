@@ -12,15 +12,15 @@ import sys
 
 #: subcommand -> (module with ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "run": ("master.run", "the whole CAVE on this machine from a recorded tracking log (the main job)"),
-    "check": ("cave.check", "validate a walls.yaml and print its walls, seams and warnings"),
+    "run": ("tools.run", "the whole CAVE on this machine from a recorded tracking log (the main job)"),
+    "check": ("tools.check", "validate a walls.yaml and print its walls, seams and warnings"),
     "track": ("tracking.server", "tracking server: read a tracker, publish (ZeroMQ) and record its samples"),
     "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),
     "wall": ("wall_node.main", "one wall node: frustum, highlight classification, stereo output"),
-    "keys": ("master.keys", "generate CURVE key pairs for the master and every wall"),
-    "bench": ("cave.bench", "run the benchmark scripts (core, tracking, cluster, render); they print tables"),
+    "keys": ("tools.keys", "generate CURVE key pairs for the master and every wall"),
+    "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render); they print tables"),
     "render": (
-        "wall_node.render_cmd",
+        "tools.render",
         "render one frame of every wall and eye to PNG, plus the unfolded preview",
     ),
 }

@@ -102,7 +102,7 @@ def write_plots(out: Path, config: Config, rows: list[dict]) -> list[Path]:
 def write_previews(out: Path, config: Config) -> tuple[list[Path], Path | None]:
     from PIL import Image
 
-    from wall_node.preview import unfolded
+    from tools.preview import unfolded
 
     frames: dict[int, dict[str, Path]] = {}
     for wall in config.walls:

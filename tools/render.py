@@ -55,10 +55,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from PIL import Image
 
-    from master.compose import FrameComposer
+    from cave.compose import FrameComposer
+    from tools.preview import unfolded
     from wall_node.compute import WallComputer, load_scene
     from wall_node.gl import GLRenderer, standalone_context
-    from wall_node.preview import unfolded
 
     composer = FrameComposer(config)
     try:

@@ -15,12 +15,11 @@ from __future__ import annotations
 import math
 
 from cave.config import Config
-from cave.poses import eye_positions, gaze_direction
+from cave.poses import eye_positions, gaze_direction, tool_position
 from cave.protocol import Frame, ObjectState
 from cave.samples import TrackerSample
+from cave.scene import SceneState
 from cave.switching import EyeSwitch
-from master.scene import SceneState
-from tracking.calibration import tool_position
 
 DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))
 
@@ -46,7 +45,7 @@ class FrameComposer:
         self.latest[sample.sensor] = sample
         v, t = self.config.viewer, self.config.tracking
         if sample.sensor == "wand":
-            tip = tool_position(sample, t.wand_to_tip)
+            tip = tool_position(sample.pos, sample.quat, t.wand_to_tip)
             self.interaction_events += self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons)
         elif sample.sensor == "head" and sample.t > self._last_head_t:
             self._last_head_t = sample.t

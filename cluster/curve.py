@@ -1,0 +1,57 @@
+"""CURVE key files for the cluster (``cave keys DIR`` writes them).
+
+Layout: ``DIR/master.key`` (public) and ``DIR/master.key_secret``; ``DIR/walls/<wall>.key`` and
+``DIR/walls/<wall>.key_secret`` for every wall. walls.yaml names them as
+``cluster.security: {curve: true, master_key: DIR/master, wall_keys: DIR/walls}``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import zmq.auth
+
+from cave.config import Cluster
+from cave.errors import CaveError
+
+
+class SecurityError(CaveError, RuntimeError):
+    """CURVE is on but a key file is missing or unreadable."""
+
+
+def master_key_path(cluster: Cluster) -> Path:
+    return Path(cluster.security.master_key + ".key")
+
+
+def wall_key_path(cluster: Cluster, wall: str) -> Path:
+    return Path(cluster.security.wall_keys) / f"{wall}.key"
+
+
+def load_key(path: Path, secret: bool) -> tuple[bytes, bytes | None]:
+    """(public, secret) Z85 keys of ``path`` (``path`` + ``_secret`` when ``secret``)."""
+    target = path.with_name(path.name + ("_secret" if secret else ""))
+    if not target.is_file():
+        raise SecurityError(f"CURVE key file {str(target)!r} is missing (make keys with `cave keys DIR`)")
+    try:
+        public, private = zmq.auth.load_certificate(str(target))
+    except (ValueError, OSError) as exc:
+        raise SecurityError(f"CURVE key file {str(target)!r} is not readable: {exc}") from None
+    if secret and private is None:
+        raise SecurityError(f"CURVE key file {str(target)!r} holds no secret key")
+    return public, private
+
+
+def wall_public_keys(cluster: Cluster, walls: list[str]) -> dict[bytes, str]:
+    """Public key (Z85) -> wall name, for every wall whose key file exists."""
+    out: dict[bytes, str] = {}
+    for name in walls:
+        path = wall_key_path(cluster, name)
+        if path.is_file():
+            out[load_key(path, secret=False)[0]] = name
+    return out
+
+
+def generate(folder: Path, name: str) -> tuple[Path, Path]:
+    """Write a new key pair ``folder/name.key`` and ``folder/name.key_secret``."""
+    public, secret = zmq.auth.create_certificates(str(folder), name)
+    return Path(public), Path(secret)

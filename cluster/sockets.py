@@ -1,0 +1,209 @@
+"""The cluster's ZeroMQ sockets, for the master, the walls and the tracking server.
+
+Topology (DESIGN §4): the master binds a PUB socket at ``cluster.master`` (FRAME, SWAP, BYE to
+every wall) and a PULL socket at ``cluster.ready`` (HELLO, READY, BYE from the walls); each wall
+connects a SUB and a PUSH. The tracking server binds a PUB of SAMPLE messages that the master's
+``server`` source subscribes to. Nothing queues without bound: PUB drops for a peer that stops
+reading once its high-water mark is reached, a wall's PUSH keeps at most a few READYs and
+never queues for a master that is not connected (``IMMEDIATE``), and every receiving socket
+refuses messages over its size limit.
+
+CURVE (``cluster.security.curve: true``; keys from ``cave keys DIR``): both master sockets are
+CURVE servers with the master's key pair, and a ZAP authenticator admits only the public keys
+in ``wall_keys`` (so only listed walls can subscribe or send READY) and reports each sender's
+key, so the master can check that a wall speaks only for itself; walls are CURVE clients that
+require the master's public key (so they accept FRAME and SWAP only from the master).
+
+Contexts are always passed in (:func:`new_context` makes one per process).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zmq
+
+from cave.config import Cluster
+from cave.protocol import Message, encode
+from cluster.curve import SecurityError, load_key, master_key_path, wall_key_path, wall_public_keys
+from cluster.inbox import Inbox
+
+log = logging.getLogger("cave.cluster")
+PUB_HWM = 64
+SUB_HWM = 64
+READY_HWM = 256
+PUSH_HWM = 8
+SAMPLE_HWM = 1000
+SAMPLE_MAX_BYTES = 1 << 16
+
+__all__ = ["SecurityError", "Outbox", "MasterLink", "WallLink", "new_context", "master_link", "wall_link",
+           "sample_publisher", "sample_subscriber", "bind_random"]  # fmt: skip
+
+
+def new_context() -> zmq.Context:
+    """The one ZeroMQ context of a process (never ``Context.instance()``)."""
+    return zmq.Context()
+
+
+class Outbox:
+    """Send encoded messages on one socket; never blocks (a full queue drops the message)."""
+
+    def __init__(self, sock: zmq.Socket):
+        self.sock = sock
+        self.dropped = 0
+
+    def send(self, message: Message) -> bool:
+        try:
+            self.sock.send(encode(message), zmq.NOBLOCK)
+        except zmq.Again:
+            self.dropped += 1  # no peer (IMMEDIATE) or its queue is full: the message is only useful now
+            return False
+        return True
+
+    def send_last(self, message: Message, linger_s: float = 0.5) -> None:
+        """Send a goodbye that may outlive the socket by up to ``linger_s``."""
+        try:
+            self.sock.setsockopt(zmq.LINGER, int(linger_s * 1000))
+            self.sock.send(encode(message), zmq.NOBLOCK)
+        except zmq.ZMQError:
+            pass
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _common(sock: zmq.Socket, max_bytes: int | None = None) -> None:
+    sock.setsockopt(zmq.LINGER, 0)
+    if max_bytes:
+        sock.setsockopt(zmq.MAXMSGSIZE, max_bytes)
+
+
+@dataclass
+class MasterLink:
+    """The master's end: ``out`` publishes to every wall, ``inbox`` collects from them."""
+
+    out: Outbox
+    inbox: Inbox
+    auth: object | None = None
+    #: CURVE public key (Z85) -> wall name; empty in plaintext mode
+    wall_keys: dict[str, str] = field(default_factory=dict)
+
+    def close(self) -> None:
+        self.out.close()
+        self.inbox.close()
+        if self.auth is not None:
+            self.auth.stop()  # type: ignore[attr-defined]
+
+
+def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = None) -> MasterLink:
+    """Bind the master's sockets at the configured addresses."""
+    auth = None
+    pub = ctx.socket(zmq.PUB)
+    pull = ctx.socket(zmq.PULL)
+    _common(pub)
+    _common(pull, cluster.max_message_bytes)
+    pub.setsockopt(zmq.SNDHWM, PUB_HWM)
+    pull.setsockopt(zmq.RCVHWM, READY_HWM)
+    keys: dict[str, str] = {}
+    if cluster.security.curve:
+        from zmq.auth.thread import ThreadAuthenticator
+
+        public, secret = load_key(master_key_path(cluster), secret=True)
+        folder = Path(cluster.security.wall_keys)
+        if not folder.is_dir():
+            pub.close()
+            pull.close()
+            raise SecurityError(f"wall key folder {str(folder)!r} does not exist")
+        keys = {k.decode("ascii"): name for k, name in wall_public_keys(cluster, walls or []).items()}
+        auth = ThreadAuthenticator(ctx)
+        auth.start()
+        auth.configure_curve(domain="*", location=str(folder))
+        for sock in (pub, pull):
+            sock.curve_secretkey, sock.curve_publickey, sock.curve_server = secret, public, True
+    try:
+        pub.bind(cluster.master)
+        pull.bind(cluster.ready)
+    except zmq.ZMQError as exc:
+        pub.close()
+        pull.close()
+        if auth:
+            auth.stop()
+        raise OSError(f"cannot bind the cluster sockets {cluster.master} / {cluster.ready}: {exc}") from None
+    return MasterLink(Outbox(pub), Inbox(pull, "master", identify=bool(keys)), auth, keys)
+
+
+@dataclass
+class WallLink:
+    """A wall's end: ``inbox`` receives from the master, ``out`` answers it."""
+
+    inbox: Inbox
+    out: Outbox
+
+    def close(self) -> None:
+        self.inbox.close()
+        self.out.close()
+
+
+def wall_link(ctx: zmq.Context, cluster: Cluster, wall: str) -> WallLink:
+    """Connect a wall's sockets to the master (raises :class:`SecurityError` for bad keys)."""
+    if cluster.security.curve:
+        server_public, _ = load_key(master_key_path(cluster), secret=False)
+        public, secret = load_key(wall_key_path(cluster, wall), secret=True)
+    sub = ctx.socket(zmq.SUB)
+    push = ctx.socket(zmq.PUSH)
+    _common(sub, cluster.max_message_bytes)
+    _common(push)
+    sub.setsockopt(zmq.RCVHWM, SUB_HWM)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    push.setsockopt(zmq.SNDHWM, PUSH_HWM)
+    push.setsockopt(zmq.IMMEDIATE, 1)
+    if cluster.security.curve:
+        for sock in (sub, push):
+            sock.curve_secretkey, sock.curve_publickey, sock.curve_serverkey = secret, public, server_public
+    sub.connect(cluster.master)
+    push.connect(cluster.ready)
+    return WallLink(Inbox(sub, f"wall {wall}"), Outbox(push))
+
+
+def sample_publisher(ctx: zmq.Context, address: str) -> Outbox:
+    """The tracking server's PUB of SAMPLE messages, bound at ``address``."""
+    sock = ctx.socket(zmq.PUB)
+    _common(sock)
+    sock.setsockopt(zmq.SNDHWM, SAMPLE_HWM)
+    try:
+        sock.bind(address)
+    except zmq.ZMQError as exc:
+        sock.close()
+        raise OSError(f"cannot bind the tracking server at {address}: {exc}") from None
+    return Outbox(sock)
+
+
+def sample_subscriber(ctx: zmq.Context, address: str, max_bytes: int = SAMPLE_MAX_BYTES) -> Inbox:
+    """A SUB of a tracking server's SAMPLE messages, connected to ``address``."""
+    sock = ctx.socket(zmq.SUB)
+    _common(sock, max_bytes)
+    sock.setsockopt(zmq.RCVHWM, SAMPLE_HWM)
+    sock.setsockopt(zmq.SUBSCRIBE, b"")
+    sock.connect(address)
+    return Inbox(sock, "tracking server")
+
+
+def bind_random(sock: zmq.Socket, host: str = "127.0.0.1") -> str:
+    """Bind ``sock`` to a free port of ``host`` (no probe-then-bind race); returns the address."""
+    port = sock.bind_to_random_port(f"tcp://{host}")
+    return f"tcp://{host}:{port}"
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that is free on ``host`` now, for addresses handed to other processes.
+
+    Probe-then-bind: another program may take the port before the child binds it. In-process
+    sockets use :func:`bind_random` instead; launchers keep this for child processes.
+    """
+    import socket
+
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
