@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from cave.errors import CaveError
 from cave.screens import ScreenBasis, ScreenGeometryError, find_seams, screen_basis
 
 Vec3 = tuple[float, float, float]
@@ -33,7 +34,7 @@ SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid")
 BUILTIN_MESHES = ("builtin:torus", "builtin:ring", "builtin:beads", "builtin:sphere", "builtin:cube")
 
 
-class ConfigError(ValueError):
+class ConfigError(CaveError, ValueError):
     """A configuration file could not be used; ``errors`` holds one line per problem."""
 
     def __init__(self, errors: list[str]):

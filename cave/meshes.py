@@ -12,8 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from cave.errors import CaveError
 
-class MeshError(ValueError):
+
+class MeshError(CaveError, ValueError):
     """A mesh file could not be read or holds no usable triangles."""
 
 

@@ -25,13 +25,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cave.errors import CaveError
 from cave.screens import ScreenBasis, screen_basis
 
 #: Eyes closer to the screen plane than this (metres) get no new frustum.
 MIN_EYE_DISTANCE = 1e-3
 
 
-class FrustumError(ValueError):
+class FrustumError(CaveError, ValueError):
     """No frustum can be built for this eye and screen."""
 
 

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cave.errors import CaveError
 from cave.samples import SampleError, TrackerSample
 
 MAGIC = b"CAVE"
@@ -73,7 +74,7 @@ EYE_CODES = {"left": 0, "right": 1, "centre": 2}
 _SAMPLE = struct.Struct("<d3d4dIB")
 
 
-class ProtocolError(ValueError):
+class ProtocolError(CaveError, ValueError):
     """A message that does not follow this protocol (the text says what and where)."""
 
 

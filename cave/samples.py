@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cave.errors import CaveError
 from cave.poses import UNIT_TOLERANCE
 
 
-class SampleError(ValueError):
+class SampleError(CaveError, ValueError):
     """A tracker sample that breaks an invariant (non-finite, non-unit quaternion, ...)."""
 
 

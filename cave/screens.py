@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cave.errors import CaveError
+
 #: Corners that are not a rectangle by more than this (metres) are rejected.
 RECTANGLE_TOLERANCE_M = 1e-3
 #: Edges of two walls closer than this (metres, at both ends) form a seam.
@@ -60,7 +62,7 @@ class ScreenBasis:
         return {"bottom": (pa, pb), "right": (pb, pd), "top": (pd, pc), "left": (pc, pa)}
 
 
-class ScreenGeometryError(ValueError):
+class ScreenGeometryError(CaveError, ValueError):
     """The three corners do not describe a usable rectangle."""
 
 

@@ -23,13 +23,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from cave.errors import CaveError
 from cave.samples import SampleError, TrackerSample, make_sample
 
 FORMAT = "cave-tracklog"
 VERSION = 1
 
 
-class TrackLogError(ValueError):
+class TrackLogError(CaveError, ValueError):
     """The log cannot be read at all (missing, no header, wrong format or version)."""
 
 

@@ -12,8 +12,10 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+from cave.errors import CaveError
 
-class TrackerError(Exception):
+
+class TrackerError(CaveError):
     """Base of the tracking errors."""
 
 
