@@ -26,6 +26,8 @@ from cave.screens import ScreenBasis, ScreenGeometryError, find_seams, screen_ba
 
 Vec3 = tuple[float, float, float]
 
+#: The most lights the renderer draws (its shaders' light arrays have this size); more are refused.
+MAX_LIGHTS = 8
 SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server")
 STEREO_MODES = ("quad_buffer", "frame_sequential", "side_by_side", "mono")
 DISPLAYS = ("window", "headless")
@@ -46,6 +48,7 @@ class ConfigError(CaveError, ValueError):
 class Viewer:
     eye_separation: float = 0.064
     head_to_eyes: Vec3 = (0.0, -0.08, -0.05)  # eye midpoint in the head sensor's frame, m
+    outside_margin: float = 0.3  # m; a head farther than this outside the walls is reported
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,17 @@ class FilterConfig:
 
 
 @dataclass(frozen=True)
+class Vrpn:
+    """A VRPN server and the devices of the head and the wand on it (one server often serves both)."""
+
+    address: str = "Tracker0@127.0.0.1:3883"  # DEVICE@HOST[:PORT]; tcp://HOST:PORT forms too
+    head: str = ""  # vrpn_Tracker device of the head ("" = the address's device)
+    wand: str = ""  # vrpn_Tracker device of the wand pose ("" = the address's device)
+    buttons: str = ""  # vrpn_Button device of the wand ("" = none)
+    axes: str = ""  # vrpn_Analog device of the wand's joystick ("" = none)
+
+
+@dataclass(frozen=True)
 class Tracking:
     source: str = "replay"
     port: str = "/dev/ttyUSB0"
@@ -77,13 +91,16 @@ class Tracking:
     log: str = ""  # replay file, resolved relative to the config file
     server: str = "tcp://127.0.0.1:5560"
     udp_port: int = 5000
-    vrpn: str = "Tracker0@127.0.0.1:3883"
+    vrpn: Vrpn = Vrpn()
     sensors: dict[str, int] = field(default_factory=lambda: {"head": 1, "wand": 2})
     tracker_to_cave: Calibration = Calibration()
     wand_to_tip: Vec3 = (0.0, 0.0, 0.0)  # tip in the wand sensor's frame, m
     filter: FilterConfig = FilterConfig()
     predict_s: float = 0.0
     watchdog_s: float = 1.0
+    stale_s: float = 0.5  # s; frames whose newest head sample is older are flagged stale
+    silent_warn_s: float = 3.0  # s; a source that delivers nothing this long is warned about
+    reconnect_max_s: float = 10.0  # s; longest wait between two reconnection attempts
 
 
 @dataclass(frozen=True)
@@ -101,6 +118,8 @@ class Cluster:
     barrier_timeout_ms: float = 200.0
     max_message_bytes: int = 1 << 20
     security: Security = Security()
+    readmit_frames: int = 10  # a dropped wall must meet the barrier this many frames in a row
+    readmit_frames_max: int = 640  # the count doubles with each drop (back-off), up to this
 
 
 @dataclass(frozen=True)
@@ -334,10 +353,11 @@ def _show(value: Any) -> str:
 
 
 def _read_viewer(r: _Reader, root: dict) -> Viewer:
-    m = r.section(root, "viewer", "viewer", ("eye_separation", "head_to_eyes"))
+    m = r.section(root, "viewer", "viewer", ("eye_separation", "head_to_eyes", "outside_margin"))
     viewer = Viewer(
         eye_separation=r.number(m, "eye_separation", "viewer", 0.064, positive=True),
         head_to_eyes=r.vector(m, "head_to_eyes", "viewer", (0.0, -0.08, -0.05)),
+        outside_margin=r.number(m, "outside_margin", "viewer", 0.3, lo=0.0),
     )
     if math.isfinite(viewer.eye_separation) and not 0.04 <= viewer.eye_separation <= 0.08:
         r.warnings.append(
@@ -350,7 +370,8 @@ def _read_tracking(r: _Reader, root: dict, base: Path) -> Tracking:
     p = "tracking"
     keys = (
         "source", "port", "baudrate", "format", "log", "server", "udp_port", "vrpn", "sensors",
-        "tracker_to_cave", "wand_to_tip", "filter", "predict_s", "watchdog_s",
+        "tracker_to_cave", "wand_to_tip", "filter", "predict_s", "watchdog_s", "stale_s", "silent_warn_s",
+        "reconnect_max_s",
     )  # fmt: skip
     m = r.section(root, "tracking", p, keys)
     sensors_raw = m.get("sensors", {"head": 1, "wand": 2})
@@ -393,19 +414,39 @@ def _read_tracking(r: _Reader, root: dict, base: Path) -> Tracking:
         log=log,
         server=r.string(m, "server", p, "tcp://127.0.0.1:5560"),
         udp_port=r.integer(m, "udp_port", p, 5000, lo=1),
-        vrpn=r.string(m, "vrpn", p, "Tracker0@127.0.0.1:3883"),
+        vrpn=_read_vrpn(r, m, p),
         sensors=sensors,
         tracker_to_cave=calibration,
         wand_to_tip=r.vector(m, "wand_to_tip", p, (0.0, 0.0, 0.0)),
         filter=filt,
         predict_s=r.number(m, "predict_s", p, 0.0, lo=0.0, hi=0.2),
         watchdog_s=r.number(m, "watchdog_s", p, 1.0, positive=True),
+        stale_s=r.number(m, "stale_s", p, 0.5, positive=True),
+        silent_warn_s=r.number(m, "silent_warn_s", p, 3.0, positive=True),
+        reconnect_max_s=r.number(m, "reconnect_max_s", p, 10.0, positive=True),
+    )
+
+
+def _read_vrpn(r: _Reader, m: dict, p: str) -> Vrpn:
+    """``tracking.vrpn``: an address string, or a mapping of address and device names."""
+    raw = m.get("vrpn")
+    if isinstance(raw, str):
+        return Vrpn(address=raw)
+    vm = r.section(m, "vrpn", f"{p}.vrpn", ("address", "head", "wand", "buttons", "axes"))
+    vp = f"{p}.vrpn"
+    return Vrpn(
+        address=r.string(vm, "address", vp, "Tracker0@127.0.0.1:3883"),
+        head=r.string(vm, "head", vp, ""),
+        wand=r.string(vm, "wand", vp, ""),
+        buttons=r.string(vm, "buttons", vp, ""),
+        axes=r.string(vm, "axes", vp, ""),
     )
 
 
 def _read_cluster(r: _Reader, root: dict, base: Path) -> Cluster:
     p = "cluster"
-    keys = ("master", "ready", "frame_rate", "barrier_timeout_ms", "max_message_bytes", "security")
+    keys = ("master", "ready", "frame_rate", "barrier_timeout_ms", "max_message_bytes", "security",
+            "readmit_frames", "readmit_frames_max")  # fmt: skip
     m = r.section(root, "cluster", p, keys)
     sm = r.section(m, "security", f"{p}.security", ("curve", "master_key", "wall_keys"))
     sp = f"{p}.security"
@@ -427,7 +468,11 @@ def _read_cluster(r: _Reader, root: dict, base: Path) -> Cluster:
         barrier_timeout_ms=r.number(m, "barrier_timeout_ms", p, 200.0, lo=1.0, hi=60000.0),
         max_message_bytes=r.integer(m, "max_message_bytes", p, 1 << 20, lo=4096),
         security=security,
+        readmit_frames=r.integer(m, "readmit_frames", p, 10, lo=1),
+        readmit_frames_max=r.integer(m, "readmit_frames_max", p, 640, lo=1),
     )
+    if cluster.readmit_frames_max < cluster.readmit_frames:
+        r.error(f"{p}.readmit_frames_max", f"must be at least readmit_frames ({cluster.readmit_frames})")
     for key in ("master", "ready"):
         address = getattr(cluster, key)
         if address and not address.startswith(("tcp://", "ipc://", "inproc://")):
@@ -508,6 +553,8 @@ def _read_scene(r: _Reader, root: dict, base: Path) -> Scene:
                 intensity=r.vector(lm, "intensity", p, (1.0, 1.0, 1.0), lo=0.0),
             )
         )
+    if len(lights) > MAX_LIGHTS:
+        r.error("scene.lights", f"{len(lights)} lights; the renderer draws at most {MAX_LIGHTS}")
     if objects and not lights:
         r.warnings.append("scene.lights: no lights; every object will be drawn black")
     return Scene(

@@ -239,5 +239,5 @@ def open_source(
     if kind == "vrpn":
         from tracking.vrpn import VrpnConnection
 
-        return CalibratedSource(RecordSource(VrpnConnection(port or t.vrpn), roles), calibration, filters)
+        return CalibratedSource(RecordSource(VrpnConnection(port or t.vrpn.address), roles), calibration, filters)
     raise ValueError(f"unknown tracking source {kind!r}")

@@ -155,3 +155,31 @@ def test_check_command_ok_and_broken(tmp_path, capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 2 and all(line.startswith("error: ") for line in lines)
     assert any("walls[0].stereo" in line for line in lines)
+
+
+
+def test_more_lights_than_the_renderer_draws_are_refused():
+    from cave.config import MAX_LIGHTS
+
+    d = base()
+    d["scene"]["lights"] = [{"position": [0, 2, i]} for i in range(MAX_LIGHTS + 1)]
+    assert errors_of(d) == [f"t.yaml: scene.lights: {MAX_LIGHTS + 1} lights; the renderer draws at most {MAX_LIGHTS}"]
+    d["scene"]["lights"] = d["scene"]["lights"][:MAX_LIGHTS]
+    assert len(parse_config(d, base=ROOT / "config").scene.lights) == MAX_LIGHTS
+
+
+def test_vrpn_is_an_address_or_a_mapping_of_devices():
+    d = base()
+    d["tracking"]["vrpn"] = "Head@tracker.lab:3883"
+    assert parse_config(d, base=ROOT / "config").tracking.vrpn.address == "Head@tracker.lab:3883"
+    d["tracking"]["vrpn"] = {"address": "tcp://tracker.lab:3883", "head": "Tracker0", "buttons": "Wand0"}
+    v = parse_config(d, base=ROOT / "config").tracking.vrpn
+    assert (v.address, v.head, v.wand, v.buttons, v.axes) == ("tcp://tracker.lab:3883", "Tracker0", "", "Wand0", "")
+    d["tracking"]["vrpn"] = {"adress": "x"}
+    assert errors_of(d)[0].startswith("t.yaml: tracking.vrpn.adress: unknown key")
+
+
+def test_readmit_back_off_must_not_shrink():
+    d = base()
+    d["cluster"].update(readmit_frames=20, readmit_frames_max=5)
+    assert errors_of(d) == ["t.yaml: cluster.readmit_frames_max: must be at least readmit_frames (20)"]
