@@ -2,9 +2,16 @@
 
 ``open(frame, now)`` starts a frame's barrier over the live walls; ``ready(...)`` records each
 READY; ``complete(now)`` says whether every live wall answered or the timeout passed; ``close``
-returns the frame's result and drops the walls that missed it. A dropped wall (or one never
-seen) becomes live again as soon as it answers READY for the current frame. Walls' per-object
+returns the frame's result and drops the walls that missed it. Walls' per-object
 classification digests for the same frame are compared: disagreements are reported.
+
+Re-admission with back-off: a wall never seen becomes live with its first READY (or a HELLO that
+says it receives frames). A *dropped* wall is on probation: it is not waited for, and it becomes
+live again only once it has met the barrier (a READY within the timeout of its frame) for
+``readmit_frames`` frames in a row. Every drop doubles the count that wall needs next time, up
+to ``readmit_frames_max``, so one lossy or slow link cannot make the whole CAVE wait out a
+timeout every few frames; a wall that then stays live for ``readmit_frames_max`` frames is
+forgiven (its count goes back to ``readmit_frames``).
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ class BarrierResult:
     late: list[str]  # live walls that missed the timeout (now dropped)
     rejoined: list[str]
     divergence: list[str] = field(default_factory=list)
+    probation: list[str] = field(default_factory=list)  # dropped walls proving themselves
 
     @property
     def skew_s(self) -> float:
@@ -36,9 +44,15 @@ class BarrierResult:
 
 
 class Barrier:
-    def __init__(self, walls, timeout_s: float):
+    def __init__(self, walls, timeout_s: float, readmit_frames: int = 1, readmit_frames_max: int = 1):
         self.known = list(walls)
         self.timeout_s = timeout_s
+        self.readmit_frames, self.readmit_frames_max = readmit_frames, max(readmit_frames, readmit_frames_max)
+        self.drops: dict[str, int] = {}  # wall -> times it was left out
+        self._need: dict[str, int] = {}  # dropped wall -> consecutive frames it must meet
+        self._streak: dict[str, tuple[int, int]] = {}  # dropped wall -> (last frame met, run length)
+        self._live_since: dict[str, int] = {}  # live wall -> frame it became live
+        self._opened_at: dict[int, float] = {}  # recent frames -> when their barrier opened
         self.live: set[str] = set()
         self.dropped: set[str] = set()
         self.connected: set[str] = set()  # said HELLO, not yet receiving
@@ -62,20 +76,36 @@ class Barrier:
                 log.info("wall %s connected; it joins the barrier once it receives frames", name)
             return
         if name in self.dropped:
-            self._admit(name, "HELLO")
-        else:
-            self.live.add(name)
-            log.info("wall %s joined", name)
+            return  # on probation: it comes back by meeting the barrier, not by saying so
+        self.live.add(name)
+        self._live_since[name] = self.frame + 1
+        log.info("wall %s joined", name)
 
     def _admit(self, name: str, why: str) -> None:
         """Take a wall (back) into the barrier: it is waited for from the next frame on."""
         self.live.add(name)
         self.dropped.discard(name)
+        self._streak.pop(name, None)
+        self._live_since[name] = self.frame + 1
         self._rejoined.append(name)
         log.info("wall %s is back (%s)", name, why)
 
+    def _met(self, name: str, frame: int) -> None:
+        """A dropped wall answered ``frame`` within its timeout: one more frame of probation."""
+        last, run = self._streak.get(name, (-2, 0))
+        if frame <= last:
+            return
+        run = run + 1 if frame == last + 1 else 1
+        self._streak[name] = (frame, run)
+        need = self._need.get(name, self.readmit_frames)
+        if run >= need:
+            self._admit(name, f"met {run} barriers in a row" if need > 1 else f"READY for frame {frame}")
+
     def open(self, frame: int, now: float) -> None:
         self.frame, self._opened = frame, now
+        self._opened_at[frame] = now
+        for old in [f for f in self._opened_at if f < frame - 3]:
+            del self._opened_at[old]
         self._waiting = set(self.live)
         self._arrivals, self._render, self._entries = {}, {}, {}
 
@@ -85,19 +115,28 @@ class Barrier:
         A READY for a recent frame from a wall outside the barrier proves it receives frames and
         answers: it takes part from the next frame on.
         """
-        if body.name not in self.known:
+        name = body.name
+        if name not in self.known:
             return False
         if frame != self.frame:
-            if body.name not in self.live and self.frame - 3 <= frame < self.frame:
-                self._admit(body.name, f"READY for frame {frame}")
+            opened = self._opened_at.get(frame)
+            if name not in self.live and opened is not None and frame < self.frame:
+                if name in self.dropped:
+                    if now - opened <= self.timeout_s:
+                        self._met(name, frame)
+                else:
+                    self._admit(name, f"READY for frame {frame}")
             return False
-        if body.name in self._arrivals:
+        if name in self._arrivals:
             return False
-        self._arrivals[body.name] = now - self._opened
-        self._render[body.name] = body.render_ms
-        self._entries[body.name] = body.entries
-        if body.name not in self.live:
-            self._admit(body.name, f"READY for frame {frame}")
+        self._arrivals[name] = now - self._opened
+        self._render[name] = body.render_ms
+        self._entries[name] = body.entries
+        if name in self.dropped:
+            if now - self._opened <= self.timeout_s:
+                self._met(name, frame)
+        elif name not in self.live:
+            self._admit(name, f"READY for frame {frame}")
         return True
 
     def complete(self, now: float) -> bool:
@@ -109,15 +148,32 @@ class Barrier:
     def close(self, now: float) -> BarrierResult:
         late = sorted(self._waiting - set(self._arrivals))
         for name in late:
-            self.live.discard(name)
-            self.dropped.add(name)
-            log.warning("wall %s missed the %.0f ms barrier of frame %d; left out until it answers",
-                        name, self.timeout_s * 1000, self.frame)  # fmt: skip
+            self._drop(name)
+        for name in list(self._need):  # long enough live: forgiven
+            since = self._live_since.get(name)
+            if name in self.live and since is not None and self.frame - since >= self.readmit_frames_max:
+                del self._need[name]
         rejoined, self._rejoined = self._rejoined, []
         return BarrierResult(
             self.frame, now - self._opened, dict(self._arrivals), dict(self._render), late,
-            rejoined, self._divergence(),
+            rejoined, self._divergence(), sorted(self.dropped),
         )  # fmt: skip
+
+    def _drop(self, name: str) -> None:
+        self.live.discard(name)
+        self.dropped.add(name)
+        self.drops[name] = self.drops.get(name, 0) + 1
+        need = self._need.get(name)
+        need = self.readmit_frames if need is None else min(self.readmit_frames_max, 2 * need)
+        self._need[name] = need
+        self._streak.pop(name, None)
+        log.warning("wall %s missed the %.0f ms barrier of frame %d; left out until it meets %d in a row",
+                    name, self.timeout_s * 1000, self.frame, need)  # fmt: skip
+
+    def leave(self, name: str) -> None:
+        """A wall said BYE: it is no longer waited for, and rejoins like a new wall."""
+        self.live.discard(name)
+        self.connected.discard(name)
 
     def _divergence(self) -> list[str]:
         seen: dict[tuple[int, int], dict[int, list[str]]] = {}

@@ -84,3 +84,68 @@ def test_a_wall_that_does_not_receive_yet_is_not_waited_for_and_joins_with_its_f
     b.ready(9, Ready("left", 0, 1), 0.05)
     assert not b.complete(0.05)  # now front is waited for
     assert not b.ready(1, Ready("front", 0, 1), 0.06)  # a READY from long ago proves nothing new
+
+
+def _flapping_session(readmit: int, readmit_max: int, frames: int = 2000):
+    """Three walls; 'left' misses every 7th frame's barrier. Returns (barrier, timeouts waited)."""
+    b = Barrier(["left", "front", "right"], timeout_s=0.2, readmit_frames=readmit, readmit_frames_max=readmit_max)
+    for w in ("left", "front", "right"):
+        b.join(w)
+    timeouts = 0
+    for f in range(frames):
+        t = f * 1.0
+        b.open(f, t)
+        b.ready(f, Ready("front", 0, 1.0), t + 0.01)
+        b.ready(f, Ready("right", 0, 1.0), t + 0.01)
+        if f % 7:
+            b.ready(f, Ready("left", 0, 1.0), t + 0.012)
+        done = b.complete(t + 0.012)
+        if not done:
+            assert b.complete(t + 0.25)
+            timeouts += 1
+        b.close(t + (0.012 if done else 0.25))
+    return b, timeouts
+
+
+def test_a_flapping_wall_is_readmitted_with_back_off():
+    eager, eager_timeouts = _flapping_session(1, 1)
+    patient, patient_timeouts = _flapping_session(10, 640)
+    # without back-off the wall is dropped at nearly every miss; each drop costs a timeout
+    assert eager.drops["left"] >= 250 and eager_timeouts == eager.drops["left"]
+    # with back-off it needs 10, 20, 40 ... clean frames in a row: a miss every 7th frame never
+    # gives it 10, so after its first drop it stays out and the others keep the frame rate
+    assert patient.drops["left"] == 1 and patient_timeouts == 1
+    assert "left" in patient.dropped and patient.close(0.0).probation == ["left"]
+
+
+def test_readmission_needs_consecutive_met_barriers_and_doubles_per_drop():
+    b = Barrier(["a", "b"], timeout_s=0.2, readmit_frames=3, readmit_frames_max=8)
+    b.join("a"), b.join("b")
+    f = 0
+
+    def frame(a_answers: bool, late_by: float = 0.0):
+        nonlocal f
+        b.open(f, float(f))
+        b.ready(f, Ready("b", 0, 1.0), f + 0.01)
+        if a_answers and late_by == 0.0:
+            b.ready(f, Ready("a", 0, 1.0), f + 0.01)
+        r = b.close(f + (0.01 if (a_answers and late_by == 0.0) or "a" not in b.live else 0.25))
+        if a_answers and late_by:
+            b.ready(f, Ready("a", 0, 1.0), f + late_by)  # after the close, for the same frame
+        f += 1
+        return r
+
+    frame(False)  # dropped: needs 3 in a row
+    assert "a" in b.dropped and b._need["a"] == 3
+    frame(True), frame(True), frame(False), frame(True), frame(True)
+    assert "a" in b.dropped  # the miss broke the run
+    frame(True, late_by=0.15)  # within its frame's timeout, after the others: still met
+    assert "a" in b.live
+    frame(True, late_by=0.5)  # too late: a READY after the timeout is not a met barrier
+    r = frame(False)
+    assert "a" in b.dropped and b._need["a"] == 6 and b.drops["a"] == 2
+    for _ in range(5):
+        frame(True)
+    assert "a" in b.dropped
+    frame(True)
+    assert "a" in b.live and r.late == []
