@@ -14,9 +14,9 @@ import numpy as np
 from cave.poses import eye_positions, gaze_direction, quat_angle
 from cave.switching import EyeSwitch
 from tracking import demo
-from tracking.calibration import OneEuro
 from tracking.dtrack import parse_dtrack
 from tracking.fastrak import FastrakFormat, encode_fastrak, parse_fastrak
+from tracking.filters import OneEuro
 from tracking.flock import POSITION_QUATERNION, FlockFormat, encode_flock, parse_flock
 from tracking.records import Record
 from tracking.vrpn import (

@@ -18,7 +18,8 @@ from typing import Protocol, runtime_checkable
 from cave.config import Config
 from cave.samples import TrackerSample
 from cave.tracklog import LogProblems, iter_log, read_header
-from tracking.calibration import Calibration, PoseFilters
+from tracking.calibration import Calibration
+from tracking.filters import PoseFilters
 from tracking.records import LinkError
 
 log = logging.getLogger("cave.tracking")

@@ -7,7 +7,8 @@ import pytest
 from cave.poses import quat_from_axis_angle, quat_to_matrix, tool_position
 from cave.samples import TrackerSample, make_sample
 from cave.tracklog import TrackLogError, TrackLogWriter, read_log
-from tracking.calibration import Calibration, OneEuro
+from tracking.calibration import Calibration
+from tracking.filters import OneEuro
 from tracking.sources import ReplaySource
 
 
@@ -130,7 +131,7 @@ def test_one_euro_reduces_noise_and_beta_reduces_lag():
 
 
 def test_prediction_leads_a_moving_sensor():
-    from tracking.calibration import PoseFilters
+    from tracking.filters import PoseFilters
 
     f = PoseFilters("none", predict_s=0.05)
     out = None
