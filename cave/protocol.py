@@ -34,6 +34,8 @@ Bodies (all little-endian; ``str`` = u8 byte length + UTF-8, at most 64 bytes, p
             f64 model[16] (row-major 4x4, object -> CAVE), u8 suppressed (0 none, 1 left,
             2 right), u8 object flags (bit0 switching, bit1 grabbed), u16 reserved (0),
             f64 omega (rad/s)
+            flags bit0: the tracking is stale (no head sample for ``tracking.stale_s``): the
+            poses are the last good ones, held
 
 The decoder rejects wrong magic, version, type or length, non-finite numbers, non-unit
 quaternions, bad strings and out-of-range enums with :class:`ProtocolError`; it never uses
@@ -64,6 +66,9 @@ READY_KEPT_FRUSTUM, READY_STALE = 1, 2
 HELLO_RECEIVING = 1
 #: BYE flag from the master: the run is finished, walls started for it may exit.
 SESSION_OVER = 1
+#: FRAME flag: the tracking is stale (no head sample for ``tracking.stale_s``); the poses are the
+#: last good ones, held.
+FRAME_TRACKING_STALE = 1
 SUPPRESSED = ("none", "left", "right")
 
 _FRAME_FIXED = struct.Struct("<d3d4d3d3d3d4dIBBH")

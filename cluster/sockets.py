@@ -19,6 +19,7 @@ Contexts are always passed in (:func:`new_context` makes one per process).
 
 from __future__ import annotations
 
+import ipaddress
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,7 +132,26 @@ def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = No
         if auth:
             auth.stop()
         raise OSError(f"cannot bind the cluster sockets {cluster.master} / {cluster.ready}: {exc}") from None
+    if not cluster.security.curve:
+        exposed = [a for a in (cluster.master, cluster.ready) if not is_loopback(a)]
+        if exposed:
+            log.warning("the cluster is plaintext on %s: anyone on that network can send READY and HELLO "
+                        "as any wall or read every FRAME; set cluster.security.curve (cave keys DIR)",
+                        " and ".join(exposed))  # fmt: skip
     return MasterLink(Outbox(pub), Inbox(pull, "master", identify=bool(keys)), auth, keys)
+
+
+def is_loopback(address: str) -> bool:
+    """Whether a ZeroMQ address stays on this host (ipc, inproc, or tcp on a loopback address)."""
+    if address.startswith(("ipc://", "inproc://")):
+        return True
+    host = address.split("://", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    if host in ("localhost", "::1"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a host name or an interface (*, eth0): it may be reachable from outside
 
 
 @dataclass

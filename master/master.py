@@ -9,23 +9,29 @@ Per frame (DESIGN §1, §4):
 3. publish FRAME (the full state: a wall that joins late is right from its first FRAME);
 4. collect READY from every live wall, up to ``cluster.barrier_timeout_ms``; walls that miss it
    are reported and left out until they answer again; digests that disagree are reported;
-5. publish SWAP; write the frame's statistics as one JSON line.
+5. publish SWAP; write the frame's statistics as one JSON line (:mod:`master.stats`).
+
+Tracking that fails never stops the frame clock: when no head sample has arrived for
+``tracking.stale_s`` the master keeps the last good poses, flags every such FRAME
+(``FRAME_TRACKING_STALE``) and its stats row, logs one line when the outage starts and one when
+it ends, and counts each outage (frames and seconds) in the summary.
+
+With CURVE, every HELLO, READY and BYE must name the wall whose key signed it (the ZAP handler
+reports the sender's key); a message that speaks for another wall is dropped and counted.
 """
 
 from __future__ import annotations
 
 import collections
-import json
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
 
 from cave.compose import FrameComposer
 from cave.config import Config
 from cave.protocol import (
     BYE,
+    FRAME_TRACKING_STALE,
     HELLO,
     HELLO_RECEIVING,
     READY,
@@ -37,21 +43,25 @@ from cave.protocol import (
     Message,
     Swap,
 )
+from cluster.inbox import RateLimitedWarning
 from cluster.sockets import MasterLink
 from master.barrier import Barrier, BarrierResult
+from master.stats import FrameStats, FrameStatsWriter, ObjectStats, Outage, Summary, rounded
 
 log = logging.getLogger("cave.master")
 
 
-@dataclass
-class MasterStats:
-    frames: int = 0
-    bad_messages: int = 0
-    divergences: int = 0
-    late: dict[str, int] = field(default_factory=dict)
+#: Newest interaction events kept for the summary (the log has them all).
+EVENTS_KEPT = 1000
 
 
 class Master:
+    """One CAVE session's master: reads the tracker, composes, publishes, runs the barrier.
+
+    ``source`` is a :class:`tracking.sources.TrackerSource`, ``link`` the bound sockets
+    (:func:`cluster.sockets.master_link`); ``clock`` is injectable for tests.
+    """
+
     def __init__(
         self,
         config: Config,
@@ -62,28 +72,47 @@ class Master:
     ):
         self.config, self.source, self.link, self.clock = config, source, link, clock
         self.composer = FrameComposer(config)
-        self.barrier = Barrier([w.name for w in config.walls], config.cluster.barrier_timeout_ms / 1000.0)
+        c = config.cluster
+        self.barrier = Barrier([w.name for w in config.walls], c.barrier_timeout_ms / 1000.0,
+                               c.readmit_frames, c.readmit_frames_max)  # fmt: skip
         self.frame_number = 0
-        self.first_head_t: float | None = None
-        self.interaction_log: list[dict] = []
-        self.stats = MasterStats()
-        self._stats_file = open(stats_path, "w", encoding="utf-8") if stats_path else None  # noqa: SIM115
+        self.stats = Summary()
+        self.interaction_log: collections.deque[dict] = collections.deque(maxlen=EVENTS_KEPT)
+        self._writer = FrameStatsWriter(stats_path) if stats_path else None
         self.process_us: collections.deque[float] = collections.deque(maxlen=4096)  # bounded
+        self._last_head_arrival: float | None = None
+        self._outage_start: tuple[int, float] | None = None  # (first frame, when) of a running outage
+        self._impostor = RateLimitedWarning(log)
 
     # ------------------------------------------------------------------ incoming
-    def _handle(self, m: Message, now: float) -> None:
+    def _speaker_ok(self, name: str, peer: str | None) -> bool:
+        """With CURVE: does the key that signed the message belong to the wall it names?"""
+        keys = self.link.wall_keys
+        if not keys:
+            return True
+        owner = keys.get(peer or "")
+        if owner == name:
+            return True
+        self.stats.impostors += 1
+        self._impostor("a message naming wall %s was signed by %s: ignored", name,
+                       f"wall {owner}'s key" if owner else "an unknown key")  # fmt: skip
+        return False
+
+    def _handle(self, m: Message, peer: str | None, now: float) -> None:
+        if m.kind in (HELLO, READY, BYE) and not self._speaker_ok(m.body.name, peer):
+            return
         if m.kind == HELLO:
             self.barrier.join(m.body.name, bool(m.flags & HELLO_RECEIVING))
         elif m.kind == READY:
             self.barrier.ready(m.frame, m.body, now)
         elif m.kind == BYE:
-            self.barrier.live.discard(m.body.name)
+            self.barrier.leave(m.body.name)
             log.info("wall %s left", m.body.name)
 
     def drain(self, timeout: float = 0.0) -> None:
         """Handle every waiting wall message (waiting up to ``timeout`` s for the first)."""
         for r in self.link.inbox.drain(timeout):
-            self._handle(r.message, self.clock())
+            self._handle(r.message, r.peer, self.clock())
         self.stats.bad_messages = self.link.inbox.bad
 
     def wait_for_walls(self, timeout: float) -> list[str]:
@@ -104,8 +133,10 @@ class Master:
                 self.drain(max(0.0, remaining))
             else:
                 for s in self.source.read(max(0.0, min(remaining, 0.05))):
-                    if self.first_head_t is None and s.sensor == "head":
-                        self.first_head_t = s.t
+                    if s.sensor == "head":
+                        self._last_head_arrival = self.clock()
+                        if self.stats.first_head_t is None:
+                            self.stats.first_head_t = s.t
                     self.composer.update(s)
                 self.drain(0.0)
             if self.clock() >= until:
@@ -119,13 +150,44 @@ class Master:
         self.composer.interaction_events.clear()
         return frame
 
+    def _tracking_stale(self, now: float) -> bool:
+        """Whether this frame's poses are held (no head sample for ``tracking.stale_s``)."""
+        if self.source.finished:
+            return False  # a replay that ended is not an outage
+        last = self._last_head_arrival
+        stale = last is None or now - last > self.config.tracking.stale_s
+        if stale and self._outage_start is None:
+            self._outage_start = (self.frame_number, now)
+            status = getattr(self.source, "status", "")
+            since = "no head sample yet" if last is None else f"no head sample for {now - last:.1f} s"
+            log.warning("tracking stale: %s%s; holding the last good poses", since,
+                        f" (source {status})" if status else "")  # fmt: skip
+        elif not stale and self._outage_start is not None:
+            self._end_outage(now)
+        if stale:
+            self.stats.stale_frames += 1
+        return stale
+
+    def _end_outage(self, now: float) -> None:
+        if self._outage_start is None:
+            return
+        first, since = self._outage_start
+        seconds = now - since
+        self.stats.outages.append(Outage(first, self.frame_number - 1, round(seconds, 3)))
+        del self.stats.outages[:-EVENTS_KEPT]
+        log.info("tracking back after %.1f s (%d frames held)", seconds, self.frame_number - first)
+        self._outage_start = None
+
     def step(self, frame_time: float) -> BarrierResult:
         self._read_tracker(frame_time)
         started = self.clock()
         frame = self.compose()
+        stale = self._tracking_stale(started)
         number = self.frame_number
         sent = self.clock()
-        self.link.out.send(Message(frame, frame=number, send_time=sent))
+        self.link.out.send(
+            Message(frame, frame=number, send_time=sent, flags=FRAME_TRACKING_STALE if stale else 0)
+        )
         self.process_us.append((sent - started) * 1e6)
         self.barrier.open(number, sent)
         while not self.barrier.complete(self.clock()):
@@ -137,41 +199,36 @@ class Master:
         self.stats.divergences += len(result.divergence)
         for name in result.late:
             self.stats.late[name] = self.stats.late.get(name, 0) + 1
-        self._write_stats(frame, number, sent, result)
+        self.stats.drops = dict(self.barrier.drops)
+        if self._writer:
+            self._writer.write(self._row(frame, number, sent, result, stale))
         self.frame_number += 1
         self.stats.frames += 1
         return result
 
-    def _write_stats(self, frame: Frame, number: int, sent: float, r: BarrierResult) -> None:
-        if not self._stats_file:
-            return
-        row = {
-            "frame": number,
-            "publish_t": round(sent, 6),
-            "sample_t": round(frame.sample_time, 6) if frame.head_valid else None,
-            "sample_age_ms": round((sent - frame.sample_time) * 1e3, 3) if frame.head_valid else None,
-            "master_us": round(self.process_us[-1], 1),
-            "barrier_wait_ms": round(r.wait_s * 1e3, 3),
-            "swap_skew_ms": round(r.skew_s * 1e3, 3),
-            "ready_ms": {k: round(v * 1e3, 3) for k, v in r.arrivals.items()},
-            "render_ms": {k: round(v, 3) for k, v in r.render_ms.items()},
-            "late": r.late,
-            "rejoined": r.rejoined,
-            "live": sorted(self.barrier.live),
-            "divergence": r.divergence,
-            "objects": [
-                {
-                    "name": o.name,
-                    "omega": round(s.omega, 4),
-                    "suppressed": s.suppressed,
-                    "switching": s.switching,
-                    "grabbed": s.grabbed,
-                }
+    def _row(self, frame: Frame, number: int, sent: float, r: BarrierResult, stale: bool) -> FrameStats:
+        valid = frame.head_valid
+        return FrameStats(
+            frame=number,
+            publish_t=round(sent, 6),
+            sample_t=round(frame.sample_time, 6) if valid else None,
+            sample_age_ms=rounded((sent - frame.sample_time) * 1e3) if valid else None,
+            master_us=round(self.process_us[-1], 1),
+            barrier_wait_ms=round(r.wait_s * 1e3, 3),
+            swap_skew_ms=round(r.skew_s * 1e3, 3),
+            ready_ms={k: round(v * 1e3, 3) for k, v in r.arrivals.items()},
+            render_ms={k: round(v, 3) for k, v in r.render_ms.items()},
+            late=r.late,
+            rejoined=r.rejoined,
+            live=sorted(self.barrier.live),
+            divergence=r.divergence,
+            objects=[
+                ObjectStats(o.name, round(s.omega, 4), s.suppressed, s.switching, s.grabbed)
                 for o, s in zip(self.config.scene.objects, frame.objects)
             ],  # fmt: skip
-        }
-        self._stats_file.write(json.dumps(row) + "\n")
-        self._stats_file.flush()
+            tracking_stale=stale,
+            probation=r.probation,
+        )
 
     # ------------------------------------------------------------------ the loop
     def run(self, frames: int | None = None, duration: float | None = None, should_stop=lambda: False) -> int:
@@ -189,25 +246,25 @@ class Master:
             now = self.clock()
             if next_t < now - period:  # the barrier was slower than a frame: no catch-up burst
                 next_t = now
+        self._end_outage(self.clock())
         return 0
 
+    def summary(self) -> Summary:
+        """The session's outcome (read by ``cave run`` and its tests)."""
+        c, s = self.composer, self.stats
+        s.last_head_t = c.latest["head"].t if "head" in c.latest else None
+        s.switch_events = list(c.switch_events)
+        s.interaction_events = list(self.interaction_log)
+        problems = list(getattr(self.source, "problems", []) or [])
+        s.tracking_problems = problems[:20]
+        s.skipped_log_lines = sum(1 for p in problems if ": line " in p or p.count(":") >= 2)
+        return s
+
     def write_summary(self, path: str) -> None:
-        """The run's outcome as one JSON object (read by ``cave run`` and its tests)."""
-        c = self.composer
-        summary = {
-            "frames": self.stats.frames,
-            "late": self.stats.late,
-            "divergences": self.stats.divergences,
-            "bad_messages": self.stats.bad_messages,
-            "first_head_t": self.first_head_t,
-            "last_head_t": c.latest["head"].t if "head" in c.latest else None,
-            "switch_events": c.switch_events,
-            "interaction_events": self.interaction_log,
-        }
-        Path(path).write_text(json.dumps(summary, indent=1))
+        self.summary().write(path)
 
     def close(self) -> None:
         """Tell the walls the session is over (BYE; kept up to 0.5 s to reach them)."""
         self.link.out.send_last(Message(Bye("master"), frame=self.frame_number, flags=SESSION_OVER))
-        if self._stats_file:
-            self._stats_file.close()
+        if self._writer:
+            self._writer.close()

@@ -106,7 +106,7 @@ class FrameStatsWriter:
     """Append :class:`FrameStats` rows to a JSON Lines file, one flushed line each."""
 
     def __init__(self, path: str | Path):
-        self._file: IO[str] = Path(path).open("w", encoding="utf-8")
+        self._file: IO[str] = Path(path).open("w", encoding="utf-8")  # noqa: SIM115 (closed by close())
         self.count = 0
 
     def write(self, row: FrameStats) -> None:

@@ -1,0 +1,138 @@
+"""The master's loop against a fake clock, source and link: stale tracking, identity, stats."""
+
+from __future__ import annotations
+
+import logging
+
+import pytest
+
+from cave.config import load_config
+from cave.protocol import FRAME, FRAME_TRACKING_STALE, HELLO_RECEIVING, Hello, Message, Ready
+from cave.samples import TrackerSample
+from cluster.inbox import Received
+from master.master import Master
+from master.stats import Summary, read_frame_stats
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class FakeOut:
+    def __init__(self) -> None:
+        self.sent: list[Message] = []
+
+    def send(self, m: Message) -> bool:
+        self.sent.append(m)
+        return True
+
+    def send_last(self, m: Message, linger_s: float = 0.5) -> None:
+        self.sent.append(m)
+
+
+class FakeInbox:
+    def __init__(self, clock: Clock) -> None:
+        self.clock, self.queue, self.bad = clock, [], 0
+
+    def drain(self, timeout: float = 0.0) -> list[Received]:
+        out, self.queue = self.queue, []
+        if not out:
+            self.clock.t += timeout
+        return out
+
+
+class FakeLink:
+    def __init__(self, clock: Clock, wall_keys=None) -> None:
+        self.out, self.inbox, self.wall_keys = FakeOut(), FakeInbox(clock), dict(wall_keys or {})
+
+
+class GappySource:
+    """Head samples every 10 ms, except between ``gap`` (s, source time); time is the fake clock's."""
+
+    finished = False
+
+    def __init__(self, clock: Clock, gap: tuple[float, float]):
+        self.clock, self.gap, self.status = clock, gap, "running"
+
+    def read(self, timeout: float) -> list[TrackerSample]:
+        self.clock.t += max(timeout, 0.01)
+        rel = self.clock.t - 100.0
+        if self.gap[0] <= rel < self.gap[1]:
+            self.status = "lost"
+            return []
+        self.status = "running"
+        return [TrackerSample(self.clock.t, "head", (0.0, 1.6, 0.0), (0.0, 0.0, 0.0, 1.0))]
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.fixture
+def config(default_config_path):
+    return load_config(default_config_path)
+
+
+def test_an_outage_holds_the_poses_flags_frames_and_is_logged_once_each_way(config, tmp_path, caplog):
+    clock = Clock()
+    link = FakeLink(clock)
+    m = Master(config, GappySource(clock, (1.0, 3.0)), link, clock=clock, stats_path=str(tmp_path / "s.jsonl"))
+    with caplog.at_level(logging.INFO, logger="cave.master"):
+        m.run(frames=300)  # 5 s at 60 Hz; the tracker is silent from 1 s to 3 s
+    m.close()
+    frames = [x for x in link.out.sent if x.kind == FRAME]
+    stale = [x.frame for x in frames if x.flags & FRAME_TRACKING_STALE]
+    assert len(frames) == 300
+    # stale from about 1.0 + stale_s (0.5) to 3.0 s: one contiguous run of about 90 frames
+    assert stale == list(range(stale[0], stale[-1] + 1)) and 80 <= len(stale) <= 100
+    held = {x.body.sample_time for x in frames if x.flags & FRAME_TRACKING_STALE}
+    assert len(held) == 1  # the last good pose, held for the whole outage
+    rows = read_frame_stats(tmp_path / "s.jsonl")
+    assert [r.frame for r in rows if r.tracking_stale] == stale
+    s = m.summary()
+    assert s.stale_frames == len(stale) and len(s.outages) == 1
+    assert s.outages[0].first_frame == stale[0] and s.outages[0].last_frame == stale[-1]
+    assert s.outages[0].seconds == pytest.approx(1.5, abs=0.1)
+    starts = [r for r in caplog.records if "tracking stale" in r.getMessage()]
+    ends = [r for r in caplog.records if "tracking back after" in r.getMessage()]
+    assert len(starts) == 1 and len(ends) == 1 and "source lost" in starts[0].getMessage()
+
+
+def test_summary_round_trips_through_its_file(config, tmp_path):
+    clock = Clock()
+    m = Master(config, GappySource(clock, (0.5, 1.5)), FakeLink(clock), clock=clock)
+    m.run(frames=120)
+    m.write_summary(str(tmp_path / "summary.json"))
+    back = Summary.read(tmp_path / "summary.json")
+    assert back == m.summary() and back.frames == 120 and back.outages
+    assert Summary.read(tmp_path / "missing.json") == Summary()
+
+
+def test_with_curve_a_wall_speaks_only_for_itself(config):
+    clock = Clock()
+    link = FakeLink(clock, wall_keys={"KEY-FRONT": "front", "KEY-LEFT": "left"})
+    m = Master(config, GappySource(clock, (0.0, 0.0)), link, clock=clock)
+    link.inbox.queue = [Received(Message(Hello("left"), flags=HELLO_RECEIVING), "KEY-FRONT"),
+                        Received(Message(Hello("front"), flags=HELLO_RECEIVING), "KEY-FRONT")]  # fmt: skip
+    m.drain()
+    assert m.barrier.live == {"front"} and m.stats.impostors == 1
+    m.barrier.open(0, clock())
+    link.inbox.queue = [Received(Message(Ready("left", 0, 1.0), frame=0), "KEY-FRONT"),
+                        Received(Message(Ready("left", 0, 1.0), frame=0), None)]  # fmt: skip
+    m.drain()
+    assert "left" not in m.barrier.live and m.stats.impostors == 3
+    link.inbox.queue = [Received(Message(Ready("left", 0, 1.0), frame=0), "KEY-LEFT")]
+    m.drain()
+    assert "left" in m.barrier.live  # its own key: admitted
+
+
+def test_in_plaintext_names_are_taken_as_given(config):
+    clock = Clock()
+    link = FakeLink(clock)
+    m = Master(config, GappySource(clock, (0.0, 0.0)), link, clock=clock)
+    link.inbox.queue = [Received(Message(Hello("left"), flags=HELLO_RECEIVING), None)]
+    m.drain()
+    assert m.barrier.live == {"left"} and m.stats.impostors == 0
