@@ -1,0 +1,257 @@
+"""The configuration schema: one frozen dataclass per section of ``walls.yaml``.
+
+This module is the schema, written once. Each field's default is the YAML default. The
+field's ``metadata`` holds its bounds and choices, and :mod:`cave.config.load` reads them, so
+a key, its default and its bounds are each written once. Metadata keys:
+
+* ``lo`` / ``hi``: inclusive bounds of a number, an integer (``lo`` only) or each vector entry;
+* ``positive``: a number must be > 0;
+* ``choices``: the strings a text field may take (enum fields take their enum's values);
+* ``path``: a file or folder, resolved against the config file's folder when relative;
+* ``yaml``: ``False`` for fields that are not keys of the file (``Config.path``, ``warnings``);
+* ``default``: the YAML default of a field the constructor requires (``Config.version``).
+
+Units: metres, seconds, radians unless a field says otherwise (``rotate_deg``,
+``barrier_timeout_ms``). Coordinates are in the CAVE frame described in :mod:`cave.screens`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from cave.errors import CaveError
+from cave.screens import ScreenBasis, screen_basis
+
+Vec3 = tuple[float, float, float]
+
+#: The most lights the renderer draws (its shaders' light arrays have this size); more are refused.
+MAX_LIGHTS = 8
+SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server")
+DISPLAYS = ("window", "headless")
+FILTER_KINDS = ("none", "one_euro")
+SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid")
+BUILTIN_MESHES = ("builtin:torus", "builtin:ring", "builtin:beads", "builtin:sphere", "builtin:cube")
+
+
+class Eye(StrEnum):
+    """An eye a wall renders; equal to its name as a string (``Eye.LEFT == "left"``)."""
+
+    LEFT = "left"
+    RIGHT = "right"
+    CENTRE = "centre"
+
+
+class StereoMode(StrEnum):
+    """How a wall's window shows its eyes; equal to the YAML value (``StereoMode.MONO == "mono"``)."""
+
+    QUAD_BUFFER = "quad_buffer"  # left eye to GL_BACK_LEFT, right to GL_BACK_RIGHT
+    FRAME_SEQUENTIAL = "frame_sequential"  # one eye per swap, by the master's frame parity
+    SIDE_BY_SIDE = "side_by_side"  # left eye in the left half of the window
+    MONO = "mono"  # the centre eye only
+
+
+STEREO_MODES = tuple(m.value for m in StereoMode)
+
+
+class ConfigError(CaveError, ValueError):
+    """A configuration file could not be used; ``errors`` holds one line per problem."""
+
+    def __init__(self, errors: list[str]):
+        self.errors = list(errors)
+        super().__init__("\n".join(self.errors))
+
+
+def _m(**metadata) -> dict:
+    return metadata
+
+
+@dataclass(frozen=True)
+class Viewer:
+    eye_separation: float = field(default=0.064, metadata=_m(positive=True))  # m
+    head_to_eyes: Vec3 = (0.0, -0.08, -0.05)  # eye midpoint in the head sensor's frame, m
+    outside_margin: float = field(default=0.3, metadata=_m(lo=0.0))  # m; a head farther outside is reported
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Tracker frame -> CAVE frame: ``p_cave = R @ p_tracker + translate``.
+
+    ``R = Rz(z) @ Ry(y) @ Rx(x)`` for ``rotate_deg = [x, y, z]`` (x applied first).
+    """
+
+    translate: Vec3 = (0.0, 0.0, 0.0)  # m
+    rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees
+    scale: float = field(default=1.0, metadata=_m(positive=True))  # tracker units -> metres (0.0254 for inches)
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    kind: str = field(default="none", metadata=_m(choices=FILTER_KINDS))
+    min_cutoff: float = field(default=1.0, metadata=_m(positive=True))  # Hz
+    beta: float = field(default=0.5, metadata=_m(lo=0.0))  # cutoff slope per (m/s)
+    d_cutoff: float = field(default=1.0, metadata=_m(positive=True))  # Hz
+
+
+@dataclass(frozen=True)
+class Vrpn:
+    """A VRPN server and the devices of the head and the wand on it (one server often serves both).
+
+    In YAML, ``tracking.vrpn`` is either this mapping or just the address string.
+    """
+
+    address: str = "Tracker0@127.0.0.1:3883"  # DEVICE@HOST[:PORT]; tcp://HOST:PORT forms too
+    head: str = ""  # vrpn_Tracker device of the head ("" = the address's device)
+    wand: str = ""  # vrpn_Tracker device of the wand pose ("" = the address's device)
+    buttons: str = ""  # vrpn_Button device of the wand ("" = none)
+    axes: str = ""  # vrpn_Analog device of the wand's joystick ("" = none)
+
+
+@dataclass(frozen=True)
+class Tracking:
+    source: str = field(default="replay", metadata=_m(choices=SOURCES))
+    port: str = "/dev/ttyUSB0"  # any pyserial URL: /dev/..., loop://, socket://host:port
+    baudrate: int = field(default=115200, metadata=_m(lo=300))  # bit/s
+    format: str = field(default="binary", metadata=_m(choices=("ascii", "binary")))
+    log: str = field(default="", metadata=_m(path=True))  # replay file; "" = the bundled demo log
+    server: str = "tcp://127.0.0.1:5560"  # the tracking server's SAMPLE publisher
+    udp_port: int = field(default=5000, metadata=_m(lo=1))  # DTrack's UDP port
+    vrpn: Vrpn = Vrpn()
+    sensors: dict[str, int] = field(default_factory=lambda: {"head": 1, "wand": 2})  # role -> station
+    tracker_to_cave: Calibration = Calibration()
+    wand_to_tip: Vec3 = (0.0, 0.0, 0.0)  # tip in the wand sensor's frame, m
+    filter: FilterConfig = FilterConfig()
+    predict_s: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.2))  # s of pose prediction
+    watchdog_s: float = field(default=1.0, metadata=_m(positive=True))  # s
+    stale_s: float = field(default=0.5, metadata=_m(positive=True))  # s; older head samples flag a frame stale
+    silent_warn_s: float = field(default=3.0, metadata=_m(positive=True))  # s; a silent source is warned about
+    reconnect_max_s: float = field(default=10.0, metadata=_m(positive=True))  # s; longest reconnection wait
+
+
+@dataclass(frozen=True)
+class Security:
+    curve: bool = False  # CurveZMQ on the master's sockets; needs both keys below
+    master_key: str = field(default="", metadata=_m(path=True))  # "<dir>/master": master.key(_secret)
+    wall_keys: str = field(default="", metadata=_m(path=True))  # folder of "<wall>.key(_secret)"
+
+
+@dataclass(frozen=True)
+class Cluster:
+    master: str = "tcp://127.0.0.1:5550"  # FRAME/SWAP publisher (the master binds here)
+    ready: str = "tcp://127.0.0.1:5551"  # READY collector (the master binds here)
+    frame_rate: float = field(default=60.0, metadata=_m(lo=1.0, hi=1000.0))  # Hz
+    barrier_timeout_ms: float = field(default=200.0, metadata=_m(lo=1.0, hi=60000.0))  # ms
+    max_message_bytes: int = field(default=1 << 20, metadata=_m(lo=4096))  # bytes
+    security: Security = Security()
+    readmit_frames: int = field(default=10, metadata=_m(lo=1))  # a dropped wall must meet the barrier this often
+    readmit_frames_max: int = field(default=640, metadata=_m(lo=1))  # the count doubles per drop, up to this
+
+
+@dataclass(frozen=True)
+class HighlightConfig:
+    threshold_omega: float = field(default=2.0 * math.pi, metadata=_m(positive=True))  # rad/s
+    switch_step: float = field(default=0.2, metadata=_m(positive=True))  # s
+    darkening: float | None = field(default=None, metadata=_m(lo=0.0, hi=1.0))  # None = "auto" (Table 2)
+    neighbour_rings: int = field(default=1, metadata=_m(lo=0))
+    sample_points: str = field(default="vertices+centroid", metadata=_m(choices=SAMPLE_POINTS))
+    omega_min_dt: float = field(default=0.005, metadata=_m(lo=0.0, hi=1.0))  # s; shorter intervals accumulate
+    hysteresis: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.99))  # fraction of the threshold
+    whole_steps: bool = True  # switching lasts whole switch_steps (see cave.switching)
+    omega_tau: float = field(default=0.0, metadata=_m(lo=0.0, hi=5.0))  # s; smoothing of omega, 0 = none
+
+
+@dataclass(frozen=True)
+class Material:
+    diffuse: Vec3 = field(default=(0.7, 0.7, 0.7), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
+    specular: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
+    shininess: float = field(default=60.0, metadata=_m(lo=0.0))  # Phong exponent
+    ambient: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
+
+    @property
+    def has_specular(self) -> bool:
+        return max(self.specular) > 0.0
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    name: str
+    mesh: str  # "builtin:torus" / "builtin:sphere" or a path resolved against the config file
+    position: Vec3 = (0.0, 1.2, -0.5)  # m, CAVE frame
+    rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees, x then y then z
+    scale: float = field(default=1.0, metadata=_m(positive=True))
+    material: Material = Material()
+    grab_radius: float = field(default=0.3, metadata=_m(lo=0.0))  # m
+
+
+@dataclass(frozen=True)
+class Light:
+    position: Vec3  # m, CAVE frame
+    intensity: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0))  # linear RGB
+
+
+@dataclass(frozen=True)
+class Scene:
+    objects: tuple[SceneObject, ...] = ()
+    lights: tuple[Light, ...] = ()  # at most MAX_LIGHTS
+    background: Vec3 = field(default=(0.05, 0.05, 0.08), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
+
+
+@dataclass(frozen=True)
+class Corners:
+    """A wall's screen as seen from inside the CAVE (m, CAVE frame)."""
+
+    lower_left: Vec3
+    lower_right: Vec3
+    upper_left: Vec3
+
+
+@dataclass(frozen=True)
+class Wall:
+    name: str
+    corners: Corners
+    resolution: tuple[int, int]  # pixels, width x height
+    display: str = field(default="headless", metadata=_m(choices=DISPLAYS))
+    stereo: StereoMode = StereoMode.QUAD_BUFFER
+    host: str = "localhost"
+    monitor: int = field(default=0, metadata=_m(lo=0))
+    window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels); None = full screen
+
+    @property
+    def basis(self) -> ScreenBasis:
+        c = self.corners
+        return screen_basis(c.lower_left, c.lower_right, c.upper_left)
+
+    @property
+    def eyes(self) -> tuple[Eye, ...]:
+        """The eyes this wall renders: a mono wall renders only the centre eye."""
+        return (Eye.CENTRE,) if self.stereo == StereoMode.MONO else (Eye.LEFT, Eye.RIGHT)
+
+
+@dataclass(frozen=True)
+class Render:
+    near: float = field(default=0.05, metadata=_m(positive=True))  # m
+    far: float = field(default=100.0, metadata=_m(positive=True))  # m; must exceed near
+    msaa: int = field(default=4, metadata=_m(lo=0))  # samples: 0, 1, 2, 4, 8 or 16
+
+
+@dataclass(frozen=True)
+class Config:
+    version: int = field(metadata=_m(default=1))  # this cave reads version 1
+    units: str = field(metadata=_m(default="m", choices=("m",)))
+    viewer: Viewer
+    tracking: Tracking
+    cluster: Cluster
+    highlight: HighlightConfig
+    scene: Scene
+    walls: tuple[Wall, ...]
+    render: Render = Render()
+    path: str = field(default="", metadata=_m(yaml=False))  # the file it was read from
+    warnings: tuple[str, ...] = field(default=(), metadata=_m(yaml=False))
+
+    def wall(self, name: str) -> Wall:
+        for wall in self.walls:
+            if wall.name == name:
+                return wall
+        names = ", ".join(w.name for w in self.walls)
+        raise ConfigError([f"walls: no wall named {name!r} (configured: {names})"])

@@ -1,0 +1,135 @@
+"""A typed, error-collecting reader of nested YAML values (used by :mod:`cave.config.load`).
+
+Each method reads one key of a mapping and returns a usable placeholder (``nan``, ``0``,
+``""``) after recording ``"<path>.<key>: <problem>"``, so one pass reports every problem.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+#: "No default": a missing key is an error.
+MISSING: Any = object()
+
+
+class Reader:
+    """Typed access to nested YAML values that records errors instead of stopping at the first."""
+
+    def __init__(self) -> None:
+        self.errors: list[str] = []
+        self.warnings: list[str] = []
+
+    def error(self, path: str, message: str) -> None:
+        self.errors.append(f"{path}: {message}")
+
+    def section(self, parent: Any, key: str, path: str, allowed: tuple[str, ...]) -> dict:
+        value = parent.get(key, {}) if isinstance(parent, dict) else {}
+        return self.mapping(value, path, allowed)
+
+    def mapping(self, value: Any, path: str, allowed: tuple[str, ...]) -> dict:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            self.error(path, f"expected a mapping, got {show(value)}")
+            return {}
+        for key in value:
+            if key not in allowed:
+                self.error(f"{path}.{key}", f"unknown key (allowed: {', '.join(allowed)})")
+        return value
+
+    def _fetch(self, m: dict, key: str, path: str, default: Any) -> Any:
+        if key in m and m[key] is not None:
+            return m[key]
+        if default is MISSING:
+            self.error(f"{path}.{key}", "missing value")
+        return default
+
+    def number(
+        self, m: dict, key: str, path: str, default: Any = MISSING,
+        lo: float | None = None, hi: float | None = None, positive: bool = False,
+    ) -> float:
+        value = self._fetch(m, key, path, default)
+        if value is MISSING:
+            return math.nan
+        where = f"{path}.{key}"
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.error(where, f"expected a number, got {show(value)}")
+            return math.nan
+        value = float(value)
+        if not math.isfinite(value):
+            self.error(where, f"expected a finite number, got {value}")
+        elif positive and value <= 0:
+            self.error(where, f"must be positive, got {value:g}")
+        elif lo is not None and value < lo or hi is not None and value > hi:
+            self.error(where, f"must be within [{lo}, {hi}], got {value:g}")
+        return value
+
+    def integer(self, m: dict, key: str, path: str, default: Any = MISSING, lo: int | None = None) -> int:
+        value = self._fetch(m, key, path, default)
+        if value is MISSING:
+            return 0
+        where = f"{path}.{key}"
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.error(where, f"expected an integer, got {show(value)}")
+            return 0
+        if lo is not None and value < lo:
+            self.error(where, f"must be at least {lo}, got {value}")
+        return value
+
+    def boolean(self, m: dict, key: str, path: str, default: Any = MISSING) -> bool:
+        value = self._fetch(m, key, path, default)
+        if value is MISSING:
+            return False
+        if not isinstance(value, bool):
+            self.error(f"{path}.{key}", f"expected true or false, got {show(value)}")
+            return False
+        return value
+
+    def string(self, m: dict, key: str, path: str, default: Any = MISSING, choices: tuple[str, ...] = ()) -> str:
+        value = self._fetch(m, key, path, default)
+        if value is MISSING:
+            return ""
+        where = f"{path}.{key}"
+        if not isinstance(value, str):
+            self.error(where, f"expected a string, got {show(value)}")
+            return ""
+        if choices and value not in choices:
+            self.error(where, f"expected one of {', '.join(choices)}, got {value!r}")
+        return value
+
+    def vector(
+        self, m: dict, key: str, path: str, default: Any = MISSING, size: int = 3,
+        lo: float | None = None, hi: float | None = None,
+    ) -> tuple:
+        value = self._fetch(m, key, path, default)
+        if value is MISSING:
+            return (math.nan,) * size
+        where = f"{path}.{key}"
+        ok = isinstance(value, list | tuple) and len(value) == size
+        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        if not ok:
+            self.error(where, f"expected a list of {size} numbers, got {show(value)}")
+            return (math.nan,) * size
+        out = tuple(float(v) for v in value)
+        if not all(math.isfinite(v) for v in out):
+            self.error(where, f"expected finite numbers, got {list(value)}")
+        elif lo is not None and min(out) < lo or hi is not None and max(out) > hi:
+            self.error(where, f"values must be within [{lo}, {hi}], got {list(value)}")
+        return out
+
+    def items(self, m: Any, key: str, path: str) -> list:
+        value = m.get(key, []) if isinstance(m, dict) else []
+        if value is None:
+            return []
+        if not isinstance(value, list):
+            self.error(f"{path}.{key}", f"expected a list, got {show(value)}")
+            return []
+        return value
+
+
+def show(value: Any) -> str:
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{type(value).__name__} {text}"
