@@ -56,6 +56,10 @@ class Backoff:
         """True when the next attempt may be made now."""
         return self._clock() >= self._next
 
+    def remaining(self) -> float:
+        """Seconds until the next attempt is due (0 when due)."""
+        return max(0.0, self._next - self._clock())
+
     def failed(self) -> None:
         """Record a failed attempt: double the wait (capped) and schedule the next attempt."""
         now = self._clock()

@@ -1,20 +1,23 @@
-"""The thin serial driver around the pure parsers: port, initialisation, watchdog, reconnection.
+"""The generic serial driver around one protocol object: port, watchdog, reconnection, clocks.
 
 The port is opened with ``serial.serial_for_url``, so a device path, a pseudo-terminal,
-``loop://``, ``socket://host:port`` or ``rfc2217://`` all work; tests inject ``opener``.
+``loop://``, ``socket://host:port`` or ``rfc2217://`` all work; tests inject ``opener``. What
+is sent and how bytes are decoded belongs to the device's protocol object
+(:mod:`tracking.serial_protocols`: FASTRAK, IS-900, Flock of Birds); this module has no
+device-specific branch.
 
-* **Initialisation** (sent at open and after every watchdog reset):
-  FASTRAK / IS-900: ``c`` (continuous off), ``O<st>,<items>`` per station, ``u`` (cm) or
-  ``U`` (inches), ``f`` (binary) or ``F`` (ASCII), for the IS-900 ``MT`` (ms time stamps) and
-  ``MZ`` (zero the clock), then ``C`` (continuous) -- or ``P`` before every read when polled.
-  Flock of Birds: RTS held low (RTS high resets the bird), ``P 03`` (full-scale range),
-  ``P 23 01`` in group mode, the record command (``]`` or ``Y``, prefixed ``0xF0+addr`` per
-  bird in group mode), then ``@`` (stream) -- or ``B`` before every read when polled.
+* **Initialisation** (sent at open and after every watchdog reset): ``protocol.init_commands``.
 * **Watchdog**: no record for ``watchdog_s`` -> close, reopen, initialise again, escalating:
-  level 1 adds a CR before ``c``, level 2 sends ``^Y`` (FASTRAK re-initialise) or pulses RTS
-  (Flock hardware reset) and waits ``reset_wait_s``.
-* **Reconnection**: when the port disappears (unplugged USB adapter) the driver keeps trying to
-  reopen it every ``retry_s`` and reports the state in :attr:`status`.
+  level 1 adds a CR first, level 2 resets the device (``protocol.reset``, then ``reset_wait_s``).
+  While the device stays silent the resets are spaced by the same back-off as reconnection.
+* **Reconnection**: when the port is not there (not plugged in yet, or unplugged) the driver
+  keeps trying to open it, for as long as it runs, with back-off from ``retry_s`` doubling up
+  to ``reconnect_max_s`` (:class:`tracking.links.Backoff`), and says once a minute that it is
+  still trying. Nothing about the link ever raises out of :meth:`SerialTracker.read`.
+* **Status**: ``"waiting"`` until the first record (device not there yet, or silent),
+  ``"running"`` while records arrive, ``"lost"`` after the port vanished or the device fell
+  silent, until records arrive again. ``problems`` holds the link problems, one line each.
+* **Silence**: nothing for ``silent_warn_s`` -> one warning line, one more when data resumes.
 * **Clocks**: where the device stamps its records (IS-900 item 21), sample time is the device
   time plus the offset ``min(arrival - device)`` over the last ``clock_window_s`` (a running
   min-filter: immune to records that were buffered together); elsewhere the arrival time.
@@ -28,30 +31,44 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
+from cave.problems import Problems
 from cave.samples import TrackerSample
-from tracking.fastrak import CM, FastrakFormat, parse_fastrak
-from tracking.flock import COMMANDS, SCALE_PARAMETER, FlockFormat, parse_flock
-from tracking.records import LinkError, ParseResult, Record
+from tracking.fastrak import FastrakFormat
+from tracking.flock import FlockFormat
+from tracking.links import Backoff, SilenceWatch
+from tracking.records import LinkError, Record, TrackerError
+from tracking.serial_protocols import PROTOCOLS, SerialProtocol, make_protocol
 
 log = logging.getLogger("cave.tracking.serial")
 
-PROTOCOLS = ("fastrak", "isense", "flock")
+__all__ = ["PROTOCOLS", "ClockMap", "DriverStats", "PortError", "SerialTracker"]
+
+
+class PortError(TrackerError, ValueError):
+    """The port address itself is wrong (an unknown URL scheme): trying again cannot help."""
 
 
 class ClockMap:
-    """Device clock -> host clock by a running minimum of ``arrival - device`` (seconds)."""
+    """Device clock -> host clock by a running minimum of ``arrival - device`` (seconds).
 
-    def __init__(self, window_s: float = 10.0):
+    The window minimum is kept with a monotonic deque (O(1) per record, at most one entry per
+    record of the window, and never more than ``max_pairs``)."""
+
+    def __init__(self, window_s: float = 10.0, max_pairs: int = 65536):
         self.window_s = window_s
-        self._pairs: collections.deque[tuple[float, float]] = collections.deque()
+        self._pairs: collections.deque[tuple[float, float]] = collections.deque(maxlen=max_pairs)
         self.offset: float | None = None
 
     def map(self, device_t: float, arrival: float) -> float:
-        self._pairs.append((arrival, arrival - device_t))
-        while self._pairs and self._pairs[0][0] < arrival - self.window_s:
+        d = arrival - device_t
+        while self._pairs and self._pairs[-1][1] >= d:
+            self._pairs.pop()
+        self._pairs.append((arrival, d))
+        while self._pairs[0][0] < arrival - self.window_s:
             self._pairs.popleft()
-        self.offset = min(d for _, d in self._pairs)
+        self.offset = self._pairs[0][1]
         return device_t + self.offset
 
     def reset(self) -> None:
@@ -69,20 +86,19 @@ class DriverStats:
     invalid: int = 0
 
 
-def default_fastrak_format(protocol: str, binary: bool, stations) -> FastrakFormat:
-    items = (2, 11, 21, 22, 23, 0) if protocol == "isense" else (2, 11, 16, 0)
-    return FastrakFormat(items=items, binary=binary, stations=frozenset(stations), unit_m=CM)
-
-
 class SerialTracker:
-    """A FASTRAK, IS-900 or Flock of Birds on a serial port, read as :class:`TrackerSample`."""
+    """A serial tracker (FASTRAK, IS-900, Flock of Birds, ...) read as :class:`TrackerSample`.
+
+    ``protocol`` is a name of :data:`tracking.serial_protocols.PROTOCOLS` or a protocol object.
+    """
 
     finished = False  # a live device never runs out
+    BUFFER_MAX = 4096  # bytes kept between reads; a sane parser never leaves this much
 
     def __init__(
         self,
         url: str,
-        protocol: str = "fastrak",
+        protocol: str | SerialProtocol = "fastrak",
         baudrate: int = 115200,
         roles: dict[int, str] | None = None,
         binary: bool = True,
@@ -95,175 +111,195 @@ class SerialTracker:
         clock: Callable[[], float] = time.monotonic,
         opener: Callable | None = None,
         sleep: Callable[[float], None] = time.sleep,
+        reconnect_max_s: float = 10.0,
+        silent_warn_s: float = 3.0,
     ):
-        if protocol not in PROTOCOLS:
-            raise ValueError(
-                f"serial tracker protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}"
-            )
-        self.url, self.protocol, self.baudrate = url, protocol, baudrate
         self.roles = dict(roles or {1: "head", 2: "wand"})
-        stations = sorted(self.roles)
-        self.fastrak = fastrak_format or default_fastrak_format(protocol, binary, stations)
-        self.flock = flock_format or FlockFormat(group=len(stations) > 1)
+        if isinstance(protocol, str):
+            protocol = make_protocol(protocol, self.roles, binary, continuous, fastrak_format, flock_format)
+        self.proto: SerialProtocol = protocol
+        self.protocol = protocol.name
+        self.url, self.baudrate = url, baudrate
         self.continuous = continuous
-        self.watchdog_s, self.retry_s, self.reset_wait_s = watchdog_s, retry_s, reset_wait_s
+        self.watchdog_s, self.reset_wait_s = watchdog_s, reset_wait_s
         self.clock, self.sleep = clock, sleep
         if opener is None:
             import serial
 
             opener = serial.serial_for_url
         self.opener = opener
-        self.port = None
+        self.port: Any = None
         self.buffer = bytearray()
         self.stats = DriverStats()
         self.clock_map = ClockMap()
         self.escalation = 0
-        self.status = "closed"
+        self.status = "waiting"
+        self.problems = Problems()
+        self.name = f"tracker on {url}"
+        self.reconnect = Backoff(retry_s, reconnect_max_s, clock)
+        self.resets = Backoff(watchdog_s, max(watchdog_s, reconnect_max_s), clock)
+        self.silence = SilenceWatch(silent_warn_s, self.name, log, clock)
         self._last_record = self.clock()
-        self._next_retry = 0.0
+
+    def restart_clock(self) -> None:
+        """A live device has no clock of its own to restart."""
 
     # ------------------------------------------------------------------ port handling
     def open(self) -> None:
-        """Open the port and initialise the device; raises :class:`LinkError` if it cannot."""
+        """Open the port and initialise the device.
+
+        Raises :class:`PortError` for an address that can never work, :class:`LinkError` when
+        the port is not there (yet); :meth:`read` keeps trying after either."""
         try:
-            self.port = self.opener(
+            port = self.opener(
                 self.url, baudrate=self.baudrate, bytesize=8, parity="N", stopbits=1,
                 timeout=0, rtscts=False, xonxoff=False, do_not_open=True,
             )  # fmt: skip
-            if self.protocol == "flock":
-                self.port.rts = False  # RTS high holds the bird in reset
-            self.port.open()
-        except Exception as exc:  # serial.SerialException, OSError, ValueError for bad URLs
-            self.port = None
-            self.status = "disconnected"
+        except ValueError as exc:  # pyserial: unknown URL scheme, bad parameters
+            raise PortError(f"bad tracker port {self.url!r}: {exc}") from None
+        except Exception as exc:  # serial.SerialException, OSError
             raise LinkError(f"cannot open tracker port {self.url!r}: {exc}") from None
+        try:
+            self.proto.prepare(port)
+            port.open()
+        except Exception as exc:  # serial.SerialException, OSError: not plugged in, no such pty
+            with contextlib.suppress(Exception):
+                port.close()
+            raise LinkError(f"cannot open tracker port {self.url!r}: {exc}") from None
+        self.port = port
         self.buffer.clear()
         self.clock_map.reset()
-        self._initialise()
-        self.status = "running"
+        try:
+            self._initialise()
+        except Exception as exc:  # the port vanished while we wrote to it
+            self._drop_port()
+            raise LinkError(f"tracker on {self.url!r}: initialisation failed: {exc}") from None
         self._last_record = self.clock()
 
-    def close(self) -> None:
+    def _drop_port(self) -> None:
         if self.port is not None:
-            try:
-                if self.protocol == "flock":
-                    self.port.write(b"B")  # stop streaming
-                else:
-                    self.port.write(b"c")
-            except Exception:  # the port may already be gone
-                pass
+            with contextlib.suppress(Exception):
+                self.port.write(self.proto.stop_command)
             with contextlib.suppress(Exception):
                 self.port.close()
         self.port = None
-        self.status = "closed"
+
+    def close(self) -> None:
+        self._drop_port()
 
     def init_commands(self, level: int = 0) -> bytes:
-        """The initialisation bytes for escalation ``level`` (without the reset pulse)."""
-        if self.protocol == "flock":
-            f = self.flock
-            out = bytearray()
-            if f.full_scale_in in SCALE_PARAMETER:
-                out += b"P\x03" + bytes([SCALE_PARAMETER[f.full_scale_in], 0])
-            if f.group:
-                out += b"P\x23\x01"
-                for station in sorted(self.roles):
-                    address = station + (1 if f.ert else 0)
-                    out += bytes([0xF0 + address]) + COMMANDS[f.mode]
-            else:
-                out += COMMANDS[f.mode]
-            if self.continuous:
-                out += b"@"
-            return bytes(out)
-        out = bytearray(b"\r" if level >= 1 else b"")
-        if level >= 2:
-            out += b"\x19"
-        out += b"c"
-        for station in sorted(self.roles):
-            out += self.fastrak.output_list_command(station)
-        out += b"u" if self.fastrak.unit_m == CM else b"U"
-        out += b"f" if self.fastrak.binary else b"F"
-        if self.protocol == "isense" and 21 in self.fastrak.items:
-            out += b"MT\rMZ\r"
-        if self.continuous:
-            out += b"C"
-        return bytes(out)
+        """The initialisation bytes for escalation ``level`` (the protocol's)."""
+        return self.proto.init_commands(level)
+
+    def poll_command(self) -> bytes:
+        return self.proto.poll_command
 
     def _initialise(self) -> None:
         if self.escalation >= 2:
-            if self.protocol == "flock":
-                self.port.rts = True
-                self.sleep(min(self.reset_wait_s, 1.0))
-                self.port.rts = False
+            self.proto.reset(self.port, self.sleep, self.reset_wait_s)
             if self.reset_wait_s:
                 self.sleep(self.reset_wait_s)
-        self.port.write(self.init_commands(self.escalation))
+        self.port.write(self.proto.init_commands(self.escalation))
         self.port.flush()
+
+    def _down_status(self) -> str:
+        return "waiting" if self.stats.records == 0 else "lost"
+
+    def _problem(self, line: str) -> None:
+        self.problems.add(line)
 
     def _reset(self, reason: str) -> None:
         self.stats.resets += 1
+        self.resets.failed()
         self.escalation = min(self.escalation + 1, 2)
-        log.warning("tracker on %s: %s; resetting (level %d)", self.url, reason, self.escalation)
-        self.close()
+        self.status = self._down_status()
+        line = f"{self.name}: {reason}; resetting (level {self.escalation})"
+        self._problem(line)
+        (log.warning if self.resets.failures <= 3 else log.debug)("%s", line)
+        self._drop_port()
         try:
             self.open()
-        except LinkError as exc:
-            log.warning("%s", exc)
+        except TrackerError as exc:
+            self._problem(str(exc))
+            log.warning("%s; will keep trying", exc)
+            self.reconnect.failed()
         self._last_record = self.clock()
 
+    def _remind(self) -> None:
+        for backoff in (self.reconnect, self.resets):
+            down = backoff.still_trying()
+            if down is not None:
+                log.warning("%s: still trying (no data for %.0f s)", self.name, down)
+                return
+
     # ------------------------------------------------------------------ reading
-    def _parse(self) -> ParseResult:
-        if self.protocol == "flock":
-            return parse_flock(self.buffer, self.flock)
-        return parse_fastrak(self.buffer, self.fastrak)
-
-    def poll_command(self) -> bytes:
-        if self.protocol == "flock":
-            return b"B"
-        return b"P"
-
     def read(self, timeout: float = 0.05) -> list[TrackerSample]:
-        """Samples decoded from whatever arrives within ``timeout`` s (never raises on bad bytes)."""
-        now = self.clock()
-        if self.port is None:
-            if now >= self._next_retry:
-                self._next_retry = now + self.retry_s
-                try:
-                    self.open()
-                    self.stats.reconnects += 1
-                    log.info("tracker on %s: reconnected", self.url)
-                except LinkError:
-                    return []
-            else:
-                return []
+        """Samples decoded from whatever arrives within ``timeout`` s.
+
+        Never raises on bad bytes or a lost link: those become :attr:`status` and
+        :attr:`problems`, and the driver keeps trying."""
+        if self.port is None and not self._try_open(timeout):
+            return []
         try:
             if not self.continuous:
-                self.port.write(self.poll_command())
+                self.port.write(self.proto.poll_command)
             self.port.timeout = timeout
             first = self.port.read(1)
             chunk = first + (self.port.read(self.port.in_waiting) if first else b"")
         except Exception as exc:  # the port vanished (USB unplugged, pty closed)
-            log.warning("tracker on %s: port lost (%s); reconnecting", self.url, exc)
-            self.close()
-            self.status = "disconnected"
-            self._next_retry = self.clock() + self.retry_s
+            line = f"{self.name}: port lost ({exc}); reconnecting"
+            self._problem(line)
+            log.warning("%s", line)
+            self._drop_port()
+            self.status = self._down_status()
+            self.reconnect.failed()
             return []
         arrival = self.clock()
         self.buffer += chunk
-        result = self._parse()
+        result = self.proto.parse(self.buffer)
         del self.buffer[: result.consumed]
-        if len(self.buffer) > 4096:  # cannot happen with a sane parser; never grow without bound
+        if len(self.buffer) > self.BUFFER_MAX:  # cannot happen with a sane parser; never grow without bound
             del self.buffer[:-256]
         self.stats.resyncs += result.resyncs
         self.stats.skipped_bytes += result.skipped
-        samples = [self._sample(r, arrival) for r in result.records]
-        samples = [s for s in samples if s is not None]
+        samples = [s for s in (self._sample(r, arrival) for r in result.records) if s is not None]
         if samples:
+            if self.status != "running" and self.stats.records:
+                log.info("%s: records again", self.name)
             self.stats.records += len(samples)
             self._last_record = arrival
             self.escalation = 0
-        elif arrival - self._last_record > self.watchdog_s:
+            self.status = "running"
+            self.resets.succeeded()
+            self.silence.heard(arrival)
+        elif arrival - self._last_record > self.watchdog_s and self.resets.due():
             self._reset(f"no record for {arrival - self._last_record:.2f} s")
+        self.silence.check(arrival)
+        self._remind()
         return samples
+
+    def _try_open(self, timeout: float) -> bool:
+        """One reconnection attempt when the back-off allows it; else wait out ``timeout``."""
+        now = self.clock()
+        if not self.reconnect.due():
+            self.silence.check(now)
+            self._remind()
+            self.sleep(min(max(0.0, timeout), self.reconnect.remaining()))
+            return False
+        try:
+            self.open()
+        except TrackerError as exc:
+            if self.reconnect.failures == 0:
+                self._problem(str(exc))
+            self.reconnect.failed()
+            self.silence.check(now)
+            self._remind()
+            return False
+        if self.reconnect.failures:
+            self.stats.reconnects += 1
+            log.info("%s: reconnected", self.name)
+        self.reconnect.succeeded()
+        return True
 
     def _sample(self, r: Record, arrival: float) -> TrackerSample | None:
         t = self.clock_map.map(r.device_time, arrival) if r.device_time is not None else arrival

@@ -84,7 +84,7 @@ def test_port_disappears_mid_stream_and_driver_reconnects(emulators, tmp_path):
     assert len(read_until(d, 10)) >= 10
     first.close()  # unplugged
     read_until(d, 1, timeout=0.5)
-    assert d.status in ("disconnected", "closed")
+    assert d.status == "lost"
     second = emulators("fastrak")  # plugged in again (a new pty behind the same name)
     os.unlink(link)
     os.symlink(second.path, link)
