@@ -7,6 +7,7 @@ compared and hashed by identity, so per-mesh caches (topology, GPU buffers) can 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,7 +116,7 @@ def load_mesh(spec: str) -> Mesh:
     walls.yaml is where its centre goes (the built-ins are centred already).
     """
     if spec.startswith("builtin:"):
-        makers = {
+        makers: dict[str, Callable[[], Mesh]] = {
             "builtin:torus": torus, "builtin:ring": ring, "builtin:beads": beads,
             "builtin:sphere": sphere, "builtin:cube": cube,
         }  # fmt: skip
@@ -135,7 +136,7 @@ def load_mesh(spec: str) -> Mesh:
     faces = getattr(loaded, "faces", None)
     if faces is None or len(faces) == 0:
         raise MeshError(f"mesh file {spec!r} holds no triangles")
-    vertices = np.asarray(loaded.vertices, dtype=np.float64)
+    vertices = np.asarray(getattr(loaded, "vertices", ()), dtype=np.float64)
     if len(vertices) and np.isfinite(vertices).all():
         vertices = vertices - 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
-    return make_mesh(vertices, loaded.faces, path.name)
+    return make_mesh(vertices, faces, path.name)

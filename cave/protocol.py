@@ -296,6 +296,7 @@ def decode(data: bytes) -> Message:
         raise ProtocolError("non-finite send time")
     what = TYPE_NAMES[kind]
     at = HEADER.size
+    body: Hello | Bye | Swap | Ready | TrackerSample | Frame
     if kind == HELLO:
         name, at = _read_str(data, at, what)
         if at >= len(data) or data[at] not in (ROLE_WALL, ROLE_TRACKER, ROLE_MONITOR):

@@ -59,11 +59,11 @@ def make_sample(t, sensor, pos, quat=(0.0, 0.0, 0.0, 1.0), buttons=0, axes=()) -
     n = float(np.linalg.norm(q))
     if math.isfinite(n) and 1e-12 < abs(n - 1.0) <= UNIT_TOLERANCE:  # unit already: keep it exactly
         q = q / n
+    p = tuple(float(v) for v in pos)
+    r = tuple(float(v) for v in q)
+    if len(p) != 3 or len(r) != 4:
+        raise SampleError(f"sample for {str(sensor)!r}: expected 3 position and 4 quaternion values")
     return TrackerSample(
-        float(t),
-        str(sensor),
-        tuple(float(v) for v in pos),
-        tuple(float(v) for v in q),
-        int(buttons),
+        float(t), str(sensor), (p[0], p[1], p[2]), (r[0], r[1], r[2], r[3]), int(buttons),
         tuple(float(v) for v in axes),
-    ).validate()
+    ).validate()  # fmt: skip

@@ -74,12 +74,13 @@ class Inbox:
                 frame = self.sock.recv(zmq.NOBLOCK, copy=False)
             except zmq.Again:
                 return out
-            peer = None
+            peer: str | None = None
             if self.identify:
                 try:
-                    peer = frame.get("User-Id") or None
+                    user = frame.get("User-Id")
                 except zmq.ZMQError:
-                    peer = None
+                    user = None
+                peer = user if isinstance(user, str) and user else None
             try:
                 out.append(Received(decode(frame.bytes), peer))
             except ProtocolError as exc:

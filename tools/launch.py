@@ -1,0 +1,99 @@
+"""The launch plan of ``cave run`` (pure: no processes, no sockets, no files).
+
+``run_config(config, options, addresses)`` is the configuration this run uses: the cluster on
+the given loopback addresses, the replayed log, every wall's stereo override and, offscreen, a
+barrier relaxed for software GL on shared cores. ``plan(...)`` turns it into each child's command
+line. ``cave run`` writes the run config with :func:`cave.config.dump_config`, so every path
+in it was resolved once, by :func:`cave.config.load_config`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from cave.config import Config
+
+HEADLESS_RESOLUTION = "480x384"
+#: Offscreen runs share this machine's cores among all walls (and often render in software):
+#: the barrier waits this long before it leaves a wall out, instead of a real CAVE's 200 ms.
+RUN_BARRIER_MS = 2000.0
+#: How long the master waits for every wall's HELLO (shader compilation on software GL is slow).
+WAIT_WALLS_S = 120
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What ``cave run``'s command line says about the run (see ``tools.run.parse_args``)."""
+
+    out: Path
+    log: str | None = None
+    frames: int | None = None
+    duration: float | None = None
+    speed: float = 1.0
+    every: int = 10
+    resolution: str | None = None
+    window: bool = False
+    stereo: str | None = None
+    renderer: str = "gl"
+
+
+@dataclass(frozen=True)
+class ChildPlan:
+    name: str  # "wall front", "master", "tracking server"
+    argv: tuple[str, ...]  # the ``cave`` subcommand and its arguments
+    log_path: Path
+
+
+@dataclass(frozen=True)
+class Plan:
+    children: tuple[ChildPlan, ...]  # started first: walls (and the tracking server)
+    master: ChildPlan
+
+
+def run_config(config: Config, o: RunOptions, master: str, ready: str) -> Config:
+    """The configuration of this run, with the cluster at ``master`` / ``ready``."""
+    cluster = replace(config.cluster, master=master, ready=ready)
+    if not o.window and cluster.barrier_timeout_ms < RUN_BARRIER_MS:
+        cluster = replace(cluster, barrier_timeout_ms=RUN_BARRIER_MS)
+    walls = config.walls
+    if o.stereo:
+        walls = tuple(replace(w, stereo=type(w.stereo)(o.stereo)) for w in walls)
+    tracking = replace(config.tracking, log=str(Path(o.log).resolve()) if o.log else config.tracking.log)
+    return replace(config, cluster=cluster, walls=walls, tracking=tracking)
+
+
+def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = None) -> Plan:
+    """Each child's command line; ``server`` is the tracking server's address where one is used."""
+    logs, frames_dir = o.out / "logs", o.out / "frames"
+    resolution = o.resolution or HEADLESS_RESOLUTION
+    try:
+        width = int(resolution.lower().split("x")[0])
+    except ValueError:
+        width = 480  # the wall reports the bad --resolution itself
+    children = []
+    for k, wall in enumerate(config.walls):
+        argv = ["wall", wall.name, "--config", str(config_path), "--exit-on-bye", "--renderer", o.renderer,
+                "--presented", str(logs / f"presented_{wall.name}.jsonl")]  # fmt: skip
+        if o.renderer == "gl":
+            if o.window:  # desktop windows side by side, in the walls' order
+                argv += ["--window", "--window-at", f"{20 + k * (width + 16)},40"]
+            else:
+                argv += ["--headless", "--out", str(frames_dir), "--every", str(o.every)]
+            argv += ["--resolution", resolution]
+        children.append(ChildPlan(f"wall {wall.name}", tuple(argv), logs / f"wall_{wall.name}.log"))
+    margs = ["master", "--config", str(config_path), "--speed", str(o.speed), "--wait-walls", str(WAIT_WALLS_S),
+             "--stats", str(logs / "frames.jsonl"), "--summary", str(logs / "summary.json")]  # fmt: skip
+    log = config.tracking.log
+    if server is not None:
+        children.append(ChildPlan("tracking server", ("track", "--config", str(config_path), "--source", "replay",
+                                  "--log", log, "--speed", str(o.speed), "--publish", server),
+                                  logs / "track.log"))  # fmt: skip
+        margs += ["--source", "server", "--port", server]
+    else:
+        margs += ["--source", "replay", "--log", log]
+    if o.frames:
+        margs += ["--frames", str(o.frames)]
+    if o.duration:
+        margs += ["--duration", str(o.duration)]
+    return Plan(tuple(children), ChildPlan("master", tuple(margs), logs / "master.log"))

@@ -1,0 +1,146 @@
+"""Child processes of ``cave run``: start, watch, restart or stop, and show progress.
+
+:class:`Supervisor` runs the planned children (:mod:`tools.launch`) until the master ends, a
+child crashes (``on_crash="stop"``: the run ends with an error naming it; ``"restart"``: it is
+started again, at most ``MAX_RESTARTS`` times) or a stop is requested (Ctrl-C). It never leaves a
+child behind: every child runs in its own session and is terminated, then killed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+from master.stats import count_frames
+from tools.launch import ChildPlan, Plan
+
+log = logging.getLogger("cave.run")
+MAX_RESTARTS = 5
+
+
+@dataclass
+class Child:
+    plan: ChildPlan
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+
+    @property
+    def name(self) -> str:
+        return self.plan.name
+
+    def start(self, env: dict[str, str]) -> None:
+        with self.plan.log_path.open("a", encoding="utf-8") as f:
+            self.proc = subprocess.Popen([sys.executable, "-m", "tools.cli", *self.plan.argv], stdout=f,
+                                         stderr=subprocess.STDOUT, env=env, start_new_session=True)  # fmt: skip
+
+    def poll(self) -> int | None:
+        return None if self.proc is None else self.proc.poll()
+
+    def stop(self, grace: float = 5.0) -> None:
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        self.proc.terminate()
+        try:
+            self.proc.wait(grace)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+
+
+class Supervisor:
+    def __init__(self, plan: Plan, on_crash: str, expected_s: float, frames_goal: int | None, stats_path):
+        self.children = [Child(c) for c in plan.children]
+        self.master = Child(plan.master)
+        self.on_crash, self.expected_s, self.frames_goal = on_crash, expected_s, frames_goal
+        self.stats_path = stats_path
+        self.failed: list[str] = []
+        self.stop_requested = False
+
+    def run(self) -> int:
+        """0 when the master ended cleanly and no child failed, else 1."""
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        for child in self.children:
+            child.start(env)
+        self.master.start(env)
+        assert self.master.proc is not None
+        start, last_report = time.monotonic(), 0.0
+        tty = sys.stdout.isatty()
+        while not self.stop_requested:
+            code = self.master.poll()
+            if code is None:
+                self._watch_children(env)
+            else:
+                break
+            now = time.monotonic()
+            if now - last_report >= (0.5 if tty else 5.0):
+                last_report = now
+                self.progress(now - start, tty)
+            try:
+                self.master.proc.wait(0.2)
+            except subprocess.TimeoutExpired:
+                pass
+        if tty:
+            print()
+        if self.stop_requested:
+            self.master.stop()
+        elif self.master.proc.returncode != 0:
+            self.failed.append(
+                f"master exited with status {self.master.proc.returncode} (log: {self.master.plan.log_path})"
+            )
+        self._finish_children()
+        return 0 if not self.failed else 1
+
+    def _watch_children(self, env: dict[str, str]) -> None:
+        for child in self.children:
+            rc = child.poll()
+            if rc is None or rc == 0:
+                continue
+            if self.on_crash == "restart" and child.restarts < MAX_RESTARTS:
+                log.warning("%s exited with status %d; restarting it", child.name, rc)
+                child.restarts += 1
+                child.start(env)
+            else:
+                self.failed.append(f"{child.name} exited with status {rc} (log: {child.plan.log_path})")
+                self.stop_requested = True
+
+    def _finish_children(self) -> None:
+        for child in self.children:  # walls leave on the master's BYE; give them time, then insist
+            if child.name == "tracking server":
+                child.stop()  # it would replay to the end of the log; nobody listens any more
+                continue
+            if child.proc is not None:
+                try:
+                    child.proc.wait(20)
+                except subprocess.TimeoutExpired:
+                    log.warning("%s did not stop by itself; terminating it", child.name)
+            child.stop()
+            rc = child.poll()
+            if (
+                rc not in (0, None)
+                and not self.stop_requested
+                and not any(child.name in f for f in self.failed)
+            ):
+                self.failed.append(f"{child.name} exited with status {rc} (log: {child.plan.log_path})")
+
+    def progress(self, elapsed: float, tty: bool) -> None:
+        frames = count_frames(self.stats_path)
+        fps = frames / elapsed if elapsed > 0 else 0.0
+        left = ""
+        if self.frames_goal and fps > 0:
+            left = f", {max(0.0, (self.frames_goal - frames) / fps):.0f} s left"
+        elif math.isfinite(self.expected_s):
+            left = f", {max(0.0, self.expected_s - elapsed):.0f} s left"
+        text = f"cave run: {frames} frames, {fps:.1f} fps, {elapsed:.0f} s{left}"
+        if tty:
+            print("\r" + text.ljust(70), end="", flush=True)
+        else:
+            log.info("%s", text)
+
+    def stop_all(self) -> None:
+        for child in [self.master, *self.children]:
+            child.stop()
