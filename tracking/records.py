@@ -40,6 +40,7 @@ class Record(NamedTuple):
     axes: tuple[float, ...] = ()
     device_time: float | None = None  # s, on the device's own clock
     status: str = " "  # FASTRAK / IS-900 error byte (space = OK)
+    pose_valid: bool = True  # False: pos/quat are held (e.g. an occluded DTrack Flystick), controls are fresh
 
 
 @dataclass

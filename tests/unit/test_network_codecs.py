@@ -53,19 +53,26 @@ def test_dtrack_v1_blocks_without_angles_are_accepted():
 
 
 @pytest.mark.parametrize(
-    "text",
+    "text, kept",
     [
-        "6d 2 [0 1.0][1 2 3][1 0 0 0 1 0 0 0 1]",  # count says 2, one body
-        "6d 1 [0 1.0][1 2 3][1 0 0 0 1 0 0 0 2]",  # not a rotation
-        "6d 1 [0 1.0][1 2 x][1 0 0 0 1 0 0 0 1]",
-        "6d 1 [0 1.0][1 2 nan][1 0 0 0 1 0 0 0 1]",
-        "fr abc",
-        "6df2 1 1 [0 1.0 8 2][1 2 3][1 0 0 0 1 0 0 0 1][5 0.5]",  # controls missing
+        ("6d 2 [0 1.0][1 2 3][1 0 0 0 1 0 0 0 1]", 1),  # count says 2, one body: the body is kept
+        ("6d 1 [0 1.0][1 2 3][1 0 0 0 1 0 0 0 2]", 0),  # not a rotation
+        ("6d 1 [0 1.0][1 2 x][1 0 0 0 1 0 0 0 1]", 0),
+        ("6d 1 [0 1.0][1 2 nan][1 0 0 0 1 0 0 0 1]", 0),
+        ("fr abc", 0),
+        ("6df2 1 1 [0 1.0 8 2][1 2 3][1 0 0 0 1 0 0 0 1][5 0.5]", 0),  # controls missing
     ],
 )
-def test_dtrack_malformed_known_lines_raise(text):
-    with pytest.raises(DTrackError):
-        parse_dtrack(text.encode())
+def test_dtrack_malformed_known_lines_are_named_not_raised(text, kept):
+    f = parse_dtrack(text.encode())
+    assert len(f.records) == kept
+    assert f.problems and all(p.startswith("DTrack line ") and "\n" not in p for p in f.problems)
+    assert f.dropped == (1 if text.startswith(("6d ", "6df2")) else 0)
+
+
+def test_dtrack_garbage_datagram_raises_its_error():
+    with pytest.raises(DTrackError, match="no DTrack line"):
+        parse_dtrack(b"\x00\xff GET / HTTP/1.1\r\n")
 
 
 def test_dtrack_fuzz_raises_only_its_error():
