@@ -1,5 +1,7 @@
 """The cluster as real processes over 127.0.0.1: lockstep, faults, late join, restarts, CURVE."""
 
+import json
+
 import pytest
 import zmq
 
@@ -202,3 +204,56 @@ def test_curve_only_the_master_key_can_drive_a_wall(procs, tmp_path):
     assert master.wait(30) == 0, master.text
     assert w.wait(30) == 0
     assert [r["frame"] for r in presented(tmp_path, "front")] == list(range(20))
+
+
+def _fps(rows) -> float:
+    return (len(rows) - 1) / (rows[-1]["publish_t"] - rows[0]["publish_t"])
+
+
+def _session(procs, tmp_path, tag: str, fault=None) -> tuple[list[dict], Proc]:
+    """Three null walls and a master for 420 frames; ``fault(wall_proc)`` runs while it lasts."""
+    import threading
+
+    (tmp_path / tag).mkdir()
+    config = cluster_config(tmp_path / tag)
+    walls = {n: wall(procs, config, n, tmp_path, "--exit-on-bye", tag=tag) for n in WALLS}
+    master = procs("master", "--config", str(config), "--frames", "420", "--wait-walls", "20",
+                   "--stats", str(tmp_path / f"stats{tag}.jsonl"), "--summary", str(tmp_path / f"summary{tag}.json"))  # fmt: skip
+    master.expect("wall left joined")
+    done = threading.Event()
+    worker = threading.Thread(target=fault, args=(walls["left"], done)) if fault else None
+    if worker:
+        worker.start()
+    try:
+        assert master.wait(90) == 0, master.text
+    finally:
+        done.set()
+        if worker:
+            worker.join(10)
+    for w in walls.values():
+        w.kill(sig=15)
+    return jsonl(tmp_path / f"stats{tag}.jsonl"), master
+
+
+def test_a_flapping_wall_cannot_throttle_the_cave(procs, tmp_path):
+    """Wall left stalls for 0.25 s every 0.6 s (a lossy, slow link or an overloaded host)."""
+    import os
+    import signal
+
+    def stall(proc, done):
+        while not done.wait(0.35):  # runs 0.35 s ...
+            os.kill(proc.p.pid, signal.SIGSTOP)
+            done.wait(0.25)  # ... stalls 0.25 s
+            os.kill(proc.p.pid, signal.SIGCONT)
+
+    calm, _ = _session(procs, tmp_path, "calm")
+    rough, master = _session(procs, tmp_path, "rough", stall)
+    assert len(calm) == len(rough) == 420
+    drops = sum(1 for r in rough if "left" in r["late"])
+    # with back-off the stalling wall is left out after a few drops; without it, every stall
+    # (about 10 in the session) would cost the whole CAVE a 200 ms barrier timeout
+    assert 1 <= drops <= 4, drops
+    assert _fps(rough) >= 0.9 * _fps(calm), (_fps(rough), _fps(calm))
+    assert any(r["probation"] == ["left"] for r in rough)
+    summary = json.loads((tmp_path / "summaryrough.json").read_text())
+    assert summary["drops"] == {"left": drops}
