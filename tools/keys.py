@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    import zmq.auth
+    from cluster.curve import generate
 
     root = Path(a.dir)
     walls = root / "walls"
@@ -33,9 +33,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {root / 'master.key_secret'} exists; use --force to replace the keys", file=sys.stderr)
         return 2
     walls.mkdir(parents=True, exist_ok=True)
-    zmq.auth.create_certificates(str(root), "master")
+    generate(root, "master")
     for wall in config.walls:
-        zmq.auth.create_certificates(str(walls), wall.name)
+        generate(walls, wall.name)
     print(f"wrote keys for the master and {len(config.walls)} walls to {root}")
     print(
         f"set in walls.yaml: cluster.security: {{curve: true, master_key: {root / 'master'}, wall_keys: {walls}}}"

@@ -28,3 +28,23 @@ def test_core_imports_without_heavy_packages():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "PURE-OK" in out.stdout
+
+
+def test_cluster_imports_without_gl_or_serial():
+    code = textwrap.dedent(
+        """
+        import sys
+        class Block:
+            def find_spec(self, name, path=None, target=None):
+                if name.split('.')[0] in {'moderngl', 'serial', 'glfw', 'PIL', 'master', 'wall_node', 'tracking', 'tools'}:
+                    raise ImportError('blocked ' + name)
+        sys.meta_path.insert(0, Block())
+        import pkgutil, importlib, cluster
+        for m in pkgutil.iter_modules(cluster.__path__):
+            importlib.import_module('cluster.' + m.name)
+        print('CLUSTER-OK')
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "CLUSTER-OK" in out.stdout
