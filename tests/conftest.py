@@ -1,4 +1,4 @@
-"""Shared fixtures: paths to the bundled config and to ../shared/data test meshes."""
+"""Shared fixtures: paths to the bundled config and to ../shared/data test meshes; the GL context."""
 
 from __future__ import annotations
 
@@ -21,3 +21,17 @@ def shared_mesh(name: str) -> Path:
     if not path.is_file():
         pytest.skip(f"test mesh {path} is not present beside this checkout")
     return path
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    """A headless OpenGL 3.3 context through EGL, one per test module; skips only without EGL."""
+    moderngl = pytest.importorskip("moderngl")
+    try:
+        c = moderngl.create_standalone_context(backend="egl", require=330)
+    except Exception as exc:  # no EGL on this machine: the only reason to skip
+        pytest.skip(f"no headless OpenGL through EGL: {exc}")
+    assert c.error == "GL_NO_ERROR"
+    yield c
+    assert c.error == "GL_NO_ERROR"
+    c.release()

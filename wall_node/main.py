@@ -6,11 +6,25 @@ import argparse
 import logging
 import signal
 import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-from cave.config import ConfigError, default_config_path, load_config
+from cave.config import Config, ConfigError, Wall, default_config_path, load_config
+from cave.errors import CaveError
 from cave.meshes import MeshError
 
+if TYPE_CHECKING:
+    import moderngl
+
+    from wall_node.compute import SceneItem
+    from wall_node.renderer import Renderer
+
 log = logging.getLogger("cave.wall")
+
+
+class WallArgumentError(CaveError, ValueError):
+    """A ``cave wall`` option that does not parse."""
 
 
 def parse_args(argv):
@@ -40,14 +54,50 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
-def make_renderer(a, config, wall, items):
+def parse_size(text: str) -> tuple[int, int]:
+    """``--resolution WxH`` as (width, height) pixels, both at least 1."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise WallArgumentError(f"--resolution must look like 640x512, got {text!r}") from None
+    if w < 1 or h < 1:
+        raise WallArgumentError(f"--resolution must be at least 1x1 pixels, got {text!r}")
+    return w, h
+
+
+def parse_position(text: str) -> tuple[int, int]:
+    """``--window-at X,Y`` as desktop pixels."""
+    try:
+        x, y = (int(v) for v in text.split(","))
+    except ValueError:
+        raise WallArgumentError(f"--window-at must look like 40,60, got {text!r}") from None
+    return x, y
+
+
+def make_renderer(a: argparse.Namespace, config: Config, wall: Wall, items: list[SceneItem],
+                  ctx: moderngl.Context | None = None) -> Renderer:  # fmt: skip
+    """The renderer this command line asks for: null, or GL with a window or offscreen output.
+
+    ``ctx``: the GL context of an offscreen output (default: a new headless EGL one).
+    """
     if a.renderer == "null":
         from wall_node.renderer import NullRenderer
 
         return NullRenderer()
-    from wall_node.gl import make_gl_renderer
+    size = parse_size(a.resolution) if a.resolution else None
+    window_mode = a.window or (wall.display == "window" and not a.headless)
+    if window_mode:
+        if a.window_at:
+            x, y = parse_position(a.window_at)
+            wall = replace(wall, window=(x, y, *(size or wall.resolution)))
+        from wall_node.gl import GLRenderer, WindowOutput
 
-    return make_gl_renderer(a, config, wall, items)
+        return GLRenderer(config, wall, items, output=WindowOutput(wall, size))
+    from wall_node.gl import GLRenderer, OffscreenOutput, PngOutput
+
+    size = size or wall.resolution
+    output = PngOutput(Path(a.out) / wall.name, size, a.every) if a.out else OffscreenOutput(size)
+    return GLRenderer(config, wall, items, ctx=ctx, output=output)
 
 
 def main(argv: list[str] | None = None) -> int:

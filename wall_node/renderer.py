@@ -2,7 +2,9 @@
 
 A renderer draws a :class:`wall_node.compute.WallFrame` into its back buffer(s) with
 :meth:`render` and shows it with :meth:`present` when SWAP arrives; :meth:`waiting` shows the
-"waiting for the master" state. The GL renderer (``wall_node.gl``) implements the same calls.
+"waiting for the master" state. The GL renderer (``wall_node.gl.GLRenderer``) implements the
+same calls: it draws the eyes into offscreen targets and an output (PNG files, a window by
+stereo layout) presents them.
 """
 
 from __future__ import annotations

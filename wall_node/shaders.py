@@ -11,8 +11,12 @@ shader reads the face's class (1 highlighted, 2 neighbour) from an integer textu
 :mod:`cave.color`, including the near-grey rule), and for the suppressed eye the specular term
 is removed on highlighted and neighbour faces (and on any fragment that would still saturate)
 and nothing is darkened. Colours are clamped to [0, 1] before
-the darkening, as in the paper.
+the darkening, as in the paper. The light arrays hold ``cave.config.MAX_LIGHTS`` lights (the
+config refuses more), written into the source by :func:`source`. ``COPY_*`` draws an eye's
+image into a window viewport pixel for pixel (a triangle that covers the viewport).
 """
+
+from cave.config import MAX_LIGHTS
 
 VERTEX = """
 #version 330
@@ -41,8 +45,8 @@ void main() {
 
 SHADING = """
 uniform int n_lights;
-uniform vec3 light_pos[8];   // eye-relative
-uniform vec3 light_int[8];
+uniform vec3 light_pos[MAX_LIGHTS];   // eye-relative
+uniform vec3 light_int[MAX_LIGHTS];
 uniform vec3 kd;
 uniform vec3 ks;
 uniform vec3 ka;
@@ -173,6 +177,22 @@ void main() {  // face index + 1 in r, g, b (24 bits); alpha 1 marks the object
 
 
 def source(template: str, defines: tuple[str, ...] = ()) -> str:
+    """``template`` with the shading code and ``defines`` in, and the light arrays sized ``MAX_LIGHTS``."""
     head, rest = template.strip().split("\n", 1)
-    text = head + "\n" + "".join(f"#define {d}\n" for d in defines) + rest
-    return text.replace("SHADING", SHADING)
+    lines = [f"#define MAX_LIGHTS {MAX_LIGHTS}", *(f"#define {d}" for d in defines)]
+    return head + "\n" + "".join(line + "\n" for line in lines) + rest.replace("SHADING", SHADING)
+
+
+COPY_VERTEX = """
+#version 330
+in vec2 in_pos;
+void main() { gl_Position = vec4(in_pos, 0.0, 1.0); }
+"""
+
+COPY_FRAGMENT = """
+#version 330
+uniform sampler2D image;
+uniform ivec2 origin;        // the viewport's lower-left corner, window pixels
+out vec4 frag_color;
+void main() { frag_color = texelFetch(image, ivec2(gl_FragCoord.xy) - origin, 0); }  // 1:1, no filtering
+"""

@@ -1,24 +1,22 @@
-"""The wall renderer on headless EGL (Mesa llvmpipe): exact pixels on tiny framebuffers."""
+"""The wall renderer on headless EGL (Mesa llvmpipe): exact pixels on tiny framebuffers.
+
+The ``ctx`` fixture (one EGL context per module) is in ``tests/conftest.py``.
+"""
+
+import gc
+import weakref
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from cave.color import darken, rgb_to_hls
+from cave.config import MAX_LIGHTS, ConfigError, Light
 from cave.meshes import make_mesh, sphere
 from tests.integration import glscene as gs
 
 moderngl = pytest.importorskip("moderngl")
 pytestmark = pytest.mark.gl
-
-
-@pytest.fixture(scope="module")
-def ctx():
-    try:
-        c = moderngl.create_standalone_context(backend="egl", require=330)
-    except Exception as exc:  # no EGL on this machine: the only reason to skip
-        pytest.skip(f"no headless OpenGL through EGL: {exc}")
-    yield c
-    c.release()
 
 
 def renderer(ctx, cfg, wall, items, **kw):
@@ -243,3 +241,90 @@ def test_cave_render_writes_every_wall_eye_and_the_preview(tmp_path):
         and bad.stderr.strip().startswith("error: --head")
         and "Traceback" not in bad.stderr
     )
+
+
+def test_the_shader_light_arrays_hold_max_lights_and_the_last_light_is_drawn(ctx):
+    from wall_node.gl.scene import GLScene
+
+    ring = [{"position": [1.2 * np.cos(a), 1.3 + 1.2 * np.sin(a), 0.6], "intensity": [0.1, 0.1, 0.1]}
+            for a in np.linspace(0, 2 * np.pi, MAX_LIGHTS, endpoint=False)]  # fmt: skip
+    ring[-1] = {"position": [0.0, 1.3, 0.6], "intensity": [0.6, 0.6, 0.6]}  # the last one faces the ball
+    matte = {"diffuse": [0.7, 0.7, 0.7], "specular": [0, 0, 0], "shininess": 40}
+    images = []
+    for lights in (ring, ring[:-1]):
+        cfg = gs.config(lights=lights, objects=[{"name": "ball", "mesh": "builtin:sphere", "material": matte}])
+        items = gs.items_for(cfg, [sphere(3)])
+        fr = gs.frame(cfg, (-0.03, 1.55, 0.3), (0.03, 1.55, 0.3), [gs.translate(0.0, 1.3, -0.7, 0.35)])
+        r = renderer(ctx, cfg, "front", items)
+        assert r.eye_renderer.n_lights == len(lights)
+        r.render(gs.compute(cfg, "front", items, fr))
+        images.append(r.image("left").astype(int))
+        r.close()
+    assert (images[0] - images[1]).max() > 50  # the MAX_LIGHTS-th light still lights the ball
+    scene = GLScene(ctx, items)
+    for name in ("plain", "emphasis", "suppress_vertex"):
+        assert scene.programs[name]["light_pos"].array_length == MAX_LIGHTS
+        assert scene.programs[name]["light_int"].array_length == MAX_LIGHTS
+    scene.release()
+
+
+def test_more_lights_than_the_renderer_draws_are_refused_not_cut(ctx):
+    cfg, items, _ = sphere_scene()
+    extra = tuple(Light((0.1 * k, 2.0, 0.0), (0.1, 0.1, 0.1)) for k in range(MAX_LIGHTS + 1))
+    too_many = replace(cfg, scene=replace(cfg.scene, lights=extra))  # parse_config would refuse it
+    with pytest.raises(ConfigError) as exc:
+        renderer(ctx, too_many, "front", items)
+    assert str(exc.value) == f"scene.lights: {MAX_LIGHTS + 1} lights; the renderer draws at most {MAX_LIGHTS}"
+
+
+def test_the_parking_framebuffer_is_held_on_its_own_context(ctx):
+    from wall_node.gl.context import park, parking
+
+    park(ctx)
+    mine = parking(ctx)
+    assert mine.ctx is ctx and parking(ctx) is mine and ctx.fbo is mine  # made once, bound
+    other = moderngl.create_standalone_context(backend="egl", require=330)
+    park(other)
+    theirs = parking(other)
+    assert theirs.ctx is other and theirs is not mine
+    other.release()
+    gone = weakref.ref(other)
+    del other, theirs
+    gc.collect()
+    assert gone() is None  # nothing outside a context keeps it, or its framebuffer, alive
+    ctx.__enter__()  # make the module's context current again
+    target = renderer_target(ctx)
+    target.release()  # parks on ctx's own framebuffer, never on the dead context's
+    assert ctx.fbo is mine and ctx.error == "GL_NO_ERROR"
+
+
+def renderer_target(ctx):
+    from wall_node.gl.targets import OffscreenTarget
+
+    target = OffscreenTarget(ctx, (4, 3), 0)
+    target.begin((1.0, 0.0, 0.0))
+    assert (target.read()[..., 0] == 255).all()
+    return target
+
+
+def test_the_wall_command_line_picks_a_png_output_of_its_size_and_pace(ctx, tmp_path):
+    from PIL import Image
+
+    from wall_node.gl import PngOutput
+    from wall_node.main import make_renderer, parse_args
+
+    cfg, items, model = sphere_scene()
+    a = parse_args(["front", "--headless", "--out", str(tmp_path), "--resolution", "32x24", "--every", "2"])
+    r = make_renderer(a, cfg, cfg.wall("front"), items, ctx=ctx)
+    assert isinstance(r.output, PngOutput) and r.ctx is ctx
+    r.render(gs.compute(cfg, "front", items, gs.frame(cfg, (-0.03, 1.55, 0.3), (0.03, 1.55, 0.3), [model])))
+    for number in (4, 5):
+        r.present(number)
+    names = sorted(p.name for p in (tmp_path / "front").iterdir())
+    assert names == ["frame000004_left.png", "frame000004_right.png"]  # 5 is not a multiple of 2
+    left = np.asarray(Image.open(tmp_path / "front" / names[0]))
+    assert left.shape == (24, 32, 3) and (left == r.image("left")).all()
+    r.close()
+    bad = parse_args(["front", "--headless", "--resolution", "32by24"])
+    with pytest.raises(ValueError, match="--resolution must look like 640x512, got '32by24'"):
+        make_renderer(bad, cfg, cfg.wall("front"), items, ctx=ctx)

@@ -1,6 +1,6 @@
 """Window checks run in their own process (GLX there, never beside EGL): prints one JSON object.
 
-DISPLAY=:N python tests/integration/window_checks.py quad_buffer|frame_sequential
+DISPLAY=:N python tests/integration/window_checks.py quad_buffer|frame_sequential|layout MODE WxH
 """
 
 from __future__ import annotations
@@ -25,6 +25,12 @@ def scene(stereo):
     return cfg, gs.items_for(cfg, [sphere(3)])
 
 
+def frames(cfg, items, n):
+    model = gs.translate(0.0, 1.3, -0.7, 0.35)
+    return [gs.compute(cfg, "front", items, gs.frame(cfg, (-0.1, 1.5, 0.3), (0.1, 1.5, 0.3), [model],
+                                                     parity=k % 2), number=k) for k in range(n)]  # fmt: skip
+
+
 def quad_buffer() -> dict:
     from wall_node.gl import WindowOutput
 
@@ -41,16 +47,14 @@ def frame_sequential() -> dict:
 
     cfg, items = scene("frame_sequential")
     wall = cfg.wall("front")
-    model = gs.translate(0.0, 1.3, -0.7, 0.35)
-    frames = [gs.compute(cfg, "front", items, gs.frame(cfg, (-0.1, 1.5, 0.3), (0.1, 1.5, 0.3), [model],
-                                                       parity=k % 2), number=k) for k in range(4)]  # fmt: skip
     window = WindowOutput(wall, size=(64, 48), fullscreen=False)
     offscreen = GLRenderer(cfg, wall, items, ctx=window.ctx, msaa=0)  # reference images, same context
-    offscreen.render(frames[0])
+    four = frames(cfg, items, 4)
+    offscreen.render(four[0])
     references = {e: offscreen.image(e).astype(int) for e in ("left", "right")}
-    r = GLRenderer(cfg, wall, items, window=window)
+    r = GLRenderer(cfg, wall, items, output=window)
     shots = []
-    for k, wf in enumerate(frames):
+    for k, wf in enumerate(four):
         r.render(wf)
         shots.append(window.read().astype(int))  # the back buffer about to be shown
         r.present(k)
@@ -68,5 +72,38 @@ def frame_sequential() -> dict:
     return out
 
 
+def layout(mode: str, size: str) -> dict:
+    """Two frames (parity 0, 1) in a window of ``size``: each pass's region of the back buffer
+    against that eye's offscreen image at the table's size, drawn in the same context."""
+    from wall_node.gl import GLRenderer, WindowOutput, stereo
+
+    w, h = (int(v) for v in size.split("x"))
+    cfg, items = scene(mode)
+    wall = cfg.wall("front")
+    window = WindowOutput(wall, size=(w, h), fullscreen=False)
+    r = GLRenderer(cfg, wall, items, output=window)
+    out: dict = {"window": list(window.size), "frames": []}
+    for k, wf in enumerate(frames(cfg, items, 2)):
+        r.render(wf)
+        shot = window.read().astype(int)
+        r.present(k)
+        covered = np.zeros(shot.shape[:2], dtype=int)
+        regions = []
+        for p in stereo.passes(mode, window.size, wf.frame.parity):
+            x, y, vw, vh = p.viewport
+            rows = slice(window.size[1] - y - vh, window.size[1] - y)  # GL rows go bottom-up
+            covered[rows, x : x + vw] += 1
+            reference = GLRenderer(cfg, wall, items, ctx=window.ctx, size=(vw, vh), msaa=0)
+            reference.render(wf)
+            diff = np.abs(shot[rows, x : x + vw] - reference.image(p.eye).astype(int))
+            regions.append({"eye": str(p.eye), "viewport": list(p.viewport), "max_diff": int(diff.max())})
+            reference.close()
+        out["frames"].append({"regions": regions, "covered_once": bool((covered == 1).all())})
+    out["shown"] = window.shown
+    r.close()
+    return out
+
+
 if __name__ == "__main__":
-    print(json.dumps({"quad_buffer": quad_buffer, "frame_sequential": frame_sequential}[sys.argv[1]]()))
+    checks = {"quad_buffer": quad_buffer, "frame_sequential": frame_sequential, "layout": layout}
+    print(json.dumps(checks[sys.argv[1]](*sys.argv[2:])))

@@ -1,8 +1,16 @@
-"""The headless OpenGL context (EGL) and the parking framebuffer of a context."""
+"""The headless OpenGL context (EGL) and the parking framebuffer each context keeps."""
 
 from __future__ import annotations
 
 import moderngl
+
+from cave.errors import CaveError
+
+_PARKING_ATTR = "_cave_parking"  # the parking framebuffer, held on the context object itself
+
+
+class DisplayError(CaveError, RuntimeError):
+    """No OpenGL context or window of the kind asked for (no EGL, no display, no stereo visual)."""
 
 
 def standalone_context() -> moderngl.Context:
@@ -10,21 +18,27 @@ def standalone_context() -> moderngl.Context:
     try:
         return moderngl.create_standalone_context(backend="egl", require=330)
     except Exception as exc:  # moderngl raises plain Exception when EGL is missing
-        raise RuntimeError(f"cannot create a headless OpenGL context through EGL: {exc}") from None
+        raise DisplayError(f"cannot create a headless OpenGL context through EGL: {exc}") from None
 
 
-_PARKING: dict[int, moderngl.Framebuffer] = {}
+def parking(ctx: moderngl.Context) -> moderngl.Framebuffer:
+    """The context's own 1x1 parking framebuffer, made on first use and kept on ``ctx``.
+
+    Held on the context object, it lives and dies with it: a later context never sees it
+    (a table keyed by ``id(ctx)`` could hand a new context a dead one's framebuffer, and kept
+    every context it had seen alive).
+    """
+    fbo = getattr(ctx, _PARKING_ATTR, None)
+    if fbo is None:
+        fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((1, 1))])
+        setattr(ctx, _PARKING_ATTR, fbo)
+    return fbo
 
 
 def park(ctx: moderngl.Context) -> None:
-    """Bind a tiny framebuffer kept for this purpose before releasing the one in use.
+    """Bind the context's parking framebuffer before releasing the one in use.
 
     A standalone context has no default framebuffer, and moderngl restores the binding it found
     when it creates the next framebuffer: had that one been released, GL reports an error.
     """
-    fbo = _PARKING.get(id(ctx))
-    if fbo is None:
-        fbo = _PARKING[id(ctx)] = ctx.framebuffer(color_attachments=[ctx.renderbuffer((1, 1))])
-    fbo.use()
-
-
+    parking(ctx).use()

@@ -11,12 +11,10 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from cave.config import Config
+from cave.config import MAX_LIGHTS, Config, ConfigError
 from cave.projection import eye_relative_mvp
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.scene import CLASS_WIDTH, GLScene
-
-MAX_LIGHTS = 8
 
 
 def _mat4(m: np.ndarray) -> bytes:
@@ -30,7 +28,9 @@ class EyeRenderer:
                  emphasis: bool = True):  # fmt: skip
         self.config, self.scene, self.items = config, scene, items
         self.per_vertex, self.emphasis = per_vertex, emphasis
-        lights = config.scene.lights[:MAX_LIGHTS]
+        lights = config.scene.lights
+        if len(lights) > MAX_LIGHTS:  # a config from parse_config never has more
+            raise ConfigError([f"scene.lights: {len(lights)} lights; the renderer draws at most {MAX_LIGHTS}"])
         self._light_pos = np.zeros((MAX_LIGHTS, 3))
         self._light_int = np.zeros((MAX_LIGHTS, 3), dtype="f4")
         self._light_pos[: len(lights)] = [lt.position for lt in lights]

@@ -1,28 +1,40 @@
-"""GLRenderer: the wall renderer behind :class:`wall_node.renderer.Renderer`, headless or window.
+"""GLRenderer: the wall renderer behind :class:`wall_node.renderer.Renderer`.
 
-Headless (EGL, no display): each eye renders into its own offscreen framebuffer (multisampled,
-then resolved) and can be read back or written as PNG. Window (glfw): see ``wall_node.gl.window``.
+One path for every wall: each eye the frame needs is drawn (off-axis, with the emphasised
+highlight: ``wall_node.gl.eye``) into its own offscreen target (multisampled, then resolved:
+``wall_node.gl.targets``); an *output* (``wall_node.gl.outputs``, ``wall_node.gl.window``) then
+presents the targets: kept for reading back, written as PNG files, or copied into a window by the
+wall's stereo table (``wall_node.gl.stereo``). :meth:`GLRenderer.render` draws (before READY),
+:meth:`GLRenderer.present` shows (on SWAP).
 """
 
 from __future__ import annotations
-
-from dataclasses import replace
-from pathlib import Path
 
 import moderngl
 import numpy as np
 
 from cave.config import Config, Wall
-from wall_node.compute import EyeView, SceneItem, WallFrame
+from cave.errors import CaveError
+from wall_node.compute import SceneItem, WallFrame
 from wall_node.gl.context import standalone_context
 from wall_node.gl.eye import EyeRenderer
+from wall_node.gl.outputs import OffscreenOutput, Output
 from wall_node.gl.scene import GLScene
 from wall_node.gl.targets import OffscreenTarget
-from wall_node.gl.window import WindowOutput
+
+
+class RendererSetupError(CaveError, ValueError):
+    """GLRenderer's arguments contradict each other."""
 
 
 class GLRenderer:
-    """The wall renderer behind :class:`wall_node.renderer.Renderer` (headless or window)."""
+    """Draws a wall's eyes into targets and presents them through an output.
+
+    ``output`` defaults to an :class:`OffscreenOutput` of ``size`` (default: the wall's
+    resolution); give one or the other. ``ctx`` defaults to the output's own context (a window)
+    or a new headless EGL context. ``msaa`` (samples per pixel of the targets) defaults to
+    ``config.render.msaa``.
+    """
 
     def __init__(
         self,
@@ -32,54 +44,57 @@ class GLRenderer:
         ctx: moderngl.Context | None = None,
         size: tuple[int, int] | None = None,
         msaa: int | None = None,
-        out_dir: str | None = None,
-        every: int = 1,
-        window=None,
+        output: Output | None = None,
         per_vertex: bool = False,
         emphasis: bool = True,
     ):
+        if output is not None and size is not None:
+            raise RendererSetupError(f"wall {wall.name}: give the image size to the output, not to the renderer")
         self.config, self.wall, self.items = config, wall, items
-        self.window = window
-        self.ctx = ctx or (window.ctx if window is not None else standalone_context())
-        self.size = size or wall.resolution
+        self.output: Output = output if output is not None else OffscreenOutput(size or wall.resolution)
+        own = self.output.ctx
+        if ctx is not None and own is not None and ctx is not own:
+            raise RendererSetupError(f"wall {wall.name}: the output draws in its own GL context, not in ctx")
+        self.ctx = ctx or own or standalone_context()
         self.msaa = config.render.msaa if msaa is None else msaa
         self.scene = GLScene(self.ctx, items)
         self.eye_renderer = EyeRenderer(config, self.scene, items, per_vertex, emphasis)
-        self.out_dir = Path(out_dir) if out_dir else None
-        self.every = max(1, every)
-        self.targets: dict[str, OffscreenTarget] = {}
-        if window is None:
-            self.targets = {eye: OffscreenTarget(self.ctx, self.size, self.msaa) for eye in wall.eyes}
+        eyes = tuple(wall.eyes)
+        sizes = self.output.target_sizes(eyes)
+        self.targets = {eye: OffscreenTarget(self.ctx, sizes[eye], self.msaa) for eye in eyes}
         self.last: WallFrame | None = None
         self.eye_passes = 0
 
-    # ------------------------------------------------------------------ drawing
     def render(self, wf: WallFrame) -> None:
+        """Draw the eyes this frame shows into their targets, then hand them to the output."""
         bg = self.config.scene.background
-        if self.window is None:
-            for ev in wf.eyes:
-                target = self.targets[ev.eye]
-                target.begin(bg)
-                self.eye_renderer.draw(wf, ev)
-                target.finish()
-                self.eye_passes += 1
-        else:
-            self.window.draw(self, wf, bg)
+        parity = wf.frame.parity
+        shown = self.output.eyes_shown(tuple(self.targets), parity)
+        for ev in wf.eyes:
+            if ev.eye not in shown:
+                continue
+            target = self.targets[ev.eye]
+            target.begin(bg)
+            self.eye_renderer.draw(wf, ev)
+            target.finish()
+            self.eye_passes += 1
+        self.output.show({eye: self.targets[eye] for eye in shown}, parity)
         self.last = wf
 
-    def draw_eye_into_viewport(self, wf: WallFrame, ev: EyeView, viewport) -> None:
-        self.ctx.viewport = viewport
-        self.eye_renderer.draw(wf, ev)
-        self.eye_passes += 1
+    def present(self, number: int) -> None:
+        self.output.present(number)
+
+    def waiting(self, text: str) -> None:
+        self.output.waiting(text)
 
     def image(self, eye: str) -> np.ndarray:
-        """The last rendered image of an eye (headless), rows top to bottom, RGB uint8."""
+        """The last rendered image of an eye, rows top to bottom, RGB uint8."""
         return self.targets[eye].read()
 
-    def face_ids(self, wf: WallFrame, eye: str) -> np.ndarray:
-        """(object, face) index image of an eye: -1 where no object (for tests and analysis)."""
+    def face_ids(self, wf: WallFrame, eye: str) -> tuple[np.ndarray, np.ndarray]:
+        """(object, face) index images of an eye: -1 where no object (for tests and analysis)."""
         ev = next(e for e in wf.eyes if e.eye == eye)
-        target = OffscreenTarget(self.ctx, self.size, 0)
+        target = OffscreenTarget(self.ctx, self.targets[eye].size, 0)
         target.begin((0.0, 0.0, 0.0))
         self.eye_renderer.draw(wf, ev, face_ids=True)
         rgba = target.read(4).astype(np.int64)
@@ -88,55 +103,8 @@ class GLRenderer:
         obj = rgba[..., 3] - 1
         return np.where(face > 0, obj, -1), face - 1
 
-    def present(self, number: int) -> None:
-        if self.window is not None:
-            self.window.swap()
-            return
-        if self.out_dir is not None and self.last is not None and number % self.every == 0:
-            self.write_images(number)
-
-    def write_images(self, number: int) -> list[Path]:
-        from PIL import Image
-
-        folder = self.out_dir / self.wall.name
-        folder.mkdir(parents=True, exist_ok=True)
-        paths = []
-        for eye in self.targets:
-            path = folder / f"frame{number:06d}_{eye}.png"
-            Image.fromarray(self.image(eye)).save(path, compress_level=1)
-            paths.append(path)
-        return paths
-
-    def waiting(self, text: str) -> None:
-        if self.window is not None:
-            self.window.show_waiting()
-
     def close(self) -> None:
         for t in self.targets.values():
             t.release()
         self.scene.release()
-        if self.window is not None:
-            self.window.close()
-
-
-def make_gl_renderer(args, config: Config, wall: Wall, items: list[SceneItem]) -> GLRenderer:
-    """The renderer a ``cave wall`` command line asks for."""
-    size = None
-    if getattr(args, "resolution", None):
-        try:
-            w, h = (int(v) for v in args.resolution.lower().split("x"))
-            size = (w, h)
-        except ValueError:
-            raise ValueError(f"--resolution must look like 640x512, got {args.resolution!r}") from None
-    window_mode = args.window or (wall.display == "window" and not args.headless)
-    if window_mode:
-        at = getattr(args, "window_at", None)
-        if at:
-            try:
-                x, y = (int(v) for v in at.split(","))
-            except ValueError:
-                raise ValueError(f"--window-at must look like 40,60, got {at!r}") from None
-            w, h = size or wall.resolution
-            wall = replace(wall, window=(x, y, w, h))
-        return GLRenderer(config, wall, items, window=WindowOutput(wall, size, msaa=config.render.msaa))
-    return GLRenderer(config, wall, items, size=size, out_dir=args.out, every=args.every)
+        self.output.close()

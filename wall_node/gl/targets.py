@@ -1,6 +1,9 @@
 """Offscreen eye targets: a multisampled framebuffer resolved into a single-sample one.
 
-Images read back are RGB(A) uint8, rows top to bottom (GL's rows go bottom-up).
+Every eye of every wall renders into one of these; an output then presents the resolved image
+(read back for PNG files, or drawn into a window by the stereo table). Sizes are (width,
+height) in pixels; images read back are RGB(A) uint8, rows top to bottom (GL's rows go
+bottom-up); the resolved colour is an RGBA8 texture, nearest-filtered, for the window to draw.
 """
 
 from __future__ import annotations
@@ -12,29 +15,35 @@ from wall_node.gl.context import park
 
 
 class OffscreenTarget:
-    """A multisampled framebuffer resolved into a single-sample one for reading back."""
+    """A multisampled framebuffer resolved into a single-sample one for reading back or drawing."""
 
     def __init__(self, ctx: moderngl.Context, size: tuple[int, int], samples: int):
-        self.ctx, self.size = ctx, size
+        self.ctx, self.size = ctx, (int(size[0]), int(size[1]))
+        size = self.size
         samples = min(samples, ctx.max_samples) if samples > 1 else 0
-        self.resolved = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4)],
+        self.texture = ctx.texture(size, 4)
+        self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.resolved = ctx.framebuffer(color_attachments=[self.texture],
                                         depth_attachment=ctx.depth_renderbuffer(size))  # fmt: skip
-        self.multi = None
+        self.multi: moderngl.Framebuffer | None = None
         if samples:
             self.multi = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4, samples=samples)],
                                          depth_attachment=ctx.depth_renderbuffer(size, samples=samples))  # fmt: skip
 
-    def begin(self, background) -> None:
+    def begin(self, background: tuple[float, float, float]) -> None:
+        """Bind the target, set the viewport to all of it and clear it to ``background`` (RGB 0-1)."""
         fbo = self.multi or self.resolved
         fbo.use()
         self.ctx.viewport = (0, 0, *self.size)
         fbo.clear(*background, 1.0, depth=1.0)
 
     def finish(self) -> None:
+        """Resolve the samples into the readable image."""
         if self.multi is not None:
             self.ctx.copy_framebuffer(self.resolved, self.multi)
 
     def read(self, components: int = 3) -> np.ndarray:
+        """The resolved image, rows top to bottom, uint8 with ``components`` channels."""
         data = self.resolved.read(components=components)
         img = np.frombuffer(data, np.uint8).reshape(self.size[1], self.size[0], components)
         return img[::-1].copy()  # GL rows go bottom-up
