@@ -46,10 +46,10 @@ import re
 import select
 import socket
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from cave.problems import Problems
 from tracking.links import Backoff, SilenceWatch
 from tracking.records import LinkError, Record, TrackerError
 
@@ -345,7 +345,7 @@ def parse_dtrack(datagram: bytes) -> DTrackFrame:
 
 
 # --------------------------------------------------------------------------- the UDP receiver
-MAX_PROBLEMS = 64  # problems kept (the newest); older ones are only counted
+MAX_PROBLEMS = 64  # problems kept in full (the first ones); all are counted in ``problems.total``
 LOG_FIRST = 5  # problems logged in full before the log is rate-limited
 LOG_EVERY_S = 60.0  # after that, one summary line at most this often
 MAX_DATAGRAMS_PER_READ = 1024
@@ -358,8 +358,10 @@ class DTrackReceiver:
     Thin: all decoding is :func:`parse_dtrack`. What goes wrong becomes state, not exceptions:
     ``status`` is "waiting" before the first datagram, "running" while data arrives, "lost"
     after ``silent_warn_s`` without data or after a socket error (the socket is reopened with
-    back-off when it became unusable). ``problems`` keeps the newest one-line problems,
-    ``dropped`` counts bodies dropped, ``datagrams`` / ``bad_datagrams`` count what came.
+    back-off when it became unusable). ``problems`` keeps the first one-line problems and
+    counts all (``problems.total``; ``last_error`` is the newest), ``dropped`` counts bodies
+    dropped, ``datagrams`` / ``bad_datagrams`` count what came. Problems are logged: the first
+    few in full, then one summary line a minute at most.
     Silence is warned about once per episode (and the end of it), through
     :class:`tracking.links.SilenceWatch`. Times are seconds on ``clock``.
     """
@@ -381,8 +383,7 @@ class DTrackReceiver:
         self.name = f"DTrack UDP {host}:{self.port}"
         self.watch = SilenceWatch(silent_warn_s, self.name, self.log, clock)
         self.backoff = Backoff(0.5, reconnect_max_s, clock)
-        self.problems: deque[str] = deque(maxlen=MAX_PROBLEMS)
-        self.problem_count = 0
+        self.problems = Problems(keep=MAX_PROBLEMS)
         self.datagrams = 0
         self.bad_datagrams = 0  # datagrams with at least one problem, or nothing DTrack in them
         self.dropped = 0  # bodies dropped (malformed, non-finite, out of range)
@@ -419,6 +420,10 @@ class DTrackReceiver:
         return self.bad_datagrams
 
     @property
+    def problem_count(self) -> int:
+        return self.problems.total
+
+    @property
     def status(self) -> str:
         if not self._link_ok or self._broken:
             return "lost"
@@ -428,8 +433,7 @@ class DTrackReceiver:
 
     def _note(self, problem: str) -> None:
         """Keep a problem (bounded) and log it, the first few in full, then a summary a minute."""
-        self.problems.append(problem)
-        self.problem_count += 1
+        self.problems.add(problem)
         self.last_error = problem
         now = self.clock()
         if self._logged < LOG_FIRST:

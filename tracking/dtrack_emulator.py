@@ -150,7 +150,7 @@ class DTrackEmulator:
 
     ``frame_source(t) -> (bodies, flysticks, markers)`` gives what to send at ``t`` s after the
     first datagram (default: the demo motion). ``garbage_every`` > 0 replaces every N-th
-    datagram by garbage. ``occluded`` (attribute) sends the Flystick as untracked.
+    datagram by garbage: the ``garbage_pool`` datagrams in turn, or random bytes. ``occluded`` (attribute) sends the Flystick as untracked.
     """
 
     def __init__(
@@ -161,6 +161,7 @@ class DTrackEmulator:
         start_after_s: float = 0.0,
         old_flystick: bool = False,
         garbage_every: int = 0,
+        garbage_pool: Sequence[bytes] = (),
         frame_source: Callable[[float], tuple[list[Body], list[Body], list[Body]]] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ):
@@ -168,7 +169,7 @@ class DTrackEmulator:
             raise ValueError(f"DTrack emulator: rate must be > 0 Hz, got {rate_hz}")
         self.address = (host, port)
         self.rate_hz, self.start_after_s, self.old_flystick = rate_hz, start_after_s, old_flystick
-        self.garbage_every = garbage_every
+        self.garbage_every, self.garbage_pool = garbage_every, tuple(garbage_pool)
         self.clock = clock
         self.occluded = False
         self.buttons_override: int | None = None
@@ -201,7 +202,10 @@ class DTrackEmulator:
                 self._t0 = now
             self.frame += 1
             if self.garbage_every and self.frame % self.garbage_every == 0:
-                self._send(garbage(random.Random(self.frame)))
+                pool = self.garbage_pool
+                self._send(
+                    pool[self.garbage_sent % len(pool)] if pool else garbage(random.Random(self.frame))
+                )
                 self.garbage_sent += 1
             else:
                 self._send(self.datagram(now - self._t0))

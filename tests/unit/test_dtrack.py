@@ -99,7 +99,7 @@ def test_socket_errors_are_status_not_exceptions(rx, caplog):
             if rx.socket_errors:
                 break
     assert rx.socket_errors >= 1 and rx.status == "lost"
-    assert "receive failed: injected failure" in rx.problems[-1]
+    assert "receive failed: injected failure" in rx.last_error and rx.problems.total >= 1
     rx.sock = real  # the failure passes: the queued datagram is still there
     assert [r.station for _, r in read_some(rx)] == [1] and rx.status == "running"
 
@@ -113,7 +113,7 @@ def test_an_unusable_socket_is_reopened_on_the_same_port(rx):
         rx.read(0.05)
         if rx.socket_errors:
             break
-    assert rx.status == "lost" and "reopening" in rx.problems[-1]
+    assert rx.status == "lost" and "reopening" in rx.last_error
     real.close()  # the old descriptor is really gone now (FailingSocket.detach forgets it)
     rx.sock = FailingSocket(socket.socket(socket.AF_INET, socket.SOCK_DGRAM), errno.EBADF)
     assert rx.read(0.0) == []  # reopens here
@@ -325,7 +325,9 @@ def test_problems_and_their_log_lines_are_bounded(rx, caplog):
             rx.feed(f"fr {k}\n6d 2 {HEAD} [1 1.0][1 2 nan][{EYE}]\n".encode(), clock.t)
             clock.t += 0.01  # 20 s in all
         assert rx.dropped == 2000 and rx.bad_datagrams == 2000 and rx.problem_count == 2000
-        assert len(rx.problems) == MAX_PROBLEMS and "body 2 of 2" in rx.problems[-1]
+        assert (
+            len(rx.problems) == MAX_PROBLEMS and "body 2 of 2" in rx.problems[0] and rx.problems.total == 2000
+        )
         assert len(caplog.messages) <= 5
         clock.t += 60.0
         rx.feed(f"6d 1 [0 nan][1 2 3][{EYE}]\n".encode(), clock.t)
