@@ -2,7 +2,8 @@
 
 First line (the header)::
 
-    {"format": "cave-tracklog", "version": 1, "units": "m", "frame": "cave", ...}
+    {"format": "cave-tracklog", "version": 1, "units": "m", "frame": "cave",
+     "calibrated": true, "filter": "one_euro", "predict_s": 0.0, ...}
 
 then one sample per line::
 
@@ -10,20 +11,31 @@ then one sample per line::
      "buttons": 0, "axes": [0.0, 0.0]}
 
 ``frame`` is ``"cave"`` when poses are already calibrated, ``"tracker"`` when they are raw.
-The writer flushes every line. The reader keeps every good line: a malformed line in the middle
-is reported with its line number and skipped; a torn last line (a crash mid-write) is reported
-and skipped. Only json is used to decode, never pickle or eval.
+``calibrated``, ``filter`` (``"none"`` or ``"one_euro"``) and ``predict_s`` (s) say which
+processing stages the samples already went through (``cave track --record`` writes them), so
+a replay applies only the stages still missing; a log without them (older logs) counts as
+calibrated when ``frame`` is ``"cave"``, unfiltered and unpredicted.
+
+The writer flushes every line. The reader keeps every good line: a bad line anywhere (invalid
+JSON, bytes that are not UTF-8, a line over :data:`MAX_LINE_BYTES`, nesting too deep for the
+decoder, ``NaN``/``Infinity``, numbers beyond a float, wrong types or counts) is skipped,
+counted by kind and reported with its line number; a torn last line (a crash mid-write) is
+reported and skipped. :func:`parse_line` raises only :class:`BadLineError`; :func:`iter_log`
+raises only :class:`TrackLogError`, and only before the first sample. Only json is used to
+decode, never pickle or eval.
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
+from cave.problems import Problems
 from cave.samples import SampleError, TrackerSample, make_sample
 
 FORMAT = "cave-tracklog"
@@ -34,12 +46,45 @@ class TrackLogError(CaveError, ValueError):
     """The log cannot be read at all (missing, no header, wrong format or version)."""
 
 
-@dataclass
-class LogProblems:
-    """Lines the reader skipped, each as ``"FILE:LINE: reason"``."""
+class BadLineError(CaveError, ValueError):
+    """One log line that is not a good sample; ``kind`` names the problem (see :data:`KINDS`)."""
 
-    lines: list[str] = field(default_factory=list)
-    torn_tail: bool = False
+    def __init__(self, kind: str, detail: str = ""):
+        super().__init__(f"{kind} ({detail})" if detail else kind)
+        self.kind = kind
+
+
+#: every kind of bad line the reader reports (and counts in :attr:`LogProblems.kinds`)
+KINDS = ("invalid JSON", "not UTF-8 text", "line too long", "too deeply nested", "non-finite value",
+         "number out of range", "invalid sample", "torn last line")  # fmt: skip
+MAX_LINE_BYTES = 8192  # a sample line is about 250 bytes; longer lines are skipped unread
+MAX_AXES = 32
+MAX_SENSOR_CHARS = 64
+MAX_ABS = 1e300  # numbers beyond this (or integers too long for a float) are out of range
+
+
+class LogProblems:
+    """Lines the reader skipped: the first ``keep`` as ``"FILE:LINE: reason; line skipped"``,
+    ``total`` of all, ``kinds`` counted by kind; with a ``logger`` the first ``live`` are logged
+    as they happen."""
+
+    def __init__(self, keep: int = 100, logger: logging.Logger | None = None, live: int = 5, name: str = ""):
+        self.lines = Problems(keep, logger, live, name)
+        self.torn_tail = False
+        self.kinds: dict[str, int] = {}
+
+    @property
+    def total(self) -> int:
+        return self.lines.total
+
+    def add(self, path: object, number: int, kind: str, reason: str) -> None:
+        self.kinds[kind] = self.kinds.get(kind, 0) + 1
+        self.lines.add(f"{path}:{number}: {reason}; line skipped")
+
+    def summary(self) -> str:
+        """One line: how many lines were skipped, by kind."""
+        kinds = ", ".join(f"{n} {kind}" for kind, n in sorted(self.kinds.items(), key=lambda kv: -kv[1]))
+        return f"{self.total} line{'s' if self.total != 1 else ''} skipped ({kinds})" if self.total else "no line skipped"
 
 
 class TrackLogWriter:
@@ -74,47 +119,121 @@ class TrackLogWriter:
         self.close()
 
 
+def _number(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise BadLineError("invalid sample", "t, pos, quat and axes must be numbers")
+    try:
+        f = float(v)
+    except OverflowError:
+        raise BadLineError("number out of range", f"an integer of {len(str(v))} digits") from None
+    if not math.isfinite(f):
+        raise BadLineError("non-finite value", repr(f))
+    if abs(f) > MAX_ABS:
+        raise BadLineError("number out of range", repr(f))
+    return f
+
+
+def _numbers(v: Any, name: str, count: int | None = None, most: int | None = None) -> list[float]:
+    if not isinstance(v, list) or (count is not None and len(v) != count) or (most is not None and len(v) > most):
+        want = f"{count} numbers" if count is not None else f"at most {most} numbers"
+        raise BadLineError("invalid sample", f"{name} must be a list of {want}")
+    return [_number(x) for x in v]
+
+
 def _sample_from(obj: Any) -> TrackerSample:
     if not isinstance(obj, dict):
-        raise SampleError(f"expected a JSON object, got {type(obj).__name__}")
+        raise BadLineError("invalid sample", f"expected a JSON object, got {type(obj).__name__}")
     missing = [k for k in ("t", "sensor", "pos") if k not in obj]
     if missing:
-        raise SampleError(f"missing {', '.join(missing)}")
+        raise BadLineError("invalid sample", f"missing {', '.join(missing)}")
     unknown = set(obj) - {"t", "sensor", "pos", "quat", "buttons", "axes"}
     if unknown:
-        raise SampleError(f"unknown keys {sorted(unknown)}")
-    pos, quat = obj["pos"], obj.get("quat", [0, 0, 0, 1])
-    if not (isinstance(pos, list) and len(pos) == 3 and isinstance(quat, list) and len(quat) == 4):
-        raise SampleError("pos must hold 3 numbers and quat 4")
-    numbers = [obj["t"], *pos, *quat, *obj.get("axes", [])]
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in numbers):
-        raise SampleError("t, pos, quat and axes must be numbers")
+        raise BadLineError("invalid sample", f"unknown keys {sorted(unknown)[:5]}")
+    t = _number(obj["t"])
+    pos = _numbers(obj["pos"], "pos", 3)
+    quat = _numbers(obj.get("quat", [0, 0, 0, 1]), "quat", 4)
+    if max(abs(q) for q in quat) > 2.0:
+        raise BadLineError("invalid sample", "quat is not a unit quaternion")
+    axes = _numbers(obj.get("axes", []), "axes", most=MAX_AXES)
     buttons = obj.get("buttons", 0)
-    if not isinstance(buttons, int) or isinstance(buttons, bool):
-        raise SampleError(f"buttons must be an integer, got {buttons!r}")
-    if not isinstance(obj["sensor"], str) or not obj["sensor"]:
-        raise SampleError("sensor must be a non-empty string")
-    return make_sample(obj["t"], obj["sensor"], pos, quat, buttons, obj.get("axes", []))
+    if not isinstance(buttons, int) or isinstance(buttons, bool) or not 0 <= buttons < 1 << 32:
+        raise BadLineError("invalid sample", f"buttons must be an integer of 32 bits, got {str(buttons)[:20]}")
+    sensor = obj["sensor"]
+    if not isinstance(sensor, str) or not 0 < len(sensor) <= MAX_SENSOR_CHARS:
+        raise BadLineError("invalid sample", f"sensor must be a string of 1 to {MAX_SENSOR_CHARS} characters")
+    try:
+        return make_sample(t, sensor, pos, quat, buttons, axes)
+    except SampleError as exc:
+        raise BadLineError("invalid sample", str(exc)) from None
+
+
+def _no_constant(name: str) -> Any:
+    raise BadLineError("non-finite value", name)
+
+
+def parse_line(raw: bytes) -> TrackerSample:
+    """One sample line (bytes, without or with its newline) -> a sample, or :class:`BadLineError`.
+
+    Only json is used (never eval/pickle); ``NaN``/``Infinity`` are refused, numbers must fit a
+    float, and no exception other than :class:`BadLineError` leaves this function."""
+    if len(raw) > MAX_LINE_BYTES:
+        raise BadLineError("line too long", f"{len(raw)} bytes, at most {MAX_LINE_BYTES}")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise BadLineError("not UTF-8 text", f"byte {exc.start + 1}") from None
+    try:
+        obj = json.loads(text, parse_constant=_no_constant)
+    except json.JSONDecodeError as exc:
+        raise BadLineError("invalid JSON", f"{exc.msg} at column {exc.colno}") from None
+    except RecursionError:
+        raise BadLineError("too deeply nested") from None
+    except BadLineError:  # NaN / Infinity, from parse_constant
+        raise
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise BadLineError("number out of range", str(exc)[:60]) from None
+    return _sample_from(obj)
+
+
+def _read_line(f: IO[bytes]) -> tuple[bytes, bool]:
+    """The next line of at most MAX_LINE_BYTES (+1: too long, the rest is skipped unread);
+    returns (line, whether it ended with a newline)."""
+    raw = f.readline(MAX_LINE_BYTES + 1)
+    if len(raw) > MAX_LINE_BYTES and not raw.endswith(b"\n"):
+        while True:
+            more = f.readline(1 << 16)
+            if not more or more.endswith(b"\n"):
+                return raw, bool(more)
+    return raw, raw.endswith(b"\n")
 
 
 def read_header(path: str | Path) -> dict:
+    """The first line of a log, checked; raises :class:`TrackLogError` (always naming line 1)."""
     path = Path(path)
     try:
-        with path.open("r", encoding="utf-8") as f:
-            first = f.readline()
+        with path.open("rb") as f:
+            first, _ = _read_line(f)
     except OSError as exc:
         raise TrackLogError(f"{path}: cannot read the tracking log: {exc.strerror}") from None
+    return _header(path, first)
+
+
+def _header(path: Path, first: bytes) -> dict:
+    if len(first) > MAX_LINE_BYTES:
+        raise TrackLogError(f"{path}:1: not a cave tracking log (the first line is too long)")
+    try:
+        text = first.decode("utf-8")
     except UnicodeDecodeError:
         raise TrackLogError(f"{path}:1: not UTF-8 text") from None
     try:
-        head = json.loads(first)
-    except json.JSONDecodeError:
+        head = json.loads(text, parse_constant=_no_constant)
+    except (ValueError, RecursionError):  # JSONDecodeError, BadLineError, huge integers
         raise TrackLogError(f"{path}:1: not a cave tracking log (the first line is not JSON)") from None
     if not isinstance(head, dict) or head.get("format") != FORMAT:
         raise TrackLogError(f"{path}:1: not a cave tracking log (format must be {FORMAT!r})")
     if head.get("version") != VERSION:
         raise TrackLogError(
-            f"{path}:1: tracking log version {head.get('version')!r}; this cave reads {VERSION}"
+            f"{path}:1: tracking log version {str(head.get('version'))[:20]!r}; this cave reads {VERSION}"
         )
     if head.get("units", "m") != "m" or head.get("frame", "cave") not in ("cave", "tracker"):
         raise TrackLogError(f"{path}:1: units must be 'm' and frame 'cave' or 'tracker'")
@@ -122,33 +241,39 @@ def read_header(path: str | Path) -> dict:
 
 
 def iter_log(path: str | Path, problems: LogProblems | None = None) -> Iterator[TrackerSample]:
-    """Yield every good sample of a log; skipped lines are recorded in ``problems``."""
+    """Yield every good sample of a log; skipped lines are recorded in ``problems``.
+
+    Raises :class:`TrackLogError` only before the first sample (no file, bad header); after
+    that no line, however bad, ends the iteration."""
     path = Path(path)
-    read_header(path)
     problems = problems if problems is not None else LogProblems()
-    with path.open("rb") as f:
-        f.readline()
+    try:
+        f = path.open("rb")
+    except OSError as exc:
+        raise TrackLogError(f"{path}: cannot read the tracking log: {exc.strerror}") from None
+    with f:
+        first, _ = _read_line(f)
+        _header(path, first)
         number = 1
-        for raw in f:
+        while True:
+            try:
+                raw, complete = _read_line(f)
+            except OSError as exc:  # the file went away under us: report, stop like at the end
+                problems.add(path, number + 1, "invalid sample", f"cannot read on: {exc.strerror}")
+                return
+            if not raw:
+                return
             number += 1
-            torn = not raw.endswith(b"\n")
-            text = raw.strip()
-            if not text:
+            if not raw.strip():
                 continue
             try:
-                yield _sample_from(json.loads(text.decode("utf-8")))
-            except (json.JSONDecodeError, UnicodeDecodeError, SampleError) as exc:
-                reason = "torn last line (the writer stopped mid-line)" if torn else _reason(exc)
-                problems.lines.append(f"{path}:{number}: {reason}; line skipped")
-                problems.torn_tail = torn
-
-
-def _reason(exc: Exception) -> str:
-    if isinstance(exc, json.JSONDecodeError):
-        return f"invalid JSON ({exc.msg} at column {exc.colno})"
-    if isinstance(exc, UnicodeDecodeError):
-        return "not UTF-8 text"
-    return f"invalid sample ({exc})"
+                yield parse_line(raw.strip())
+            except BadLineError as exc:
+                if not complete and exc.kind != "line too long":
+                    problems.torn_tail = True
+                    problems.add(path, number, "torn last line", "torn last line (the writer stopped mid-line)")
+                else:
+                    problems.add(path, number, exc.kind, str(exc))
 
 
 def read_log(path: str | Path) -> tuple[list[TrackerSample], LogProblems]:

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import os
 import signal
 import sys
+from pathlib import Path
 
 from cave.config import default_config_path, load_config_or_report
 from cave.tracklog import TrackLogError
-from tracking.records import LinkError
+from tracking.records import TrackerError
 
 log = logging.getLogger("cave.master")
 
@@ -32,10 +35,20 @@ def parse_args(argv):
     p.add_argument(
         "--summary", help="write a JSON summary (eye-switch events, late walls, ...) here at the end"
     )
+    p.add_argument("--endpoints", metavar="FILE",
+                   help="write the bound FRAME and READY addresses here as JSON (for ports given as *)")  # fmt: skip
     p.add_argument(
         "--wait-walls", type=float, default=0.0, metavar="S", help="wait up to S s for every wall's HELLO"
     )
     return p.parse_args(argv)
+
+
+def write_endpoints(path: str, endpoints: tuple[str, str]) -> None:
+    """``{"master": ..., "ready": ...}``, written whole (a reader never sees half a file)."""
+    target = Path(path)
+    part = target.with_name(target.name + ".part")
+    part.write_text(json.dumps({"master": endpoints[0], "ready": endpoints[1]}))
+    os.replace(part, target)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,12 +58,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from cluster.sockets import SecurityError, master_link, new_context
     from master.master import Master
-    from tracking.sources import ReplaySource, open_source
+    from tracking.sources import open_source, report_problems
 
     ctx = new_context()
     try:
         source = open_source(config, a.source, a.port, a.log, a.speed, loop=a.loop, context=ctx)
-    except (TrackLogError, LinkError, ValueError, OSError) as exc:
+    except (TrackLogError, TrackerError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         ctx.term()
         return 2
@@ -64,8 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     master = Master(config, source, link, stats_path=a.stats)
-    log.info("master publishing on %s, collecting READY on %s%s", config.cluster.master, config.cluster.ready,
+    log.info("master publishing on %s, collecting READY on %s%s", *link.endpoints,
              " (CURVE)" if config.cluster.security.curve else "")  # fmt: skip
+    if a.endpoints:
+        write_endpoints(a.endpoints, link.endpoints)
     try:
         if a.wait_walls > 0:
             missing = master.wait_for_walls(a.wait_walls)
@@ -73,9 +88,7 @@ def main(argv: list[str] | None = None) -> int:
                 log.warning(
                     "starting without walls %s (no HELLO within %.1f s)", ", ".join(missing), a.wait_walls
                 )
-        replay = getattr(source, "inner", source)
-        if isinstance(replay, ReplaySource):
-            replay.restart_clock()  # the session starts now, not when the log was opened
+        source.restart_clock()  # a replay's session starts now, not when the log was opened
         master.run(a.frames, a.duration, should_stop=lambda: stop["now"])
     except KeyboardInterrupt:
         pass
@@ -84,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         source.close()
         link.close()
         ctx.term()
+    report_problems(source, log)  # what cave track reports too: the first few in full, then a count
     s = master.stats
     if a.summary:
         master.write_summary(a.summary)

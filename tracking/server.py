@@ -2,7 +2,12 @@
 
 Every sample (calibrated into the CAVE frame) is published as one SAMPLE message
 (:mod:`cave.protocol`) on a ZeroMQ PUB socket, so the master can run on another host with
-``tracking.source: server``; ``--record`` writes the same samples to a tracking log.
+``tracking.source: server``; ``--record`` writes the same samples to a tracking log, whose
+header says which stages (calibration, filter, prediction) they went through.
+
+A device that is not there yet, or goes away, never ends the server: the source waits and
+reconnects (its status), and the server keeps serving. Nothing in :class:`Relay` grows per
+sample: it keeps counts, never samples.
 """
 
 from __future__ import annotations
@@ -12,16 +17,45 @@ import logging
 import signal
 import sys
 import time
+from typing import Any
 
 from cave.config import default_config_path, load_config_or_report
 from cave.protocol import Message
 from cave.tracklog import TrackLogError, TrackLogWriter
 from cluster.sockets import new_context, sample_publisher
-from tracking.records import LinkError
-from tracking.sources import open_source
+from tracking.records import TrackerError
+from tracking.sources import CalibratedSource, open_source, report_problems, servable
 
 log = logging.getLogger("cave.track")
-SOURCES = ("fastrak", "isense", "flock", "dtrack", "vrpn", "replay")
+
+
+class Relay:
+    """The server's loop body: read the source once, publish and record what came.
+
+    ``publisher`` has ``send(Message)``, ``writer`` has ``write(sample)``; either may be None."""
+
+    def __init__(self, source: CalibratedSource, publisher: Any = None, writer: Any = None,
+                 clock=time.monotonic):  # fmt: skip
+        self.source, self.publisher, self.writer, self.clock = source, publisher, writer, clock
+        self.sequence = 0
+        self.count = 0
+
+    def step(self, timeout: float = 0.05, limit: int | None = None) -> int:
+        """One read of at most ``timeout`` s; returns how many samples were relayed.
+
+        Stops early once ``limit`` samples were relayed in all."""
+        n = 0
+        for s in self.source.read(timeout):
+            if self.publisher is not None:
+                self.publisher.send(Message(s, frame=self.sequence, send_time=self.clock()))
+                self.sequence += 1
+            if self.writer is not None:
+                self.writer.write(s)
+            self.count += 1
+            n += 1
+            if limit is not None and self.count >= limit:
+                break
+        return n
 
 
 def parse_args(argv):
@@ -31,7 +65,7 @@ def parse_args(argv):
     p.add_argument(
         "--config", default=str(default_config_path()), help="walls.yaml (sensors, calibration, filter)"
     )
-    p.add_argument("--source", choices=SOURCES, help="tracker kind (default: tracking.source of the config)")
+    p.add_argument("--source", choices=servable(), help="tracker kind (default: tracking.source of the config)")
     p.add_argument(
         "--port",
         help="pyserial URL (/dev/ttyUSB0, loop://, socket://h:p), UDP port for dtrack, Tracker0@host for vrpn",
@@ -63,19 +97,14 @@ def main(argv: list[str] | None = None) -> int:
             config, kind, args.port, args.log, args.speed,
             None if args.format is None else args.format == "binary", args.baudrate,
         )  # fmt: skip
-    except (TrackLogError, LinkError, ValueError, OSError) as exc:
+    except (TrackLogError, TrackerError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    inner = getattr(source, "inner", source)
-    if getattr(inner, "status", "running") == "disconnected":
-        print(f"error: cannot open tracker port {getattr(inner, 'url', args.port)!r}", file=sys.stderr)
-        source.close()
         return 2
     publisher = writer = None
     ctx = new_context() if args.publish else None
     try:
         publisher = sample_publisher(ctx, args.publish) if ctx is not None and args.publish else None
-        writer = TrackLogWriter(args.record, frame="cave", source=kind) if args.record else None
+        writer = TrackLogWriter(args.record, frame="cave", source=kind, **source.stages.header()) if args.record else None
     except OSError as exc:  # address in use, cannot write
         print(f"error: {exc}", file=sys.stderr)
         source.close()
@@ -84,29 +113,18 @@ def main(argv: list[str] | None = None) -> int:
         if ctx is not None:
             ctx.term()
         return 2
-    sequence = 0
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     start = time.monotonic()
-    count = 0
+    relay = Relay(source, publisher, writer)
     log.info("tracking from %s%s%s", kind, f", publishing on {args.publish}" if publisher else "",
              f", recording to {args.record}" if writer else "")  # fmt: skip
     try:
         while not stop["now"]:
             if args.duration is not None and time.monotonic() - start >= args.duration:
                 break
-            for s in source.read(0.05):
-                now = time.monotonic()
-                if publisher:
-                    publisher.send(Message(s, frame=sequence, send_time=now))
-                    sequence += 1
-                if writer:
-                    writer.write(s)
-                count += 1
-                if args.count is not None and count >= args.count:
-                    stop["now"] = True
-                    break
-            if source.finished:
+            relay.step(0.05, args.count)
+            if (args.count is not None and relay.count >= args.count) or source.finished:
                 break
     except KeyboardInterrupt:
         pass
@@ -118,9 +136,8 @@ def main(argv: list[str] | None = None) -> int:
             publisher.close()
         if ctx is not None:
             ctx.term()
-    problems = getattr(getattr(source, "inner", None), "problems", None)
-    for line in getattr(problems, "lines", []):
-        log.warning("%s", line)
+    report_problems(source, log)
+    count = relay.count
     log.info("%d samples in %.1f s", count, time.monotonic() - start)
     if args.count is not None and count < args.count:
         print(f"error: stopped after {count} of {args.count} samples", file=sys.stderr)

@@ -1,64 +1,205 @@
-"""Every tracking source behind one protocol, so the master never knows which it has.
+"""Every tracking source behind one protocol, and the one registry of them.
 
-``TrackerSource.read(timeout) -> list[TrackerSample]`` returns what arrived within ``timeout``
-seconds (possibly nothing); ``close()`` releases the device. ``finished`` is true when a
-finite source (a replay) has nothing more to give. Samples come out in the tracker frame for
-device sources and in the CAVE frame for replay (of a ``frame: cave`` log) and server sources;
-:class:`CalibratedSource` applies the calibration and filter where needed.
+:class:`TrackerSource`: ``read(timeout) -> list[TrackerSample]`` returns what arrived within
+``timeout`` seconds (possibly nothing) and never raises because a device, a link or a log line
+is bad: those become
+
+* ``status``: ``"waiting"`` (never delivered yet: device not there yet, no datagram yet),
+  ``"running"`` (delivering) or ``"lost"`` (link lost, reconnecting);
+* ``problems``: one line each (skipped log lines, link errors), bounded; when it has a
+  ``total`` attribute, that many were counted in all.
+
+``finished`` is true when a finite source (a replay) has nothing more to give;
+``restart_clock()`` starts a replay's pacing now (a no-op for live sources); ``close()``
+releases the device. Only the openers' arguments (a bad address, a missing or unreadable log)
+raise, from :func:`open_source`.
+
+Samples come out in the tracker frame for device sources and in the CAVE frame for replay (of
+a ``frame: cave`` log) and server sources; :class:`CalibratedSource` applies calibration,
+filter and prediction where they are still missing, as :class:`Stages` records, so a recorded
+session is never filtered or predicted a second time on replay.
+
+The registry :data:`SOURCES` maps each name of :data:`cave.config.SOURCES` to its opener; a
+new tracker type is one opener here (and its name in the core's list).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import replace
-from typing import Protocol, runtime_checkable
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Protocol, runtime_checkable
 
-from cave.config import Config
+from cave.config import Config, Tracking
+from cave.problems import Problems
 from cave.samples import TrackerSample
-from cave.tracklog import LogProblems, iter_log, read_header
+from cave.tracklog import LogProblems, TrackLogError, iter_log, read_header
 from tracking.calibration import Calibration
 from tracking.filters import PoseFilters
-from tracking.records import LinkError
+from tracking.links import Backoff, SilenceWatch
+from tracking.records import TrackerError
 
 log = logging.getLogger("cave.tracking")
+
+STATUSES = ("waiting", "running", "lost")
 
 
 @runtime_checkable
 class TrackerSource(Protocol):
     finished: bool
+    status: str  # one of STATUSES
+    problems: Sequence[str]
 
     def read(self, timeout: float) -> list[TrackerSample]: ...
+
+    def restart_clock(self) -> None: ...
 
     def close(self) -> None: ...
 
 
+def report_problems(source: TrackerSource, logger: logging.Logger, first: int = 5) -> int:
+    """Log a source's problems at the end of a run: the first ``first`` in full, then a count.
+
+    The one report that ``cave track`` and ``cave master`` both give; returns the total."""
+    problems = source.problems
+    total = int(getattr(problems, "total", len(problems)))
+    shown = list(problems)[:first]
+    for line in shown:
+        logger.warning("%s", line)
+    if total > len(shown):
+        logger.warning("... and %d more tracking problems (%d in all)", total - len(shown), total)
+    return total
+
+
+# ---------------------------------------------------------------------------------- stages
+@dataclass(frozen=True)
+class Stages:
+    """Which processing stages samples have been through (written in a log's header)."""
+
+    calibrated: bool = False
+    filter: str = "none"  # "none" or "one_euro"
+    predict_s: float = 0.0  # s
+
+    @classmethod
+    def from_header(cls, header: dict, path: str = "") -> Stages:
+        """The stages a log says it applied; older logs: ``frame: cave`` means calibrated only."""
+        calibrated = header.get("calibrated", header.get("frame", "cave") == "cave")
+        kind = header.get("filter", "none")
+        predict = header.get("predict_s", 0.0)
+        if not isinstance(calibrated, bool) or calibrated != (header.get("frame", "cave") == "cave"):
+            raise TrackLogError(f"{path}:1: 'calibrated' must be true exactly when frame is 'cave'")
+        if kind not in ("none", "one_euro"):
+            raise TrackLogError(f"{path}:1: 'filter' must be 'none' or 'one_euro', got {str(kind)[:20]!r}")
+        if isinstance(predict, bool) or not isinstance(predict, int | float) or not 0 <= predict < 10:
+            raise TrackLogError(f"{path}:1: 'predict_s' must be a number of seconds in [0, 10)")
+        return cls(calibrated, kind, float(predict))
+
+    def header(self) -> dict[str, Any]:
+        return {"calibrated": self.calibrated, "filter": self.filter, "predict_s": self.predict_s}
+
+
+class CalibratedSource:
+    """Tracker frame -> CAVE frame, the filter and the prediction, each only if still missing.
+
+    ``upstream`` says what the inner source's samples already went through; ``stages`` what
+    this source's output has been through (what ``cave track --record`` writes in the header).
+    Everything else of the protocol is the inner source's."""
+
+    def __init__(self, inner: TrackerSource, calibration: Calibration | None = None,
+                 filters: PoseFilters | None = None, upstream: Stages = Stages()):  # fmt: skip
+        self.inner, self.upstream = inner, upstream
+        self.calibration = None if upstream.calibrated else calibration or Calibration()
+        f = filters or PoseFilters()
+        kind = f.kind if upstream.filter == "none" else "none"
+        predict = f.predict_s if upstream.predict_s <= 0 else 0.0
+        self.filters = PoseFilters(kind, *f.params, predict_s=predict)
+        self.stages = Stages(True, upstream.filter if upstream.filter != "none" else kind,
+                             upstream.predict_s if upstream.predict_s > 0 else predict)  # fmt: skip
+
+    @property
+    def finished(self) -> bool:
+        return self.inner.finished
+
+    @property
+    def status(self) -> str:
+        return self.inner.status
+
+    @property
+    def problems(self) -> Sequence[str]:
+        return self.inner.problems
+
+    def restart_clock(self) -> None:
+        self.inner.restart_clock()
+
+    def read(self, timeout: float) -> list[TrackerSample]:
+        out = self.inner.read(timeout)
+        if self.calibration is not None:
+            out = [self.calibration.to_cave(s) for s in out]
+        return [self.filters(s) for s in out]
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+# ---------------------------------------------------------------------------------- sources
 class RecordSource:
-    """Adapts a network receiver (DTrack, VRPN) that yields ``(arrival, Record)`` pairs."""
+    """Adapts a network receiver (DTrack, VRPN) that yields ``(arrival, Record)`` pairs.
+
+    ``status`` and ``problems`` are the receiver's when it has them ("running" and [] when
+    not). A receiver that raises a tracking or socket error is reported, not passed on: this
+    source then says "lost" until data flows again, and waits out the timeout."""
 
     finished = False
 
-    def __init__(self, receiver, roles: dict[int, str]):
-        self.receiver, self.roles = receiver, roles
+    def __init__(self, receiver: Any, roles: dict[int, str], name: str = "tracker",
+                 sleep: Callable[[float], None] = time.sleep):  # fmt: skip
+        self.receiver, self.roles, self.name, self.sleep = receiver, roles, name, sleep
         self.invalid = 0
+        self.own_problems = Problems(logger=log, name=name)
+        self._failed = False
+
+    @property
+    def status(self) -> str:
+        return "lost" if self._failed else getattr(self.receiver, "status", "running")
+
+    @property
+    def problems(self) -> Sequence[str]:
+        theirs = getattr(self.receiver, "problems", None)
+        if theirs is None:
+            return self.own_problems
+        if not self.own_problems.total:
+            return theirs
+        merged = Problems(keep=len(self.own_problems) + len(theirs))
+        for line in [*self.own_problems, *theirs]:
+            merged.add(line)
+        merged.total = self.own_problems.total + int(getattr(theirs, "total", len(theirs)))
+        return merged
+
+    def restart_clock(self) -> None:
+        """A live receiver has no clock of its own to restart."""
 
     def read(self, timeout: float) -> list[TrackerSample]:
+        try:
+            pairs = self.receiver.read(timeout)
+        except (TrackerError, OSError) as exc:  # a receiver that let its link error out
+            self.own_problems.add(f"{self.name}: {exc}")
+            self._failed = True
+            self.sleep(max(0.0, timeout))
+            return []
         out = []
-        for arrival, r in self.receiver.read(timeout):
+        for arrival, r in pairs:
             try:
                 out.append(
-                    TrackerSample(
-                        arrival,
-                        self.roles.get(r.station, f"station{r.station}"),
-                        r.pos,
-                        r.quat,
-                        r.buttons,
-                        r.axes,
-                    ).validate()
-                )
-            except ValueError:
+                    TrackerSample(arrival, self.roles.get(r.station, f"station{r.station}"), r.pos, r.quat,
+                                  r.buttons, r.axes).validate()
+                )  # fmt: skip
+            except (ValueError, TypeError, OverflowError) as exc:
                 self.invalid += 1
+                self.own_problems.add(f"{self.name}: invalid sample dropped ({str(exc)[:80]})")
+        if out:
+            self._failed = False
         return out
 
     def close(self) -> None:
@@ -71,8 +212,12 @@ class ReplaySource:
     ``speed > 0``: each sample is held back until its time (log time / speed after the start)
     has come, and is re-stamped with that host time (``retime``), so downstream ages and
     latencies are real. ``speed = 0``: as fast as possible, log time shifted to the start.
-    ``loop`` restarts the log at its end (times keep increasing).
+    ``loop`` restarts the log at its end (times keep increasing; bad lines are reported on the
+    first pass only). Bad lines are skipped, counted and logged as they are met (the first
+    few), see :mod:`cave.tracklog`.
     """
+
+    status = "running"  # a log is always there
 
     def __init__(
         self,
@@ -82,13 +227,15 @@ class ReplaySource:
         sleep: Callable[[float], None] = time.sleep,
         loop: bool = False,
         retime: bool = True,
+        logger: logging.Logger | None = log,
     ):
         self.header = read_header(path)
+        self.stages = Stages.from_header(self.header, path)
         self.path, self.speed, self.clock, self.sleep, self.loop = path, speed, clock, sleep, loop
         self.retime = retime
-        self.problems = LogProblems()
+        self.log_problems = LogProblems(logger=logger, name=str(path))
         self.finished = False
-        self._iter: Iterator[TrackerSample] = iter_log(path, self.problems)
+        self._iter: Iterator[TrackerSample] = iter_log(path, self.log_problems)
         self._pending: TrackerSample | None = None
         self._first: float | None = None
         self._last = 0.0
@@ -96,12 +243,16 @@ class ReplaySource:
         self._t0_host = clock()
         self.count = 0
 
+    @property
+    def problems(self) -> Problems:
+        return self.log_problems.lines
+
     def _next(self) -> TrackerSample | None:
         if self._pending is not None:
             s, self._pending = self._pending, None
             return s
         s = next(self._iter, None)
-        if s is None and self.loop and self.count:
+        if s is None and self.loop and self.count and self._first is not None:
             self._shift += self._last - self._first + 1.0 / 120.0
             self._iter = iter_log(self.path, LogProblems())
             s = next(self._iter, None)
@@ -116,11 +267,16 @@ class ReplaySource:
         out: list[TrackerSample] = []
         deadline = self.clock() + timeout
         while True:
-            s = self._next()
+            try:
+                s = self._next()
+            except TrackLogError as exc:  # the file went away or changed under a loop
+                self.log_problems.lines.add(str(exc))
+                s = None
             if s is None:
                 self.finished = True
                 return out
-            elapsed = s.t - self._first
+            first = self._first if self._first is not None else s.t
+            elapsed = s.t - first
             if self.speed > 0:
                 due = self._t0_host + elapsed / self.speed
                 now = self.clock()
@@ -149,42 +305,154 @@ class ReplaySource:
 
 
 class ServerSource:
-    """Samples published by a ``cave track`` server (ZeroMQ SUB of SAMPLE messages)."""
+    """Samples published by a ``cave track`` server (ZeroMQ SUB of SAMPLE messages).
+
+    ZeroMQ reconnects the subscription by itself for as long as the socket lives, so a server
+    that starts later or restarts is picked up without a word from here. What this source adds
+    is the status: "waiting" until the first sample, "running", and "lost" after
+    ``silent_warn_s`` without one (one warning line, one when data comes back, "still
+    trying" once a minute while lost)."""
 
     finished = False
 
-    def __init__(self, address: str, context):
+    def __init__(self, address: str, context: Any, silent_warn_s: float = 3.0,
+                 clock: Callable[[], float] = time.monotonic):  # fmt: skip
         from cluster.sockets import sample_subscriber
 
+        self.address, self.clock = address, clock
         self.inbox = sample_subscriber(context, address)
+        self.name = f"tracking server {address}"
+        self.problems = Problems()
+        self.silence = SilenceWatch(silent_warn_s, self.name, log, clock)
+        self.reminder = Backoff(clock=clock)
+        self.delivered = 0
 
     @property
     def bad(self) -> int:
         return self.inbox.bad
 
+    @property
+    def status(self) -> str:
+        if self.delivered == 0:
+            return "waiting"
+        return "lost" if self.silence.silent else "running"
+
+    def restart_clock(self) -> None:
+        """The server's samples carry its own clock: nothing to restart."""
+
     def read(self, timeout: float) -> list[TrackerSample]:
-        return [r.message.body for r in self.inbox.drain(timeout) if isinstance(r.message.body, TrackerSample)]
+        out = [r.message.body for r in self.inbox.drain(timeout) if isinstance(r.message.body, TrackerSample)]
+        now = self.clock()
+        was_silent = self.silence.silent
+        if out:
+            self.delivered += len(out)
+            self.silence.heard(now)
+            self.reminder.succeeded()
+        if self.silence.check(now) and not was_silent:
+            self.problems.add(f"{self.name}: no data for {now - self.silence.last:.1f} s")
+            self.reminder.failed()
+        down = self.reminder.still_trying(now)
+        if down is not None:
+            log.warning("%s: still waiting for data (%.0f s)", self.name, down)
+        return out
 
     def close(self) -> None:
         self.inbox.close()
 
 
-class CalibratedSource:
-    """Tracker frame -> CAVE frame (and the optional filter) around any source."""
+# ---------------------------------------------------------------------------------- registry
+@dataclass(frozen=True)
+class SourceOptions:
+    """What the command line may override; ``context`` is the process's ZeroMQ context."""
 
-    def __init__(self, inner: TrackerSource, calibration: Calibration, filters: PoseFilters | None = None):
-        self.inner, self.calibration = inner, calibration
-        self.filters = filters or PoseFilters()
+    port: str | None = None
+    log_path: str | None = None
+    speed: float = 1.0
+    binary: bool | None = None
+    baudrate: int | None = None
+    loop: bool = False
+    context: Any = None
 
-    @property
-    def finished(self) -> bool:
-        return self.inner.finished
 
-    def read(self, timeout: float) -> list[TrackerSample]:
-        return [self.filters(self.calibration.to_cave(s)) for s in self.inner.read(timeout)]
+Opened = tuple[TrackerSource, Stages]  # the raw source and the stages its samples already had
 
-    def close(self) -> None:
-        self.inner.close()
+
+@dataclass(frozen=True)
+class SourceKind:
+    """One registry entry: how to open it; ``remote``: it reads another tracking server."""
+
+    open: Callable[[Tracking, SourceOptions], Opened]
+    remote: bool = False
+
+
+def _roles(t: Tracking) -> dict[int, str]:
+    return {station: role for role, station in t.sensors.items()}
+
+
+def _open_replay(t: Tracking, o: SourceOptions) -> Opened:
+    replay = ReplaySource(o.log_path or t.log, speed=o.speed, loop=o.loop)
+    return replay, replay.stages
+
+
+def _open_server(t: Tracking, o: SourceOptions) -> Opened:
+    if o.context is None:
+        raise ValueError("tracking source 'server' needs a ZeroMQ context")
+    # the server applied this same walls.yaml's calibration, filter and prediction
+    return ServerSource(o.port or t.server, o.context, t.silent_warn_s), Stages(True, t.filter.kind, t.predict_s)
+
+
+def _serial(kind: str) -> Callable[[Tracking, SourceOptions], Opened]:
+    def open_serial(t: Tracking, o: SourceOptions) -> Opened:
+        from tracking.records import LinkError
+        from tracking.serial_driver import SerialTracker
+
+        binary = (t.format == "binary") if o.binary is None else o.binary
+        tracker = SerialTracker(o.port or t.port, kind, o.baudrate or t.baudrate, _roles(t), binary=binary,
+                                watchdog_s=t.watchdog_s, reconnect_max_s=t.reconnect_max_s,
+                                silent_warn_s=t.silent_warn_s)  # fmt: skip
+        try:
+            tracker.open()  # a bad address raises PortError (a ValueError) here
+        except LinkError as exc:
+            tracker.problems.add(str(exc))
+            tracker.reconnect.failed()
+            log.warning("%s; waiting for it", exc)
+        return tracker, Stages()
+
+    return open_serial
+
+
+def _open_dtrack(t: Tracking, o: SourceOptions) -> Opened:
+    from tracking.dtrack import DTrackReceiver
+
+    if o.port and not (o.port.isdigit() and 0 < int(o.port) < 65536):
+        raise ValueError(f"DTrack --port must be a UDP port number (1-65535), got {o.port!r}")
+    udp = int(o.port) if o.port else t.udp_port
+    receiver = DTrackReceiver(udp, silent_warn_s=t.silent_warn_s, reconnect_max_s=t.reconnect_max_s)
+    return RecordSource(receiver, _roles(t), f"DTrack UDP {udp}"), Stages()
+
+
+def _open_vrpn(t: Tracking, o: SourceOptions) -> Opened:
+    from tracking.vrpn import VrpnConnection
+
+    receiver = VrpnConnection(o.port or t.vrpn.address)
+    return RecordSource(receiver, _roles(t), f"VRPN {o.port or t.vrpn.address}"), Stages()
+
+
+#: name -> opener, one entry per name of :data:`cave.config.SOURCES` (a test keeps them equal)
+SOURCES: dict[str, SourceKind] = {
+    "replay": SourceKind(_open_replay),
+    "fastrak": SourceKind(_serial("fastrak")),
+    "isense": SourceKind(_serial("isense")),
+    "flock": SourceKind(_serial("flock")),
+    "dtrack": SourceKind(_open_dtrack),
+    "vrpn": SourceKind(_open_vrpn),
+    "server": SourceKind(_open_server, remote=True),
+}
+
+
+def servable() -> tuple[str, ...]:
+    """The sources a tracking server can read (not another tracking server)."""
+    return tuple(name for name, kind in SOURCES.items() if not kind.remote)
 
 
 def open_source(
@@ -196,49 +464,28 @@ def open_source(
     binary: bool | None = None,
     baudrate: int | None = None,
     loop: bool = False,
-    context=None,
-) -> TrackerSource:
+    context: Any = None,
+) -> CalibratedSource:
     """The configured source (or the one named), calibrated into the CAVE frame.
 
-    ``context`` is the process's ZeroMQ context (:func:`cluster.sockets.new_context`), needed
-    only by the ``server`` source.
+    Raises ValueError / :class:`TrackLogError` / OSError for arguments that cannot work (an
+    unknown name, a bad address, an unreadable log, a UDP port in use); a device that is not
+    there yet is not an error: the source waits for it (status "waiting").
     """
     t = config.tracking
     kind = source or t.source
-    roles = {station: role for role, station in t.sensors.items()}
-    calibration = Calibration.from_config(t)
-    filters = PoseFilters.from_config(t)
+    if kind not in SOURCES:
+        raise ValueError(f"unknown tracking source {kind!r}; one of {', '.join(SOURCES)}")
+    options = SourceOptions(port, log_path, speed, binary, baudrate, loop, context)
+    inner, upstream = SOURCES[kind].open(t, options)
+    calibrated = CalibratedSource(inner, Calibration.from_config(t), PoseFilters.from_config(t), upstream)
     if kind == "replay":
-        path = log_path or t.log
-        replay = ReplaySource(path, speed=speed, loop=loop)
-        if replay.header.get("frame", "cave") == "cave":
-            return CalibratedSource(replay, Calibration(), filters)
-        return CalibratedSource(replay, calibration, filters)
-    if kind == "server":
-        if context is None:
-            raise ValueError("tracking source 'server' needs a ZeroMQ context")
-        return ServerSource(port or t.server, context)
-    if kind in ("fastrak", "isense", "flock"):
-        from tracking.serial_driver import SerialTracker
+        _say_skipped(t, upstream)
+    return calibrated
 
-        fmt_binary = (t.format == "binary") if binary is None else binary
-        tracker = SerialTracker(
-            port or t.port, kind, baudrate or t.baudrate, roles, binary=fmt_binary, watchdog_s=t.watchdog_s
-        )
-        try:
-            tracker.open()
-        except LinkError as exc:
-            log.warning("%s; will keep trying", exc)
-        return CalibratedSource(tracker, calibration, filters)
-    if kind == "dtrack":
-        from tracking.dtrack import DTrackReceiver
 
-        if port and not (port.isdigit() and 0 < int(port) < 65536):
-            raise ValueError(f"DTrack --port must be a UDP port number (1-65535), got {port!r}")
-        udp = int(port) if port else t.udp_port
-        return CalibratedSource(RecordSource(DTrackReceiver(udp), roles), calibration, filters)
-    if kind == "vrpn":
-        from tracking.vrpn import VrpnConnection
-
-        return CalibratedSource(RecordSource(VrpnConnection(port or t.vrpn.address), roles), calibration, filters)
-    raise ValueError(f"unknown tracking source {kind!r}")
+def _say_skipped(t: Tracking, upstream: Stages) -> None:
+    if upstream.filter != "none" and t.filter.kind != "none":
+        log.info("the log is already filtered (%s); not filtering it again", upstream.filter)
+    if upstream.predict_s > 0 and t.predict_s > 0 and math.isfinite(upstream.predict_s):
+        log.info("the log is already predicted %.3f s ahead; not predicting again", upstream.predict_s)

@@ -60,12 +60,16 @@ def test_fastrak_on_a_pty_records_ten_samples(tmp_path):
     assert json.loads(out.read_text().splitlines()[0])["source"] == "fastrak"
 
 
-def test_missing_port_is_one_clear_line():
-    r = cave("track", "--source", "fastrak", "--port", "/dev/does-not-exist", "--count", "1")
-    assert r.returncode == 2
-    assert "Traceback" not in r.stderr
+def test_a_missing_port_is_waited_for_and_a_bad_address_is_one_clear_line():
+    r = cave("track", "--source", "fastrak", "--port", "/dev/does-not-exist", "--count", "1", "--duration", "1.5")
+    assert r.returncode == 1 and "Traceback" not in r.stderr  # waited the whole time, did not die
+    waiting = [line for line in r.stderr.splitlines() if "waiting for it" in line]
+    assert len(waiting) == 1 and "/dev/does-not-exist" in waiting[0]
+    assert "stopped after 0 of 1 samples" in r.stderr
+    r = cave("track", "--source", "fastrak", "--port", "nosuchscheme://x", "--count", "1")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
     errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
-    assert len(errors) == 1 and "/dev/does-not-exist" in errors[0]
+    assert len(errors) == 1 and "nosuchscheme://x" in errors[0]
 
 
 def test_malformed_log_lines_are_reported_not_fatal(tmp_path):
