@@ -108,9 +108,9 @@ def _numbers(tokens: list[str], what: str) -> list[float]:
         values = [float(t) for t in tokens]
     except ValueError:
         raise _BodyError(f"{what}: non-numeric value") from None
-    for v in values:
-        if not math.isfinite(v):
-            raise _BodyError(f"{what}: non-finite value")
+    # one sum is finite exactly when every value is (or, rarely, when a finite sum overflows)
+    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
+        raise _BodyError(f"{what}: non-finite value")
     return values
 
 
@@ -307,7 +307,7 @@ def parse_dtrack(datagram: bytes) -> DTrackFrame:
     text = bytes(datagram).decode("ascii", errors="replace")  # a bad byte spoils only its body
     out = DTrackFrame()
     recognised = False
-    for line in re.split(r"[\r\n]+", text):
+    for line in text.splitlines():  # any run of CR / LF separates lines
         line = line.strip()
         if not line:
             continue
@@ -458,16 +458,16 @@ class DTrackReceiver:
         """Decode one datagram that arrived at ``stamp``: records, untracked Flysticks given their
         last good pose (``pose_valid`` stays False). Never raises."""
         self.datagrams += 1
+        try:
+            frame = parse_dtrack(datagram)
+        except DTrackError as exc:  # not DTrack output: does not count as data heard
+            self.bad_datagrams += 1
+            self._note(f"{self.name}: {exc}")
+            return []
         if not self._heard:
             self._heard = True
             self.log.info("%s: first datagram", self.name)
         self.watch.heard(stamp)
-        try:
-            frame = parse_dtrack(datagram)
-        except DTrackError as exc:
-            self.bad_datagrams += 1
-            self._note(str(exc))
-            return []
         if frame.problems:
             self.bad_datagrams += 1
             self.dropped += frame.dropped

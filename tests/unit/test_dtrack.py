@@ -337,6 +337,7 @@ def test_problems_and_their_log_lines_are_bounded(rx, caplog):
 def test_garbage_datagrams_are_counted_not_raised(rx):
     assert rx.feed(b"\xff\xfe\x00garbage", 1.0) == []
     assert rx.bad_datagrams == 1 and "no DTrack line" in rx.last_error and rx.errors == 1
+    assert rx.status == "waiting"  # garbage is not DTrack data: still waiting for the tracker
 
 
 # ------------------------------------------------------------------ emulator and fuzz
