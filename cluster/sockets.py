@@ -90,6 +90,8 @@ class MasterLink:
     auth: object | None = None
     #: CURVE public key (Z85) -> wall name; empty in plaintext mode
     wall_keys: dict[str, str] = field(default_factory=dict)
+    #: the addresses actually bound (a configured port ``*`` becomes the port the system chose)
+    endpoints: tuple[str, str] = ("", "")
 
     def close(self) -> None:
         self.out.close()
@@ -99,7 +101,7 @@ class MasterLink:
 
 
 def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = None) -> MasterLink:
-    """Bind the master's sockets at the configured addresses."""
+    """Bind the master's sockets at the configured addresses (``tcp://HOST:*`` picks free ports)."""
     auth = None
     pub = ctx.socket(zmq.PUB)
     pull = ctx.socket(zmq.PULL)
@@ -138,7 +140,13 @@ def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = No
             log.warning("the cluster is plaintext on %s: anyone on that network can send READY and HELLO "
                         "as any wall or read every FRAME; set cluster.security.curve (cave keys DIR)",
                         " and ".join(exposed))  # fmt: skip
-    return MasterLink(Outbox(pub), Inbox(pull, "master", identify=bool(keys)), auth, keys)
+    bound = (_endpoint(pub), _endpoint(pull))
+    return MasterLink(Outbox(pub), Inbox(pull, "master", identify=bool(keys)), auth, keys, bound)
+
+
+def _endpoint(sock: zmq.Socket) -> str:
+    value = sock.getsockopt(zmq.LAST_ENDPOINT)
+    return value.decode() if isinstance(value, bytes) else str(value)
 
 
 def is_loopback(address: str) -> bool:

@@ -51,7 +51,15 @@ class Plan:
     master: ChildPlan
 
 
-def run_config(config: Config, o: RunOptions, master: str, ready: str) -> Config:
+#: the master's addresses before it has bound them: loopback, ports of the system's choosing
+ANY_PORT = ("tcp://127.0.0.1:*", "tcp://127.0.0.1:*")
+
+
+def endpoints_path(o: RunOptions) -> Path:
+    return o.out / "logs" / "endpoints.json"
+
+
+def run_config(config: Config, o: RunOptions, master: str = ANY_PORT[0], ready: str = ANY_PORT[1]) -> Config:
     """The configuration of this run, with the cluster at ``master`` / ``ready``."""
     cluster = replace(config.cluster, master=master, ready=ready)
     if not o.window and cluster.barrier_timeout_ms < RUN_BARRIER_MS:
@@ -64,7 +72,10 @@ def run_config(config: Config, o: RunOptions, master: str, ready: str) -> Config
 
 
 def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = None) -> Plan:
-    """Each child's command line; ``server`` is the tracking server's address where one is used."""
+    """Each child's command line; ``server`` is the tracking server's address where one is used.
+
+    The master writes the addresses it bound to ``logs/endpoints.json`` (``--endpoints``).
+    """
     logs, frames_dir = o.out / "logs", o.out / "frames"
     resolution = o.resolution or HEADLESS_RESOLUTION
     try:
@@ -83,7 +94,8 @@ def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = 
             argv += ["--resolution", resolution]
         children.append(ChildPlan(f"wall {wall.name}", tuple(argv), logs / f"wall_{wall.name}.log"))
     margs = ["master", "--config", str(config_path), "--speed", str(o.speed), "--wait-walls", str(WAIT_WALLS_S),
-             "--stats", str(logs / "frames.jsonl"), "--summary", str(logs / "summary.json")]  # fmt: skip
+             "--stats", str(logs / "frames.jsonl"), "--summary", str(logs / "summary.json"),
+             "--endpoints", str(endpoints_path(o))]  # fmt: skip
     log = config.tracking.log
     if server is not None:
         children.append(ChildPlan("tracking server", ("track", "--config", str(config_path), "--source", "replay",

@@ -21,17 +21,21 @@ error (``--on-crash stop``, the default).
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import os
 import signal
+import subprocess
 import sys
+import time
+from dataclasses import replace
 from pathlib import Path
 
 from cave.config import ConfigError, default_config_path, dump_config, load_config, load_config_or_report
 from cave.tracklog import TrackLogError, read_header
 from cluster.sockets import free_port
-from tools.launch import HEADLESS_RESOLUTION, RunOptions, plan, run_config
+from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config
 from tools.supervise import Supervisor
 
 log = logging.getLogger("cave.run")
@@ -86,6 +90,24 @@ def expected_seconds(o: RunOptions, log_path: str) -> float:
     return float(read_header(log_path).get("seconds", math.nan)) / o.speed
 
 
+def wait_for_endpoints(master, where: Path, timeout: float = 60.0) -> tuple[str, str] | str:
+    """The (FRAME, READY) addresses the master bound, or an error text."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if where.is_file():
+            try:
+                d = json.loads(where.read_text())
+                return str(d["master"]), str(d["ready"])
+            except (json.JSONDecodeError, KeyError, TypeError):
+                pass  # written as we read: look again
+        try:
+            rc = master.proc.wait(0.05)
+        except subprocess.TimeoutExpired:
+            continue
+        return f"master exited with status {rc} before binding its sockets (log: {master.plan.log_path})"
+    return f"master did not bind its sockets within {timeout:.0f} s (log: {master.plan.log_path})"
+
+
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     config = load_config_or_report(a.config)
@@ -99,8 +121,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     o = options(a)
     (o.out / "logs").mkdir(parents=True, exist_ok=True)
-    run = run_config(config, o, f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}")
+    run = run_config(config, o)
     path = o.out / "run_config.yaml"
+    endpoints_path(o).unlink(missing_ok=True)
     try:
         expected = expected_seconds(o, run.tracking.log)
         path.write_text(dump_config(run))
@@ -120,8 +143,17 @@ def main(argv: list[str] | None = None) -> int:
     for s in previous:
         signal.signal(s, interrupt)
     log.info("cave run: %d walls from %s into %s", len(config.walls), run.tracking.log, o.out)
+    def master_up(master) -> str | None:
+        """Wait for the master's bound addresses, then write them where the walls read them."""
+        found = wait_for_endpoints(master, endpoints_path(o))
+        if isinstance(found, str):
+            return found
+        bound = replace(run, cluster=replace(run.cluster, master=found[0], ready=found[1]))
+        path.write_text(dump_config(bound))
+        return None
+
     try:
-        status = supervisor.run()
+        status = supervisor.run(master_up)
     finally:
         supervisor.stop_all()
         for s, h in previous.items():

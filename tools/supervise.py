@@ -1,5 +1,8 @@
 """Child processes of ``cave run``: start, watch, restart or stop, and show progress.
 
+The master starts first and binds free ports itself (no probe-then-bind race); once it has
+said where it is, the walls (and a tracking server) start.
+
 :class:`Supervisor` runs the planned children (:mod:`tools.launch`) until the master ends, a
 child crashes (``on_crash="stop"``: the run ends with an error naming it; ``"restart"``: it is
 started again, at most ``MAX_RESTARTS`` times) or a stop is requested (Ctrl-C). It never leaves a
@@ -14,6 +17,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from master.stats import count_frames
@@ -61,13 +65,23 @@ class Supervisor:
         self.failed: list[str] = []
         self.stop_requested = False
 
-    def run(self) -> int:
-        """0 when the master ended cleanly and no child failed, else 1."""
+    def run(self, master_up: Callable[[Child], str | None] = lambda _: None) -> int:
+        """0 when the master ended cleanly and no child failed, else 1.
+
+        The master starts first; ``master_up(master)`` then waits until it is bound (and may
+        write what the walls need to find it), returning an error text if it never is; then the
+        other children start.
+        """
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        for child in self.children:
-            child.start(env)
         self.master.start(env)
         assert self.master.proc is not None
+        problem = master_up(self.master)
+        if problem:
+            self.failed.append(problem)
+            self.stop_requested = True
+        else:
+            for child in self.children:
+                child.start(env)
         start, last_report = time.monotonic(), 0.0
         tty = sys.stdout.isatty()
         while not self.stop_requested:
@@ -113,7 +127,7 @@ class Supervisor:
             if child.name == "tracking server":
                 child.stop()  # it would replay to the end of the log; nobody listens any more
                 continue
-            if child.proc is not None:
+            if child.proc is not None and not self.stop_requested:
                 try:
                     child.proc.wait(20)
                 except subprocess.TimeoutExpired:
