@@ -2,12 +2,17 @@
 # meeting at right angles, stereo on every wall. Coordinates: CAVE frame, metres, +y up,
 # origin on the floor at the centre, the user faces the front wall (toward -z).
 # Every process (cave run, cave master, cave wall NAME, cave track) reads this same file.
+#
+# A key left out takes its default; the lines "# key: value" below name the optional keys with
+# their defaults (the schema and its bounds: cave/config/model.py). `cave check --dump` prints
+# every key with the value it takes. Units: metres, seconds, radians unless a key says otherwise.
 version: 1
 units: m
 
 viewer:
   eye_separation: 0.064              # m
   head_to_eyes: [0.0, -0.08, -0.05]  # eye midpoint in the head sensor's frame, m
+  # outside_margin: 0.3              # m; a head farther than this outside the walls is reported
 
 tracking:
   source: replay                     # replay | fastrak | isense | flock | dtrack | vrpn | server
@@ -19,24 +24,41 @@ tracking:
   tracker_to_cave: {translate: [0, 0, 0], rotate_deg: [0, 0, 0], scale: 1.0}
   wand_to_tip: [0.0, 0.0, -0.10]     # wand tip in the wand sensor's frame, m
   filter: {kind: none}               # none | one_euro (min_cutoff Hz, beta, d_cutoff Hz)
+  # server: tcp://127.0.0.1:5560     # source server: the tracking server's SAMPLE publisher
+  # udp_port: 5000                   # source dtrack: the UDP port DTrack sends to
+  # vrpn: Tracker0@127.0.0.1:3883    # source vrpn: DEVICE@HOST[:PORT], or a mapping of address
+  #                                  # and the head, wand, buttons and axes device names
+  # predict_s: 0.0                   # s of pose prediction, 0..0.2
+  # watchdog_s: 1.0                  # s; a serial tracker silent this long is reopened
+  # stale_s: 0.5                     # s; a frame whose newest head sample is older is flagged stale
+  # silent_warn_s: 3.0               # s; a source that delivers nothing this long is warned about
+  # reconnect_max_s: 10.0            # s; longest wait between two reconnection attempts
 
 cluster:
   master: tcp://127.0.0.1:5550       # FRAME/SWAP publisher (the master binds here)
   ready: tcp://127.0.0.1:5551        # READY collector (the master binds here)
   frame_rate: 60
   barrier_timeout_ms: 200
-  security: {curve: false}
+  security: {curve: false}           # curve: true needs master_key and wall_keys (`cave keys DIR`)
+  # max_message_bytes: 1048576       # bytes; the largest message a socket accepts
+  # readmit_frames: 10               # a dropped wall meets the barrier this many frames in a row
+  # readmit_frames_max: 640          # that count doubles with each drop, up to this
 
 highlight:                           # Watanabe & Makino's emphasised highlight model
   threshold_omega: 6.283185307       # rad/s (2 pi): above it one eye loses the highlight
   switch_step: 0.2                   # s: the suppressed eye alternates every step
   darkening: auto                    # fraction 0..1, or auto = from the paper's Table 2
   neighbour_rings: 1                 # edge-adjacency rings darkened around highlighted faces
+  # sample_points: vertices+centroid # centroid | vertices | vertices+centroid
+  # omega_min_dt: 0.005              # s; shorter intervals are accumulated
+  # hysteresis: 0.0                  # fraction of the threshold omega must fall below to stop
+  # whole_steps: true                # switching lasts whole switch_steps
+  # omega_tau: 0.0                   # s; exponential smoothing of omega, 0 = none
 
 render:
-  near: 0.05
-  far: 100.0
-  msaa: 4
+  near: 0.05                         # m
+  far: 100.0                         # m, beyond near
+  msaa: 4                            # samples: 0, 1, 2, 4, 8 or 16
 
 scene:
   objects:
@@ -49,11 +71,18 @@ scene:
       rotate_deg: [0.0, 0.0, 0.0]
       scale: 1.0
       grab_radius: 0.3
+      # material colours are linear RGB 0..1: diffuse, specular, ambient ([0, 0, 0] unless set);
+      # shininess is the Phong exponent
       material: {diffuse: [0.7, 0.7, 0.7], specular: [1.0, 1.0, 1.0], shininess: 40}
   lights:
     - position: [0.0, 2.8, 0.5]
-      intensity: [1.0, 1.0, 1.0]
+      intensity: [1.0, 1.0, 1.0]      # linear RGB; at most 8 lights
+  # background: [0.05, 0.05, 0.08]   # linear RGB
 
+# Each wall: its corners as seen from inside the CAVE, resolution in pixels, display headless |
+# window, stereo quad_buffer | frame_sequential | side_by_side | mono, the host that drives it,
+# and for display window the monitor (0 unless set) and window [x, y, width, height] (pixels;
+# full screen on the monitor unless set).
 walls:
   - name: left
     corners: {lower_left: [-1.5, 0.0, 1.5], lower_right: [-1.5, 0.0, -1.5], upper_left: [-1.5, 2.4, 1.5]}

@@ -1,4 +1,8 @@
-"""``cave check``: validate a walls.yaml and print what it describes."""
+"""``cave check``: validate a walls.yaml and print what it describes.
+
+``cave check --dump`` prints instead the whole configuration as YAML: every key with the value
+it takes (defaults filled in, paths absolute), the text :func:`cave.config.dump_config` writes.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ import sys
 
 import numpy as np
 
-from cave.config import Config, default_config_path, load_config_or_report
+from cave.config import Config, default_config_path, dump_config, load_config_or_report
 from cave.screens import find_seams
 
 
@@ -57,11 +61,17 @@ def main(argv: list[str] | None = None) -> int:
         "config",
         nargs="?",
         default=str(default_config_path()),
-        help="configuration file (default: the bundled config/walls.yaml)",
+        help="configuration file (default: the bundled CAVE, config/walls.yaml)",
+    )
+    parser.add_argument(
+        "--dump", action="store_true", help="print every key with its value (defaults filled in) as YAML"
     )
     args = parser.parse_args(argv)
     config = load_config_or_report(args.config, sys.stdout)
     if config is None:
         return 2
-    print(summary(config))
+    if args.dump:
+        sys.stdout.write(dump_config(config))
+    else:
+        print(summary(config))
     return 0

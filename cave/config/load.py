@@ -484,7 +484,19 @@ def dump_config(config: Config) -> str:
     Every key is written, paths as the config holds them (absolute once loaded).
     """
     header = "# written by cave.config.dump_config: every key, paths absolute\n"
-    return header + yaml.safe_dump(config_data(config), sort_keys=False, default_flow_style=None, width=110)
+    return header + yaml.dump(config_data(config), Dumper=_Dumper, sort_keys=False, width=110)
+
+
+class _Dumper(yaml.SafeDumper):
+    """Block mappings, with lists of numbers on one line (``position: [0.0, 1.3, -0.2]``)."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list) -> yaml.Node:
+    flow = all(isinstance(v, int | float | str | bool) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_Dumper.add_representer(list, _represent_list)
 
 
 # --------------------------------------------------------------------------------------------

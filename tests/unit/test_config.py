@@ -1,11 +1,39 @@
 import copy
+import dataclasses
 import math
+import re
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 import yaml
 
-from cave.config import ConfigError, load_config, parse_config
+from cave.config import (
+    MAX_LIGHTS,
+    STEREO_MODES,
+    Cluster,
+    Config,
+    ConfigError,
+    Eye,
+    HighlightConfig,
+    Light,
+    Material,
+    Render,
+    Scene,
+    SceneObject,
+    Security,
+    StereoMode,
+    Tracking,
+    Viewer,
+    Vrpn,
+    Wall,
+    default_config_path,
+    demo_log_path,
+    dump_config,
+    load_config,
+    parse_config,
+)
+from cave.config.load import default_of, keys_of, yaml_fields
 from tools.check import main as check_main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -159,8 +187,6 @@ def test_check_command_ok_and_broken(tmp_path, capsys):
 
 
 def test_more_lights_than_the_renderer_draws_are_refused():
-    from cave.config import MAX_LIGHTS
-
     d = base()
     d["scene"]["lights"] = [{"position": [0, 2, i]} for i in range(MAX_LIGHTS + 1)]
     assert errors_of(d) == [f"t.yaml: scene.lights: {MAX_LIGHTS + 1} lights; the renderer draws at most {MAX_LIGHTS}"]
@@ -183,3 +209,191 @@ def test_readmit_back_off_must_not_shrink():
     d = base()
     d["cluster"].update(readmit_frames=20, readmit_frames_max=5)
     assert errors_of(d) == ["t.yaml: cluster.readmit_frames_max: must be at least readmit_frames (20)"]
+
+
+# --------------------------------------------------------------------------------------------
+# The schema written once: keys, defaults and enums come from cave/config/model.py
+# --------------------------------------------------------------------------------------------
+
+
+def only_walls() -> dict:
+    """Only what has no default: each wall's name, corners and resolution."""
+    return {"walls": [{k: w[k] for k in ("name", "corners", "resolution")} for w in base()["walls"]]}
+
+
+def test_every_default_comes_from_the_model():
+    c = parse_config(only_walls(), base=ROOT / "config")
+    assert (c.version, c.units) == (1, "m")
+    assert c.viewer == Viewer() and c.cluster == Cluster() and c.render == Render()
+    assert c.highlight == HighlightConfig() and c.scene == Scene()
+    assert c.tracking == replace(Tracking(), log=str(demo_log_path()))
+    w = c.walls[0]
+    assert (w.display, w.stereo, w.host, w.monitor, w.window) == ("headless", "quad_buffer", "localhost", 0, None)
+
+
+def test_allowed_keys_are_the_model_fields():
+    for cls in (Viewer, Tracking, Cluster, HighlightConfig, SceneObject, Material, Wall, Render):
+        assert keys_of(cls) == tuple(f.name for f in dataclasses.fields(cls))
+    assert keys_of(Config) == ("version", "units", "viewer", "tracking", "cluster", "highlight", "scene",
+                               "walls", "render")  # fmt: skip
+    d = base()
+    d["render"]["bogus"] = 1
+    assert errors_of(d) == ["t.yaml: render.bogus: unknown key (allowed: near, far, msaa)"]
+
+
+def test_bounds_in_the_model_metadata_are_applied():
+    d = base()
+    d["render"]["near"] = 0
+    d["tracking"]["predict_s"] = 0.5
+    d["cluster"]["max_message_bytes"] = 100
+    d["tracking"]["filter"] = {"kind": "kalman"}
+    assert sorted(errors_of(d)) == sorted([
+        "t.yaml: render.near: must be positive, got 0",
+        "t.yaml: tracking.predict_s: must be within [0.0, 0.2], got 0.5",
+        "t.yaml: cluster.max_message_bytes: must be at least 4096, got 100",
+        "t.yaml: tracking.filter.kind: expected one of none, one_euro, got 'kalman'",
+    ])  # fmt: skip
+
+
+def test_stereo_modes_and_eyes_are_enums_equal_to_their_names():
+    d = base()
+    d["walls"][1]["stereo"] = "mono"
+    c = parse_config(d, base=ROOT / "config")
+    left, front = c.walls[0], c.walls[1]
+    assert left.stereo is StereoMode.QUAD_BUFFER and left.stereo == "quad_buffer" and f"{left.stereo}" == "quad_buffer"
+    assert left.eyes == (Eye.LEFT, Eye.RIGHT) == ("left", "right")
+    assert front.stereo is StereoMode.MONO and front.eyes == (Eye.CENTRE,) == ("centre",)
+    assert STEREO_MODES == ("quad_buffer", "frame_sequential", "side_by_side", "mono")
+    d["walls"][1]["stereo"] = "anaglyph"
+    assert errors_of(d) == [
+        "t.yaml: walls[1].stereo: expected one of quad_buffer, frame_sequential, side_by_side, mono, got 'anaglyph'"
+    ]
+
+
+# --------------------------------------------------------------------------------------------
+# dump_config round trips
+# --------------------------------------------------------------------------------------------
+
+
+def not_defaults(tmp_path: Path) -> dict:
+    """A config that sets every key of the schema to a value other than its default."""
+    (tmp_path / "cup.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    walls = base()["walls"]
+    for wall, stereo in zip(walls, ("frame_sequential", "side_by_side", "mono"), strict=True):
+        wall.update(display="window", stereo=stereo, monitor=1, window=[10, 20, 640, 480])
+    return {
+        "version": 1,
+        "units": "m",
+        "viewer": {"eye_separation": 0.07, "head_to_eyes": [0.01, -0.1, -0.04], "outside_margin": 0.5},
+        "tracking": {
+            "source": "fastrak", "port": "loop://", "baudrate": 9600, "format": "ascii", "log": "session.jsonl",
+            "server": "tcp://10.0.0.2:5600", "udp_port": 5001,
+            "vrpn": {"address": "Head@tracker:3883", "head": "Head", "wand": "Wand", "buttons": "Btn", "axes": "Ax"},
+            "sensors": {"head": 3, "wand": 4, "prop": 5},
+            "tracker_to_cave": {"translate": [0.1, 0.2, 0.3], "rotate_deg": [1, 2, 3], "scale": 0.0254},
+            "wand_to_tip": [0.0, 0.0, -0.2],
+            "filter": {"kind": "one_euro", "min_cutoff": 2.0, "beta": 0.1, "d_cutoff": 1.5},
+            "predict_s": 0.01, "watchdog_s": 2.0, "stale_s": 0.25, "silent_warn_s": 5.0, "reconnect_max_s": 20.0,
+        },
+        "cluster": {
+            "master": "tcp://10.0.0.1:6000", "ready": "tcp://10.0.0.1:6001", "frame_rate": 90,
+            "barrier_timeout_ms": 150, "max_message_bytes": 65536,
+            "security": {"curve": True, "master_key": "keys/master", "wall_keys": "keys/walls"},
+            "readmit_frames": 5, "readmit_frames_max": 80,
+        },
+        "highlight": {
+            "threshold_omega": 3.0, "switch_step": 0.1, "darkening": 0.3, "neighbour_rings": 2,
+            "sample_points": "centroid", "omega_min_dt": 0.01, "hysteresis": 0.2, "whole_steps": False,
+            "omega_tau": 0.05,
+        },
+        "scene": {
+            "objects": [{
+                "name": "cup", "mesh": "cup.obj", "position": [0.1, 1.0, -0.3], "rotate_deg": [10, 20, 30],
+                "scale": 2.0, "grab_radius": 0.2,
+                "material": {"diffuse": [0.5, 0.4, 0.3], "specular": [0.9, 0.8, 0.7], "shininess": 20,
+                             "ambient": [0.1, 0.1, 0.1]},
+            }],
+            "lights": [{"position": [0, 2.5, 0], "intensity": [0.8, 0.8, 0.8]}],
+            "background": [0.1, 0.2, 0.3],
+        },
+        "walls": walls,
+        "render": {"near": 0.1, "far": 50.0, "msaa": 8},
+    }  # fmt: skip
+
+
+def defaulted(value, where="config") -> list[str]:
+    """The keys (with defaults, recursively) whose value in ``value`` equals the default."""
+    out = []
+    for f in yaml_fields(type(value)):
+        item, default = getattr(value, f.name), default_of(f)
+        if dataclasses.is_dataclass(item):
+            out += defaulted(item, f"{where}.{f.name}")
+        elif isinstance(item, tuple) and item and dataclasses.is_dataclass(item[0]):
+            for i, x in enumerate(item):
+                out += defaulted(x, f"{where}.{f.name}[{i}]")
+        elif item == default and f.name not in ("version", "units"):  # the only values allowed
+            out.append(f"{where}.{f.name}")
+    return out
+
+
+def test_dump_round_trips_the_bundled_cave(tmp_path):
+    c = load_config(DEFAULT)
+    data = yaml.safe_load(dump_config(c))
+    assert parse_config(data, base=tmp_path, path=c.path) == c  # from an unrelated folder
+    assert data["tracking"]["log"] == str(demo_log_path()) and data["highlight"]["darkening"] == "auto"
+
+
+def test_dump_round_trips_a_config_with_every_key_changed(tmp_path):
+    c = parse_config(not_defaults(tmp_path), base=tmp_path, path="nd.yaml")
+    assert defaulted(c) == []  # the test covers every key
+    assert c.tracking.log == str(tmp_path / "session.jsonl") and c.scene.objects[0].mesh == str(tmp_path / "cup.obj")
+    assert c.cluster.security.master_key == str(tmp_path / "keys" / "master")
+    text = dump_config(c)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    assert parse_config(yaml.safe_load(text), base=elsewhere, path="nd.yaml") == c
+    written = tmp_path / "run.yaml"
+    written.write_text(text)
+    assert replace(load_config(written), path="nd.yaml") == c
+
+
+def test_dump_writes_the_vrpn_mapping_and_omits_no_key(tmp_path):
+    c = parse_config(not_defaults(tmp_path), base=tmp_path)
+    data = yaml.safe_load(dump_config(c))
+    assert data["tracking"]["vrpn"] == dataclasses.asdict(c.tracking.vrpn)
+    assert list(data) == list(keys_of(Config)) and list(data["walls"][0]) == list(keys_of(Wall))
+    assert data["walls"][2]["stereo"] == "mono" and type(data["walls"][2]["stereo"]) is str
+
+
+def test_check_dump_prints_a_config_that_loads_equal(capsys, tmp_path):
+    assert check_main(["--dump", str(DEFAULT)]) == 0
+    data = yaml.safe_load(capsys.readouterr().out)
+    assert parse_config(data, base=tmp_path, path=str(DEFAULT)) == load_config(DEFAULT)
+
+
+# --------------------------------------------------------------------------------------------
+# The bundled CAVE and its documentation
+# --------------------------------------------------------------------------------------------
+
+
+def test_bundled_files_are_the_checkouts_config_folder():
+    assert default_config_path().resolve() == DEFAULT.resolve()
+    assert demo_log_path().resolve() == (ROOT / "config" / "demo_tracklog.jsonl").resolve()
+    assert load_config(DEFAULT).tracking.log == str((ROOT / "config" / "demo_tracklog.jsonl").resolve())
+
+
+DOCUMENTED = re.compile(r"^(\s*)# ([a-z_]+: .*)$")
+
+
+def test_walls_yaml_documents_every_key_with_its_true_default():
+    text = DEFAULT.read_text()
+    documented = [m.group(2).split(":")[0] for m in map(DOCUMENTED.match, text.splitlines()) if m]
+    assert len(documented) >= 15
+    uncommented = "\n".join(DOCUMENTED.sub(r"\1\2", line) for line in text.splitlines())
+    # Every "# key: value" line states the key's default: uncommenting them all changes nothing.
+    assert parse_config(yaml.safe_load(uncommented), base=ROOT / "config", path=str(DEFAULT)) == load_config(DEFAULT)
+    for cls in (Config, Viewer, Tracking, Vrpn, Cluster, Security, HighlightConfig, SceneObject, Material, Light,
+                Scene, Wall, Render):  # fmt: skip
+        for key in keys_of(cls):
+            assert re.search(rf"\b{key}\b", text), f"config/walls.yaml does not mention {cls.__name__}.{key}"
+    assert f"at most {MAX_LIGHTS} lights" in text
