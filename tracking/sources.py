@@ -432,10 +432,11 @@ def _open_dtrack(t: Tracking, o: SourceOptions) -> Opened:
 
 
 def _open_vrpn(t: Tracking, o: SourceOptions) -> Opened:
-    from tracking.vrpn import VrpnConnection
+    from tracking.vrpn import VrpnReceiver
 
-    receiver = VrpnConnection(o.port or t.vrpn.address)
-    return RecordSource(receiver, _roles(t), f"VRPN {o.port or t.vrpn.address}"), Stages()
+    receiver = VrpnReceiver(t.vrpn, t.sensors, address=o.port, reconnect_max_s=t.reconnect_max_s,
+                            silent_warn_s=t.silent_warn_s)  # fmt: skip
+    return RecordSource(receiver, receiver.roles, receiver.name), Stages()
 
 
 #: name -> opener, one entry per name of :data:`cave.config.SOURCES` (a test keeps them equal)

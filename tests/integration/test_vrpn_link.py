@@ -170,3 +170,34 @@ def test_buttons_and_axes_reach_the_wand_samples(emulator):
     assert all(s.buttons == 0 and s.axes == () for s in got if s.sensor == "head")
     assert rx.status == "running" and source.invalid == 0
     source.close()
+
+
+def test_open_source_builds_the_receiver_from_the_config_and_survives_the_server(emulator):
+    from dataclasses import replace
+
+    from cave.config import default_config_path, load_config
+    from tracking.sources import open_source
+
+    c = load_config(default_config_path())
+    vrpn = Vrpn(f"tcp://127.0.0.1:{emulator.port}", head="Tracker0", wand="Tracker0", buttons="Wand0", axes="Wand0")
+    t = replace(c.tracking, source="vrpn", vrpn=vrpn, sensors=SENSORS, reconnect_max_s=0.2, silent_warn_s=0.5)
+    source = open_source(replace(c, tracking=t))
+    got: list = []
+
+    def pump(cond: Callable[[], bool], what: str) -> None:
+        deadline = time.monotonic() + 5.0
+        while not cond():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}; {source.status} {source.problems}"
+            got.extend(source.read(0.05))
+
+    pump(lambda: {"head", "wand"} <= {s.sensor for s in got}, "head and wand samples")
+    emulator.set_button(0, True)
+    pump(lambda: any(s.sensor == "wand" and s.buttons == 1 for s in got), "the wand's button")
+    emulator.stop()
+    pump(lambda: source.status == "lost", "lost")
+    assert source.read(0.1) == []  # no exception, however long the server stays away
+    emulator.start()
+    mark = len(got)
+    pump(lambda: source.status == "running" and any(s.sensor == "head" for s in got[mark:]), "back")
+    assert any("connection lost" in line for line in source.problems)
+    source.close()
