@@ -9,7 +9,7 @@ import pytest
 
 from cave.protocol import HELLO_RECEIVING, Hello, Message, Ready
 from cluster.curve import generate
-from cluster.sockets import free_port, is_loopback, master_link, new_context, wall_link
+from cluster.sockets import is_loopback, master_link, new_context, wall_link
 
 
 def _cluster(config, tmp_path, curve: bool):
@@ -23,8 +23,7 @@ def _cluster(config, tmp_path, curve: bool):
         for w in config.walls:
             generate(walls, w.name)
     security = replace(config.cluster.security, curve=curve, master_key=str(keys / "master"), wall_keys=str(walls))
-    return replace(config.cluster, master=f"tcp://127.0.0.1:{free_port()}", ready=f"tcp://127.0.0.1:{free_port()}",
-                   security=security)  # fmt: skip
+    return replace(config.cluster, master="tcp://127.0.0.1:*", ready="tcp://127.0.0.1:*", security=security)
 
 
 def _collect(link, want: int, timeout: float = 10.0):
@@ -35,13 +34,15 @@ def _collect(link, want: int, timeout: float = 10.0):
 
 
 def test_the_master_learns_which_wall_key_signed_each_message(tmp_path, default_config_path):
+    from dataclasses import replace
+
     from cave.config import load_config
 
     config = load_config(default_config_path)
     cluster = _cluster(config, tmp_path, curve=True)
     ctx = new_context()
     master = master_link(ctx, cluster, [w.name for w in config.walls])
-    front = wall_link(ctx, cluster, "front")
+    front = wall_link(ctx, replace(cluster, master=master.endpoints[0], ready=master.endpoints[1]), "front")
     try:
         # wall front, with its own key, says HELLO and READY as itself and as left
         for body in (Hello("front"), Hello("left"), Ready("left", 0, 1.0), Ready("front", 0, 1.0)):
@@ -69,7 +70,7 @@ def test_plaintext_on_a_non_loopback_address_warns(tmp_path, default_config_path
     from cave.config import load_config
 
     config = load_config(default_config_path)
-    cluster = replace(_cluster(config, tmp_path, curve=False), master=f"tcp://0.0.0.0:{free_port()}")
+    cluster = replace(_cluster(config, tmp_path, curve=False), master="tcp://0.0.0.0:*")
     ctx = new_context()
     with caplog.at_level(logging.WARNING, logger="cave.cluster"):
         link = master_link(ctx, cluster)
@@ -77,3 +78,46 @@ def test_plaintext_on_a_non_loopback_address_warns(tmp_path, default_config_path
     ctx.term()
     (line,) = [r.getMessage() for r in caplog.records if "plaintext" in r.getMessage()]
     assert "0.0.0.0" in line and "127.0.0.1" not in line
+
+
+def test_an_impostor_with_its_own_key_counts_for_nobody(tmp_path):
+    """Real master and walls with CURVE; a process holding wall front's key answers as left."""
+    import json
+    from dataclasses import replace
+
+    from cave.config import load_config
+    from cave.protocol import FRAME
+    from tests.integration.helpers import Proc, cave, cluster_config, jsonl
+
+    keys = tmp_path / "keys"
+    assert cave("keys", str(keys)).returncode == 0
+    config_path = cluster_config(tmp_path, cluster={"security": {"curve": True, "master_key": str(keys / "master"),
+                                                                 "wall_keys": str(keys / "walls")}})  # fmt: skip
+    config = load_config(config_path)
+    walls = [Proc("wall", n, "--config", str(config_path), "--renderer", "null", "--exit-on-bye") for n in ("front", "right")]
+    master = Proc("master", "--config", str(config_path), "--frames", "120", "--wait-walls", "20",
+                  "--stats", str(tmp_path / "stats.jsonl"), "--summary", str(tmp_path / "summary.json"))  # fmt: skip
+    ctx = new_context()
+    impostor = wall_link(ctx, replace(config.cluster), "front")  # front's own key pair
+    try:
+        master.expect("wall front joined")
+        answered = 0
+        deadline = time.monotonic() + 60
+        while master.p.poll() is None and time.monotonic() < deadline:
+            for r in impostor.inbox.drain(0.05):
+                if r.message.kind == FRAME:
+                    impostor.out.send(Message(Hello("left"), flags=HELLO_RECEIVING))
+                    answered += impostor.out.send(Message(Ready("left", 0, 1.0), frame=r.message.frame))
+        assert master.wait(30) == 0, master.text
+    finally:
+        impostor.close()
+        ctx.term()
+        for w in walls:
+            w.kill(sig=15)
+    rows = jsonl(tmp_path / "stats.jsonl")
+    assert len(rows) == 120 and answered > 50
+    assert all("left" not in r["ready_ms"] and "left" not in r["live"] for r in rows)  # 0 frames for left
+    assert all({"front", "right"} <= set(r["ready_ms"]) for r in rows[5:])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["impostors"] >= answered
+    assert "signed by wall front's key: ignored" in master.text
