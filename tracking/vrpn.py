@@ -41,7 +41,9 @@ Addresses, as VRPN's ``vrpn_copy_service_name`` / ``vrpn_copy_machine_name`` /
 ``tcp://``, ``tcp:``, ``x-vrpn://``, ``x-vrpn:`` or none, PORT default 3883. Without ``DEVICE@``
 the device must be named in the config (``head``). VRPN's other locations (``x-vrsh:`` starts a
 server by rsh, ``file:`` replays a VRPN log, ``mpi:``) and anything else are rejected at
-construction with a one-line :class:`VrpnAddressError` naming the address.
+construction with a one-line :class:`VrpnAddressError` naming the address. HOST is resolved
+(IPv4 only, as VRPN's gethostbyname) on every attempt; name look-ups block, so where a read must
+never wait on DNS give an IP address.
 
 The link (:class:`VrpnReceiver`): ``read(timeout)`` never blocks longer than ``timeout`` (the
 connect is non-blocking) and never raises. ``status`` is ``"waiting"`` (never connected yet),
@@ -541,9 +543,9 @@ class VrpnReceiver:
         self._stream: VrpnStream | None = None
         self._pending = b""  # our cookie, until sent
         self._episode_noted = False  # the current failure episode was reported
-        self._logged = 0
-        self._suppressed = 0
-        self._next_summary = 0.0
+        self._logged = 0  # lines logged in this minute's window
+        self._suppressed = 0  # lines counted, not logged, in this window
+        self._window_end = -math.inf
 
     # -- what the owner sees
 
@@ -559,22 +561,28 @@ class VrpnReceiver:
         return self._phase == "streaming" and self.watch.silent
 
     def _note(self, problem: str) -> None:
-        """Keep a problem (bounded) and log it: the first few in full, then a summary a minute."""
+        """Keep a problem (bounded, all counted) and log it (rate-limited: :meth:`_say`)."""
         self.problems.add(problem)
         self.last_error = problem
+        self._say(problem)
+
+    def _say(self, line: str) -> None:
+        """Log a warning: up to LOG_FIRST a minute in full, the rest counted in one summary line."""
         now = self.clock()
+        self._flush_log(now)
         if self._logged < LOG_FIRST:
             self._logged += 1
-            more = "" if self._logged < LOG_FIRST else " (further problems: one summary a minute)"
-            self.log.warning("%s%s", problem, more)
-            self._next_summary = now + LOG_EVERY_S
+            self.log.warning("%s%s", line, " (more this minute: counted)" if self._logged == LOG_FIRST else "")
+        else:
+            self._suppressed += 1
+
+    def _flush_log(self, now: float) -> None:
+        if now < self._window_end:
             return
-        self._suppressed += 1
-        if now >= self._next_summary:
+        if self._suppressed:
             self.log.warning("%s: %d more problems in the last minute (latest: %s)", self.name, self._suppressed,
-                             problem)  # fmt: skip
-            self._suppressed = 0
-            self._next_summary = now + LOG_EVERY_S
+                             self.last_error)  # fmt: skip
+        self._window_end, self._logged, self._suppressed = now + LOG_EVERY_S, 0, 0
 
     def _dropped_message(self, why: str) -> None:
         self.dropped += 1
@@ -615,7 +623,7 @@ class VrpnReceiver:
     def _start_connect(self) -> None:
         host, port = self.address.host, self.address.port
         try:
-            infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+            infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_STREAM)  # IPv4, as VRPN
         except (OSError, UnicodeError) as exc:
             self._failed(f"cannot resolve host {host!r}: {getattr(exc, 'strerror', None) or exc}")
             return
@@ -697,7 +705,7 @@ class VrpnReceiver:
         self.connects += 1
         down_s = now - self.backoff.down_since if self.backoff.down_since is not None else 0.0
         if self._ever:
-            self.log.warning("%s: reconnected after %.1f s", self.name, down_s)
+            self._say(f"{self.name}: reconnected after {down_s:.1f} s")
         else:
             self.log.info("%s: connected%s", self.name, f" after {down_s:.1f} s" if down_s else "")
         self._ever = True
@@ -740,12 +748,14 @@ class VrpnReceiver:
         now = self.clock()
         if self._phase == "streaming":
             was = self.watch.silent
-            if self.watch.check(now) and not was:
-                self._note(f"{self.name}: connected but no data for {now - self.watch.last:.1f} s (server frozen?)")
+            if self.watch.check(now) and not was:  # the watch logged it; keep it as a problem too
+                self.problems.add(f"{self.name}: connected but no data for {now - self.watch.last:.1f} s "
+                                  "(server frozen?)")  # fmt: skip
         down = self.backoff.still_trying(now)
         if down is not None and self._phase != "streaming":
             what = "no server" if not self._ever else "lost"
             self.log.warning("%s: %s for %.0f s (%s); still trying", self.name, what, down, self.last_error)
+        self._flush_log(now)
 
     def close(self) -> None:
         self.closed = True

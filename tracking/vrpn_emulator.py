@@ -9,7 +9,7 @@ on a circle (metres, quaternions x, y, z, w) unless set with :meth:`VrpnEmulator
 
 Rudeness: :meth:`close_clients` (orderly FIN), :meth:`reset_clients` (RST: ``SO_LINGER`` 0),
 :meth:`freeze` / :meth:`thaw` (stop sending, keep the sockets), :meth:`stop` / :meth:`start`
-(the port refuses in between) and :meth:`restart`; :meth:`send_raw` injects bytes. The emulator
+(the port refuses in between) and :meth:`restart`; :meth:`send_raw` injects bytes, :meth:`send_malformed` bad payloads. The emulator
 can be started after its client. Tests wait on :meth:`wait_for`, which fails by timeout.
 
 Command line: ``python -m tracking.vrpn_emulator --port 3883 [--rude 5]`` serves until Ctrl-C;
@@ -129,6 +129,9 @@ class Session:
         self.seq += 1
         return encode_button_change(self.sender_ids[self.buttons], self.type_ids[BUTTON_CHANGE_TYPE], button, state,
                                     s, us, self.seq)  # fmt: skip
+
+    def malformed(self) -> bytes:
+        return self._msg(self.buttons, BUTTON_CHANGE_TYPE, b"\0\0\0\1\0")
 
     def button_states(self, states: list[int]) -> bytes:
         s, us = self._now()
@@ -263,6 +266,13 @@ class VrpnEmulator:
             for c in self._clients:
                 if c.ready:
                     c.outbox += data
+
+    def send_malformed(self, n: int = 1) -> None:
+        """Queue ``n`` well framed ``vrpn_Button Change`` messages with a 5-byte payload (8 is right)."""
+        with self._lock:
+            for c in self._clients:
+                if c.ready and self.buttons:
+                    c.outbox += b"".join(c.session.malformed() for _ in range(n))
 
     # -- what it serves
 

@@ -201,3 +201,33 @@ def test_open_source_builds_the_receiver_from_the_config_and_survives_the_server
     pump(lambda: source.status == "running" and any(s.sensor == "head" for s in got[mark:]), "back")
     assert any("connection lost" in line for line in source.problems)
     source.close()
+
+
+class ShiftedClock:
+    """The real monotonic clock, plus an offset a test can move forward (a minute in no time)."""
+
+    def __init__(self) -> None:
+        self.offset = 0.0
+
+    def __call__(self) -> float:
+        return time.monotonic() + self.offset
+
+
+def test_malformed_messages_are_counted_and_their_warnings_rate_limited(emulator, caplog):
+    caplog.set_level(logging.WARNING, logger="cave.tracking")
+    clock = ShiftedClock()
+    rx = receiver(emulator.port, clock=clock, silent_warn_s=30.0)
+    p = Pump(rx)
+    p.until(running_with_heads(p), what="first poses")
+    emulator.send_malformed(200)
+    p.until(lambda: rx.dropped == 200, what="200 drops")
+    assert rx.status == "running" and rx.losses == 0  # a bad payload does not break the stream
+    assert rx.problems.total == 200 and "vrpn_Button Change: bad payload (5 bytes)" in rx.problems[-1]
+    lines = [r.getMessage() for r in caplog.records if "malformed" in r.getMessage()]
+    assert len(lines) == 5 and lines[-1].endswith("(more this minute: counted)")
+    clock.offset += 61.0
+    p.until(lambda: any("195 more problems in the last minute" in r.getMessage() for r in caplog.records),
+            what="the summary line")  # fmt: skip
+    mark = len(p.got)
+    p.until(running_with_heads(p, mark), what="poses go on")
+    rx.close()
