@@ -96,6 +96,7 @@ MAX_BUTTONS = 256  # vrpn_BUTTON_MAX_BUTTONS
 MASK_BUTTONS = 32  # buttons that fit the sample's mask
 MAX_CHANNELS = 128  # vrpn_CHANNEL_MAX
 STATUSES = ("waiting", "running", "lost")
+Quat = tuple[float, float, float, float]  # x, y, z, w
 
 
 class VrpnError(LinkError):
@@ -200,7 +201,7 @@ def decode_description(payload: bytes) -> str:
         raise VrpnError("VRPN description name is not ASCII") from None
 
 
-def decode_pos_quat(payload: bytes) -> tuple[int, tuple[float, float, float], tuple[float, ...]] | None:
+def decode_pos_quat(payload: bytes) -> tuple[int, tuple[float, float, float], Quat] | None:
     """(sensor, pos, unit quat) or None when the payload is malformed or not a usable pose."""
     if len(payload) != POS_QUAT.size:
         return None
@@ -368,7 +369,7 @@ class VrpnDecoder:
         self.unmapped = 0  # poses of sensors no role claims (on devices other than passthrough)
         self.mask = 0
         self.axes: tuple[float, ...] = ()
-        self._wand: tuple[tuple[float, float, float], tuple[float, ...]] | None = None
+        self._wand: tuple[tuple[float, float, float], Quat] | None = None
         self._claimed = set(plan.poses.values())
 
     def _drop(self, why: str) -> list[Record]:
