@@ -157,7 +157,7 @@ def _read_value(r: Reader, m: dict, path: str, f: dataclasses.Field, hint: Any, 
         return _resolve(base, text) if meta.get("path") else text
     if get_origin(hint) is tuple and get_args(hint) and all(a is float for a in get_args(hint)):
         return r.vector(m, key, path, default, len(get_args(hint)), meta.get("lo"), meta.get("hi"))
-    if dataclasses.is_dataclass(hint):
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         sub = _child(path, key)
         if _required(hint) and key not in m:
             r.error(sub, "missing value")
