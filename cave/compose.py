@@ -8,20 +8,64 @@ Used by the master every frame and by ``cave render`` for a single frame.
   switching depends only on the sample stream, never on when frames happen to be drawn.
 * :meth:`FrameComposer.compose` reads the newest state: head pose -> eyes (``viewer``), object
   poses, switch states (the data lock: one consistent state per frame).
+
+Every finite sample is defined here, however absurd (a head 1e17 m away, a wand near the
+largest float64, a quaternion of length 1e-300 or 1e300, which is normalised): the FRAME
+composed from it always encodes and decodes. A sample with a non-finite value or a zero
+quaternion is not used and is counted in ``rejected``.
+
+Head outside the CAVE (:mod:`cave.outside`): a head sample whose head is beyond the walls'
+extent by more than ``viewer.outside_margin``, or whose head or eyes are on or behind a wall's
+plane, starts an *episode*; its first sample adds one :class:`OutsideEvent` (``kind
+"outside"``: which wall, how far, the position), and the first sample back inside (with 1 cm
+of hysteresis) adds one more (``kind "back"``, with the episode's length and sample count).
+The walls meanwhile keep presenting from their last good frusta. The master takes the new
+events with :meth:`FrameComposer.take_outside_events`.
+
+Memory is bounded: ``switch_events`` (a list of the newest ``EVENTS_KEPT`` eye-switch
+changes), ``interaction_events`` (a deque the master drains every frame) and the outside
+events keep at most ``EVENTS_KEPT`` entries each; ``switch_event_count`` counts them all.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
 
 from cave.config import Config
-from cave.poses import eye_positions, gaze_direction, tool_position
+from cave.outside import Location, constraints, describe, is_outside, locate
+from cave.poses import eye_positions, gaze_direction, quat_normalize, tool_position
+from cave.projection import MIN_EYE_DISTANCE
 from cave.protocol import Frame, ObjectState
 from cave.samples import TrackerSample
 from cave.scene import SceneState
 from cave.switching import EyeSwitch
 
 DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))
+#: The most events of each kind the composer holds (the oldest are dropped first).
+EVENTS_KEPT = 1000
+#: How far (m) a head must come back inside before its episode outside ends.
+OUTSIDE_HYSTERESIS_M = 0.01
+
+
+@dataclass(frozen=True)
+class OutsideEvent:
+    """The head left the usable inside of the CAVE (``kind="outside"``) or came back (``"back"``)."""
+
+    t: float  # sample time, s
+    kind: str  # "outside" or "back"
+    wall: str  # the wall it was behind / on the plane of / past the edge of
+    distance: float  # m beyond that wall's plane or edge when it left (0 for "back")
+    position: tuple[float, float, float]  # head position, m (CAVE frame)
+    text: str  # one line for the log
+    samples: int = 0  # "back": head samples in the episode
+    duration: float = 0.0  # "back": sample time from leaving to coming back, s
+
+    def as_dict(self) -> dict:
+        return asdict(self)
 
 
 class FrameComposer:
@@ -37,27 +81,88 @@ class FrameComposer:
         ]
         self.latest: dict[str, TrackerSample] = {}
         self._last_head_t = -math.inf
-        self.switch_events: list[dict] = []
-        self.interaction_events: list[str] = []
+        self._switch_events: deque[dict] = deque(maxlen=EVENTS_KEPT)
+        self.switch_event_count = 0
+        self.interaction_events: deque[str] = deque(maxlen=EVENTS_KEPT)
+        self.rejected = 0  # samples not used: they break an invariant
+        self._cave = constraints([(w.name, w.basis) for w in config.walls])
+        self._outside_events: deque[OutsideEvent] = deque(maxlen=EVENTS_KEPT)
+        self.outside: OutsideEvent | None = None  # the open episode's first event, if any
+        self._outside_samples = 0
+        self.outside_episodes = 0
 
-    def update(self, sample: TrackerSample) -> None:
-        """Latch the sample and advance the interaction or the eye-switch state with it."""
+    @property
+    def switch_events(self) -> list[dict]:
+        """The newest ``EVENTS_KEPT`` eye-switch changes, oldest first (``t``, ``object``, ``suppressed``)."""
+        return list(self._switch_events)
+
+    def take_outside_events(self) -> list[OutsideEvent]:
+        """The outside/back events since the last call (oldest first), and forget them."""
+        events = list(self._outside_events)
+        self._outside_events.clear()
+        return events
+
+    def update(self, sample: TrackerSample) -> bool:
+        """Latch the sample and advance the interaction or the eye-switch state with it.
+
+        Returns False (and counts it in ``rejected``) for a non-finite sample or a zero quaternion.
+        """
+        sample = _usable(sample)
+        if sample is None:
+            self.rejected += 1
+            return False
         self.latest[sample.sensor] = sample
         v, t = self.config.viewer, self.config.tracking
         if sample.sensor == "wand":
             tip = tool_position(sample.pos, sample.quat, t.wand_to_tip)
-            self.interaction_events += self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons)
+            self.interaction_events.extend(self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons))
         elif sample.sensor == "head" and sample.t > self._last_head_t:
             self._last_head_t = sample.t
-            centre = eye_positions(sample.pos, sample.quat, v.eye_separation, v.head_to_eyes)["centre"]
+            eyes = eye_positions(sample.pos, sample.quat, v.eye_separation, v.head_to_eyes)
+            self._track_outside(sample, eyes)
             gaze = gaze_direction(sample.quat)
             for pose, switch in zip(self.scene.objects, self.switches):
                 before = switch.state.suppressed
-                state = switch.update(sample.t, centre, gaze, pose.position)
+                state = switch.update(sample.t, eyes["centre"], gaze, pose.position)
                 if state.suppressed != before:
-                    self.switch_events.append(
-                        {"t": sample.t, "object": pose.name, "suppressed": state.suppressed}
-                    )
+                    self._switch_events.append({"t": sample.t, "object": pose.name, "suppressed": state.suppressed})
+                    self.switch_event_count += 1
+        return True
+
+    def _where(self, sample: TrackerSample, eyes: dict[str, np.ndarray], slack: float) -> tuple | None:
+        """(wall, text, distance) when the head is out (``slack`` m of hysteresis), else None."""
+        margin = max(0.0, self.config.viewer.outside_margin - slack)
+        head = locate(sample.pos, self._cave)
+        if is_outside(head, margin, MIN_EYE_DISTANCE + slack):
+            return describe(head, "head")
+        for name in ("left", "right"):
+            loc = locate(eyes[name], self._cave)
+            if _behind_a_plane(loc, MIN_EYE_DISTANCE + slack):
+                return describe(loc, f"{name} eye")
+        return None
+
+    def _track_outside(self, sample: TrackerSample, eyes: dict[str, np.ndarray]) -> None:
+        pos = tuple(float(x) for x in sample.pos)
+        if self.outside is None:
+            where = self._where(sample, eyes, 0.0)
+            if where is not None:
+                wall, text, distance = where
+                self.outside = OutsideEvent(sample.t, "outside", wall, distance, pos,
+                                            f"{text}; walls keep their last good frusta")  # fmt: skip
+                self._outside_events.append(self.outside)
+                self._outside_samples = 1
+                self.outside_episodes += 1
+            return
+        if self._where(sample, eyes, OUTSIDE_HYSTERESIS_M) is not None:
+            self._outside_samples += 1
+            return
+        start = self.outside
+        duration = sample.t - start.t
+        text = (f"head back inside the CAVE at ({', '.join(f'{x:.3g}' for x in pos)}) m after "
+                f"{duration:.3g} s and {self._outside_samples} samples outside (left past wall '{start.wall}')")  # fmt: skip
+        self._outside_events.append(OutsideEvent(sample.t, "back", start.wall, 0.0, pos, text,
+                                                 self._outside_samples, duration))  # fmt: skip
+        self.outside = None
 
     def compose(self, number: int) -> Frame:
         v = self.config.viewer
@@ -76,3 +181,22 @@ class FrameComposer:
             head.t, head.pos, head.quat, tuple(eyes["left"].tolist()), tuple(eyes["right"].tolist()),
             w.pos, w.quat, w.buttons, number % 2, valid, objects,
         )  # fmt: skip
+
+
+def _usable(sample: TrackerSample) -> TrackerSample | None:
+    """The sample with a unit quaternion, or None when it has no defined meaning."""
+    try:
+        values = (sample.t, *sample.pos, *sample.quat, *sample.axes)
+        if len(sample.pos) != 3 or not all(math.isfinite(v) for v in values):
+            return None
+        q = quat_normalize(sample.quat)
+    except (TypeError, ValueError):  # PoseError: zero or not four numbers
+        return None
+    norm = math.fsum(float(v) * float(v) for v in sample.quat)
+    if abs(norm - 1.0) > 1e-12:  # unit already: keep its exact bits
+        sample = replace(sample, quat=tuple(float(v) for v in q))
+    return sample
+
+
+def _behind_a_plane(location: Location, min_distance: float) -> bool:
+    return any(d < min_distance for d in location.plane_distances().values())

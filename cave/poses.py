@@ -18,18 +18,32 @@ from __future__ import annotations
 
 import numpy as np
 
+from cave.errors import CaveError
+
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
 #: A quaternion whose norm differs from 1 by more than this is not a valid tracker reading.
 UNIT_TOLERANCE = 1e-3
 
 
+class PoseError(CaveError, ValueError):
+    """A pose or quaternion that has no defined meaning (zero or not finite)."""
+
+
 def quat_normalize(q) -> np.ndarray:
-    """Unit quaternion(s) of the same direction; raises ``ValueError`` for zero or non-finite."""
+    """Unit quaternion(s) of the same direction; raises :class:`PoseError` for zero or non-finite.
+
+    Defined for every finite non-zero quaternion, however tiny (5e-324) or huge (1e308): each
+    is divided by its largest component before its length is taken, so nothing under- or
+    overflows.
+    """
     q = np.asarray(q, dtype=np.float64)
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    if not np.isfinite(q).all() or (norm < 1e-12).any():
-        raise ValueError(f"cannot normalise quaternion {q.tolist()}: zero or not finite")
-    return q / norm
+    if q.shape[-1:] != (4,) or not np.isfinite(q).all():
+        raise PoseError(f"cannot normalise quaternion {q.tolist()}: not four finite numbers")
+    biggest = np.abs(q).max(axis=-1, keepdims=True)
+    if (biggest == 0).any():
+        raise PoseError(f"cannot normalise quaternion {q.tolist()}: zero")
+    q = q / biggest
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def quat_multiply(a, b) -> np.ndarray:
@@ -71,7 +85,7 @@ def quat_from_matrix(m) -> np.ndarray:
     """Unit quaternion of a 3x3 rotation matrix (Shepperd's method, stable for all angles)."""
     m = np.asarray(m, dtype=np.float64)
     if m.shape != (3, 3) or not np.isfinite(m).all():
-        raise ValueError(f"expected a finite 3x3 rotation matrix, got shape {m.shape}")
+        raise PoseError(f"expected a finite 3x3 rotation matrix, got shape {m.shape}")
     trace = m[0, 0] + m[1, 1] + m[2, 2]
     diag = (trace, m[0, 0], m[1, 1], m[2, 2])
     k = int(np.argmax(diag))
@@ -93,11 +107,11 @@ def quat_from_matrix(m) -> np.ndarray:
 
 def quat_from_axis_angle(axis, angle: float) -> np.ndarray:
     axis = np.asarray(axis, dtype=np.float64)
-    norm = np.linalg.norm(axis)
-    if not np.isfinite(angle) or not np.isfinite(axis).all() or norm < 1e-12:
-        raise ValueError(f"cannot rotate by {angle} about axis {axis.tolist()}")
+    if not np.isfinite(angle) or not np.isfinite(axis).all() or np.abs(axis).max() == 0:
+        raise PoseError(f"cannot rotate by {angle} about axis {axis.tolist()}")
+    axis = axis / np.abs(axis).max()  # scale first: any finite non-zero axis has a direction
     half = 0.5 * angle
-    return np.concatenate([axis / norm * np.sin(half), [np.cos(half)]])
+    return np.concatenate([axis / np.linalg.norm(axis) * np.sin(half), [np.cos(half)]])
 
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -111,7 +125,7 @@ def quat_from_euler(angles, order: str = "zyx", degrees: bool = False) -> np.nda
     """
     angles = np.asarray(angles, dtype=np.float64).reshape(3)
     if len(order) != 3 or any(c not in _AXES for c in order):
-        raise ValueError(f"Euler order must be three of x, y, z, got {order!r}")
+        raise PoseError(f"Euler order must be three of x, y, z, got {order!r}")
     if degrees:
         angles = np.radians(angles)
     q = IDENTITY_QUAT

@@ -15,12 +15,18 @@ The eye must be in front of the screen (on the side its normal points to) by at 
 ``min_distance`` (default 1 mm). On the plane, behind it, or closer than that, the frustum is
 undefined or degenerate (the extents grow as 1/d): :func:`off_axis` raises
 :class:`EyeOnScreenError` or :class:`EyeBehindScreenError` instead of returning huge or
-non-finite numbers. A wall handles that with :class:`FrustumTracker`, which keeps the last
-good frustum and says it did so.
+non-finite numbers. An eye farther than ``MAX_EYE_DISTANCE`` (1e6 m) from the CAVE origin along
+any axis is no head (and its frustum would not survive the cast to float32):
+:class:`EyeTooFarError`. Every finite eye thus gives either a finite frustum or one of these
+errors, all :class:`FrustumError`; nothing divides by zero or overflows (the extents are
+built from the screen's width and height, never from differences of far-away corners). A wall
+handles the errors with :class:`FrustumTracker`, which keeps the last good frustum (and the eye
+it was built for) and says it did so.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +36,8 @@ from cave.screens import ScreenBasis, screen_basis
 
 #: Eyes closer to the screen plane than this (metres) get no new frustum.
 MIN_EYE_DISTANCE = 1e-3
+#: Eyes farther than this (metres) from the CAVE origin along any axis get no new frustum.
+MAX_EYE_DISTANCE = 1e6
 
 
 class FrustumError(CaveError, ValueError):
@@ -44,8 +52,27 @@ class EyeBehindScreenError(FrustumError):
     """The eye is behind the screen (the side away from its normal)."""
 
 
+class EyeTooFarError(FrustumError):
+    """The eye is farther than ``MAX_EYE_DISTANCE`` from the CAVE origin (a tracker glitch)."""
+
+
 def frustum_matrix(left, right, bottom, top, near, far) -> np.ndarray:
-    """OpenGL's ``glFrustum`` matrix (float64) for column vectors."""
+    """OpenGL's ``glFrustum`` matrix (float64) for column vectors.
+
+    Raises :class:`FrustumError` unless all six are finite, ``left < right``, ``bottom < top``
+    and ``0 < near < far`` (and the matrix comes out finite).
+    """
+    values = (left, right, bottom, top, near, far)
+    if not all(math.isfinite(v) for v in values) or not (left < right and bottom < top and 0 < near < far):
+        raise FrustumError(f"no frustum for left/right/bottom/top/near/far {values}")
+    with np.errstate(over="ignore"):
+        m = _frustum(left, right, bottom, top, near, far)
+    if not np.isfinite(m).all():
+        raise FrustumError(f"frustum for {values} overflows")
+    return m
+
+
+def _frustum(left, right, bottom, top, near, far) -> np.ndarray:
     m = np.zeros((4, 4))
     m[0, 0] = 2.0 * near / (right - left)
     m[1, 1] = 2.0 * near / (top - bottom)
@@ -76,32 +103,44 @@ def off_axis(pa, pb, pc, eye, near: float, far: float, min_distance: float = MIN
 
 def off_axis_basis(basis: ScreenBasis, eye, near: float, far: float, min_distance: float = MIN_EYE_DISTANCE):
     """:func:`off_axis` for a screen basis computed once (a wall's screen does not move)."""
-    eye = np.asarray(eye, dtype=np.float64).reshape(3)
+    try:
+        eye = np.asarray(eye, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise FrustumError(f"eye position is not three numbers: {eye!r}") from None
     if not np.isfinite(eye).all():
         raise FrustumError(f"eye position is not finite: {eye.tolist()}")
     if not (np.isfinite(near) and np.isfinite(far) and 0.0 < near < far):
         raise FrustumError(f"need 0 < near < far, got near={near}, far={far}")
+    far_off = float(np.abs(eye).max())
+    if far_off > MAX_EYE_DISTANCE:
+        raise EyeTooFarError(
+            f"eye at {_fmt(eye)} m is {far_off:.3g} m from the CAVE origin (at most {MAX_EYE_DISTANCE:g} m)"
+        )
     vr, vu, vn = basis.right, basis.up, basis.normal
-    # Screen corners relative to the eye, on the orthogonalised rectangle.
+    # The lower-left corner relative to the eye; the other corners are width / height along
+    # the orthogonalised rectangle's axes (added after projecting, so nothing cancels).
     va = basis.pa - eye
-    vb = va + vr * basis.width
-    vc = va + vu * basis.height
     d = -float(va @ vn)
     if d < min_distance:
         if d <= -min_distance:
-            raise EyeBehindScreenError(f"eye is {-d:.6g} m behind the screen")
-        raise EyeOnScreenError(f"eye is {d:.3g} m from the screen plane (minimum {min_distance:g} m)")
+            raise EyeBehindScreenError(f"eye at {_fmt(eye)} m is {-d:.6g} m behind the screen")
+        raise EyeOnScreenError(
+            f"eye at {_fmt(eye)} m is {d:.3g} m from the screen plane (minimum {min_distance:g} m)"
+        )
     scale = near / d
-    left = float(vr @ va) * scale
-    right = float(vr @ vb) * scale
-    bottom = float(vu @ va) * scale
-    top = float(vu @ vc) * scale
+    x_a, y_a = float(vr @ va), float(vu @ va)
+    left, right = x_a * scale, (x_a + basis.width) * scale
+    bottom, top = y_a * scale, (y_a + basis.height) * scale
     projection = frustum_matrix(left, right, bottom, top, near, far)
     rotation = np.eye(4)
     rotation[0, :3], rotation[1, :3], rotation[2, :3] = vr, vu, vn
     translation = np.eye(4)
     translation[:3, 3] = -eye
     return projection, rotation @ translation
+
+
+def _fmt(v) -> str:
+    return "(" + ", ".join(f"{float(x):.3g}" for x in v) + ")"
 
 
 def eye_relative_mvp(projection, view, model) -> np.ndarray:
@@ -115,6 +154,8 @@ class FrustumResult:
     view: np.ndarray
     fresh: bool  # False: the eye was unusable and this is the last good frustum
     reason: str = ""
+    eye: np.ndarray | None = None  # the eye the frustum was built for (the last good one if kept)
+    error: FrustumError | None = None  # why the eye was unusable (None when fresh)
 
 
 class FrustumTracker:
@@ -122,6 +163,7 @@ class FrustumTracker:
 
     Before any good frustum exists the fallback is the frustum from a default eye 1.2 m in
     front of the screen centre, so a wall always has something finite to draw with.
+    ``rejected`` counts the unusable eyes.
     """
 
     def __init__(self, pa, pb, pc, near: float, far: float):
@@ -129,15 +171,22 @@ class FrustumTracker:
         self.near, self.far = near, far
         default_eye = self.basis.centre + self.basis.normal * 1.2
         self._last = off_axis_basis(self.basis, default_eye, near, far)
+        self._last_eye = default_eye
         self.rejected = 0
+
+    @property
+    def last_eye(self) -> np.ndarray:
+        """The eye of the last good frustum (the default eye before the first)."""
+        return self._last_eye.copy()
 
     def update(self, eye) -> FrustumResult:
         try:
             self._last = off_axis_basis(self.basis, eye, self.near, self.far)
         except FrustumError as exc:
             self.rejected += 1
-            return FrustumResult(self._last[0], self._last[1], False, str(exc))
-        return FrustumResult(self._last[0], self._last[1], True)
+            return FrustumResult(self._last[0], self._last[1], False, str(exc), self.last_eye, exc)
+        self._last_eye = np.asarray(eye, dtype=np.float64).reshape(3).copy()
+        return FrustumResult(self._last[0], self._last[1], True, "", self.last_eye)
 
 
 def frustum_planes(projection, view) -> np.ndarray:
@@ -148,10 +197,22 @@ def frustum_planes(projection, view) -> np.ndarray:
     """
     m = np.asarray(projection) @ np.asarray(view)
     planes = np.stack([m[3] + m[0], m[3] - m[0], m[3] + m[1], m[3] - m[1], m[3] + m[2], m[3] - m[2]])
-    return planes / np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+    norms = np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+    if not (np.isfinite(planes).all() and (norms > 0).all()):
+        raise FrustumError("the frustum has degenerate clip planes")
+    return planes / norms
 
 
 def sphere_visible(planes: np.ndarray, centre, radius: float) -> bool:
-    """Whether a bounding sphere touches the frustum given by :func:`frustum_planes`."""
-    distances = planes[:, :3] @ np.asarray(centre, dtype=np.float64) + planes[:, 3]
-    return bool((distances >= -radius).all())
+    """Whether a bounding sphere touches the frustum given by :func:`frustum_planes`.
+
+    Defined for every finite centre and radius (a plane distance that overflows keeps its
+    sign; one that is undefined, inf - inf, counts as outside); a non-finite centre or radius
+    is never visible.
+    """
+    centre = np.asarray(centre, dtype=np.float64).reshape(3)
+    if not (np.isfinite(centre).all() and math.isfinite(radius)):
+        return False
+    with np.errstate(over="ignore", invalid="ignore"):
+        distances = planes[:, :3] @ centre + planes[:, 3]
+    return bool(not np.isnan(distances).any() and (distances >= -radius).all())

@@ -5,6 +5,10 @@ An object's model matrix maps its (centred) mesh into the CAVE frame:
 within an object's ``grab_radius`` of its centre grabs the nearest such object: from then on
 ``T_object = T_wand @ (T_wand_at_grab^-1 @ T_object_at_grab)``, so the grab offset is kept; the
 release leaves the object where it is.
+
+Extremes: every finite wand pose is defined. Distances are compared without squaring far-away
+coordinates (no overflow), and a grabbed object whose new pose would not be finite (a wand
+near the largest float64) stays where it was; ``held`` counts such samples.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ class SceneState:
             for o in scene.objects
         ]
         self._pressed = False
+        self.held = 0  # wand samples that would have moved a grabbed object to a non-finite pose
 
     def update_wand(self, tip, wand_pos, wand_quat, buttons: int) -> list[str]:
         """Apply the wand; returns events like ``"grab metal"`` / ``"release metal"``."""
@@ -53,8 +58,7 @@ class SceneState:
         wand_quat = quat_normalize(wand_quat)
         r_wand = quat_to_matrix(wand_quat)
         if pressed and not self._pressed:
-            near = [(np.linalg.norm(o.position - tip), o) for o in self.objects]
-            near = [(d, o) for d, o in near if d <= o.grab_radius]
+            near = [(d, o) for o in self.objects if (d := _distance(o.position, tip)) <= o.grab_radius]
             if near:
                 _, o = min(near, key=lambda x: x[0])
                 o.grabbed = True
@@ -69,6 +73,21 @@ class SceneState:
         self._pressed = pressed
         for o in self.objects:
             if o.grabbed:
-                o.position = wand_pos + r_wand @ o.offset_pos
+                with np.errstate(over="ignore", invalid="ignore"):
+                    position = wand_pos + r_wand @ o.offset_pos
+                if not np.isfinite(position).all():
+                    self.held += 1
+                    continue
+                o.position = position
                 o.orientation = quat_normalize(quat_multiply(wand_quat, o.offset_quat))
         return events
+
+
+def _distance(a, b) -> float:
+    """|a - b| (m) for any finite points: inf when the difference itself overflows."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        diff = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    if not np.isfinite(diff).all():
+        return float("inf")
+    biggest = float(np.abs(diff).max())
+    return 0.0 if biggest == 0 else biggest * float(np.linalg.norm(diff / biggest))

@@ -23,6 +23,9 @@ from cave.errors import CaveError
 
 #: Corners that are not a rectangle by more than this (metres) are rejected.
 RECTANGLE_TOLERANCE_M = 1e-3
+#: Corners farther than this (metres) from the CAVE origin along any axis are rejected: a
+#: screen there is a typo, and the products of its coordinates would lose the millimetres.
+MAX_CORNER_M = 1e5
 #: Edges of two walls closer than this (metres, at both ends) form a seam.
 SEAM_TOLERANCE_M = 1e-3
 #: Edges closer than this (relative to their length) but not a seam are a gap or an overlap.
@@ -70,14 +73,17 @@ def screen_basis(pa, pb, pc, tolerance: float = RECTANGLE_TOLERANCE_M) -> Screen
     """Build the screen basis of corners ``pa`` (lower-left), ``pb`` (lower-right), ``pc``.
 
     Corners whose up edge is out of square by at most ``tolerance`` metres are orthogonalised
-    (``pc`` is moved onto the perpendicular through ``pa``); beyond that, or for degenerate or
-    non-finite corners, :class:`ScreenGeometryError` is raised.
+    (``pc`` is moved onto the perpendicular through ``pa``); beyond that, or for degenerate,
+    non-finite or far-away (``MAX_CORNER_M``) corners, :class:`ScreenGeometryError` is raised.
     """
     pa = np.asarray(pa, dtype=np.float64).reshape(3)
     pb = np.asarray(pb, dtype=np.float64).reshape(3)
     pc = np.asarray(pc, dtype=np.float64).reshape(3)
     if not (np.isfinite(pa).all() and np.isfinite(pb).all() and np.isfinite(pc).all()):
         raise ScreenGeometryError("corners are not finite")
+    far = max(float(np.abs(c).max()) for c in (pa, pb, pc))
+    if far > MAX_CORNER_M:
+        raise ScreenGeometryError(f"a corner is {far:.3g} m from the CAVE origin (at most {MAX_CORNER_M:g} m)")
     across = pb - pa
     upward = pc - pa
     width = float(np.linalg.norm(across))

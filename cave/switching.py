@@ -27,6 +27,10 @@ Robustness:
   read the paper's "this switching ... is executed every step"; with it off, switching follows
   every threshold crossing of the noisy ``omega``.
 * ``omega_tau`` (s, default 0 = off) low-passes ``omega`` exponentially with that time constant.
+* Extremes: every finite input is defined. Positions up to the largest float64 (their
+  difference is taken without overflow, or the update is rejected and counted when even that
+  overflows), times up to +-1e308 (a time span that overflows ends switching, as a clock
+  reset would), and ``omega`` is capped at ``MAX_OMEGA`` so it always fits a FRAME.
 """
 
 from __future__ import annotations
@@ -36,23 +40,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cave.errors import CaveError
+
 NO_EYE, LEFT, RIGHT = "none", "left", "right"
+#: Angular velocities (rad/s) are capped here: a 1e-300 s interval cannot make omega infinite.
+MAX_OMEGA = 1e12
+
+
+class AngleError(CaveError, ValueError):
+    """The angle between two vectors is undefined (a zero-length or non-finite vector)."""
 
 
 def line_of_sight_angle(o, d) -> np.ndarray:
     """Angle(s) in [0, pi] between vectors ``o`` and ``d`` (shape (..., 3)).
 
-    Raises ``ValueError`` when a vector has zero length or is not finite: the angle is then
-    undefined and callers must keep their previous state.
+    Raises :class:`AngleError` (a ``ValueError``) when a vector has zero length or is not
+    finite: the angle is then undefined and callers must keep their previous state.
     """
     o = np.asarray(o, dtype=np.float64)
     d = np.asarray(d, dtype=np.float64)
     if not (np.isfinite(o).all() and np.isfinite(d).all()):
-        raise ValueError("line_of_sight_angle: vectors must be finite")
+        raise AngleError("line_of_sight_angle: vectors must be finite")
     o_max = np.max(np.abs(o), axis=-1, keepdims=True)
     d_max = np.max(np.abs(d), axis=-1, keepdims=True)
     if (o_max == 0).any() or (d_max == 0).any():
-        raise ValueError("line_of_sight_angle: a zero-length vector has no direction")
+        raise AngleError("line_of_sight_angle: a zero-length vector has no direction")
     # Scale each vector by its largest component first so |O x D| cannot overflow.
     o = o / o_max
     d = d / d_max
@@ -103,16 +115,23 @@ class EyeSwitch:
         self._ref: tuple[float, float] | None = None  # (t, theta) of the differencing reference
         self.rejected = 0  # updates ignored: bad input or dt <= 0
 
+    def _steps(self, t: float, since: float) -> int | None:
+        """Whole steps from ``since`` to ``t``; None when the span overflows (a clock reset)."""
+        phase = (t - since) / self.step + 1e-9
+        return math.floor(phase) if math.isfinite(phase) else None
+
     def _suppressed(self, t: float, since: float) -> str:
-        k = math.floor((t - since) / self.step + 1e-9)
-        return LEFT if k % 2 == 0 else RIGHT
+        k = self._steps(t, since)
+        return LEFT if k is None or k % 2 == 0 else RIGHT
 
     def update(self, t: float, viewpoint, gaze, target) -> SwitchState:
         """Advance to sample time ``t`` (s) with the eye midpoint, line of sight and object centre."""
         try:
             if not math.isfinite(t):
-                raise ValueError("time is not finite")
-            theta = float(line_of_sight_angle(np.asarray(target, float) - np.asarray(viewpoint, float), gaze))
+                raise AngleError("time is not finite")
+            with np.errstate(over="ignore", invalid="ignore"):  # an overflow is rejected below
+                o = np.asarray(target, float) - np.asarray(viewpoint, float)
+            theta = float(line_of_sight_angle(o, gaze))
         except (ValueError, TypeError):
             self.rejected += 1
             return self.state
@@ -127,7 +146,7 @@ class EyeSwitch:
             return s
         omega = s.omega
         if dt >= self.min_dt:
-            raw = abs(theta - self._ref[1]) / dt
+            raw = min(abs(theta - self._ref[1]) / dt, MAX_OMEGA)
             if self.omega_tau > 0:
                 omega = s.omega + (1.0 - math.exp(-dt / self.omega_tau)) * (raw - s.omega)
             else:
@@ -135,6 +154,7 @@ class EyeSwitch:
             self._ref = (t, theta)
         switching, since = s.switching, s.since
         low = self.threshold * (1.0 - self.hysteresis)
+        omega = min(omega, MAX_OMEGA)
         if not switching and omega > self.threshold:
             switching, since = True, t
         if switching and omega > low:
@@ -142,9 +162,9 @@ class EyeSwitch:
         elif switching:
             stop_at = t
             if self.whole_steps:
-                k = math.floor((self._last_above - since) / self.step + 1e-9) + 1
-                stop_at = since + k * self.step
-            if t >= stop_at - 1e-9:
+                k = self._steps(self._last_above, since)
+                stop_at = t if k is None else since + (k + 1) * self.step
+            if t >= stop_at - 1e-9 or not math.isfinite(t - since):
                 switching, since = False, math.nan
         suppressed = self._suppressed(t, since) if switching else NO_EYE
         self.state = SwitchState(t, omega, theta, switching, suppressed, since)

@@ -5,20 +5,74 @@ its screen (the last good one is kept when the eye is unusable, see
 :class:`cave.projection.FrustumTracker`) and its clip planes. For each object and eye: whether
 its bounding sphere touches the frustum (objects that do not are neither drawn nor classified),
 and, for specular objects only, the highlight classification for that eye.
+
+Every FRAME the decoder accepts is defined here (see :mod:`wall_node.fuzz`); ``compute``
+raises nothing but :class:`SceneMismatchError` (a FRAME for another scene):
+
+* An eye on or behind this wall's plane, non-finite, or more than ``MAX_EYE_DISTANCE`` (1e6 m)
+  from the CAVE origin gets no new frustum: the wall keeps presenting from its last good one.
+  Such an *episode* is logged once when it starts (which eye, why) and once when it ends (how
+  many frames it lasted), never per frame; ``kept_frames`` and ``kept_episodes`` count them.
+  An eye behind the plane is still classified with (every wall classifies the same eye, so
+  their digests agree); an eye that is unusable for every wall (non-finite, too far) is drawn
+  from the last good eye and not classified.
+* An object whose model matrix is not drawable (non-finite; a 3x3 block whose stretches, its
+  singular values, are not all within ``MODEL_SCALE_RANGE``: zero, rank-deficient, 1e300;
+  a translation beyond ``MAX_MODEL_OFFSET_M``) is neither drawn nor classified in that FRAME
+  (every wall decides the same from the FRAME alone). Logged once per episode per object.
 """
 
 from __future__ import annotations
 
+import logging
 import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from cave.config import Config, SceneObject, Wall
+from cave.errors import CaveError
 from cave.highlight import Classification, PreparedMesh, classify, prepare, table2_darkening
 from cave.meshes import Mesh, load_mesh
-from cave.projection import FrustumTracker, frustum_planes, sphere_visible
-from cave.protocol import EYE_CODES, Frame
+from cave.projection import (
+    EyeBehindScreenError,
+    EyeOnScreenError,
+    FrustumTracker,
+    frustum_planes,
+    sphere_visible,
+)
+from cave.protocol import EYE_CODES, Frame, ObjectState
+
+log = logging.getLogger(__name__)
+
+#: Smallest and largest stretch (singular value of the 3x3 block) of a drawable model matrix.
+MODEL_SCALE_RANGE = (1e-6, 1e6)
+#: A model translated farther than this (metres) from the CAVE origin along an axis is not drawn.
+MAX_MODEL_OFFSET_M = 1e6
+
+
+class SceneMismatchError(CaveError, ValueError):
+    """A FRAME whose objects do not match this wall's scene (another config's master)."""
+
+
+def model_problem(state: ObjectState) -> tuple[np.ndarray | None, float, str]:
+    """(model, largest stretch, "") for a drawable model matrix, else (None, 0, why not)."""
+    try:
+        model = np.asarray(state.model, dtype=np.float64).reshape(4, 4)
+    except (TypeError, ValueError):
+        return None, 0.0, "the model is not 16 numbers"
+    if not np.isfinite(model).all():
+        return None, 0.0, "the model matrix is not finite"
+    block, offset = model[:3, :3], model[:3, 3]
+    low, high = MODEL_SCALE_RANGE
+    if float(np.abs(offset).max()) > MAX_MODEL_OFFSET_M:
+        return None, 0.0, f"it is {float(np.abs(offset).max()):.3g} m away (at most {MAX_MODEL_OFFSET_M:g} m)"
+    if float(np.abs(block).max()) > high:
+        return None, 0.0, f"its scale is beyond {high:g}"
+    stretches = np.linalg.svd(block, compute_uv=False)
+    if not (low <= stretches.min() and stretches.max() <= high):
+        return None, 0.0, f"its scales {', '.join(f'{v:.3g}' for v in stretches)} are not all within {low:g}..{high:g}"
+    return model, float(stretches.max()), ""
 
 
 @dataclass(frozen=True)
@@ -100,35 +154,88 @@ class WallComputer:
         b = wall.basis
         r = config.render
         self.trackers = {eye: FrustumTracker(b.pa, b.pb, b.pc, r.near, r.far) for eye in wall.eyes}
+        self.kept_frames = 0  # frames in which some eye kept its last good frustum
+        self.kept_episodes = 0
+        self._kept_from: int | None = None  # first frame of the open episode
+        self._kept_run = 0
+        self.undrawn = [0] * len(scene)  # per object: frames in which its model was not drawable
+        self._undrawn_run = [0] * len(scene)
 
     def compute(self, number: int, frame: Frame) -> WallFrame:
+        """Frusta, visibility and classes for one FRAME (see the module docstring)."""
         h = self.config.highlight
         lights = self.config.scene.lights
         if len(frame.objects) != len(self.scene):
-            raise ValueError(
+            raise SceneMismatchError(
                 f"FRAME has {len(frame.objects)} objects, this wall's scene has {len(self.scene)}"
             )
-        bounds = []  # (model, bounding-sphere centre, radius) in the CAVE frame, once per frame
+        bounds = []  # (model, bounding-sphere centre, radius) in the CAVE frame, or None
         for item, state in zip(self.scene, frame.objects):
-            model = state.matrix
+            model, stretch, why = model_problem(state)
+            self._note_object(item, number, why)
+            if model is None:
+                bounds.append(None)
+                continue
             centre = model[:3, :3] @ np.asarray(item.centre) + model[:3, 3]
-            scale = float(np.linalg.norm(model[:3, :3], axis=0).max())  # the largest axis scale
-            bounds.append((model, centre, item.radius * scale))
-        eyes = []
+            bounds.append((model, centre, item.radius * stretch))
+        eyes, reasons = [], []
         for eye in self.wall.eyes:
-            position = frame.eye(eye)
-            result = self.trackers[eye].update(position)
+            wanted = _eye(frame, eye)
+            result = self.trackers[eye].update(wanted)
+            classify_ok = result.fresh or isinstance(result.error, EyeOnScreenError | EyeBehindScreenError)
+            position = wanted if classify_ok else result.eye
+            if not result.fresh:
+                reasons.append(f"{eye} eye: {result.reason}")
             planes = frustum_planes(result.projection, result.view)
             visible, classes = [], []
-            for item, (model, centre, radius) in zip(self.scene, bounds):
-                seen = sphere_visible(planes, centre, radius)
+            for item, bound in zip(self.scene, bounds):
+                seen = bound is not None and sphere_visible(planes, bound[1], bound[2])
                 visible.append(seen)
-                if seen and item.specular:
-                    classes.append(classify(item.prepared, model, item.spec.material, lights, position,
+                if seen and item.specular and classify_ok:
+                    classes.append(classify(item.prepared, bound[0], item.spec.material, lights, position,
                                             h.neighbour_rings, h.sample_points))  # fmt: skip
                 else:
                     classes.append(None)
-            eyes.append(
-                EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes)
-            )
+            eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes))
+        self._note_frusta(number, reasons)
         return WallFrame(number, frame, eyes)
+
+    def _note_frusta(self, number: int, reasons: list[str]) -> None:
+        """Log a kept-frustum episode once when it starts and once when it ends."""
+        name = self.wall.name
+        if reasons:
+            self.kept_frames += 1
+            self._kept_run += 1
+            if self._kept_from is None:
+                self._kept_from = number
+                self.kept_episodes += 1
+                log.warning("wall %s: from frame %d, %s; keeping the last good frustum", name, number,
+                            "; ".join(reasons))  # fmt: skip
+        elif self._kept_from is not None:
+            log.info("wall %s: new frusta again at frame %d after %d frames on the last good one",
+                     name, number, self._kept_run)  # fmt: skip
+            self._kept_from, self._kept_run = None, 0
+
+    def _note_object(self, item: SceneItem, number: int, why: str) -> None:
+        i = item.index
+        if why:
+            self.undrawn[i] += 1
+            self._undrawn_run[i] += 1
+            if self._undrawn_run[i] == 1:
+                log.warning("wall %s: from frame %d, object '%s' is not drawn: %s", self.wall.name, number,
+                            item.spec.name, why)  # fmt: skip
+        elif self._undrawn_run[i]:
+            log.info("wall %s: object '%s' drawn again at frame %d after %d frames", self.wall.name,
+                     item.spec.name, number, self._undrawn_run[i])  # fmt: skip
+            self._undrawn_run[i] = 0
+
+
+def _eye(frame: Frame, which: str) -> np.ndarray:
+    """The FRAME's eye position (the centre eye halfway, computed so that it cannot overflow)."""
+    left = np.asarray(frame.eye_left, dtype=np.float64)
+    right = np.asarray(frame.eye_right, dtype=np.float64)
+    if which == "left":
+        return left
+    if which == "right":
+        return right
+    return 0.5 * left + 0.5 * right
