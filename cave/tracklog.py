@@ -35,8 +35,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
+from cave.poses import UNIT_TOLERANCE
 from cave.problems import Problems
-from cave.samples import SampleError, TrackerSample, make_sample
+from cave.samples import SampleError, TrackerSample
 
 FORMAT = "cave-tracklog"
 VERSION = 1
@@ -134,10 +135,16 @@ def _number(v: Any) -> float:
 
 
 def _numbers(v: Any, name: str, count: int | None = None, most: int | None = None) -> list[float]:
-    if not isinstance(v, list) or (count is not None and len(v) != count) or (most is not None and len(v) > most):
+    if type(v) is not list or (count is not None and len(v) != count) or (most is not None and len(v) > most):
         want = f"{count} numbers" if count is not None else f"at most {most} numbers"
         raise BadLineError("invalid sample", f"{name} must be a list of {want}")
-    return [_number(x) for x in v]
+    out = []
+    for x in v:
+        if type(x) is float and -MAX_ABS <= x <= MAX_ABS:  # the common case, fast (NaN fails it)
+            out.append(x)
+        else:
+            out.append(_number(x))
+    return out
 
 
 def _sample_from(obj: Any) -> TrackerSample:
@@ -161,8 +168,12 @@ def _sample_from(obj: Any) -> TrackerSample:
     sensor = obj["sensor"]
     if not isinstance(sensor, str) or not 0 < len(sensor) <= MAX_SENSOR_CHARS:
         raise BadLineError("invalid sample", f"sensor must be a string of 1 to {MAX_SENSOR_CHARS} characters")
+    n = math.sqrt(quat[0] * quat[0] + quat[1] * quat[1] + quat[2] * quat[2] + quat[3] * quat[3])
+    if 1e-12 < abs(n - 1.0) <= UNIT_TOLERANCE:  # as make_sample: renormalise a nearly unit quaternion
+        quat = [q / n for q in quat]
     try:
-        return make_sample(t, sensor, pos, quat, buttons, axes)
+        return TrackerSample(t, sensor, (pos[0], pos[1], pos[2]), (quat[0], quat[1], quat[2], quat[3]), buttons,
+                             tuple(axes)).validate()  # fmt: skip
     except SampleError as exc:
         raise BadLineError("invalid sample", str(exc)) from None
 
