@@ -21,6 +21,7 @@ import tty
 from tracking.fastrak import CM, INCH, FastrakFormat, encode_fastrak
 from tracking.flock import POSITION_ANGLES, POSITION_QUATERNION, FlockFormat, encode_flock
 from tracking.records import Record
+from tracking.serial_protocols import PROTOCOLS
 
 
 def demo_motion(t: float) -> dict[int, Record]:
@@ -180,7 +181,7 @@ class Emulator:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="Emulate a tracker on a pseudo-terminal.")
-    p.add_argument("--protocol", choices=("fastrak", "isense", "flock"), default="fastrak")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="fastrak")
     p.add_argument("--rate", type=float, default=120.0)
     p.add_argument("--link", help="also make this symlink to the pty")
     a = p.parse_args(argv)

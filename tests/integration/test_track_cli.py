@@ -84,3 +84,28 @@ def test_malformed_log_lines_are_reported_not_fatal(tmp_path):
     assert len(read_log(out)[0]) == 19
     r = cave("track", "--source", "replay", "--log", str(tmp_path / "none.jsonl"))
     assert r.returncode == 2 and "Traceback" not in r.stderr and "cannot read" in r.stderr
+
+
+def test_master_replays_past_every_bad_line_and_reports_them_like_track(tmp_path):
+    from tests.integration.helpers import cluster_config
+
+    lines = Path(DEMO).read_bytes().splitlines()[:241]
+    bad = [b'{"t": 0.5, "sensor": "head", "pos": [0, 1, 0], "axes": 0}',
+           b'{"t": 1' + b"0" * 400 + b', "sensor": "head", "pos": [0, 1, 0]}', b"[" * 4000 + b"]" * 4000,
+           b'{"t": 0.5, "sensor": "head", "pos": [NaN, 1, 0]}', b"\xff\xfe not utf-8", b'{"t": oops']  # fmt: skip
+    log = tmp_path / "bad.jsonl"
+    log.write_bytes(b"\n".join([lines[0], *lines[1:4], *bad, *lines[4:]]) + b"\n")  # bad lines 5..10
+    config = cluster_config(tmp_path)
+    summary = tmp_path / "summary.json"
+    r = cave("master", "--config", str(config), "--log", str(log), "--speed", "0", "--duration", "20",
+             "--summary", str(summary))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    for number in range(5, 10):
+        assert r.stderr.count(f"bad.jsonl:{number}: ") == 2, number  # once as it happens, once at the end
+    assert "bad.jsonl:10: " not in r.stderr and "counting them" in r.stderr  # the sixth is counted
+    assert "bad.jsonl:5: invalid sample" in r.stderr and "bad.jsonl:9: not UTF-8 text" in r.stderr
+    assert "... and 1 more tracking problems (6 in all)" in r.stderr
+    t = cave("track", "--source", "replay", "--log", str(log), "--speed", "0")
+    assert t.returncode == 0 and "... and 1 more tracking problems (6 in all)" in t.stderr
+    for number in range(5, 10):
+        assert t.stderr.count(f"bad.jsonl:{number}: ") == 2
