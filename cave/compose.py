@@ -199,4 +199,4 @@ def _usable(sample: TrackerSample) -> TrackerSample | None:
 
 
 def _behind_a_plane(location: Location, min_distance: float) -> bool:
-    return any(d < min_distance for d in location.plane_distances().values())
+    return location.min_plane_distance() < min_distance

@@ -33,38 +33,52 @@ _BIG = sys.float_info.max
 
 @dataclass(frozen=True)
 class Constraint:
-    """One side of the CAVE's inside: ``distance(p) = (p - origin) . axis + offset`` >= 0."""
+    """One side of the CAVE's inside: ``distance(p) = (p - origin) . axis`` >= 0 inside."""
 
     wall: str
     kind: str  # "plane" or "extent"
-    side: str  # "plane", or which edge of the wall this extent limit lies beyond
+    side: str  # "plane", or the edge ("left", "right", "bottom", "top") the limit lies beyond
     origin: np.ndarray
     axis: np.ndarray  # unit vector, pointing inside
 
-    def distance(self, point: np.ndarray) -> float:
-        with np.errstate(over="ignore", invalid="ignore"):
-            v = np.clip(point - self.origin, -_BIG, _BIG)  # a difference that overflows saturates
-        return _signed(v, self.axis)
 
+class CaveBounds:
+    """The constraints of a set of walls, stacked for one vectorised distance per point."""
 
-def _signed(v: np.ndarray, axis: np.ndarray) -> float:
-    """``v . axis`` for a finite ``v`` and a unit axis: scaled first, so it cannot overflow."""
-    biggest = float(np.abs(v).max())
-    if biggest == 0.0:
-        return 0.0
-    return float(np.clip(biggest * float((v / biggest) @ axis), -_BIG, _BIG))
+    def __init__(self, items: list[Constraint]):
+        self.items = tuple(items)
+        self.origins = np.array([c.origin for c in items], dtype=np.float64).reshape(-1, 3)
+        self.axes = np.array([c.axis for c in items], dtype=np.float64).reshape(-1, 3)
+        self.planes = np.array([c.kind == "plane" for c in items], dtype=bool)
+        self._offsets = np.einsum("ij,ij->i", self.origins, self.axes)
+
+    def distances(self, point: np.ndarray) -> np.ndarray:
+        """Signed distance (m, positive inside) of a finite point to every constraint."""
+        biggest = float(np.abs(point).max())
+        if biggest <= 1e150:  # no product or sum below can overflow
+            return self.axes @ point - self._offsets
+        # Far out: scale the point first, then clip to the float64 range (the sign is exact).
+        scaled = self.axes @ (point / biggest) - self._offsets / biggest
+        with np.errstate(over="ignore"):
+            return np.clip(scaled * biggest, -_BIG, _BIG)
 
 
 @dataclass(frozen=True)
 class Location:
-    """Where a point is: its distance to every constraint, and the worst (smallest) one."""
+    """Where a point is: its signed distance (m, positive inside) to every constraint."""
 
     point: tuple[float, float, float]
-    distances: tuple[tuple[Constraint, float], ...]
+    bounds: CaveBounds
+    values: np.ndarray  # one per constraint of ``bounds``
+
+    @property
+    def distances(self) -> tuple[tuple[Constraint, float], ...]:
+        return tuple(zip(self.bounds.items, (float(v) for v in self.values)))
 
     @property
     def worst(self) -> tuple[Constraint, float]:
-        return min(self.distances, key=lambda cd: cd[1])
+        k = int(np.argmin(self.values))
+        return self.bounds.items[k], float(self.values[k])
 
     def plane_distances(self) -> dict[str, float]:
         """Distance (m, positive in front) of the point from every wall's plane."""
@@ -72,10 +86,18 @@ class Location:
 
     def nearest_plane(self) -> tuple[str, float]:
         """The wall whose plane the point is closest to (or farthest behind), and the distance."""
-        return min(self.plane_distances().items(), key=lambda wd: wd[1])
+        k = int(np.flatnonzero(self.bounds.planes)[np.argmin(self.values[self.bounds.planes])])
+        return self.bounds.items[k].wall, float(self.values[k])
+
+    def min_plane_distance(self) -> float:
+        return float(self.values[self.bounds.planes].min())
+
+    def min_extent_distance(self) -> float:
+        extents = self.values[~self.bounds.planes]
+        return float(extents.min()) if len(extents) else _BIG
 
 
-def constraints(walls: list[tuple[str, ScreenBasis]]) -> list[Constraint]:
+def constraints(walls: list[tuple[str, ScreenBasis]]) -> CaveBounds:
     """The planes and extents of the walls ``[(name, basis), ...]`` (see the module docstring)."""
     corners = np.array([c for _, b in walls for c in (b.pa, b.pa + b.right * b.width, b.pa + b.up * b.height, b.pd)])
     out = []
@@ -85,23 +107,20 @@ def constraints(walls: list[tuple[str, ScreenBasis]]) -> list[Constraint]:
             span = (corners - b.pa) @ axis
             out.append(Constraint(name, "extent", low, b.pa + axis * span.min(), axis))
             out.append(Constraint(name, "extent", high, b.pa + axis * span.max(), -axis))
-    return out
+    return CaveBounds(out)
 
 
-def locate(point, cave: list[Constraint]) -> Location:
+def locate(point, cave: CaveBounds) -> Location:
     """Every constraint's signed distance (m, positive inside) for a finite point."""
     p = np.asarray(point, dtype=np.float64).reshape(3)
     if not np.isfinite(p).all():
         raise ValueError(f"cannot locate the non-finite point {p.tolist()}")
-    return Location(tuple(float(x) for x in p), tuple((c, c.distance(p)) for c in cave))
+    return Location(tuple(float(x) for x in p), cave, cave.distances(p))
 
 
 def is_outside(location: Location, margin: float, min_distance: float = MIN_EYE_DISTANCE) -> bool:
     """On or behind some wall's plane, or beyond the walls' extent by more than ``margin``."""
-    for c, d in location.distances:
-        if (c.kind == "plane" and d < min_distance) or (c.kind == "extent" and d < -margin):
-            return True
-    return False
+    return location.min_plane_distance() < min_distance or location.min_extent_distance() < -margin
 
 
 def describe(location: Location, what: str = "head") -> tuple[str, str, float]:

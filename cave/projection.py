@@ -15,9 +15,9 @@ The eye must be in front of the screen (on the side its normal points to) by at 
 ``min_distance`` (default 1 mm). On the plane, behind it, or closer than that, the frustum is
 undefined or degenerate (the extents grow as 1/d): :func:`off_axis` raises
 :class:`EyeOnScreenError` or :class:`EyeBehindScreenError` instead of returning huge or
-non-finite numbers. An eye farther than ``MAX_EYE_DISTANCE`` (1e6 m) from the CAVE origin along
-any axis is no head (and its frustum would not survive the cast to float32):
-:class:`EyeTooFarError`. Every finite eye thus gives either a finite frustum or one of these
+non-finite numbers. An eye farther than ``MAX_EYE_DISTANCE`` (1e7 m) from the CAVE origin along
+any axis is no head but a tracker glitch (and far enough out, the products of its coordinates
+leave float32's range, then float64's): :class:`EyeTooFarError`. Every finite eye thus gives either a finite frustum or one of these
 errors, all :class:`FrustumError`; nothing divides by zero or overflows (the extents are
 built from the screen's width and height, never from differences of far-away corners). A wall
 handles the errors with :class:`FrustumTracker`, which keeps the last good frustum (and the eye
@@ -37,7 +37,7 @@ from cave.screens import ScreenBasis, screen_basis
 #: Eyes closer to the screen plane than this (metres) get no new frustum.
 MIN_EYE_DISTANCE = 1e-3
 #: Eyes farther than this (metres) from the CAVE origin along any axis get no new frustum.
-MAX_EYE_DISTANCE = 1e6
+MAX_EYE_DISTANCE = 1e7
 
 
 class FrustumError(CaveError, ValueError):

@@ -25,7 +25,7 @@ from cave.errors import CaveError
 RECTANGLE_TOLERANCE_M = 1e-3
 #: Corners farther than this (metres) from the CAVE origin along any axis are rejected: a
 #: screen there is a typo, and the products of its coordinates would lose the millimetres.
-MAX_CORNER_M = 1e5
+MAX_CORNER_M = 1e6
 #: Edges of two walls closer than this (metres, at both ends) form a seam.
 SEAM_TOLERANCE_M = 1e-3
 #: Edges closer than this (relative to their length) but not a seam are a gap or an overlap.

@@ -9,7 +9,7 @@ and, for specular objects only, the highlight classification for that eye.
 Every FRAME the decoder accepts is defined here (see :mod:`wall_node.fuzz`); ``compute``
 raises nothing but :class:`SceneMismatchError` (a FRAME for another scene):
 
-* An eye on or behind this wall's plane, non-finite, or more than ``MAX_EYE_DISTANCE`` (1e6 m)
+* An eye on or behind this wall's plane, non-finite, or more than ``MAX_EYE_DISTANCE`` (1e7 m)
   from the CAVE origin gets no new frustum: the wall keeps presenting from its last good one.
   Such an *episode* is logged once when it starts (which eye, why) and once when it ends (how
   many frames it lasted), never per frame; ``kept_frames`` and ``kept_episodes`` count them.

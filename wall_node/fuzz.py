@@ -19,7 +19,7 @@ Outcomes (the keys of the returned counter):
 
 from __future__ import annotations
 
-import math
+import logging
 import sys
 import warnings
 from collections import Counter
@@ -164,11 +164,12 @@ def main(argv: list[str] | None = None) -> int:  # pragma: no cover - the benchm
     args = argv if argv is not None else sys.argv[1:]
     n = int(args[0]) if args else 10_000
     seed = int(args[1]) if len(args) > 1 else 0
+    logging.disable(logging.WARNING)  # every wall logs its kept-frustum episodes: thousands here
     counts = fuzz_frames(n, seed)
     width = max(len(k) for k in counts)
     for key, value in sorted(counts.items()):
         print(f"{key:<{width}}  {value:>10}")
-    print(f"{'crashes':<{width}}  {crashes(counts):>10}  (of {n} FRAMEs, {math.fsum(counts.values()):.0f} outcomes)")
+    print(f"{'crashes':<{width}}  {crashes(counts):>10}  (of {n} FRAMEs, {sum(counts.values())} outcomes)")
     return 1 if crashes(counts) else 0
 
 

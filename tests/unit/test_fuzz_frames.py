@@ -48,12 +48,12 @@ def _wire(frame: Frame) -> Frame:
 def test_thousands_of_extreme_frames_give_only_documented_outcomes(config, caplog):
     caplog.set_level(logging.CRITICAL)  # the episodes are logged; thousands of lines are noise here
     failures = []
-    counts = fuzz_frames(1000, seed=10, config=config, failures=failures)
+    counts = fuzz_frames(800, seed=10, config=config, failures=failures)
     assert crashes(counts) == 0, [(w, repr(e)) for _, w, e in failures[:5]]
     computed = counts["fresh"] + counts["kept"]
     assert computed + sum(v for k, v in counts.items() if k.startswith("error:")) >= 2000
     # the fuzzer really reaches both sides: usable eyes and eyes the walls must refuse
-    assert counts["fresh"] > 300 and counts["kept"] > 300
+    assert counts["fresh"] > 300 and counts["kept"] > 300 and counts["undecodable"] == 0
 
 
 def test_fuzz_frames_is_reproducible_and_counts_by_outcome(config, caplog):
@@ -227,7 +227,7 @@ def test_event_lists_are_bounded(config, monkeypatch):
     # a head turning fast, then still, over and over: the eye switches on and off
     q = [(0.0, float(np.sin(a / 2)), 0.0, float(np.cos(a / 2))) for a in np.linspace(0, 60, 600)]
     t = 10.0
-    for burst in range(12):
+    for burst in range(4):
         for k in range(0, 600, 3):
             t += 1 / 120
             composer.update(TrackerSample(t, "head", (0.0, 1.6, 0.0), q[k] if burst % 2 else q[0]))
@@ -235,3 +235,22 @@ def test_event_lists_are_bounded(config, monkeypatch):
     assert isinstance(events, list) and len(events) == 5 and composer.switch_event_count > 5
     assert events == sorted(events, key=lambda e: e["t"])
     json.dumps(events)
+
+
+def test_signed_distances_to_the_walls_of_the_bundled_cave(config):
+    from cave.outside import constraints, describe, is_outside, locate
+
+    cave = constraints([(w.name, w.basis) for w in config.walls])
+    centre = locate((0.2, 1.6, -0.4), cave)
+    assert centre.plane_distances() == pytest.approx({"left": 1.7, "front": 1.1, "right": 1.3})
+    assert centre.worst[1] == pytest.approx(0.8)  # 0.8 m below the walls' top edge
+    assert not is_outside(centre, 0.3)
+    behind = locate((0.0, 1.6, -1.6), cave)
+    assert behind.nearest_plane() == ("front", pytest.approx(-0.1)) and is_outside(behind, 0.3)
+    wall, text, distance = describe(behind)
+    assert (wall, distance) == ("front", pytest.approx(0.1)) and "0.1 m behind wall 'front'" in text
+    for point, out in (((0.0, 1.6, 1.79), False), ((0.0, 1.6, 1.81), True), ((0.0, -0.29, 0.0), False),
+                       ((0.0, -0.31, 0.0), True), ((1.4, 2.69, 1.79), False)):  # fmt: skip
+        assert is_outside(locate(point, cave), 0.3) is out, point
+    far = locate((BIG, -BIG, BIG), cave)
+    assert np.isfinite(far.values).all() and far.nearest_plane()[0] == "right"

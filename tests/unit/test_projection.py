@@ -6,11 +6,14 @@ from hypothesis import strategies as st
 from cave.config import load_config
 from cave.poses import quat_from_euler, quat_to_matrix
 from cave.projection import (
+    MAX_EYE_DISTANCE,
     EyeBehindScreenError,
     EyeOnScreenError,
+    EyeTooFarError,
     FrustumError,
     FrustumTracker,
     eye_relative_mvp,
+    frustum_matrix,
     frustum_planes,
     off_axis,
     sphere_visible,
@@ -146,3 +149,41 @@ def test_frustum_culling_of_bounding_spheres():
     assert not sphere_visible(planes, [0, 1.2, 3.0], 0.3)  # behind the viewer
     assert not sphere_visible(planes, [6.0, 1.2, -3.0], 0.3)  # beyond the right edge
     assert sphere_visible(planes, [6.0, 1.2, -3.0], 4.0)
+
+
+@pytest.mark.parametrize("far_off", [1e3, 1e5, 1e6, 1e7])
+def test_far_eyes_get_exact_frusta_up_to_the_limit(far_off):
+    # far to the side and far in front: the extents come from width and height, so nothing cancels
+    for eye in ([far_off, 1.2, 0.5], [-far_off, 1.2, far_off], [0.3, 1.2, far_off]):
+        p, v = off_axis(PA, PB, PC, eye, 0.05, 10 * far_off)
+        pd = PB + PC - PA
+        for corner, want in ((PA, (-1, -1)), (PB, (1, -1)), (PC, (-1, 1)), (pd, (1, 1))):
+            assert ndc(p, v, corner)[:2] == pytest.approx(want, abs=1e-6)
+
+
+def test_eyes_beyond_the_limit_are_refused_and_the_tracker_keeps_the_last_eye():
+    with pytest.raises(EyeTooFarError, match="from the CAVE origin"):
+        off_axis(PA, PB, PC, [MAX_EYE_DISTANCE * 1.01, 1.2, 0.5], 0.05, 10)
+    with pytest.raises(EyeTooFarError):
+        off_axis(PA, PB, PC, [1e17, 1.6, 0.2], 0.05, 10)  # the head sample of issue 10
+    t = FrustumTracker(PA, PB, PC, 0.05, 10)
+    good = t.update([0.1, 1.4, 0.2])
+    kept = t.update([1e17, 1.6, 0.2])
+    assert not kept.fresh and isinstance(kept.error, EyeTooFarError)
+    assert np.array_equal(kept.eye, [0.1, 1.4, 0.2]) and np.array_equal(kept.projection, good.projection)
+    assert good.error is None and np.array_equal(good.eye, [0.1, 1.4, 0.2])
+
+
+def test_frustum_matrix_refuses_what_it_cannot_build():
+    for args in ((1, 1, 0, 1, 0.1, 10), (0, 1, 1, 0, 0.1, 10), (0, 1, 0, 1, 0.0, 10), (0, np.inf, 0, 1, 0.1, 10)):
+        with pytest.raises(FrustumError):
+            frustum_matrix(*args)
+    assert np.isfinite(frustum_matrix(-1, 1, -1, 1, 0.1, 10)).all()
+
+
+def test_sphere_visibility_is_defined_for_extreme_centres_and_radii():
+    planes = frustum_planes(*off_axis(PA, PB, PC, [0, 1.2, 0.5], 0.05, 100))
+    big = np.finfo(float).max
+    assert not sphere_visible(planes, [big, big, -big], 1.0)
+    assert sphere_visible(planes, [0, 1.2, -0.5], big)
+    assert not sphere_visible(planes, [np.nan, 0, 0], 1.0) and not sphere_visible(planes, [0, 1, -1], np.inf)
