@@ -88,6 +88,8 @@ def test_killed_wall_is_dropped_and_rejoins_after_restart(procs, tmp_path):
 def test_late_wall_draws_from_its_first_frame(procs, tmp_path):
     config = cluster_config(tmp_path)
     early = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in ("left", "front")]
+    for w in early:  # up and running (start-up takes seconds on a loaded machine)
+        w.expect("waiting for the master")
     master = procs("master", "--config", str(config), "--frames", "300", "--wait-walls", "3")
     master.expect("starting without walls right")
     late = wall(procs, config, "right", tmp_path, "--exit-on-bye")
