@@ -208,10 +208,17 @@ def sample_publisher(ctx: zmq.Context, address: str) -> Outbox:
     return Outbox(sock)
 
 
-def sample_subscriber(ctx: zmq.Context, address: str, max_bytes: int = SAMPLE_MAX_BYTES) -> Inbox:
-    """A SUB of a tracking server's SAMPLE messages, connected to ``address``."""
+def sample_subscriber(
+    ctx: zmq.Context, address: str, max_bytes: int = SAMPLE_MAX_BYTES, reconnect_max_s: float = 10.0
+) -> Inbox:
+    """A SUB of a tracking server's SAMPLE messages, connected to ``address``.
+
+    ZeroMQ reconnects by itself for as long as the socket lives, from 100 ms, doubling up to
+    ``reconnect_max_s``, so a server that starts later or restarts is picked up.
+    """
     sock = ctx.socket(zmq.SUB)
     _common(sock, max_bytes)
+    sock.setsockopt(zmq.RECONNECT_IVL_MAX, int(reconnect_max_s * 1000))
     sock.setsockopt(zmq.RCVHWM, SAMPLE_HWM)
     sock.setsockopt(zmq.SUBSCRIBE, b"")
     sock.connect(address)

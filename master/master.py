@@ -255,9 +255,13 @@ class Master:
         s.last_head_t = c.latest["head"].t if "head" in c.latest else None
         s.switch_events = list(c.switch_events)
         s.interaction_events = list(self.interaction_log)
-        problems = list(getattr(self.source, "problems", []) or [])
-        s.tracking_problems = problems[:20]
-        s.skipped_log_lines = sum(1 for p in problems if ": line " in p or p.count(":") >= 2)
+        problems = self.source.problems
+        s.tracking_problems = list(problems)[:20]
+        s.tracking_problem_count = int(getattr(problems, "total", len(problems)))
+        kept = list(problems)
+        skipped = sum(1 for line in kept if line.endswith("line skipped"))
+        # a replay's problems are its skipped lines; the first ones are kept, all are counted
+        s.skipped_log_lines = s.tracking_problem_count if kept and skipped == len(kept) else skipped
         return s
 
     def write_summary(self, path: str) -> None:

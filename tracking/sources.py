@@ -316,11 +316,11 @@ class ServerSource:
     finished = False
 
     def __init__(self, address: str, context: Any, silent_warn_s: float = 3.0,
-                 clock: Callable[[], float] = time.monotonic):  # fmt: skip
+                 clock: Callable[[], float] = time.monotonic, reconnect_max_s: float = 10.0):  # fmt: skip
         from cluster.sockets import sample_subscriber
 
         self.address, self.clock = address, clock
-        self.inbox = sample_subscriber(context, address)
+        self.inbox = sample_subscriber(context, address, reconnect_max_s=reconnect_max_s)
         self.name = f"tracking server {address}"
         self.problems = Problems()
         self.silence = SilenceWatch(silent_warn_s, self.name, log, clock)
@@ -398,7 +398,8 @@ def _open_server(t: Tracking, o: SourceOptions) -> Opened:
     if o.context is None:
         raise ValueError("tracking source 'server' needs a ZeroMQ context")
     # the server applied this same walls.yaml's calibration, filter and prediction
-    return ServerSource(o.port or t.server, o.context, t.silent_warn_s), Stages(True, t.filter.kind, t.predict_s)
+    source = ServerSource(o.port or t.server, o.context, t.silent_warn_s, reconnect_max_s=t.reconnect_max_s)
+    return source, Stages(True, t.filter.kind, t.predict_s)
 
 
 def _serial(kind: str) -> Callable[[Tracking, SourceOptions], Opened]:

@@ -57,6 +57,7 @@ class GappySource:
 
     def __init__(self, clock: Clock, gap: tuple[float, float]):
         self.clock, self.gap, self.status = clock, gap, "running"
+        self.problems: list[str] = []
 
     def read(self, timeout: float) -> list[TrackerSample]:
         self.clock.t += max(timeout, 0.01)
@@ -136,3 +137,23 @@ def test_in_plaintext_names_are_taken_as_given(config):
     link.inbox.queue = [Received(Message(Hello("left"), flags=HELLO_RECEIVING), None)]
     m.drain()
     assert m.barrier.live == {"left"} and m.stats.impostors == 0
+
+
+def test_the_summary_counts_a_replays_skipped_lines_beyond_those_kept(config):
+    from cave.problems import Problems
+
+    clock = Clock()
+    source = GappySource(clock, (0.0, 0.0))
+    source.problems = Problems(keep=3)
+    for n in range(10):
+        source.problems.add(f"log.jsonl:{n + 2}: bad line; line skipped")
+    m = Master(config, source, FakeLink(clock), clock=clock)
+    s = m.summary()
+    assert s.skipped_log_lines == 10 and s.tracking_problem_count == 10 and len(s.tracking_problems) == 3
+    mixed = GappySource(clock, (0.0, 0.0))
+    mixed.problems = Problems(keep=20)
+    for n in range(4):
+        mixed.problems.add(f"log.jsonl:{n + 2}: bad line; line skipped")
+    mixed.problems.add("DTrack UDP 0.0.0.0:5000: no data for 3.0 s")  # a link problem is no log line
+    s = Master(config, mixed, FakeLink(clock), clock=clock).summary()
+    assert s.skipped_log_lines == 4 and s.tracking_problem_count == 5
