@@ -15,12 +15,11 @@ Composition, in this one order (each report is the sensor's pose in the tracker 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
-import numpy as np
-
 from cave.config import Tracking
-from cave.poses import quat_multiply, quat_normalize, quat_to_matrix, rotation_deg_xyz
+from cave.poses import quat_to_matrix, rotation_deg_xyz
 from cave.samples import TrackerSample
 
 
@@ -36,8 +35,25 @@ class Calibration:
         q = rotation_deg_xyz(c.rotate_deg)
         return cls(tuple(float(v) for v in q), tuple(c.translate), c.scale)
 
+    def __post_init__(self) -> None:
+        m = quat_to_matrix(self.rotation)
+        object.__setattr__(self, "_rows", tuple(tuple(float(v) for v in row) for row in m))
+        identity = self.rotation == (0.0, 0.0, 0.0, 1.0) and self.translate == (0.0, 0.0, 0.0) and self.scale == 1.0
+        object.__setattr__(self, "_identity", identity)
+
     def to_cave(self, s: TrackerSample) -> TrackerSample:
-        r = quat_to_matrix(self.rotation)
-        pos = r @ (np.asarray(s.pos) * self.scale) + np.asarray(self.translate)
-        quat = quat_normalize(quat_multiply(self.rotation, s.quat))
-        return replace(s, pos=tuple(float(v) for v in pos), quat=tuple(float(v) for v in quat))
+        """The sample in the CAVE frame (plain float arithmetic: it runs for every sample)."""
+        if self._identity:  # type: ignore[attr-defined]
+            return s
+        (a, b, c), (d, e, f), (g, h, i) = self._rows  # type: ignore[attr-defined]
+        k, (tx, ty, tz) = self.scale, self.translate
+        x, y, z = s.pos[0] * k, s.pos[1] * k, s.pos[2] * k
+        pos = (a * x + b * y + c * z + tx, d * x + e * y + f * z + ty, g * x + h * y + i * z + tz)
+        ax, ay, az, aw = self.rotation
+        bx, by, bz, bw = s.quat
+        q = (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+             aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)  # fmt: skip
+        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        if not n > 1e-12:  # non-finite or zero: the validation downstream refuses it
+            return replace(s, pos=pos, quat=q)
+        return replace(s, pos=pos, quat=(q[0] / n, q[1] / n, q[2] / n, q[3] / n))
