@@ -33,11 +33,9 @@ import math
 from collections import deque
 from dataclasses import asdict, dataclass, replace
 
-import numpy as np
-
 from cave.config import Config
 from cave.outside import Location, constraints, describe, is_outside, locate
-from cave.poses import eye_positions, gaze_direction, quat_normalize, tool_position
+from cave.poses import Vec3, eye_positions, head_frame, quat_normalize, tool_position
 from cave.projection import MIN_EYE_DISTANCE
 from cave.protocol import Frame, ObjectState
 from cave.samples import TrackerSample
@@ -107,29 +105,30 @@ class FrameComposer:
 
         Returns False (and counts it in ``rejected``) for a non-finite sample or a zero quaternion.
         """
-        sample = _usable(sample)
-        if sample is None:
+        usable = _usable(sample)
+        if usable is None:
             self.rejected += 1
             return False
+        sample = usable
         self.latest[sample.sensor] = sample
         v, t = self.config.viewer, self.config.tracking
         if sample.sensor == "wand":
-            tip = tool_position(sample.pos, sample.quat, t.wand_to_tip)
-            self.interaction_events.extend(self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons))
+            if not self.scene.idle(sample.buttons):
+                tip = tool_position(sample.pos, sample.quat, t.wand_to_tip)
+                self.interaction_events.extend(self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons))
         elif sample.sensor == "head" and sample.t > self._last_head_t:
             self._last_head_t = sample.t
-            eyes = eye_positions(sample.pos, sample.quat, v.eye_separation, v.head_to_eyes)
-            self._track_outside(sample, eyes)
-            gaze = gaze_direction(sample.quat)
+            left, right, centre, gaze = head_frame(sample.pos, sample.quat, v.eye_separation, v.head_to_eyes)
+            self._track_outside(sample, {"left": left, "right": right, "centre": centre})
             for pose, switch in zip(self.scene.objects, self.switches):
                 before = switch.state.suppressed
-                state = switch.update(sample.t, eyes["centre"], gaze, pose.position)
+                state = switch.update(sample.t, centre, gaze, pose.position)
                 if state.suppressed != before:
                     self._switch_events.append({"t": sample.t, "object": pose.name, "suppressed": state.suppressed})
                     self.switch_event_count += 1
         return True
 
-    def _where(self, sample: TrackerSample, eyes: dict[str, np.ndarray], slack: float) -> tuple | None:
+    def _where(self, sample: TrackerSample, eyes: dict[str, Vec3], slack: float) -> tuple | None:
         """(wall, text, distance) when the head is out (``slack`` m of hysteresis), else None."""
         margin = max(0.0, self.config.viewer.outside_margin - slack)
         head = locate(sample.pos, self._cave)
@@ -141,8 +140,8 @@ class FrameComposer:
                 return describe(loc, f"{name} eye")
         return None
 
-    def _track_outside(self, sample: TrackerSample, eyes: dict[str, np.ndarray]) -> None:
-        pos = tuple(float(x) for x in sample.pos)
+    def _track_outside(self, sample: TrackerSample, eyes: dict[str, Vec3]) -> None:
+        pos = (float(sample.pos[0]), float(sample.pos[1]), float(sample.pos[2]))
         if self.outside is None:
             where = self._where(sample, eyes, 0.0)
             if where is not None:
@@ -187,15 +186,15 @@ def _usable(sample: TrackerSample) -> TrackerSample | None:
     """The sample with a unit quaternion, or None when it has no defined meaning."""
     try:
         values = (sample.t, *sample.pos, *sample.quat, *sample.axes)
-        if len(sample.pos) != 3 or not all(math.isfinite(v) for v in values):
+        if len(sample.pos) != 3 or len(sample.quat) != 4 or not all(math.isfinite(v) for v in values):
             return None
-        q = quat_normalize(sample.quat)
+        norm = math.fsum(float(v) * float(v) for v in sample.quat)
+        if abs(norm - 1.0) <= 1e-12:  # unit already (nearly every sample): keep its exact bits
+            return sample
+        qx, qy, qz, qw = (float(v) for v in quat_normalize(sample.quat))
     except (TypeError, ValueError):  # PoseError: zero or not four numbers
         return None
-    norm = math.fsum(float(v) * float(v) for v in sample.quat)
-    if abs(norm - 1.0) > 1e-12:  # unit already: keep its exact bits
-        sample = replace(sample, quat=tuple(float(v) for v in q))
-    return sample
+    return replace(sample, quat=(qx, qy, qz, qw))
 
 
 def _behind_a_plane(location: Location, min_distance: float) -> bool:

@@ -115,7 +115,7 @@ def locate(point, cave: CaveBounds) -> Location:
     p = np.asarray(point, dtype=np.float64).reshape(3)
     if not np.isfinite(p).all():
         raise ValueError(f"cannot locate the non-finite point {p.tolist()}")
-    return Location(tuple(float(x) for x in p), cave, cave.distances(p))
+    return Location((float(p[0]), float(p[1]), float(p[2])), cave, cave.distances(p))
 
 
 def is_outside(location: Location, margin: float, min_distance: float = MIN_EYE_DISTANCE) -> bool:

@@ -16,10 +16,13 @@ Conventions:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cave.errors import CaveError
 
+Vec3 = tuple[float, float, float]
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
 #: A quaternion whose norm differs from 1 by more than this is not a valid tracker reading.
 UNIT_TOLERANCE = 1e-3
@@ -101,8 +104,8 @@ def quat_from_matrix(m) -> np.ndarray:
     else:
         s = 2.0 * np.sqrt(max(1.0 - m[0, 0] - m[1, 1] + m[2, 2], 0.0))
         q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
-    q = quat_normalize(np.array(q))
-    return q if q[3] >= 0 else -q
+    unit = quat_normalize(np.array(q))
+    return unit if unit[3] >= 0 else -unit
 
 
 def quat_from_axis_angle(axis, angle: float) -> np.ndarray:
@@ -194,6 +197,31 @@ def eye_positions(head_pos, head_quat, eye_separation: float, head_to_eyes) -> d
     centre = head_pos + r @ np.asarray(head_to_eyes, dtype=np.float64)
     half = r[:, 0] * (0.5 * eye_separation)
     return {"left": centre - half, "right": centre + half, "centre": centre}
+
+
+def head_frame(head_pos, head_quat, eye_separation: float, head_to_eyes) -> tuple[Vec3, Vec3, Vec3, Vec3]:
+    """(left eye, right eye, eye midpoint, line of sight) of a head pose, in plain floats.
+
+    The same maths as :func:`eye_positions` and :func:`gaze_direction` for a unit quaternion,
+    without numpy: the master runs it for every head sample (up to kHz), where small-array
+    numpy calls would cost ten times as much.
+    """
+    x, y, z, w = (float(v) for v in head_quat)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (math.isfinite(n) and abs(n - 1.0) <= 1e-12):  # tiny, huge, zero or not finite
+        x, y, z, w = (float(v) for v in quat_normalize((x, y, z, w)))  # PoseError for zero / non-finite
+    r0 = (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w))
+    r1 = (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w))
+    r2 = (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
+    px, py, pz = (float(v) for v in head_pos)
+    ex, ey, ez = (float(v) for v in head_to_eyes)
+    centre = (px + r0[0] * ex + r0[1] * ey + r0[2] * ez, py + r1[0] * ex + r1[1] * ey + r1[2] * ez,
+              pz + r2[0] * ex + r2[1] * ey + r2[2] * ez)  # fmt: skip
+    h = 0.5 * eye_separation
+    half = (r0[0] * h, r1[0] * h, r2[0] * h)
+    left = (centre[0] - half[0], centre[1] - half[1], centre[2] - half[2])
+    right = (centre[0] + half[0], centre[1] + half[1], centre[2] + half[2])
+    return left, right, centre, (-r0[2], -r1[2], -r2[2])
 
 
 def gaze_direction(head_quat) -> np.ndarray:

@@ -50,6 +50,11 @@ class SceneState:
         self._pressed = False
         self.held = 0  # wand samples that would have moved a grabbed object to a non-finite pose
 
+    def idle(self, buttons: int) -> bool:
+        """Whether a wand sample with these buttons would change nothing (no press, no release,
+        nothing grabbed): the composer then skips the pose maths."""
+        return not (buttons & GRAB_BUTTON) and not self._pressed and not any(o.grabbed for o in self.objects)
+
     def update_wand(self, tip, wand_pos, wand_quat, buttons: int) -> list[str]:
         """Apply the wand; returns events like ``"grab metal"`` / ``"release metal"``."""
         events = []

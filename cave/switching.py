@@ -71,6 +71,20 @@ def line_of_sight_angle(o, d) -> np.ndarray:
     return np.arctan2(np.linalg.norm(np.cross(o, d), axis=-1), np.sum(o * d, axis=-1))
 
 
+def angle3(o, d) -> float:
+    """:func:`line_of_sight_angle` of two 3-vectors, in plain floats (the per-sample hot path)."""
+    ox, oy, oz = (float(v) for v in o)
+    dx, dy, dz = (float(v) for v in d)
+    if not all(math.isfinite(v) for v in (ox, oy, oz, dx, dy, dz)):
+        raise AngleError("line_of_sight_angle: vectors must be finite")
+    om, dm = max(abs(ox), abs(oy), abs(oz)), max(abs(dx), abs(dy), abs(dz))
+    if om == 0 or dm == 0:
+        raise AngleError("line_of_sight_angle: a zero-length vector has no direction")
+    ox, oy, oz, dx, dy, dz = ox / om, oy / om, oz / om, dx / dm, dy / dm, dz / dm
+    cx, cy, cz = oy * dz - oz * dy, oz * dx - ox * dz, ox * dy - oy * dx
+    return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), ox * dx + oy * dy + oz * dz)
+
+
 def angle_acos(o, d) -> np.ndarray:
     """The paper's formula (3), ``acos(O.D / |O||D|)``, kept for the precision benchmark."""
     o = np.asarray(o)
@@ -129,9 +143,9 @@ class EyeSwitch:
         try:
             if not math.isfinite(t):
                 raise AngleError("time is not finite")
-            with np.errstate(over="ignore", invalid="ignore"):  # an overflow is rejected below
-                o = np.asarray(target, float) - np.asarray(viewpoint, float)
-            theta = float(line_of_sight_angle(o, gaze))
+            (tx, ty, tz), (vx, vy, vz) = target, viewpoint
+            o = (float(tx) - float(vx), float(ty) - float(vy), float(tz) - float(vz))  # inf on overflow: refused
+            theta = angle3(o, gaze)
         except (ValueError, TypeError):
             self.rejected += 1
             return self.state

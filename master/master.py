@@ -148,6 +148,12 @@ class Master:
             log.info("%s", e)
             self.interaction_log.append({"frame": self.frame_number, "event": e})
         self.composer.interaction_events.clear()
+        for e in self.composer.take_outside_events():
+            (log.warning if e.kind == "outside" else log.info)("%s", e.text)
+            if e.kind == "outside":
+                self.stats.outside_episodes += 1
+                if len(self.stats.outside_events) < 20:
+                    self.stats.outside_events.append(e.text)
         return frame
 
     def _tracking_stale(self, now: float) -> bool:

@@ -80,6 +80,8 @@ class Summary:
     outages: list[Outage] = field(default_factory=list)
     drops: dict[str, int] = field(default_factory=dict)  # wall -> times it was left out (flapping)
     impostors: int = 0  # HELLO/READY/BYE naming a wall other than the key that signed it
+    outside_episodes: int = 0  # times the head (or an eye) left the CAVE or met a wall's plane
+    outside_events: list[str] = field(default_factory=list)  # the first few, in full
     skipped_log_lines: int = 0  # replayed tracking-log lines that could not be used
     tracking_problem_count: int = 0  # every problem the tracking source reported
     tracking_problems: list[str] = field(default_factory=list)  # the first few, in full

@@ -1,4 +1,4 @@
-"""``cave bench [core|tracking|cluster|render|all] [--quick]``: run the benchmark scripts.
+"""``cave bench [core|tracking|cluster|render|fuzz|soak|all] [--quick]``: run the benchmark scripts.
 
 The benchmarks are scripts in ``benchmarks/`` that print tables (they are never timed tests);
 this command runs them from a checkout, one after another.
@@ -11,7 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-PARTS = ("core", "tracking", "cluster", "render")
+PARTS = ("core", "tracking", "cluster", "render", "fuzz", "soak")
 
 
 def main(argv: list[str] | None = None) -> int:

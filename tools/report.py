@@ -180,6 +180,8 @@ def write_report(out: Path, config: Config, log_path: str) -> str:
         "stale_frames": summary.stale_frames,
         "outages": [asdict(o) for o in summary.outages],
         "skipped_log_lines": summary.skipped_log_lines,
+        "outside_episodes": summary.outside_episodes,
+        "outside_events": summary.outside_events,
         "tracking_problems": summary.tracking_problems,
         "per_frame": [asdict(r) for r in rows],
     }
@@ -208,7 +210,8 @@ def write_report(out: Path, config: Config, log_path: str) -> str:
         f"{config.highlight.threshold_omega:.2f})",
         f"  wand                    {', '.join(e['event'] for e in summary.interaction_events) or 'no grab'}",
         f"  tracking                {summary.stale_frames} stale frames in {len(summary.outages)} outages "
-        f"({outage_s:.1f} s); {summary.skipped_log_lines} log lines skipped",
+        f"({outage_s:.1f} s); {summary.skipped_log_lines} log lines skipped; head outside the CAVE "
+        f"{summary.outside_episodes}x",
         *(f"    {line}" for line in summary.tracking_problems[:5]),
         f"  images                  {images} PNG in {out / 'frames'}; {len(previews)} previews in {out / 'preview'}"
         + (f"; {gif}" if gif else ""),

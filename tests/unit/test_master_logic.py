@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -6,6 +8,8 @@ from cave.poses import quat_from_axis_angle
 from cave.protocol import Ready
 from cave.scene import SceneState
 from master.barrier import Barrier
+
+ROOT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "walls.yaml"
 
 
 def test_barrier_waits_for_live_walls_then_drops_the_late():
@@ -149,3 +153,25 @@ def test_readmission_needs_consecutive_met_barriers_and_doubles_per_drop():
     assert "a" in b.dropped
     frame(True)
     assert "a" in b.live and r.late == []
+
+
+def test_an_idle_wand_changes_nothing_and_a_press_still_grabs():
+    from cave.compose import FrameComposer
+    from cave.samples import TrackerSample
+
+    c = load_config(ROOT_CONFIG)
+    fc = FrameComposer(c)
+    o = fc.scene.objects[0]
+    start = o.position.copy()
+    assert fc.scene.idle(0) and not fc.scene.idle(1)
+    for k in range(5):  # no button, nothing grabbed: skipped, nothing moves
+        fc.update(TrackerSample(k * 0.01, "wand", tuple(start + [0.5, 0, 0]), (0, 0, 0, 1), 0))
+    assert np.array_equal(o.position, start) and fc.scene.idle(0)
+    tip_offset = np.array(c.tracking.wand_to_tip)
+    wand = start - tip_offset  # the tip on the object's centre: a press grabs it
+    fc.update(TrackerSample(1.0, "wand", tuple(wand), (0, 0, 0, 1), 1))
+    assert o.grabbed and list(fc.interaction_events) == ["grab metal"] and not fc.scene.idle(0)
+    fc.update(TrackerSample(1.1, "wand", tuple(wand + [0.2, 0, 0]), (0, 0, 0, 1), 1))
+    assert o.position[0] == pytest.approx(start[0] + 0.2)
+    fc.update(TrackerSample(1.2, "wand", tuple(wand), (0, 0, 0, 1), 0))
+    assert not o.grabbed and fc.scene.idle(0)

@@ -157,3 +157,25 @@ def test_the_summary_counts_a_replays_skipped_lines_beyond_those_kept(config):
     mixed.problems.add("DTrack UDP 0.0.0.0:5000: no data for 3.0 s")  # a link problem is no log line
     s = Master(config, mixed, FakeLink(clock), clock=clock).summary()
     assert s.skipped_log_lines == 4 and s.tracking_problem_count == 5
+
+
+class WalkingOut(GappySource):
+    """A head that walks through the front wall (z = -1.5) and back."""
+
+    def read(self, timeout: float) -> list[TrackerSample]:
+        self.clock.t += max(timeout, 0.01)
+        rel = self.clock.t - 100.0
+        z = -1.8 if 1.0 <= rel < 2.0 else 0.0
+        return [TrackerSample(self.clock.t, "head", (0.0, 1.6, z), (0.0, 0.0, 0.0, 1.0))]
+
+
+def test_a_head_outside_the_cave_is_logged_once_each_way(config, caplog):
+    clock = Clock()
+    m = Master(config, WalkingOut(clock, (0.0, 0.0)), FakeLink(clock), clock=clock)
+    with caplog.at_level(logging.INFO, logger="cave.master"):
+        m.run(frames=240)
+    out = [r.getMessage() for r in caplog.records if "front" in r.getMessage() and r.levelno == logging.WARNING]
+    back = [r.getMessage() for r in caplog.records if "back inside" in r.getMessage()]
+    assert len(out) == 1 and len(back) == 1, (out, back)
+    s = m.summary()
+    assert s.outside_episodes == 1 and s.outside_events == out

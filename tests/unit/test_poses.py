@@ -85,3 +85,18 @@ def test_eyes_from_head_pose():
     assert np.allclose(eyes["centre"], [-0.05, 1.62, 0])
     assert np.allclose(eyes["right"] - eyes["left"], [0, 0, -0.064])
     assert np.allclose(gaze_direction(q), [-1, 0, 0])
+
+
+def test_head_frame_is_eye_positions_and_gaze_in_plain_floats():
+    from cave.poses import eye_positions, gaze_direction, head_frame
+
+    rng = np.random.default_rng(5)
+    for scale in (1.0, 1e-200, 1e200, 3.0):  # unit and non-unit quaternions of any size
+        for _ in range(300):
+            q, p = rng.normal(size=4) * scale, rng.normal(size=3)
+            left, right, centre, gaze = head_frame(p, q, 0.064, (0.0, -0.08, -0.05))
+            e = eye_positions(p, q, 0.064, (0.0, -0.08, -0.05))
+            for mine, ref in ((left, e["left"]), (right, e["right"]), (centre, e["centre"]), (gaze, gaze_direction(q))):
+                assert np.allclose(mine, ref, rtol=0, atol=1e-14)
+    with pytest.raises(ValueError):
+        head_frame((0, 0, 0), (0, 0, 0, 0), 0.064, (0, 0, 0))

@@ -125,3 +125,16 @@ def test_invalid_parameters():
         EyeSwitch(threshold=0)
     with pytest.raises(ValueError):
         EyeSwitch(hysteresis=1.0)
+
+
+def test_angle3_is_line_of_sight_angle_for_one_pair():
+    from cave.switching import AngleError, angle3
+
+    rng = np.random.default_rng(9)
+    for _ in range(2000):
+        o = rng.normal(size=3) * 10.0 ** rng.uniform(-300, 300)
+        d = rng.normal(size=3) * 10.0 ** rng.uniform(-300, 300)
+        assert abs(angle3(o, d) - float(line_of_sight_angle(o, d))) < 1e-14
+    for bad in (((0, 0, 0), (1, 0, 0)), ((1, 0, 0), (float("inf"), 0, 0))):
+        with pytest.raises(AngleError):
+            angle3(*bad)
