@@ -1,14 +1,32 @@
-"""Helpers for integration tests: free ports, bounded waiting loops (no sleeps), subprocesses."""
+"""Helpers for integration tests: free ports, bounded waiting loops (no sleeps), subprocesses.
+
+Tests synchronise on log lines (:meth:`Proc.expect`); these lines are therefore a contract and
+change only together with the tests: "wall NAME joined", "wall NAME is back", "wall NAME missed
+the N ms barrier", "starting without walls ...", "drawing from frame N", "waiting for the
+master", "presented N frames", "bad message ignored", "tracking stale", "tracking back after".
+
+``free_port`` probes a port for addresses that must be known before any process binds them (a
+master restarted on the same address, a rogue publisher where the master should be); sockets
+bound in the test process use ``bind_to_random_port`` or a ``*`` port instead, and ``cave run``
+lets its master choose (``--endpoints``).
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import queue
+import re
+import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
-from cluster.sockets import free_port  # noqa: E402,F401  (tests import it from here)
+import yaml
+
+from cluster.sockets import free_port  # noqa: F401  (tests import it from here)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,15 +51,6 @@ def cave(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess
         env=env,
         **kw,
     )
-
-
-import json  # noqa: E402
-import queue  # noqa: E402
-import re  # noqa: E402
-import signal  # noqa: E402
-import threading  # noqa: E402
-
-import yaml  # noqa: E402
 
 
 def cluster_config(tmp_path, **overrides) -> Path:

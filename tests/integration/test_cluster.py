@@ -237,6 +237,7 @@ def _session(procs, tmp_path, tag: str, fault=None) -> tuple[list[dict], Proc]:
     return jsonl(tmp_path / f"stats{tag}.jsonl"), master
 
 
+@pytest.mark.slow
 def test_a_flapping_wall_cannot_throttle_the_cave(procs, tmp_path):
     """Wall left stalls for 0.25 s every 0.6 s (a lossy, slow link or an overloaded host)."""
     import os

@@ -80,6 +80,7 @@ def test_plaintext_on_a_non_loopback_address_warns(tmp_path, default_config_path
     assert "0.0.0.0" in line and "127.0.0.1" not in line
 
 
+@pytest.mark.slow
 def test_an_impostor_with_its_own_key_counts_for_nobody(tmp_path):
     """Real master and walls with CURVE; a process holding wall front's key answers as left."""
     import json

@@ -45,6 +45,7 @@ def _wire(frame: Frame) -> Frame:
     return decode(encode(Message(frame, frame=1))).body
 
 
+@pytest.mark.slow
 def test_thousands_of_extreme_frames_give_only_documented_outcomes(config, caplog):
     caplog.set_level(logging.CRITICAL)  # the episodes are logged; thousands of lines are noise here
     failures = []

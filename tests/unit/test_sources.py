@@ -233,6 +233,7 @@ class CountingPublisher:
         return True
 
 
+@pytest.mark.slow
 def test_the_server_loop_does_not_grow_per_sample(tmp_path: Path) -> None:
     # the demo log in a loop, with bad lines, published and recorded (the filters' state is per
     # sensor and bounded: test_filter_state_is_bounded_by_sensor_count)

@@ -126,6 +126,7 @@ def _mutate(rng: random.Random, line: bytes) -> bytes:
     return bytes(b)
 
 
+@pytest.mark.slow
 def test_fuzz_the_line_reader_with_a_fixed_seed(tmp_path: Path) -> None:
     rng = random.Random(20240610)
     demo = DEMO.read_bytes().splitlines()[1:]
