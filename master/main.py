@@ -11,8 +11,7 @@ import sys
 from pathlib import Path
 
 from cave.config import default_config_path, load_config_or_report
-from cave.tracklog import TrackLogError
-from tracking.records import TrackerError
+from cave.errors import CaveError
 
 log = logging.getLogger("cave.master")
 
@@ -56,20 +55,20 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    from cluster.sockets import SecurityError, master_link, new_context
+    from cluster.sockets import master_link, new_context
     from master.master import Master
     from tracking.sources import open_source, report_problems
 
     ctx = new_context()
     try:
         source = open_source(config, a.source, a.port, a.log, a.speed, loop=a.loop, context=ctx)
-    except (TrackLogError, TrackerError, ValueError, OSError) as exc:
+    except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         ctx.term()
         return 2
     try:
         link = master_link(ctx, config.cluster, [w.name for w in config.walls])
-    except (SecurityError, OSError) as exc:
+    except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         source.close()
         ctx.term()

@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 
 from cave.config import default_config_path, load_config_or_report
-from cave.meshes import MeshError
+from cave.errors import CaveError
 from cave.samples import SampleError, make_sample
-from cave.tracklog import TrackLogError, iter_log
+from cave.tracklog import iter_log
 
 
 def parse_args(argv):
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             size = (w, h)
         items = load_scene(config)
         ctx = standalone_context()
-    except (ValueError, TrackLogError, MeshError, RuntimeError) as exc:
+    except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     frame = composer.compose(0)

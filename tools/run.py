@@ -32,8 +32,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from cave.config import ConfigError, default_config_path, dump_config, load_config, load_config_or_report
-from cave.tracklog import TrackLogError, read_header
+from cave.config import default_config_path, dump_config, load_config, load_config_or_report
+from cave.errors import CaveError
+from cave.tracklog import read_header
 from cluster.sockets import free_port
 from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config
 from tools.supervise import Supervisor
@@ -128,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         expected = expected_seconds(o, run.tracking.log)
         path.write_text(dump_config(run))
         load_config(path)  # what the children will read must load
-    except (TrackLogError, ConfigError, OSError) as exc:
+    except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     server = f"tcp://127.0.0.1:{free_port()}" if run.tracking.source == "server" else None

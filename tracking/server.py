@@ -20,10 +20,10 @@ import time
 from typing import Any
 
 from cave.config import default_config_path, load_config_or_report
+from cave.errors import CaveError
 from cave.protocol import Message
-from cave.tracklog import TrackLogError, TrackLogWriter
+from cave.tracklog import TrackLogWriter
 from cluster.sockets import new_context, sample_publisher
-from tracking.records import TrackerError
 from tracking.sources import CalibratedSource, open_source, report_problems, servable
 
 log = logging.getLogger("cave.track")
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             config, kind, args.port, args.log, args.speed,
             None if args.format is None else args.format == "binary", args.baudrate,
         )  # fmt: skip
-    except (TrackLogError, TrackerError, ValueError, OSError) as exc:
+    except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     publisher = writer = None

@@ -12,7 +12,6 @@ from typing import TYPE_CHECKING
 
 from cave.config import Config, ConfigError, Wall, default_config_path, load_config
 from cave.errors import CaveError
-from cave.meshes import MeshError
 
 if TYPE_CHECKING:
     import moderngl
@@ -125,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         renderer = make_renderer(a, config, wall, items)
         node = WallNode(config, wall.name, lambda: wall_link(ctx, config.cluster, wall.name), renderer,
                         exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented)  # fmt: skip
-    except (MeshError, RuntimeError, ValueError, OSError) as exc:
+    except (CaveError, OSError) as exc:
         print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
         ctx.destroy(linger=0)
         return 2

@@ -48,7 +48,7 @@ def test_barrier_reports_diverging_classifications_only_where_walls_overlap():
 
 
 def test_grab_keeps_the_offset_and_release_drops():
-    c = load_config("config/walls.yaml")
+    c = load_config(ROOT_CONFIG)
     s = SceneState(c.scene)
     o = s.objects[0]
     start = o.position.copy()

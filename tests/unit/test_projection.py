@@ -69,8 +69,8 @@ def test_near_far_depths():
     assert ndc(p, v, eye + [0, 0, -10.0])[2] == pytest.approx(1.0)
 
 
-def test_shared_edge_lands_on_the_same_edge_of_both_walls():
-    c = load_config("config/walls.yaml")
+def test_shared_edge_lands_on_the_same_edge_of_both_walls(default_config_path):
+    c = load_config(default_config_path)
     left, front = c.wall("left").basis, c.wall("front").basis
     rng = np.random.default_rng(1)
     for _ in range(50):
