@@ -13,7 +13,11 @@ import math
 import numpy as np
 
 from cave.config import Config
+from cave.errors import CaveError
 
+
+class PreviewError(CaveError, ValueError):
+    """Nothing to compose into the unfolded preview."""
 
 def unfolded(
     config: Config, images: dict[str, np.ndarray], gap: int = 4, background=(40, 40, 48)
@@ -22,7 +26,7 @@ def unfolded(
 
     walls = [w for w in config.walls if w.name in images]
     if not walls:
-        raise ValueError("no wall images to compose")
+        raise PreviewError("no wall images to compose")
     bases = {w.name: w.basis for w in walls}
     ppm = min(images[w.name].shape[1] / bases[w.name].width for w in walls)
     vertical = [w for w in walls if abs(bases[w.name].normal[1]) < 0.5]

@@ -32,20 +32,24 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
+class UsageError(CaveError, ValueError):
+    """A command-line value that cannot be used."""
+
+
 def head_sample(text: str | None):
     if not text:
         return make_sample(0.0, "head", (0.0, 1.65, 0.3))
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise ValueError(f"--head must be numbers x,y,z[,qx,qy,qz,qw], got {text!r}") from None
+        raise UsageError(f"--head must be numbers x,y,z[,qx,qy,qz,qw], got {text!r}") from None
     if len(values) not in (3, 7):
-        raise ValueError(f"--head needs 3 or 7 numbers, got {len(values)}")
+        raise UsageError(f"--head needs 3 or 7 numbers, got {len(values)}")
     quat = values[3:] if len(values) == 7 else (0.0, 0.0, 0.0, 1.0)
     try:
         return make_sample(0.0, "head", values[:3], quat)
     except SampleError as exc:
-        raise ValueError(f"--head: {exc}") from None
+        raise UsageError(f"--head: {exc}") from None
 
 
 def main(argv: list[str] | None = None) -> int:

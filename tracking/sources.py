@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Protocol, runtime_checkable
 
 from cave.config import Config, Tracking
+from cave.errors import CaveError
 from cave.problems import Problems
 from cave.samples import TrackerSample
 from cave.tracklog import LogProblems, TrackLogError, iter_log, read_header
@@ -42,6 +43,10 @@ from tracking.links import Backoff, SilenceWatch
 from tracking.records import TrackerError
 
 log = logging.getLogger("cave.tracking")
+
+
+class SourceError(CaveError, ValueError):
+    """A tracking source that cannot be opened as asked (unknown kind, bad port)."""
 
 STATUSES = ("waiting", "running", "lost")
 
@@ -396,7 +401,7 @@ def _open_replay(t: Tracking, o: SourceOptions) -> Opened:
 
 def _open_server(t: Tracking, o: SourceOptions) -> Opened:
     if o.context is None:
-        raise ValueError("tracking source 'server' needs a ZeroMQ context")
+        raise SourceError("tracking source 'server' needs a ZeroMQ context")
     # the server applied this same walls.yaml's calibration, filter and prediction
     source = ServerSource(o.port or t.server, o.context, t.silent_warn_s, reconnect_max_s=t.reconnect_max_s)
     return source, Stages(True, t.filter.kind, t.predict_s)
@@ -426,7 +431,7 @@ def _open_dtrack(t: Tracking, o: SourceOptions) -> Opened:
     from tracking.dtrack import DTrackReceiver
 
     if o.port and not (o.port.isdigit() and 0 < int(o.port) < 65536):
-        raise ValueError(f"DTrack --port must be a UDP port number (1-65535), got {o.port!r}")
+        raise SourceError(f"DTrack --port must be a UDP port number (1-65535), got {o.port!r}")
     udp = int(o.port) if o.port else t.udp_port
     receiver = DTrackReceiver(udp, silent_warn_s=t.silent_warn_s, reconnect_max_s=t.reconnect_max_s)
     return RecordSource(receiver, _roles(t), f"DTrack UDP {udp}"), Stages()
@@ -477,7 +482,7 @@ def open_source(
     t = config.tracking
     kind = source or t.source
     if kind not in SOURCES:
-        raise ValueError(f"unknown tracking source {kind!r}; one of {', '.join(SOURCES)}")
+        raise SourceError(f"unknown tracking source {kind!r}; one of {', '.join(SOURCES)}")
     options = SourceOptions(port, log_path, speed, binary, baudrate, loop, context)
     inner, upstream = SOURCES[kind].open(t, options)
     calibrated = CalibratedSource(inner, Calibration.from_config(t), PoseFilters.from_config(t), upstream)
