@@ -88,10 +88,12 @@ class Proc:
             self._q.put(line.rstrip("\n"))
         self._q.put(None)
 
-    def expect(self, pattern: str, timeout: float = 15.0) -> str:
-        """Wait for a stderr line matching ``pattern``; fail the test after ``timeout`` s."""
+    def expect(self, pattern: str, timeout: float = 15.0, new: bool = False) -> str:
+        """Wait for a stderr line matching ``pattern``; fail the test after ``timeout`` s.
+
+        ``new``: only a line not seen by an earlier ``expect`` counts (the next occurrence)."""
         rx = re.compile(pattern)
-        for line in self.lines:
+        for line in [] if new else self.lines:
             if rx.search(line):
                 return line
         deadline = time.monotonic() + timeout
