@@ -164,7 +164,7 @@ class Master:
         stale = last is None or now - last > self.config.tracking.stale_s
         if stale and self._outage_start is None:
             self._outage_start = (self.frame_number, now)
-            status = getattr(self.source, "status", "")
+            status = self.source.status
             since = "no head sample yet" if last is None else f"no head sample for {now - last:.1f} s"
             log.warning("tracking stale: %s%s; holding the last good poses", since,
                         f" (source {status})" if status else "")  # fmt: skip
