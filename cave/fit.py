@@ -107,7 +107,9 @@ def fit_similarity(src, dst, fit_scale: bool = False, scale: float = 1.0,
     if len(x) != len(y):
         raise FitError(f"{len(x)} sensor readings for {len(y)} CAVE points: need one reading per point")
     if len(x) < MIN_POINTS:
-        raise FitError(f"{len(x)} points: a calibration needs at least {MIN_POINTS} (3 fix it, one more checks it)")
+        raise FitError(
+            f"{len(x)} points: a calibration needs at least {MIN_POINTS} (3 fix it, one more checks it)"
+        )
     if not (math.isfinite(scale) and scale > 0):
         raise FitError(f"scale {scale} must be a positive number")
     spread = line_spread(y)
@@ -118,7 +120,9 @@ def fit_similarity(src, dst, fit_scale: bool = False, scale: float = 1.0,
         x = x * scale
     ratio = math.sqrt(np.mean(np.sum((x - x.mean(0)) ** 2, 1)) / np.mean(np.sum((y - y.mean(0)) ** 2, 1)))
     if not ratio > 0 or line_spread(x) < 0.5 * min_spread * (ratio if fit_scale else 1.0):
-        raise FitError("the sensor readings lie on one line (or one spot): was the sensor moved between points?")
+        raise FitError(
+            "the sensor readings lie on one line (or one spot): was the sensor moved between points?"
+        )
     mx, my = x.mean(axis=0), y.mean(axis=0)
     xc, yc = x - mx, y - my
     sigma = yc.T @ xc / len(x)  # cross-covariance, Umeyama's Sigma_xy
@@ -138,7 +142,9 @@ def fit_similarity(src, dst, fit_scale: bool = False, scale: float = 1.0,
     mapped = (c * x) @ rotation.T + translate
     residuals = np.linalg.norm(mapped - y, axis=1)
     total_scale = c if fit_scale else scale
-    return SimilarityFit(rotation, translate, float(total_scale), residuals, flag_outliers(residuals, outlier_m))
+    return SimilarityFit(
+        rotation, translate, float(total_scale), residuals, flag_outliers(residuals, outlier_m)
+    )
 
 
 def rotate_deg_from_matrix(r) -> tuple[float, float, float]:
@@ -196,7 +202,9 @@ def fit_pivot(rotations, positions) -> PivotFit:
     r = np.asarray(rotations, dtype=np.float64)
     p = np.asarray(positions, dtype=np.float64)
     if r.ndim != 3 or r.shape[1:] != (3, 3) or p.shape != (len(r), 3):
-        raise FitError(f"pivot: expected n rotations (n, 3, 3) and n positions (n, 3), got {r.shape} and {p.shape}")
+        raise FitError(
+            f"pivot: expected n rotations (n, 3, 3) and n positions (n, 3), got {r.shape} and {p.shape}"
+        )
     if len(r) < MIN_POINTS:
         raise FitError(f"pivot: {len(r)} poses; need at least {MIN_POINTS} (better a few hundred)")
     if not (np.isfinite(r).all() and np.isfinite(p).all()):

@@ -19,8 +19,8 @@ from cave.fit import (
     still_stretches,
 )
 from cave.poses import quat_to_matrix
-from tracking.calibration import Calibration as Applied
 from cave.samples import TrackerSample
+from tracking.calibration import Calibration as Applied
 
 # marked points of a 3 m CAVE: floor corners, a wall corner, the centre at head height
 CAVE_POINTS = np.array([[-1.5, 0.0, -1.5], [1.5, 0.0, -1.5], [1.5, 0.0, 1.0], [-1.5, 0.0, 1.0],
@@ -47,7 +47,8 @@ def test_rotate_deg_round_trip_matches_the_calibration_applied_to_samples():
         back = rotate_deg_from_matrix(r)
         assert np.allclose(matrix_from_rotate_deg(back), r, atol=1e-9)
         # the same convention as tracking.calibration (rotate_deg via cave.poses)
-        from cave.config import Calibration as Config, Tracking
+        from cave.config import Calibration as Config
+        from cave.config import Tracking
 
         applied = Applied.from_config(Tracking(tracker_to_cave=Config(rotate_deg=deg)))
         out = applied.to_cave(TrackerSample(0.0, "head", (0.1, 0.2, 0.3)))
