@@ -94,7 +94,7 @@ class Row:
 
 @dataclass(frozen=True)
 class _Source:
-    field_comments: dict[tuple[str, str], str]  # (class, field or member) -> comment text
+    field_comments: dict[tuple[str, str], tuple[str, str]]  # (class, field) -> (lines above, trailing)
     class_docs: dict[str, str]  # class -> first paragraph of its docstring
 
 
@@ -110,7 +110,7 @@ def _source(module_name: str) -> _Source:
         elif tok.type not in (tokenize.NL, tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT,
                               tokenize.ENDMARKER):  # fmt: skip
             code_lines.update(range(tok.start[0], tok.end[0] + 1))
-    field_comments: dict[tuple[str, str], str] = {}
+    field_comments: dict[tuple[str, str], tuple[str, str]] = {}
     class_docs: dict[str, str] = {}
     for node in ast.walk(ast.parse(text)):
         if not isinstance(node, ast.ClassDef):
@@ -128,10 +128,9 @@ def _source(module_name: str) -> _Source:
             while line in comments and line not in code_lines:
                 parts.insert(0, comments[line])
                 line -= 1
-            if end in comments:
-                parts.append(comments[end])
-            if parts:
-                field_comments[(node.name, name)] = " ".join(parts)
+            trailing = comments.get(end, "") if end in code_lines else ""
+            if parts or trailing:
+                field_comments[(node.name, name)] = (" ".join(parts), trailing)
     return _Source(field_comments, class_docs)
 
 
@@ -143,13 +142,14 @@ def _assigned_name(stmt: ast.stmt) -> str | None:
     return None
 
 
-def _comment(cls: type, name: str) -> str:
+def _comment(cls: type, name: str) -> tuple[str, str]:
+    """(comment lines right above, trailing comment) of field or member ``name`` of ``cls``."""
     for klass in cls.__mro__:
-        if klass.__module__ in sys.modules and klass is not object:
+        if dataclasses.is_dataclass(klass) or (issubclass(klass, Enum) and klass.__module__ != "enum"):
             text = _source(klass.__module__).field_comments.get((klass.__name__, name))
             if text:
                 return text
-    return ""
+    return "", ""
 
 
 def class_doc(cls: type) -> str:
@@ -163,15 +163,15 @@ def split_unit(name: str, comment: str) -> tuple[str, str]:
     for unit in UNITS:
         m = re.match(rf"{re.escape(unit)}(?![\w/])\s*(?:[;:,]\s*|$)", text)
         if m:
-            return unit, text[m.end():].strip()
+            return unit, text[m.end() :].strip()
         m = re.search(rf",\s*{re.escape(unit)}$", text)
         if m:
             return unit, text[: m.start()].strip()
         m = re.search(rf"\s*\({re.escape(unit)}\)", text)
         if m:
-            return unit, (text[: m.start()] + text[m.end():]).strip()
+            return unit, (text[: m.start()] + text[m.end() :]).strip()
         if re.match(rf"{re.escape(unit)} of ", text):  # "s of pose prediction"
-            return unit, text[len(unit) + 4:].strip()
+            return unit, text[len(unit) + 4 :].strip()
     for suffix, unit in NAME_UNITS:
         if name.endswith(suffix):
             return unit, "" if text == unit else text
@@ -298,7 +298,8 @@ def _enum_meanings(hint: Any) -> str:
     enum = _optional_inner(hint) or hint
     if not (isinstance(enum, type) and issubclass(enum, StrEnum)):
         return ""
-    items = [f"`{e.value}`: {_comment(enum, e.name)}" for e in enum if _comment(enum, e.name)]
+    texts = {e.value: " ".join(t for t in _comment(enum, e.name) if t) for e in enum}
+    items = [f"`{value}`: {text}" for value, text in texts.items() if text]
     return "; ".join(items)
 
 
@@ -332,8 +333,9 @@ def rows(root: type = model.Config) -> list[tuple[str, str, list[Row]]]:
             hint = hints[f.name]
             path = _child_path(prefix, f.name)
             item = _list_item(hint)
-            comment = _comment(cls, f.name)
-            unit, meaning = split_unit(f.name, comment)
+            above, trailing = _comment(cls, f.name)
+            unit, meaning = split_unit(f.name, trailing)
+            meaning = " ".join(t for t in (above, meaning) if t)
             unit = f.metadata.get("unit", unit)
             meaning = f.metadata.get("doc", meaning)
             extra = [t for t in (_enum_meanings(hint), _reader_doc(cls, f.name)) if t]
