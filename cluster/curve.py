@@ -7,6 +7,7 @@ Layout: ``DIR/master.key`` (public) and ``DIR/master.key_secret``; ``DIR/walls/<
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import zmq.auth
@@ -52,6 +53,15 @@ def wall_public_keys(cluster: Cluster, walls: list[str]) -> dict[bytes, str]:
 
 
 def generate(folder: Path, name: str) -> tuple[Path, Path]:
-    """Write a new key pair ``folder/name.key`` and ``folder/name.key_secret``."""
+    """Write a new key pair ``folder/name.key`` and ``folder/name.key_secret`` (mode 0600)."""
+    # The secret file exists with mode 0600 before a key is written into it (writing keeps the
+    # mode), so the secret is never readable by others, not even for a moment.
+    target = Path(folder) / f"{name}.key_secret"
+    fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    try:
+        os.fchmod(fd, 0o600)  # an existing file keeps its old mode through O_CREAT
+    finally:
+        os.close(fd)
     public, secret = zmq.auth.create_certificates(str(folder), name)
+    os.chmod(secret, 0o600)
     return Path(public), Path(secret)

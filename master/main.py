@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import os
@@ -10,6 +9,7 @@ import signal
 import sys
 from pathlib import Path
 
+from cave import options
 from cave.config import default_config_path, load_config_or_report
 from cave.errors import CaveError
 
@@ -17,28 +17,25 @@ log = logging.getLogger("cave.master")
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(
-        prog="cave master", description="The CAVE master: tracking in, FRAME and SWAP out."
-    )
+    p = options.parser("cave master", "The CAVE master: tracking in, FRAME and SWAP out.")
     p.add_argument(
         "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
     )
     p.add_argument("--source", help="override tracking.source (replay, server, fastrak, ...)")
     p.add_argument("--port", help="override the tracker port / address")
-    p.add_argument("--log", help="tracking log to replay (source replay)")
-    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
+    p.add_argument("--log", type=options.input_file, help="tracking log to replay (source replay)")
+    p.add_argument("--speed", type=options.nonnegative_float, default=1.0,
+                   help="replay speed factor (0 = as fast as possible)")  # fmt: skip
     p.add_argument("--loop", action="store_true", help="replay the log in a loop")
-    p.add_argument("--frames", type=int, help="stop after this many frames")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
-    p.add_argument("--stats", help="write per-frame statistics (JSON Lines) here")
-    p.add_argument(
-        "--summary", help="write a JSON summary (eye-switch events, late walls, ...) here at the end"
-    )
-    p.add_argument("--endpoints", metavar="FILE",
+    p.add_argument("--frames", type=options.positive_int, help="stop after this many frames")
+    p.add_argument("--duration", type=options.positive_float, help="stop after this many seconds")
+    p.add_argument("--stats", type=options.output_file, help="write per-frame statistics (JSON Lines) here")
+    p.add_argument("--summary", type=options.output_file,
+                   help="write a JSON summary (eye-switch events, late walls, ...) here at the end")  # fmt: skip
+    p.add_argument("--endpoints", metavar="FILE", type=options.output_file,
                    help="write the bound FRAME and READY addresses here as JSON (for ports given as *)")  # fmt: skip
-    p.add_argument(
-        "--wait-walls", type=float, default=0.0, metavar="S", help="wait up to S s for every wall's HELLO"
-    )
+    p.add_argument("--wait-walls", type=options.nonnegative_float, default=0.0, metavar="S",
+                   help="wait up to S s for every wall's HELLO")  # fmt: skip
     return p.parse_args(argv)
 
 
@@ -75,12 +72,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
-    master = Master(config, source, link, stats_path=a.stats)
+    try:
+        master = Master(config, source, link, stats_path=a.stats)
+    except OSError as exc:  # the stats file cannot be written after all
+        print(f"error: --stats {a.stats}: {exc.strerror or exc}", file=sys.stderr)
+        source.close()
+        link.close()
+        ctx.term()
+        return 2
     log.info("master publishing on %s, collecting READY on %s%s", *link.endpoints,
              " (CURVE)" if config.cluster.security.curve else "")  # fmt: skip
-    if a.endpoints:
-        write_endpoints(a.endpoints, link.endpoints)
     try:
+        if a.endpoints:
+            write_endpoints(a.endpoints, link.endpoints)
         if a.wait_walls > 0:
             missing = master.wait_for_walls(a.wait_walls)
             if missing:
@@ -91,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
         master.run(a.frames, a.duration, should_stop=lambda: stop["now"])
     except KeyboardInterrupt:
         pass
+    except OSError as exc:  # --endpoints or --stats could not be written
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     finally:
         master.close()
         source.close()
@@ -99,7 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     report_problems(source, log)  # what cave track reports too: the first few in full, then a count
     s = master.stats
     if a.summary:
-        master.write_summary(a.summary)
+        try:
+            master.write_summary(a.summary)
+        except OSError as exc:
+            print(f"error: --summary {a.summary}: {exc.strerror or exc}", file=sys.stderr)
+            return 1
     log.info("%d frames; late walls %s; %d divergences; %d bad messages", s.frames, s.late or "none", s.divergences,
              s.bad_messages)  # fmt: skip
     return 0

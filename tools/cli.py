@@ -29,11 +29,26 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def _usage() -> str:
     width = max(len(name) for name in COMMANDS)
     rows = "\n".join(f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items())
-    return f"usage: cave COMMAND [options]   (cave COMMAND --help for each)\n\ncommands:\n{rows}"
+    return f"usage: cave [--version] COMMAND [options]   (cave COMMAND --help for each)\n\ncommands:\n{rows}"
+
+
+def version() -> str:
+    """The installed distribution's version (``cave-cluster``), else the package's own."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("cave-cluster")
+    except metadata.PackageNotFoundError:
+        import cave
+
+        return cave.__version__
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("-V", "--version"):
+        print(f"cave {version()}")
+        return 0
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
         return 0 if argv else 2
@@ -43,8 +58,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
     module = importlib.import_module(COMMANDS[name][0])
+    from cave.errors import CaveError
+
     try:
         return int(module.main(rest) or 0)
+    except (CaveError, OSError) as exc:  # the last net under every command: one line, no traceback
+        print(f"error: cave {name}: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("cave: interrupted", file=sys.stderr)
         return 130

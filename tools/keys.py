@@ -9,16 +9,16 @@ only to the master host and each wall's secret only to its render node; every ho
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from cave import options
 from cave.config import default_config_path, load_config_or_report
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="cave keys", description="Generate CURVE key pairs for the cluster.")
-    p.add_argument("dir", help="folder to write the keys into")
+    p = options.parser("cave keys", "Generate CURVE key pairs for the cluster (secret keys mode 0600).")
+    p.add_argument("dir", type=options.output_folder, help="folder to write the keys into")
     p.add_argument("--config", default=str(default_config_path()), help="walls.yaml naming the walls")
     p.add_argument("--force", action="store_true", help="overwrite existing keys")
     a = p.parse_args(argv)
@@ -32,10 +32,17 @@ def main(argv: list[str] | None = None) -> int:
     if (root / "master.key_secret").exists() and not a.force:
         print(f"error: {root / 'master.key_secret'} exists; use --force to replace the keys", file=sys.stderr)
         return 2
-    walls.mkdir(parents=True, exist_ok=True)
-    generate(root, "master")
-    for wall in config.walls:
-        generate(walls, wall.name)
+    if walls.exists() and not walls.is_dir():
+        print(f"error: {walls} is a file; the wall keys go into a folder of that name", file=sys.stderr)
+        return 2
+    try:
+        walls.mkdir(parents=True, exist_ok=True)
+        generate(root, "master")
+        for wall in config.walls:
+            generate(walls, wall.name)
+    except OSError as exc:
+        print(f"error: cannot write the keys into {root}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(f"wrote keys for the master and {len(config.walls)} walls to {root}")
     print(
         f"set in walls.yaml: cluster.security: {{curve: true, master_key: {root / 'master'}, wall_keys: {walls}}}"

@@ -12,13 +12,13 @@ sample: it keeps counts, never samples.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import signal
 import sys
 import time
 from typing import Any
 
+from cave import options
 from cave.config import default_config_path, load_config_or_report
 from cave.errors import CaveError
 from cave.protocol import Message
@@ -59,9 +59,7 @@ class Relay:
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(
-        prog="cave track", description="Tracking server: read a tracker, publish and record its samples."
-    )
+    p = options.parser("cave track", "Tracking server: read a tracker, publish and record its samples.")
     p.add_argument(
         "--config", default=str(default_config_path()), help="walls.yaml (sensors, calibration, filter)"
     )
@@ -70,16 +68,16 @@ def parse_args(argv):
         "--port",
         help="pyserial URL (/dev/ttyUSB0, loop://, socket://h:p), UDP port for dtrack, Tracker0@host for vrpn",
     )
-    p.add_argument("--baudrate", type=int, help="serial speed (default: tracking.baudrate)")
+    p.add_argument("--baudrate", type=options.positive_int, help="serial speed (default: tracking.baudrate)")
     p.add_argument("--format", choices=("ascii", "binary"), help="FASTRAK / IS-900 output format")
-    p.add_argument("--log", help="tracking log to replay (source replay)")
-    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (0 = as fast as possible)")
-    p.add_argument("--record", help="write the samples to this tracking log")
+    p.add_argument("--log", type=options.input_file, help="tracking log to replay (source replay)")
+    p.add_argument("--speed", type=options.nonnegative_float, default=1.0, help="replay speed factor (0 = as fast as possible)")
+    p.add_argument("--record", type=options.output_file, help="write the samples to this tracking log")
     p.add_argument(
         "--publish", help="ZeroMQ address to publish SAMPLE messages on, e.g. tcp://127.0.0.1:5560"
     )
-    p.add_argument("--count", type=int, help="stop after this many samples")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--count", type=options.positive_int, help="stop after this many samples")
+    p.add_argument("--duration", type=options.positive_float, help="stop after this many seconds")
     return p.parse_args(argv)
 
 

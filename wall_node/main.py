@@ -10,6 +10,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from cave import options
 from cave.config import Config, ConfigError, Wall, default_config_path, load_config
 from cave.errors import CaveError
 
@@ -27,9 +28,7 @@ class WallArgumentError(CaveError, ValueError):
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(
-        prog="cave wall", description="One wall of the CAVE: frustum, highlight, stereo output."
-    )
+    p = options.parser("cave wall", "One wall of the CAVE: frustum, highlight, stereo output.")
     p.add_argument("name", help="the wall's name in walls.yaml")
     p.add_argument(
         "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
@@ -45,10 +44,10 @@ def parse_args(argv):
     p.add_argument(
         "--window-at", metavar="X,Y", help="with --window: a desktop window at X,Y instead of full screen"
     )
-    p.add_argument("--out", help="folder for PNG images of presented frames (headless)")
-    p.add_argument("--every", type=int, default=1, help="write every K-th presented frame")
-    p.add_argument("--presented", help="log each presented frame number here (JSON Lines)")
-    p.add_argument("--max-frames", type=int, help="exit after presenting this many frames")
+    p.add_argument("--out", type=options.output_folder, help="folder for PNG images of presented frames (headless)")
+    p.add_argument("--every", type=options.positive_int, default=1, help="write every K-th presented frame")
+    p.add_argument("--presented", type=options.output_file, help="log each presented frame number here (JSON Lines)")
+    p.add_argument("--max-frames", type=options.positive_int, help="exit after presenting this many frames")
     p.add_argument("--exit-on-bye", action="store_true", help="exit when the master ends its session")
     return p.parse_args(argv)
 
@@ -99,8 +98,33 @@ def make_renderer(a: argparse.Namespace, config: Config, wall: Wall, items: list
     return GLRenderer(config, wall, items, ctx=ctx, output=output)
 
 
+def describe_output(renderer: Renderer, wall: Wall) -> str:
+    """What the wall really shows: image size, stereo mode and output, and the GL renderer."""
+    targets = getattr(renderer, "targets", None)
+    if not targets:
+        return f"{wall.stereo}, no GL (null renderer)"
+    sizes = sorted({f"{w}x{h}" for w, h in (t.size for t in targets.values())})
+    output = type(getattr(renderer, "output", None)).__name__
+    where = {"WindowOutput": "window", "PngOutput": "offscreen, PNG files", "OffscreenOutput": "offscreen"}
+    ctx = getattr(renderer, "ctx", None)
+    try:
+        gl = ctx.info["GL_RENDERER"] if ctx is not None else "unknown"
+    except Exception:  # noqa: BLE001 - a context that cannot say is still a context
+        gl = "unknown"
+    return (f"{'/'.join(sizes)} per eye ({', '.join(targets)}), stereo {wall.stereo} "
+            f"({where.get(output, output)}), GL renderer {gl}")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
+    try:
+        if a.resolution:
+            parse_size(a.resolution)
+        if a.window_at:
+            parse_position(a.window_at)
+    except WallArgumentError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         config = load_config(a.config)
         wall = config.wall(a.name)
@@ -130,9 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
-    log.info(
-        "wall %s: %dx%d %s, connecting to %s", wall.name, *wall.resolution, wall.stereo, config.cluster.master
-    )
+    log.info("wall %s: %s, connecting to %s", wall.name, describe_output(renderer, wall), config.cluster.master)
     try:
         node.run(a.max_frames, should_stop=lambda: stop["now"])
     except KeyboardInterrupt:

@@ -70,6 +70,7 @@ class WallNode:
         self.presented = 0
         self.state = "starting"
         self.last_message_at = -1e9  # when the subscription last delivered anything
+        self.seen_master = False  # whether any message of a master has arrived yet
         self._log = open(presented_log, "w", encoding="utf-8") if presented_log else None  # noqa: SIM115
         self._rendered_t = 0.0
         self._latency = 0.0
@@ -113,8 +114,10 @@ class WallNode:
         now = self.clock()
         if now - self.last_frame_at > self.master_timeout_s:
             if self.state != "waiting":
-                log.warning("wall %s: no FRAME for %.1f s; waiting for the master at %s", self.name,
-                            self.master_timeout_s, self.config.cluster.master)  # fmt: skip
+                # before any master was seen this is the normal start-up wait, not a problem
+                level = logging.WARNING if self.seen_master else logging.INFO
+                log.log(level, "wall %s: no FRAME for %.1f s; waiting for the master at %s", self.name,
+                        self.master_timeout_s, self.config.cluster.master)  # fmt: skip
             if self.state != "waiting":
                 self._note({"waiting": f"waiting for the master at {self.config.cluster.master}", "t": now})
             self.state = "waiting"
@@ -129,6 +132,7 @@ class WallNode:
         if not batch:
             return True
         received = self.clock()
+        self.seen_master = True
         fresh = not self.receiving
         self.last_message_at = received
         if fresh:

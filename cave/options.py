@@ -1,0 +1,115 @@
+"""Command-line values every entry point checks the same way: numbers, paths, ``--help``.
+
+Each ``argparse`` *type* here turns a bad value into :class:`argparse.ArgumentTypeError`, so
+argparse prints one line that names the option (``argument --duration: must be above 0, got
+0``) and exits with status 2. Paths are checked for what the command will do with them
+(read a file, write a file, fill a folder) before anything starts, so a bad path never becomes
+a traceback half-way through a run. :func:`parser` makes an ``ArgumentParser`` whose ``--help``
+shows every option's default. Units are those of the option (seconds for ``--duration``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+
+class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``(default: X)`` after each option's help, except where there is no default to show
+    (None, a flag's False) or the help names it already."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action) or text
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """An ``ArgumentParser`` whose ``--help`` shows each option's default."""
+    return argparse.ArgumentParser(prog=prog, description=description, formatter_class=DefaultsFormatter)
+
+
+def _number(text: str, kind: type) -> float:
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number above 0 (``--duration``, ``--wait-walls`` …)."""
+    value = _number(text, float)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be above 0, got {text}")
+    return value
+
+
+def nonnegative_float(text: str) -> float:
+    """A finite number of at least 0 (``--speed``: 0 = as fast as possible)."""
+    value = _number(text, float)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {text}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An integer of at least 1 (``--frames``, ``--every``, ``--count``)."""
+    value = int(_number(text, int))
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def input_file(text: str) -> str:
+    """A file that exists and is a file (not a folder)."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
+    return text
+
+
+def output_file(text: str) -> str:
+    """A file to write: not a folder, in a folder that exists."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give a file name")
+    parent = path.parent
+    if not parent.is_dir():
+        what = "is a file" if parent.exists() else "does not exist"
+        raise argparse.ArgumentTypeError(f"{text!r}: the folder {str(parent)!r} {what}")
+    return text
+
+
+def output_folder(text: str) -> str:
+    """A folder to write into: an existing folder, or a path that can be made one.
+
+    Refused: an existing file, or a path with a file where a parent folder should be.
+    """
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a file, not a folder")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise argparse.ArgumentTypeError(f"{text!r}: {str(parent)!r} is a file, not a folder")
+            break
+    return text
+
+
+def size(text: str) -> tuple[int, int]:
+    """``WxH`` in pixels, both at least 1 (``--resolution 640x512``)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH like 640x512, got {text!r}") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1x1 pixels, got {text!r}")
+    return w, h
+
