@@ -71,6 +71,42 @@ def run_config(config: Config, o: RunOptions, master: str = ANY_PORT[0], ready: 
     return replace(config, cluster=cluster, walls=walls, tracking=tracking)
 
 
+@dataclass(frozen=True)
+class WallUse:
+    """How a wall of this run draws: its size in pixels, where it draws, and in what stereo mode."""
+
+    resolution: tuple[int, int]
+    output: str  # "offscreen" (each eye to PNG), "window" or "none" (the null renderer)
+    stereo: str  # the stereo mode in effect ("both eyes as PNG" offscreen)
+    configured: str  # what walls.yaml says, e.g. "1400x1120 quad_buffer"
+
+
+def _size(text: str | None) -> tuple[int, int] | None:
+    try:
+        w, h = (int(v) for v in (text or "").lower().split("x"))
+    except ValueError:
+        return None  # the wall reports the bad --resolution itself
+    return (w, h)
+
+
+def walls_used(config: Config, o: RunOptions) -> dict[str, WallUse]:
+    """What each wall of ``config`` (the run config) draws in this run, as :func:`plan` starts it."""
+    out: dict[str, WallUse] = {}
+    for w in config.walls:
+        configured = f"{w.resolution[0]}x{w.resolution[1]} {w.stereo}"
+        if o.renderer != "gl":
+            out[w.name] = WallUse((0, 0), "none", "none", configured)
+        elif o.window:
+            out[w.name] = WallUse(
+                _size(o.resolution) or tuple(w.resolution), "window", str(w.stereo), configured
+            )
+        else:
+            size = _size(o.resolution or HEADLESS_RESOLUTION) or (0, 0)
+            eyes = "one eye (mono) as PNG" if str(w.stereo) == "mono" else "both eyes as PNG"
+            out[w.name] = WallUse(size, "offscreen", eyes, configured)
+    return out
+
+
 def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = None) -> Plan:
     """Each child's command line; ``server`` is the tracking server's address where one is used.
 

@@ -14,32 +14,85 @@ track`` replaying the log when the configuration takes tracking from a server), 
 
 On a terminal it shows progress; it stops at the end of the log (or ``--frames`` /
 ``--duration``) or on Ctrl-C, and leaves no child behind. A child that crashes is reported
-with its name and exit status, and is restarted (``--on-crash restart``) or ends the run with an
-error (``--on-crash stop``, the default).
+with its name, exit status and the reason from its log (its ``error:`` line), and is restarted
+(``--on-crash restart``) or ends the run with an error (``--on-crash stop``, the default).
+
+Outputs come only from this run: ``--out`` must be empty (or not exist) unless ``--overwrite``
+is given, which first removes every output a previous run left there (:data:`RUN_OUTPUTS`;
+other files stay). The run holds ``OUT/.lock`` (``flock``) while it runs, so a second ``cave
+run`` into the same folder exits with status 2 instead of mixing its outputs in. A report that
+cannot be written ends the run with status 1 and its reason (docs/outputs.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import logging
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import IO
 
-from cave.config import default_config_path, dump_config, load_config, load_config_or_report
+from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
 from cave.tracklog import read_header
 from cluster.sockets import free_port
-from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config
-from tools.supervise import Supervisor
+from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config, walls_used
+from tools.supervise import Supervisor, exit_line
 
 log = logging.getLogger("cave.run")
+#: what a run writes into --out (and --overwrite removes first)
+RUN_OUTPUTS = ("frames", "preview", "logs", "stats.json", "preview.gif", "latency.png", "omega.png",
+               "run_config.yaml")  # fmt: skip
+LOCK_NAME = ".lock"
+
+
+def claim_out(out: Path, overwrite: bool) -> IO[str] | str:
+    """The locked ``OUT/.lock`` of this run, with ``out`` ready for it; or an error text.
+
+    ``out`` is created if needed. A folder another run holds is refused; so is a non-empty one
+    unless ``overwrite``, which removes a previous run's outputs (:data:`RUN_OUTPUTS`) first.
+    """
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        return f"--out {out} is a file, not a folder"
+    except OSError as exc:
+        return f"cannot create --out {out}: {exc.strerror or exc}"
+    try:
+        lock = (out / LOCK_NAME).open("a", encoding="utf-8")  # noqa: SIM115 (held for the run)
+    except OSError as exc:
+        return f"cannot write into --out {out}: {exc.strerror or exc}"
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        return f"another cave run is writing into {out}; wait for it to end or choose another --out"
+    try:
+        left = sorted(p.name for p in out.iterdir() if p.name != LOCK_NAME)
+        if left and not overwrite:
+            shown = ", ".join(left[:3]) + (", ..." if len(left) > 3 else "")
+            lock.close()
+            return (f"--out {out} is not empty ({shown}); give --overwrite to replace a previous run's "
+                    "outputs, or choose another --out")  # fmt: skip
+        for name in RUN_OUTPUTS:
+            p = out / name
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            elif p.exists() or p.is_symlink():
+                p.unlink()
+    except OSError as exc:
+        lock.close()
+        return f"cannot clear --out {out}: {exc}"
+    return lock
 
 
 def parse_args(argv):
@@ -56,7 +109,10 @@ def parse_args(argv):
     stop.add_argument("--frames", type=int, help="stop after this many frames")
     stop.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
-    p.add_argument("--out", default="out", help="folder for images, stats and logs (default: ./out)")
+    p.add_argument("--out", default="out",
+                   help="folder for images, stats and logs; must be empty (default: ./out)")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the outputs of a previous run in --out (they are removed first)")  # fmt: skip
     p.add_argument("--every", type=int, default=10, help="write the images of every K-th frame")
     p.add_argument(
         "--resolution",
@@ -105,7 +161,7 @@ def wait_for_endpoints(master, where: Path, timeout: float = 60.0) -> tuple[str,
             rc = master.proc.wait(0.05)
         except subprocess.TimeoutExpired:
             continue
-        return f"master exited with status {rc} before binding its sockets (log: {master.plan.log_path})"
+        return exit_line("master", rc, master.plan.log_path, when=" before binding its sockets")
     return f"master did not bind its sockets within {timeout:.0f} s (log: {master.plan.log_path})"
 
 
@@ -121,6 +177,15 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --window needs a display (DISPLAY is not set); use --headless", file=sys.stderr)
         return 2
     o = options(a)
+    lock = claim_out(o.out, a.overwrite)
+    if isinstance(lock, str):
+        print(f"error: {lock}", file=sys.stderr)
+        return 2
+    with lock:  # held until the report is written
+        return _run(a, o, config)
+
+
+def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
     (o.out / "logs").mkdir(parents=True, exist_ok=True)
     run = run_config(config, o)
     path = o.out / "run_config.yaml"
@@ -139,11 +204,12 @@ def main(argv: list[str] | None = None) -> int:
     previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
     def interrupt(*_):
-        supervisor.stop_requested = True
+        supervisor.interrupt()
 
     for s in previous:
         signal.signal(s, interrupt)
     log.info("cave run: %d walls from %s into %s", len(config.walls), run.tracking.log, o.out)
+
     def master_up(master) -> str | None:
         """Wait for the master's bound addresses, then write them where the walls read them."""
         found = wait_for_endpoints(master, endpoints_path(o))
@@ -159,22 +225,27 @@ def main(argv: list[str] | None = None) -> int:
         supervisor.stop_all()
         for s, h in previous.items():
             signal.signal(s, h)
-    interrupted = supervisor.stop_requested and not supervisor.failed
+    interrupted = supervisor.interrupted and not supervisor.failed
+    from PIL import UnidentifiedImageError
+
     from tools.report import write_report
 
+    report_error = None
     try:
-        summary = write_report(o.out, config, run.tracking.log)
-    except Exception as exc:  # a report that cannot be made must not hide the run's outcome
-        log.error("could not write the report: %s", exc)
+        summary = write_report(o.out, config, run.tracking.log, walls_used(run, o))
+    except (CaveError, OSError, ValueError, UnidentifiedImageError) as exc:
+        report_error = f"could not write the report into {o.out}: {exc}"
         summary = None
     if summary:
         print(summary)
     for line in supervisor.failed:
         print(f"error: {line}", file=sys.stderr)
+    if report_error:
+        print(f"error: {report_error}", file=sys.stderr)
     if interrupted:
         print("cave run: interrupted; every child stopped", file=sys.stderr)
         return 130
-    return status
+    return status or (1 if report_error else 0)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,11 @@ said where it is, the walls (and a tracking server) start.
 child crashes (``on_crash="stop"``: the run ends with an error naming it; ``"restart"``: it is
 started again, at most ``MAX_RESTARTS`` times) or a stop is requested (Ctrl-C). It never leaves a
 child behind: every child runs in its own session and is terminated, then killed.
+
+A child that exits with an error is reported with its reason, the ``error:`` line of its log
+(:func:`failure_reason`). When one child fails, the others get ``FAIL_GRACE_S`` seconds to end
+by themselves (the master's BYE), so that every child failing for the same cause (three
+quad-buffer walls without a stereo visual) is reported, not only the first.
 """
 
 from __future__ import annotations
@@ -19,12 +24,51 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from master.stats import count_frames
 from tools.launch import ChildPlan, Plan
 
 log = logging.getLogger("cave.run")
 MAX_RESTARTS = 5
+#: after a failure, how long the other children may take to end by themselves (seconds)
+FAIL_GRACE_S = 5.0
+#: at the end of a clean run, how long the walls may take to leave on the master's BYE (seconds)
+CLEAN_EXIT_S = 20.0
+#: how much of a log's end :func:`failure_reason` reads (bytes), and the longest reason (chars)
+LOG_TAIL_BYTES = 65536
+REASON_CHARS = 300
+LEVELS = (" ERROR: ", " CRITICAL: ")
+
+
+def failure_reason(log_path: Path) -> str | None:
+    """Why a child ended, from its log: its last ``error:`` line, else its last ERROR/CRITICAL
+    logging line, else its last non-empty line (a traceback's exception); None for an empty or
+    missing log."""
+    try:
+        with log_path.open("rb") as f:
+            f.seek(max(0, f.seek(0, os.SEEK_END) - LOG_TAIL_BYTES))
+            text = f.read().decode("utf-8", errors="replace")
+    except OSError:
+        return None
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if not lines:
+        return None
+    found = next((line for line in reversed(lines) if line.startswith("error:")), None)
+    if found is None:
+        logged = next((line for line in reversed(lines) if any(lv in line for lv in LEVELS)), None)
+        if logged is not None:
+            level = next(lv for lv in LEVELS if lv in logged)
+            found = logged.split(level, 1)[1]
+    reason = found if found is not None else lines[-1]
+    reason = reason.removeprefix("error:").strip()
+    return reason if len(reason) <= REASON_CHARS else reason[: REASON_CHARS - 3] + "..."
+
+
+def exit_line(name: str, rc: int, log_path: Path, when: str = "") -> str:
+    """``NAME exited with status RC[WHEN]: REASON (log: PATH)``; the reason only for an error exit."""
+    reason = failure_reason(log_path) if rc > 0 else None
+    return f"{name} exited with status {rc}{when}{': ' + reason if reason else ''} (log: {log_path})"
 
 
 @dataclass
@@ -64,6 +108,10 @@ class Supervisor:
         self.stats_path = stats_path
         self.failed: list[str] = []
         self.stop_requested = False
+        self.interrupted = False  # Ctrl-C / SIGTERM: stop at once, report nothing as failed
+
+    def interrupt(self) -> None:
+        self.interrupted = self.stop_requested = True
 
     def run(self, master_up: Callable[[Child], str | None] = lambda _: None) -> int:
         """0 when the master ended cleanly and no child failed, else 1.
@@ -103,9 +151,7 @@ class Supervisor:
         if self.stop_requested:
             self.master.stop()
         elif self.master.proc.returncode != 0:
-            self.failed.append(
-                f"master exited with status {self.master.proc.returncode} (log: {self.master.plan.log_path})"
-            )
+            self.failed.append(exit_line("master", self.master.proc.returncode, self.master.plan.log_path))
         self._finish_children()
         return 0 if not self.failed else 1
 
@@ -115,31 +161,41 @@ class Supervisor:
             if rc is None or rc == 0:
                 continue
             if self.on_crash == "restart" and child.restarts < MAX_RESTARTS:
-                log.warning("%s exited with status %d; restarting it", child.name, rc)
+                reason = failure_reason(child.plan.log_path) if rc > 0 else None
+                log.warning("%s exited with status %d%s; restarting it", child.name, rc,
+                            f" ({reason})" if reason else "")  # fmt: skip
                 child.restarts += 1
                 child.start(env)
             else:
-                self.failed.append(f"{child.name} exited with status {rc} (log: {child.plan.log_path})")
+                self._report(child, rc)
                 self.stop_requested = True
 
+    def _report(self, child: Child, rc: int) -> None:
+        if not any(f.startswith(child.name + " ") for f in self.failed):
+            self.failed.append(exit_line(child.name, rc, child.plan.log_path))
+
     def _finish_children(self) -> None:
-        for child in self.children:  # walls leave on the master's BYE; give them time, then insist
+        """Let the walls leave on the master's BYE (after a failure: briefly), then insist.
+
+        Every child that ended by itself with an error is reported; one this run terminated
+        is not.
+        """
+        failing = bool(self.failed) and not self.interrupted
+        deadline = time.monotonic() + (FAIL_GRACE_S if failing else CLEAN_EXIT_S)
+        for child in self.children:
             if child.name == "tracking server":
                 child.stop()  # it would replay to the end of the log; nobody listens any more
                 continue
-            if child.proc is not None and not self.stop_requested:
+            if child.proc is not None and not self.interrupted:
                 try:
-                    child.proc.wait(20)
+                    child.proc.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
-                    log.warning("%s did not stop by itself; terminating it", child.name)
+                    if not failing:
+                        log.warning("%s did not stop by itself; terminating it", child.name)
+            rc = child.poll()  # before this run stops it: its own exit status
             child.stop()
-            rc = child.poll()
-            if (
-                rc not in (0, None)
-                and not self.stop_requested
-                and not any(child.name in f for f in self.failed)
-            ):
-                self.failed.append(f"{child.name} exited with status {rc} (log: {child.plan.log_path})")
+            if rc not in (0, None) and not self.interrupted:
+                self._report(child, rc)
 
     def progress(self, elapsed: float, tty: bool) -> None:
         frames = count_frames(self.stats_path)
