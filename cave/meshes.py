@@ -111,9 +111,11 @@ def load_mesh(spec: str) -> Mesh:
     """A built-in (``builtin:torus``, ``builtin:sphere``, ``builtin:cube``) or a mesh file.
 
     Files are read with trimesh without merging vertices (``process=False``), so vertex counts
-    are those of the file; scenes with several geometries are concatenated. File meshes are
-    moved so that their bounding-box centre is the object origin: an object's ``position`` in
-    walls.yaml is where its centre goes (the built-ins are centred already).
+    are those of the file; scenes with several geometries are concatenated. STL is the
+    exception: it stores every triangle with its own three vertices, so it is *welded* (equal
+    positions merged, trimesh's ``merge_vertices``) and its triangles get neighbours. File
+    meshes are moved so that their bounding-box centre is the object origin: an object's
+    ``position`` in walls.yaml is where its centre goes (the built-ins are centred already).
     """
     if spec.startswith("builtin:"):
         makers: dict[str, Callable[[], Mesh]] = {
@@ -128,15 +130,92 @@ def load_mesh(spec: str) -> Mesh:
     path = Path(spec)
     if not path.is_file():
         raise MeshError(f"mesh file {spec!r} does not exist")
+    stl = path.suffix.lower() == ".stl"
+    if stl:
+        _check_stl(path)
     try:
         loaded = trimesh.load(str(path), process=False, force="mesh")
+        if stl and len(getattr(loaded, "faces", ())):
+            loaded.merge_vertices()
+    except ImportError as exc:  # a reader's optional dependency: the file is not what it claims
+        raise MeshError(f"mesh file {spec!r} could not be read as {path.suffix or 'a mesh'} "
+                        f"(trimesh's reader needs {exc.name or exc}; is it a mesh file?)") from None  # fmt: skip
     except Exception as exc:  # trimesh raises many types for broken files
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise MeshError(f"mesh file {spec!r} could not be read: {first}") from None
     faces = getattr(loaded, "faces", None)
     if faces is None or len(faces) == 0:
-        raise MeshError(f"mesh file {spec!r} holds no triangles")
+        raise MeshError(f"mesh file {spec!r} holds no triangles (is it a mesh file?)")
     vertices = np.asarray(getattr(loaded, "vertices", ()), dtype=np.float64)
     if len(vertices) and np.isfinite(vertices).all():
         vertices = vertices - 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     return make_mesh(vertices, faces, path.name)
+
+
+def _check_stl(path: Path) -> None:
+    """Refuse a file that is neither binary STL (84-byte header, 50 bytes per triangle) nor ASCII
+    STL (``solid`` …, plain text) before trimesh guesses at it."""
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        head = f.read(84)
+        if size >= 84 and size == 84 + 50 * int.from_bytes(head[80:84], "little"):
+            return  # binary STL: the triangle count fits the file size
+        text = head + f.read(4096)
+    try:
+        ascii_text = text.decode("ascii")
+    except UnicodeDecodeError:
+        ascii_text = ""
+    if not ascii_text.lstrip().lower().startswith("solid"):
+        raise MeshError(
+            f"mesh file {str(path)!r} is not STL: not binary STL (its {size} bytes are not 84 + 50 "
+            "per triangle) and not ASCII STL (it does not begin with 'solid')"
+        )
+
+
+@dataclass(frozen=True)
+class MeshReport:
+    """What ``cave check`` says about a mesh: its size and the edges that stop neighbour rings.
+
+    ``extent``: bounding-box size in the mesh's own units (times the object's ``scale``: metres).
+    ``boundary_edges``: edges of one triangle only (open seams, holes); ``nonmanifold_edges``:
+    edges of three or more; ``isolated_faces``: triangles that share no edge with another (a
+    triangle soup: they get no neighbour faces, so no emphasis).
+    """
+
+    vertices: int
+    faces: int
+    extent: tuple[float, float, float]
+    boundary_edges: int
+    nonmanifold_edges: int
+    isolated_faces: int
+
+    def warnings(self) -> list[str]:
+        """One line per problem that stops the neighbour rings (empty for a closed manifold)."""
+        out = []
+        if self.isolated_faces:
+            out.append(f"{self.isolated_faces} of {self.faces} triangles share no edge with another "
+                       "(unconnected: they get no neighbour faces and no emphasis)")  # fmt: skip
+        if self.boundary_edges:
+            out.append(f"{self.boundary_edges} boundary edges (open seams or holes: neighbour rings stop there)")
+        if self.nonmanifold_edges:
+            out.append(f"{self.nonmanifold_edges} non-manifold edges (shared by 3 or more triangles)")
+        return out
+
+
+def inspect_mesh(mesh: Mesh) -> MeshReport:
+    """Edge counts by how many triangles share each edge (vertex indices, as the renderer sees them)."""
+    f = mesh.faces
+    edges = np.sort(np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2), axis=1)
+    keys = edges[:, 0] * (len(mesh.vertices) + 1) + edges[:, 1]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    per_face = counts[inverse].reshape(-1, 3)
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    extent = tuple(float(v) for v in hi - lo)
+    return MeshReport(
+        vertices=len(mesh.vertices),
+        faces=len(f),
+        extent=(extent[0], extent[1], extent[2]),
+        boundary_edges=int((counts == 1).sum()),
+        nonmanifold_edges=int((counts > 2).sum()),
+        isolated_faces=int((per_face == 1).all(axis=1).sum()),
+    )

@@ -1,4 +1,11 @@
-"""``cave check``: validate a walls.yaml and print what it describes.
+"""``cave check``: validate a walls.yaml, load its meshes and print what it describes.
+
+Errors (one ``error:`` line each, naming the key or object and the file) go to stderr and the
+exit status is 2; the summary (walls, seams, objects with their size in metres and mesh
+warnings) goes to stdout. Mesh warnings are the problems that stop the neighbour rings of the
+emphasised highlight: unconnected triangles, boundary edges (open seams), non-manifold edges.
+``--gl`` also creates a headless OpenGL context and names its renderer (GPU or llvmpipe);
+without GL it says so and still passes.
 
 ``cave check --dump`` prints instead the whole configuration as YAML: every key with the value
 it takes (defaults filled in, paths absolute), the text :func:`cave.config.dump_config` writes.
@@ -6,12 +13,14 @@ it takes (defaults filled in, paths absolute), the text :func:`cave.config.dump_
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from cave import options
 from cave.config import Config, default_config_path, dump_config, load_config_or_report
+from cave.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
 from cave.screens import find_seams
 
 
@@ -19,8 +28,46 @@ def _vec(v) -> str:
     return "(" + ", ".join(f"{x:+.2f}" for x in np.asarray(v, float) + 0.0) + ")"
 
 
-def summary(config: Config) -> str:
-    """A human-readable table of the walls, the seams between them and the warnings."""
+@dataclass
+class MeshCheck:
+    """Every object's mesh loaded: its report, or the error that stopped it."""
+
+    reports: dict[str, MeshReport] = field(default_factory=dict)
+    errors: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def check_meshes(config: Config) -> MeshCheck:
+    """Load each object's mesh as the walls will, and inspect the edges the neighbour rings use."""
+    out = MeshCheck()
+    for i, o in enumerate(config.scene.objects):
+        where = f"{config.path}: scene.objects[{i}] {o.name!r}"
+        try:
+            report = inspect_mesh(load_mesh(o.mesh))
+        except MeshError as exc:
+            out.errors.append(f"{where}: {exc}")
+            continue
+        out.reports[o.name] = report
+        out.warnings += [f"scene.objects[{i}] {o.name!r} ({o.mesh}): {w}" for w in report.warnings()]
+    return out
+
+
+def gl_renderer() -> str:
+    """The GL renderer a wall on this host would get (headless EGL), or why there is none."""
+    try:
+        from wall_node.gl import standalone_context
+
+        ctx = standalone_context()
+    except Exception as exc:  # noqa: BLE001 - no GL at all is an answer, not a failure of check
+        return f"none ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+    try:
+        return f"{ctx.info['GL_RENDERER']} (OpenGL {ctx.info['GL_VERSION']})"
+    finally:
+        ctx.release()
+
+
+def summary(config: Config, meshes: MeshCheck | None = None) -> str:
+    """A human-readable table of the walls, the seams between them, the objects and the warnings."""
     lines = [
         f"{config.path}: {len(config.walls)} walls, {len(config.scene.objects)} objects, "
         f"{len(config.scene.lights)} lights, tracking from {config.tracking.source}"
@@ -44,6 +91,15 @@ def summary(config: Config) -> str:
             f"  {s.wall_a}.{s.edge_a} = {s.wall_b}.{s.edge_b}: {s.length:.2f} m, "
             f"{s.angle_deg:.1f} deg between normals"
         )
+    if meshes is not None and meshes.reports:
+        lines += ["", f"{'object':<12} {'size (m)':>20} {'triangles':>10} {'boundary':>9} {'non-manifold':>13}  mesh"]
+        for o in config.scene.objects:
+            r = meshes.reports.get(o.name)
+            if r is None:
+                continue
+            size = "x".join(f"{v * o.scale:.3g}" for v in r.extent)
+            lines.append(f"{o.name:<12} {size:>20} {r.faces:>10} {r.boundary_edges:>9} "
+                         f"{r.nonmanifold_edges:>13}  {o.mesh}")  # fmt: skip
     h = config.highlight
     dark = "auto (paper's Table 2)" if h.darkening is None else f"{h.darkening:.3f}"
     lines += [
@@ -51,12 +107,13 @@ def summary(config: Config) -> str:
         f"highlight: threshold {h.threshold_omega:.4f} rad/s, step {h.switch_step:g} s, "
         f"darkening {dark}, {h.neighbour_rings} neighbour ring(s)",
     ]
-    lines += ["", f"warnings: {len(config.warnings)}"] + [f"  {w}" for w in config.warnings]
+    warnings = list(config.warnings) + (meshes.warnings if meshes is not None else [])
+    lines += ["", f"warnings: {len(warnings)}"] + [f"  {w}" for w in warnings]
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="cave check", description="Validate a walls.yaml and summarise it.")
+    parser = options.parser("cave check", "Validate a walls.yaml, load its meshes and summarise it.")
     parser.add_argument(
         "config",
         nargs="?",
@@ -66,12 +123,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--dump", action="store_true", help="print every key with its value (defaults filled in) as YAML"
     )
+    parser.add_argument(
+        "--gl", action="store_true", help="also create a headless OpenGL context and name its renderer"
+    )
     args = parser.parse_args(argv)
-    config = load_config_or_report(args.config, sys.stdout)
+    config = load_config_or_report(args.config, sys.stderr)
     if config is None:
         return 2
     if args.dump:
         sys.stdout.write(dump_config(config))
-    else:
-        print(summary(config))
+        return 0
+    meshes = check_meshes(config)
+    for line in meshes.errors:
+        print(f"error: {line}", file=sys.stderr)
+    if meshes.errors:
+        return 2
+    print(summary(config, meshes))
+    if args.gl:
+        print(f"\nGL renderer: {gl_renderer()}")
     return 0

@@ -161,6 +161,7 @@ def _read_value(r: Reader, m: dict, path: str, f: dataclasses.Field, hint: Any, 
         sub = _child(path, key)
         if _required(hint) and key not in m:
             r.error(sub, "missing value")
+            r.mute(sub)  # one line for the section, not one more per key inside it
         return read_section(r, m, key, sub, hint, base)
     raise TypeError(f"{f.name}: no reader for {hint!r}; register one with @_reads")
 

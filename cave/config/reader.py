@@ -2,10 +2,17 @@
 
 Each method reads one key of a mapping and returns a usable placeholder (``nan``, ``0``,
 ``""``) after recording ``"<path>.<key>: <problem>"``, so one pass reports every problem.
+
+One mistake gives one error line. An unknown key close to an allowed one is reported with
+"did you mean …" (:func:`difflib.get_close_matches`), and the key it stands for is then taken
+as *given under the wrong name*: its own "missing value", and the missing values of every key
+below it (a misspelt section), are not reported again. Likewise a missing section is reported
+once, not once per key inside it (see :meth:`Reader.muted`).
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 from typing import Any
 
@@ -19,9 +26,20 @@ class Reader:
     def __init__(self) -> None:
         self.errors: list[str] = []
         self.warnings: list[str] = []
+        #: paths whose "missing value" errors (theirs and below) follow from an error already made
+        self._muted: set[str] = set()
 
     def error(self, path: str, message: str) -> None:
+        if message.startswith("missing value") and self.muted(path):
+            return
         self.errors.append(f"{path}: {message}")
+
+    def mute(self, path: str) -> None:
+        """Report no more "missing value" at ``path`` or below it (the cause is reported)."""
+        self._muted.add(path)
+
+    def muted(self, path: str) -> bool:
+        return any(path == m or path.startswith((m + ".", m + "[")) for m in self._muted)
 
     def section(self, parent: Any, key: str, path: str, allowed: tuple[str, ...]) -> dict:
         value = parent.get(key, {}) if isinstance(parent, dict) else {}
@@ -35,8 +53,23 @@ class Reader:
             return {}
         for key in value:
             if key not in allowed:
-                self.error(f"{path}.{key}", f"unknown key (allowed: {', '.join(allowed)})")
+                self.unknown(value, str(key), path, allowed)
         return value
+
+    def unknown(self, m: dict, key: str, path: str, allowed: tuple[str, ...]) -> None:
+        """``key`` is not allowed here: one error, with the allowed key it most resembles."""
+        absent = [k for k in allowed if k not in m]
+        close = difflib.get_close_matches(key, absent, n=1, cutoff=0.6) or difflib.get_close_matches(
+            key, allowed, n=1, cutoff=0.6
+        )
+        where = f"{path}.{key}"
+        if close:
+            self.error(where, f"unknown key; did you mean {close[0]!r}? (allowed: {', '.join(allowed)})")
+            self.mute(f"{path}.{close[0]}")
+            if path == "config":  # the top's sections are named by their key alone (walls[0])
+                self.mute(close[0])
+        else:
+            self.error(where, f"unknown key (allowed: {', '.join(allowed)})")
 
     def _fetch(self, m: dict, key: str, path: str, default: Any) -> Any:
         if key in m and m[key] is not None:
@@ -95,7 +128,9 @@ class Reader:
             self.error(where, f"expected a string, got {show(value)}")
             return ""
         if choices and value not in choices:
-            self.error(where, f"expected one of {', '.join(choices)}, got {value!r}")
+            close = difflib.get_close_matches(value, choices, n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            self.error(where, f"expected one of {', '.join(choices)}, got {value!r}{hint}")
         return value
 
     def vector(

@@ -180,7 +180,9 @@ def test_check_command_ok_and_broken(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(d))
     assert check_main([str(bad)]) == 2
-    lines = capsys.readouterr().out.strip().splitlines()
+    captured = capsys.readouterr()
+    assert captured.out == ""  # errors go to stderr, only the summary to stdout
+    lines = captured.err.strip().splitlines()
     assert len(lines) == 2 and all(line.startswith("error: ") for line in lines)
     assert any("walls[0].stereo" in line for line in lines)
 
