@@ -8,10 +8,10 @@ grab state then evolve over the log up to T, as in a run).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from cave import options
 from cave.config import default_config_path, load_config_or_report
 from cave.errors import CaveError
 from cave.samples import SampleError, make_sample
@@ -19,16 +19,14 @@ from cave.tracklog import iter_log
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(
-        prog="cave render", description="Render one frame of every wall to PNG files."
-    )
+    p = options.parser("cave render", "Render one frame of every wall to PNG files.")
     p.add_argument("--config", default=str(default_config_path()), help="walls.yaml")
     p.add_argument("--head", help="head pose x,y,z[,qx,qy,qz,qw] in the CAVE frame (m; quaternion x y z w)")
-    p.add_argument("--log", help="tracking log to take the head and wand from")
-    p.add_argument("--time", type=float, default=0.0, help="seconds into --log")
-    p.add_argument("--out", required=True, help="folder for the images")
-    p.add_argument("--resolution", help="override every wall's resolution, WxH")
-    p.add_argument("--msaa", type=int, help="override render.msaa")
+    p.add_argument("--log", type=options.input_file, help="tracking log to take the head and wand from")
+    p.add_argument("--time", type=options.nonnegative_float, default=0.0, help="seconds into --log")
+    p.add_argument("--out", type=options.output_folder, required=True, help="folder for the images")
+    p.add_argument("--resolution", type=options.size, help="override every wall's resolution, WxH")
+    p.add_argument("--msaa", type=int, choices=(0, 1, 2, 4, 8, 16), help="override render.msaa")
     return p.parse_args(argv)
 
 
@@ -75,10 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                 composer.update(s)  # grab and eye-switch state evolve as in a run
         else:
             composer.update(head_sample(a.head))
-        size = None
-        if a.resolution:
-            w, h = (int(v) for v in a.resolution.lower().split("x"))
-            size = (w, h)
+        size = a.resolution  # (w, h) or None
         items = load_scene(config)
         ctx = standalone_context()
     except (CaveError, OSError) as exc:
