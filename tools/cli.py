@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),
     "wall": ("wall_node.main", "one wall node: frustum, highlight classification, stereo output"),
     "keys": ("tools.keys", "generate CURVE key pairs for the master and every wall"),
+    "reference": ("tools.reference", "print the walls.yaml reference (every key) as Markdown; --check FILE"),
     "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render); they print tables"),
     "render": (
         "tools.render",
