@@ -17,6 +17,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "track": ("tracking.server", "tracking server: read a tracker, publish (ZeroMQ) and record its samples"),
     "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),
     "wall": ("wall_node.main", "one wall node: frustum, highlight classification, stereo output"),
+    "launch": ("tools.remote", "start, stop, restart or show the master, tracking server and walls on their hosts (SSH)"),
     "keys": ("tools.keys", "generate CURVE key pairs for the master and every wall"),
     "reference": ("tools.reference", "print the walls.yaml reference (every key) as Markdown; --check FILE"),
     "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render); they print tables"),

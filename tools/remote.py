@@ -1,0 +1,601 @@
+"""``cave launch``: start, stop, restart and watch every node of a CAVE over SSH.
+
+The nodes are the master, the tracking server (only when ``tracking.source`` is ``server``) and
+one wall node per ``walls[]`` entry, each on its host: ``walls[].host`` for a wall; for the
+master the host of ``cluster.master`` and for the tracking server the host of
+``tracking.server`` (the addresses the other nodes connect to), or ``--master-host`` /
+``--tracker-host`` where those addresses name no host (``tcp://*:5550``).
+
+SSH is the system's OpenSSH client (``ssh`` as a subprocess) with ``BatchMode=yes``: the
+operator's keys, agent and ``~/.ssh/config`` (or ``-F FILE``) are used as they are and no
+password is ever asked for. Every node runs ``CAVE master|wall NAME|track --config PATH`` where
+``CAVE`` is ``--remote-cave`` (default ``cave``) or ``--python PY`` (``PY -m tools.cli``) and
+``PATH`` is ``--remote-config``: the same walls.yaml path on every host.
+
+Parts, so that the plan can be tested without SSH:
+
+* :func:`plan` (pure): config + options -> one :class:`NodePlan` (name, host, remote argv) per node;
+* :func:`start_script` / :func:`stop_script` / :func:`status_script` (pure): the POSIX ``sh``
+  text run on the node's host. The start script runs the node in the background, writes its pid
+  to ``<remote-dir>/<node>.pid``, forwards a hang-up of the SSH session (the launcher died) to
+  the node as SIGTERM and reports with ``cave-launch: EVENT VALUE`` lines (:func:`parse_marker`);
+* :func:`ssh_argv` (pure): the ``ssh`` command line;
+* :class:`Session`: the runner. One ``ssh -tt`` per node; each line it prints goes to the
+  console as ``NAME | line`` and to ``<out>/NAME.log``; a node that ends is reported with its
+  exit status and its last error line (:func:`error_line`) and, with ``--restart``, started
+  again (back-off 1 s doubling to 30 s, at most ``--max-restarts`` times). The session ends when
+  the master ends (the other nodes are then stopped) or on Ctrl-C / SIGTERM (every node stopped).
+
+Times are seconds (``time.monotonic()``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+import re
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import IO
+
+from cave.config import Config, default_config_path, load_config_or_report
+from cave.errors import CaveError
+
+log = logging.getLogger("cave.launch")
+
+MARK = "cave-launch:"
+#: exit status of a start script that found its node already running
+ALREADY_RUNNING = 75
+#: the ssh client's own failure status (connection, authentication, host key)
+SSH_FAILED = 255
+STOP_GRACE_S = 10.0
+RESTART_BACKOFF_S = (1.0, 30.0)  # first wait, longest wait
+WILDCARD_HOSTS = ("*", "0.0.0.0", "::", "[::]", "")
+SSH_OPTIONS = ("BatchMode=yes", "LogLevel=ERROR", "ConnectTimeout=10", "ServerAliveInterval=5",
+               "ServerAliveCountMax=3")  # fmt: skip
+_ERROR_RX = re.compile(r"\b(error|ERROR|CRITICAL|FATAL|Traceback)\b|^\w*(Error|Exception)\b|denied|refused|not found")
+
+
+class LaunchError(CaveError, ValueError):
+    """A ``cave launch`` request that cannot be planned (bad host, option or node name)."""
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """What the command line says about the nodes (see :func:`parse_args`)."""
+
+    remote_config: str  # the walls.yaml path on every host
+    remote_cave: tuple[str, ...] = ("cave",)  # the command that runs ``cave`` on the hosts
+    master_host: str | None = None
+    tracker_host: str | None = None
+    master_args: tuple[str, ...] = ()
+    wall_args: tuple[str, ...] = ()
+    track_args: tuple[str, ...] = ()
+    remote_dir: str = ".cave-launch"  # pid files on each host; relative = in the login's home
+
+
+@dataclass(frozen=True)
+class NodePlan:
+    name: str  # "master", "track" or the wall's name: the console prefix and the log's name
+    kind: str  # "master" | "track" | "wall"
+    host: str  # an ssh destination (alias, host name, user@host)
+    argv: tuple[str, ...]  # the remote command line, the ``cave`` command included
+
+
+def host_of(address: str, what: str) -> str:
+    """The host of a ZeroMQ ``tcp://HOST:PORT`` address; ``what`` names the key in errors."""
+    m = re.fullmatch(r"tcp://(\[[^\]]*\]|[^:/]*):(\d+|\*)", address.strip())
+    if m is None:
+        raise LaunchError(f"{what} {address!r} is not tcp://HOST:PORT; name the host with the option")
+    host = m.group(1)
+    if host in WILDCARD_HOSTS:
+        raise LaunchError(f"{what} {address!r} names no host (it binds every interface); name the host with the option")
+    return host.strip("[]")
+
+
+def check_host(host: str, what: str) -> str:
+    """A usable ssh destination: not empty, no spaces, not an option (``-oProxyCommand=...``)."""
+    if not host or host.startswith("-") or any(c.isspace() for c in host):
+        raise LaunchError(f"{what}: {host!r} is not a host name an ssh destination can be")
+    return host
+
+
+def plan(config: Config, o: LaunchOptions, only: Sequence[str] = ()) -> tuple[NodePlan, ...]:
+    """Every node of ``config`` (or the ``only`` ones), in start order: tracking, master, walls."""
+    rc = ("--config", o.remote_config)
+    nodes: list[NodePlan] = []
+    if config.tracking.source == "server":
+        if not any(a == "--source" or a.startswith("--source=") for a in o.track_args):
+            raise LaunchError("tracking.source is server: name the tracker for cave track with --track-args, "
+                              "e.g. --track-args='--source fastrak --port /dev/ttyUSB0'")  # fmt: skip
+        host = o.tracker_host or host_of(config.tracking.server, "tracking.server (--tracker-host)")
+        argv = (*o.remote_cave, "track", *rc, "--publish", config.tracking.server, *o.track_args)
+        nodes.append(NodePlan("track", "track", check_host(host, "--tracker-host"), argv))
+    host = o.master_host or host_of(config.cluster.master, "cluster.master (--master-host)")
+    nodes.append(NodePlan("master", "master", check_host(host, "--master-host"),
+                          (*o.remote_cave, "master", *rc, *o.master_args)))  # fmt: skip
+    for k, wall in enumerate(config.walls):
+        if wall.name in ("master", "track"):
+            raise LaunchError(f"walls[{k}].name {wall.name!r}: cave launch names its master and tracking "
+                              "server so; rename the wall")  # fmt: skip
+        nodes.append(NodePlan(wall.name, "wall", check_host(wall.host, f"walls[{k}].host"),
+                              (*o.remote_cave, "wall", wall.name, *rc, *o.wall_args)))  # fmt: skip
+    stems = [file_stem(n) for n in nodes]
+    for stem in stems:
+        if stems.count(stem) > 1:
+            raise LaunchError(f"walls: two wall names give the same file name {stem!r}; rename one")
+    if only:
+        names = [n.name for n in nodes]
+        unknown = [x for x in only if x not in names]
+        if unknown:
+            raise LaunchError(f"no node named {', '.join(map(repr, unknown))} (nodes: {', '.join(names)})")
+        nodes = [n for n in nodes if n.name in only]
+    return tuple(nodes)
+
+
+def file_stem(node: NodePlan) -> str:
+    """The node's file name stem: ``master``, ``track``, ``wall-NAME`` (unsafe characters as ``_``)."""
+    return node.kind if node.kind != "wall" else "wall-" + re.sub(r"[^A-Za-z0-9_.-]", "_", node.name)
+
+
+def _files(node: NodePlan, remote_dir: str) -> tuple[str, str]:
+    base = f"{shlex.quote(remote_dir)}/{file_stem(node)}"
+    return f"{base}.pid", f"{base}.stop"
+
+
+def start_script(node: NodePlan, remote_dir: str) -> str:
+    """The ``sh`` text that runs ``node`` on its host until it ends; exits with its status."""
+    pid, stop = _files(node, remote_dir)
+    cmd = " ".join(shlex.quote(a) for a in node.argv)
+    return "\n".join([
+        f"mkdir -p {shlex.quote(remote_dir)} || exit 70",
+        f'if [ -f {pid} ] && kill -0 "$(cat {pid})" 2>/dev/null; then',
+        f'  echo "{MARK} already-running $(cat {pid})"; exit {ALREADY_RUNNING}',
+        "fi",
+        f"rm -f {stop}",
+        f"env PYTHONUNBUFFERED=1 {cmd} </dev/null 2>&1 &",
+        "pid=$!",
+        "trap 'kill -TERM $pid 2>/dev/null' HUP TERM INT",
+        f"echo $pid > {pid}",
+        f'echo "{MARK} started $pid $(hostname)"',
+        "wait $pid; rc=$?",
+        "while kill -0 $pid 2>/dev/null; do wait $pid; rc=$?; done",
+        f'[ "$(cat {pid} 2>/dev/null)" = "$pid" ] && rm -f {pid}',
+        f'if [ -f {stop} ]; then rm -f {stop}; echo "{MARK} stopped-on-request"; fi',
+        f'echo "{MARK} exit $rc"',
+        "exit $rc",
+    ])  # fmt: skip
+
+
+def stop_script(node: NodePlan, remote_dir: str, grace_s: float = STOP_GRACE_S) -> str:
+    """The ``sh`` text that stops ``node``: SIGTERM, then SIGKILL after ``grace_s``."""
+    pid, stop = _files(node, remote_dir)
+    tenths = max(1, round(grace_s * 10))
+    return "\n".join([
+        f'p=$(cat {pid} 2>/dev/null)',
+        'if [ -z "$p" ] || ! kill -0 "$p" 2>/dev/null; then',
+        f'  rm -f {pid}; echo "{MARK} not-running"; exit 0',
+        "fi",
+        f": > {stop}",
+        'kill -TERM "$p"',
+        "n=0",
+        f'while kill -0 "$p" 2>/dev/null && [ $n -lt {tenths} ]; do sleep 0.1 2>/dev/null || sleep 1; n=$((n+1)); done',
+        f'if kill -0 "$p" 2>/dev/null; then kill -KILL "$p"; echo "{MARK} killed $p"; '
+        f'else echo "{MARK} stopped $p"; fi',
+    ])  # fmt: skip
+
+
+def status_script(node: NodePlan, remote_dir: str) -> str:
+    """The ``sh`` text that reports ``running PID`` or ``not-running`` for ``node``."""
+    pid, _ = _files(node, remote_dir)
+    return (f'p=$(cat {pid} 2>/dev/null); if [ -n "$p" ] && kill -0 "$p" 2>/dev/null; '
+            f'then echo "{MARK} running $p"; else echo "{MARK} not-running"; fi')  # fmt: skip
+
+
+def ssh_argv(host: str, script: str, ssh_config: str | None = None, tty: bool = False,
+             options: Sequence[str] = (), ssh: str = "ssh") -> list[str]:  # fmt: skip
+    """The ``ssh`` command running ``script`` with ``/bin/sh`` on ``host``.
+
+    ``tty``: ``-tt``, a terminal on the host, so that the node gets a hang-up when the session
+    is lost. ``options``: more ``-o`` options, after (and so above) the defaults."""
+    argv = [ssh] + (["-F", ssh_config] if ssh_config else [])
+    for opt in (*SSH_OPTIONS, *options):
+        argv += ["-o", opt]
+    argv += ["-tt" if tty else "-T", check_host(host, "ssh host"), "exec /bin/sh -c " + shlex.quote(script)]
+    return argv
+
+
+def parse_marker(line: str) -> tuple[str, str] | None:
+    """``("started", "123 host")`` for a ``cave-launch: started 123 host`` line, else None."""
+    if not line.startswith(MARK):
+        return None
+    event, _, value = line[len(MARK):].strip().partition(" ")
+    return event, value.strip()
+
+
+def error_line(lines: Sequence[str]) -> str:
+    """The last line that reads like an error (``error:``, ``ERROR``, a traceback's last line),
+    else the last line, else ``(no output)``; launcher markers are not the node's output."""
+    own = [x for x in lines if x.strip() and parse_marker(x) is None]
+    for x in reversed(own):
+        if _ERROR_RX.search(x):
+            return x.strip()
+    return f"no error line; last line: {own[-1].strip()}" if own else "(no output)"
+
+
+def exit_text(rc: int) -> str:
+    """``status 1``, ``status 137 (SIGKILL)``."""
+    if rc > 128:
+        try:
+            return f"status {rc} ({signal.Signals(rc - 128).name})"
+        except ValueError:
+            pass
+    return f"status {rc}"
+
+
+# --- the runner -------------------------------------------------------------------------------
+
+
+@dataclass
+class Node:
+    plan: NodePlan
+    log: IO[str]
+    proc: subprocess.Popen | None = None
+    gen: int = 0  # which start the reader lines belong to
+    lines: deque = field(default_factory=lambda: deque(maxlen=200))
+    pid: str = ""  # the node's pid on its host
+    stopping: bool = False
+    on_request: bool = False  # ``cave launch stop`` ended it
+    restarts: int = 0
+    restart_at: float | None = None
+    failed: bool = False  # ended in error and not (or no longer) restarted
+    active: bool = False  # started and its end not yet handled
+    status: int | None = None  # from the script's ``exit`` marker
+
+
+class Session:
+    """Runs the planned nodes over SSH until the master ends or a stop is asked for."""
+
+    def __init__(self, nodes: Sequence[NodePlan], out: Path, ssh_config: str | None, remote_dir: str,
+                 restart: bool, max_restarts: int, ssh_options: Sequence[str] = (),
+                 console: IO[str] | None = None):  # fmt: skip
+        self.out, self.ssh_config, self.remote_dir = out, ssh_config, remote_dir
+        self.restart, self.max_restarts, self.ssh_options = restart, max_restarts, tuple(ssh_options)
+        self.console = console or sys.stderr
+        self.width = max(len(n.name) for n in nodes)
+        self.q: queue.Queue[tuple[str, int, str | None]] = queue.Queue()
+        self.nodes = {n.name: Node(n, (out / f"{n.name}.log").open("a", encoding="utf-8")) for n in nodes}
+        self.stop_asked = False
+        self.master_done = False
+
+    # -- one node
+    def _start(self, node: Node) -> None:
+        node.gen += 1
+        node.active = True
+        node.lines.clear()
+        node.pid, node.status, node.on_request, node.restart_at = "", None, False, None
+        argv = ssh_argv(node.plan.host, start_script(node.plan, self.remote_dir), self.ssh_config, tty=True,
+                        options=self.ssh_options)  # fmt: skip
+        node.log.write(f"{MARK} start {' '.join(shlex.quote(a) for a in argv)}\n")
+        node.log.flush()
+        try:
+            node.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                         stderr=subprocess.STDOUT, text=True, errors="replace",
+                                         start_new_session=True)  # fmt: skip
+        except OSError as exc:
+            raise LaunchError(f"cannot run {argv[0]}: {exc.strerror or exc} (install openssh-client)") from None
+        threading.Thread(target=self._pump, args=(node.plan.name, node.gen, node.proc), daemon=True).start()
+        log.info("%s: starting on %s: %s", node.plan.name, node.plan.host, shlex.join(node.plan.argv))
+
+    def _pump(self, name: str, gen: int, proc: subprocess.Popen) -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            self.q.put((name, gen, line.rstrip("\r\n")))
+        self.q.put((name, gen, None))
+
+    def _line(self, node: Node, line: str) -> None:
+        node.log.write(line + "\n")
+        node.log.flush()
+        marker = parse_marker(line)
+        if marker is None:
+            node.lines.append(line)
+            print(f"{node.plan.name:<{self.width}} | {line}", file=self.console, flush=True)
+            return
+        event, value = marker
+        if event == "started":
+            node.pid, _, machine = value.partition(" ")
+            log.info("%s: running on %s as pid %s (hostname %s)", node.plan.name, node.plan.host, node.pid or "?",
+                     machine or "?")  # fmt: skip
+        elif event == "already-running":
+            node.pid = value
+            log.error("%s: already running on %s (pid %s); stop it first: cave launch stop %s",
+                      node.plan.name, node.plan.host, value, node.plan.name)  # fmt: skip
+        elif event == "stopped-on-request":
+            node.on_request = True
+        elif event == "exit":
+            try:
+                node.status = int(value)
+            except ValueError:
+                pass
+
+    def _ended(self, node: Node) -> None:
+        assert node.proc is not None
+        node.active = False
+        try:
+            rc = node.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            node.proc.kill()
+            rc = node.proc.wait(5)
+        name, host = node.plan.name, node.plan.host
+        if node.stopping or node.on_request:
+            log.info("%s: %s on %s (%s)", name, "stopped" if node.on_request or rc else "ended", host, exit_text(rc))
+            if node.plan.kind == "master":
+                self.master_done = True
+            return
+        if rc == 0:
+            log.info("%s: ended on %s (status 0)", name, host)
+            if node.plan.kind == "master":
+                self.master_done = True
+            return
+        if rc == ALREADY_RUNNING and node.status is None:
+            node.failed = True
+            if node.plan.kind == "master":
+                self.master_done = True
+            return
+        if node.status is None and rc == SSH_FAILED:
+            log.error("%s: ssh to %s failed: %s", name, host, error_line(node.lines))
+        else:
+            log.error("%s: died on %s (%s, pid %s): %s", name, host, exit_text(rc), node.pid or "?",
+                      error_line(node.lines))  # fmt: skip
+        if self.restart and node.restarts < self.max_restarts and not self.stop_asked:
+            wait = min(RESTART_BACKOFF_S[0] * 2**node.restarts, RESTART_BACKOFF_S[1])
+            node.restarts += 1
+            node.restart_at = time.monotonic() + wait
+            log.info("%s: restarting in %.0f s (restart %d of %d)", name, wait, node.restarts, self.max_restarts)
+            return
+        node.failed = True
+        if self.restart:
+            log.error("%s: not restarted again (%d restarts)", name, node.restarts)
+        if node.plan.kind == "master":
+            self.master_done = True
+
+    def _running(self) -> list[Node]:
+        return [n for n in self.nodes.values() if n.proc is not None and n.proc.poll() is None]
+
+    def _active(self) -> list[Node]:
+        return [n for n in self.nodes.values() if n.active]
+
+    # -- the whole session
+    def run(self) -> int:
+        """Start every node, stream their output, restart, and stop them all at the end."""
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+        def ask_stop(signum, _frame) -> None:
+            self.stop_asked = True
+            self.q.put(("", 0, None))
+
+        for s in old:
+            signal.signal(s, ask_stop)
+        try:
+            for node in self.nodes.values():
+                self._start(node)
+            while not self.stop_asked and not self.master_done:
+                self._step()
+            if self.stop_asked:
+                log.info("stop asked: stopping every node")
+        finally:
+            self.stop_all()
+            for s, handler in old.items():
+                signal.signal(s, handler)
+            for node in self.nodes.values():
+                node.log.close()
+        failed = [n.plan.name for n in self.nodes.values() if n.failed]
+        if failed:
+            log.error("nodes that failed: %s (logs in %s)", ", ".join(failed), self.out)
+        return 1 if failed else 0
+
+    def _step(self) -> None:
+        due = [n.restart_at for n in self.nodes.values() if n.restart_at is not None]
+        timeout = max(0.0, min(due) - time.monotonic()) if due else 1.0
+        try:
+            name, gen, line = self.q.get(timeout=timeout)
+        except queue.Empty:
+            now = time.monotonic()
+            for node in self.nodes.values():
+                if node.restart_at is not None and node.restart_at <= now and not self.stop_asked:
+                    self._start(node)
+            return
+        node = self.nodes.get(name)
+        if node is None or gen != node.gen:
+            return  # the stop request's wake-up, or a line of a start already replaced
+        if line is None:
+            self._ended(node)
+        else:
+            self._line(node, line)
+
+    def stop_all(self) -> None:
+        """Stop the running nodes (walls first, the tracking server last) and wait for their ends."""
+        for node in self.nodes.values():
+            node.stopping = True
+            node.restart_at = None
+        running = self._running()
+        order = {"wall": 0, "master": 1, "track": 2}
+        for kind in sorted({n.plan.kind for n in running}, key=order.__getitem__):
+            group = [n for n in running if n.plan.kind == kind]
+            run_scripts([(n.plan, stop_script(n.plan, self.remote_dir)) for n in group], self.ssh_config,
+                        self.ssh_options, STOP_GRACE_S + 20)  # fmt: skip
+        deadline = time.monotonic() + STOP_GRACE_S + 5
+        while self._active() and time.monotonic() < deadline:
+            try:
+                name, gen, line = self.q.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            node = self.nodes.get(name)
+            if node is not None and gen == node.gen:
+                self._ended(node) if line is None else self._line(node, line)
+        for node in self._active():  # a session that did not end: hang up (the node gets SIGTERM)
+            assert node.proc is not None
+            node.active = False
+            node.proc.terminate()
+            node.proc.wait(10)
+            log.warning("%s: its ssh session did not end after the stop; hung up", node.plan.name)
+
+
+def run_scripts(jobs: Sequence[tuple[NodePlan, str]], ssh_config: str | None, ssh_options: Sequence[str],
+                timeout: float) -> list[tuple[NodePlan, int, list[str]]]:  # fmt: skip
+    """Run one short script per node on its host, all at once: (node, status, output lines)."""
+    procs = []
+    for node, script in jobs:
+        argv = ssh_argv(node.host, script, ssh_config, options=ssh_options)
+        try:
+            procs.append((node, subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                                 stderr=subprocess.STDOUT, text=True, errors="replace")))  # fmt: skip
+        except OSError as exc:
+            raise LaunchError(f"cannot run {argv[0]}: {exc.strerror or exc} (install openssh-client)") from None
+    results = []
+    for node, p in procs:
+        try:
+            out, _ = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            out, _ = p.communicate()
+            out += f"\nno answer from {node.host} within {timeout:.0f} s"
+        results.append((node, p.returncode, [x.rstrip("\r") for x in out.splitlines()]))
+    return results
+
+
+def report(results: Sequence[tuple[NodePlan, int, list[str]]], stream: IO[str]) -> tuple[int, int]:
+    """One line per node (name, host, state); returns (nodes running or stopped, ssh failures)."""
+    width = max((len(n.name) for n, _, _ in results), default=4)
+    hwidth = max((len(n.host) for n, _, _ in results), default=4)
+    good = failures = 0
+    for node, rc, lines in results:
+        marks = [m for m in map(parse_marker, lines) if m is not None]
+        if rc != 0 or not marks:
+            failures += 1
+            state = f"ssh failed ({exit_text(rc)}): {error_line(lines)}"
+        else:
+            event, value = marks[-1]
+            state = {"running": f"running, pid {value}", "not-running": "not running",
+                     "stopped": f"stopped (pid {value})", "killed": f"killed (pid {value}, SIGTERM ignored)"}.get(
+                         event, f"{event} {value}")  # fmt: skip
+            good += event in ("running", "stopped", "killed")
+        print(f"{node.name:<{width}}  {node.host:<{hwidth}}  {state}", file=stream, flush=True)
+    return good, failures
+
+
+# --- command line -----------------------------------------------------------------------------
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(
+        prog="cave launch",
+        description="Start, stop, restart or show the master, the tracking server and every wall of a "
+        "walls.yaml on their hosts, over SSH (OpenSSH, BatchMode: your keys, agent and ssh config).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("action", nargs="?", default="start", choices=("start", "stop", "restart", "status"),
+                   help="start: run every node until the master ends or Ctrl-C (then stop them all); "
+                   "stop / status: of nodes left running; restart: stop, then start")  # fmt: skip
+    p.add_argument("nodes", nargs="*", help="only these nodes (master, track, wall names); default all")
+    p.add_argument("--config", default=str(default_config_path()), help="walls.yaml, read here")
+    p.add_argument("--remote-config", help="the walls.yaml path on every host (default: --config's absolute path)")
+    cmd = p.add_mutually_exclusive_group()
+    cmd.add_argument("--remote-cave", default="cave", help="the cave command on the hosts")
+    cmd.add_argument("--python", help="run PYTHON -m tools.cli on the hosts instead of --remote-cave")
+    p.add_argument("-F", dest="ssh_config", metavar="FILE", help="ssh configuration file (ssh -F)")
+    p.add_argument("-o", dest="ssh_options", action="append", default=[], metavar="OPTION",
+                   help="an ssh -o option, e.g. -o ConnectTimeout=3 (repeatable)")  # fmt: skip
+    p.add_argument("--master-host", help="ssh host of the master (default: the host of cluster.master)")
+    p.add_argument("--tracker-host", help="ssh host of the tracking server (default: the host of tracking.server)")
+    p.add_argument("--master-args", default="", metavar="ARGS", help="more options for cave master (one string)")
+    p.add_argument("--wall-args", default="", metavar="ARGS", help="more options for every cave wall")
+    p.add_argument("--track-args", default="", metavar="ARGS",
+                   help="options for cave track; --source is needed (e.g. '--source fastrak --port /dev/ttyUSB0')")  # fmt: skip
+    p.add_argument("--restart", action="store_true", help="start a node that dies again")
+    p.add_argument("--max-restarts", type=int, default=5, help="with --restart: at most this many per node")
+    p.add_argument("--out", help="run folder for the nodes' logs; new or empty (default: ./launch/DATE-TIME)")
+    p.add_argument("--remote-dir", default=".cave-launch",
+                   help="folder for pid files on every host (relative: in the ssh login's home)")  # fmt: skip
+    return p.parse_args(argv)
+
+
+def _split(text: str, option: str) -> tuple[str, ...]:
+    try:
+        return tuple(shlex.split(text))
+    except ValueError as exc:
+        raise LaunchError(f"{option} {text!r}: {exc}") from None
+
+
+def options(a: argparse.Namespace) -> LaunchOptions:
+    remote_config = a.remote_config or str(Path(a.config).resolve())
+    remote_cave = (a.python, "-m", "tools.cli") if a.python else _split(a.remote_cave, "--remote-cave")
+    if not remote_cave:
+        raise LaunchError("--remote-cave is empty")
+    return LaunchOptions(remote_config=remote_config, remote_cave=tuple(remote_cave),
+                         master_host=a.master_host, tracker_host=a.tracker_host,
+                         master_args=_split(a.master_args, "--master-args"),
+                         wall_args=_split(a.wall_args, "--wall-args"),
+                         track_args=_split(a.track_args, "--track-args"), remote_dir=a.remote_dir)  # fmt: skip
+
+
+def run_folder(out: str | None) -> Path:
+    """A new (or empty) folder for this session's logs."""
+    if out is None:
+        base = Path("launch") / datetime.now().strftime("%Y%m%d-%H%M%S")
+        path, k = base, 1
+        while path.exists():
+            k += 1
+            path = base.with_name(f"{base.name}-{k}")
+    else:
+        path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise LaunchError(f"--out {path} is a file, not a folder") from None
+    except OSError as exc:
+        raise LaunchError(f"cannot create --out {path}: {exc.strerror or exc}") from None
+    if any(path.iterdir()):
+        raise LaunchError(f"--out {path} is not empty; choose another folder for this session's logs")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    config = load_config_or_report(a.config)
+    if config is None:
+        return 2
+    try:
+        if a.max_restarts < 0:
+            raise LaunchError(f"--max-restarts must be 0 or more, got {a.max_restarts}")
+        if a.ssh_config and not Path(a.ssh_config).is_file():
+            raise LaunchError(f"-F {a.ssh_config}: no such file")
+        nodes = plan(config, options(a), a.nodes)
+        if a.action in ("stop", "restart"):
+            results = run_scripts([(n, stop_script(n, a.remote_dir)) for n in reversed(nodes)], a.ssh_config,
+                                  a.ssh_options, STOP_GRACE_S + 20)  # fmt: skip
+            _, failures = report(results, sys.stdout)
+            if a.action == "stop":
+                return 1 if failures else 0
+        if a.action == "status":
+            results = run_scripts([(n, status_script(n, a.remote_dir)) for n in nodes], a.ssh_config,
+                                  a.ssh_options, 30)  # fmt: skip
+            running, failures = report(results, sys.stdout)
+            return 1 if failures else (0 if running == len(nodes) else 3)
+        out = run_folder(a.out)
+        (out / "plan.txt").write_text("".join(f"{n.name}\t{n.host}\t{shlex.join(n.argv)}\n" for n in nodes))
+        log.info("%d nodes; logs in %s", len(nodes), out)
+        return Session(nodes, out, a.ssh_config, a.remote_dir, a.restart, a.max_restarts, a.ssh_options).run()
+    except (CaveError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
