@@ -123,7 +123,7 @@ def _source(module_name: str) -> _Source:
             if name is None:
                 continue
             end = stmt.end_lineno or stmt.lineno
-            parts = []
+            parts: list[str] = []
             line = stmt.lineno - 1  # comment-only lines right above the statement
             while line in comments and line not in code_lines:
                 parts.insert(0, comments[line])
