@@ -399,3 +399,49 @@ def test_walls_yaml_documents_every_key_with_its_true_default():
         for key in keys_of(cls):
             assert re.search(rf"\b{key}\b", text), f"config/walls.yaml does not mention {cls.__name__}.{key}"
     assert f"at most {MAX_LIGHTS} lights" in text
+
+
+def _renamed(mapping: dict, old: str, new: str) -> None:
+    mapping[new] = mapping.pop(old)
+
+
+@pytest.mark.parametrize(
+    "where, old, new",
+    [
+        ("walls[0]", "corners", "corner"),  # a misspelt section: no missing value inside it
+        ("walls[0].corners", "lower_left", "lowerleft"),
+        ("top", "walls", "wals"),
+        ("scene.objects[0]", "mesh", "mseh"),
+        ("tracking", "sensors", "sensor"),
+    ],
+)
+def test_one_typo_is_one_error_with_did_you_mean(where, old, new):
+    d = base()
+    target = {
+        "walls[0]": lambda: d["walls"][0],
+        "walls[0].corners": lambda: d["walls"][0]["corners"],
+        "top": lambda: d,
+        "scene.objects[0]": lambda: d["scene"]["objects"][0],
+        "tracking": lambda: d["tracking"],
+    }[where]()
+    _renamed(target, old, new)
+    errors = errors_of(d)
+    assert len(errors) == 1, errors
+    assert f".{new}: unknown key; did you mean {old!r}?" in errors[0]
+
+
+def test_a_missing_section_is_one_error_and_an_unlike_key_is_not_guessed():
+    d = base()
+    del d["walls"][0]["corners"]
+    assert errors_of(d) == ["t.yaml: walls[0].corners: missing value"]
+    d = base()
+    _renamed(d["walls"][0], "corners", "zzz")
+    errors = errors_of(d)
+    assert "did you mean" not in errors[0] and errors[1] == "t.yaml: walls[0].corners: missing value"
+
+
+def test_a_misspelt_choice_gets_did_you_mean():
+    d = base()
+    d["walls"][0]["stereo"] = "quadbuffer"
+    (error,) = errors_of(d)
+    assert "walls[0].stereo" in error and "did you mean 'quad_buffer'?" in error
