@@ -36,9 +36,10 @@ from cave.errors import CaveError
 MIN_POINTS = 4
 #: Points closer to a line than this (m, RMS distance from their best line) are refused.
 MIN_SPREAD_M = 0.05
-#: A residual is an outlier above ``OUTLIER_FACTOR`` x the median residual (and above the floor).
-OUTLIER_FACTOR = 3.0
-OUTLIER_FLOOR_M = 0.002
+#: A point is an outlier when its residual under the fit of the other points is above
+#: ``OUTLIER_FACTOR`` x that fit's RMS (and above the floor).
+OUTLIER_FACTOR = 6.0
+OUTLIER_FLOOR_M = 0.003
 
 
 class FitError(CaveError, ValueError):
@@ -54,6 +55,7 @@ class SimilarityFit:
     scale: float
     residuals: np.ndarray  # (n,), m: |mapped src_i - dst_i|
     outliers: tuple[int, ...]  # indices of the flagged points
+    left_out: np.ndarray  # (n,), m: each point's residual under the fit of the others (NaN: none)
 
     @property
     def rms(self) -> float:
@@ -85,14 +87,12 @@ def line_spread(points: np.ndarray) -> float:
     return float(math.hypot(sv[1], sv[2]) / math.sqrt(len(points)))
 
 
-def flag_outliers(residuals: np.ndarray, threshold: float | None = None) -> tuple[int, ...]:
-    """Indices of residuals above ``threshold`` (m), or by default above 3 x the median
-    (and above :data:`OUTLIER_FLOOR_M`, so that a fit good to a millimetre flags nothing)."""
-    if threshold is None:
-        limit = max(OUTLIER_FACTOR * float(np.median(residuals)), OUTLIER_FLOOR_M)
-    else:
-        limit = threshold
-    return tuple(int(i) for i in np.flatnonzero(residuals > limit))
+def flag_outliers(left_out: np.ndarray, others_rms: np.ndarray) -> tuple[int, ...]:
+    """Indices of the points whose left-out residual is above :data:`OUTLIER_FACTOR` x the RMS
+    residual of the fit of the others, and above :data:`OUTLIER_FLOOR_M` (so that a fit good to
+    a millimetre flags nothing)."""
+    limit = np.maximum(OUTLIER_FACTOR * others_rms, OUTLIER_FLOOR_M)
+    return tuple(int(i) for i in np.flatnonzero(np.nan_to_num(left_out, nan=0.0) > limit))
 
 
 def fit_similarity(src, dst, fit_scale: bool = False, scale: float = 1.0,
@@ -123,6 +123,18 @@ def fit_similarity(src, dst, fit_scale: bool = False, scale: float = 1.0,
         raise FitError(
             "the sensor readings lie on one line (or one spot): was the sensor moved between points?"
         )
+    rotation, translate, c = _umeyama(x, y, fit_scale)
+    residuals = np.linalg.norm((c * x) @ rotation.T + translate - y, axis=1)
+    left_out, others_rms = _left_out(x, y, fit_scale, min_spread)
+    if outlier_m is not None:
+        outliers = tuple(int(i) for i in np.flatnonzero(residuals > outlier_m))
+    else:
+        outliers = flag_outliers(left_out, others_rms)
+    return SimilarityFit(rotation, translate, float(c if fit_scale else scale), residuals, outliers, left_out)
+
+
+def _umeyama(x: np.ndarray, y: np.ndarray, fit_scale: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """(R, t, c) minimising sum |c R x_i + t - y_i|^2 (c = 1 unless ``fit_scale``)."""
     mx, my = x.mean(axis=0), y.mean(axis=0)
     xc, yc = x - mx, y - my
     sigma = yc.T @ xc / len(x)  # cross-covariance, Umeyama's Sigma_xy
@@ -131,20 +143,28 @@ def fit_similarity(src, dst, fit_scale: bool = False, scale: float = 1.0,
     if np.linalg.det(u) * np.linalg.det(vt) < 0:
         s_diag[2] = -1.0  # the nearest rotation, never a reflection
     rotation = (u * s_diag) @ vt
+    c = 1.0
     if fit_scale:
         var_x = float(np.mean(np.sum(xc * xc, axis=1)))
         c = float(np.dot(d, s_diag) / var_x)
         if not (math.isfinite(c) and c > 0):
             raise FitError(f"no positive scale fits these points (got {c})")
-    else:
-        c = 1.0
-    translate = my - c * rotation @ mx
-    mapped = (c * x) @ rotation.T + translate
-    residuals = np.linalg.norm(mapped - y, axis=1)
-    total_scale = c if fit_scale else scale
-    return SimilarityFit(
-        rotation, translate, float(total_scale), residuals, flag_outliers(residuals, outlier_m)
-    )
+    return rotation, my - c * rotation @ mx, c
+
+
+def _left_out(x: np.ndarray, y: np.ndarray, fit_scale: bool, min_spread: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's residual under the fit of all the *other* points, and that fit's RMS over
+    them (NaN where the others lie on a line): a misplaced point cannot pull that fit toward
+    itself, so it stands out, while the others' fit shows how good a fit can be."""
+    out, rms = np.full(len(x), np.nan), np.full(len(x), np.nan)
+    for i in range(len(x)):
+        keep = np.arange(len(x)) != i
+        if line_spread(y[keep]) < min_spread:
+            continue
+        r, t, c = _umeyama(x[keep], y[keep], fit_scale)
+        out[i] = float(np.linalg.norm(c * r @ x[i] + t - y[i]))
+        rms[i] = float(np.sqrt(np.mean(np.sum(((c * x[keep]) @ r.T + t - y[keep]) ** 2, axis=1))))
+    return out, rms
 
 
 def rotate_deg_from_matrix(r) -> tuple[float, float, float]:

@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "keys": ("tools.keys", "generate CURVE key pairs for the master and every wall"),
     "reference": ("tools.reference", "print the walls.yaml reference (every key) as Markdown; --check FILE"),
     "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render); they print tables"),
+    "calibrate": ("tools.calibrate", "measure tracker_to_cave, wand_to_tip, head_to_eyes; write them into a copy of walls.yaml"),
     "render": (
         "tools.render",
         "render one frame of every wall and eye to PNG, plus the unfolded preview",

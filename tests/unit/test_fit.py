@@ -94,7 +94,13 @@ def test_a_misplaced_point_is_flagged_as_the_outlier():
     fit = fit_similarity(readings, CAVE_POINTS)
     assert fit.outliers == (3,)
     assert int(np.argmax(fit.residuals)) == 3
+    assert int(np.argmax(fit.left_out)) == 3 and fit.left_out[3] > 0.05  # the full 6 cm shows
     assert fit_similarity(readings, CAVE_POINTS, outlier_m=1.0).outliers == ()
+
+
+def test_good_points_are_rarely_flagged():
+    flagged = sum(bool(fit_similarity(_readings(noise=0.0008, seed=s), CAVE_POINTS).outliers) for s in range(200))
+    assert flagged <= 4  # about 0.5 % of calibrations with FASTRAK noise
 
 
 def test_coplanar_points_are_fine_and_never_a_reflection():
