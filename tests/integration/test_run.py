@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -47,6 +48,8 @@ def test_run_completes_and_every_wall_presented_the_same_frames(run):
     r, out = run
     assert r.returncode == 0, r.stderr + r.stdout
     assert "cave run summary" in r.stdout and "every wall presented the same frames: yes" in r.stdout
+    walls = next(line for line in r.stdout.splitlines() if line.strip().startswith("walls"))
+    assert "160x128 offscreen" in walls and "walls.yaml: 1400x1120 quad_buffer" in walls  # what was drawn
     presented = {w: [json.loads(x)["frame"] for x in (out / "logs" / f"presented_{w}.jsonl").read_text().splitlines()
                      if "frame" in json.loads(x)] for w in ("left", "front", "right")}  # fmt: skip
     assert presented["left"] == presented["front"] == presented["right"] and len(presented["left"]) > 30
@@ -68,6 +71,23 @@ def test_images_stats_and_plots_are_valid(run):
     assert len(pngs) == 2 * stats["frames"]
     assert Image.open(pngs[0]).size == (160, 128)
     assert len(list((out / "preview").glob("*.png"))) == stats["frames"]
+    assert stats["per_frame"][0]["publish_t"] >= 0 and stats["first_head_t"] == 0.0  # since the run's start
+    assert stats["per_frame"][-1]["publish_t"] < 60
+
+
+def test_the_gif_plays_in_real_time(run):
+    from PIL import Image
+
+    _, out = run
+    stats = json.loads((out / "stats.json").read_text())
+    t = [r["sample_t"] for r in stats["per_frame"] if r["sample_t"] is not None]
+    with Image.open(out / "preview.gif") as gif:
+        total = 0
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            total += gif.info["duration"]
+    span = t[-1] - t[0]
+    assert span > 5 and abs(total / 1000 - span) < 0.05 * span + 0.1  # not 100 ms per picture
 
 
 def direct_switch_events(config, log, until_rel):
@@ -84,7 +104,9 @@ def direct_switch_events(config, log, until_rel):
         if s.t - t0 > until_rel + 1e-9:
             break
         if s.sensor == "wand":
-            scene.update_wand(tool_position(s.pos, s.quat, config.tracking.wand_to_tip), s.pos, s.quat, s.buttons)
+            scene.update_wand(
+                tool_position(s.pos, s.quat, config.tracking.wand_to_tip), s.pos, s.quat, s.buttons
+            )
             continue
         centre = eye_positions(s.pos, s.quat, v.eye_separation, v.head_to_eyes)["centre"]
         state = switch.update(s.t, centre, gaze_direction(s.quat), scene.objects[0].position)
@@ -100,7 +122,7 @@ def test_eye_switch_events_equal_a_direct_evaluation_of_the_log(run):
     config = load_config(ROOT / "config" / "walls.yaml")
     span = stats["last_head_t"] - stats["first_head_t"]
     want = direct_switch_events(config, config.tracking.log, span)
-    got = [(round(e["t_rel"], 6), e["suppressed"]) for e in stats["switch_events"]]
+    got = [(round(e["t"], 6), e["suppressed"]) for e in stats["switch_events"]]
     assert len(want) >= 2 and [e for _, e in got] == [e for _, e in want]
     assert np.allclose([t for t, _ in got], [t for t, _ in want], atol=1e-6)
 
@@ -124,6 +146,19 @@ def test_highlight_shows_and_the_suppressed_eye_lacks_it(run):
         assert sum(saturated(w, f, "right") > 0 for w in walls) >= 2  # the other eye keeps it
     f = calm[len(calm) // 2]
     assert all(saturated(w, f, "left") > 0 and saturated(w, f, "right") > 0 for w in walls)  # on three walls
+    # the previews show both eyes, left above right: the suppressed eye is visible there too
+    for f in switching[:: max(1, len(switching) // 5)]:
+        img = np.asarray(Image.open(out / "preview" / f"frame{f:06d}.png").convert("RGB"))
+        half = img.shape[0] // 2
+        assert (img[:half] >= 250).all(axis=-1).sum() == 0 and (img[half:] >= 250).all(axis=-1).sum() > 0
+    text = run[0].stdout
+    assert f"{stats['state_changes']} state changes" in text and "suppression episodes" in text
+    episodes, state = 0, {}
+    for e in stats["switch_events"]:  # an episode begins where an object's state leaves "none"
+        episodes += state.get(e["object"], "none") == "none" and e["suppressed"] != "none"
+        state[e["object"]] = e["suppressed"]
+    assert sum(stats["blinks"].values()) == episodes >= 1 and episodes < stats["state_changes"]
+    assert f"{episodes} suppression episodes" in text
 
 
 def wall_pid(out: Path, name: str) -> int:
@@ -162,8 +197,16 @@ def test_a_crashed_wall_is_restarted_when_asked(tmp_path):
     assert children_of(tmp_path) == []
 
 
-def test_ctrl_c_stops_every_child(tmp_path):
+def test_a_second_run_into_the_same_folder_is_refused_and_ctrl_c_stops_every_child(tmp_path):
     proc = started_run(tmp_path, "--duration", "60")
+    before = (tmp_path / "run_config.yaml").read_text()
+    second = cave("run", "--renderer", "null", "--duration", "2", "--overwrite", "--out", str(tmp_path))
+    assert second.returncode == 2 and second.stdout == ""
+    assert (
+        second.stderr.strip()
+        == f"error: another cave run is writing into {tmp_path}; wait for it to end or choose another --out"
+    )
+    assert (tmp_path / "run_config.yaml").read_text() == before  # the first run's outputs are untouched
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err
@@ -205,3 +248,81 @@ def test_bad_input_is_one_clear_line(tmp_path):
     bad.write_text("walls: 3\n")
     r = cave("run", "--config", str(bad), "--out", str(tmp_path))
     assert r.returncode == 2 and r.stderr.startswith("error: ")
+
+
+def old_outputs(out: Path) -> None:
+    """What an earlier, longer run left: frames, previews, stats."""
+    for n in range(990, 1000):
+        (out / "frames" / "front").mkdir(parents=True, exist_ok=True)
+        (out / "frames" / "front" / f"frame{n:06d}_left.png").write_bytes(b"old")
+        (out / "preview").mkdir(exist_ok=True)
+        (out / "preview" / f"frame{n:06d}.png").write_bytes(b"old")
+    (out / "stats.json").write_text('{"frames": 999}')
+
+
+def test_a_folder_with_an_old_run_is_refused_or_overwritten(tmp_path):
+    old_outputs(tmp_path)
+    r = cave("run", "--renderer", "null", "--duration", "2", "--out", str(tmp_path), timeout=120)
+    assert r.returncode == 2 and "cave run summary" not in r.stdout
+    assert r.stderr.startswith(f"error: --out {tmp_path} is not empty") and "--overwrite" in r.stderr
+    assert (
+        len(r.stderr.strip().splitlines()) == 1 and (tmp_path / "stats.json").read_text() == '{"frames": 999}'
+    )
+    r = cave(
+        "run", "--renderer", "null", "--duration", "2", "--overwrite", "--out", str(tmp_path), timeout=120
+    )
+    assert r.returncode == 0, r.stderr
+    assert not (tmp_path / "frames").exists() and not list((tmp_path / "preview").iterdir())
+    assert "0 PNG in" in r.stdout and "0 previews" in r.stdout  # nothing of the old run is reported
+    stats = json.loads((tmp_path / "stats.json").read_text())
+    assert 10 < stats["frames"] < 999
+
+
+def test_a_report_that_cannot_be_written_fails_the_run(tmp_path, monkeypatch, capsys):
+    import tools.report
+    from tools.run import main
+
+    def broken(*_a, **_k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(tools.report, "write_report", broken)
+    rc = main(["--renderer", "null", "--duration", "1", "--out", str(tmp_path)])
+    captured = capsys.readouterr()
+    assert rc == 1 and "cave run summary" not in captured.out
+    assert (
+        f"error: could not write the report into {tmp_path}: [Errno 28] No space left on device"
+        in captured.err
+    )
+    assert children_of(tmp_path) == []
+
+
+@pytest.fixture(scope="module")
+def display():
+    if shutil.which("Xvfb") is None:
+        pytest.skip("Xvfb is not installed")
+    read, write = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x480x24", "-nolisten", "tcp"],
+                            pass_fds=(write,), stderr=subprocess.DEVNULL)  # fmt: skip
+    os.close(write)
+    with os.fdopen(read) as f:
+        number = f.readline().strip()  # Xvfb writes its display number once it accepts clients
+    yield f":{number}"
+    proc.terminate()
+    proc.wait(10)
+
+
+def test_every_failing_wall_is_reported_with_its_reason(tmp_path, display):
+    env = dict(os.environ, DISPLAY=display, PYTHONUNBUFFERED="1")
+    r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--window", "--stereo", "quad_buffer",
+                        "--resolution", "160x128", "--duration", "5", "--out", str(tmp_path)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=180, env=env)  # fmt: skip
+    assert r.returncode == 1, r.stderr
+    for wall in ("left", "front", "right"):
+        line = next(
+            (x for x in r.stderr.splitlines() if x.startswith(f"error: wall {wall} exited with status 2: ")),
+            "",
+        )
+        assert "quad-buffer" in line and f"(log: {tmp_path / 'logs' / f'wall_{wall}.log'})" in line, r.stderr
+    assert "every wall presented the same frames: yes" not in r.stdout
+    assert "presented no frame" in r.stdout
+    assert children_of(tmp_path) == []
