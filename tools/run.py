@@ -6,9 +6,11 @@ track`` replaying the log when the configuration takes tracking from a server), 
 
 * ``run_config.yaml``: the effective configuration (ports, log, resolution) of this run;
 * ``frames/<wall>/frame<N>_<eye>.png`` every ``--every`` frames, ``preview/frame<N>.png`` the
-  unfolded previews of those frames, ``preview.gif`` an animation of them;
-* ``stats.json``: per-frame latencies (tracker sample -> FRAME publish -> READY -> SWAP), swap
-  skew, late walls, omega and the eye-switch state per object, and the eye-switch events;
+  unfolded previews of those frames (left eye above, right eye below), ``preview.gif`` an
+  animation of them in real time;
+* ``stats.json``: per-frame latencies (tracker sample -> FRAME publish -> READY -> SWAP), the
+  READY spread, late walls, omega and the eye-switch state per object, blinks and the eye-switch
+  events; times in seconds since the run's start (every field: docs/outputs.md);
 * ``latency.png`` and ``omega.png`` (omega against the 2 pi threshold, switching intervals shaded);
 * ``logs/``: every child's log, and what each wall presented.
 
