@@ -59,6 +59,8 @@ ALREADY_RUNNING = 75
 #: the ssh client's own failure status (connection, authentication, host key)
 SSH_FAILED = 255
 STOP_GRACE_S = 10.0
+#: how a node that was asked to stop may end: itself (0), SIGTERM, SIGINT, SIGHUP (128 + signal)
+STOPPED_STATUSES = (0, 128 + signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGHUP)
 RESTART_BACKOFF_S = (1.0, 30.0)  # first wait, longest wait
 WILDCARD_HOSTS = ("*", "0.0.0.0", "::", "[::]", "")
 SSH_OPTIONS = ("BatchMode=yes", "LogLevel=ERROR", "ConnectTimeout=10", "ServerAliveInterval=5",
@@ -277,6 +279,7 @@ class Session:
         self.nodes = {n.name: Node(n, (out / f"{n.name}.log").open("a", encoding="utf-8")) for n in nodes}
         self.stop_asked = False
         self.master_done = False
+        self.ending = False  # stop_all has begun: nothing is restarted any more
 
     # -- one node
     def _start(self, node: Node) -> None:
@@ -286,7 +289,8 @@ class Session:
         node.pid, node.status, node.on_request, node.restart_at = "", None, False, None
         argv = ssh_argv(node.plan.host, start_script(node.plan, self.remote_dir), self.ssh_config, tty=True,
                         options=self.ssh_options)  # fmt: skip
-        node.log.write(f"{MARK} start {' '.join(shlex.quote(a) for a in argv)}\n")
+        stamp = datetime.now().isoformat(timespec="seconds")
+        node.log.write(f"== {stamp} on {node.plan.host}: {shlex.join(node.plan.argv)}\n")
         node.log.flush()
         try:
             node.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
@@ -337,8 +341,8 @@ class Session:
             node.proc.kill()
             rc = node.proc.wait(5)
         name, host = node.plan.name, node.plan.host
-        if node.stopping or node.on_request:
-            log.info("%s: %s on %s (%s)", name, "stopped" if node.on_request or rc else "ended", host, exit_text(rc))
+        if node.on_request or (node.stopping and rc in STOPPED_STATUSES):
+            log.info("%s: stopped on %s (%s)", name, host, exit_text(rc))
             if node.plan.kind == "master":
                 self.master_done = True
             return
@@ -357,7 +361,7 @@ class Session:
         else:
             log.error("%s: died on %s (%s, pid %s): %s", name, host, exit_text(rc), node.pid or "?",
                       error_line(node.lines))  # fmt: skip
-        if self.restart and node.restarts < self.max_restarts and not self.stop_asked:
+        if self.restart and node.restarts < self.max_restarts and not (self.stop_asked or self.ending):
             wait = min(RESTART_BACKOFF_S[0] * 2**node.restarts, RESTART_BACKOFF_S[1])
             node.restarts += 1
             node.restart_at = time.monotonic() + wait
@@ -389,7 +393,9 @@ class Session:
         try:
             for node in self.nodes.values():
                 self._start(node)
-            while not self.stop_asked and not self.master_done:
+            while not self.stop_asked and not self.master_done and any(
+                    n.active or n.restart_at is not None for n in self.nodes.values()
+            ):
                 self._step()
             if self.stop_asked:
                 log.info("stop asked: stopping every node")
@@ -425,10 +431,12 @@ class Session:
 
     def stop_all(self) -> None:
         """Stop the running nodes (walls first, the tracking server last) and wait for their ends."""
+        self.ending = True
         for node in self.nodes.values():
-            node.stopping = True
             node.restart_at = None
         running = self._running()
+        for node in running:
+            node.stopping = True
         order = {"wall": 0, "master": 1, "track": 2}
         for kind in sorted({n.plan.kind for n in running}, key=order.__getitem__):
             group = [n for n in running if n.plan.kind == kind]
