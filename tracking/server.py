@@ -13,15 +13,20 @@ sample: it keeps counts, never samples.
 from __future__ import annotations
 
 import logging
+import shutil
 import signal
 import sys
 import time
 from typing import Any
 
 from cave import options
-from cave.config import default_config_path, load_config_or_report
+from cave.config import Config, default_config_path, load_config_or_report
 from cave.errors import CaveError
+from cave.fit import rotate_deg_from_matrix
+from cave.outside import constraints, is_outside, locate
+from cave.poses import head_frame, quat_to_matrix, tool_position
 from cave.protocol import Message
+from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from cluster.sockets import new_context, sample_publisher
 from tracking.sources import CalibratedSource, open_source, report_problems, servable
@@ -58,6 +63,99 @@ class Relay:
         return n
 
 
+class Monitor:
+    """``--show``: a live view of what the server relays, for calibrating and checking a CAVE.
+
+    It sits where the log writer sits (``write(sample)``, passed on to ``inner``) and keeps
+    only the last sample and a count per sensor. :meth:`tick` prints one line: the head's pose
+    (position in m, ``rotate_deg`` [x, y, z] in degrees, the config's convention) and its eye
+    midpoint's nearest wall plane and distance, the wand tip's (``tracking.wand_to_tip``) and
+    its buttons, and each sensor's rate in Hz of sample time since the last line. On a terminal
+    the line is rewritten twice a second; otherwise a new line comes once a second."""
+
+    def __init__(self, config: Config, stream: Any = None, inner: Any = None, clock=time.monotonic,
+                 tty: bool | None = None, width: int | None = None):  # fmt: skip
+        self.stream = stream or sys.stdout
+        self.width = width  # terminal columns; None: asked at every line
+        self.inner, self.clock = inner, clock
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.interval = 0.5 if self.tty else 1.0
+        self.bounds = constraints([(w.name, w.basis) for w in config.walls])
+        self.margin = config.viewer.outside_margin
+        self.eye_separation, self.head_to_eyes = config.viewer.eye_separation, config.viewer.head_to_eyes
+        self.wand_to_tip = config.tracking.wand_to_tip
+        self.last: dict[str, TrackerSample] = {}
+        self.window: dict[str, list[float]] = {}  # sensor -> [count, first t, last t] since the last line
+        self.rates: dict[str, float] = {}
+        self.next_due = clock() + self.interval
+        self.lines = 0
+        self.fresh = False
+
+    def write(self, s: TrackerSample) -> None:
+        if self.inner is not None:
+            self.inner.write(s)
+        self.last[s.sensor] = s
+        w = self.window.get(s.sensor)
+        if w is None:
+            self.window[s.sensor] = [1, s.t, s.t]
+        else:
+            w[0] += 1
+            w[2] = s.t
+        self.fresh = True
+
+    def _where(self, point) -> str:
+        where = locate(point, self.bounds)
+        wall, d = where.nearest_plane()
+        out = " OUTSIDE" if is_outside(where, self.margin) else ""
+        return f"{d:.2f} m from {wall}{out}"
+
+    def _pose(self, s: TrackerSample) -> str:
+        x, y, z = (round(a) for a in rotate_deg_from_matrix(quat_to_matrix(s.quat)))
+        p = [v + 0.0 for v in s.pos]
+        return f"({p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f}) m rot [{x:+4d} {y:+4d} {z:+4d}] deg"
+
+    def line(self) -> str:
+        """The current view in one line (rates as of the last :meth:`tick`)."""
+        parts = []
+        head, wand = self.last.get("head"), self.last.get("wand")
+        if head is not None:
+            eyes = head_frame(head.pos, head.quat, self.eye_separation, self.head_to_eyes)[2]
+            parts.append(f"head {self._pose(head)}, eyes {self._where(eyes)}")
+        if wand is not None:
+            tip = tool_position(wand.pos, wand.quat, self.wand_to_tip)
+            parts.append(f"wand {self._pose(wand)}, tip {self._where(tip)}, buttons {wand.buttons:#x}")
+        rates = ", ".join(f"{name} {hz:.0f} Hz" for name, hz in sorted(self.rates.items()))
+        parts.append(f"rates: {rates or 'no samples'}")
+        return " | ".join(parts)
+
+    def tick(self, force: bool = False) -> bool:
+        """Print the line if it is due (or ``force``); True when it printed."""
+        now = self.clock()
+        if not force and now < self.next_due:
+            return False
+        self.next_due = now + self.interval
+        for name, (count, first, last) in self.window.items():
+            self.rates[name] = (count - 1) / (last - first) if count > 1 and last > first else 0.0
+        self.window = {}
+        text = self.line()
+        if self.tty:  # one row, rewritten: never wider than the terminal
+            width = self.width or shutil.get_terminal_size().columns
+            text = "\r" + text[: width - 1] + "\x1b[K"
+        self.stream.write(text if self.tty else text + "\n")
+        self.stream.flush()
+        self.lines += 1
+        self.fresh = False
+        return True
+
+    def close(self) -> None:
+        """The last view (if anything came since the last line), and the end of the line."""
+        if self.fresh or self.lines == 0:
+            self.tick(force=True)
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
 def parse_args(argv):
     p = options.parser("cave track", "Tracking server: read a tracker, publish and record its samples.")
     p.add_argument(
@@ -78,6 +176,8 @@ def parse_args(argv):
     )
     p.add_argument("--count", type=options.positive_int, help="stop after this many samples")
     p.add_argument("--duration", type=options.positive_float, help="stop after this many seconds")
+    p.add_argument("--show", action="store_true",
+                   help="live view: head and wand poses (CAVE frame), nearest wall and distance, rates")  # fmt: skip
     return p.parse_args(argv)
 
 
@@ -114,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     start = time.monotonic()
-    relay = Relay(source, publisher, writer)
+    monitor = Monitor(config, inner=writer) if args.show else None
+    relay = Relay(source, publisher, monitor or writer)
     log.info("tracking from %s%s%s", kind, f", publishing on {args.publish}" if publisher else "",
              f", recording to {args.record}" if writer else "")  # fmt: skip
     try:
@@ -122,12 +223,16 @@ def main(argv: list[str] | None = None) -> int:
             if args.duration is not None and time.monotonic() - start >= args.duration:
                 break
             relay.step(0.05, args.count)
+            if monitor is not None:
+                monitor.tick()
             if (args.count is not None and relay.count >= args.count) or source.finished:
                 break
     except KeyboardInterrupt:
         pass
     finally:
         source.close()
+        if monitor is not None:
+            monitor.close()
         if writer:
             writer.close()
         if publisher:

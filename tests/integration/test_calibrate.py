@@ -278,3 +278,61 @@ def test_bad_options_are_one_line_each(tmp_path):
     r = cave("calibrate", "eyes", "--log", str(write_pivot_log(tmp_path / "x.jsonl", (0, 0, 0), (0, 0, 0))),
              "--eyes", "1,2")  # fmt: skip
     assert r.returncode == 2 and "expected X,Y,Z" in r.stderr and "Traceback" not in r.stderr
+
+
+# ------------------------------------------------------------------------------ cave track --show
+DEMO = ROOT / "config" / "demo_tracklog.jsonl"
+
+
+def _rates(line: str) -> dict[str, float]:
+    tail = line.split("rates: ", 1)[1]
+    return {name: float(hz) for name, hz, _ in (part.split() for part in tail.split(", "))}
+
+
+def test_show_prints_poses_nearest_wall_and_rates_from_the_demo_log():
+    r = cave("track", "--source", "replay", "--log", str(DEMO), "--speed", "0", "--count", "2400", "--show")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert lines and "\r" not in r.stdout  # not a terminal: whole lines
+    last = lines[-1]
+    assert last.startswith("head (") and "| wand (" in last and "rot [" in last
+    assert any(f"m from {wall}" in last for wall in ("front", "left", "right"))
+    rates = _rates(last)
+    assert set(rates) == {"head", "wand"} and all(115 <= hz <= 125 for hz in rates.values())  # the log's 120 Hz
+
+
+def test_show_refreshes_about_once_a_second_off_a_terminal():
+    r = cave("track", "--source", "replay", "--log", str(DEMO), "--speed", "1", "--duration", "2.6", "--show")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert 2 <= len(lines) <= 4, lines  # at ~1 s, ~2 s and the last view at the end
+    assert all(115 <= hz <= 125 for line in lines[:-1] for hz in _rates(line).values())
+
+
+def test_monitor_names_the_nearest_wall_and_rewrites_one_line_on_a_terminal():
+    import io
+
+    from tracking.server import Monitor
+
+    now = [0.0]
+    out = io.StringIO()
+    m = Monitor(load_config(CONFIG), stream=out, clock=lambda: now[0], tty=True, width=400)
+    for k in range(11):  # the eye midpoint 0.5 m in front of the front wall (z = -1.5), 100 Hz
+        m.write(TrackerSample(k / 100, "head", (0.0, 1.5, -1.0 + 0.05)))  # head_to_eyes z -0.05
+    assert not m.tick()  # not due yet: nothing printed
+    now[0] = 0.6
+    assert m.tick()
+    text = out.getvalue()
+    assert text.startswith("\r") and "\n" not in text and "eyes 0.50 m from front" in text
+    assert "rates: head 100 Hz" in text and "OUTSIDE" not in text
+    m.write(TrackerSample(1.0, "wand", (1.7, 1.0, 0.0), buttons=1))  # beyond the right wall
+    now[0] = 1.2
+    m.tick()
+    assert "tip -0.20 m from right OUTSIDE" in out.getvalue() and "buttons 0x1" in out.getvalue()
+    m.close()
+    assert out.getvalue().endswith("\n")
+    narrow = io.StringIO()
+    m = Monitor(load_config(CONFIG), stream=narrow, tty=True, width=40)
+    m.write(TrackerSample(0.0, "head", (0.0, 1.5, 0.0)))
+    m.tick(force=True)
+    assert len(narrow.getvalue()) == len("\r") + 39 + len("\x1b[K")  # one row: never wraps
