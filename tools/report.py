@@ -209,6 +209,15 @@ def _read(path: Path) -> np.ndarray | None:
         return None
 
 
+def _font():
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=LABEL_H - 4)
+    except (TypeError, OSError, ImportError):  # Pillow without FreeType: the small bitmap font
+        return ImageFont.load_default()
+
+
 def both_eyes(config: Config, walls: Mapping[str, Mapping[str, Path]]) -> np.ndarray | None:
     """The unfolded picture of each eye, stacked (left eye above the right), each labelled.
 
@@ -232,7 +241,9 @@ def both_eyes(config: Config, walls: Mapping[str, Mapping[str, Path]]) -> np.nda
         picture = unfolded(config, images)
         band = np.full((LABEL_H, picture.shape[1], 3), 20, np.uint8)
         label = Image.fromarray(band)
-        ImageDraw.Draw(label).text((4, 2), f"{eye} eye" if eye != "centre" else "mono", fill=(230, 230, 230))
+        ImageDraw.Draw(label).text(
+            (4, 1), f"{eye} eye" if eye != "centre" else "mono", fill=(230, 230, 230), font=_font()
+        )
         rows.append(np.vstack([np.asarray(label), picture]))
     if not rows:
         return None
