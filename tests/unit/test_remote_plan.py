@@ -1,0 +1,159 @@
+"""``cave launch``'s pure parts: the plan (host, node, argv), the remote scripts, the ssh command."""
+
+from __future__ import annotations
+
+import shlex
+from dataclasses import replace
+
+import pytest
+
+from cave.config import default_config_path, load_config
+from cave.errors import CaveError
+from tools import remote
+from tools.remote import LaunchError, LaunchOptions, NodePlan
+
+OPTS = LaunchOptions(remote_config="/etc/cave/walls.yaml")
+
+
+@pytest.fixture(scope="module")
+def config():
+    base = load_config(default_config_path())
+    walls = tuple(replace(w, host=f"render{k + 1}") for k, w in enumerate(base.walls))
+    cluster = replace(base.cluster, master="tcp://cave-master:5550", ready="tcp://cave-master:5551")
+    return replace(base, walls=walls, cluster=cluster)
+
+
+def test_plan_puts_the_master_on_the_host_of_cluster_master_and_each_wall_on_its_host(config):
+    nodes = remote.plan(config, OPTS)
+    assert [(n.name, n.kind, n.host) for n in nodes] == [("master", "master", "cave-master")] + [
+        (w.name, "wall", f"render{k + 1}") for k, w in enumerate(config.walls)
+    ]
+    assert nodes[0].argv == ("cave", "master", "--config", "/etc/cave/walls.yaml")
+    front = next(n for n in nodes if n.name == "front")
+    assert front.argv == ("cave", "wall", "front", "--config", "/etc/cave/walls.yaml")
+
+
+def test_options_name_the_remote_command_hosts_and_extra_arguments(config):
+    o = replace(OPTS, remote_cave=("/opt/py/bin/python", "-m", "tools.cli"), master_host="admin@m1",
+                master_args=("--frames", "30"), wall_args=("--renderer", "null"))  # fmt: skip
+    nodes = remote.plan(config, o, only=("master", "left"))
+    assert [(n.name, n.host) for n in nodes] == [("master", "admin@m1"), ("left", "render1")]
+    assert nodes[0].argv == ("/opt/py/bin/python", "-m", "tools.cli", "master", "--config", "/etc/cave/walls.yaml",
+                             "--frames", "30")  # fmt: skip
+    assert nodes[1].argv[-2:] == ("--renderer", "null")
+
+
+def test_a_master_address_without_a_host_needs_master_host(config):
+    wild = replace(config, cluster=replace(config.cluster, master="tcp://*:5550"))
+    with pytest.raises(LaunchError, match=r"cluster.master \(--master-host\) 'tcp://\*:5550' names no host"):
+        remote.plan(wild, OPTS)
+    assert remote.plan(wild, replace(OPTS, master_host="m1"))[0].host == "m1"
+    assert remote.host_of("tcp://[fe80::1]:5550", "x") == "fe80::1"
+    assert remote.host_of("tcp://localhost:*", "x") == "localhost"
+    with pytest.raises(LaunchError, match="is not tcp://HOST:PORT"):
+        remote.host_of("ipc:///tmp/cave", "cluster.master")
+
+
+def test_a_tracking_server_runs_first_on_the_host_of_tracking_server(config):
+    served = replace(config, tracking=replace(config.tracking, source="server", server="tcp://tracker:5560"))
+    with pytest.raises(LaunchError, match="tracking.source is server: name the tracker"):
+        remote.plan(served, OPTS)
+    o = replace(OPTS, track_args=("--source", "fastrak", "--port", "/dev/ttyUSB0"))
+    track = remote.plan(served, o)[0]
+    assert (track.name, track.host) == ("track", "tracker")
+    assert track.argv == ("cave", "track", "--config", "/etc/cave/walls.yaml", "--publish", "tcp://tracker:5560",
+                          "--source", "fastrak", "--port", "/dev/ttyUSB0")  # fmt: skip
+    assert remote.plan(served, replace(o, tracker_host="t2"))[0].host == "t2"
+    assert [n.name for n in remote.plan(config, OPTS)][0] == "master"  # no server: no track node
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"host": "-oProxyCommand=touch /tmp/x"}, r"walls\[0\].host: '-oProxyCommand=touch /tmp/x' is not a host"),
+        ({"host": ""}, r"walls\[0\].host: '' is not a host"),
+        ({"name": "master"}, r"walls\[0\].name 'master': cave launch names its master"),
+    ],
+)
+def test_bad_walls_are_refused_naming_the_key(config, change, message):
+    bad = replace(config, walls=(replace(config.walls[0], **change), *config.walls[1:]))
+    with pytest.raises(LaunchError, match=message) as err:
+        remote.plan(bad, OPTS)
+    assert isinstance(err.value, CaveError) and isinstance(err.value, ValueError)
+
+
+def test_unknown_nodes_and_clashing_file_names_are_refused(config):
+    with pytest.raises(LaunchError, match=r"no node named 'ceiling' \(nodes: master, left, front, right\)"):
+        remote.plan(config, OPTS, only=("ceiling",))
+    clash = replace(config, walls=(replace(config.walls[0], name="a b"), replace(config.walls[1], name="a_b"),
+                                   *config.walls[2:]))  # fmt: skip
+    with pytest.raises(LaunchError, match="same file name 'wall-a_b'"):
+        remote.plan(clash, OPTS)
+
+
+def test_ssh_argv_is_batch_mode_with_the_config_file_and_the_script_quoted_whole():
+    script = remote.start_script(NodePlan("it's", "wall", "h1", ("cave", "wall", "it's", "--config", "/a b/w.yaml")),
+                                 "run dir")  # fmt: skip
+    argv = remote.ssh_argv("h1", script, "/tmp/ssh config", tty=True, options=["ConnectTimeout=3"])
+    assert argv[:3] == ["ssh", "-F", "/tmp/ssh config"]
+    opts = [argv[k + 1] for k, a in enumerate(argv) if a == "-o"]
+    assert opts[0] == "BatchMode=yes" and opts[-1] == "ConnectTimeout=3" and "LogLevel=ERROR" in opts
+    assert argv[-3:-1] == ["-tt", "h1"]
+    words = shlex.split(argv[-1])  # what the remote login shell sees
+    assert words[:3] == ["exec", "/bin/sh", "-c"] and words[3] == script and len(words) == 4
+    assert "cave wall 'it'\"'\"'s' --config '/a b/w.yaml'" in script  # the node's argv quoted for sh
+    assert "'run dir'/wall-it_s.pid" in script
+    assert remote.ssh_argv("h1", "true")[-3] == "-T"
+    with pytest.raises(LaunchError, match="not a host name"):
+        remote.ssh_argv("-oProxyCommand=x", "true")
+
+
+def test_scripts_share_the_pid_file_and_stop_escalates_after_the_grace():
+    node = NodePlan("master", "master", "m", ("cave", "master"))
+    pid = ".cave-launch/master.pid"
+    assert pid in remote.start_script(node, ".cave-launch") and pid in remote.status_script(node, ".cave-launch")
+    stop = remote.stop_script(node, ".cave-launch", grace_s=2.5)
+    assert pid in stop and "[ $n -lt 25 ]" in stop and 'kill -TERM "$p"' in stop and 'kill -KILL "$p"' in stop
+    assert f"exit {remote.ALREADY_RUNNING}" in remote.start_script(node, ".cave-launch")
+
+
+def test_markers_error_lines_and_exit_texts():
+    assert remote.parse_marker("cave-launch: started 123 render1") == ("started", "123 render1")
+    assert remote.parse_marker("cave-launch: not-running") == ("not-running", "")
+    assert remote.parse_marker("wall front: cave-launch: started") is None
+    lines = ["cave.wall INFO: wall front: waiting", "error: walls.yaml: walls[0].resolution: must be positive",
+             "cave.wall INFO: bye", "cave-launch: exit 2"]  # fmt: skip
+    assert remote.error_line(lines) == "error: walls.yaml: walls[0].resolution: must be positive"
+    assert remote.error_line(["Traceback (most recent call last):", '  File "x"', "OSError: [Errno 98] in use"]) == (
+        "OSError: [Errno 98] in use"
+    )
+    assert remote.error_line(["cave.wall INFO: presented 60 frames", "cave-launch: exit 137"]) == (
+        "no error line; last line: cave.wall INFO: presented 60 frames"
+    )
+    assert remote.error_line(["cave-launch: exit 1"]) == "(no output)"
+    assert remote.exit_text(137) == "status 137 (SIGKILL)" and remote.exit_text(2) == "status 2"
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["status", "ceiling"], "no node named 'ceiling' (nodes: master, left, front, right)"),
+        (["status", "--master-host=-oProxyCommand=x"], "--master-host: '-oProxyCommand=x' is not a host name an ssh "
+                                                       "destination can be"),  # fmt: skip
+        (["status", "-F", "/nonexistent/ssh_config"], "-F /nonexistent/ssh_config: no such file"),
+        (["start", "--max-restarts", "-1"], "--max-restarts must be 0 or more, got -1"),
+        (["start", "--wall-args=--out 'x"], "--wall-args \"--out 'x\": No closing quotation"),
+    ],
+)
+def test_bad_requests_are_one_line_errors_before_any_ssh(args, message, capsys):
+    assert remote.main(args) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"error: {message}"]
+
+
+def test_out_must_be_a_new_or_empty_folder(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert remote.main(["start", "--master-host", "m", "--out", str(tmp_path / "file")]) == 2
+    assert capsys.readouterr().err.strip() == f"error: --out {tmp_path / 'file'} is a file, not a folder"
+    assert remote.main(["start", "--master-host", "m", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.strip() == f"error: --out {tmp_path} is not empty; choose another folder for " \
+                                              "this session's logs"  # fmt: skip
