@@ -17,10 +17,11 @@ Parts, so that the plan can be tested without SSH:
 * :func:`plan` (pure): config + options -> one :class:`NodePlan` (name, host, remote argv) per node;
 * :func:`start_script` / :func:`stop_script` / :func:`status_script` (pure): the POSIX ``sh``
   text run on the node's host. The start script runs the node in the background, writes its pid
-  to ``<remote-dir>/<node>.pid``, forwards a hang-up of the SSH session (the launcher died) to
-  the node as SIGTERM and reports with ``cave-launch: EVENT VALUE`` lines (:func:`parse_marker`);
+  to ``<remote-dir>/<node>.pid``, stops the node (SIGTERM) when the session's stdin ends (the
+  launcher or its connection is gone: nothing is left behind) and reports with
+  ``cave-launch: EVENT VALUE`` lines (:func:`parse_marker`);
 * :func:`ssh_argv` (pure): the ``ssh`` command line;
-* :class:`Session`: the runner. One ``ssh -tt`` per node; each line it prints goes to the
+* :class:`Session`: the runner. One ``ssh`` per node, its stdin a pipe never written to; each line it prints goes to the
   console as ``NAME | line`` and to ``<out>/NAME.log``; a node that ends is reported with its
   exit status and its last error line (:func:`error_line`) and, with ``--restart``, started
   again (back-off 1 s doubling to 30 s, at most ``--max-restarts`` times). The session ends when
@@ -165,13 +166,19 @@ def start_script(node: NodePlan, remote_dir: str) -> str:
         f'  echo "{MARK} already-running $(cat {pid})"; exit {ALREADY_RUNNING}',
         "fi",
         f"rm -f {stop}",
-        f"env PYTHONUNBUFFERED=1 {cmd} </dev/null 2>&1 &",
+        "exec 3<&0",
+        f"env PYTHONUNBUFFERED=1 {cmd} </dev/null 2>&1 3<&- &",
         "pid=$!",
+        # the session's stdin ends when the launcher (or its connection) is gone: stop the node
+        "{ while read -r _ <&3; do :; done; kill -TERM $pid; } >/dev/null 2>&1 &",
+        "watch=$!",
+        "exec 3<&-",
         "trap 'kill -TERM $pid 2>/dev/null' HUP TERM INT",
         f"echo $pid > {pid}",
         f'echo "{MARK} started $pid $(hostname)"',
         "wait $pid; rc=$?",
         "while kill -0 $pid 2>/dev/null; do wait $pid; rc=$?; done",
+        "kill $watch 2>/dev/null",
         f'[ "$(cat {pid} 2>/dev/null)" = "$pid" ] && rm -f {pid}',
         f'if [ -f {stop} ]; then rm -f {stop}; echo "{MARK} stopped-on-request"; fi',
         f'echo "{MARK} exit $rc"',
@@ -208,10 +215,10 @@ def ssh_argv(host: str, script: str, ssh_config: str | None = None, tty: bool = 
              options: Sequence[str] = (), ssh: str = "ssh") -> list[str]:  # fmt: skip
     """The ``ssh`` command running ``script`` with ``/bin/sh`` on ``host``.
 
-    ``tty``: ``-tt``, a terminal on the host, so that the node gets a hang-up when the session
-    is lost. ``options``: more ``-o`` options, after (and so above) the defaults."""
+    ``tty``: ``-tt`` (a terminal on the host) instead of ``-T``. ``options``: more ``-o`` options,
+    given before the defaults :data:`SSH_OPTIONS` (ssh takes an option's first value, so they win)."""
     argv = [ssh] + (["-F", ssh_config] if ssh_config else [])
-    for opt in (*SSH_OPTIONS, *options):
+    for opt in (*options, *SSH_OPTIONS):
         argv += ["-o", opt]
     argv += ["-tt" if tty else "-T", check_host(host, "ssh host"), "exec /bin/sh -c " + shlex.quote(script)]
     return argv
@@ -287,13 +294,14 @@ class Session:
         node.active = True
         node.lines.clear()
         node.pid, node.status, node.on_request, node.restart_at = "", None, False, None
-        argv = ssh_argv(node.plan.host, start_script(node.plan, self.remote_dir), self.ssh_config, tty=True,
+        argv = ssh_argv(node.plan.host, start_script(node.plan, self.remote_dir), self.ssh_config,
                         options=self.ssh_options)  # fmt: skip
         stamp = datetime.now().isoformat(timespec="seconds")
         node.log.write(f"== {stamp} on {node.plan.host}: {shlex.join(node.plan.argv)}\n")
         node.log.flush()
         try:
-            node.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            # stdin: a pipe nobody writes to; it ends when this process does, and so does the node
+            node.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          stderr=subprocess.STDOUT, text=True, errors="replace",
                                          start_new_session=True)  # fmt: skip
         except OSError as exc:
@@ -335,6 +343,8 @@ class Session:
     def _ended(self, node: Node) -> None:
         assert node.proc is not None
         node.active = False
+        if node.proc.stdin is not None:
+            node.proc.stdin.close()
         try:
             rc = node.proc.wait(10)
         except subprocess.TimeoutExpired:
@@ -454,8 +464,13 @@ class Session:
         for node in self._active():  # a session that did not end: hang up (the node gets SIGTERM)
             assert node.proc is not None
             node.active = False
-            node.proc.terminate()
-            node.proc.wait(10)
+            if node.proc.stdin is not None:
+                node.proc.stdin.close()
+            try:
+                node.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                node.proc.terminate()
+                node.proc.wait(10)
             log.warning("%s: its ssh session did not end after the stop; hung up", node.plan.name)
 
 

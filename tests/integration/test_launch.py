@@ -13,6 +13,7 @@ import getpass
 import os
 import queue
 import re
+import select
 import shutil
 import signal
 import subprocess
@@ -226,3 +227,21 @@ def test_a_node_that_fails_shows_its_error_line_and_an_unreachable_host_its_ssh_
     session.expect(r"left: restarting in 1 s \(restart 1 of 1\)", 1)
     session.expect(r"left: not restarted again \(1 restarts\)", 1)
     session.expect(r"nodes that failed: left", 1)
+
+
+def test_a_launcher_that_dies_leaves_no_node_behind(sshd, launches, tmp_path):
+    """SIGKILL of ``cave launch``: each ssh session hangs up and the start script stops its node."""
+    config = three_host_config(tmp_path)
+    args = common(sshd, config, tmp_path)
+    session = launches("start", "front", *args, "--out", str(tmp_path / "run"), "--wall-args=--renderer null")
+    pid = int(session.expect(r"front: running on h2 as pid (\d+)", 60).split(" pid ")[1].split()[0])
+    session.expect(r"^front\s* \| .*waiting for the master", 60)
+    fd = os.pidfd_open(pid)  # readable once the process has ended: an event to wait on, no polling
+    try:
+        session.p.kill()  # the launcher only: its ssh clients run in sessions of their own
+        readable, _, _ = select.select([fd], [], [], 30)
+        assert readable, f"the wall (pid {pid}) still runs 30 s after its launcher was killed"
+    finally:
+        os.close(fd)
+    status = cave("launch", "status", "front", *args)
+    assert status.returncode == 3 and re.search(r"^front\s+h2\s+not running$", status.stdout, re.M), status.stdout

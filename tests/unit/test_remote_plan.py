@@ -97,7 +97,7 @@ def test_ssh_argv_is_batch_mode_with_the_config_file_and_the_script_quoted_whole
     argv = remote.ssh_argv("h1", script, "/tmp/ssh config", tty=True, options=["ConnectTimeout=3"])
     assert argv[:3] == ["ssh", "-F", "/tmp/ssh config"]
     opts = [argv[k + 1] for k, a in enumerate(argv) if a == "-o"]
-    assert opts[0] == "BatchMode=yes" and opts[-1] == "ConnectTimeout=3" and "LogLevel=ERROR" in opts
+    assert opts[0] == "ConnectTimeout=3" and "BatchMode=yes" in opts and "LogLevel=ERROR" in opts  # first wins
     assert argv[-3:-1] == ["-tt", "h1"]
     words = shlex.split(argv[-1])  # what the remote login shell sees
     assert words[:3] == ["exec", "/bin/sh", "-c"] and words[3] == script and len(words) == 4
