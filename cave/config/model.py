@@ -69,7 +69,7 @@ def _m(**metadata) -> dict:
 
 @dataclass(frozen=True)
 class Viewer:
-    eye_separation: float = field(default=0.064, metadata=_m(positive=True))  # m
+    eye_separation: float = field(default=0.064, metadata=_m(positive=True))  # m; distance between the two eyes
     head_to_eyes: Vec3 = (0.0, -0.08, -0.05)  # eye midpoint in the head sensor's frame, m
     outside_margin: float = field(default=0.3, metadata=_m(lo=0.0))  # m; a head farther outside is reported
 
@@ -81,17 +81,17 @@ class Calibration:
     ``R = Rz(z) @ Ry(y) @ Rx(x)`` for ``rotate_deg = [x, y, z]`` (x applied first).
     """
 
-    translate: Vec3 = (0.0, 0.0, 0.0)  # m
-    rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees
+    translate: Vec3 = (0.0, 0.0, 0.0)  # m; the tracker origin in the CAVE frame
+    rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees; rotation [x, y, z] of the tracker frame, R = Rz Ry Rx
     scale: float = field(default=1.0, metadata=_m(positive=True))  # tracker units -> metres (0.0254 for inches)
 
 
 @dataclass(frozen=True)
 class FilterConfig:
-    kind: str = field(default="none", metadata=_m(choices=FILTER_KINDS))
-    min_cutoff: float = field(default=1.0, metadata=_m(positive=True))  # Hz
+    kind: str = field(default="none", metadata=_m(choices=FILTER_KINDS))  # pose filter (one_euro: Casiez et al. 2012)
+    min_cutoff: float = field(default=1.0, metadata=_m(positive=True))  # Hz; one-euro cutoff at rest
     beta: float = field(default=0.5, metadata=_m(lo=0.0))  # cutoff slope per (m/s)
-    d_cutoff: float = field(default=1.0, metadata=_m(positive=True))  # Hz
+    d_cutoff: float = field(default=1.0, metadata=_m(positive=True))  # Hz; cutoff of the speed estimate
 
 
 @dataclass(frozen=True)
@@ -110,10 +110,10 @@ class Vrpn:
 
 @dataclass(frozen=True)
 class Tracking:
-    source: str = field(default="replay", metadata=_m(choices=SOURCES))
+    source: str = field(default="replay", metadata=_m(choices=SOURCES))  # where poses come from
     port: str = "/dev/ttyUSB0"  # any pyserial URL: /dev/..., loop://, socket://host:port
-    baudrate: int = field(default=115200, metadata=_m(lo=300))  # bit/s
-    format: str = field(default="binary", metadata=_m(choices=("ascii", "binary")))
+    baudrate: int = field(default=115200, metadata=_m(lo=300))  # bit/s; serial trackers
+    format: str = field(default="binary", metadata=_m(choices=("ascii", "binary")))  # FASTRAK / IS-900 output format
     log: str = field(default="", metadata=_m(path=True))  # replay file; "" = the bundled demo log
     server: str = "tcp://127.0.0.1:5560"  # the tracking server's SAMPLE publisher
     udp_port: int = field(default=5000, metadata=_m(lo=1))  # DTrack's UDP port
@@ -123,7 +123,7 @@ class Tracking:
     wand_to_tip: Vec3 = (0.0, 0.0, 0.0)  # tip in the wand sensor's frame, m
     filter: FilterConfig = FilterConfig()
     predict_s: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.2))  # s of pose prediction
-    watchdog_s: float = field(default=1.0, metadata=_m(positive=True))  # s
+    watchdog_s: float = field(default=1.0, metadata=_m(positive=True))  # s; a serial tracker silent this long is re-initialised
     stale_s: float = field(default=0.5, metadata=_m(positive=True))  # s; older head samples flag a frame stale
     silent_warn_s: float = field(default=3.0, metadata=_m(positive=True))  # s; a silent source is warned about
     reconnect_max_s: float = field(default=10.0, metadata=_m(positive=True))  # s; longest reconnection wait
@@ -140,9 +140,9 @@ class Security:
 class Cluster:
     master: str = "tcp://127.0.0.1:5550"  # FRAME/SWAP publisher (the master binds here)
     ready: str = "tcp://127.0.0.1:5551"  # READY collector (the master binds here)
-    frame_rate: float = field(default=60.0, metadata=_m(lo=1.0, hi=1000.0))  # Hz
-    barrier_timeout_ms: float = field(default=200.0, metadata=_m(lo=1.0, hi=60000.0))  # ms
-    max_message_bytes: int = field(default=1 << 20, metadata=_m(lo=4096))  # bytes
+    frame_rate: float = field(default=60.0, metadata=_m(lo=1.0, hi=1000.0))  # Hz; the master's frame clock (the display rate for frame-sequential walls)
+    barrier_timeout_ms: float = field(default=200.0, metadata=_m(lo=1.0, hi=60000.0))  # ms; a wall that has not answered READY by then is left out
+    max_message_bytes: int = field(default=1 << 20, metadata=_m(lo=4096))  # bytes; larger messages are refused by every receiving socket
     security: Security = Security()
     readmit_frames: int = field(default=10, metadata=_m(lo=1))  # a dropped wall must meet the barrier this often
     readmit_frames_max: int = field(default=640, metadata=_m(lo=1))  # the count doubles per drop, up to this
@@ -150,11 +150,11 @@ class Cluster:
 
 @dataclass(frozen=True)
 class HighlightConfig:
-    threshold_omega: float = field(default=2.0 * math.pi, metadata=_m(positive=True))  # rad/s
-    switch_step: float = field(default=0.2, metadata=_m(positive=True))  # s
+    threshold_omega: float = field(default=2.0 * math.pi, metadata=_m(positive=True))  # rad/s; above this line-of-sight angular velocity one eye loses the highlight (paper: 2 pi)
+    switch_step: float = field(default=0.2, metadata=_m(positive=True))  # s; the eyes alternate every step (paper: 0.2 s)
     darkening: float | None = field(default=None, metadata=_m(lo=0.0, hi=1.0))  # None = "auto" (Table 2)
-    neighbour_rings: int = field(default=1, metadata=_m(lo=0))
-    sample_points: str = field(default="vertices+centroid", metadata=_m(choices=SAMPLE_POINTS))
+    neighbour_rings: int = field(default=1, metadata=_m(lo=0))  # edge-adjacency rings around highlighted faces that are darkened
+    sample_points: str = field(default="vertices+centroid", metadata=_m(choices=SAMPLE_POINTS))  # where a face is tested for saturation
     omega_min_dt: float = field(default=0.005, metadata=_m(lo=0.0, hi=1.0))  # s; shorter intervals accumulate
     hysteresis: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.99))  # fraction of the threshold
     whole_steps: bool = True  # switching lasts whole switch_steps (see cave.switching)
@@ -163,10 +163,10 @@ class HighlightConfig:
 
 @dataclass(frozen=True)
 class Material:
-    diffuse: Vec3 = field(default=(0.7, 0.7, 0.7), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
-    specular: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
+    diffuse: Vec3 = field(default=(0.7, 0.7, 0.7), metadata=_m(lo=0.0, hi=1.0))  # linear RGB; diffuse reflectivity (the paper's A 0.7, B 0.5, C 0.3)
+    specular: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=1.0))  # linear RGB; specular reflectivity ([0, 0, 0]: matte, never classified)
     shininess: float = field(default=60.0, metadata=_m(lo=0.0))  # Phong exponent
-    ambient: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
+    ambient: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_m(lo=0.0, hi=1.0))  # linear RGB; ambient term
 
     @property
     def has_specular(self) -> bool:
@@ -175,46 +175,46 @@ class Material:
 
 @dataclass(frozen=True)
 class SceneObject:
-    name: str
+    name: str  # unique; names the object in logs, stats and the FRAME
     mesh: str  # "builtin:torus" / "builtin:sphere" or a path resolved against the config file
     position: Vec3 = (0.0, 1.2, -0.5)  # m, CAVE frame
     rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees, x then y then z
-    scale: float = field(default=1.0, metadata=_m(positive=True))
+    scale: float = field(default=1.0, metadata=_m(positive=True))  # uniform scale of the mesh (mesh units -> metres)
     material: Material = Material()
-    grab_radius: float = field(default=0.3, metadata=_m(lo=0.0))  # m
+    grab_radius: float = field(default=0.3, metadata=_m(lo=0.0))  # m; the wand tip grabs the object within this distance of its centre
 
 
 @dataclass(frozen=True)
 class Light:
     position: Vec3  # m, CAVE frame
-    intensity: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0))  # linear RGB
+    intensity: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0))  # linear RGB; light intensity per channel
 
 
 @dataclass(frozen=True)
 class Scene:
     objects: tuple[SceneObject, ...] = ()
     lights: tuple[Light, ...] = ()  # at most MAX_LIGHTS
-    background: Vec3 = field(default=(0.05, 0.05, 0.08), metadata=_m(lo=0.0, hi=1.0))  # linear RGB
+    background: Vec3 = field(default=(0.05, 0.05, 0.08), metadata=_m(lo=0.0, hi=1.0))  # linear RGB; the clear colour of every wall
 
 
 @dataclass(frozen=True)
 class Corners:
     """A wall's screen as seen from inside the CAVE (m, CAVE frame)."""
 
-    lower_left: Vec3
-    lower_right: Vec3
-    upper_left: Vec3
+    lower_left: Vec3  # m; corner pa, as seen from inside the CAVE
+    lower_right: Vec3  # m; corner pb
+    upper_left: Vec3  # m; corner pc
 
 
 @dataclass(frozen=True)
 class Wall:
-    name: str
+    name: str  # unique; the wall process is started as `cave wall NAME`
     corners: Corners
     resolution: tuple[int, int]  # pixels, width x height
-    display: str = field(default="headless", metadata=_m(choices=DISPLAYS))
+    display: str = field(default="headless", metadata=_m(choices=DISPLAYS))  # window on a projector, or offscreen images
     stereo: StereoMode = StereoMode.QUAD_BUFFER
-    host: str = "localhost"
-    monitor: int = field(default=0, metadata=_m(lo=0))
+    host: str = "localhost"  # the render node that runs this wall (cave launch)
+    monitor: int = field(default=0, metadata=_m(lo=0))  # the monitor (glfw index) of the full-screen window
     window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels); None = full screen
 
     @property
@@ -230,7 +230,7 @@ class Wall:
 
 @dataclass(frozen=True)
 class Render:
-    near: float = field(default=0.05, metadata=_m(positive=True))  # m
+    near: float = field(default=0.05, metadata=_m(positive=True))  # m; near clipping distance from the eye
     far: float = field(default=100.0, metadata=_m(positive=True))  # m; must exceed near
     msaa: int = field(default=4, metadata=_m(lo=0))  # samples: 0, 1, 2, 4, 8 or 16
 
@@ -238,7 +238,7 @@ class Render:
 @dataclass(frozen=True)
 class Config:
     version: int = field(metadata=_m(default=1))  # this cave reads version 1
-    units: str = field(metadata=_m(default="m", choices=("m",)))
+    units: str = field(metadata=_m(default="m", choices=("m",)))  # length unit of the file (metres only)
     viewer: Viewer
     tracking: Tracking
     cluster: Cluster
