@@ -520,12 +520,22 @@ def report(results: Sequence[tuple[NodePlan, int, list[str]]], stream: IO[str]) 
 # --- command line -----------------------------------------------------------------------------
 
 
+class _Help(argparse.HelpFormatter):
+    """``--help`` with each option's default, where it has one worth showing."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default not in (None, "", [], False, argparse.SUPPRESS) and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
 def parse_args(argv):
     p = argparse.ArgumentParser(
         prog="cave launch",
         description="Start, stop, restart or show the master, the tracking server and every wall of a "
         "walls.yaml on their hosts, over SSH (OpenSSH, BatchMode: your keys, agent and ssh config).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_Help,
     )
     p.add_argument("action", nargs="?", default="start", choices=("start", "stop", "restart", "status"),
                    help="start: run every node until the master ends or Ctrl-C (then stop them all); "
