@@ -69,9 +69,9 @@ def input_file(text: str) -> str:
     """A file that exists and is a file (not a folder)."""
     path = Path(text)
     if path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+        raise argparse.ArgumentTypeError(f"cannot read {text!r}: it is a folder, not a file")
     if not path.is_file():
-        raise argparse.ArgumentTypeError(f"{text!r} does not exist")
+        raise argparse.ArgumentTypeError(f"cannot read {text!r}: it does not exist")
     return text
 
 
