@@ -135,7 +135,7 @@ def load_mesh(spec: str) -> Mesh:
         _check_stl(path)
     try:
         loaded = trimesh.load(str(path), process=False, force="mesh")
-        if stl and len(getattr(loaded, "faces", ())):
+        if stl and isinstance(loaded, trimesh.Trimesh) and len(loaded.faces):
             loaded.merge_vertices()
     except ImportError as exc:  # a reader's optional dependency: the file is not what it claims
         raise MeshError(f"mesh file {spec!r} could not be read as {path.suffix or 'a mesh'} "
