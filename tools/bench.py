@@ -6,18 +6,17 @@ this command runs them from a checkout, one after another.
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
 from pathlib import Path
+
+from cave.options import parser as options_parser
 
 PARTS = ("core", "tracking", "cluster", "render", "fuzz", "soak")
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="cave bench", description="Run the benchmark scripts (they print tables)."
-    )
+    p = options_parser("cave bench", "Run the benchmark scripts (they print tables).")
     p.add_argument("part", nargs="?", default="all", choices=(*PARTS, "all"))
     p.add_argument("--quick", action="store_true", help="smaller sizes, fewer repeats")
     a = p.parse_args(argv)

@@ -45,6 +45,8 @@ from typing import IO
 
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
+from cave.options import input_file, positive_float, positive_int, size
+from cave.options import parser as options_parser
 from cave.tracklog import read_header
 from cluster.sockets import free_port
 from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config, walls_used
@@ -97,29 +99,29 @@ def claim_out(out: Path, overwrite: bool) -> IO[str] | str:
     return lock
 
 
+def resolution_text(text: str) -> str:
+    """``WxH`` checked here (one line naming ``--resolution``), passed on to the walls as given."""
+    size(text)
+    return text
+
+
 def parse_args(argv):
-    p = argparse.ArgumentParser(
-        prog="cave run", description="The whole CAVE on this machine from a recorded tracking log."
-    )
-    p.add_argument(
-        "--config", default=str(default_config_path()), help="walls.yaml (default: the bundled CAVE)"
-    )
-    p.add_argument(
-        "--log", help="tracking log to replay (default: tracking.log of the config, the bundled demo)"
-    )
+    p = options_parser("cave run", "The whole CAVE on this machine from a recorded tracking log.")
+    p.add_argument("--config", type=input_file, default=str(default_config_path()),
+                   help="walls.yaml (default: the bundled CAVE)")  # fmt: skip
+    p.add_argument("--log", type=input_file,
+                   help="tracking log to replay (default: tracking.log of the config, the bundled demo)")  # fmt: skip
     stop = p.add_mutually_exclusive_group()
-    stop.add_argument("--frames", type=int, help="stop after this many frames")
-    stop.add_argument("--duration", type=float, help="stop after this many seconds")
-    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor")
+    stop.add_argument("--frames", type=positive_int, help="stop after this many frames")
+    stop.add_argument("--duration", type=positive_float, help="stop after this many seconds")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="replay speed factor")
     p.add_argument("--out", default="out",
                    help="folder for images, stats and logs; must be empty (default: ./out)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true",
                    help="replace the outputs of a previous run in --out (they are removed first)")  # fmt: skip
-    p.add_argument("--every", type=int, default=10, help="write the images of every K-th frame")
-    p.add_argument(
-        "--resolution",
-        help=f"wall resolution WxH (headless default {HEADLESS_RESOLUTION}; window: as configured)",
-    )
+    p.add_argument("--every", type=positive_int, default=10, help="write the images of every K-th frame")
+    p.add_argument("--resolution", type=resolution_text,
+                   help=f"wall resolution WxH (headless default {HEADLESS_RESOLUTION}; window: as configured)")  # fmt: skip
     view = p.add_mutually_exclusive_group()
     view.add_argument("--window", action="store_true", help="open a window per wall (needs a display)")
     view.add_argument(
@@ -171,9 +173,6 @@ def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     config = load_config_or_report(a.config)
     if config is None:
-        return 2
-    if a.every < 1 or (a.frames is not None and a.frames < 1) or a.speed <= 0:
-        print("error: --every and --frames must be positive and --speed above 0", file=sys.stderr)
         return 2
     if a.window and not os.environ.get("DISPLAY"):
         print("error: --window needs a display (DISPLAY is not set); use --headless", file=sys.stderr)

@@ -242,8 +242,16 @@ def test_run_with_a_tracking_server_in_the_loop(tmp_path):
 
 
 def test_bad_input_is_one_clear_line(tmp_path):
-    r = cave("run", "--log", str(tmp_path / "missing.jsonl"), "--out", str(tmp_path))
-    assert r.returncode == 2 and "Traceback" not in r.stderr and "cannot read the tracking log" in r.stderr
+    r = cave("run", "--log", str(tmp_path / "missing.jsonl"), "--out", str(tmp_path / "o1"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "argument --log: cannot read" in r.stderr
+    junk = tmp_path / "junk.jsonl"
+    junk.write_bytes(b"\x00\xffnot a tracking log\n")
+    r = cave("run", "--log", str(junk), "--out", str(tmp_path / "o2"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "junk.jsonl:1:" in r.stderr, r.stderr
+    for bad_number in (["--duration", "0"], ["--duration", "-3"], ["--frames", "0"], ["--every", "0"],
+                       ["--speed", "-1"], ["--resolution", "3by4"]):  # fmt: skip
+        r = cave("run", *bad_number, "--out", str(tmp_path / "o3"))
+        assert r.returncode == 2 and f"argument {bad_number[0]}:" in r.stderr and "Traceback" not in r.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text("walls: 3\n")
     r = cave("run", "--config", str(bad), "--out", str(tmp_path))
