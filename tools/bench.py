@@ -17,7 +17,7 @@ PARTS = ("core", "tracking", "cluster", "render", "fuzz", "soak")
 
 def main(argv: list[str] | None = None) -> int:
     p = options_parser("cave bench", "Run the benchmark scripts (they print tables).")
-    p.add_argument("part", nargs="?", default="all", choices=(*PARTS, "all"))
+    p.add_argument("part", nargs="?", default="all", choices=(*PARTS, "all"), help="which benchmark script")
     p.add_argument("--quick", action="store_true", help="smaller sizes, fewer repeats")
     a = p.parse_args(argv)
     folder = Path(__file__).resolve().parent.parent / "benchmarks"

@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "launch": ("tools.remote", "start, stop, restart or show the master, tracking server and walls on their hosts (SSH)"),
     "keys": ("tools.keys", "generate CURVE key pairs for the master and every wall"),
     "reference": ("tools.reference", "print the walls.yaml reference (every key) as Markdown; --check FILE"),
-    "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render); they print tables"),
+    "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render, fuzz, soak); they print tables"),
     "calibrate": ("tools.calibrate", "measure tracker_to_cave, wand_to_tip, head_to_eyes; write them into a copy of walls.yaml"),
     "render": (
         "tools.render",
