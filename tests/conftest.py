@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -35,3 +38,19 @@ def ctx():
     yield c
     assert c.error == "GL_NO_ERROR"
     c.release()
+
+
+@pytest.fixture(scope="module")
+def display():
+    """A virtual X server (Xvfb) for window tests: its DISPLAY value, e.g. ":99"."""
+    if shutil.which("Xvfb") is None:
+        pytest.skip("Xvfb is not installed")
+    read, write = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x480x24", "-nolisten", "tcp"],
+                            pass_fds=(write,), stderr=subprocess.DEVNULL)  # fmt: skip
+    os.close(write)
+    with os.fdopen(read) as f:
+        number = f.readline().strip()  # Xvfb writes its display number once it accepts clients
+    yield f":{number}"
+    proc.terminate()
+    proc.wait(10)

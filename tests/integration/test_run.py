@@ -2,7 +2,6 @@
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -302,21 +301,6 @@ def test_a_report_that_cannot_be_written_fails_the_run(tmp_path, monkeypatch, ca
         in captured.err
     )
     assert children_of(tmp_path) == []
-
-
-@pytest.fixture(scope="module")
-def display():
-    if shutil.which("Xvfb") is None:
-        pytest.skip("Xvfb is not installed")
-    read, write = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x480x24", "-nolisten", "tcp"],
-                            pass_fds=(write,), stderr=subprocess.DEVNULL)  # fmt: skip
-    os.close(write)
-    with os.fdopen(read) as f:
-        number = f.readline().strip()  # Xvfb writes its display number once it accepts clients
-    yield f":{number}"
-    proc.terminate()
-    proc.wait(10)
 
 
 def test_every_failing_wall_is_reported_with_its_reason(tmp_path, display):

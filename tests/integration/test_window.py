@@ -6,7 +6,6 @@ one process crashes Mesa's dispatch, and the GL tests use EGL.
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 
@@ -15,21 +14,6 @@ import pytest
 from tests.integration.helpers import ROOT
 
 pytestmark = pytest.mark.gl
-
-
-@pytest.fixture(scope="module")
-def display():
-    if shutil.which("Xvfb") is None:
-        pytest.skip("Xvfb is not installed")
-    read, write = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "640x480x24", "-nolisten", "tcp"],
-                            pass_fds=(write,), stderr=subprocess.DEVNULL)  # fmt: skip
-    os.close(write)
-    with os.fdopen(read) as f:
-        number = f.readline().strip()  # Xvfb writes its display number once it accepts clients
-    yield f":{number}"
-    proc.terminate()
-    proc.wait(10)
 
 
 def check(name, display, *args):
