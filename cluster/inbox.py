@@ -20,6 +20,8 @@ import zmq
 from cave.protocol import Message, ProtocolError, decode
 
 log = logging.getLogger("cave.cluster")
+#: the most messages one :meth:`Inbox.drain` takes; the rest wait for the next call
+MOST_PER_DRAIN = 1024
 
 
 @dataclass(frozen=True)
@@ -64,12 +66,13 @@ class Inbox:
         """Messages that did not decode, since the inbox was made."""
         return self.warn.count
 
-    def drain(self, timeout: float = 0.0) -> list[Received]:
-        """Every decodable message waiting now, after waiting up to ``timeout`` s for the first."""
+    def drain(self, timeout: float = 0.0, most: int = MOST_PER_DRAIN) -> list[Received]:
+        """The decodable messages waiting now (at most ``most``: a peer that never stops sending
+        cannot hold the caller here), after waiting up to ``timeout`` s for the first."""
         out: list[Received] = []
         if not self.poller.poll(max(0, int(timeout * 1000))):
             return out
-        while True:
+        for _ in range(most):
             try:
                 frame = self.sock.recv(zmq.NOBLOCK, copy=False)
             except zmq.Again:
@@ -85,6 +88,7 @@ class Inbox:
                 out.append(Received(decode(frame.bytes), peer))
             except ProtocolError as exc:
                 self.warn("%s: bad message ignored (%s)", self.label, exc)
+        return out
 
     def close(self) -> None:
         self.poller.unregister(self.sock)

@@ -92,6 +92,8 @@ class MasterLink:
     wall_keys: dict[str, str] = field(default_factory=dict)
     #: the addresses actually bound (a configured port ``*`` becomes the port the system chose)
     endpoints: tuple[str, str] = ("", "")
+    #: CURVE on: every HELLO, READY and BYE must come from the key of the wall it names
+    curve: bool = False
 
     def close(self) -> None:
         self.out.close()
@@ -101,47 +103,60 @@ class MasterLink:
 
 
 def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = None) -> MasterLink:
-    """Bind the master's sockets at the configured addresses (``tcp://HOST:*`` picks free ports)."""
-    auth = None
-    pub = ctx.socket(zmq.PUB)
-    pull = ctx.socket(zmq.PULL)
-    _common(pub)
-    _common(pull, cluster.max_message_bytes)
-    pub.setsockopt(zmq.SNDHWM, PUB_HWM)
-    pull.setsockopt(zmq.RCVHWM, READY_HWM)
-    keys: dict[str, str] = {}
-    if cluster.security.curve:
-        from zmq.auth.thread import ThreadAuthenticator
+    """Bind the master's sockets at the configured addresses (``tcp://HOST:*`` picks free ports).
 
+    Raises :class:`SecurityError` for missing or invalid keys and ``OSError`` when an address
+    cannot be bound; nothing is left open then (so the context can be terminated).
+    """
+    curve = cluster.security.curve
+    keys: dict[str, str] = {}
+    if curve:
         public, secret = load_key(master_key_path(cluster), secret=True)
         folder = Path(cluster.security.wall_keys)
         if not folder.is_dir():
-            pub.close()
-            pull.close()
             raise SecurityError(f"wall key folder {str(folder)!r} does not exist")
         keys = {k.decode("ascii"): name for k, name in wall_public_keys(cluster, walls or []).items()}
-        auth = ThreadAuthenticator(ctx)
-        auth.start()
-        auth.configure_curve(domain="*", location=str(folder))
-        for sock in (pub, pull):
-            sock.curve_secretkey, sock.curve_publickey, sock.curve_server = secret, public, True
+        for name in sorted(set(walls or []) - set(keys.values())):
+            log.warning("wall %s has no public key in %s: it cannot take part (make keys with `cave keys DIR`)",
+                        name, folder)  # fmt: skip
+    auth = None
+    pub = ctx.socket(zmq.PUB)
+    pull = ctx.socket(zmq.PULL)
     try:
-        pub.bind(cluster.master)
-        pull.bind(cluster.ready)
-    except zmq.ZMQError as exc:
-        pub.close()
-        pull.close()
-        if auth:
+        _common(pub)
+        _common(pull, cluster.max_message_bytes)
+        pub.setsockopt(zmq.SNDHWM, PUB_HWM)
+        pull.setsockopt(zmq.RCVHWM, READY_HWM)
+        if curve:
+            from zmq.auth.thread import ThreadAuthenticator
+
+            for sock in (pub, pull):
+                try:
+                    sock.curve_secretkey, sock.curve_publickey, sock.curve_server = secret, public, True
+                except zmq.ZMQError:
+                    raise SecurityError(f"CURVE key {str(master_key_path(cluster))!r} is not a valid key") from None
+            auth = ThreadAuthenticator(ctx)
+            auth.start()
+            auth.configure_curve(domain="*", location=str(folder))
+        try:
+            pub.bind(cluster.master)
+            pull.bind(cluster.ready)
+        except zmq.ZMQError as exc:
+            raise OSError(f"cannot bind the cluster sockets {cluster.master} / {cluster.ready}: {exc}") from None
+    except BaseException:
+        pub.close(linger=0)
+        pull.close(linger=0)
+        if auth is not None:
             auth.stop()
-        raise OSError(f"cannot bind the cluster sockets {cluster.master} / {cluster.ready}: {exc}") from None
-    if not cluster.security.curve:
+        raise
+    if not curve:
         exposed = [a for a in (cluster.master, cluster.ready) if not is_loopback(a)]
         if exposed:
             log.warning("the cluster is plaintext on %s: anyone on that network can send READY and HELLO "
                         "as any wall or read every FRAME; set cluster.security.curve (cave keys DIR)",
                         " and ".join(exposed))  # fmt: skip
     bound = (_endpoint(pub), _endpoint(pull))
-    return MasterLink(Outbox(pub), Inbox(pull, "master", identify=bool(keys)), auth, keys, bound)
+    return MasterLink(Outbox(pub), Inbox(pull, "master", identify=curve), auth, keys, bound, curve)
 
 
 def _endpoint(sock: zmq.Socket) -> str:
@@ -190,8 +205,13 @@ def wall_link(ctx: zmq.Context, cluster: Cluster, wall: str) -> WallLink:
     if cluster.security.curve:
         for sock in (sub, push):
             sock.curve_secretkey, sock.curve_publickey, sock.curve_serverkey = secret, public, server_public
-    sub.connect(cluster.master)
-    push.connect(cluster.ready)
+    try:
+        sub.connect(cluster.master)
+        push.connect(cluster.ready)
+    except zmq.ZMQError as exc:
+        sub.close(linger=0)
+        push.close(linger=0)
+        raise OSError(f"cannot connect to the master at {cluster.master} / {cluster.ready}: {exc}") from None
     return WallLink(Inbox(sub, f"wall {wall}"), Outbox(push))
 
 
@@ -221,7 +241,11 @@ def sample_subscriber(
     sock.setsockopt(zmq.RECONNECT_IVL_MAX, int(reconnect_max_s * 1000))
     sock.setsockopt(zmq.RCVHWM, SAMPLE_HWM)
     sock.setsockopt(zmq.SUBSCRIBE, b"")
-    sock.connect(address)
+    try:
+        sock.connect(address)
+    except zmq.ZMQError as exc:
+        sock.close(linger=0)
+        raise OSError(f"cannot connect to the tracking server at {address!r}: {exc}") from None
     return Inbox(sock, "tracking server")
 
 

@@ -87,10 +87,9 @@ class Master:
     # ------------------------------------------------------------------ incoming
     def _speaker_ok(self, name: str, peer: str | None) -> bool:
         """With CURVE: does the key that signed the message belong to the wall it names?"""
-        keys = self.link.wall_keys
-        if not keys:
+        if not self.link.curve:
             return True
-        owner = keys.get(peer or "")
+        owner = self.link.wall_keys.get(peer or "")
         if owner == name:
             return True
         self.stats.impostors += 1

@@ -122,3 +122,36 @@ def test_an_impostor_with_its_own_key_counts_for_nobody(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["impostors"] >= answered
     assert "signed by wall front's key: ignored" in master.text
+
+
+def test_a_missing_or_invalid_master_key_is_one_error_and_leaves_nothing_open(tmp_path, default_config_path):
+    import threading
+    from dataclasses import replace
+
+    from cave.config import load_config
+    from cluster.curve import SecurityError
+
+    config = load_config(default_config_path)
+    cluster = _cluster(config, tmp_path, curve=True)
+    secret = tmp_path / "keys" / "master.key_secret"
+    for damage in ("truncate", "remove"):
+        if damage == "truncate":
+            text = secret.read_text()
+            secret.write_text(text.replace(text.split('secret-key = "')[1][:40], "tooshort"))
+        else:
+            secret.unlink()
+        ctx = new_context()
+        with pytest.raises(SecurityError):
+            master_link(ctx, replace(cluster), [w.name for w in config.walls])
+        done = threading.Event()
+        threading.Thread(target=lambda c=ctx, d=done: (c.term(), d.set()), daemon=True).start()
+        assert done.wait(5.0), f"{damage}: the context could not be terminated (a socket was left open)"
+
+
+def test_a_malformed_tracking_server_address_is_one_error(tmp_path):
+    from cluster.sockets import sample_subscriber
+
+    ctx = new_context()
+    with pytest.raises(OSError, match="cannot connect to the tracking server at 'localhost:5560'"):
+        sample_subscriber(ctx, "localhost:5560")
+    ctx.term()

@@ -48,6 +48,7 @@ class FakeInbox:
 class FakeLink:
     def __init__(self, clock: Clock, wall_keys=None) -> None:
         self.out, self.inbox, self.wall_keys = FakeOut(), FakeInbox(clock), dict(wall_keys or {})
+        self.curve = wall_keys is not None
 
 
 class GappySource:
@@ -179,3 +180,12 @@ def test_a_head_outside_the_cave_is_logged_once_each_way(config, caplog):
     assert len(out) == 1 and len(back) == 1, (out, back)
     s = m.summary()
     assert s.outside_episodes == 1 and s.outside_events == out
+
+
+def test_with_curve_an_admitted_key_of_no_configured_wall_speaks_for_nobody(config):
+    clock = Clock()
+    link = FakeLink(clock, wall_keys={})  # CURVE on, but no configured wall has a key file
+    m = Master(config, GappySource(clock, (0.0, 0.0)), link, clock=clock)
+    link.inbox.queue = [Received(Message(Hello("left"), flags=HELLO_RECEIVING), "SOME-ADMITTED-KEY")]
+    m.drain()
+    assert m.barrier.live == set() and m.stats.impostors == 1
