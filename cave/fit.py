@@ -19,8 +19,8 @@ about a fixed tip satisfy ``R_i tip + p_i = pivot``; the linear least-squares so
 stacked ``[R_i  -I] [tip; pivot] = -p_i`` gives the tip in the sensor's frame and the pivot in
 the poses' frame. :func:`eyes_offset` is ``R^T (eye - p)``.
 
-Every refusal (fewer than 4 points, non-finite values, collinear points, poses that do not
-rotate about two axes) raises :class:`FitError` with one line saying what and why.
+Every refusal (fewer than 4 points, non-finite values, collinear points, readings mirrored
+relative to the points, poses that do not rotate about two axes) raises :class:`FitError` with one line saying what and why.
 """
 
 from __future__ import annotations
@@ -40,6 +40,10 @@ MIN_SPREAD_M = 0.05
 #: ``OUTLIER_FACTOR`` x that fit's RMS (and above the floor).
 OUTLIER_FACTOR = 6.0
 OUTLIER_FLOOR_M = 0.003
+#: When the best orthogonal fit is a reflection and the smallest singular value of the
+#: cross-covariance is above this fraction of the middle one, the set is refused as mirrored
+#: (below it the points are nearly coplanar and the nearest rotation is as good).
+MIRROR_RATIO = 0.1
 
 
 class FitError(CaveError, ValueError):
@@ -141,6 +145,9 @@ def _umeyama(x: np.ndarray, y: np.ndarray, fit_scale: bool) -> tuple[np.ndarray,
     u, d, vt = np.linalg.svd(sigma)
     s_diag = np.ones(3)
     if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        if d[2] > MIRROR_RATIO * d[1]:  # not (nearly) coplanar: the best fit is a reflection
+            raise FitError("the readings are mirrored relative to the points: one axis is flipped "
+                           "(check the points' axes or the tracker hemisphere)")  # fmt: skip
         s_diag[2] = -1.0  # the nearest rotation, never a reflection
     rotation = (u * s_diag) @ vt
     c = 1.0

@@ -19,7 +19,9 @@ A log recorded through a calibration (``frame: cave``) is taken to have gone thr
 is one pose. ``eyes``: the head sensor worn and held still, and the eye midpoint measured in
 the CAVE frame (``--eyes``); the longest still stretch of the head gives its pose.
 
-The result is printed (residual per point and RMS, in mm; outliers flagged) and, with
+The result is printed (residual per point and RMS, in mm; outliers flagged; a fit with an
+RMS above ``--max-rms`` mm, 20 by default, or with outliers is refused unless
+``--keep-outliers``) and, with
 ``--write NEW.yaml``, written into a copy of the configuration (``dump_config``); the file
 read is never changed, and an existing file is never overwritten.
 """
@@ -74,9 +76,13 @@ class Point:
 def _xyz(values: Any, where: str) -> tuple[float, float, float]:
     ok = isinstance(values, list | tuple) and len(values) == 3
     ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
-    if not ok or not all(math.isfinite(float(v)) for v in values):
+    try:
+        xyz = tuple(float(v) for v in values) if ok else ()
+    except OverflowError:  # an integer too large for a float
+        xyz = ()
+    if len(xyz) != 3 or not all(math.isfinite(v) for v in xyz):
         raise CalibrateError(f"{where}: expected 3 finite numbers [x, y, z] in metres, got {str(values)[:60]}")
-    return (float(values[0]), float(values[1]), float(values[2]))
+    return (xyz[0], xyz[1], xyz[2])
 
 
 def read_points(path: str | Path) -> list[Point]:
@@ -319,6 +325,11 @@ def run_tracker(a: argparse.Namespace, config: Config, out: IO[str]) -> Config |
               "out with --drop, or accept them with --keep-outliers", file=sys.stderr)  # fmt: skip
         if not a.keep_outliers:
             return None
+    if fit.rms * 1000 > a.max_rms and not a.keep_outliers:
+        print(f"error: RMS residual {fit.rms * 1000:.1f} mm is above --max-rms {a.max_rms:g} mm: the points or "
+              "the readings are wrong (check the points file); not written (--keep-outliers accepts it)",
+              file=sys.stderr)  # fmt: skip
+        return None
     return replace(config, tracking=replace(config.tracking, tracker_to_cave=result))
 
 
@@ -400,7 +411,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     t.add_argument("--tip", action="store_true", help="the points are touched with the wand tip (tracking.wand_to_tip)")
     t.add_argument("--drop", type=options.positive_int, action="append", metavar="N",
                    help="leave point N (1-based) out of the fit; repeatable")  # fmt: skip
-    t.add_argument("--keep-outliers", action="store_true", help="write the result even with outliers flagged")
+    t.add_argument("--keep-outliers", action="store_true",
+                   help="write the result even with outliers flagged or the RMS above --max-rms")  # fmt: skip
+    t.add_argument("--max-rms", type=options.positive_float, default=20.0, metavar="MM",
+                   help="mm: refuse a fit whose RMS residual is above this")  # fmt: skip
     t.add_argument("--average", type=options.positive_float, default=1.0, help="--live: s of samples per point")
     t.add_argument("--source", help="--live: tracker kind (default: tracking.source of the config)")
     t.add_argument("--port", help="--live: the device's port or address (default: the config's)")

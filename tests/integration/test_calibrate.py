@@ -155,6 +155,32 @@ def test_a_point_held_off_its_mark_is_flagged_and_not_written_until_dropped(tmp_
     _check_recovered(out)
 
 
+def test_a_fit_with_a_large_rms_is_not_written_unless_accepted(tmp_path):
+    """Points 3 % too far apart (a wrong tape): every residual is large and none stands out."""
+    log, out = write_raw_log(tmp_path / "raw.jsonl"), tmp_path / "new.yaml"
+    points = write_points(tmp_path / "p.yaml", [(n, tuple(1.03 * v for v in p)) for n, p in POINTS])
+    r = cave("calibrate", "tracker", "--points", str(points), "--log", str(log), "--write", str(out))
+    assert r.returncode == 1 and not out.exists() and "outlier" not in r.stdout
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "RMS residual" in lines[0] and "--max-rms 20 mm" in lines[0], r.stderr
+    r = cave("calibrate", "tracker", "--points", str(points), "--log", str(log), "--max-rms", "200",
+             "--write", str(out))  # fmt: skip
+    assert r.returncode == 0 and out.exists(), r.stderr
+    out.unlink()
+    r = cave("calibrate", "tracker", "--points", str(points), "--log", str(log), "--keep-outliers",
+             "--write", str(out))  # fmt: skip
+    assert r.returncode == 0 and out.exists(), r.stderr
+
+
+def test_mirrored_points_are_refused_with_one_line(tmp_path):
+    log, out = write_raw_log(tmp_path / "raw.jsonl"), tmp_path / "new.yaml"
+    points = write_points(tmp_path / "p.yaml", [(n, (x, y, -z)) for n, (x, y, z) in POINTS])
+    r = cave("calibrate", "tracker", "--points", str(points), "--log", str(log), "--write", str(out))
+    assert r.returncode == 2 and not out.exists()
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "mirrored" in lines[0] and "one axis is flipped" in lines[0], r.stderr
+
+
 def test_live_calibration_takes_a_point_per_button_press(tmp_path):
     """--live reads the source (here the raw log replayed at full speed) and takes a point at
     every press of the wand's button, averaging the next 0.5 s."""
@@ -202,6 +228,8 @@ def test_degenerate_or_mismatched_points_are_refused_with_one_line(tmp_path, poi
         ("p.csv", "name,x,y,z\na,1,2,three\n", "p.csv:2: x, y, z must be numbers"),
         ("p.csv", "1,2\n", "p.csv:1: expected x,y,z or name,x,y,z"),
         ("p.yaml", "", "expected a list of points"),
+        ("p.yaml", "points:\n  - {name: a, at: [0, 1" + "0" * 400 + ", 0]}\n", "points[0].at: expected 3 finite"),
+        ("p.yaml", "points:\n  - [0, 0, -1" + "0" * 400 + "]\n", "p.yaml: points[0]: expected 3 finite"),
     ],
 )
 def test_bad_points_files_name_the_line(tmp_path, name, text, words):

@@ -195,3 +195,27 @@ def test_mean_quaternion_ignores_the_sign():
     q = np.array([0.0, 0.0, math.sin(0.1), math.cos(0.1)])
     m = mean_quaternion([q, -q, q])
     assert np.allclose(m, q)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_mirrored_readings_are_refused_not_fitted_to_the_nearest_rotation(axis):
+    readings = _readings(noise=0.001)
+    readings[:, axis] *= -1.0  # a left-handed tracker frame, or one axis of the points flipped
+    with pytest.raises(FitError) as info:
+        fit_similarity(readings, CAVE_POINTS)
+    assert "mirrored" in str(info.value) and "\n" not in str(info.value)
+    with pytest.raises(FitError, match="mirrored"):
+        fit_similarity(readings, CAVE_POINTS, fit_scale=True)
+    flipped = CAVE_POINTS * np.where(np.arange(3) == axis, -1.0, 1.0)
+    with pytest.raises(FitError, match="mirrored"):
+        fit_similarity(_readings(noise=0.001), flipped)
+    # flipping the readings back gives the calibration again
+    readings[:, axis] *= -1.0
+    assert fit_similarity(readings, CAVE_POINTS).rms < 0.004
+
+
+def test_coplanar_mirrored_points_still_take_the_nearest_rotation():
+    """A flat set cannot tell a mirror from a rotation: the rotation is taken, as before."""
+    floor = _readings()[:4]
+    fit = fit_similarity(floor, CAVE_POINTS[:4])
+    assert fit.rms < 1e-9 and np.linalg.det(fit.rotation) == pytest.approx(1.0)
