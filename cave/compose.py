@@ -110,6 +110,8 @@ class FrameComposer:
             self.rejected += 1
             return False
         sample = usable
+        if sample.sensor not in ("head", "wand"):
+            return True  # other stations (markers, props) are not part of the FRAME: not kept
         self.latest[sample.sensor] = sample
         v, t = self.config.viewer, self.config.tracking
         if sample.sensor == "wand":

@@ -174,6 +174,9 @@ class Barrier:
         """A wall said BYE: it is no longer waited for, and rejoins like a new wall."""
         self.live.discard(name)
         self.connected.discard(name)
+        self._waiting.discard(name)  # not waited for in the frame now open either
+        self.dropped.discard(name)
+        self._streak.pop(name, None)
 
     def _divergence(self) -> list[str]:
         seen: dict[tuple[int, int], dict[int, list[str]]] = {}

@@ -132,11 +132,10 @@ class Master:
                 self.drain(max(0.0, remaining))
             else:
                 for s in self.source.read(max(0.0, min(remaining, 0.05))):
-                    if s.sensor == "head":
+                    if self.composer.update(s) and s.sensor == "head":  # only a usable sample is news
                         self._last_head_arrival = self.clock()
                         if self.stats.first_head_t is None:
                             self.stats.first_head_t = s.t
-                    self.composer.update(s)
                 self.drain(0.0)
             if self.clock() >= until:
                 return
@@ -158,7 +157,8 @@ class Master:
     def _tracking_stale(self, now: float) -> bool:
         """Whether this frame's poses are held (no head sample for ``tracking.stale_s``)."""
         if self.source.finished:
-            return False  # a replay that ended is not an outage
+            self._end_outage(now)  # a replay that ended is not an outage
+            return False
         last = self._last_head_arrival
         stale = last is None or now - last > self.config.tracking.stale_s
         if stale and self._outage_start is None:

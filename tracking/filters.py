@@ -39,6 +39,10 @@ class OneEuro:
         if min_cutoff <= 0 or beta < 0 or d_cutoff <= 0:
             raise ValueError("one-euro filter needs min_cutoff > 0, beta >= 0, d_cutoff > 0")
         self.min_cutoff, self.beta, self.d_cutoff = min_cutoff, beta, d_cutoff
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history: the next sample passes through and starts the filter again."""
         self.last: TrackerSample | None = None
         self.velocity = np.zeros(3)
         self.spin = 0.0  # rad/s, filtered
@@ -50,7 +54,21 @@ class OneEuro:
             return s
         dt = s.t - self.last.t
         if not (dt > 0 and math.isfinite(dt)):
+            # same time stamp (one read's batch): keep the pose, but never lose buttons and axes
+            if (s.buttons, s.axes) != (self.last.buttons, self.last.axes):
+                self.last = replace(self.last, buttons=s.buttons, axes=s.axes)
             return self.last
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is caught below
+            out = self._step(s, dt)
+        if not all(math.isfinite(v) for v in (*out.pos, *out.quat, *self.velocity, self.spin)):
+            self.reset()  # an absurd jump overflowed the filter: start again from this sample
+            self.last = s
+            return s
+        self.last = out
+        return self.last
+
+    def _step(self, s: TrackerSample, dt: float) -> TrackerSample:
+        assert self.last is not None
         x_prev, x = np.asarray(self.last.pos), np.asarray(s.pos)
         a_d = _alpha(self.d_cutoff, dt)
         self.velocity = self.velocity + a_d * ((x - x_prev) / dt - self.velocity)
@@ -65,8 +83,7 @@ class OneEuro:
         delta = quat_multiply(q, np.concatenate([-q_prev[:3], q_prev[3:]]))
         if np.linalg.norm(delta[:3]) > 1e-12:
             self.spin_axis = delta[:3] / np.linalg.norm(delta[:3]) * (1 if delta[3] >= 0 else -1)
-        self.last = replace(s, pos=tuple(float(v) for v in pos), quat=tuple(float(v) for v in quat))
-        return self.last
+        return replace(s, pos=tuple(float(v) for v in pos), quat=tuple(float(v) for v in quat))
 
     def predict(self, horizon: float) -> TrackerSample | None:
         """Constant-velocity extrapolation of the last output by ``horizon`` seconds."""

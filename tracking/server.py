@@ -25,7 +25,7 @@ from cave.errors import CaveError
 from cave.fit import rotate_deg_from_matrix
 from cave.outside import constraints, is_outside, locate
 from cave.poses import head_frame, quat_to_matrix, tool_position
-from cave.protocol import Message
+from cave.protocol import Message, ProtocolError
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from cluster.sockets import new_context, sample_publisher
@@ -52,7 +52,11 @@ class Relay:
         n = 0
         for s in self.source.read(timeout):
             if self.publisher is not None:
-                self.publisher.send(Message(s, frame=self.sequence, send_time=self.clock()))
+                try:
+                    self.publisher.send(Message(s, frame=self.sequence, send_time=self.clock()))
+                except ProtocolError as exc:  # not encodable (it should have been refused upstream)
+                    log.warning("tracking server: sample not published (%s)", exc)
+                    continue
                 self.sequence += 1
             if self.writer is not None:
                 self.writer.write(s)

@@ -35,7 +35,7 @@ from typing import Any, Protocol, runtime_checkable
 from cave.config import Config, Tracking
 from cave.errors import CaveError
 from cave.problems import Problems
-from cave.samples import TrackerSample
+from cave.samples import SampleError, TrackerSample
 from cave.tracklog import LogProblems, TrackLogError, iter_log, read_header
 from tracking.calibration import Calibration
 from tracking.filters import PoseFilters
@@ -115,6 +115,7 @@ class CalibratedSource:
     def __init__(self, inner: TrackerSource, calibration: Calibration | None = None,
                  filters: PoseFilters | None = None, upstream: Stages = Stages()):  # fmt: skip
         self.inner, self.upstream = inner, upstream
+        self.dropped = 0  # samples that stopped being valid in the stages (an overflow, say)
         self.calibration = None if upstream.calibrated else calibration or Calibration()
         f = filters or PoseFilters()
         kind = f.kind if upstream.filter == "none" else "none"
@@ -142,7 +143,16 @@ class CalibratedSource:
         out = self.inner.read(timeout)
         if self.calibration is not None:
             out = [self.calibration.to_cave(s) for s in out]
-        return [self.filters(s) for s in out]
+        kept = []
+        for s in (self.filters(s) for s in out):
+            try:
+                kept.append(s.validate())  # what the stages made of it must still be a sample
+            except SampleError as exc:
+                self.dropped += 1
+                if self.dropped <= 5 or self.dropped % 1000 == 0:
+                    log.warning("tracking: sample dropped after calibration and filtering (%s); %d so far",
+                                exc, self.dropped)  # fmt: skip
+        return kept
 
     def close(self) -> None:
         self.inner.close()

@@ -201,13 +201,17 @@ def decode_description(payload: bytes) -> str:
         raise VrpnError("VRPN description name is not ASCII") from None
 
 
+#: positions beyond this (m) are no tracker reading of a room (DTrack's limit is 1 km too)
+MAX_POSITION_M = 1000.0
+
+
 def decode_pos_quat(payload: bytes) -> tuple[int, tuple[float, float, float], Quat] | None:
     """(sensor, pos, unit quat) or None when the payload is malformed or not a usable pose."""
     if len(payload) != POS_QUAT.size:
         return None
     v = POS_QUAT.unpack(payload)
     q = unit_quat(v[5:9], 1e-3)
-    if q is None or v[0] < 0 or not all(math.isfinite(x) for x in v[2:5]):
+    if q is None or v[0] < 0 or not all(math.isfinite(x) and abs(x) <= MAX_POSITION_M for x in v[2:5]):
         return None
     return v[0], (v[2], v[3], v[4]), q
 
