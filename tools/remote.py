@@ -106,10 +106,14 @@ def host_of(address: str, what: str) -> str:
     return host.strip("[]")
 
 
+_HOST_RX = re.compile(r"[A-Za-z0-9_.@:%\[\]-]+")
+
+
 def check_host(host: str, what: str) -> str:
-    """A usable ssh destination: not empty, no spaces, not an option (``-oProxyCommand=...``)."""
-    if not host or host.startswith("-") or any(c.isspace() for c in host):
-        raise LaunchError(f"{what}: {host!r} is not a host name an ssh destination can be")
+    """A usable ssh destination: only ``A-Z a-z 0-9 _ . @ : % [ ] -``, not an option (``-oX=...``)."""
+    if not _HOST_RX.fullmatch(host) or host.startswith("-"):
+        raise LaunchError(f"{what}: {host!r} is not a host name an ssh destination can be "
+                          "(letters, digits and _ . @ : % [ ] - only)")  # fmt: skip
     return host
 
 
@@ -156,30 +160,72 @@ def _files(node: NodePlan, remote_dir: str) -> tuple[str, str]:
     return f"{base}.pid", f"{base}.stop"
 
 
+def _one_line(lines: Sequence[str]) -> str:
+    """``lines`` of ``sh`` as one line (``;`` between commands, none after ``then``, ``do``, ``&``...):
+    the ssh login shell gets one line with no newline in its quotes (csh, tcsh and fish logins too)."""
+    out = ""
+    for line in (x.strip() for x in lines):
+        if out:
+            out += " " if out.endswith(("&", "|", "{")) or out.split()[-1] in ("then", "do", "else") else "; "
+        out += line
+    return out
+
+
+def _helpers(pid: str) -> list[str]:
+    """Shell functions shared by the scripts; the pid file holds ``PID BOOT START``.
+
+    ``boot``: this boot's id (``/proc/sys/kernel/random/boot_id``; BSD/macOS: ``kern.boottime``);
+    ``since P``: process P's start time (field 22 of ``/proc/P/stat``, counted after the ``comm``
+    field's closing parenthesis; elsewhere ``ps -o lstart=``), empty when P does not run;
+    ``live``: the pid file names a process of this boot with that start time and a pid > 1 (sets
+    ``p``), else the file is removed as stale; ``sig SIG P``: SIG to P's process group when P leads
+    one (setsid), else to P alone."""
+    return [
+        "boot() { cat /proc/sys/kernel/random/boot_id 2>/dev/null || sysctl -n kern.boottime 2>/dev/null | "
+        "tr -d '[:space:]'; }",
+        'since() { s=$(cat /proc/$1/stat 2>/dev/null) || s=; if [ -n "$s" ]; then s=${s##*)}; set -- $s; '
+        '[ $# -ge 20 ] || return 1; shift 19; echo "$1"; else ps -o lstart= -p $1 2>/dev/null | '
+        "tr -d '[:space:]'; fi; }",
+        f"live() {{ p=; b=; s=; [ -f {pid} ] && read -r p b s < {pid}; "
+        f"if expr \"x$p\" : 'x[1-9][0-9]*$' >/dev/null && [ \"$p\" -gt 1 ] 2>/dev/null && [ -n \"$s\" ] && "
+        f'[ "$b" = "$(boot)" ] && [ "$s" = "$(since $p)" ]; then return 0; fi; rm -f {pid}; return 1; }}',
+        "sig() { if kill -0 -$2 2>/dev/null; then kill -$1 -$2; else kill -$1 $2; fi; }",
+    ]  # fmt: skip
+
+
 def start_script(node: NodePlan, remote_dir: str) -> str:
-    """The ``sh`` text that runs ``node`` on its host until it ends; exits with its status."""
+    """The ``sh`` text (one line) that runs ``node`` on its host until it ends; exits with its status.
+
+    The node runs in a session and process group of its own (``setsid``, where the host has it)
+    so that stopping it also stops what a wrapper ``--remote-cave`` started."""
     pid, stop = _files(node, remote_dir)
     cmd = " ".join(shlex.quote(a) for a in node.argv)
-    return "\n".join([
+    return _one_line([
         f"mkdir -p {shlex.quote(remote_dir)} || exit 70",
-        f'if [ -f {pid} ] && kill -0 "$(cat {pid})" 2>/dev/null; then',
-        f'  echo "{MARK} already-running $(cat {pid})"; exit {ALREADY_RUNNING}',
-        "fi",
+        *_helpers(pid),
+        f'if live; then echo "{MARK} already-running $p"; exit {ALREADY_RUNNING}; fi',
         f"rm -f {stop}",
         "exec 3<&0",
-        f"env PYTHONUNBUFFERED=1 {cmd} </dev/null 2>&1 3<&- &",
+        "S=; command -v setsid >/dev/null 2>&1 && S=setsid",
+        f"$S env PYTHONUNBUFFERED=1 {cmd} </dev/null 2>&1 3<&- &",
         "pid=$!",
+        # $! is the node itself: setsid forks only when it leads a process group, which a background
+        # child of a non-interactive sh never does; wait (5 s at most) for it to lead its own group
+        "n=0",
+        "until [ -z \"$S\" ] || kill -0 -$pid 2>/dev/null || [ $n -ge 50 ]; do sleep 0.1 2>/dev/null || sleep 1; "
+        "n=$((n+1)); done",
+        f'if [ -n "$S" ] && kill -0 $pid 2>/dev/null; then kill -0 -$pid 2>/dev/null || echo "{MARK} no-group $pid"; fi',
         # the session's stdin ends when the launcher (or its connection) is gone: stop the node
-        "{ while read -r _ <&3; do :; done; kill -TERM $pid; } >/dev/null 2>&1 &",
+        "{ while read -r _ <&3; do :; done; sig TERM $pid; } >/dev/null 2>&1 &",
         "watch=$!",
         "exec 3<&-",
-        "trap 'kill -TERM $pid 2>/dev/null' HUP TERM INT",
-        f"echo $pid > {pid}",
+        "trap 'sig TERM $pid 2>/dev/null' HUP TERM INT",
+        f'echo "$pid $(boot) $(since $pid)" > {pid}',
         f'echo "{MARK} started $pid $(hostname)"',
         "wait $pid; rc=$?",
         "while kill -0 $pid 2>/dev/null; do wait $pid; rc=$?; done",
         "kill $watch 2>/dev/null",
-        f'[ "$(cat {pid} 2>/dev/null)" = "$pid" ] && rm -f {pid}',
+        f'q=; [ -f {pid} ] && read -r q _ < {pid}; [ "$q" = "$pid" ] && rm -f {pid}',
         f'if [ -f {stop} ]; then rm -f {stop}; echo "{MARK} stopped-on-request"; fi',
         f'echo "{MARK} exit $rc"',
         "exit $rc",
@@ -187,28 +233,28 @@ def start_script(node: NodePlan, remote_dir: str) -> str:
 
 
 def stop_script(node: NodePlan, remote_dir: str, grace_s: float = STOP_GRACE_S) -> str:
-    """The ``sh`` text that stops ``node``: SIGTERM, then SIGKILL after ``grace_s``."""
+    """The ``sh`` text (one line) that stops ``node``'s process group: SIGTERM, SIGKILL after ``grace_s``.
+
+    Only a pid file that still names the node (same boot, same start time) is acted on."""
     pid, stop = _files(node, remote_dir)
     tenths = max(1, round(grace_s * 10))
-    return "\n".join([
-        f'p=$(cat {pid} 2>/dev/null)',
-        'if [ -z "$p" ] || ! kill -0 "$p" 2>/dev/null; then',
-        f'  rm -f {pid}; echo "{MARK} not-running"; exit 0',
-        "fi",
+    return _one_line([
+        *_helpers(pid),
+        f'if live; then :; else echo "{MARK} not-running"; exit 0; fi',
         f": > {stop}",
-        'kill -TERM "$p"',
+        "sig TERM $p",
+        "up() { kill -0 -$p 2>/dev/null || kill -0 $p 2>/dev/null; }",
         "n=0",
-        f'while kill -0 "$p" 2>/dev/null && [ $n -lt {tenths} ]; do sleep 0.1 2>/dev/null || sleep 1; n=$((n+1)); done',
-        f'if kill -0 "$p" 2>/dev/null; then kill -KILL "$p"; echo "{MARK} killed $p"; '
-        f'else echo "{MARK} stopped $p"; fi',
+        f"while up && [ $n -lt {tenths} ]; do sleep 0.1 2>/dev/null || sleep 1; n=$((n+1)); done",
+        f'if up; then sig KILL $p; echo "{MARK} killed $p"; else echo "{MARK} stopped $p"; fi',
     ])  # fmt: skip
 
 
 def status_script(node: NodePlan, remote_dir: str) -> str:
-    """The ``sh`` text that reports ``running PID`` or ``not-running`` for ``node``."""
+    """The ``sh`` text (one line) that reports ``running PID`` or ``not-running`` for ``node``."""
     pid, _ = _files(node, remote_dir)
-    return (f'p=$(cat {pid} 2>/dev/null); if [ -n "$p" ] && kill -0 "$p" 2>/dev/null; '
-            f'then echo "{MARK} running $p"; else echo "{MARK} not-running"; fi')  # fmt: skip
+    return _one_line([*_helpers(pid),
+                      f'if live; then echo "{MARK} running $p"; else echo "{MARK} not-running"; fi'])  # fmt: skip
 
 
 def ssh_argv(host: str, script: str, ssh_config: str | None = None, tty: bool = False,
@@ -283,7 +329,7 @@ class Session:
         self.console = console or sys.stderr
         self.width = max(len(n.name) for n in nodes)
         self.q: queue.Queue[tuple[str, int, str | None]] = queue.Queue()
-        self.nodes = {n.name: Node(n, (out / f"{n.name}.log").open("a", encoding="utf-8")) for n in nodes}
+        self.nodes = {n.name: Node(n, (out / f"{file_stem(n)}.log").open("a", encoding="utf-8")) for n in nodes}
         self.stop_asked = False
         self.master_done = False
         self.ending = False  # stop_all has begun: nothing is restarted any more

@@ -186,12 +186,12 @@ def test_launch_brings_up_master_and_three_walls_reports_a_killed_wall_and_resta
     assert "right: restarting" not in session.text
     for name, pid in {**pids, "left": again}.items():
         assert not alive(pid), f"{name} (pid {pid}) still runs after the session ended"
-    left_log = (run / "left.log").read_text()
+    left_log = (run / "wall-left.log").read_text()
     assert len(re.findall(r"^cave-launch: started \d+", left_log, re.M)) == 2, left_log
     assert len(re.findall(r"^== .* on h1: .* wall left --config", left_log, re.M)) == 2, left_log
     assert re.search(r"^cave-launch: exit 137$", left_log, re.M), left_log
-    assert "wall front: drawing from frame" in (run / "front.log").read_text()
-    assert sorted(p.name for p in run.iterdir()) == ["front.log", "left.log", "master.log", "plan.txt", "right.log"]
+    assert "wall front: drawing from frame" in (run / "wall-front.log").read_text()
+    assert sorted(p.name for p in run.iterdir()) == ["master.log", "plan.txt", "wall-front.log", "wall-left.log", "wall-right.log"]
     status = cave("launch", "status", *args)
     assert status.returncode == 3 and status.stdout.count("not running") == 4, status.stdout
 

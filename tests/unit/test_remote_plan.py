@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import shlex
+import shutil
+import subprocess
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
@@ -72,6 +76,8 @@ def test_a_tracking_server_runs_first_on_the_host_of_tracking_server(config):
     [
         ({"host": "-oProxyCommand=touch /tmp/x"}, r"walls\[0\].host: '-oProxyCommand=touch /tmp/x' is not a host"),
         ({"host": ""}, r"walls\[0\].host: '' is not a host"),
+        ({"host": "a;touch x"}, r"walls\[0\].host: 'a;touch x' is not a host name .*letters, digits"),
+        ({"host": "h$(id)"}, r"walls\[0\].host: 'h\$\(id\)' is not a host"),
         ({"name": "master"}, r"walls\[0\].name 'master': cave launch names its master"),
     ],
 )
@@ -113,7 +119,7 @@ def test_scripts_share_the_pid_file_and_stop_escalates_after_the_grace():
     pid = ".cave-launch/master.pid"
     assert pid in remote.start_script(node, ".cave-launch") and pid in remote.status_script(node, ".cave-launch")
     stop = remote.stop_script(node, ".cave-launch", grace_s=2.5)
-    assert pid in stop and "[ $n -lt 25 ]" in stop and 'kill -TERM "$p"' in stop and 'kill -KILL "$p"' in stop
+    assert pid in stop and "[ $n -lt 25 ]" in stop and "sig TERM $p" in stop and "sig KILL $p" in stop
     assert f"exit {remote.ALREADY_RUNNING}" in remote.start_script(node, ".cave-launch")
 
 
@@ -139,7 +145,7 @@ def test_markers_error_lines_and_exit_texts():
     [
         (["status", "ceiling"], "no node named 'ceiling' (nodes: master, left, front, right)"),
         (["status", "--master-host=-oProxyCommand=x"], "--master-host: '-oProxyCommand=x' is not a host name an ssh "
-                                                       "destination can be"),  # fmt: skip
+                                                       "destination can be (letters, digits and _ . @ : % [ ] - only)"),  # fmt: skip
         (["status", "-F", "/nonexistent/ssh_config"], "-F /nonexistent/ssh_config: no such file"),
         (["start", "--max-restarts", "-1"], "--max-restarts must be 0 or more, got -1"),
         (["start", "--wall-args=--out 'x"], "--wall-args \"--out 'x\": No closing quotation"),
@@ -157,3 +163,84 @@ def test_out_must_be_a_new_or_empty_folder(tmp_path, capsys):
     assert remote.main(["start", "--master-host", "m", "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.strip() == f"error: --out {tmp_path} is not empty; choose another folder for " \
                                               "this session's logs"  # fmt: skip
+
+
+# --- the scripts, run by the local sh: identity-checked pid files, process groups, one line ---------------------
+
+LINUX = pytest.mark.skipif(not os.path.exists("/proc/self/stat") or shutil.which("sh") is None, reason="needs /proc")
+NODE = NodePlan("a/b", "wall", "h", ("sleep", "300"))
+
+
+def sh(script: str, timeout: float = 30) -> subprocess.CompletedProcess:
+    return subprocess.run(["sh", "-c", script], stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                          timeout=timeout)  # fmt: skip
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_scripts_are_one_line_sh_run_explicitly_by_sh():
+    for script in (remote.start_script(NODE, "d"), remote.stop_script(NODE, "d"), remote.status_script(NODE, "d")):
+        assert "\n" not in script  # a csh/tcsh login refuses a newline inside quotes
+        assert subprocess.run(["sh", "-n", "-c", script], timeout=10).returncode == 0
+        words = shlex.split(remote.ssh_argv("h", script)[-1])
+        assert words[:3] == ["exec", "/bin/sh", "-c"] and words[3] == script
+
+
+def test_log_files_are_named_by_file_stem_inside_the_run_folder(tmp_path):
+    session = remote.Session([NODE, NodePlan("master", "master", "m", ("cave",))], tmp_path, None, "d", False, 0)
+    for node in session.nodes.values():
+        node.log.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["master.log", "wall-a_b.log"]
+
+
+@LINUX
+@pytest.mark.parametrize("content", ["-1", "1", "0", "abc", "", "{pid}", "{pid} {boot} 1", "{pid} other-boot {start}"])
+def test_a_pid_file_that_names_no_live_node_is_stale_and_nothing_is_signalled(tmp_path, content):
+    bystander = subprocess.Popen(["sleep", "300"])  # an unrelated process a stale pid file names
+    try:
+        start = Path(f"/proc/{bystander.pid}/stat").read_text().rpartition(")")[2].split()[19]
+        boot = Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+        pidfile = tmp_path / "wall-a_b.pid"
+        for script, expect in ((remote.status_script, "cave-launch: not-running"),
+                               (remote.stop_script, "cave-launch: not-running")):  # fmt: skip
+            pidfile.write_text(content.format(pid=bystander.pid, boot=boot, start=start) + "\n")
+            done = sh(script(NODE, str(tmp_path)))
+            assert (done.returncode, done.stdout.strip()) == (0, expect), done.stderr
+            assert not pidfile.exists() and bystander.poll() is None
+        pidfile.write_text(f"{bystander.pid} {boot} {start}\n")  # the same line naming it right: it is "the node"
+        assert sh(remote.status_script(NODE, str(tmp_path))).stdout.strip() == f"cave-launch: running {bystander.pid}"
+    finally:
+        bystander.kill()
+        bystander.wait()
+
+
+@LINUX
+@pytest.mark.skipif(shutil.which("setsid") is None, reason="needs setsid")
+def test_stop_ends_the_nodes_process_group_so_a_wrapper_does_not_leave_the_node_behind(tmp_path):
+    inner = tmp_path / "inner.pid"
+    wrapper = NodePlan("a/b", "wall", "h", ("sh", "-c", f"sleep 300 & echo $! > {inner}; wait"))  # no exec
+    start = subprocess.Popen(["sh", "-c", remote.start_script(wrapper, str(tmp_path))], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert start.stdout is not None
+        line = start.stdout.readline()
+        assert line.startswith("cave-launch: started "), line
+        pid = int(line.split()[2])
+        again = sh(remote.start_script(wrapper, str(tmp_path)))
+        assert again.returncode == remote.ALREADY_RUNNING and f"already-running {pid}" in again.stdout
+        assert os.getpgid(pid) == pid  # a group of its own
+        sleeper = int(inner.read_text())  # written before the wrapper waits; the start line came after setsid
+        stop = sh(remote.stop_script(wrapper, str(tmp_path), grace_s=5))
+        assert stop.stdout.strip() == f"cave-launch: stopped {pid}", stop.stdout + stop.stderr
+        assert start.wait(10) == 143 and "stopped-on-request" in start.stdout.read()
+        assert not alive(sleeper), "the wrapper's child survived the stop"
+        assert not (tmp_path / "wall-a_b.pid").exists()
+    finally:
+        if start.poll() is None:
+            start.kill()
