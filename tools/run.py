@@ -57,6 +57,8 @@ log = logging.getLogger("cave.run")
 RUN_OUTPUTS = ("frames", "preview", "logs", "stats.json", "preview.gif", "latency.png", "omega.png",
                "run_config.yaml")  # fmt: skip
 LOCK_NAME = ".lock"
+#: written into every run folder: --overwrite clears only folders that hold one
+MARKER = ".cave-run"
 
 
 def claim_out(out: Path, overwrite: bool) -> IO[str] | str:
@@ -81,7 +83,11 @@ def claim_out(out: Path, overwrite: bool) -> IO[str] | str:
         lock.close()
         return f"another cave run is writing into {out}; wait for it to end or choose another --out"
     try:
-        left = sorted(p.name for p in out.iterdir() if p.name != LOCK_NAME)
+        left = sorted(p.name for p in out.iterdir() if p.name not in (LOCK_NAME, MARKER))
+        if left and overwrite and not any((out / name).exists() for name in (MARKER, "run_config.yaml", "stats.json")):
+            lock.close()
+            return (f"--out {out} holds files but no earlier cave run: --overwrite only replaces "
+                    "a previous run's outputs; choose another --out")  # fmt: skip
         if left and not overwrite:
             shown = ", ".join(left[:3]) + (", ..." if len(left) > 3 else "")
             lock.close()
@@ -93,6 +99,7 @@ def claim_out(out: Path, overwrite: bool) -> IO[str] | str:
                 shutil.rmtree(p)
             elif p.exists() or p.is_symlink():
                 p.unlink()
+        (out / MARKER).write_text("a cave run writes here; cave run --overwrite may replace its outputs\n")
     except OSError as exc:
         lock.close()
         return f"cannot clear --out {out}: {exc}"
@@ -148,7 +155,10 @@ def expected_seconds(o: RunOptions, log_path: str) -> float:
         return o.duration
     if o.frames:
         return math.nan
-    return float(read_header(log_path).get("seconds", math.nan)) / o.speed
+    seconds = read_header(log_path).get("seconds", math.nan)
+    if isinstance(seconds, bool) or not isinstance(seconds, int | float):
+        return math.nan  # a header whose "seconds" is no number: no estimate
+    return float(seconds) / o.speed
 
 
 def wait_for_endpoints(master, where: Path, timeout: float = 60.0) -> tuple[str, str] | str:

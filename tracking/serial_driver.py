@@ -50,6 +50,12 @@ class PortError(TrackerError, ValueError):
     """The port address itself is wrong (an unknown URL scheme): trying again cannot help."""
 
 
+#: a stamp that puts arrival - device this far (s) below the current offset is an outlier ...
+OUTLIER_S = 1.0
+#: ... unless this many come in a row (the device clock really was reset)
+OUTLIERS_BEFORE_RESET = 20
+
+
 class ClockMap:
     """Device clock -> host clock by a running minimum of ``arrival - device`` (seconds).
 
@@ -60,9 +66,18 @@ class ClockMap:
         self.window_s = window_s
         self._pairs: collections.deque[tuple[float, float]] = collections.deque(maxlen=max_pairs)
         self.offset: float | None = None
+        self._outliers = 0
 
     def map(self, device_t: float, arrival: float) -> float:
         d = arrival - device_t
+        if self.offset is not None and d < self.offset - OUTLIER_S:
+            # a device stamp far ahead of the clock (a corrupt word): it must not become the
+            # minimum for a whole window; a real clock reset brings many, and restarts the map
+            self._outliers += 1
+            if self._outliers < OUTLIERS_BEFORE_RESET:
+                return device_t + self.offset
+            self.reset()
+        self._outliers = 0
         while self._pairs and self._pairs[-1][1] >= d:
             self._pairs.pop()
         self._pairs.append((arrival, d))
@@ -74,6 +89,7 @@ class ClockMap:
     def reset(self) -> None:
         self._pairs.clear()
         self.offset = None
+        self._outliers = 0
 
 
 @dataclass

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 from collections.abc import Callable
 from enum import Enum, StrEnum
@@ -328,6 +329,10 @@ def _read_window(r: Reader, w: dict, p: str, base: Path) -> tuple[int, int, int,
     return (x, y, width, height)
 
 
+#: a wall's name becomes file names, key names and a command-line argument
+WALL_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+
+
 @_reads(Config, "walls")
 def _read_walls(r: Reader, root: dict, p: str, base: Path) -> tuple[Wall, ...]:
     raw_walls = r.items(root, "walls", p)
@@ -336,6 +341,9 @@ def _read_walls(r: Reader, root: dict, p: str, base: Path) -> tuple[Wall, ...]:
     walls = _read_list(r, raw_walls, "walls", Wall, base)
     seen: dict[str, int] = {}
     for i, wall in enumerate(walls):
+        if not WALL_NAME.fullmatch(wall.name):
+            r.error(f"walls[{i}].name", f"{wall.name!r} is not a usable wall name: letters, digits, '_', "
+                    "'.' and '-', not starting with '-' or '.' (it names files, processes and keys)")  # fmt: skip
         if wall.name in seen:
             r.error(f"walls[{i}].name", f"duplicate wall name {wall.name!r} (also walls[{seen[wall.name]}])")
         seen.setdefault(wall.name, i)

@@ -80,3 +80,58 @@ def test_the_composer_keeps_only_the_sensors_a_frame_uses(default_config_path):
         fc.update(TrackerSample(k * 0.001, f"station{1000 + k}", (0.0, 1.0, 0.0)))
     fc.update(TrackerSample(6.0, "head", (0.0, 1.6, 0.0)))
     assert set(fc.latest) == {"head"}
+
+
+def test_one_corrupt_device_stamp_does_not_shift_the_clock_map():
+    from tracking.serial_driver import OUTLIERS_BEFORE_RESET, ClockMap
+
+    m = ClockMap(window_s=10.0)
+    for k in range(100):
+        assert abs(m.map(k * 0.01, 1000.0 + k * 0.01) - (1000.0 + k * 0.01)) < 1e-9
+    m.map(1e30, 1001.0)  # one corrupt stamp
+    assert abs(m.map(1.01, 1001.01) - 1001.01) < 1e-9  # and the next ones keep the good offset
+    for k in range(OUTLIERS_BEFORE_RESET):  # a real reset of the device clock: many in a row
+        m.map(5000.0 + k, 1002.0 + k)
+    assert abs(m.map(5000.0 + 30, 1002.0 + 30) - (1002.0 + 30)) < 1e-6
+
+
+def test_wall_names_must_be_usable_as_file_and_process_names(tmp_path):
+    import pytest
+    import yaml
+
+    from cave.config import ConfigError, default_config_path, parse_config
+
+    d = yaml.safe_load(default_config_path().read_text())
+    for bad in ("le/ft", "../x", "-front", "a b"):
+        d["walls"][0]["name"] = bad
+        with pytest.raises(ConfigError, match="is not a usable wall name"):
+            parse_config(d, base=tmp_path)
+    d["walls"][0]["name"] = "left_1.a-b"
+    assert parse_config(d, base=tmp_path).walls[0].name == "left_1.a-b"
+
+
+def test_overwrite_clears_only_a_folder_that_held_a_run(tmp_path):
+    from tools.run import MARKER, claim_out
+
+    home = tmp_path / "home"
+    (home / "logs").mkdir(parents=True)
+    (home / "logs" / "precious.txt").write_text("not a cave run")
+    assert isinstance(claim_out(home, overwrite=True), str)  # refused: no marker
+    assert (home / "logs" / "precious.txt").exists()
+    run = tmp_path / "run"
+    lock = claim_out(run, overwrite=False)
+    assert not isinstance(lock, str) and (run / MARKER).exists()
+    (run / "logs").mkdir()
+    lock.close()
+    again = claim_out(run, overwrite=True)
+    assert not isinstance(again, str) and not (run / "logs").exists()
+    again.close()
+
+
+def test_a_log_header_whose_seconds_is_no_number_gives_no_estimate(tmp_path):
+    from tools.launch import RunOptions
+    from tools.run import expected_seconds
+
+    log = tmp_path / "h.jsonl"
+    log.write_text('{"format": "cave-tracklog", "version": 1, "units": "m", "frame": "cave", "seconds": null}\n')
+    assert math.isnan(expected_seconds(RunOptions(out=tmp_path), str(log)))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import fcntl
 from pathlib import Path
 
-from tools.run import LOCK_NAME, claim_out
+from tools.run import LOCK_NAME, MARKER, claim_out
 from tools.supervise import exit_line, failure_reason
 
 
@@ -59,7 +59,7 @@ def test_overwrite_removes_every_old_output_and_nothing_else(tmp_path):
     lock = claim_out(tmp_path, overwrite=True)
     assert not isinstance(lock, str), lock
     lock.close()
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([LOCK_NAME, "notes.txt"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([LOCK_NAME, MARKER, "notes.txt"])
 
 
 def test_a_file_as_out_is_one_line(tmp_path):
