@@ -56,12 +56,21 @@ def generate(folder: Path, name: str) -> tuple[Path, Path]:
     """Write a new key pair ``folder/name.key`` and ``folder/name.key_secret`` (mode 0600)."""
     # The secret file exists with mode 0600 before a key is written into it (writing keeps the
     # mode), so the secret is never readable by others, not even for a moment.
+    # A symlink planted at the secret's name (a shared key folder) is refused, never followed.
     target = Path(folder) / f"{name}.key_secret"
-    fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    try:
+        fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
+    except OSError as exc:
+        raise SecurityError(f"cannot write the secret key {str(target)!r}: {exc.strerror or exc}") from None
     try:
         os.fchmod(fd, 0o600)  # an existing file keeps its old mode through O_CREAT
     finally:
         os.close(fd)
-    public, secret = zmq.auth.create_certificates(str(folder), name)
+    old = os.umask(0o077)  # whatever the key library creates besides is private too
+    try:
+        public, secret = zmq.auth.create_certificates(str(folder), name)
+    finally:
+        os.umask(old)
     os.chmod(secret, 0o600)
+    os.chmod(public, 0o644)
     return Path(public), Path(secret)

@@ -135,3 +135,20 @@ def test_a_log_header_whose_seconds_is_no_number_gives_no_estimate(tmp_path):
     log = tmp_path / "h.jsonl"
     log.write_text('{"format": "cave-tracklog", "version": 1, "units": "m", "frame": "cave", "seconds": null}\n')
     assert math.isnan(expected_seconds(RunOptions(out=tmp_path), str(log)))
+
+
+def test_a_symlink_at_the_secret_key_is_refused_not_followed(tmp_path):
+    import os
+
+    import pytest
+
+    from cluster.curve import SecurityError, generate
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "front.key_secret").symlink_to(victim)
+    with pytest.raises(SecurityError, match="cannot write the secret key"):
+        generate(tmp_path, "front")
+    assert victim.read_text() == "precious"
+    public, secret = generate(tmp_path, "left")
+    assert os.stat(secret).st_mode & 0o777 == 0o600 and os.stat(public).st_mode & 0o777 == 0o644
