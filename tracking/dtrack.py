@@ -43,14 +43,13 @@ import errno
 import logging
 import math
 import re
-import select
 import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from cave.problems import Problems
-from tracking.links import Backoff, SilenceWatch
+from tracking.links import Backoff, SilenceWatch, wait_for
 from tracking.records import LinkError, Record, TrackerError
 
 log = logging.getLogger("cave.tracking")
@@ -531,7 +530,7 @@ class DTrackReceiver:
             self.watch.check(self.clock())
             return out
         try:
-            ready, _, _ = select.select([self.sock], [], [], timeout)
+            ready = wait_for(self.sock, timeout)
         except (OSError, ValueError) as exc:
             self._socket_failed(exc)
             ready = []

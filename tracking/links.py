@@ -29,6 +29,7 @@ Typical use in a source's ``read()``::
 from __future__ import annotations
 
 import logging
+import select
 import time
 from collections.abc import Callable
 
@@ -125,3 +126,13 @@ class SilenceWatch:
             self.episodes += 1
             self.log.warning("%s: no data for %.1f s", self.name, now - self.last)
         return self.silent
+
+
+def wait_for(sock, timeout: float, write: bool = False) -> int:
+    """Wait up to ``timeout`` s until ``sock`` is readable (or writable); the poll event mask, 0
+    on timeout. ``poll`` rather than ``select``: it has no limit on descriptor numbers (a
+    long-running master may hold more than 1023 descriptors)."""
+    p = select.poll()
+    p.register(sock, select.POLLOUT if write else select.POLLIN)
+    events = p.poll(max(0, int(timeout * 1000)))
+    return events[0][1] if events else 0

@@ -62,7 +62,6 @@ import errno
 import logging
 import math
 import os
-import select
 import socket
 import struct
 import time
@@ -74,7 +73,7 @@ from cave.config import Vrpn
 from cave.errors import CaveError
 from cave.problems import Problems
 from cave.protocol import MAX_AXES
-from tracking.links import Backoff, SilenceWatch
+from tracking.links import Backoff, SilenceWatch, wait_for
 from tracking.records import LinkError, Record, unit_quat
 
 log = logging.getLogger("cave.tracking")
@@ -617,8 +616,8 @@ class VrpnReceiver:
                         continue  # failed at once (resolution, refusal): the back-off is scheduled
                 if self._sock is not None:
                     self._step(remaining, out)
-            except OSError as exc:  # whatever the socket layer throws: the link is down, not us
-                self._down(f"{exc.strerror or exc}")
+            except (OSError, ValueError) as exc:  # whatever the socket layer throws: the link is down, not us
+                self._down(f"{getattr(exc, 'strerror', None) or exc}")
             if out or time.monotonic() >= deadline:
                 break
         self._housekeeping()
@@ -662,8 +661,7 @@ class VrpnReceiver:
         sock = self._sock
         assert sock is not None
         if self._phase == "connecting":
-            _, writable, broken = select.select([], [sock], [sock], remaining)
-            if writable or broken:
+            if wait_for(sock, remaining, write=True):  # connected, or failed (POLLERR / POLLHUP)
                 err = sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
                 if err:
                     self._failed(os.strerror(err))
@@ -677,8 +675,7 @@ class VrpnReceiver:
                 self._pending = self._pending[sock.send(self._pending) :]
             except (BlockingIOError, InterruptedError):
                 pass
-        readable, _, _ = select.select([sock], [], [], remaining)
-        if not readable:
+        if not wait_for(sock, remaining):
             if self._phase == "handshake" and self.clock() - self._phase_since > self.connect_timeout_s:
                 self._failed(f"no VRPN cookie within {self.connect_timeout_s:g} s")
             return

@@ -87,3 +87,31 @@ def test_links_imports_without_zmq_or_serial() -> None:
     code = ("import sys; sys.modules['zmq'] = None; sys.modules['serial'] = None; "
             "import tracking.links")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_wait_for_has_no_descriptor_limit_and_sees_data():
+    import socket
+
+    from tracking.links import wait_for
+
+    import resource
+
+    import pytest
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft < 1200:
+        if hard != resource.RLIM_INFINITY and hard < 1200:
+            pytest.skip(f"this machine allows only {hard} open files")
+        resource.setrlimit(resource.RLIMIT_NOFILE, (1200, hard))
+    held = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(1100)]  # push numbers past 1023
+    try:
+        a, b = socket.socketpair()
+        assert a.fileno() > 1023
+        assert wait_for(a, 0.0) == 0  # nothing yet: the timeout
+        b.send(b"x")
+        assert wait_for(a, 1.0)  # readable
+        assert wait_for(a, 0.0, write=True)  # and writable
+        a.close(), b.close()
+    finally:
+        for s in held:
+            s.close()
