@@ -90,13 +90,12 @@ def test_links_imports_without_zmq_or_serial() -> None:
 
 
 def test_wait_for_has_no_descriptor_limit_and_sees_data():
+    import resource
     import socket
 
-    from tracking.links import wait_for
-
-    import resource
-
     import pytest
+
+    from tracking.links import wait_for
 
     soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     if soft < 1200:
