@@ -200,6 +200,8 @@ def decode_description(payload: bytes) -> str:
         raise VrpnError("VRPN description name is not ASCII") from None
 
 
+#: a server's host name is looked up again after this long (s); in between the address is reused
+RESOLVE_EVERY_S = 60.0
 #: positions beyond this (m) are no tracker reading of a room (DTrack's limit is 1 km too)
 MAX_POSITION_M = 1000.0
 
@@ -542,6 +544,7 @@ class VrpnReceiver:
         self.closed = False
         self._ever = False  # connected at least once
         self._sock: socket.socket | None = None
+        self._resolved: tuple[float, tuple] | None = None  # (when, getaddrinfo entry) of the last lookup
         self._phase = ""  # "", "connecting", "handshake", "streaming"
         self._phase_since = 0.0
         self._stream: VrpnStream | None = None
@@ -624,14 +627,26 @@ class VrpnReceiver:
         self.records += len(out)
         return out
 
-    def _start_connect(self) -> None:
+    def _resolve(self) -> tuple | None:
+        """The server's address, looked up at most once a minute (a lookup can block, and this
+        runs inside ``read()``); None, with the failure reported, when the name does not resolve."""
         host, port = self.address.host, self.address.port
+        cached = self._resolved
+        if cached is not None and self.clock() - cached[0] < RESOLVE_EVERY_S:
+            return cached[1]
         try:
             infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_STREAM)  # IPv4, as VRPN
         except (OSError, UnicodeError) as exc:
             self._failed(f"cannot resolve host {host!r}: {getattr(exc, 'strerror', None) or exc}")
+            return None
+        self._resolved = (self.clock(), infos[0])
+        return infos[0]
+
+    def _start_connect(self) -> None:
+        info = self._resolve()
+        if info is None:
             return
-        family, stype, proto, _, sockaddr = infos[0]
+        family, stype, proto, _, sockaddr = info
         sock = socket.socket(family, stype, proto)
         sock.setblocking(False)
         err = sock.connect_ex(sockaddr)

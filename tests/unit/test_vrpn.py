@@ -353,3 +353,30 @@ def test_emulator_stream_decodes_completely_when_unharmed():
     records = stream.feed(data)
     assert stream.buffer == bytearray() and stream.decoder.dropped == 0
     assert {r.station for r in records} == {1, 2} and sum(r.station == 1 for r in records) == 20
+
+
+def test_the_server_name_is_looked_up_at_most_once_a_minute(monkeypatch):
+    import socket as socket_module
+
+    from tracking import vrpn
+
+    calls = []
+    real = socket_module.getaddrinfo
+
+    def counting(*args, **kw):
+        calls.append(args[0])
+        return real("127.0.0.1", *args[1:], **kw)
+
+    monkeypatch.setattr(vrpn.socket, "getaddrinfo", counting)
+    t = [0.0]
+    r = vrpn.VrpnReceiver("Tracker0@tracker.invalid:1", clock=lambda: t[0])
+    for _ in range(5):  # nothing listens on port 1: every attempt fails, and is retried
+        r._start_connect()
+        if r._sock is not None:
+            r._sock.close()
+            r._sock = None
+    assert calls == ["tracker.invalid"]
+    t[0] = vrpn.RESOLVE_EVERY_S + 1
+    r._start_connect()
+    assert calls == ["tracker.invalid"] * 2
+    r.close()
