@@ -204,7 +204,6 @@ class Master:
         self.stats.divergences += len(result.divergence)
         for name in result.late:
             self.stats.late[name] = self.stats.late.get(name, 0) + 1
-        self.stats.drops = dict(self.barrier.drops)
         if self._writer:
             self._writer.write(self._row(frame, number, sent, result, stale))
         self.frame_number += 1
@@ -258,6 +257,7 @@ class Master:
         """The session's outcome (read by ``cave run`` and its tests)."""
         c, s = self.composer, self.stats
         s.last_head_t = c.latest["head"].t if "head" in c.latest else None
+        s.drops = dict(self.barrier.drops)
         s.switch_events = list(c.switch_events)
         s.interaction_events = list(self.interaction_log)
         problems = self.source.problems

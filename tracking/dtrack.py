@@ -177,22 +177,24 @@ def _quality(token: str) -> float:
 
 
 # --------------------------------------------------------------------------- one body per kind
-def _body_6d(blocks: list[str]) -> Record | None:
-    ident = blocks[0].split()
+def _ident(block: str, max_id: int) -> tuple[int, bool]:
+    """(id, tracked) of an ``[id qu]`` block; quality < 0 means not tracked."""
+    ident = block.split()
     if len(ident) != 2:
         raise _BodyError(f"id block has {len(ident)} values, needs 2 (id qu)")
-    body = _uint(ident[0], "id", MAX_BODY_ID)
-    if _quality(ident[1]) < 0:
-        return None  # not tracked
+    return _uint(ident[0], "id", max_id), _quality(ident[1]) >= 0
+
+
+def _body_6d(blocks: list[str]) -> Record | None:
+    body, tracked = _ident(blocks[0], MAX_BODY_ID)
+    if not tracked:
+        return None
     return Record(body + 1, _position(blocks[1], exact=False), _rotation(blocks[2]))
 
 
 def _body_3d(blocks: list[str]) -> Record | None:
-    ident = blocks[0].split()
-    if len(ident) != 2:
-        raise _BodyError(f"id block has {len(ident)} values, needs 2 (id qu)")
-    marker = _uint(ident[0], "id", MAX_MARKER_ID)
-    if _quality(ident[1]) < 0:
+    marker, tracked = _ident(blocks[0], MAX_MARKER_ID)
+    if not tracked:
         return None
     return Record(MARKER_BASE + marker + 1, _position(blocks[1], exact=True), _IDENTITY)
 

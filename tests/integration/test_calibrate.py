@@ -119,8 +119,7 @@ def test_a_log_recorded_through_the_old_calibration_composes_with_it(tmp_path):
     cfg = tmp_path / "old.yaml"
     text = CONFIG.read_text().replace("tracker_to_cave:", "tracker_to_cave:\n    translate: [0.5, 0.0, 0.2]\n"
                                       "    rotate_deg: [0.0, 30.0, 0.0]\n  old_tracker_to_cave:", 1)  # fmt: skip
-    if "old_tracker_to_cave" not in text:
-        pytest.skip("the bundled walls.yaml has no tracker_to_cave key to edit")
+    assert "old_tracker_to_cave" in text, "the bundled walls.yaml must have a tracker_to_cave key to edit"
     raw = write_raw_log(tmp_path / "raw.jsonl")
     record = tmp_path / "recorded.jsonl"
     # write the old config with dump_config so the key layout is the schema's

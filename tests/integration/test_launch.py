@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.integration.helpers import Proc, cave, cluster_config, free_port
+from tests.integration.helpers import Proc, alive, cave, cluster_config, free_port
 
 SSHD = shutil.which("sshd") or next((p for p in ("/usr/sbin/sshd", "/usr/bin/sshd") if Path(p).is_file()), None)
 HOSTS = ("h1", "h2", "h3")
@@ -133,14 +133,6 @@ def three_host_config(tmp_path: Path) -> Path:
 def common(sshd: Sshd, config: Path, tmp_path: Path, master_host: str = "h1") -> list[str]:
     return ["--config", str(config), "-F", str(sshd.config), "--master-host", master_host, "--python", sys.executable,
             "--remote-dir", str(tmp_path / "remote")]  # fmt: skip
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def test_launch_brings_up_master_and_three_walls_reports_a_killed_wall_and_restarts_it(sshd, launches, tmp_path):

@@ -28,11 +28,11 @@ def _with_cow(tmp_path: Path) -> Path:
     return copy
 
 
-def test_three_cows_without_the_cow_names_the_missing_file():
-    if (EXAMPLE.parent / "cow.obj").exists():
-        pytest.skip("a cow.obj was put next to the example")
+def test_three_cows_without_the_cow_names_the_missing_file(tmp_path):
+    alone = tmp_path / "three_cows.yaml"  # a copy with no cow.obj beside it, whatever the checkout holds
+    alone.write_text(EXAMPLE.read_text(encoding="utf-8"), encoding="utf-8")
     with pytest.raises(ConfigError) as caught:
-        load_config(EXAMPLE)
+        load_config(alone)
     errors = caught.value.errors
     assert len(errors) == 3  # one line per cow, nothing else wrong with the file
     for i, line in enumerate(errors):

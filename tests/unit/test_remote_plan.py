@@ -13,6 +13,7 @@ import pytest
 
 from cave.config import default_config_path, load_config
 from cave.errors import CaveError
+from tests.integration.helpers import alive
 from tools import remote
 from tools.remote import LaunchError, LaunchOptions, NodePlan
 
@@ -174,14 +175,6 @@ NODE = NodePlan("a/b", "wall", "h", ("sleep", "300"))
 def sh(script: str, timeout: float = 30) -> subprocess.CompletedProcess:
     return subprocess.run(["sh", "-c", script], stdin=subprocess.DEVNULL, capture_output=True, text=True,
                           timeout=timeout)  # fmt: skip
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def test_scripts_are_one_line_sh_run_explicitly_by_sh():
