@@ -31,7 +31,10 @@ MAX_LIGHTS = 8
 SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server")
 DISPLAYS = ("window", "headless")
 FILTER_KINDS = ("none", "one_euro")
-SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid")
+#: cpu sample points: the three of the paper and ``grid:K`` (K*K barycentric points per face, K 1..16).
+SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid", *(f"grid:{k}" for k in range(1, 17)))
+CLASSIFY_MODES = ("cpu", "gpu")
+COVERAGES = ("visible", "all")
 BUILTIN_MESHES = ("builtin:torus", "builtin:ring", "builtin:beads", "builtin:sphere", "builtin:cube")
 
 
@@ -155,6 +158,8 @@ class HighlightConfig:
     darkening: float | None = field(default=None, metadata=_m(lo=0.0, hi=1.0))  # None = "auto" (Table 2)
     neighbour_rings: int = field(default=1, metadata=_m(lo=0))  # edge-adjacency rings around highlighted faces that are darkened
     sample_points: str = field(default="vertices+centroid", metadata=_m(choices=SAMPLE_POINTS))  # where a face is tested for saturation
+    classify: str = field(default="cpu", metadata=_m(choices=CLASSIFY_MODES))  # cpu: at sample_points; gpu: every fragment the eye sees, in the display's shader (wall_node.gl.classify)
+    coverage: str = field(default="visible", metadata=_m(choices=COVERAGES))  # gpu only; visible: faces the eye sees; all: plus a cpu pass at sample_points for every face
     omega_min_dt: float = field(default=0.005, metadata=_m(lo=0.0, hi=1.0))  # s; shorter intervals accumulate
     hysteresis: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.99))  # fraction of the threshold
     whole_steps: bool = True  # switching lasts whole switch_steps (see cave.switching)
