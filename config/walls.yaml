@@ -13,6 +13,7 @@ viewer:
   eye_separation: 0.064              # m
   head_to_eyes: [0.0, -0.08, -0.05]  # eye midpoint in the head sensor's frame, m
   # outside_margin: 0.3              # m; a head farther than this outside the walls is reported
+  # protect_distance: 0.0            # m; a wall shows a grid while the head or wand is this close (0 = off)
 
 tracking:
   source: replay                     # replay | fastrak | isense | flock | dtrack | vrpn | server
@@ -43,6 +44,8 @@ cluster:
   # max_message_bytes: 1048576       # bytes; the largest message a socket accepts
   # readmit_frames: 10               # a dropped wall meets the barrier this many frames in a row
   # readmit_frames_max: 640          # that count doubles with each drop, up to this
+  # swap_group: 0                    # GLX_NV_swap_group group the wall windows join (0 = none)
+  # swap_barrier: 0                  # swap barrier that group binds to (0 = none; needs swap_group)
 
 highlight:                           # Watanabe & Makino's emphasised highlight model
   threshold_omega: 6.283185307       # rad/s (2 pi): above it one eye loses the highlight
@@ -92,6 +95,8 @@ walls:
     display: headless
     stereo: quad_buffer
     host: render1
+    # swap_eyes: false               # true: each eye's image goes where the other eye's would
+    # crosstalk: [0.0, 0.0]          # leakage left into right, right into left (0..0.5), compensated
   - name: front
     corners: {lower_left: [-1.5, 0.0, -1.5], lower_right: [1.5, 0.0, -1.5], upper_left: [-1.5, 2.4, -1.5]}
     resolution: [1400, 1120]

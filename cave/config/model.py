@@ -75,6 +75,7 @@ class Viewer:
     eye_separation: float = field(default=0.064, metadata=_m(positive=True))  # m; distance between the two eyes
     head_to_eyes: Vec3 = (0.0, -0.08, -0.05)  # eye midpoint in the head sensor's frame, m
     outside_margin: float = field(default=0.3, metadata=_m(lo=0.0))  # m; a head farther outside is reported
+    protect_distance: float = field(default=0.0, metadata=_m(lo=0.0, hi=2.0))  # m; a wall shows the protector grid while the head, an eye or the wand is this close to its screen (0 = off)
 
 
 @dataclass(frozen=True)
@@ -149,6 +150,8 @@ class Cluster:
     security: Security = Security()
     readmit_frames: int = field(default=10, metadata=_m(lo=1))  # a dropped wall must meet the barrier this often
     readmit_frames_max: int = field(default=640, metadata=_m(lo=1))  # the count doubles per drop, up to this
+    swap_group: int = field(default=0, metadata=_m(lo=0))  # GLX_NV_swap_group group every wall window joins (0 = none: the software barrier alone)
+    swap_barrier: int = field(default=0, metadata=_m(lo=0))  # swap barrier the group binds to, linking the nodes' swaps (0 = none; needs swap_group)
 
 
 @dataclass(frozen=True)
@@ -221,6 +224,8 @@ class Wall:
     host: str = "localhost"  # the render node that runs this wall (cave launch)
     monitor: int = field(default=0, metadata=_m(lo=0))  # the monitor (glfw index) of the full-screen window
     window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels); None = full screen
+    swap_eyes: bool = False  # show each eye's image where the other eye's goes (glasses or emitter with the eyes swapped)
+    crosstalk: tuple[float, float] = field(default=(0.0, 0.0), metadata=_m(lo=0.0, hi=0.5))  # fractions of luminance leaking left into right and right into left, compensated (cave.crosstalk); [0, 0] = off
 
     @property
     def basis(self) -> ScreenBasis:

@@ -1,0 +1,107 @@
+"""Crosstalk compensation (cave.crosstalk): the reference maths, then the GL pass against it.
+
+The leak is simulated with ``perceived`` (what each eye sees through leaky glasses); after
+compensation each eye must see its own image on the raised black level, and nothing of the
+other eye's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cave.crosstalk import CrosstalkError, Levels, compensate, levels, perceived, to_linear
+
+RNG = np.random.default_rng(11)
+PAIRS = [(0.0, 0.0), (0.02, 0.02), (0.05, 0.1), (0.1, 0.03), (0.3, 0.3), (0.5, 0.5), (0.0, 0.2)]
+
+
+def random_pair(shape=(24, 32, 3)):
+    return RNG.random(shape), RNG.random(shape)
+
+
+@pytest.mark.parametrize("a,c", PAIRS)
+@pytest.mark.parametrize("black", ["worst", "image"])
+@pytest.mark.parametrize("gamma", [1.0, 2.2])
+def test_each_eye_perceives_its_own_image_on_the_raised_black_and_nothing_of_the_other(a, c, black, gamma):
+    left, right = random_pair()
+    left[0, 0], right[0, 0] = 0.0, 1.0  # the worst pixels: black under white, both ways
+    left[0, 1], right[0, 1] = 1.0, 0.0
+    dl, dr = compensate(left, right, a, c, gamma=gamma, black=black)
+    assert dl.min() >= 0.0 and dr.min() >= 0.0 and dl.max() <= 1.0 and dr.max() <= 1.0
+    pl, pr = perceived(dl, dr, a, c, gamma=gamma)
+    lv = levels(a, c) if black == "worst" else levels(a, c, to_linear(left, gamma), to_linear(right, gamma))
+    np.testing.assert_allclose(pl, lv.black + lv.gain * to_linear(left, gamma), atol=1e-9)
+    np.testing.assert_allclose(pr, lv.black + lv.gain * to_linear(right, gamma), atol=1e-9)
+
+
+@pytest.mark.parametrize("a,c", PAIRS)
+def test_the_black_level_is_raised_just_enough(a, c):
+    lv = levels(a, c)
+    left, right = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+    dl, dr = compensate(left, right, a, c, gamma=1.0)
+    if a or c:
+        assert min(dl.min(), dr.min()) == pytest.approx(0.0, abs=1e-12)  # some pixel sits at 0 exactly
+        assert max(dl.max(), dr.max()) == pytest.approx(1.0, abs=1e-12)  # and some at full
+        lower = Levels(lv.black * 0.99, lv.gain)  # any less black and that pixel goes negative
+        det = 1 - a * c
+        tl, tr = lower.black, lower.black + lower.gain
+        assert min((tl - c * tr) / det, (tl - a * tr) / det) < 0
+    else:
+        assert lv == Levels(0.0, 1.0)
+        np.testing.assert_array_equal(dl, left)
+
+
+def test_symmetric_leak_gives_black_a_and_gain_one_minus_a():
+    for a in (0.02, 0.05, 0.1, 0.5):
+        lv = levels(a, a)
+        assert lv.black == pytest.approx(a) and lv.gain == pytest.approx(1 - a)
+
+
+def test_image_levels_are_never_more_than_worst_case():
+    left, right = random_pair()
+    for a, c in PAIRS:
+        img = levels(a, c, to_linear(left), to_linear(right))
+        worst = levels(a, c)
+        assert img.black <= worst.black + 1e-12 and img.gain >= worst.gain - 1e-12
+
+
+def test_an_image_that_needs_no_raise_gets_none():
+    grey = np.full((4, 4), 0.5)
+    assert levels(0.05, 0.05, grey, grey).black == 0.0  # 0.5 >= 0.05 * 0.5 everywhere
+
+
+def test_without_compensation_the_leak_is_the_coefficient_times_the_other_eye():
+    left, right = np.zeros((2, 2)), np.ones((2, 2))
+    pl, pr = perceived(left, right, 0.1, 0.05, gamma=2.2)
+    np.testing.assert_allclose(pl, 0.05)
+    np.testing.assert_allclose(pr, 1.0)
+
+
+def test_uint8_images_are_read_as_display_values():
+    left = np.array([[0, 255]], np.uint8)
+    dl, _ = compensate(left, left, 0.0, 0.0)
+    np.testing.assert_allclose(dl, [[0.0, 1.0]])
+
+
+@pytest.mark.parametrize(
+    "args,text",
+    [
+        ((0.6, 0.1), "left_into_right"),
+        ((0.1, -0.01), "right_into_left"),
+        ((float("nan"), 0.1), "left_into_right"),
+        (("lots", 0.1), "left_into_right"),
+    ],
+)
+def test_bad_coefficients_are_refused_by_name(args, text):
+    with pytest.raises(CrosstalkError, match=text):
+        compensate(np.zeros(3), np.zeros(3), *args)
+
+
+def test_images_of_different_shapes_and_bad_gamma_are_refused():
+    with pytest.raises(CrosstalkError, match="shape"):
+        compensate(np.zeros((2, 3)), np.zeros((3, 2)), 0.1, 0.1)
+    with pytest.raises(CrosstalkError, match="gamma"):
+        compensate(np.zeros(3), np.zeros(3), 0.1, 0.1, gamma=0.0)
+    with pytest.raises(CrosstalkError, match="black"):
+        compensate(np.zeros(3), np.zeros(3), 0.1, 0.1, black="some")
