@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import weakref
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -44,6 +46,9 @@ from cave.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, sa
     saturated_points,
 )
 
+if TYPE_CHECKING:
+    from cave.config.model import DarkeningTable
+
 SAMPLE_MODES = ("centroid", "vertices", "vertices+centroid")
 
 #: Paper, Table 2, rows "feel highlight emphasized": votes per darkening level, per reflectivity.
@@ -51,21 +56,34 @@ TABLE2_LEVELS = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30)
 TABLE2_EMPHASIZED_VOTES = {0.7: (0, 11, 4, 0, 0, 0), 0.5: (0, 5, 10, 0, 0, 0), 0.3: (0, 3, 5, 6, 1, 0)}
 
 
-def table2_darkening(diffuse_rgb) -> float:
+def table2_darkening(diffuse_rgb, table: Sequence[tuple[float, float]] | None = None) -> float:
     """Default darkening fraction for a diffuse reflectivity, from the paper's Table 2.
 
     For each reflectivity the paper tested (0.7, 0.5, 0.3) the fraction is the vote-weighted
     mean of the "feel highlight emphasized" row: 0.7 -> 11.33 %, 0.5 -> 13.33 %, 0.3 -> 16.67 %.
     Between them it is interpolated linearly in the mean of r, g, b; outside [0.3, 0.7] it is
-    held at the end values.
+    held at the end values. ``table`` replaces the paper's rows with (reflectivity, fraction)
+    rows, e.g. a study's (:mod:`cave.darkening`), interpolated the same way.
     """
     d = np.asarray(diffuse_rgb, dtype=np.float64).reshape(3)
     if not np.isfinite(d).all():
         raise ValueError(f"diffuse reflectivity is not finite: {d.tolist()}")
+    if table is not None:
+        xs, ys = [float(x) for x, _ in sorted(table)], [float(y) for _, y in sorted(table)]
+        return float(np.interp(float(d.mean()), xs, ys))
     levels = np.array(TABLE2_LEVELS)
     xs = sorted(TABLE2_EMPHASIZED_VOTES)
     ys = [float(levels @ np.array(TABLE2_EMPHASIZED_VOTES[x]) / sum(TABLE2_EMPHASIZED_VOTES[x])) for x in xs]
     return float(np.interp(float(d.mean()), xs, ys))
+
+
+def object_darkening(darkening: float | DarkeningTable | None, diffuse_rgb) -> float:
+    """An object's darkening: ``highlight.darkening`` as configured, for the object's diffuse colour."""
+    if darkening is None:
+        return table2_darkening(diffuse_rgb)
+    if isinstance(darkening, int | float):
+        return float(darkening)
+    return table2_darkening(diffuse_rgb, darkening.points)
 
 
 class PreparedMesh:

@@ -50,7 +50,7 @@ cluster:
 highlight:                           # Watanabe & Makino's emphasised highlight model
   threshold_omega: 6.283185307       # rad/s (2 pi): above it one eye loses the highlight
   switch_step: 0.2                   # s: the suppressed eye alternates every step
-  darkening: auto                    # fraction 0..1, or auto = from the paper's Table 2
+  darkening: auto                    # fraction 0..1, auto = the paper's Table 2, or {from_study: FILE} (cave study report)
   neighbour_rings: 1                 # edge-adjacency rings darkened around highlighted faces
   # sample_points: vertices+centroid # centroid | vertices | vertices+centroid | grid:K (K 1..16)
   # classify: cpu                    # cpu: at sample_points | gpu: every visible fragment, display shader

@@ -101,7 +101,8 @@ def summary(config: Config, meshes: MeshCheck | None = None) -> str:
             lines.append(f"{o.name:<12} {size:>20} {r.faces:>10} {r.boundary_edges:>9} "
                          f"{r.nonmanifold_edges:>13}  {o.mesh}")  # fmt: skip
     h = config.highlight
-    dark = "auto (paper's Table 2)" if h.darkening is None else f"{h.darkening:.3f}"
+    dark = "auto (paper's Table 2)" if h.darkening is None else (
+        f"{h.darkening:.3f}" if isinstance(h.darkening, float) else f"from study {h.darkening.from_study}")
     lines += [
         "",
         f"highlight: threshold {h.threshold_omega:.4f} rad/s, step {h.switch_step:g} s, "

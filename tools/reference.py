@@ -208,6 +208,8 @@ def type_text(hint: Any) -> str:
     inner = _optional_inner(hint)
     if inner is not None:
         return f"{type_text(inner)} or null"
+    if get_origin(hint) in (Union, types.UnionType):  # e.g. number, mapping or null
+        return " or ".join("null" if a is type(None) else type_text(a) for a in get_args(hint))
     if hint is bool:
         return "boolean"
     if hint is int:

@@ -32,7 +32,7 @@ import numpy as np
 
 from cave.config import Config, SceneObject, Wall
 from cave.errors import CaveError
-from cave.highlight import Classification, PreparedMesh, classify, prepare, table2_darkening
+from cave.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
 from cave.meshes import Mesh, load_mesh
 from cave.projection import (
     EyeBehindScreenError,
@@ -101,12 +101,8 @@ def load_scene(config: Config) -> list[SceneItem]:
         if o.material.has_specular:
             prepared.warm(config.highlight.sample_points)
         _, radius = mesh.bounding_sphere
-        dark = config.highlight.darkening
-        items.append(
-            SceneItem(
-                i, o, mesh, prepared, radius, table2_darkening(o.material.diffuse) if dark is None else dark
-            )
-        )
+        dark = object_darkening(config.highlight.darkening, o.material.diffuse)
+        items.append(SceneItem(i, o, mesh, prepared, radius, dark))
     return items
 
 

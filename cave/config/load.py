@@ -6,7 +6,7 @@ the model cannot say is written here:
 
 * **field readers** for keys with a special YAML form: ``tracking.vrpn`` (an address string
   or a mapping), ``tracking.sensors``, ``tracking.log`` (the bundled demo log when empty),
-  ``highlight.darkening`` (``auto``), an object's ``mesh``, a wall's ``resolution`` and
+  ``highlight.darkening`` (``auto``, ``{from_study: FILE}``), an object's ``mesh``, a wall's ``resolution`` and
   ``window``, the lists of objects, lights and walls, and ``version``;
 * **rules** across fields, run once a section is built: ``render.far > render.near``,
   ``curve: true`` needs both keys, ``readmit_frames_max >= readmit_frames``, at most
@@ -46,6 +46,7 @@ from cave.config.model import (
     Config,
     ConfigError,
     Corners,
+    DarkeningTable,
     HighlightConfig,
     Light,
     Render,
@@ -58,6 +59,7 @@ from cave.config.model import (
     Wall,
 )
 from cave.config.reader import MISSING, Reader, show
+from cave.darkening import DarkeningTableError, read_darkening_table
 from cave.screens import ScreenBasis, ScreenGeometryError, find_seams
 
 #: The path of the top-level mapping in messages (``config.version``, ``config.walls``).
@@ -259,16 +261,33 @@ def _check_cluster(r: Reader, cluster: Cluster, p: str) -> None:
 
 
 @_reads(HighlightConfig, "darkening")
-def _read_darkening(r: Reader, m: dict, p: str, base: Path) -> float | None:
-    """A fraction in [0, 1], or ``auto`` (None: from the paper's Table 2)."""
+def _read_darkening(r: Reader, m: dict, p: str, base: Path) -> float | DarkeningTable | None:
+    """A fraction in [0, 1], ``auto`` (None: from the paper's Table 2), or ``{from_study: FILE}``."""
     raw = m.get("darkening", "auto")
     if raw == "auto" or raw is None:
         return None
+    if isinstance(raw, dict):
+        where = f"{p}.darkening"
+        study = r.string(r.mapping(raw, where, ("from_study",)), "from_study", where)
+        if not study:
+            return None
+        source = _resolve(base, study)
+        try:
+            return DarkeningTable(from_study=source, points=read_darkening_table(source))
+        except DarkeningTableError as exc:
+            r.error(f"{where}.from_study", str(exc))
+            return None
     meta = _field(HighlightConfig, "darkening").metadata
     return r.number(m, "darkening", p, lo=meta["lo"], hi=meta["hi"])
 
 
-_FIELD_WRITERS[(HighlightConfig, "darkening")] = lambda value: "auto" if value is None else value
+def _write_darkening(value: float | DarkeningTable | None) -> Any:
+    if isinstance(value, DarkeningTable):
+        return {"from_study": value.from_study}
+    return "auto" if value is None else value
+
+
+_FIELD_WRITERS[(HighlightConfig, "darkening")] = _write_darkening
 
 
 @_reads(SceneObject, "mesh")

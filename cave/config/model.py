@@ -155,10 +155,18 @@ class Cluster:
 
 
 @dataclass(frozen=True)
+class DarkeningTable:
+    """``highlight.darkening: {from_study: FILE}``: darkening per reflectivity from a study (cave.darkening)."""
+
+    from_study: str = field(default="", metadata=_m(path=True))  # the darkening table file (`cave study report`)
+    points: tuple[tuple[float, float], ...] = field(default=(), metadata=_m(yaml=False))  # (reflectivity, fraction) read from it
+
+
+@dataclass(frozen=True)
 class HighlightConfig:
     threshold_omega: float = field(default=2.0 * math.pi, metadata=_m(positive=True))  # rad/s; above this line-of-sight angular velocity one eye loses the highlight (paper: 2 pi)
     switch_step: float = field(default=0.2, metadata=_m(positive=True))  # s; the eyes alternate every step (paper: 0.2 s)
-    darkening: float | None = field(default=None, metadata=_m(lo=0.0, hi=1.0))  # None = "auto" (Table 2)
+    darkening: float | DarkeningTable | None = field(default=None, metadata=_m(lo=0.0, hi=1.0))  # None = "auto" (Table 2); {from_study: FILE} = a study's table
     neighbour_rings: int = field(default=1, metadata=_m(lo=0))  # edge-adjacency rings around highlighted faces that are darkened
     sample_points: str = field(default="vertices+centroid", metadata=_m(choices=SAMPLE_POINTS))  # where a face is tested for saturation
     classify: str = field(default="cpu", metadata=_m(choices=CLASSIFY_MODES))  # cpu: at sample_points; gpu: every fragment the eye sees, in the display's shader (wall_node.gl.classify)
