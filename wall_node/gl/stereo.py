@@ -11,6 +11,10 @@ moment.
 * ``side_by_side``: left eye in the left half (``w // 2`` wide), right eye in the rest, of ``back``;
 * ``mono``: the centre eye to ``back``, whole window.
 
+``swap_eyes`` (the wall's ``swap_eyes``: glasses or an emitter that see the eyes the other way
+round) puts the right eye's image in every pass the table gives the left eye and vice versa;
+the layout itself does not change, and a mono wall has nothing to swap.
+
 A new mode is one more ``StereoMode`` (in ``cave.config``) and one more entry in ``TABLE``; the
 window runs any table. This module imports no GL: it is tested without a display.
 """
@@ -79,8 +83,14 @@ def _mode(mode: object) -> StereoMode:
     return found
 
 
-def passes(mode: object, size: tuple[int, int], parity: int) -> tuple[Pass, ...]:
-    """The passes that show one frame of a wall in stereo ``mode`` on a window of ``size``."""
+SWAPPED = {Eye.LEFT: Eye.RIGHT, Eye.RIGHT: Eye.LEFT, Eye.CENTRE: Eye.CENTRE}
+
+
+def passes(mode: object, size: tuple[int, int], parity: int, swap_eyes: bool = False) -> tuple[Pass, ...]:
+    """The passes that show one frame of a wall in stereo ``mode`` on a window of ``size``.
+
+    ``swap_eyes``: each pass shows the other eye's image (left <-> right) where it would go.
+    """
     layout = TABLE[_mode(mode)]
     try:
         if isinstance(size, (str, bytes)):
@@ -92,7 +102,12 @@ def passes(mode: object, size: tuple[int, int], parity: int) -> tuple[Pass, ...]
         raise StereoError(f"window size must be at least 1x1 pixels, got {w}x{h}")
     if parity not in (0, 1) or isinstance(parity, bool):
         raise StereoError(f"frame parity must be 0 or 1, got {parity!r}")
-    return layout(w, h, int(parity))
+    if not isinstance(swap_eyes, bool):
+        raise StereoError(f"swap_eyes must be true or false, got {swap_eyes!r}")
+    out = layout(w, h, int(parity))
+    if swap_eyes:
+        out = tuple(Pass(SWAPPED[Eye(p.eye)], p.draw_buffer, p.viewport) for p in out)
+    return out
 
 
 def eyes(mode: object) -> tuple[Eye, ...]:
