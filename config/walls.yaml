@@ -63,7 +63,7 @@ highlight:                           # Watanabe & Makino's emphasised highlight 
 render:
   near: 0.05                         # m
   far: 100.0                         # m, beyond near
-  msaa: 4                            # samples: 0, 1, 2, 4, 8 or 16
+  # msaa: 4                          # samples: 0, 1, 2, 4, 8 or 16; unset, cave run uses 0 on a software GL renderer (llvmpipe)
 
 scene:
   objects:

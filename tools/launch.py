@@ -5,6 +5,10 @@ the given loopback addresses, the replayed log, every wall's stereo override and
 barrier relaxed for software GL on shared cores. ``plan(...)`` turns it into each child's command
 line. ``cave run`` writes the run config with :func:`cave.config.dump_config`, so every path
 in it was resolved once, by :func:`cave.config.load_config`.
+
+``RunOptions.msaa`` is each GL wall's ``--msaa``: ``auto`` (``cave run``'s default when
+walls.yaml does not set ``render.msaa``: fewer samples on a software GL renderer, see
+``wall_node.main``), a number (``cave run --msaa N``), or None (``render.msaa`` as configured).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ class RunOptions:
     window: bool = False
     stereo: str | None = None
     renderer: str = "gl"
+    msaa: str | None = None  # each GL wall's --msaa: "auto", a number, or None = render.msaa
 
 
 @dataclass(frozen=True)
@@ -128,6 +133,8 @@ def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = 
             else:
                 argv += ["--headless", "--out", str(frames_dir), "--every", str(o.every)]
             argv += ["--resolution", resolution]
+            if o.msaa is not None:
+                argv += ["--msaa", o.msaa]
         children.append(ChildPlan(f"wall {wall.name}", tuple(argv), logs / f"wall_{wall.name}.log"))
     margs = ["master", "--config", str(config_path), "--speed", str(o.speed), "--wait-walls", str(WAIT_WALLS_S),
              "--stats", str(logs / "frames.jsonl"), "--summary", str(logs / "summary.json"),

@@ -336,6 +336,31 @@ def _walls_line(config: Config, used: Mapping[str, Any] | None) -> str:
     return "; ".join(f"{', '.join(ws)}: {text}" for text, ws in groups.items())
 
 
+def rendering_line(headers: Mapping[str, Mapping[str, Any]]) -> str:
+    """``msaa 0 (software renderer llvmpipe; walls.yaml: 4); BLAS 1 thread``, per group of walls.
+
+    ``headers``: wall -> the first record of its presented log (see ``wall_node.main.run_header``).
+    """
+    groups: dict[str, list[str]] = {}
+    for name, h in headers.items():
+        parts = []
+        if h.get("msaa") is not None:
+            why = f" ({h['msaa_why']})" if h.get("msaa_why") else ""
+            parts.append(f"msaa {h['msaa']}{why}")
+        blas = h.get("blas_threads")
+        if isinstance(blas, dict):
+            counts = sorted({int(v) for v in blas.values() if isinstance(v, int | float)})
+            parts.append("BLAS " + "/".join(map(str, counts)) + (" thread" if counts == [1] else " threads")
+                         if counts else "BLAS threads not pinned")  # fmt: skip
+        if parts:
+            groups.setdefault("; ".join(parts), []).append(name)
+    if not groups:
+        return "not reported"
+    if len(groups) == 1:
+        return next(iter(groups))
+    return "; ".join(f"{', '.join(ws)}: {text}" for text, ws in groups.items())
+
+
 def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, Any] | None = None) -> str:
     """Write stats.json, the plots, previews and GIF into ``out``; return the summary table.
 
@@ -344,8 +369,9 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
     logs = out / "logs"
     rows = read_frame_stats(logs / "frames.jsonl")
     summary = Summary.read(logs / "summary.json")
-    presented = {w.name: [r["frame"] for r in _jsonl(logs / f"presented_{w.name}.jsonl") if "frame" in r]
-                 for w in config.walls}  # fmt: skip
+    records = {w.name: _jsonl(logs / f"presented_{w.name}.jsonl") for w in config.walls}
+    presented = {name: [r["frame"] for r in rs if "frame" in r] for name, rs in records.items()}
+    rendering = {name: rs[0] for name, rs in records.items() if rs and isinstance(rs[0], dict) and "frame" not in rs[0]}
     same, why_not = same_frames(presented)
     t0 = time_origin(rows, summary)
     events = [dict(e, t=_rel(e.get("t"), t0)) for e in summary.switch_events]
@@ -377,6 +403,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         "fps": round(fps, 3),
         "walls": [w.name for w in config.walls],
         "walls_used": {k: asdict(v) for k, v in (used or {}).items()},
+        "walls_rendering": rendering,
         "presented": {w: len(v) for w, v in presented.items()},
         "same_frames_on_every_wall": same,
         "late": summary.late,
@@ -415,6 +442,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         f"  frames                  {len(rows)} at {fps:.1f} fps; every wall presented the same frames: "
         + ("yes" if same else f"NO ({why_not})"),
         f"  walls                   {_walls_line(config, used)}",
+        f"  rendering               {rendering_line(rendering)}",
         f"  barrier                 late: {summary.late or 'none'}; divergences: {summary.divergences}; "
         f"left out: {flapping}",
         f"  {'latency (ms)':<24}{'p50':>9}{'p99':>9}{'max':>9}",

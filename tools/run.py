@@ -139,14 +139,36 @@ def parse_args(argv):
     p.add_argument(
         "--on-crash", choices=("stop", "restart"), default="stop", help="what to do when a child crashes"
     )
+    p.add_argument("--msaa", type=int, choices=(0, 1, 2, 4, 8, 16),
+                   help="MSAA samples of every wall (default: render.msaa if walls.yaml sets it, else "
+                        "4 on a GPU and 0 on a software GL renderer such as llvmpipe)")  # fmt: skip
     p.add_argument("--renderer", choices=("gl", "null"), default="gl", help=argparse.SUPPRESS)
     return p.parse_args(argv)
+
+
+def msaa_is_set(config_path: str) -> bool:
+    """Whether the walls.yaml at ``config_path`` gives ``render.msaa`` itself (not the default)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(config_path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return False  # load_config has read it already; an unreadable file never gets here
+    render = data.get("render") if isinstance(data, dict) else None
+    return isinstance(render, dict) and "msaa" in render
+
+
+def walls_msaa(a: argparse.Namespace) -> str | None:
+    """Each wall's ``--msaa``: the option, else None (walls.yaml sets it), else ``auto``."""
+    if getattr(a, "msaa", None) is not None:
+        return str(a.msaa)
+    return None if msaa_is_set(a.config) else "auto"
 
 
 def options(a: argparse.Namespace) -> RunOptions:
     return RunOptions(out=Path(a.out), log=a.log, frames=a.frames, duration=a.duration, speed=a.speed,
                       every=a.every, resolution=a.resolution, window=a.window, stereo=a.stereo,
-                      renderer=a.renderer)  # fmt: skip
+                      renderer=a.renderer, msaa=walls_msaa(a))  # fmt: skip
 
 
 def expected_seconds(o: RunOptions, log_path: str) -> float:

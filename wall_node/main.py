@@ -1,4 +1,14 @@
-"""``cave wall NAME``: run one wall's node (usually one per render host)."""
+"""``cave wall NAME``: run one wall's node (usually one per render host).
+
+Two things a wall sets for itself at start, both logged:
+
+* numpy's BLAS runs one thread (:func:`pin_blas_threads`): OpenBLAS's worker threads busy-wait
+  after each classification and take the cores a software rasteriser (llvmpipe) draws with.
+* ``--msaa auto`` (what ``cave run`` passes unless told otherwise) keeps ``render.msaa`` on a
+  GPU and uses :data:`SOFTWARE_MSAA` samples on a software GL renderer
+  (:data:`SOFTWARE_RENDERERS`, matched in ``GL_RENDERER``), where the multisampled resolve costs
+  about half the frame. A number, or no ``--msaa``, is used as given on every renderer.
+"""
 
 from __future__ import annotations
 
@@ -49,7 +59,56 @@ def parse_args(argv):
     p.add_argument("--presented", type=options.output_file, help="log each presented frame number here (JSON Lines)")
     p.add_argument("--max-frames", type=options.positive_int, help="exit after presenting this many frames")
     p.add_argument("--exit-on-bye", action="store_true", help="exit when the master ends its session")
+    p.add_argument("--msaa", choices=MSAA_CHOICES, default=None,
+                   help="samples per pixel: a number, or auto = render.msaa on a GPU and "
+                        f"{SOFTWARE_MSAA} on a software GL renderer (default: render.msaa)")  # fmt: skip
     return p.parse_args(argv)
+
+
+#: ``GL_RENDERER`` names (lower case, any part) of software rasterisers
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
+#: MSAA samples of ``--msaa auto`` on a software renderer (llvmpipe on 2 cores: 40 fps against 19 at 4)
+SOFTWARE_MSAA = 0
+MSAA_CHOICES = ("auto", "0", "1", "2", "4", "8", "16")
+
+
+def gl_renderer_name(ctx: moderngl.Context | None) -> str:
+    """``GL_RENDERER`` of a context, or ``unknown``."""
+    try:
+        return str(ctx.info["GL_RENDERER"]) if ctx is not None else "unknown"
+    except Exception:  # noqa: BLE001 - a context that cannot say is still a context
+        return "unknown"
+
+
+def is_software(gl_renderer: str) -> bool:
+    """Whether a ``GL_RENDERER`` string names a software rasteriser."""
+    low = gl_renderer.lower()
+    return any(name in low for name in SOFTWARE_RENDERERS)
+
+
+def choose_msaa(option: str | None, configured: int, gl_renderer: str) -> tuple[int, str]:
+    """(samples, why) for ``--msaa`` ``option`` (None, ``auto`` or a number) and ``render.msaa``."""
+    if option is None:
+        return configured, "render.msaa"
+    if option != "auto":
+        return int(option), "--msaa"
+    if is_software(gl_renderer):
+        return SOFTWARE_MSAA, f"software renderer {gl_renderer.split(' (')[0]}; walls.yaml: {configured}"
+    return configured, f"GPU {gl_renderer.split(' (')[0]}: render.msaa"
+
+
+def pin_blas_threads(threads: int = 1) -> dict[str, int]:
+    """Limit numpy's BLAS to ``threads``; return {library: threads now in use} as it reports.
+
+    Empty when threadpoolctl is missing (then nothing is pinned; the wall logs it).
+    """
+    try:
+        from threadpoolctl import threadpool_info, threadpool_limits
+    except ImportError:
+        return {}
+    threadpool_limits(threads, user_api="blas")
+    return {str(i.get("internal_api", "blas")): int(i["num_threads"]) for i in threadpool_info()
+            if i.get("user_api") == "blas"}  # fmt: skip
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -84,18 +143,26 @@ def make_renderer(a: argparse.Namespace, config: Config, wall: Wall, items: list
         return NullRenderer()
     size = parse_size(a.resolution) if a.resolution else None
     window_mode = a.window or (wall.display == "window" and not a.headless)
+    option = getattr(a, "msaa", None)
     if window_mode:
         if a.window_at:
             x, y = parse_position(a.window_at)
             wall = replace(wall, window=(x, y, *(size or wall.resolution)))
         from wall_node.gl import GLRenderer, WindowOutput
 
-        return GLRenderer(config, wall, items, output=WindowOutput(wall, size))
-    from wall_node.gl import GLRenderer, OffscreenOutput, PngOutput
+        window = WindowOutput(wall, size)
+        msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(window.ctx))
+        r = GLRenderer(config, wall, items, output=window, msaa=msaa)
+    else:
+        from wall_node.gl import GLRenderer, OffscreenOutput, PngOutput, standalone_context
 
-    size = size or wall.resolution
-    output = PngOutput(Path(a.out) / wall.name, size, a.every) if a.out else OffscreenOutput(size)
-    return GLRenderer(config, wall, items, ctx=ctx, output=output)
+        size = size or wall.resolution
+        output = PngOutput(Path(a.out) / wall.name, size, a.every) if a.out else OffscreenOutput(size)
+        ctx = ctx or standalone_context()
+        msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(ctx))
+        r = GLRenderer(config, wall, items, ctx=ctx, output=output, msaa=msaa)
+    r.msaa_why = why  # type: ignore[attr-defined]  # read by describe_output
+    return r
 
 
 def describe_output(renderer: Renderer, wall: Wall) -> str:
@@ -106,13 +173,19 @@ def describe_output(renderer: Renderer, wall: Wall) -> str:
     sizes = sorted({f"{w}x{h}" for w, h in (t.size for t in targets.values())})
     output = type(getattr(renderer, "output", None)).__name__
     where = {"WindowOutput": "window", "PngOutput": "offscreen, PNG files", "OffscreenOutput": "offscreen"}
-    ctx = getattr(renderer, "ctx", None)
-    try:
-        gl = ctx.info["GL_RENDERER"] if ctx is not None else "unknown"
-    except Exception:  # noqa: BLE001 - a context that cannot say is still a context
-        gl = "unknown"
+    gl = gl_renderer_name(getattr(renderer, "ctx", None))
+    msaa = getattr(renderer, "msaa", None)
+    samples = f", msaa {msaa} ({getattr(renderer, 'msaa_why', 'render.msaa')})" if msaa is not None else ""
     return (f"{'/'.join(sizes)} per eye ({', '.join(targets)}), stereo {wall.stereo} "
-            f"({where.get(output, output)}), GL renderer {gl}")  # fmt: skip
+            f"({where.get(output, output)}), GL renderer {gl}{samples}")  # fmt: skip
+
+
+def run_header(renderer: Renderer, blas: dict[str, int]) -> dict[str, object]:
+    """The first record of ``--presented``: how this wall renders (read by ``cave run``'s report)."""
+    msaa = getattr(renderer, "msaa", None)
+    return {"gl_renderer": gl_renderer_name(getattr(renderer, "ctx", None)) if msaa is not None else None,
+            "msaa": msaa, "msaa_why": getattr(renderer, "msaa_why", None),
+            "blas_threads": blas}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -132,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         for line in exc.errors:
             print(f"error: {line}", file=sys.stderr)
         return 2
+    blas = pin_blas_threads(1)
     from cluster.sockets import SecurityError, new_context, wall_link
     from wall_node.compute import load_scene
     from wall_node.node import WallNode
@@ -147,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         items = load_scene(config)
         renderer = make_renderer(a, config, wall, items)
         node = WallNode(config, wall.name, lambda: wall_link(ctx, config.cluster, wall.name), renderer,
-                        exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented)  # fmt: skip
+                        exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented,
+                        presented_header=run_header(renderer, blas))  # fmt: skip
     except (CaveError, OSError) as exc:
         print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
         ctx.destroy(linger=0)
@@ -155,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     log.info("wall %s: %s, connecting to %s", wall.name, describe_output(renderer, wall), config.cluster.master)
+    log.info("wall %s: BLAS threads %s", wall.name,
+             ", ".join(f"{k} {v}" for k, v in blas.items()) or "not pinned (threadpoolctl is not installed)")  # fmt: skip
     try:
         node.run(a.max_frames, should_stop=lambda: stop["now"])
     except KeyboardInterrupt:

@@ -53,8 +53,13 @@ class WallNode:
         reconnect_s: float = 3.0,
         scene=None,
         presented_log: str | None = None,
+        presented_header: dict | None = None,
     ):
-        """``connect()`` returns a new :class:`cluster.sockets.WallLink` connected to the master."""
+        """``connect()`` returns a new :class:`cluster.sockets.WallLink` connected to the master.
+
+        ``presented_header``: written as the first record of ``presented_log`` (it has no
+        ``frame`` key, so readers of presented frames skip it).
+        """
         self.config, self.name, self.renderer, self.clock = config, name, renderer, clock
         self.connect, self.reconnect_s = connect, reconnect_s
         self.link = connect()
@@ -72,6 +77,8 @@ class WallNode:
         self.last_message_at = -1e9  # when the subscription last delivered anything
         self.seen_master = False  # whether any message of a master has arrived yet
         self._log = open(presented_log, "w", encoding="utf-8") if presented_log else None  # noqa: SIM115
+        if presented_header:
+            self._note({k: v for k, v in presented_header.items() if k != "frame"})
         self._rendered_t = 0.0
         self._latency = 0.0
 

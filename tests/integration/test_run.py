@@ -318,3 +318,43 @@ def test_every_failing_wall_is_reported_with_its_reason(tmp_path, display):
     assert "every wall presented the same frames: yes" not in r.stdout
     assert "presented no frame" in r.stdout
     assert children_of(tmp_path) == []
+
+
+def test_each_wall_reports_its_gl_renderer_msaa_and_one_blas_thread(run):
+    from wall_node.main import is_software
+
+    r, out = run
+    line = next(x for x in r.stdout.splitlines() if x.strip().startswith("rendering"))
+    for w in ("left", "front", "right"):
+        header = json.loads((out / "logs" / f"presented_{w}.jsonl").read_text().splitlines()[0])
+        assert "frame" not in header and header["gl_renderer"]
+        # the bundled walls.yaml leaves render.msaa unset: cave run's --msaa auto
+        assert header["msaa"] == (0 if is_software(header["gl_renderer"]) else 4), header
+        assert header["blas_threads"] and set(header["blas_threads"].values()) == {1}, header
+        assert f"GL renderer {header['gl_renderer']}, msaa {header['msaa']}" in (
+            out / "logs" / f"wall_{w}.log"
+        ).read_text()
+    assert f"msaa {header['msaa']} ({header['msaa_why']}); BLAS 1 thread" in line
+
+
+def test_a_wall_started_by_hand_pins_blas_to_one_thread(tmp_path):
+    """A BLAS of 2 threads by the environment: the wall itself brings it to one (threadpoolctl)."""
+    import time
+
+    presented = tmp_path / "presented.jsonl"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="2", OMP_NUM_THREADS="2")
+    proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "wall", "front", "--renderer", "null",
+                             "--presented", str(presented)], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (presented.is_file() and presented.read_text().endswith("\n")):
+            assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+            assert time.monotonic() < deadline, "the wall wrote no presented header within 60 s"
+            time.sleep(0.05)
+        header = json.loads(presented.read_text().splitlines()[0])
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    assert header["blas_threads"] and set(header["blas_threads"].values()) == {1}, header
+    assert header["msaa"] is None  # the null renderer draws nothing
