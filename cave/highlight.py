@@ -115,13 +115,10 @@ class PreparedMesh:
     # Topology ---------------------------------------------------------------------------
     @property
     def adjacency(self) -> tuple[np.ndarray, np.ndarray]:
-        """Face adjacency across shared edges as CSR (indptr, indices), built on first use."""
+        """Face adjacency across shared edges as CSR (indptr, indices), built on first use
+        (:func:`edge_adjacency`: an edge of three or more faces joins all of them)."""
         if self._csr is None:
-            import trimesh
-
-            tm = trimesh.Trimesh(self.mesh.vertices, self.mesh.faces, process=False, validate=False)
-            pairs = np.asarray(tm.face_adjacency, dtype=np.int64).reshape(-1, 2)
-            self._csr = _csr(pairs, self.n_faces)
+            self._csr = _csr(edge_adjacency(self.mesh.faces, self.n_vertices), self.n_faces)
         return self._csr
 
     def warm(self, samples: str = "vertices+centroid") -> PreparedMesh:
@@ -159,6 +156,35 @@ class PreparedMesh:
     @property
     def samples(self) -> SamplePoints:
         return self.sample_set("vertices+centroid")
+
+
+def edge_adjacency(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Pairs ``(i, j)``, ``i < j``, of faces that share an edge (vertex indices, winding ignored).
+
+    Every face on an edge is adjacent to every other face on it: a manifold edge gives one pair,
+    a non-manifold edge of k >= 3 faces (a fin, two solids touching along a line) gives all
+    k (k - 1) / 2 pairs, so the neighbour rings cross it (trimesh's ``face_adjacency`` leaves such
+    edges out). Degenerate edges (both ends one vertex) join nothing; each pair is listed once.
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    edges = np.sort(np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2), axis=1)
+    owner = np.repeat(np.arange(len(f), dtype=np.int64), 3)
+    real = edges[:, 0] != edges[:, 1]
+    keys = edges[real, 0] * (int(n_vertices) + 1) + edges[real, 1]
+    owner = owner[real]
+    order = np.argsort(keys, kind="stable")
+    keys, owner = keys[order], owner[order]
+    starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
+    sizes = np.diff(np.append(starts, len(keys)))
+    pairs = [np.stack([owner[starts[sizes == 2]], owner[starts[sizes == 2] + 1]], axis=1)]
+    for k in np.unique(sizes[sizes > 2]):  # non-manifold edges, grouped by how many faces they join
+        a, b = np.triu_indices(int(k), 1)
+        group = owner[starts[sizes == k][:, None] + np.arange(k)]  # (edges, k) faces on each edge
+        pairs.append(np.stack([group[:, a].ravel(), group[:, b].ravel()], axis=1))
+    out = np.sort(np.concatenate(pairs), axis=1)
+    out = out[out[:, 0] != out[:, 1]]
+    flat = np.unique(out[:, 0] * len(f) + out[:, 1])  # each pair once, sorted
+    return np.stack([flat // len(f), flat % len(f)], axis=1)
 
 
 def _csr(pairs: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:

@@ -110,8 +110,10 @@ def cube(size: float = 1.0) -> Mesh:
 def load_mesh(spec: str) -> Mesh:
     """A built-in (``builtin:torus``, ``builtin:sphere``, ``builtin:cube``) or a mesh file.
 
-    Files are read with trimesh without merging vertices (``process=False``), so vertex counts
-    are those of the file; scenes with several geometries are concatenated. STL is the
+    Files are read with trimesh without merging vertices (``process=False``), so the vertices
+    are the file's vertices that some face uses, in the file's order: trimesh's OBJ reader drops
+    the ones no face references (the Stanford bunny: 35947 ``v`` lines, 34834 used), which
+    changes neither the faces nor the shading; scenes with several geometries are concatenated. STL is the
     exception: it stores every triangle with its own three vertices, so it is *welded* (equal
     positions merged, trimesh's ``merge_vertices``) and its triangles get neighbours. File
     meshes are moved so that their bounding-box centre is the object origin: an object's
@@ -198,7 +200,8 @@ class MeshReport:
         if self.boundary_edges:
             out.append(f"{self.boundary_edges} boundary edges (open seams or holes: neighbour rings stop there)")
         if self.nonmanifold_edges:
-            out.append(f"{self.nonmanifold_edges} non-manifold edges (shared by 3 or more triangles)")
+            out.append(f"{self.nonmanifold_edges} non-manifold edges (shared by 3 or more triangles; "
+                       "every triangle on one is a neighbour of all the others there)")  # fmt: skip
         return out
 
 
