@@ -20,13 +20,29 @@ raises nothing but :class:`SceneMismatchError` (a FRAME for another scene):
   singular values, are not all within ``MODEL_SCALE_RANGE``: zero, rank-deficient, 1e300;
   a translation beyond ``MAX_MODEL_OFFSET_M``) is neither drawn nor classified in that FRAME
   (every wall decides the same from the FRAME alone). Logged once per episode per object.
+
+Where the classification runs (``highlight.classify``):
+
+* ``cpu``: here, at ``highlight.sample_points`` of every face; ``EyeView.classes`` is complete
+  when ``compute`` returns, and equal on every wall for the same eye (same FRAME, same code).
+* ``gpu``: the GL renderer classifies while it draws (``wall_node.gl.classify``, before READY):
+  ``compute`` marks the objects it must classify in ``EyeView.gpu``. With ``coverage: visible``
+  their ``classes`` stay None until the renderer drew that eye; with ``coverage: all`` compute
+  fills them with the cpu pass (``EyeView.base``) and the renderer adds the faces the GPU saw
+  saturate. An eye a renderer never draws (the other eye of a frame-sequential frame, the null
+  renderer) keeps what compute gave.
+
+The READY digest (:attr:`WallFrame.entries`) compares only what every wall computes alike: the
+cpu classification (``cpu``), the cpu pass (``gpu`` + ``all``); a ``gpu`` + ``visible`` object has
+no entry, since each wall classifies the fragments it shows (its own pixels of the face), so two
+walls may differ on a face they both show near the threshold and must not be reported for it.
 """
 
 from __future__ import annotations
 
 import logging
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -114,7 +130,9 @@ class EyeView:
     view: np.ndarray
     fresh: bool
     visible: list[bool]  # per object
-    classes: list[Classification | None]  # per object; None: not specular or not visible
+    classes: list[Classification | None]  # per object; None: not specular or not visible (or not yet: gpu)
+    gpu: list[bool] = field(default_factory=list)  # per object: the renderer classifies it (classify: gpu)
+    base: list[Classification | None] = field(default_factory=list)  # per object: the cpu pass (gpu + all)
 
 
 @dataclass
@@ -131,6 +149,8 @@ class WallFrame:
         out = []
         for ev in self.eyes:
             for i, c in enumerate(ev.classes):
+                if ev.gpu and ev.gpu[i]:  # only the deterministic cpu pass is compared (module docstring)
+                    c = ev.base[i]
                 if c is not None:
                     out.append((i, EYE_CODES[ev.eye], c.digest()))
         return tuple(out)
@@ -161,6 +181,7 @@ class WallComputer:
         """Frusta, visibility and classes for one FRAME (see the module docstring)."""
         h = self.config.highlight
         lights = self.config.scene.lights
+        gpu = h.classify == "gpu"
         if len(frame.objects) != len(self.scene):
             raise SceneMismatchError(
                 f"FRAME has {len(frame.objects)} objects, this wall's scene has {len(self.scene)}"
@@ -183,16 +204,20 @@ class WallComputer:
             if not result.fresh:
                 reasons.append(f"{eye} eye: {result.reason}")
             planes = frustum_planes(result.projection, result.view)
-            visible, classes = [], []
+            visible, classes, on_gpu, base = [], [], [], []
             for item, bound in zip(self.scene, bounds):
                 seen = bound is not None and sphere_visible(planes, bound[1], bound[2])
                 visible.append(seen)
-                if seen and item.specular and classify_ok:
-                    classes.append(classify(item.prepared, bound[0], item.spec.material, lights, position,
-                                            h.neighbour_rings, h.sample_points))  # fmt: skip
-                else:
-                    classes.append(None)
-            eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes))
+                wanted_class = seen and item.specular and classify_ok
+                on_gpu.append(wanted_class and gpu)
+                c = None
+                if wanted_class and not (gpu and h.coverage == "visible"):
+                    c = classify(item.prepared, bound[0], item.spec.material, lights, position,
+                                 h.neighbour_rings, h.sample_points)  # fmt: skip
+                classes.append(c)
+                base.append(c if gpu else None)
+            eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
+                                on_gpu, base))  # fmt: skip
         self._note_frusta(number, reasons)
         return WallFrame(number, frame, eyes)
 

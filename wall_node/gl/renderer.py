@@ -64,6 +64,11 @@ class GLRenderer:
         self.targets = {eye: OffscreenTarget(self.ctx, sizes[eye], self.msaa) for eye in eyes}
         self.last: WallFrame | None = None
         self.eye_passes = 0
+        self.classifier = None  # highlight.classify: gpu (wall_node.gl.classify)
+        if config.highlight.classify == "gpu":
+            from wall_node.gl.classify import EyeClassifier
+
+            self.classifier = EyeClassifier(self.ctx, config, items, wall.name, per_vertex)
 
     def render(self, wf: WallFrame) -> None:
         """Draw the eyes this frame shows into their targets, then hand them to the output."""
@@ -74,6 +79,8 @@ class GLRenderer:
             if ev.eye not in shown:
                 continue
             target = self.targets[ev.eye]
+            if self.classifier is not None:
+                self.classifier.fill(wf, ev, target.size)
             target.begin(bg)
             self.eye_renderer.draw(wf, ev)
             target.finish()
@@ -106,5 +113,7 @@ class GLRenderer:
     def close(self) -> None:
         for t in self.targets.values():
             t.release()
+        if self.classifier is not None:
+            self.classifier.release()
         self.scene.release()
         self.output.close()
