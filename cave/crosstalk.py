@@ -128,3 +128,26 @@ def perceived(shown_left: np.ndarray, shown_right: np.ndarray, left_into_right: 
     a, c, gamma = _check(left_into_right, right_into_left, gamma)
     lin_l, lin_r = to_linear(shown_left, gamma), to_linear(shown_right, gamma)
     return lin_l + c * lin_r, lin_r + a * lin_l
+
+
+def ghost(rendered_suppressed: np.ndarray, rendered_other: np.ndarray, shown_suppressed: np.ndarray,
+          shown_other: np.ndarray, leak_into_suppressed: float, leak_into_other: float, mask: np.ndarray,
+          gamma: float = DISPLAY_GAMMA, black: Levels | None = None) -> float:  # fmt: skip
+    """How much of the other eye's highlight the suppressed eye still sees, as a fraction.
+
+    ``rendered_*``: the eyes' images as rendered; ``shown_*``: as displayed (compensated, or the
+    same images); ``mask``: the highlight's pixels (H x W bool). The suppressed eye should see
+    ``black + gain * rendered``; what it sees beyond that, summed over the highlight, divided by
+    the highlight's contrast the other eye sees there (``gain * (other - suppressed)``): 0 is no
+    ghost, ``leak`` is the whole leak of an uncompensated display. ``black``: the levels the
+    display aimed at (default ``Levels(0, 1)``: no compensation).
+    """
+    lv = black or Levels(0.0, 1.0)
+    seen, _ = perceived(shown_suppressed, shown_other, leak_into_other, leak_into_suppressed, gamma)
+    want_s = lv.black + lv.gain * to_linear(rendered_suppressed, gamma)
+    want_o = lv.black + lv.gain * to_linear(rendered_other, gamma)
+    m = np.asarray(mask, bool)
+    contrast = float((want_o - want_s)[m].sum())
+    if contrast <= 0.0:
+        raise CrosstalkError("the mask holds no highlight: the other eye is not brighter there")
+    return float((seen - want_s)[m].sum()) / contrast

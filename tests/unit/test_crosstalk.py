@@ -105,3 +105,65 @@ def test_images_of_different_shapes_and_bad_gamma_are_refused():
         compensate(np.zeros(3), np.zeros(3), 0.1, 0.1, gamma=0.0)
     with pytest.raises(CrosstalkError, match="black"):
         compensate(np.zeros(3), np.zeros(3), 0.1, 0.1, black="some")
+
+
+# --------------------------------------------------------------------------------------------
+# The GL pass on rendered frames: the paper's suppressed eye, with and without compensation
+# --------------------------------------------------------------------------------------------
+
+METAL = {"diffuse": [0.5, 0.5, 0.5], "specular": [1, 1, 1], "shininess": 30}
+
+
+def rendered(ctx, leak, size=(96, 72)):
+    """Raw and displayed eye images of a metal ball whose left eye is suppressed."""
+    from dataclasses import replace
+
+    from cave.meshes import sphere
+    from tests.integration import glscene as gs
+    from wall_node.gl import GLRenderer, OffscreenOutput
+
+    cfg = gs.config(resolution=size, lights=[{"position": [0.3, 2.6, 0.6]}],
+                    objects=[{"name": "ball", "mesh": "builtin:sphere", "material": METAL}])  # fmt: skip
+    cfg = replace(cfg, walls=tuple(replace(w, crosstalk=leak) for w in cfg.walls))
+    items = gs.items_for(cfg, [sphere(3)])
+    fr = gs.frame(cfg, (-0.032, 1.5, 0.3), (0.032, 1.5, 0.3), [gs.translate(0.0, 1.3, -0.7, 0.35)], ["left"])
+    wf = gs.compute(cfg, "front", items, fr)
+    output = OffscreenOutput(size)
+    r = GLRenderer(cfg, cfg.wall("front"), items, ctx=ctx, output=output)
+    r.render(wf)
+    raw = {e: r.image(e) for e in ("left", "right")}
+    shown = {e: t.read() for e, t in output.shown.items()}
+    r.close()
+    return raw, shown
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("leak", [(0.05, 0.05), (0.02, 0.1)])
+def test_the_gl_pass_matches_the_reference_within_one_level(ctx, leak):
+    raw, shown = rendered(ctx, leak)
+    dl, dr = compensate(raw["left"], raw["right"], *leak)
+    assert np.abs(shown["left"].astype(int) - np.round(dl * 255)).max() <= 1
+    assert np.abs(shown["right"].astype(int) - np.round(dr * 255)).max() <= 1
+    assert np.abs(shown["left"].astype(int) - raw["left"]).max() > 20  # and it did change the image
+
+
+@pytest.mark.gl
+def test_no_leak_leaves_the_rendered_images_as_they_are(ctx):
+    raw, shown = rendered(ctx, (0.0, 0.0))
+    for eye in ("left", "right"):
+        np.testing.assert_array_equal(shown[eye], raw[eye])
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("leak", [0.02, 0.05, 0.10])
+def test_the_suppressed_eye_sees_the_highlight_through_the_leak_and_not_after_compensation(ctx, leak):
+    from cave.crosstalk import ghost
+
+    raw, shown = rendered(ctx, (leak, leak))
+    highlight = raw["right"].min(axis=2) >= 250  # saturated in the eye that has the highlight
+    assert highlight.sum() >= 5 and (raw["left"][highlight].max(axis=1) < 250).all()  # the left eye has none
+    before = ghost(raw["left"], raw["right"], raw["left"], raw["right"], leak, leak, highlight)
+    after = ghost(raw["left"], raw["right"], shown["left"], shown["right"], leak, leak, highlight,
+                  black=levels(leak, leak))  # fmt: skip
+    assert before == pytest.approx(leak, rel=0.35)  # a leak's worth of the highlight gets through
+    assert abs(after) < 0.1 * leak  # compensated: under a tenth of it (8-bit rounding)

@@ -16,9 +16,11 @@ import numpy as np
 from cave.config import Config, Wall
 from cave.errors import CaveError
 from wall_node.compute import SceneItem, WallFrame
+from wall_node.gl import swapgroup
 from wall_node.gl.context import standalone_context
 from wall_node.gl.eye import EyeRenderer
 from wall_node.gl.outputs import OffscreenOutput, Output
+from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
 from wall_node.gl.targets import OffscreenTarget
 
@@ -64,6 +66,8 @@ class GLRenderer:
         self.targets = {eye: OffscreenTarget(self.ctx, sizes[eye], self.msaa) for eye in eyes}
         self.last: WallFrame | None = None
         self.eye_passes = 0
+        self.post = EyePost(self.ctx, config, wall)  # screen protector, crosstalk (wall_node.gl.post)
+        self.swap_lock = swapgroup.attach(self.output, wall.name, config.cluster.swap_group, config.cluster.swap_barrier)
         self.classifier = None  # highlight.classify: gpu (wall_node.gl.classify)
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
@@ -73,7 +77,7 @@ class GLRenderer:
     def render(self, wf: WallFrame) -> None:
         """Draw the eyes this frame shows into their targets, then hand them to the output."""
         bg = self.config.scene.background
-        parity = wf.frame.parity
+        parity = self.swap_lock.parity(wf.frame.parity)  # the hardware frame counter's, where one exists
         shown = self.output.eyes_shown(tuple(self.targets), parity)
         for ev in wf.eyes:
             if ev.eye not in shown:
@@ -85,7 +89,7 @@ class GLRenderer:
             self.eye_renderer.draw(wf, ev)
             target.finish()
             self.eye_passes += 1
-        self.output.show({eye: self.targets[eye] for eye in shown}, parity)
+        self.output.show(self.post.apply(wf, {eye: self.targets[eye] for eye in shown}, self.targets), parity)
         self.last = wf
 
     def present(self, number: int) -> None:
@@ -115,5 +119,7 @@ class GLRenderer:
             t.release()
         if self.classifier is not None:
             self.classifier.release()
+        self.post.release()
         self.scene.release()
+        self.swap_lock.leave()
         self.output.close()
