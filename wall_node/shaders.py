@@ -11,9 +11,18 @@ shader reads the face's class (1 highlighted, 2 neighbour) from an integer textu
 :mod:`cave.color`, including the near-grey rule), and for the suppressed eye the specular term
 is removed on highlighted and neighbour faces (and on any fragment that would still saturate)
 and nothing is darkened. Colours are clamped to [0, 1] before
-the darkening, as in the paper. The light arrays hold ``cave.config.MAX_LIGHTS`` lights (the
-config refuses more), written into the source by :func:`source`. ``COPY_*`` draws an eye's
-image into a window viewport pixel for pixel (a triangle that covers the viewport).
+the darkening, as in the paper.
+
+**Variants** (``#define`` lines written in by :func:`source`, one program per distinct set,
+chosen by :func:`defines`): ``N_LIGHTS n`` fixes the light count at compile time (a constant,
+unrolled loop and arrays of ``n``; without it the arrays hold ``cave.config.MAX_LIGHTS`` lights
+and the uniform ``n_lights`` bounds the loop, the generic form other passes share);
+``SHININESS_ZERO`` / ``SHININESS_POSITIVE`` take the material's ``shininess == 0`` test out of
+the fragment; ``EMPHASIS``, ``SUPPRESS`` (the suppressed eye) and ``PER_VERTEX`` as above.
+The Phong loop has no branches: a light behind the face adds nothing through ``max(ndl, 0)``
+and a select, which measured 0.66-0.94x the frame time of the loop with ``continue`` and the
+``1e-12`` guards on llvmpipe, the same pixels within 1/255. ``COPY_*`` draws an eye's image
+into a window viewport pixel for pixel (a triangle that covers the viewport).
 """
 
 from cave.config import MAX_LIGHTS
@@ -44,32 +53,44 @@ void main() {
 """
 
 SHADING = """
+#ifdef N_LIGHTS
+#define LIGHT_SLOTS N_LIGHTS
+#define LIGHT_COUNT N_LIGHTS
+#else
+#define LIGHT_SLOTS MAX_LIGHTS
+#define LIGHT_COUNT n_lights
 uniform int n_lights;
-uniform vec3 light_pos[MAX_LIGHTS];   // eye-relative
-uniform vec3 light_int[MAX_LIGHTS];
+#endif
+#if LIGHT_SLOTS > 0
+uniform vec3 light_pos[LIGHT_SLOTS];   // eye-relative
+uniform vec3 light_int[LIGHT_SLOTS];
+#endif
 uniform vec3 kd;
 uniform vec3 ks;
 uniform vec3 ka;
 uniform float shininess;
 void phong(vec3 p, vec3 n, out vec3 diffuse, out vec3 specular) {
-    vec3 v = -p;
-    float vl = length(v);
-    v = vl > 1e-12 ? v / vl : vec3(0.0);
+    // max(): no division by zero for the eye or a light at the point (the 1e-12 m of cave.highlight)
+    vec3 v = -p * inversesqrt(max(dot(p, p), 1e-24));
     diffuse = ka;
     specular = vec3(0.0);
-    for (int i = 0; i < n_lights; ++i) {
+#if LIGHT_SLOTS > 0
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
         vec3 l = light_pos[i] - p;
-        float ll = length(l);
-        if (ll < 1e-12) continue;
-        l /= ll;
+        l *= inversesqrt(max(dot(l, l), 1e-24));
         float ndl = dot(n, l);
-        if (ndl <= 0.0) continue;
-        vec3 r = 2.0 * ndl * n - l;
-        float rv = clamp(dot(r, v), 0.0, 1.0);
-        float s = shininess == 0.0 ? 1.0 : (rv > 0.0 ? pow(rv, shininess) : 0.0);
-        diffuse += light_int[i] * kd * ndl;
-        specular += light_int[i] * ks * s;
+        float rv = clamp(dot(2.0 * ndl * n - l, v), 0.0, 1.0);
+#if defined(SHININESS_ZERO)
+        float s = 1.0;                   // rv^0, as numpy's power(0, 0) = 1
+#elif defined(SHININESS_POSITIVE)
+        float s = pow(rv, shininess);    // pow(0, shininess > 0) = 0 is defined
+#else
+        float s = shininess == 0.0 ? 1.0 : pow(rv, shininess);
+#endif
+        diffuse += light_int[i] * kd * max(ndl, 0.0);
+        specular += light_int[i] * ks * (ndl > 0.0 ? s : 0.0);
     }
+#endif
 }
 """
 
@@ -87,7 +108,6 @@ SHADING
 uniform usampler2D face_class;
 uniform int class_width;
 uniform float darkening;
-uniform int suppressed;      // 1: this eye sees the object without its highlight
 const float GREY_EPS = 1e-6;
 
 vec3 rgb_to_hls(vec3 c) {
@@ -135,16 +155,20 @@ void main() {
 #endif
 #ifdef EMPHASIS
     uint cls = texelFetch(face_class, ivec2(gl_PrimitiveID % class_width, gl_PrimitiveID / class_width), 0).r;
+#ifdef SUPPRESS
     // The suppressed eye sees the object without its highlight: the emphasised region (highlighted
     // faces and their neighbours) loses the specular term, and so does any fragment that would
-    // still saturate (a rim face the classification's sample points missed).
-    if (suppressed == 1 && (cls != 0u || all(greaterThanEqual(diffuse + specular, vec3(1.0))))) specular = vec3(0.0);
+    // still saturate (a rim face the classification's sample points missed). Nothing is darkened.
+    if (cls != 0u || all(greaterThanEqual(diffuse + specular, vec3(1.0)))) specular = vec3(0.0);
     vec3 c = clamp(diffuse + specular, 0.0, 1.0);
-    if (suppressed == 0 && cls == 2u) {
+#else
+    vec3 c = clamp(diffuse + specular, 0.0, 1.0);
+    if (cls == 2u) {
         vec3 hls = rgb_to_hls(c);
         hls.y *= 1.0 - darkening;
         c = clamp(hls_to_rgb(hls), 0.0, 1.0);
     }
+#endif
 #else
 #ifdef SUPPRESS
     // the suppressed eye, outside the emphasised region: no fragment may saturate
@@ -176,8 +200,19 @@ void main() {  // face index + 1 in r, g, b (24 bits); alpha 1 marks the object
 """
 
 
+def defines(n_lights: int | None, shininess: float | None = None, *, per_vertex: bool = False,
+            emphasis: bool = False, suppress: bool = False) -> tuple[str, ...]:
+    """The ``#define`` set of one variant: ``n_lights`` None for the generic light loop, ``shininess``
+    None for the material test at run time. Equal arguments give an equal tuple (the program cache key)."""
+    out = [] if n_lights is None else [f"N_LIGHTS {int(n_lights)}"]
+    if shininess is not None:
+        out.append("SHININESS_ZERO" if shininess == 0 else "SHININESS_POSITIVE")
+    out += [name for name, on in (("PER_VERTEX", per_vertex), ("EMPHASIS", emphasis), ("SUPPRESS", suppress)) if on]
+    return tuple(out)
+
+
 def source(template: str, defines: tuple[str, ...] = ()) -> str:
-    """``template`` with the shading code and ``defines`` in, and the light arrays sized ``MAX_LIGHTS``."""
+    """``template`` with the shading code and ``defines`` in (``MAX_LIGHTS`` always defined)."""
     head, rest = template.strip().split("\n", 1)
     lines = [f"#define MAX_LIGHTS {MAX_LIGHTS}", *(f"#define {d}" for d in defines)]
     return head + "\n" + "".join(line + "\n" for line in lines) + rest.replace("SHADING", SHADING)

@@ -4,6 +4,17 @@ Per object and eye: an object outside the eye's frustum is not drawn; a specular
 the emphasis shader with its per-face classes (uploaded as an integer texture, one byte per
 face); a matte object uses the plain shader and was never classified. Matrices go to GL
 column-major as float32, composed eye-relative in float64 first (see ``wall_node.shaders``).
+
+Each object draws with a program specialised for it (:func:`wall_node.shaders.defines`: the
+scene's light count, the material's ``shininess == 0`` or not, emphasis, the suppressed eye),
+all compiled when the renderer is made. What does not change between frames is encoded once
+(light intensities, material); the emphasis buffers are rewritten only when the eye's
+classification changed (compared with the copy they hold).
+
+Back faces are culled for meshes :func:`wall_node.gl.scene.closed_orientation` found closed and
+consistently wound, in both passes, unless the eye may see the inside: its bounding sphere
+(scaled by the model's largest stretch bound) reaches the eye or the near plane. A mirroring
+model or view (negative determinant) swaps which winding is the front.
 """
 
 from __future__ import annotations
@@ -15,106 +26,171 @@ from cave.config import MAX_LIGHTS, Config, ConfigError
 from cave.projection import eye_relative_mvp
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.scene import CLASS_WIDTH, GLScene
+from wall_node.shaders import defines
 
 
 def _mat4(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(np.asarray(m, dtype=np.float64).T, dtype="f4").tobytes()
 
 
+def near_reach(projection: np.ndarray) -> float:
+    """Distance (m) from the eye to the farthest corner of a glFrustum's near rectangle."""
+    p = np.asarray(projection, dtype=np.float64)
+    near = p[2, 3] / (p[2, 2] - 1.0)
+    half_w, half_h = near / p[0, 0], near / p[1, 1]  # (r - l) / 2, (t - b) / 2
+    x = abs(p[0, 2]) * half_w + half_w  # max(|l|, |r|)
+    y = abs(p[1, 2]) * half_h + half_h
+    return float(np.sqrt(x * x + y * y + near * near))
+
+
 class EyeRenderer:
     """Draws one eye of one wall frame into the framebuffer in use."""
 
     def __init__(self, config: Config, scene: GLScene, items: list[SceneItem], per_vertex: bool = False,
-                 emphasis: bool = True):  # fmt: skip
+                 emphasis: bool = True, cull: bool = True):  # fmt: skip
         self.config, self.scene, self.items = config, scene, items
-        self.per_vertex, self.emphasis = per_vertex, emphasis
+        self.per_vertex, self.emphasis, self.cull = per_vertex, emphasis, cull
         lights = config.scene.lights
         if len(lights) > MAX_LIGHTS:  # a config from parse_config never has more
             raise ConfigError([f"scene.lights: {len(lights)} lights; the renderer draws at most {MAX_LIGHTS}"])
-        self._light_pos = np.zeros((MAX_LIGHTS, 3))
-        self._light_int = np.zeros((MAX_LIGHTS, 3), dtype="f4")
-        self._light_pos[: len(lights)] = [lt.position for lt in lights]
-        self._light_int[: len(lights)] = [lt.intensity for lt in lights]
         self.n_lights = len(lights)
+        self._light_pos = np.array([lt.position for lt in lights], dtype=np.float64).reshape(-1, 3)
+        light_int = np.array([lt.intensity for lt in lights], dtype="f4").reshape(-1, 3).tobytes()
         self.draws: dict[tuple[str, int], int] = {}
+        # per object: the define sets (plain, suppressed; emphasis, emphasis suppressed) and the fixed uniforms
+        self._keys: list[dict[str, tuple[str, ...]]] = []
+        self._fixed: list[dict] = []
+        for item in items:
+            m = item.spec.material
+            base = dict(per_vertex=per_vertex)
+            k = {
+                "plain": defines(self.n_lights, m.shininess, **base),
+                "suppress": defines(self.n_lights, m.shininess, suppress=True, **base),
+            }
+            if emphasis and item.specular:  # only a specular object is ever classified
+                k["emphasis"] = defines(self.n_lights, m.shininess, emphasis=True, **base)
+                k["emphasis_suppress"] = defines(self.n_lights, m.shininess, emphasis=True, suppress=True, **base)
+            self._keys.append(k)
+            fixed = {"kd": tuple(m.diffuse), "ks": tuple(m.specular), "ka": tuple(m.ambient),
+                     "shininess": float(m.shininess)}  # fmt: skip
+            if self.n_lights:
+                fixed["light_int"] = light_int
+            self._fixed.append(fixed)
+            for key in k.values():  # compile now, not in the first frame
+                scene.program(key)
+        self.uploads = 0  # emphasis buffer rewrites (a changed classification), for tests
 
     def draw(self, wf: WallFrame, ev: EyeView, face_ids: bool = False) -> int:
         """Draw every visible object for eye ``ev``; returns how many were drawn."""
-        ctx = self.scene.ctx
+        scene = self.scene
+        ctx = scene.ctx
         ctx.enable(moderngl.DEPTH_TEST)
         drawn = 0
         eye = np.asarray(ev.position, dtype=np.float64)
-        for i, (item, state, gobj) in enumerate(zip(self.items, wf.frame.objects, self.scene.objects)):
+        light_pos = (self._light_pos - eye).astype("f4").tobytes() if self.n_lights else b""
+        view_sign = np.sign(np.linalg.det(np.asarray(ev.view, dtype=np.float64)[:3, :3]))
+        reach = near_reach(ev.projection) if self.cull else 0.0
+        for i, (item, state, gobj) in enumerate(zip(self.items, wf.frame.objects, scene.objects)):
             if not ev.visible[i]:
                 continue
             model = state.matrix
             mvp = eye_relative_mvp(ev.projection, ev.view, model)
+            self._set_culling(ctx, gobj, model, ev.view, view_sign, reach)
             if face_ids:
-                prog = self.scene.programs["face_id"]
+                prog = scene.face_id_program()
                 prog["mvp"].write(_mat4(mvp))
                 prog["object_id"].value = i
-                gobj.vaos["face_id"].render()
+                scene.face_id_vao(gobj).render()
                 drawn += 1
                 continue
             classification = ev.classes[i]
             suppressed = state.suppressed == ev.eye
-            suffix = "_vertex" if self.per_vertex else ""
-            values = self._object_uniforms(item, model, mvp, eye)
-            name = ("suppress" if suppressed else "plain") + suffix
-            self._apply(self.scene.programs[name], values)
+            values = self._object_uniforms(i, model, mvp, eye, light_pos)
+            key = self._keys[i]["suppress" if suppressed else "plain"]
+            self._apply(scene.program(key), values)
             ctx.depth_func = "<"
-            gobj.vaos[name].render()
-            if self.emphasis and classification is not None:
-                self._emphasis_pass(gobj, item, classification, values, suppressed, suffix)
+            scene.vao(gobj, key).render()
+            # (the main pass is done: a GPU classification of this object would go here, before the emphasis)
+            if classification is not None and "emphasis" in self._keys[i]:
+                self._emphasis_pass(i, gobj, item, ev.eye, classification, values, suppressed)
             self.draws[(ev.eye, i)] = self.draws.get((ev.eye, i), 0) + 1
             drawn += 1
+        ctx.disable(moderngl.CULL_FACE)
+        ctx.front_face = "ccw"
         ctx.depth_func = "<"
         return drawn
 
-    def _object_uniforms(self, item, model, mvp, eye) -> dict:
+    def _set_culling(self, ctx, gobj, model, view, view_sign, reach) -> None:
+        """Cull back faces of a closed mesh the eye sees from outside; otherwise draw both sides."""
+        if not (self.cull and gobj.orientation):
+            ctx.disable(moderngl.CULL_FACE)
+            return
+        block = model[:3, :3]
+        centre = view[:3, :3] @ (block @ gobj.centre + model[:3, 3]) + view[:3, 3]
+        stretch = float(np.sqrt((block * block).sum()))  # Frobenius norm >= the largest stretch
+        if float(np.sqrt(centre @ centre)) <= gobj.radius * stretch + reach:
+            ctx.disable(moderngl.CULL_FACE)  # the eye or the near plane may be inside: show the inside
+            return
+        sign = gobj.orientation * view_sign * np.sign(np.linalg.det(block))
+        ctx.front_face = "ccw" if sign > 0 else "cw"
+        ctx.cull_face = "back"
+        ctx.enable(moderngl.CULL_FACE)
+
+    def _object_uniforms(self, i, model, mvp, eye, light_pos) -> dict:
         """The uniforms both passes share, computed once per object and eye."""
         rel = model.copy()
         rel[:3, 3] -= eye
         normal = np.linalg.inv(model[:3, :3]).T
-        m = item.spec.material
-        return {
+        values = {
             "mvp": _mat4(mvp),
             "model_rel": _mat4(rel),
             "normal_matrix": np.ascontiguousarray(normal.T, dtype="f4").tobytes(),
-            "light_pos": (self._light_pos - eye).astype("f4").tobytes(),
-            "light_int": self._light_int.tobytes(),
-            "n_lights": self.n_lights,
-            "kd": m.diffuse,
-            "ks": m.specular,
-            "ka": m.ambient,
-            "shininess": m.shininess,
+            **self._fixed[i],
         }
+        if self.n_lights:
+            values["light_pos"] = light_pos
+        return values
 
     @staticmethod
     def _apply(prog, values: dict) -> None:
+        """Write the values the program uses (a variant may have compiled some uniforms out)."""
         for key, value in values.items():
+            member = prog.get(key, None)
+            if member is None:
+                continue
             if isinstance(value, bytes):
-                prog[key].write(value)
+                member.write(value)
             else:
-                prog[key].value = value
+                member.value = value
 
-    def _emphasis_pass(self, gobj, item, classification, values, suppressed, suffix) -> None:
+    def _emphasis_pass(self, i, gobj, item, eye, classification, values, suppressed) -> None:
         """Redraw only the highlighted and neighbour faces, at equal depth, with the emphasis."""
-        faces = np.flatnonzero(classification.highlighted | classification.neighbour)
-        if len(faces) == 0:
+        scene = self.scene
+        buf = gobj.emphasis.get(eye)
+        same = (
+            buf is not None
+            and np.array_equal(buf.highlighted, classification.highlighted)
+            and np.array_equal(buf.neighbour, classification.neighbour)
+        )
+        if not same:
+            faces = np.flatnonzero(classification.highlighted | classification.neighbour)
+            buf = scene.emphasis_buffers(gobj, eye, len(faces))
+            buf.highlighted = classification.highlighted.copy()
+            buf.neighbour = classification.neighbour.copy()
+            buf.count = len(faces)
+            if len(faces):
+                buf.ibo.write(item.mesh.faces[faces].astype("u4").tobytes())
+                rows = (len(faces) + CLASS_WIDTH - 1) // CLASS_WIDTH  # upload only the rows this pass reads
+                padded = np.zeros(rows * CLASS_WIDTH, dtype=np.uint8)
+                padded[: len(faces)] = np.where(classification.highlighted[faces], 1, 2)
+                buf.classes.write(padded.tobytes(), viewport=(0, 0, CLASS_WIDTH, rows))
+            self.uploads += 1
+        if buf.count == 0:
             return
-        gobj.emph_ibo.write(item.mesh.faces[faces].astype("u4").tobytes())
-        classes = np.where(classification.highlighted[faces], 1, 2).astype(np.uint8)
-        rows = (len(classes) + CLASS_WIDTH - 1) // CLASS_WIDTH  # upload only the rows this pass reads
-        padded = np.zeros(rows * CLASS_WIDTH, dtype=np.uint8)
-        padded[: len(classes)] = classes
-        gobj.classes.write(padded.tobytes(), viewport=(0, 0, CLASS_WIDTH, rows))
-        prog = self.scene.programs["emphasis" + suffix]
+        key = self._keys[i]["emphasis_suppress" if suppressed else "emphasis"]
+        prog = scene.program(key)
         self._apply(prog, values)
-        gobj.classes.use(0)
-        prog["face_class"].value = 0
-        prog["class_width"].value = CLASS_WIDTH
-        prog["darkening"].value = item.darkening
-        prog["suppressed"].value = int(suppressed)
-        self.scene.ctx.depth_func = "<="
-        gobj.emph_vaos["emphasis" + suffix].render(vertices=3 * len(faces))
+        buf.classes.use(0)
+        self._apply(prog, {"face_class": 0, "class_width": CLASS_WIDTH, "darkening": float(item.darkening)})
+        scene.ctx.depth_func = "<="
+        scene.emphasis_vao(gobj, buf, key).render(vertices=3 * buf.count)

@@ -1,12 +1,27 @@
 """GPU copies of the scene: meshes, shader programs, vertex arrays and per-face class textures.
 
-``CLASS_WIDTH`` is the width (texels) of a class texture: face ``k``'s class sits at texel
-``(k % CLASS_WIDTH, k // CLASS_WIDTH)``.
+Programs are compiled once per distinct ``#define`` set (:func:`wall_node.shaders.defines`) and
+only when a draw first needs them (:meth:`GLScene.program`); vertex arrays likewise, per object
+and program. ``GLScene.programs`` keeps the generic variants by name (any light count up to
+``MAX_LIGHTS``, material tests at run time) for passes that share the shading code.
+
+Back-face culling: :func:`closed_orientation` decides once per mesh, at load, whether its faces
+can be culled: a mesh whose every edge is shared by exactly two faces that traverse it in
+opposite directions (closed, consistently wound) and whose every connected part encloses a
+positive volume with counter-clockwise faces seen from outside (+1), or a negative one in every
+part (-1: the winding is inward, so the clockwise faces are the front). Anything else (open,
+non-manifold, mixed, degenerate faces) is 0 and is drawn as before, both sides.
+
+Emphasis buffers are per object *and eye* (each eye has its own classification): the faces to
+redraw (an index buffer) and their classes (``CLASS_WIDTH`` texels a row: face ``k`` of that pass
+at texel ``(k % CLASS_WIDTH, k // CLASS_WIDTH)``), both grown on demand and rewritten only when
+that eye's classification changed.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 
 import moderngl
 import numpy as np
@@ -16,70 +31,185 @@ from wall_node.shaders import FACE_ID, FLAT, FRAGMENT, VERTEX, source
 
 CLASS_WIDTH = 4096
 
+#: Generic variants by name (``GLScene.programs``): the light loop bounded by the ``n_lights`` uniform.
+VARIANTS = {
+    "plain": (),
+    "suppress": ("SUPPRESS",),
+    "emphasis": ("EMPHASIS",),
+    "plain_vertex": ("PER_VERTEX",),
+    "suppress_vertex": ("SUPPRESS", "PER_VERTEX"),
+    "emphasis_vertex": ("EMPHASIS", "PER_VERTEX"),
+}
+
+
+def closed_orientation(vertices: np.ndarray, faces: np.ndarray) -> int:
+    """+1: closed, consistent, outward (cull clockwise faces); -1: the same wound inward; 0: do not cull."""
+    f = np.asarray(faces, dtype=np.int64)
+    n_v = len(vertices)
+    if len(f) == 0 or (f[:, 0] == f[:, 1]).any() or (f[:, 1] == f[:, 2]).any() or (f[:, 0] == f[:, 2]).any():
+        return 0
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()  # directed edges a -> b, three per face
+    directed = np.sort(a * n_v + b)
+    if (directed[1:] == directed[:-1]).any():  # an edge traversed twice the same way
+        return 0
+    reverse = np.sort(b * n_v + a)
+    if not np.array_equal(directed, reverse):  # some edge lacks its opposite traversal: open
+        return 0
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n_v, n_v))
+    _, label = connected_components(graph, directed=False)
+    v = np.asarray(vertices, dtype=np.float64)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    centre = v.mean(axis=0)  # volumes about a nearby point: less cancellation
+    vol = np.einsum("ij,ij->i", p0 - centre, np.cross(p1 - centre, p2 - centre))
+    part = np.bincount(label[f[:, 0]], weights=vol)
+    part = part[np.bincount(label[f[:, 0]]) > 0]
+    scale = np.abs(vol).sum()
+    if scale <= 0 or not np.isfinite(scale):
+        return 0
+    if (part > 1e-9 * scale).all():
+        return 1
+    if (part < -1e-9 * scale).all():
+        return -1
+    return 0
+
+
+@dataclass
+class EmphasisBuffers:
+    """One object's emphasis pass for one eye: the faces to redraw and their classes."""
+
+    ibo: moderngl.Buffer
+    classes: moderngl.Texture
+    capacity: int  # faces the index buffer holds
+    count: int = 0  # faces the last classification emphasised
+    highlighted: np.ndarray | None = None  # the classification these buffers hold (copies)
+    neighbour: np.ndarray | None = None
+    vaos: dict = field(default_factory=dict)  # by define set
+
+    def release(self) -> None:
+        for vao in self.vaos.values():
+            vao.release()
+        self.vaos.clear()
+        self.ibo.release()
+        self.classes.release()
+
 
 @dataclass
 class GLObject:
     vbo: moderngl.Buffer
     ibo: moderngl.Buffer
-    vaos: dict
-    classes: moderngl.Texture
     n_faces: int
-    emph_ibo: moderngl.Buffer  # this eye's emphasised faces (rewritten per eye)
-    emph_vaos: dict
+    orientation: int  # closed_orientation: +1 / -1 cullable, 0 drawn two-sided
+    centre: np.ndarray  # bounding sphere of the mesh, object frame
+    radius: float
+    vaos: dict = field(default_factory=dict)  # by define set
+    emphasis: dict = field(default_factory=dict)  # EmphasisBuffers by eye
+
+
+class _Programs(Mapping):
+    """The generic variants by name, compiled on first use."""
+
+    def __init__(self, scene: GLScene):
+        self._scene = scene
+
+    def __getitem__(self, name: str) -> moderngl.Program:
+        if name == "face_id":
+            return self._scene.face_id_program()
+        return self._scene.program(VARIANTS[name])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter((*VARIANTS, "face_id"))
+
+    def __len__(self) -> int:
+        return len(VARIANTS) + 1
 
 
 class GLScene:
-    """GPU copies of the scene's meshes, one set of vertex arrays per shader variant."""
-
-    VARIANTS = {
-        "plain": (),
-        "suppress": ("SUPPRESS",),
-        "emphasis": ("EMPHASIS",),
-        "plain_vertex": ("PER_VERTEX",),
-        "suppress_vertex": ("SUPPRESS", "PER_VERTEX"),
-        "emphasis_vertex": ("EMPHASIS", "PER_VERTEX"),
-    }
+    """GPU copies of the scene's meshes; programs and vertex arrays made when first needed."""
 
     def __init__(self, ctx: moderngl.Context, items: list[SceneItem]):
         self.ctx = ctx
-        self.programs = {
-            name: ctx.program(vertex_shader=source(VERTEX, d), fragment_shader=source(FRAGMENT, d))
-            for name, d in self.VARIANTS.items()
-        }
-        self.programs["face_id"] = ctx.program(vertex_shader=FLAT, fragment_shader=FACE_ID)
-        self.objects = []
+        self._programs: dict[tuple[str, ...], moderngl.Program] = {}
+        self._face_id: moderngl.Program | None = None
+        self.programs = _Programs(self)
+        self.objects: list[GLObject] = []
         for item in items:
-            normals = item.prepared.vertex_normals
-            data = np.hstack([item.mesh.vertices, normals]).astype("f4")
+            data = np.hstack([item.mesh.vertices, item.prepared.vertex_normals]).astype("f4")
+            faces = np.ascontiguousarray(item.mesh.faces, dtype="u4")
             vbo = ctx.buffer(data.tobytes())
-            ibo = ctx.buffer(item.mesh.faces.astype("u4").tobytes())
-            vaos = {}
-            for name, prog in self.programs.items():
-                layout = (
-                    [(vbo, "3f 3f", "in_pos", "in_normal")]
-                    if name != "face_id"
-                    else [(vbo, "3f 12x", "in_pos")]
-                )
-                vaos[name] = ctx.vertex_array(prog, layout, index_buffer=ibo, index_element_size=4)
-            n = len(item.mesh.faces)
-            height = (n + CLASS_WIDTH - 1) // CLASS_WIDTH
-            tex = ctx.texture((CLASS_WIDTH, height), 1, dtype="u1")
-            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            emph = ctx.buffer(reserve=max(12, n * 12), dynamic=True)
-            emph_vaos = {
-                name: ctx.vertex_array(self.programs[name], [(vbo, "3f 3f", "in_pos", "in_normal")],
-                                       index_buffer=emph, index_element_size=4)
-                for name in ("emphasis", "emphasis_vertex")
-            }  # fmt: skip
-            self.objects.append(GLObject(vbo, ibo, vaos, tex, n, emph, emph_vaos))
+            ibo = ctx.buffer(faces.tobytes())
+            orientation = closed_orientation(item.mesh.vertices, item.mesh.faces)
+            centre, radius = item.mesh.bounding_sphere
+            self.objects.append(GLObject(vbo, ibo, len(faces), orientation, centre, radius))
+
+    def program(self, defines: tuple[str, ...]) -> moderngl.Program:
+        """The program of one ``#define`` set, compiled once."""
+        prog = self._programs.get(defines)
+        if prog is None:
+            prog = self.ctx.program(vertex_shader=source(VERTEX, defines), fragment_shader=source(FRAGMENT, defines))
+            self._programs[defines] = prog
+        return prog
+
+    def face_id_program(self) -> moderngl.Program:
+        if self._face_id is None:
+            self._face_id = self.ctx.program(vertex_shader=FLAT, fragment_shader=FACE_ID)
+        return self._face_id
+
+    @property
+    def compiled(self) -> tuple[tuple[str, ...], ...]:
+        """The define sets compiled so far (for tests and the benchmark)."""
+        return tuple(self._programs)
+
+    def vao(self, obj: GLObject, defines: tuple[str, ...]) -> moderngl.VertexArray:
+        """The whole object's vertex array for a variant."""
+        vao = obj.vaos.get(defines)
+        if vao is None:
+            vao = self.ctx.vertex_array(self.program(defines), [(obj.vbo, "3f 3f", "in_pos", "in_normal")],
+                                        index_buffer=obj.ibo, index_element_size=4)  # fmt: skip
+            obj.vaos[defines] = vao
+        return vao
+
+    def face_id_vao(self, obj: GLObject) -> moderngl.VertexArray:
+        vao = obj.vaos.get("face_id")
+        if vao is None:
+            vao = self.ctx.vertex_array(self.face_id_program(), [(obj.vbo, "3f 12x", "in_pos")],
+                                        index_buffer=obj.ibo, index_element_size=4)  # fmt: skip
+            obj.vaos["face_id"] = vao
+        return vao
+
+    def emphasis_buffers(self, obj: GLObject, eye: str, faces: int) -> EmphasisBuffers:
+        """``obj``'s emphasis buffers for ``eye``, holding at least ``faces`` faces."""
+        buf = obj.emphasis.get(eye)
+        if buf is not None and buf.capacity >= faces:
+            return buf
+        capacity = min(obj.n_faces, max(256, 1 << int(faces - 1).bit_length()))  # doubling: few regrowths
+        if buf is not None:
+            buf.release()
+        rows = (capacity + CLASS_WIDTH - 1) // CLASS_WIDTH
+        tex = self.ctx.texture((CLASS_WIDTH, rows), 1, dtype="u1")
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        buf = EmphasisBuffers(self.ctx.buffer(reserve=capacity * 12, dynamic=True), tex, capacity)
+        obj.emphasis[eye] = buf
+        return buf
+
+    def emphasis_vao(self, obj: GLObject, buf: EmphasisBuffers, defines: tuple[str, ...]) -> moderngl.VertexArray:
+        vao = buf.vaos.get(defines)
+        if vao is None:
+            vao = self.ctx.vertex_array(self.program(defines), [(obj.vbo, "3f 3f", "in_pos", "in_normal")],
+                                        index_buffer=buf.ibo, index_element_size=4)  # fmt: skip
+            buf.vaos[defines] = vao
+        return vao
 
     def release(self) -> None:
         for o in self.objects:
-            for vao in (*o.vaos.values(), *o.emph_vaos.values()):
+            for vao in o.vaos.values():
                 vao.release()
-            o.emph_ibo.release()
+            for buf in o.emphasis.values():
+                buf.release()
             o.vbo.release()
             o.ibo.release()
-            o.classes.release()
-        for p in self.programs.values():
+        for p in (*self._programs.values(), *([self._face_id] if self._face_id else [])):
             p.release()
+        self._programs.clear()
