@@ -87,30 +87,54 @@ def object_darkening(darkening: float | DarkeningTable | None, diffuse_rgb) -> f
 
 
 class PreparedMesh:
-    """Per-mesh data the classification reuses: normals, sample points, face adjacency."""
+    """Per-mesh data the classification reuses: normals, sample points, face adjacency.
+
+    Held: the vertex normals, the vertex -> faces index (int32 where the face count fits) and
+    what :meth:`warm` builds; face normals, centroids and centroid normals are computed when
+    asked for (the sample sets hold the copies the classification reads).
+    """
 
     def __init__(self, mesh: Mesh):
         self.mesh = mesh
         v, f = mesh.vertices, mesh.faces
-        tri = v[f]
-        face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # |n| = 2 * area
         acc = np.zeros_like(v)
+        face_normals = self._area_normals()
         for corner in range(3):
             np.add.at(acc, f[:, corner], face_normals)
+        del face_normals
         self.vertex_normals = _unit_rows(acc)
-        self.face_normals = _unit_rows(face_normals)
         self.n_vertices, self.n_faces = len(v), len(f)
-        self.centroids = tri.mean(axis=1)
-        self.centroid_normals = _unit_rows(self.vertex_normals[f].sum(axis=1))
         # vertex -> faces (CSR), to turn saturated vertices into faces without a full gather
         flat = f.ravel()
         by_vertex = np.argsort(flat, kind="stable")
+        index = np.int32 if len(f) < 2**31 else np.int64
         self._vertex_faces = (
             np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=len(v)))]),
-            by_vertex // 3,
+            (by_vertex // 3).astype(index),
         )
         self._sets: dict[str, SamplePoints] = {}
         self._csr: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _area_normals(self) -> np.ndarray:
+        """Face normals of length 2 * area, ``(F, 3)``."""
+        v, f = self.mesh.vertices, self.mesh.faces
+        tri = v[f]
+        return np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        """Unit face normals ``(F, 3)`` (computed on each call)."""
+        return _unit_rows(self._area_normals())
+
+    @property
+    def centroids(self) -> np.ndarray:
+        """Face centroids ``(F, 3)`` (computed on each call)."""
+        return self.mesh.vertices[self.mesh.faces].mean(axis=1)
+
+    @property
+    def centroid_normals(self) -> np.ndarray:
+        """Normalised sums of each face's vertex normals ``(F, 3)`` (computed on each call)."""
+        return _unit_rows(self.vertex_normals[self.mesh.faces].sum(axis=1))
 
     # Topology ---------------------------------------------------------------------------
     @property
@@ -292,7 +316,7 @@ def classify(
     nf, nv = prepared.n_faces, prepared.n_vertices
     highlighted = np.zeros(nf, dtype=bool)
     if samples.startswith("grid:"):
-        highlighted[ids // (len(pts.points) // nf)] = True
+        highlighted[ids // (pts.count // nf)] = True
     elif samples == "centroid":
         highlighted[ids] = True
     else:

@@ -48,14 +48,14 @@ def barycentric_grid(k: int) -> np.ndarray:
 class SamplePoints:
     """Sample positions and unit normals (object frame), sorted into spatial patches.
 
-    ``points``/``normals`` keep the caller's order; the evaluation arrays are sorted along a
-    Morton curve and padded to whole patches of ``block`` rows, ``order`` mapping each sorted
-    row back to its sample index. Each patch has a bounding sphere (``centre``, ``radius``)
+    The evaluation arrays are sorted along a Morton curve and padded to whole patches of
+    ``block`` rows, ``order`` mapping each sorted row back to its sample index; ``points`` and
+    ``normals`` in the caller's order are read back from them when asked for (not held: for a
+    1M-face mesh they were 69 MB). Each patch has a bounding sphere (``centre``, ``radius``)
     and a normal cone (``axis``, half-angle ``cone`` in rad) for the culling bound.
     """
 
-    points: np.ndarray  # (S, 3)
-    normals: np.ndarray  # (S, 3), unit or zero
+    count: int  # S, samples
     order: np.ndarray  # (S_pad,) sample index of each sorted row
     stacked: np.ndarray  # (S_pad, 6): points | normals, for one matrix product per call
     n_dot_p: np.ndarray  # (S_pad,)
@@ -65,6 +65,22 @@ class SamplePoints:
     radius: np.ndarray  # (P,)
     axis: np.ndarray  # (P, 3)
     cone: np.ndarray  # (P,)
+
+    def _rows(self) -> np.ndarray:
+        """The sorted row of each sample (the first of its copies)."""
+        rows = np.empty(self.count, dtype=np.intp)
+        rows[self.order[::-1]] = np.arange(len(self.order) - 1, -1, -1)
+        return rows
+
+    @property
+    def points(self) -> np.ndarray:
+        """Positions ``(S, 3)`` in the caller's order (a new array on each call)."""
+        return self.stacked[self._rows(), :3]
+
+    @property
+    def normals(self) -> np.ndarray:
+        """Unit (or zero) normals ``(S, 3)`` in the caller's order (a new array on each call)."""
+        return self.stacked[self._rows(), 3:]
 
 
 PATCH_BLOCK = 64
@@ -108,7 +124,7 @@ def _sample_points(points: np.ndarray, normals: np.ndarray, patches: bool = True
     cone = np.arccos(np.clip(cosines.min(axis=1), -1.0, 1.0)) + 1e-9
     cone = np.where(mean_len > 1e-9, cone, np.pi)
     return SamplePoints(
-        points, normals, order,
+        count, order,
         np.ascontiguousarray(np.hstack([p, nrm])),
         np.einsum("ij,ij->i", nrm, p), np.einsum("ij,ij->i", p, p),
         block, centre, radius, axis, cone,
@@ -205,7 +221,7 @@ def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool =
     """
     kd, ks, ka, n = _material_arrays(material)
     lpos, lint = _light_arrays(lights)
-    count = len(samples.points)
+    count = samples.count
     if (ka >= 1.0).all():
         return np.arange(count)
     threshold = _rv_threshold(kd, ks, ka, n, lint)
@@ -263,7 +279,7 @@ def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool =
 
 def saturated_points(samples: SamplePoints, eye, material, lights, cull: bool = True) -> np.ndarray:
     """Boolean mask over the samples (in their own order) of :func:`saturated_indices`."""
-    mask = np.zeros(len(samples.points), dtype=bool)
+    mask = np.zeros(samples.count, dtype=bool)
     mask[saturated_indices(samples, eye, material, lights, cull)] = True
     return mask
 
