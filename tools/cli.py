@@ -22,6 +22,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reference": ("tools.reference", "print the walls.yaml reference (every key) as Markdown; --check FILE"),
     "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render, fuzz, soak); they print tables"),
     "calibrate": ("tools.calibrate", "measure tracker_to_cave, wand_to_tip, head_to_eyes; write them into a copy of walls.yaml"),
+    "study": ("tools.study", "the paper's experiment: run a study's conditions on the walls, report its tables"),
+    "figures": ("tools.figures", "render the paper's figures (Figs. 6-11, Table 2, omega trace) for a mesh as PNG"),
     "render": (
         "tools.render",
         "render one frame of every wall and eye to PNG, plus the unfolded preview",

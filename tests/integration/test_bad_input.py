@@ -83,6 +83,9 @@ CASES = [
     ("render --out DIR --msaa 3", "--msaa"),
     ("render --out DIR --head 1,2", "--head"),
     ("render --out DIR --log MISSING", "--log"),
+    ("figures --out DIR --mesh MISSING", "--mesh"),
+    ("figures --out DIR --mesh FILE", "--mesh"),
+    ("figures --out DIR --mesh FILE --levels 0.1,2", "--levels"),
     # cave keys
     ("keys FILE", "FILE"),
     ("keys UNDERFILE", "FILE"),
