@@ -163,8 +163,9 @@ class WallNode:
                 if m.frame == self.drawn:
                     self.renderer.present(m.frame)
                     self.presented += 1
+                    lock = getattr(self.renderer, "swap_lock", None)  # GL: hardware or software swap lock
                     self._note({"frame": m.frame, "t": self.clock(), "rendered_t": self._rendered_t,
-                                "frame_latency_s": self._latency})  # fmt: skip
+                                "frame_latency_s": self._latency, **(lock.stats() if lock and self._log else {})})  # fmt: skip
                     self.drawn = None
                     if self.presented % PROGRESS_EVERY == 0:
                         log.info(
