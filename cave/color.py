@@ -11,6 +11,11 @@ input is clipped to [0, 1] first (the paper truncates brightness at 1 before thi
 Near-grey colours (``max - min < GREY_EPS``) are darkened as greys: colorsys reports a full
 saturation for ``(1, 1, 1 - 1e-16)`` (rounding makes ``range / (2 - max - min)`` equal 1),
 which darkening would turn into a visibly yellow colour; a grey darkened stays grey.
+
+Clipped coloured colours (docs/model.md): once a channel is clipped at 1 the HLS saturation is
+exactly 1, and darkening with S = 1 held leaves that channel at exactly 1 while L stays above
+0.5; only the other channels drop, so a coloured metal's neighbours get more chromatic (copper
+(0.95, 0.64, 0.54) + 0.2 white: chroma 0.26 -> 0.46 at 11.33 %). This is the paper's rule, kept.
 """
 
 from __future__ import annotations
