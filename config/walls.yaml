@@ -88,6 +88,12 @@ scene:
 # window, stereo quad_buffer | frame_sequential | side_by_side | mono, the host that drives it,
 # and for display window the monitor (0 unless set) and window [x, y, width, height] (pixels;
 # full screen on the monitor unless set).
+# A wall shown by several projectors lists them under outputs (docs/projectors.md; examples in
+# config/two_projectors.yaml and config/five_sided.yaml); each output has a name, a region
+# [x0, y0, x1, y1] (fractions of the wall from its lower-left corner, overlaps allowed), and
+# optionally a resolution, host, monitor, window (inside the wall's window), a warp (four
+# keystone corners or an MPCDI warp map .pfm), mirror (none | x | y | xy), blend (auto | none |
+# a PNG), blend_exponent, black_level, gain and gamma. No outputs: one output covers the wall.
 walls:
   - name: left
     corners: {lower_left: [-1.5, 0.0, 1.5], lower_right: [-1.5, 0.0, -1.5], upper_left: [-1.5, 2.4, 1.5]}
@@ -97,6 +103,7 @@ walls:
     host: render1
     # swap_eyes: false               # true: each eye's image goes where the other eye's would
     # crosstalk: [0.0, 0.0]          # leakage left into right, right into left (0..0.5), compensated
+    # outputs: []                    # projector outputs; [] = one output covering the whole wall
   - name: front
     corners: {lower_left: [-1.5, 0.0, -1.5], lower_right: [1.5, 0.0, -1.5], upper_left: [-1.5, 2.4, -1.5]}
     resolution: [1400, 1120]

@@ -49,6 +49,7 @@ from cave.config.model import (
     DarkeningTable,
     HighlightConfig,
     Light,
+    Output,
     Render,
     Scene,
     SceneObject,
@@ -61,6 +62,7 @@ from cave.config.model import (
 from cave.config.reader import MISSING, Reader, show
 from cave.darkening import DarkeningTableError, read_darkening_table
 from cave.screens import ScreenBasis, ScreenGeometryError, find_seams
+from cave.warp import WarpError, coverage, keystone, read_warp_map
 
 #: The path of the top-level mapping in messages (``config.version``, ``config.walls``).
 TOP = "config"
@@ -346,6 +348,84 @@ def _read_window(r: Reader, w: dict, p: str, base: Path) -> tuple[int, int, int,
         r.error(f"{p}.window", f"width and height must be positive, got {list(win)}")
     x, y, width, height = (int(v) if math.isfinite(v) else 0 for v in win)
     return (x, y, width, height)
+
+
+_reads(Output, "window")(_read_window)
+
+
+@_reads(Output, "resolution")
+def _read_output_resolution(r: Reader, o: dict, p: str, base: Path) -> tuple[int, int] | None:
+    if o.get("resolution") is None:
+        return None
+    return _read_resolution(r, o, p, base)
+
+
+@_reads(Output, "warp")
+def _read_warp(r: Reader, o: dict, p: str, base: Path) -> tuple[tuple[float, float], ...] | str:
+    """A warp map's path resolves against the config file's folder; the file is read once at load."""
+    raw = o.get("warp", "")
+    where = f"{p}.warp"
+    if raw is None or raw == "":
+        return ""
+    if isinstance(raw, str):
+        path = _resolve(base, raw)
+        try:
+            read_warp_map(path)
+        except WarpError as exc:
+            r.error(where, str(exc))
+        return path
+    ok = isinstance(raw, list) and len(raw) == 4 and all(
+        isinstance(c, list) and len(c) == 2 and all(isinstance(v, int | float) and not isinstance(v, bool)
+                                                    and math.isfinite(v) for v in c) for c in raw)  # fmt: skip
+    if not ok:
+        r.error(where, f"expected four [u, v] corners or a warp map path, got {show(raw)}")
+        return ""
+    corners = tuple((float(u), float(v)) for u, v in raw)
+    try:
+        keystone(corners)
+    except WarpError as exc:
+        r.error(where, str(exc))
+    return corners
+
+
+@_reads(Output, "blend")
+def _read_blend(r: Reader, o: dict, p: str, base: Path) -> str:
+    """A mask's path resolves against the config file's folder."""
+    text = r.string(o, "blend", p, "auto")
+    if text in ("auto", "none", ""):
+        return text or "auto"
+    path = _resolve(base, text)
+    if not Path(path).is_file():
+        r.error(f"{p}.blend", f"blend mask {path!r} does not exist (or give auto or none)")
+    return path
+
+
+@_checks(Output)
+def _check_output(r: Reader, out: Output, p: str) -> None:
+    x0, y0, x1, y1 = out.region
+    if all(math.isfinite(v) for v in out.region) and not (x0 < x1 and y0 < y1):
+        r.error(f"{p}.region", f"empty region {list(out.region)}: need x0 < x1 and y0 < y1")
+
+
+@_reads(Wall, "outputs")
+def _read_outputs(r: Reader, w: dict, p: str, base: Path) -> tuple[Output, ...]:
+    outputs = _read_list(r, r.items(w, "outputs", p), f"{p}.outputs", Output, base)
+    seen: dict[str, int] = {}
+    for i, out in enumerate(outputs):
+        if not WALL_NAME.fullmatch(out.name):
+            r.error(f"{p}.outputs[{i}].name", f"{out.name!r} is not a usable output name: letters, digits, "
+                    "'_', '.' and '-' (it names files)")  # fmt: skip
+        if out.name in seen:
+            r.error(f"{p}.outputs[{i}].name", f"duplicate output name {out.name!r} (also outputs[{seen[out.name]}])")
+        seen.setdefault(out.name, i)
+    regions = [o.region for o in outputs]
+    if outputs and all(math.isfinite(v) and 0 <= v <= 1 for reg in regions for v in reg) and all(
+            reg[0] < reg[2] and reg[1] < reg[3] for reg in regions):  # fmt: skip
+        gap = coverage(regions).uncovered
+        if gap > 1e-9:
+            r.error(f"{p}.outputs", f"the outputs' regions leave {gap * 100:.3g} % of the wall uncovered; "
+                    "every part of the wall needs an output (`cave check` lists the regions)")  # fmt: skip
+    return tuple(outputs)
 
 
 #: a wall's name becomes file names, key names and a command-line argument

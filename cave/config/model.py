@@ -30,6 +30,7 @@ Vec3 = tuple[float, float, float]
 MAX_LIGHTS = 8
 SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server")
 DISPLAYS = ("window", "headless")
+MIRRORS = ("none", "x", "y", "xy")
 FILTER_KINDS = ("none", "one_euro")
 #: cpu sample points: the three of the paper and ``grid:K`` (K*K barycentric points per face, K 1..16).
 SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid", *(f"grid:{k}" for k in range(1, 17)))
@@ -223,6 +224,25 @@ class Corners:
 
 
 @dataclass(frozen=True)
+class Output:
+    """One projector output of a wall: the region of the wall it shows, its warp, blend and colour (cave.warp)."""
+
+    name: str  # unique within the wall; names the output's images (frame<N>_<output>_<eye>.png) and logs
+    region: tuple[float, float, float, float] = field(default=(0.0, 0.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=1.0))  # x0, y0, x1, y1 as fractions of the wall's width and height from its lower-left corner; overlaps allowed
+    resolution: tuple[int, int] | None = None  # pixels, width x height of the output; None = the region's share of the wall's resolution
+    host: str = ""  # the render node that drives this output ("" = the wall's host)
+    monitor: int = field(default=-1, metadata=_m(lo=-1))  # the monitor of the output (-1 = the wall's)
+    window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels) of the output inside the wall's window, from its top-left; None = the region's part of the window
+    warp: tuple[tuple[float, float], ...] | str = ""  # keystone: four [u, v] output positions (fractions, lower-left origin) of the image's lower-left, lower-right, upper-right, upper-left corners; or an MPCDI warp map (PFM) path; "" = none
+    mirror: str = field(default="none", metadata=_m(choices=MIRRORS))  # flip the output for rear projection: none, x, y or xy
+    blend: str = "auto"  # auto: ramps made from the overlaps with the other outputs; none; or a grey PNG of weights in light
+    blend_exponent: float = field(default=1.0, metadata=_m(positive=True))  # shape of the auto ramps (1 = linear in light)
+    black_level: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.5))  # fraction of full light added where this output overlaps no other (matches the overlaps' doubled black)
+    gain: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=4.0))  # linear RGB; light multiplier per channel, to match projectors' brightness
+    gamma: float = field(default=2.2, metadata=_m(lo=1.0, hi=4.0))  # the projector's own display gamma (values are made for 2.2)
+
+
+@dataclass(frozen=True)
 class Wall:
     name: str  # unique; the wall process is started as `cave wall NAME`
     corners: Corners
@@ -234,6 +254,7 @@ class Wall:
     window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels); None = full screen
     swap_eyes: bool = False  # show each eye's image where the other eye's goes (glasses or emitter with the eyes swapped)
     crosstalk: tuple[float, float] = field(default=(0.0, 0.0), metadata=_m(lo=0.0, hi=0.5))  # fractions of luminance leaking left into right and right into left, compensated (cave.crosstalk); [0, 0] = off
+    outputs: tuple[Output, ...] = ()  # the projector outputs that show the wall; () = one output covering the whole wall
 
     @property
     def basis(self) -> ScreenBasis:

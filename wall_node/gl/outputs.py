@@ -5,21 +5,33 @@ output says how big each target is and which eyes a frame needs, then presents t
 
 * :class:`OffscreenOutput`: keeps them for reading back (``cave render``, tests, benchmarks);
 * :class:`PngOutput`: also writes every K-th presented frame as ``frame<N>_<eye>.png``;
-* :class:`wall_node.gl.window.WindowOutput`: copies them into a window by the stereo table;
-* later a warp output: the same images through a correction mesh.
+* :class:`ProjectorOutputs`: a wall shown by several projector outputs (``walls[].outputs``),
+  headless: each output renders its own region of the wall (its own off-axis frustum, the wall's
+  projection cropped: :func:`cave.warp.crop_matrix`) and draws it through its warp, blend and
+  colour (:mod:`wall_node.gl.present`) into its own framebuffer, read back per output and eye or
+  written as ``frame<N>_<output>_<eye>.png``;
+* :class:`wall_node.gl.window.WindowOutput`: draws them into a window by the stereo table, each
+  output in its viewport of the window.
 
+An output may say which images it wants drawn with :meth:`views` (key -> :class:`View`: eye, size,
+crop); one without it gets one image per eye of :meth:`target_sizes` (:func:`views_of`).
 Sizes are (width, height) in pixels; ``parity`` is the master's frame parity (0 or 1).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import moderngl
+import numpy as np
 
 from cave.errors import CaveError
+from cave.warp import OutputPlan, crop_matrix, plan_outputs
+from wall_node.gl.context import park
+from wall_node.gl.present import OutputPass
 from wall_node.gl.targets import OffscreenTarget
 
 
@@ -43,6 +55,45 @@ class Output(Protocol):
     def waiting(self, text: str) -> None: ...
 
     def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class View:
+    """One image the renderer draws: an eye, at a size, with the wall's projection cropped."""
+
+    eye: str
+    size: tuple[int, int]
+    crop: np.ndarray | None = None  # 4x4 clip-space crop (cave.warp.crop_matrix); None = the whole wall
+    output: str = ""  # the projector output it is for ("" = the wall's one output)
+
+    def apply(self, ev: Any) -> Any:
+        """The eye view with this view's projection (the off-axis frustum of its region)."""
+        return ev if self.crop is None else replace(ev, projection=self.crop @ ev.projection)
+
+
+def views_of(output: Any, eyes: tuple[str, ...]) -> dict[str, View]:
+    """The images ``output`` wants drawn, by key: its :meth:`views`, else one per eye."""
+    views = getattr(output, "views", None)
+    if views is not None:
+        return views(eyes)
+    sizes = output.target_sizes(eyes)
+    return {eye: View(eye, tuple(sizes[eye])) for eye in eyes}
+
+
+def view_key(output: str, eye: str) -> str:
+    """The key of an output's eye image: ``<output>/<eye>``."""
+    return f"{output}/{eye}"
+
+
+def output_views(plans: tuple[OutputPlan, ...], sizes: Mapping[tuple[str, str], tuple[int, int]]) -> dict[str, View]:
+    """One view per output and eye (``sizes[(output, eye)]``), each cropped to its output's region."""
+    out = {}
+    for plan in plans:
+        crop = None if plan.region == (0.0, 0.0, 1.0, 1.0) else crop_matrix(plan.region)
+        for (name, eye), size in sizes.items():
+            if name == plan.name:
+                out[view_key(name, eye)] = View(eye, tuple(size), crop, name)
+    return out
 
 
 class OffscreenOutput:
@@ -98,3 +149,96 @@ class PngOutput(OffscreenOutput):
             Image.fromarray(target.read()).save(path, compress_level=1)
             paths.append(path)
         return paths
+
+
+class ProjectorOutputs:
+    """A wall's projector outputs, headless: per output, its region rendered and presented.
+
+    ``scale`` multiplies every output's size (``cave wall --resolution``); ``folder`` (optional)
+    receives every ``every``-th presented frame as ``frame<N>_<output>_<eye>.png``.
+    """
+
+    ctx: moderngl.Context | None = None
+
+    def __init__(self, wall: Any, scale: tuple[float, float] = (1.0, 1.0), folder: str | Path | None = None,
+                 every: int = 1):  # fmt: skip
+        self.wall, self.plans = wall, plan_outputs(wall, scale)
+        self.folder, self.every = (Path(folder) if folder else None), max(1, every)
+        self.size = self.plans[0].size  # for describe_output: the first output's size
+        self._passes: dict[str, OutputPass] = {}
+        self._fbos: dict[str, moderngl.Framebuffer] = {}
+        self.shown: dict[str, tuple[str, str]] = {}  # key -> (output, eye) shown last
+
+    # ------------------------------------------------------------------ the output seam
+    def views(self, eyes: tuple[str, ...]) -> dict[str, View]:
+        return output_views(self.plans, {(p.name, eye): p.size for p in self.plans for eye in eyes})
+
+    def target_sizes(self, eyes: tuple[str, ...]) -> dict[str, tuple[int, int]]:
+        return {key: v.size for key, v in self.views(eyes).items()}
+
+    def eyes_shown(self, eyes: tuple[str, ...], parity: int) -> tuple[str, ...]:
+        return eyes
+
+    def show(self, targets: Mapping[str, OffscreenTarget], parity: int) -> None:
+        plans = {p.name: p for p in self.plans}
+        for key, target in targets.items():
+            name, eye = key.split("/", 1)
+            plan = plans[name]
+            ctx = target.ctx
+            if key not in self._passes:
+                self._passes[key] = OutputPass(ctx, plan, target.size)
+                tex = ctx.texture(plan.size, 4)
+                self._fbos[key] = ctx.framebuffer(color_attachments=[tex])
+            fbo = self._fbos[key]
+            fbo.use()
+            self._passes[key].draw(target.texture, (0, 0, *plan.size))
+            self.shown[key] = (name, eye)
+
+    def image(self, output: str, eye: str, components: int = 3) -> np.ndarray:
+        """The last presented image of one output and eye, rows top to bottom, uint8."""
+        fbo = self._fbos[view_key(output, eye)]
+        w, h = fbo.size
+        data = fbo.read(components=components)
+        return np.frombuffer(data, np.uint8).reshape(h, w, components)[::-1].copy()
+
+    def present(self, number: int) -> None:
+        if self.folder is not None and self.shown and number % self.every == 0:
+            self.write(number)
+
+    def write(self, number: int) -> list[Path]:
+        """Write the last presented images as frame ``number``; returns the paths written."""
+        from PIL import Image
+
+        assert self.folder is not None
+        self.folder.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for name, eye in self.shown.values():
+            path = self.folder / f"frame{number:06d}_{name}_{eye}.png"
+            Image.fromarray(self.image(name, eye)).save(path, compress_level=1)
+            paths.append(path)
+        return paths
+
+    def waiting(self, text: str) -> None:
+        pass
+
+    def close(self) -> None:
+        for key, fbo in self._fbos.items():
+            park(fbo.ctx)
+            for a in fbo.color_attachments:
+                a.release()
+            fbo.release()
+            self._passes[key].release()
+        self._fbos, self._passes, self.shown = {}, {}, {}
+
+
+def headless_output(wall: Any, size: tuple[int, int] | None = None, folder: str | Path | None = None,
+                    every: int = 1) -> Output:  # fmt: skip
+    """The headless output of a wall: offscreen (PNG files into ``folder``), or its projector outputs.
+
+    ``size`` overrides the wall's resolution (the outputs' sizes scale with it).
+    """
+    if not wall.outputs:
+        size = size or tuple(wall.resolution)
+        return PngOutput(folder, size, every) if folder else OffscreenOutput(size)
+    scale = (1.0, 1.0) if size is None else (size[0] / wall.resolution[0], size[1] / wall.resolution[1])
+    return ProjectorOutputs(wall, scale, folder, every)

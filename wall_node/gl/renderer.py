@@ -19,7 +19,7 @@ from wall_node.compute import SceneItem, WallFrame
 from wall_node.gl import swapgroup
 from wall_node.gl.context import standalone_context
 from wall_node.gl.eye import EyeRenderer
-from wall_node.gl.outputs import OffscreenOutput, Output
+from wall_node.gl.outputs import OffscreenOutput, Output, views_of
 from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
 from wall_node.gl.targets import OffscreenTarget
@@ -62,8 +62,9 @@ class GLRenderer:
         self.scene = GLScene(self.ctx, items)
         self.eye_renderer = EyeRenderer(config, self.scene, items, per_vertex, emphasis)
         eyes = tuple(wall.eyes)
-        sizes = self.output.target_sizes(eyes)
-        self.targets = {eye: OffscreenTarget(self.ctx, sizes[eye], self.msaa) for eye in eyes}
+        self.eyes = eyes
+        self.views = views_of(self.output, eyes)  # key -> View(eye, size, crop); key == eye for one output
+        self.targets = {key: OffscreenTarget(self.ctx, v.size, self.msaa) for key, v in self.views.items()}
         self.last: WallFrame | None = None
         self.eye_passes = 0
         self.post = EyePost(self.ctx, config, wall)  # screen protector, crosstalk (wall_node.gl.post)
@@ -78,18 +79,21 @@ class GLRenderer:
         """Draw the eyes this frame shows into their targets, then hand them to the output."""
         bg = self.config.scene.background
         parity = self.swap_lock.parity(wf.frame.parity)  # the hardware frame counter's, where one exists
-        shown = self.output.eyes_shown(tuple(self.targets), parity)
+        shown = self.output.eyes_shown(self.eyes, parity)
         for ev in wf.eyes:
             if ev.eye not in shown:
                 continue
-            target = self.targets[ev.eye]
+            keys = [key for key, v in self.views.items() if v.eye == ev.eye]  # one per projector output
             if self.classifier is not None:
-                self.classifier.fill(wf, ev, target.size)
-            target.begin(bg)
-            self.eye_renderer.draw(wf, ev)
-            target.finish()
-            self.eye_passes += 1
-        self.output.show(self.post.apply(wf, {eye: self.targets[eye] for eye in shown}, self.targets), parity)
+                self.classifier.fill(wf, ev, self.targets[keys[0]].size)
+            for key in keys:
+                target = self.targets[key]
+                target.begin(bg)
+                self.eye_renderer.draw(wf, self.views[key].apply(ev))
+                target.finish()
+                self.eye_passes += 1
+        shown_targets = {key: self.targets[key] for key, v in self.views.items() if v.eye in shown}
+        self.output.show(self.post.apply(wf, shown_targets, self.targets, self.views), parity)
         self.last = wf
 
     def present(self, number: int) -> None:
