@@ -97,6 +97,31 @@ def choose_msaa(option: str | None, configured: int, gl_renderer: str) -> tuple[
     return configured, f"GPU {gl_renderer.split(' (')[0]}: render.msaa"
 
 
+def release_free_heap() -> bool:
+    """Collect garbage cycles, then hand the C heap's free pages back to the system (glibc
+    ``malloc_trim``); False where there is no such call (nothing is trimmed).
+
+    Loading a large mesh leaves hundreds of MB behind: trimesh objects in reference cycles
+    (freed only by the cycle collector) and freed pieces that glibc keeps. A 1M-face wall held
+    850 MiB after loading where its arrays take 350 MiB (``benchmarks/bench_memory.py``).
+    """
+    import ctypes
+    import ctypes.util
+    import gc
+
+    gc.collect()
+
+    name = ctypes.util.find_library("c")
+    try:
+        trim = ctypes.CDLL(name).malloc_trim if name else None
+    except (OSError, AttributeError):
+        return False
+    if trim is None:
+        return False
+    trim(0)
+    return True
+
+
 def pin_blas_threads(threads: int = 1) -> dict[str, int]:
     """Limit numpy's BLAS to ``threads``; return {library: threads now in use} as it reports.
 
@@ -154,10 +179,10 @@ def make_renderer(a: argparse.Namespace, config: Config, wall: Wall, items: list
         msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(window.ctx))
         r = GLRenderer(config, wall, items, output=window, msaa=msaa)
     else:
-        from wall_node.gl import GLRenderer, OffscreenOutput, PngOutput, standalone_context
+        from wall_node.gl import GLRenderer, standalone_context
+        from wall_node.gl.outputs import headless_output  # offscreen, PNG, or the wall's projector outputs
 
-        size = size or wall.resolution
-        output = PngOutput(Path(a.out) / wall.name, size, a.every) if a.out else OffscreenOutput(size)
+        output = headless_output(wall, size, Path(a.out) / wall.name if a.out else None, a.every)
         ctx = ctx or standalone_context()
         msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(ctx))
         r = GLRenderer(config, wall, items, ctx=ctx, output=output, msaa=msaa)
@@ -172,7 +197,8 @@ def describe_output(renderer: Renderer, wall: Wall) -> str:
         return f"{wall.stereo}, no GL (null renderer)"
     sizes = sorted({f"{w}x{h}" for w, h in (t.size for t in targets.values())})
     output = type(getattr(renderer, "output", None)).__name__
-    where = {"WindowOutput": "window", "PngOutput": "offscreen, PNG files", "OffscreenOutput": "offscreen"}
+    where = {"WindowOutput": "window", "PngOutput": "offscreen, PNG files", "OffscreenOutput": "offscreen",
+             "ProjectorOutputs": "offscreen projector outputs"}
     gl = gl_renderer_name(getattr(renderer, "ctx", None))
     msaa = getattr(renderer, "msaa", None)
     samples = f", msaa {msaa} ({getattr(renderer, 'msaa_why', 'render.msaa')})" if msaa is not None else ""
@@ -219,7 +245,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         items = load_scene(config)
+        release_free_heap()
         renderer = make_renderer(a, config, wall, items)
+        release_free_heap()
         node = WallNode(config, wall.name, lambda: wall_link(ctx, config.cluster, wall.name), renderer,
                         exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented,
                         presented_header=run_header(renderer, blas))  # fmt: skip
