@@ -92,6 +92,13 @@ CASES = [
     ("keys DIR --config MISSING", "MISSING"),
     # cave bench
     ("bench nosuch", "nosuch"),
+    # cave study
+    ("study run MISSING --participant P1", "MISSING"),
+    ("study run FILE --participant P1", "FILE"),
+    ("study run FILE --participant P1 --answers MISSING", "--answers"),
+    ("study report MISSING", "MISSING"),
+    ("study report FILE", "FILE"),
+    ("study report FILE --out FILE", "--out"),
     # cave run: what reaches the shared config loader (its --out and numbers: tools/run.py)
     ("run --config MISSING", "MISSING"),
 ]

@@ -1,0 +1,326 @@
+"""``cave study``: run the paper's experiment (§3.3) on the walls, and turn its answers into tables.
+
+``cave study run STUDY.yaml --participant ID`` shows the participant's conditions one at a
+time, in the study's order (:func:`cave.study.design`). Each condition runs the whole cluster
+with ``cave run``'s machinery (:mod:`tools.launch` plan, :mod:`tools.supervise` supervisor):
+the configuration derived for the condition (:func:`cave.study.condition_config`), the master
+and every wall, and a tracking server that replays ``--log`` (default: the config's
+``tracking.log``) or, with ``--live``, reads the configured tracker, and records the samples
+of the showing (``logs/track.jsonl``), for ``duration_s`` seconds. Then the questions of the
+condition are asked: typed in the terminal (``y``/``n``, or a score), or taken from a scripted
+answers file (``--answers``). Every answer goes to the results file at once (flushed and
+fsynced). Run the same command again after a crash or Ctrl-C: answered trials are skipped,
+a trial with questions left is shown again and only those are asked.
+
+Folders: ``--out`` (default ``study_out``) holds ``<participant>/<condition>_r<rep>/`` with each
+showing's run config and logs; ``--results`` (default ``OUT/results.jsonl``) the answers.
+
+``cave study report RESULTS.jsonl [...] [--out DIR]`` prints the tables (Table 2 and 3
+layouts, correlations) and writes ``report.md`` and, where the study names a
+``report.darkening_from`` question, ``darkening.yaml`` for ``highlight.darkening: {from_study:
+FILE}``.
+
+Scripted answers (YAML): condition id -> question id -> answer, ``"*"`` for every condition::
+
+    "*": {unnatural: no, emphasized: no}
+    A-d15: {emphasized: yes}
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shutil
+import signal
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
+from cave.darkening import darkening_table_text
+from cave.errors import CaveError
+from cave.options import input_file, output_file, output_folder
+from cave.options import parser as options_parser
+from cave.study import (
+    Condition,
+    Question,
+    ResultsWriter,
+    Study,
+    StudyError,
+    Trial,
+    condition_config,
+    darkening_points,
+    factors_of,
+    format_report,
+    head_summary,
+    load_study,
+    read_results,
+    remaining,
+)
+from cave.tracklog import TrackLogError, iter_log
+from cluster.sockets import free_port
+from master.stats import read_frame_stats
+from tools.launch import ChildPlan, RunOptions, endpoints_path, plan, run_config
+from tools.run import resolution_text, wait_for_endpoints
+from tools.supervise import Supervisor
+
+log = logging.getLogger("cave.study")
+#: images of a showing are written this rarely (a study needs none; the logs are kept)
+EVERY = 1_000_000
+
+
+# ------------------------------------------------------------------------------------------
+# Answers
+# ------------------------------------------------------------------------------------------
+
+
+class ScriptedAnswers:
+    """Answers from a YAML file: condition id (or ``"*"``) -> question id -> answer."""
+
+    def __init__(self, path: str):
+        self.path = path
+        try:
+            data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise StudyError([f"{path}: cannot read the answers: {exc}".splitlines()[0]]) from None
+        if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+            raise StudyError([f"{path}: expected a mapping of condition id to {{question: answer}}"])
+        self.data = {str(k): {str(q): a for q, a in v.items()} for k, v in data.items()}
+
+    def ask(self, trial: Trial, question: Question) -> bool | int:
+        for key in (f"{trial.condition}#{trial.repetition}", trial.condition, "*"):
+            if question.id in self.data.get(key, {}):
+                raw = self.data[key][question.id]
+                text = ("yes" if raw else "no") if isinstance(raw, bool) else str(raw)
+                value = question.scale.parse(text)
+                if value is None:
+                    raise StudyError([f"{self.path}: {key}.{question.id}: {raw!r} is not an answer on {question.scale.hint()}"])
+                return value
+        raise StudyError([f"{self.path}: no answer for condition {trial.condition!r}, question {question.id!r}"])
+
+
+class KeyboardAnswers:
+    """Answers typed in the terminal; a bad answer is asked again, end of input stops the session."""
+
+    def ask(self, trial: Trial, question: Question) -> bool | int:
+        while True:
+            try:
+                text = input(f"[{trial.condition} #{trial.repetition}] {question.text} ({question.scale.hint()}): ")
+            except EOFError:
+                raise StudyError(["no more input: the session stops here; run the same command to go on"]) from None
+            value = question.scale.parse(text)
+            if value is not None:
+                return value
+            print(f"  please answer {question.scale.hint()}")
+
+
+# ------------------------------------------------------------------------------------------
+# One showing on the cluster
+# ------------------------------------------------------------------------------------------
+
+
+def show_condition(base: Config, study: Study, condition: Condition, folder: Path, a: argparse.Namespace,
+                   stop: list[bool]) -> dict[str, Any]:  # fmt: skip
+    """Run the cluster for one condition; returns times and the head summary (raises StudyError)."""
+    if folder.exists():
+        shutil.rmtree(folder)  # a showing that did not finish (crash): shown again from scratch
+    logs = folder / "logs"
+    logs.mkdir(parents=True)
+    o = RunOptions(out=folder, log=a.log, duration=study.duration_s, every=EVERY, resolution=a.resolution,
+                   window=a.window, renderer=a.renderer)  # fmt: skip
+    run = run_config(condition_config(base, study, condition), o)
+    path = folder / "run_config.yaml"
+    path.write_text(dump_config(run))
+    load_config(path)
+    server = f"tcp://127.0.0.1:{free_port()}"
+    p = plan(run, path, o, server)
+    record = logs / "track.jsonl"
+    children = []
+    for child in p.children:
+        if child.name == "tracking server":
+            argv: tuple[str, ...] = ("track", "--config", str(path), "--publish", server, "--record", str(record))
+            if not a.live:
+                argv += ("--source", "replay", "--log", run.tracking.log)
+            child = ChildPlan(child.name, argv, child.log_path)
+        children.append(child)
+    supervisor = Supervisor(replace(p, children=tuple(children)), "stop", study.duration_s, None, logs / "frames.jsonl")
+
+    def master_up(master) -> str | None:
+        found = wait_for_endpoints(master, endpoints_path(o))
+        if isinstance(found, str):
+            return found
+        path.write_text(dump_config(replace(run, cluster=replace(run.cluster, master=found[0], ready=found[1]))))
+        return None
+
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def interrupt(*_):
+        stop[0] = True
+        supervisor.interrupt()
+
+    for s in previous:
+        signal.signal(s, interrupt)
+    started = time.time()
+    try:
+        status = supervisor.run(master_up)
+    finally:
+        supervisor.stop_all()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    ended = time.time()
+    if supervisor.interrupted:
+        raise StudyError(["interrupted: the session stops here; run the same command to go on"])
+    if status or supervisor.failed:
+        raise StudyError([f"condition {condition.id}: {line}" for line in supervisor.failed] or
+                         [f"condition {condition.id}: the cluster ended with status {status} (logs: {logs})"])  # fmt: skip
+    frames = read_frame_stats(logs / "frames.jsonl")
+    if not frames:
+        raise StudyError([f"condition {condition.id}: the walls showed no frame (logs: {logs})"])
+    ts = [f.sample_t for f in frames if f.sample_t is not None]
+    first, last = (min(ts), max(ts)) if ts else (float("inf"), float("-inf"))
+    heads: list[tuple[float, float, float]] = []
+    try:  # the head samples of the frames shown (not those of the start-up before them)
+        heads = [s.pos for s in iter_log(record) if s.sensor == "head" and first <= s.t <= last]
+    except TrackLogError as exc:
+        log.warning("condition %s: no head samples recorded (%s)", condition.id, exc)
+    return {"shown_from": round(started, 3), "shown_to": round(ended, 3), "frames": len(frames),
+            "shown_s": round(frames[-1].publish_t - frames[0].publish_t, 3), "head": head_summary(heads)}
+
+
+# ------------------------------------------------------------------------------------------
+# Commands
+# ------------------------------------------------------------------------------------------
+
+
+def _run_parser() -> argparse.ArgumentParser:
+    p = options_parser("cave study run", "Show a participant the study's conditions on the walls and record the answers.")
+    p.add_argument("study", type=input_file, help="the study file (YAML; docs/study.md)")
+    p.add_argument("--participant", required=True, help="the participant's id (letters, digits, _ . -)")
+    p.add_argument("--config", type=input_file, default=str(default_config_path()),
+                   help="walls.yaml (default: the bundled CAVE)")  # fmt: skip
+    p.add_argument("--answers", type=input_file, help="scripted answers (YAML) instead of the keyboard")
+    p.add_argument("--results", type=output_file, help="the results file (JSON Lines; default: OUT/results.jsonl)")
+    p.add_argument("--out", type=output_folder, default="study_out", help="folder for each showing's run config and logs")
+    p.add_argument("--log", type=input_file, help="tracking log replayed in every condition (default: tracking.log)")
+    p.add_argument("--live", action="store_true", help="read the configured tracker instead of replaying a log")
+    p.add_argument("--resolution", type=resolution_text, help="wall resolution WxH for this session")
+    p.add_argument("--window", action="store_true", help="open a window per wall (needs a display)")
+    p.add_argument("--renderer", choices=("gl", "null"), default="gl", help=argparse.SUPPRESS)
+    return p
+
+
+def run_main(argv: list[str]) -> int:
+    a = _run_parser().parse_args(argv)
+    try:
+        study = load_study(a.study)
+    except StudyError as exc:
+        for line in exc.errors:
+            print(f"error: {line}", file=sys.stderr)
+        return 2
+    if not a.participant or not set(a.participant) <= set(
+            "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-"):  # fmt: skip
+        print(f"error: --participant: expected letters, digits, '_', '.', '-', got {a.participant!r}", file=sys.stderr)
+        return 2
+    base = load_config_or_report(a.config)
+    if base is None:
+        return 2
+    out = Path(a.out)
+    results_path = Path(a.results) if a.results else out / "results.jsonl"
+    answers = ScriptedAnswers(a.answers) if a.answers else KeyboardAnswers()
+    writer = ResultsWriter(results_path, study)
+    try:
+        todo = remaining(study, a.participant, writer.results)
+        total = len(todo)
+        print(f"cave study: {study.name}, participant {a.participant}: {total} showing(s) to go, "
+              f"{study.duration_s:g} s each; results in {results_path}")  # fmt: skip
+        stop = [False]
+        for k, (trial, questions) in enumerate(todo, 1):
+            condition = study.condition(trial.condition)
+            print(f"[{k}/{total}] condition {trial.condition} (repetition {trial.repetition})", flush=True)
+            folder = out / a.participant / f"{trial.condition}_r{trial.repetition}"
+            shown = show_condition(base, study, condition, folder, a, stop)
+            common = {"participant": a.participant, "condition": trial.condition, "repetition": trial.repetition,
+                      "factors": factors_of(study, condition), **shown}  # fmt: skip
+            writer.showing(common)
+            for q in questions:
+                asked = time.time()
+                value = answers.ask(trial, q)
+                scale = [q.scale.lo, q.scale.hi] if q.scale.kind == "score" else None
+                writer.answer({**common, "question": q.id, "answer": value, "scale": scale,
+                               "asked": round(asked, 3), "answered": round(time.time(), 3)})  # fmt: skip
+        print(f"cave study: participant {a.participant} done ({len(writer.results.answers)} answers in {results_path})")
+        return 0
+    finally:
+        writer.close()
+
+
+def report_main(argv: list[str]) -> int:
+    p = options_parser("cave study report", "The study's results as the paper's tables, and a darkening table.")
+    p.add_argument("results", nargs="+", type=input_file, help="results file(s) of cave study run (JSON Lines)")
+    p.add_argument("--out", type=output_folder, help="write report.md (and darkening.yaml) here")
+    p.add_argument("--darkening-from", help="the yes/no question the darkening table is made from "
+                   "(default: report.darkening_from of the study)")  # fmt: skip
+    a = p.parse_args(argv)
+    merged = None
+    question = a.darkening_from
+    for path in a.results:
+        res = read_results(path)
+        if merged is None:
+            merged = res
+        elif (res.header.get("study"), res.header.get("design")) != (merged.header.get("study"), merged.header.get("design")):
+            raise StudyError([f"{path}: results of study {res.header.get('study')!r} (design {res.header.get('design')}) "
+                              f"cannot be merged with {merged.header.get('study')!r} (design {merged.header.get('design')})"])  # fmt: skip
+        else:
+            merged.answers += res.answers
+            merged.dropped += res.dropped
+        if question is None:
+            question = res.header.get("darkening_from") or None
+    assert merged is not None
+    text = format_report(merged)
+    points = darkening_points(merged.answers, question) if question else ()
+    if question and not points:
+        print(f"warning: no darkening table: question {question!r} has no Table 2 rows", file=sys.stderr)
+    table = darkening_table_text(points, source=", ".join(str(Path(r).resolve()) for r in a.results)) if points else ""
+    if points:
+        text += f"\n## Darkening table (from {question!r})\n\n```yaml\n{table}```\n"
+    print(text, end="")
+    if a.out:
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.md").write_text(text, encoding="utf-8")
+        if points:
+            (out / "darkening.yaml").write_text(table, encoding="utf-8")
+            print(f"wrote {out / 'darkening.yaml'}: use it with highlight.darkening: {{from_study: FILE}}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    usage = "usage: cave study run STUDY.yaml --participant ID [...] | cave study report RESULTS.jsonl [--out DIR]"
+    if not argv or argv[0] in ("-h", "--help"):
+        print(usage + "\n\n  run     show the conditions, ask the questions, record the answers\n"
+              "  report  the paper's tables (Table 2, Table 3, correlations) and a darkening table")  # fmt: skip
+        return 0 if argv else 2
+    sub, rest = argv[0], argv[1:]
+    try:
+        if sub == "run":
+            return run_main(rest)
+        if sub == "report":
+            return report_main(rest)
+    except StudyError as exc:
+        for line in exc.errors:
+            print(f"error: {line}", file=sys.stderr)
+        return 2
+    except CaveError as exc:
+        print(f"error: cave study {sub}: {exc}", file=sys.stderr)
+        return 2
+    print(f"error: cave study: unknown subcommand {sub!r}\n{usage}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
