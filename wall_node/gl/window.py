@@ -2,9 +2,15 @@
 
 Full screen on a monitor, or a desktop window at a position and size. The renderer draws the
 eyes into offscreen targets (with the MSAA); :meth:`WindowOutput.show` then runs the passes of
-:func:`wall_node.gl.stereo.passes` for the frame's parity, copying each eye's image pixel for
-pixel into its draw buffer and viewport of the back buffer, and :meth:`WindowOutput.present`
-swaps (vsync on: frame-sequential stereo depends on it).
+:func:`wall_node.gl.stereo.passes` for the frame's parity, drawing each eye's image into its
+draw buffer and viewport of the back buffer through the output's final pass
+(:mod:`wall_node.gl.present`: warp, blend, colour; with none of them, a copy pixel for pixel),
+and :meth:`WindowOutput.present` swaps (vsync on: frame-sequential stereo depends on it) in one
+method, :meth:`WindowOutput.swap`.
+
+A wall with projector outputs (``walls[].outputs``) shows each in its own viewport of the window
+(the output's ``window`` [x, y, w, h] from the window's top-left, else its region's part of the
+window), each with its own eye images (its own region's frustum) and stereo passes.
 
 Quad-buffer stereo selects ``GL_BACK_LEFT``/``GL_BACK_RIGHT`` with a raw ``glDrawBuffer`` call
 (moderngl has no call for the default framebuffer's draw buffer); that raw GL stays in this
@@ -20,10 +26,12 @@ import moderngl
 import numpy as np
 
 from cave.config import Wall
+from cave.warp import WHOLE_WALL, OutputPlan, plan_outputs
 from wall_node.gl import stereo
 from wall_node.gl.context import DisplayError
+from wall_node.gl.outputs import View, output_views, view_key
+from wall_node.gl.present import OutputPass
 from wall_node.gl.targets import OffscreenTarget
-from wall_node.shaders import COPY_FRAGMENT, COPY_VERTEX
 
 QUAD_BUFFER_UNAVAILABLE = (
     "quad-buffer stereo needs an OpenGL visual with stereo (GL_BACK_LEFT/GL_BACK_RIGHT) and this display "
@@ -71,9 +79,9 @@ class WindowOutput:
         glfw.swap_interval(1)  # vsync: frame-sequential stereo depends on it
         self.ctx = moderngl.create_context(require=330)
         self.size: tuple[int, int] = tuple(glfw.get_framebuffer_size(self.window))  # type: ignore[assignment]
-        self._copy = self.ctx.program(vertex_shader=COPY_VERTEX, fragment_shader=COPY_FRAGMENT)
-        self._triangle = self.ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], dtype="f4").tobytes())
-        self._vao = self.ctx.vertex_array(self._copy, [(self._triangle, "2f", "in_pos")])
+        self.plans = plan_outputs(wall)
+        self.viewports = {p.name: output_viewport(p, self.size) for p in self.plans}
+        self._passes: dict[str, OutputPass] = {}  # per view key, made on first show
         self._gl = None
         if quad:  # raw GL: select GL_BACK_LEFT / GL_BACK_RIGHT
             self._gl = ctypes.CDLL("libGL.so.1")
@@ -81,36 +89,53 @@ class WindowOutput:
         self.shown: list[str] = []  # the eye(s) shown per frame, for tests
 
     # ------------------------------------------------------------------ the output seam
+    def views(self, eyes: tuple[str, ...]) -> dict[str, View]:
+        """Each output's eye images, at the size of the eye's viewport in the output's viewport."""
+        if not self.wall.outputs:
+            sizes = stereo.eye_sizes(self.stereo, self.size)
+            return {eye: View(eye, sizes[eye]) for eye in eyes}
+        wanted = {}
+        for p in self.plans:
+            sizes = stereo.eye_sizes(self.stereo, self.viewports[p.name][2:])
+            wanted.update({(p.name, eye): sizes[eye] for eye in eyes})
+        return output_views(self.plans, wanted)
+
     def target_sizes(self, eyes: tuple[str, ...]) -> dict[str, tuple[int, int]]:
-        """Each eye's image size: its viewport's size in this window."""
-        sizes = stereo.eye_sizes(self.stereo, self.size)
-        return {eye: sizes[eye] for eye in eyes}
+        """Each image's size, by view key (the eye itself for a wall without outputs)."""
+        return {key: v.size for key, v in self.views(eyes).items()}
 
     def eyes_shown(self, eyes: tuple[str, ...], parity: int) -> tuple[str, ...]:
         """The eyes this frame's passes show (frame-sequential: only the parity's eye)."""
         return tuple(dict.fromkeys(p.eye for p in stereo.passes(self.stereo, self.size, parity)))
 
     def show(self, targets: Mapping[str, OffscreenTarget], parity: int) -> None:
-        """Copy each eye's image into its draw buffer and viewport of the back buffer."""
+        """Draw each output's eye images into their draw buffers and viewports of the back buffer."""
         ctx = self.ctx
-        passes = stereo.passes(self.stereo, self.size, parity)
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.screen.use()
         selected = False
-        for p in passes:
-            ctx.viewport = p.viewport
-            self._copy["origin"].value = p.viewport[:2]
-            self._copy["image"].value = 0
-            targets[p.eye].texture.use(0)
-            if p.draw_buffer != stereo.BACK:
-                # no moderngl framebuffer call between glDrawBuffer and the draw: it could rebind
-                # the default framebuffer's draw buffers behind our back
-                self._raw_gl().glDrawBuffer(DRAW_BUFFERS[p.draw_buffer])
-                selected = True
-            self._vao.render(moderngl.TRIANGLES, vertices=3)
+        shown = []
+        for plan in self.plans:
+            x0, y0, w, h = self.viewports[plan.name]
+            passes = stereo.passes(self.stereo, (w, h), parity)
+            for p in passes:
+                key = p.eye if not self.wall.outputs else view_key(plan.name, p.eye)
+                target = targets[key]
+                final = self._passes.get(key)
+                if final is None:
+                    final = self._passes[key] = OutputPass(ctx, plan, target.size)
+                    ctx.screen.use()
+                vx, vy, vw, vh = p.viewport
+                if p.draw_buffer != stereo.BACK:
+                    # no moderngl framebuffer call between glDrawBuffer and the draw: it could rebind
+                    # the default framebuffer's draw buffers behind our back
+                    self._raw_gl().glDrawBuffer(DRAW_BUFFERS[p.draw_buffer])
+                    selected = True
+                final.draw(target.texture, (x0 + vx, y0 + vy, vw, vh))
+            shown.append("+".join(p.eye for p in passes))
         if selected:
             self._raw_gl().glDrawBuffer(GL_BACK)
-        self.shown.append("+".join(p.eye for p in passes))
+        self.shown.append(shown[0] if len(shown) == 1 else ",".join(shown))
 
     def present(self, number: int) -> None:
         self.swap()
@@ -121,8 +146,9 @@ class WindowOutput:
         self.swap()
 
     def close(self) -> None:
-        for obj in (self._vao, self._triangle, self._copy):
-            obj.release()
+        for final in self._passes.values():
+            final.release()
+        self._passes = {}
         self.glfw.destroy_window(self.window)
         self.glfw.terminate()
 
@@ -141,3 +167,20 @@ class WindowOutput:
     def swap(self) -> None:
         self.glfw.swap_buffers(self.window)
         self.glfw.poll_events()
+
+
+def output_viewport(plan: OutputPlan, window_size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """An output's viewport (x, y, w, h; GL pixels, lower-left origin) in a window of ``window_size``.
+
+    The output's ``window`` (from the window's top-left) where given, else its region's part of
+    the window (the whole window for a wall without outputs).
+    """
+    ww, wh = window_size
+    if plan.name == WHOLE_WALL and plan.region == (0.0, 0.0, 1.0, 1.0) and plan.window is None:
+        return (0, 0, ww, wh)
+    if plan.window is not None:
+        x, y, w, h = plan.window
+        return (x, wh - y - h, w, h)
+    x0, y0, x1, y1 = plan.region
+    left, bottom = round(x0 * ww), round(y0 * wh)
+    return (left, bottom, max(1, round(x1 * ww) - left), max(1, round(y1 * wh) - bottom))
