@@ -15,10 +15,24 @@ Robustness:
 
 * ``dt <= 0`` (duplicate or out-of-order time stamps), non-finite input and zero-length
   ``O`` or ``D`` leave the state unchanged and are counted; nothing divides by them.
-* Tracker noise: at 120 Hz a FASTRAK's 0.15 deg orientation jitter alone gives
-  ``omega ~ 0.0026 rad / (1/120 s) ~ 0.3 rad/s``, far below 2 pi, but the noise term grows as
-  1/dt, so samples closer than ``min_dt`` are not differenced: the reference sample is kept
+* Tracker noise: omega differences two noisy angles, so noise of ``sigma`` RMS in theta gives
+  ``RMS(omega) = sqrt(2) sigma / dt``: 0.15 deg (a FASTRAK) at 120 Hz gives 0.44 rad/s (mean
+  0.35), far below 2 pi. The demo log's noise (0.15 deg about a random axis, about a third of
+  it on theta, plus the eye midpoint's lever arm) measures 0.30 rad/s RMS. The noise term grows
+  as 1/dt, so samples closer than ``min_dt`` are not differenced: the reference sample is kept
   until ``min_dt`` has passed (a 1e-9 s interval cannot fake a 10^6 rad/s turn).
+* theta is unsigned (in [0, pi]), so formula (2) measures how fast the *angle* changes, not how
+  fast the object moves across the line of sight. When the object crosses the line of sight
+  (theta through 0) or passes behind the head (through pi) between two samples, the sample
+  after the crossing gets ``| |a| - |b| | / dt`` instead of ``(|a| + |b|) / dt``, down to 0;
+  passing at a small angle m beside the line of sight, d(theta)/dt = v^2 t / theta falls to 0
+  at closest approach for a time of about m / v. What switching does then: with
+  ``whole_steps`` (the default) a dip shorter than the rest of the current step changes
+  nothing (switching runs on, the eyes keep alternating); a longer one ends switching at the
+  next step boundary. With ``whole_steps`` off the dip ends switching on that sample and the
+  next sample above the threshold starts a new episode, from the left eye again. A dip while
+  not switching only delays the start. We keep the paper's formula (tests/unit/test_findings.py
+  pins this behaviour); docs/model.md discusses it.
 * ``hysteresis`` (a fraction of the threshold) keeps switching on until ``omega`` falls below
   ``threshold * (1 - hysteresis)``; 0 reproduces the paper.
 * ``whole_steps`` (default on): switching, once started, lasts whole steps. It stops at the
