@@ -37,7 +37,7 @@ from cave.screens import ScreenBasis
 
 KINDS = ("grid", "regions", "eyes", "phase", "crosstalk", "ramps")
 MINOR_M, MAJOR_M = 0.25, 1.0
-MINOR_PX, MAJOR_PX = 2.0, 3.0
+MINOR_PX, MAJOR_PX = 1.5, 2.5  # line widths, pixels (not whole numbers: no ties between two pixels)
 EYE_COLOURS = {"left": (255, 60, 60), "right": (60, 220, 255), "centre": (255, 255, 255)}
 REGION_COLOURS = ((200, 60, 60), (60, 200, 60), (60, 60, 220), (200, 200, 40), (200, 40, 200), (40, 200, 200))
 #: 5 x 7 glyphs, rows top to bottom.

@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("tools.calibrate", "measure tracker_to_cave, wand_to_tip, head_to_eyes; write them into a copy of walls.yaml"),
     "study": ("tools.study", "the paper's experiment: run a study's conditions on the walls, report its tables"),
     "figures": ("tools.figures", "render the paper's figures (Figs. 6-11, Table 2, omega trace) for a mesh as PNG"),
+    "pattern": ("tools.pattern", "test patterns per wall and output (grid, regions, eyes, phase, crosstalk, ramps): PNG files or the real windows"),
     "render": (
         "tools.render",
         "render one frame of every wall and eye to PNG, plus the unfolded preview",

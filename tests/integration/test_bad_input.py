@@ -75,6 +75,10 @@ CASES = [
     ("check MISSING", "MISSING"),
     ("check DIR", "DIR"),
     ("check BADMESH", "readme.obj"),
+    # cave pattern
+    ("pattern --out FILE", "--out"),
+    ("pattern --wall nosuch --out DIR", "nosuch"),
+    ("pattern --window --seconds 0", "--seconds"),
     # cave render
     ("render --out FILE", "--out"),
     ("render --out UNDERFILE", "--out"),

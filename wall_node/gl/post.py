@@ -25,7 +25,7 @@ import numpy as np
 
 from cave import protector
 from cave.config import Config, StereoMode, Wall
-from cave.patterns import MINOR_PX
+from cave.patterns import MAJOR_PX
 from wall_node.compute import WallFrame
 from wall_node.gl.crosstalk import VERTEX, CrosstalkPass
 from wall_node.gl.targets import OffscreenTarget
@@ -129,7 +129,7 @@ class EyePost:
         by_eye = {str(ev.eye): ev for ev in wf.eyes}
         prog = self.grid
         prog["spacing"].value = protector.GRID_SPACING_M
-        prog["half_width"].value = MINOR_PX / 2
+        prog["half_width"].value = MAJOR_PX / 2
         prog["line_colour"].value = GRID_COLOUR
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
         for key, target in shown.items():

@@ -1,0 +1,191 @@
+"""``cave pattern``: test patterns per wall and output, as PNG files or on the real windows.
+
+Kinds (``cave.patterns``): ``grid`` (alignment grid in CAVE metres, continuous across seams and
+overlaps), ``regions`` (the outputs' regions and overlaps), ``eyes`` (L in the left eye, R in the
+right), ``phase`` (frame-sequential phase), ``crosstalk`` (compensated by the wall's
+coefficients), ``ramps`` (grey and colour), or ``all``.
+
+PNG files in ``--out``, per wall (and per output of a wall made of several):
+
+* ``<wall>_<kind>_<eye>.png``: the eye's image at the size the stereo table gives it;
+* ``<wall>_<kind>_window<P>_<buffer>.png``: the wall's window at frame parity P (0, 1) as the
+  stereo table lays the eyes out, with the wall's ``swap_eyes`` (buffer ``back``, or
+  ``back_left``/``back_right`` for quad-buffer stereo): what the projector shows;
+* ``<wall>.<output>_<kind>_<eye>.png``: one output's region of the wall at its resolution.
+
+``--window`` shows the patterns on the wall's real window instead (one wall per process, as on
+its render node), switching kind every ``--seconds`` and the frame parity every frame.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cave import options
+from cave import patterns as pt
+from cave.config import Config, Wall, default_config_path, load_config_or_report
+from cave.errors import CaveError
+from wall_node.gl import stereo
+
+KIND_CHOICES = (*pt.KINDS, "all")
+
+
+def parse_args(argv):
+    p = options.parser("cave pattern", "Test patterns per wall and output: PNG files, or on the real windows.")
+    p.add_argument("--config", default=str(default_config_path()), help="walls.yaml (default: the bundled one)")
+    p.add_argument("--wall", help="only this wall (default: every wall; --window needs one)")
+    p.add_argument("--kind", choices=KIND_CHOICES, default="all", help="which pattern (default: all)")
+    p.add_argument("--out", type=options.output_folder, help="folder for the PNG files")
+    p.add_argument("--window", action="store_true", help="show the patterns on the wall's window instead of PNG files")
+    p.add_argument("--seconds", type=options.positive_float, default=5.0,
+                   help="with --window: seconds per pattern kind (default 5)")  # fmt: skip
+    p.add_argument("--cycles", type=options.positive_int, default=1,
+                   help="with --window: how many times to show every kind (default 1)")  # fmt: skip
+    return p.parse_args(argv)
+
+
+class PatternUsageError(CaveError, ValueError):
+    """A ``cave pattern`` option that cannot be used with the others."""
+
+
+def _outputs(wall: Wall) -> list[tuple[str, tuple[float, float, float, float], tuple[int, int]]]:
+    """(name, region x0, y0, x1, y1 as fractions from the lower left, pixels) of each output."""
+    found = []
+    for o in getattr(wall, "outputs", ()) or ():
+        x0, y0, x1, y1 = o.region
+        res = o.resolution or (max(1, round((x1 - x0) * wall.resolution[0])), max(1, round((y1 - y0) * wall.resolution[1])))
+        found.append((o.name, (x0, y0, x1, y1), tuple(res)))
+    return found
+
+
+def region_frame(wall: Wall, region: tuple[float, float, float, float]):
+    """``(origin, du, dv)`` of a region of the wall (fractions from its lower-left corner)."""
+    b = wall.basis
+    x0, y0, x1, y1 = region
+    w, h = b.right * b.width, b.up * b.height
+    return b.pa + x0 * w + y0 * h, (x1 - x0) * w, (y1 - y0) * h
+
+
+def eye_images(wall: Wall, kind: str, size: tuple[int, int], region=(0.0, 0.0, 1.0, 1.0)) -> dict[str, np.ndarray]:
+    """Every eye's image of one pattern ``kind`` at ``size``, for the wall's ``region``."""
+    eyes = [str(e) for e in wall.eyes]
+    frame = region_frame(wall, region)
+    if kind == "grid":
+        img = pt.grid(*frame, size)
+        return {e: img for e in eyes}
+    if kind == "ramps":
+        img = pt.ramps(size)
+        return {e: img for e in eyes}
+    if kind == "regions":
+        w, h = size
+        rects = [(round(x0 * w), round((1 - y1) * h), round((x1 - x0) * w), round((y1 - y0) * h))
+                 for _, (x0, y0, x1, y1), _ in _outputs(wall)] or [(0, 0, w, h)]  # fmt: skip
+        img = pt.regions(size, rects)
+        return {e: img for e in eyes}
+    if kind == "eyes":
+        return {e: pt.eye_symbol(size, e) for e in eyes}
+    if kind == "phase":
+        return {e: pt.phase(size, e) for e in eyes}
+    if kind == "crosstalk":
+        if len(eyes) == 1:
+            return {eyes[0]: pt.crosstalk(size)["left"]}
+        return pt.crosstalk(size, wall.crosstalk)
+    raise PatternUsageError(f"--kind must be one of {', '.join(KIND_CHOICES)}, got {kind!r}")
+
+
+def window_images(wall: Wall, kind: str, parity: int) -> dict[str, np.ndarray]:
+    """The wall's window (draw buffer -> image) at ``parity`` as the stereo table lays out the eyes."""
+    w, h = wall.resolution
+    sizes = stereo.eye_sizes(wall.stereo, (w, h))
+    by_eye = {str(e): eye_images(wall, kind, sizes[e])[str(e)] for e in sizes}
+    out: dict[str, np.ndarray] = {}
+    for p in stereo.passes(wall.stereo, (w, h), parity, wall.swap_eyes):
+        x, y, vw, vh = p.viewport
+        img = out.setdefault(p.draw_buffer, np.zeros((h, w, 3), np.uint8))
+        img[h - y - vh : h - y, x : x + vw] = by_eye[str(p.eye)]
+    return out
+
+
+def write_pngs(config: Config, walls: list[Wall], kinds: list[str], out: Path) -> list[Path]:
+    from PIL import Image
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def save(img: np.ndarray, name: str) -> None:
+        path = out / name
+        Image.fromarray(img).save(path)
+        written.append(path)
+
+    for wall in walls:
+        sizes = stereo.eye_sizes(wall.stereo, wall.resolution)
+        for kind in kinds:
+            for eye, size in sizes.items():
+                save(eye_images(wall, kind, size)[str(eye)], f"{wall.name}_{kind}_{eye}.png")
+            for parity in (0, 1):
+                for buffer, img in window_images(wall, kind, parity).items():
+                    save(img, f"{wall.name}_{kind}_window{parity}_{buffer}.png")
+            if kind != "regions":
+                for name, region, res in _outputs(wall):
+                    for eye, img in eye_images(wall, kind, res, region).items():
+                        save(img, f"{wall.name}.{name}_{kind}_{eye}.png")
+    return written
+
+
+def show_on_window(wall: Wall, kinds: list[str], seconds: float, cycles: int) -> int:
+    """Show each kind for ``seconds`` on the wall's window, the parity alternating every frame."""
+    from wall_node.gl import WindowOutput
+    from wall_node.gl.targets import OffscreenTarget
+
+    window = WindowOutput(wall)
+    sizes = window.target_sizes(tuple(str(e) for e in wall.eyes))
+    targets = {eye: OffscreenTarget(window.ctx, size, 0) for eye, size in sizes.items()}
+    frames = 0
+    try:
+        for _ in range(cycles):
+            for kind in kinds:
+                for eye, target in targets.items():
+                    rgb = eye_images(wall, kind, target.size)[eye]
+                    rgba = np.concatenate([rgb, np.full(rgb.shape[:2] + (1,), 255, np.uint8)], axis=2)
+                    target.texture.write(np.ascontiguousarray(rgba[::-1]).tobytes())
+                print(f"wall {wall.name}: pattern {kind}", flush=True)
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    parity = frames % 2
+                    shown = window.eyes_shown(tuple(targets), parity)
+                    window.show({e: targets[e] for e in shown}, parity)
+                    window.present(frames)
+                    frames += 1
+    finally:
+        for t in targets.values():
+            t.release()
+        window.close()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    config = load_config_or_report(a.config)
+    if config is None:
+        return 2
+    try:
+        walls = [config.wall(a.wall)] if a.wall else list(config.walls)
+    except CaveError as exc:
+        print(f"error: --wall: {exc}", file=sys.stderr)
+        return 2
+    kinds = list(pt.KINDS) if a.kind == "all" else [a.kind]
+    if a.window:
+        if len(walls) != 1:
+            print("error: --window shows one wall's window: name it with --wall", file=sys.stderr)
+            return 2
+        return show_on_window(walls[0], kinds, a.seconds, a.cycles)
+    if not a.out:
+        print("error: --out is required (a folder for the PNG files), or use --window", file=sys.stderr)
+        return 2
+    for path in write_pngs(config, walls, kinds, Path(a.out)):
+        print(path)
+    return 0
