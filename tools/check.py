@@ -66,6 +66,34 @@ def gl_renderer() -> str:
         ctx.release()
 
 
+def outputs_table(config: Config) -> list[str]:
+    """The projector outputs of the walls that have them: regions, sizes, warps, overlaps."""
+    from cave.warp import coverage, plan_outputs
+
+    walls = [w for w in config.walls if w.outputs]
+    if not walls:
+        return []
+    head = f"{'output':<16} {'region (fractions)':>26} {'size (m)':>11} {'pixels':>10} {'warp':<17} {'blend':<6} {'host'}"
+    lines = ["", head, "-" * len(head)]
+    for wall in walls:
+        b = wall.basis
+        for o, plan in zip(wall.outputs, plan_outputs(wall)):
+            x0, y0, x1, y1 = o.region
+            warp = "mesh" if isinstance(o.warp, str) and o.warp else ("keystone" if o.warp else "none")
+            warp += "" if o.mirror == "none" else f"+mirror-{o.mirror}"
+            blend = o.blend if o.blend in ("auto", "none") else "image"
+            lines.append(f"{wall.name + '.' + o.name:<16} {f'[{x0:.3g}, {y0:.3g}, {x1:.3g}, {y1:.3g}]':>26} "
+                         f"{(x1 - x0) * b.width:>5.2f}x{(y1 - y0) * b.height:<5.2f} "
+                         f"{f'{plan.size[0]}x{plan.size[1]}':>10} {warp:<17} {blend:<6} {o.host or wall.host}")  # fmt: skip
+        cov = coverage([o.region for o in wall.outputs])
+        lines.append(f"  {wall.name}: outputs cover {100 * (1 - cov.uncovered):.1f} % of the wall, "
+                     f"{len(cov.overlaps)} overlap(s)")  # fmt: skip
+        for i, j, (ox0, oy0, ox1, oy1) in cov.overlaps:
+            lines.append(f"    overlap {wall.outputs[i].name} / {wall.outputs[j].name}: "
+                         f"{(ox1 - ox0) * b.width:.3f} m x {(oy1 - oy0) * b.height:.3f} m")  # fmt: skip
+    return lines
+
+
 def summary(config: Config, meshes: MeshCheck | None = None) -> str:
     """A human-readable table of the walls, the seams between them, the objects and the warnings."""
     lines = [
@@ -84,6 +112,7 @@ def summary(config: Config, meshes: MeshCheck | None = None) -> str:
             f"{wall.name:<10} {b.width:>5.2f}x{b.height:<5.2f} {_vec(b.normal):>20} "
             f"{f'{w}x{h}':>11} {pixel:>11} {wall.stereo:<17} {wall.host}"
         )
+    lines += outputs_table(config)
     seams, _ = find_seams(bases)
     lines += ["", f"seams: {len(seams)}"]
     for s in seams:

@@ -218,3 +218,68 @@ def test_pngs_are_written_per_output_and_eye(ctx, tmp_path):
     assert names == ["frame000000_a_left.png", "frame000000_a_right.png",
                      "frame000000_b_left.png", "frame000000_b_right.png"]  # fmt: skip
     r.close()
+
+
+# --------------------------------------------------------------------------------------------
+# The two example configurations
+# --------------------------------------------------------------------------------------------
+
+
+def test_cave_check_accepts_both_examples_and_reports_the_overlap(capsys):
+    from tools.check import main as check_main
+
+    assert check_main([str(ROOT / "config" / "five_sided.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "5 walls" in out and "seams: 8" in out and "front.bottom = floor.top" in out
+    assert check_main([str(ROOT / "config" / "two_projectors.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "outputs cover 100.0 % of the wall, 1 overlap(s)" in out
+    assert "overlap front_a / front_b: 0.600 m x 2.400 m" in out
+
+
+def test_cave_render_draws_the_five_sided_cave(tmp_path, capsys):
+    from PIL import Image
+
+    from tools.render import main as render_main
+
+    assert render_main(["--config", str(ROOT / "config" / "five_sided.yaml"), "--out", str(tmp_path),
+                        "--resolution", "80x64", "--msaa", "0"]) == 0  # fmt: skip
+    names = {p.name for p in tmp_path.iterdir()}
+    for wall in ("left", "front", "right", "floor", "ceiling"):
+        assert {f"{wall}_left.png", f"{wall}_right.png"} <= names
+    preview = np.asarray(Image.open(tmp_path / "preview.png"))
+    assert preview.shape[0] > 3 * 64  # ceiling, walls and floor stacked
+
+
+def test_a_line_across_the_front_floor_seam_of_the_five_sided_cave_is_continuous(ctx):
+    from wall_node.gl import GLRenderer
+
+    data = yaml.safe_load((ROOT / "config" / "five_sided.yaml").read_text())
+    for w in data["walls"]:
+        w["resolution"] = [160, 160] if w["name"] in ("floor", "ceiling") else [160, 128]
+    data["render"]["msaa"] = 0
+    data["scene"]["objects"] = [{"name": "line", "mesh": "builtin:cube", "material": EMISSIVE}]
+    cfg = parse_config(data, base=ROOT / "config")
+    eye = np.array([0.1, 1.6, 0.4])
+    seam = np.array([0.3, 0.0, -1.5])  # on the edge the front wall shares with the floor
+    p = eye + 0.7 * (seam - eye)
+    d = np.array([0.4, -1.0, -1.0]) / np.linalg.norm([0.4, -1.0, -1.0])
+    side = np.cross(d, seam - eye)
+    side = 0.012 * side / np.linalg.norm(side)
+    line = gs.quads([(p - 0.5 * d - side, d, 2 * side)])
+    items = gs.items_for(cfg, [line])
+    fr = gs.frame(cfg, eye, eye, [np.eye(4)])
+    crossing = {}
+    for wall, row_of_edge in (("front", 128.0), ("floor", 0.0)):  # image rows top down
+        r = GLRenderer(cfg, cfg.wall(wall), items, ctx=ctx)
+        r.render(gs.compute(cfg, wall, items, fr))
+        img = r.image("left")[..., 0].astype(float)
+        h = img.shape[0]
+        near = np.arange(h)[np.abs(np.arange(h) + 0.5 - row_of_edge) < 40]
+        rows = [y for y in near if img[y].sum() > 0]
+        assert len(rows) > 20, f"the line does not reach the seam on the {wall}"
+        centre_cols = [np.average(np.arange(160) + 0.5, weights=img[y]) for y in rows]
+        slope, offset = np.polyfit(np.array(rows) + 0.5, centre_cols, 1)
+        crossing[wall] = slope * row_of_edge + offset  # the column where the line meets the edge
+        r.close()
+    assert abs(crossing["front"] - crossing["floor"]) <= 1.0, crossing  # both walls are 160 px over 3 m
