@@ -2,8 +2,12 @@
 
     python benchmarks/bench_render.py [--quick]
 
-Tables: frame time per eye, plain Phong against the emphasis; against a peer renderer (pyvista,
-installed only for this benchmark: ``pip install pyvista``); error against run time of
+Tables: (1) our frame with the emphasis (classification included) and without it (no
+classification: the same frustum, drawn plain) against a bare moderngl Phong of the same formula
+and vispy (``pip install vispy``; offscreen through EGL, ``EGL_PLATFORM=surfaceless``), cow and
+bunny, 640x512 and 1280x1024, MSAA 4 and 0, measured interleaved round by round, ratios with the
+min..max of the per-round ratios (``--quick``: 640x512 only, under a minute); (2) against pyvista
+(``pip install pyvista``); error against run time of
 per-vertex / per-fragment shading and MSAA against a 4x4 supersampled reference; and the time
 saved by leaving out what a scene does not need. Times are medians, in ms, measured side by side
 in one process; GL work is synchronised with ``ctx.finish()`` (readback where marked).
@@ -12,11 +16,13 @@ in one process; GL work is synchronised with ``ctx.finish()`` (readback where ma
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
+import moderngl
 import numpy as np
 import yaml
 
@@ -80,25 +86,210 @@ def time_wall(ctx, cfg, items, size, repeat, emphasis=True, per_vertex=False, re
     return ms, r
 
 
-def table_emphasis(ctx, path, sizes, repeat):
+BUNNY = ROOT.parent / "shared" / "data" / "stanford-bunny.obj"
+
+BARE_VERTEX = """
+#version 330
+uniform mat4 mvp;
+uniform mat4 model_rel;
+uniform mat3 normal_matrix;
+in vec3 in_pos;
+in vec3 in_normal;
+out vec3 v_pos;
+out vec3 v_normal;
+void main() {
+    gl_Position = mvp * vec4(in_pos, 1.0);
+    v_pos = (model_rel * vec4(in_pos, 1.0)).xyz;
+    v_normal = normal_matrix * in_normal;
+}
+"""
+
+BARE_FRAGMENT = """
+#version 330
+uniform vec3 light_pos[N];
+uniform vec3 light_int[N];
+uniform vec3 kd, ks, ka;
+uniform float shininess;
+in vec3 v_pos;
+in vec3 v_normal;
+out vec4 frag_color;
+void main() {  // Phong as a user writes it: the same formula, nothing specialised
+    vec3 n = normalize(v_normal), v = normalize(-v_pos), c = ka;
+    for (int i = 0; i < N; ++i) {
+        vec3 l = normalize(light_pos[i] - v_pos);
+        float ndl = dot(n, l);
+        if (ndl > 0.0) c += light_int[i] * (kd * ndl + ks * pow(max(dot(reflect(-l, n), v), 0.0), shininess));
+    }
+    frag_color = vec4(clamp(c, 0.0, 1.0), 1.0);
+}
+"""
+
+
+class BarePhong:
+    """A bare moderngl Phong of our formula: same mesh, matrices, MSAA and readback; no culling."""
+
+    def __init__(self, ctx, cfg, item, wf, size, msaa):
+        from cave.projection import eye_relative_mvp
+
+        self.ctx, self.size = ctx, size
+        lights = cfg.scene.lights
+        self.prog = ctx.program(vertex_shader=BARE_VERTEX, fragment_shader=BARE_FRAGMENT.replace("[N]", f"[{len(lights)}]")
+                                .replace("< N", f"< {len(lights)}"))  # fmt: skip
+        data = np.hstack([item.mesh.vertices, item.prepared.vertex_normals]).astype("f4")
+        self.vbo, self.ibo = ctx.buffer(data.tobytes()), ctx.buffer(item.mesh.faces.astype("u4").tobytes())
+        self.vao = ctx.vertex_array(self.prog, [(self.vbo, "3f 3f", "in_pos", "in_normal")], index_buffer=self.ibo)
+        ev, model = wf.eyes[0], wf.frame.objects[0].matrix
+        eye = np.asarray(ev.position, float)
+        rel = model.copy()
+        rel[:3, 3] -= eye
+        m = item.spec.material
+        self.prog["mvp"].write(np.ascontiguousarray(eye_relative_mvp(ev.projection, ev.view, model).T, "f4"))
+        self.prog["model_rel"].write(np.ascontiguousarray(rel.T, "f4"))
+        self.prog["normal_matrix"].write(np.ascontiguousarray(np.linalg.inv(model[:3, :3]), "f4"))
+        self.prog["light_pos"].write((np.array([lt.position for lt in lights]) - eye).astype("f4"))
+        self.prog["light_int"].write(np.array([lt.intensity for lt in lights], "f4"))
+        self.prog["kd"].value, self.prog["ks"].value, self.prog["ka"].value = m.diffuse, m.specular, m.ambient
+        self.prog["shininess"].value = m.shininess
+        self.out = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4)])
+        self.fbo = self.out
+        if msaa:
+            self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4, samples=msaa)],
+                                       depth_attachment=ctx.depth_renderbuffer(size, samples=msaa))  # fmt: skip
+        else:
+            self.out = self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4)],
+                                                  depth_attachment=ctx.depth_renderbuffer(size))  # fmt: skip
+        self.bg = cfg.scene.background
+
+    def frame(self) -> np.ndarray:
+        self.fbo.use()
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.fbo.clear(*self.bg, 1.0, depth=1.0)
+        self.vao.render()
+        if self.fbo is not self.out:
+            self.ctx.copy_framebuffer(self.out, self.fbo)
+        data = self.out.read(components=3)
+        return np.frombuffer(data, np.uint8).reshape(self.size[1], self.size[0], 3)[::-1].copy()
+
+
+class VispyPeer:
+    """vispy's Mesh with its Phong shading filter, offscreen through EGL, readback included."""
+
+    def __init__(self, mesh_item, size, coverage, material):
+        from vispy import scene as vscene
+
+        self.canvas = vscene.SceneCanvas(size=size, show=False, bgcolor=(0.05, 0.05, 0.08, 1.0))
+        view = self.canvas.central_widget.add_view()
+        verts = mesh_item.mesh.vertices - mesh_item.mesh.bounding_sphere[0]
+        mesh = vscene.visuals.Mesh(vertices=verts, faces=mesh_item.mesh.faces, shading="smooth",
+                                   color=(*material["diffuse"], 1.0), parent=view.scene)  # fmt: skip
+        mesh.shading_filter.shininess = material["shininess"]
+        mesh.shading_filter.specular_coefficient = 1.0
+        view.camera = vscene.TurntableCamera(fov=45.0, elevation=20.0, azimuth=30.0)
+        view.camera.set_range()
+        self.view = view
+        for _ in range(3):  # scale the distance to the coverage of our image
+            got = self.coverage()
+            view.camera.scale_factor = view.camera.scale_factor * np.sqrt(max(got, 1e-3) / coverage)
+        self.got = self.coverage()
+
+    def coverage(self) -> float:
+        img = self.canvas.render(alpha=False)
+        return float((np.abs(img[..., :3].astype(int) - [13, 13, 20]).max(axis=-1) > 2).mean())
+
+    def frame(self) -> np.ndarray:
+        self.canvas.set_current()  # vispy's own context; ours is made current again by `mine`
+        return self.canvas.render(alpha=False)
+
+
+def coverage(img: np.ndarray, bg=(13, 13, 20)) -> float:
+    return float((np.abs(img.astype(int) - bg).max(axis=-1) > 2).mean())
+
+
+def table_speed(ctx, quick: bool, rounds: int, frames: int):
+    """Ours (emphasis on, with classification; off, without) against a bare Phong and vispy, interleaved."""
     print(
-        "\nTable 1. Frame time per eye (ms), the cow (5804 faces), MSAA 4, one eye, classification included"
+        "\nTable 1. Frame time (ms, median of rounds; readback included): ours with the emphasis"
+        " (classification included) and without (no classification), a bare moderngl Phong of the same"
+        " formula (no culling), vispy; ratios median [min..max of the per-round ratios]"
     )
-    print(f"{'resolution':>11} {'plain':>8} {'emphasis':>9} {'ratio':>6}   {'classify only':>13}")
-    for size in sizes:
-        plain_cfg = scene_config(path, material=dict(METAL, specular=[0.0, 0.0, 0.0]))
-        cfg = scene_config(path)
-        plain_items, items = load_scene(plain_cfg), load_scene(cfg)
-        # the same shading, specular kept: plain = no classification, no emphasis shader
-        plain, _ = time_wall(ctx, cfg, items, size, repeat, emphasis=False)
-        emph, _ = time_wall(ctx, cfg, items, size, repeat, emphasis=True)
-        computer = WallComputer(cfg, cfg.walls[0], items)
-        frame = one_frame(cfg)
-        classify = median_ms(lambda computer=computer, frame=frame: computer.compute(0, frame), repeat)
-        del plain_items
-        print(
-            f"{size[0]:>5}x{size[1]:<5} {plain:>8.2f} {emph:>9.2f} {emph / plain:>6.3f}   {classify:>13.2f}"
-        )
+    vispy_note = None
+    try:
+        os.environ.setdefault("EGL_PLATFORM", "surfaceless")  # vispy's EGL asks for the default display
+        import vispy
+
+        vispy.use(app="egl")
+    except Exception as exc:  # vispy missing or no EGL display for it
+        vispy_note = f"vispy unavailable: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+    if vispy_note:
+        print(f"  ({vispy_note})")
+    else:
+        print("  (vispy's offscreen render() draws into a single-sample framebuffer: its column is MSAA 0 always)")
+    print(f"{'mesh':<6} {'size':>9} {'MSAA':>4} {'cover':>5} {'on':>7} {'off':>7} {'bare':>7} {'vispy':>7}"
+          f"  {'on/bare':<20} {'on/vispy':<20} {'on/off':<20}")  # fmt: skip
+    meshes = [("cow", COW)] + ([] if not BUNNY.is_file() else [("bunny", BUNNY)])
+    sizes = [(640, 512)] if quick else [(640, 512), (1280, 1024)]
+    for name, path in meshes:
+        for size in sizes:
+            for msaa in (4, 0):
+                cfg = scene_config(str(path), msaa=msaa)
+                items = load_scene(cfg)
+                wall = cfg.walls[0]
+                computer = WallComputer(cfg, wall, items)
+                frame = one_frame(cfg)
+                wf = computer.compute(0, frame)
+                on_r = GLRenderer(cfg, wall, items, ctx=ctx, size=size, msaa=msaa)
+                off_r = GLRenderer(cfg, wall, items, ctx=ctx, size=size, msaa=msaa, emphasis=False)
+                eye = wall.eyes[0]
+
+                def on(on_r=on_r, computer=computer, frame=frame, eye=eye):
+                    on_r.render(computer.compute(0, frame))
+                    return on_r.image(eye)
+
+                def off(off_r=off_r, wf=wf, eye=eye):  # the same frustum, no classification
+                    off_r.render(wf)
+                    return off_r.image(eye)
+
+                bare = BarePhong(ctx, cfg, items[0], wf, size, msaa)
+                def mine(fn):
+                    def run():
+                        ctx.mglo.__enter__()  # our context current again (vispy has its own)
+                        return fn()
+
+                    return run
+
+                contenders = {"on": mine(on), "off": mine(off), "bare": mine(bare.frame)}
+                cov = coverage(on())
+                peer = None
+                if not vispy_note:
+                    peer = VispyPeer(items[0], size, cov, METAL)
+                    contenders["vispy"] = peer.frame
+                    ctx.mglo.__enter__()
+                times = {k: [] for k in contenders}
+                for fn in contenders.values():
+                    fn()  # warm
+                for _ in range(rounds):
+                    for k, fn in contenders.items():  # interleaved: every contender once per round
+                        t = time.perf_counter()
+                        for _ in range(frames):
+                            fn()
+                        times[k].append((time.perf_counter() - t) / frames * 1e3)
+
+                def ratio(a, b):
+                    if b not in times:
+                        return "-"
+                    r = [x / y for x, y in zip(times[a], times[b])]
+                    return f"{statistics.median(r):.2f} [{min(r):.2f}..{max(r):.2f}]"
+
+                med = {k: statistics.median(v) for k, v in times.items()}
+                vis = f"{med['vispy']:>7.2f}" if "vispy" in med else f"{'-':>7}"
+                print(f"{name:<6} {size[0]:>4}x{size[1]:<4} {msaa:>4} {cov:>5.3f} {med['on']:>7.2f} {med['off']:>7.2f}"
+                      f" {med['bare']:>7.2f} {vis}  {ratio('on', 'bare'):<20} {ratio('on', 'vispy'):<20}"
+                      f" {ratio('on', 'off'):<20}")  # fmt: skip
+                ctx.mglo.__enter__()
+                on_r.close()
+                off_r.close()
+                if peer is not None:
+                    peer.canvas.close()
 
 
 def table_peer(ctx, path, sizes, repeat):
@@ -218,7 +409,7 @@ def main() -> int:
     repeat = a.repeat or (3 if a.quick else 7)
     sizes = [(640, 512)] if a.quick else [(640, 512), (1280, 1024), (1920, 1200)]
     if "1" in a.tables:
-        table_emphasis(ctx, str(COW), sizes, repeat)
+        table_speed(ctx, a.quick, 3 if a.quick else 7, 1 if a.quick else 3)
     if "3" in a.tables:
         table_error(ctx, str(COW), repeat)
     if "4" in a.tables:

@@ -35,7 +35,7 @@ class GLRenderer:
     ``output`` defaults to an :class:`OffscreenOutput` of ``size`` (default: the wall's
     resolution); give one or the other. ``ctx`` defaults to the output's own context (a window)
     or a new headless EGL context. ``msaa`` (samples per pixel of the targets) defaults to
-    ``config.render.msaa``.
+    ``config.render.msaa``. ``cull`` False draws closed meshes two-sided too (to compare).
     """
 
     def __init__(
@@ -49,6 +49,7 @@ class GLRenderer:
         output: Output | None = None,
         per_vertex: bool = False,
         emphasis: bool = True,
+        cull: bool = True,
     ):
         if output is not None and size is not None:
             raise RendererSetupError(f"wall {wall.name}: give the image size to the output, not to the renderer")
@@ -60,7 +61,7 @@ class GLRenderer:
         self.ctx = ctx or own or standalone_context()
         self.msaa = config.render.msaa if msaa is None else msaa
         self.scene = GLScene(self.ctx, items)
-        self.eye_renderer = EyeRenderer(config, self.scene, items, per_vertex, emphasis)
+        self.eye_renderer = EyeRenderer(config, self.scene, items, per_vertex, emphasis, cull)
         eyes = tuple(wall.eyes)
         self.eyes = eyes
         self.views = views_of(self.output, eyes)  # key -> View(eye, size, crop); key == eye for one output
