@@ -148,7 +148,9 @@ def show_on_window(wall: Wall, kinds: list[str], seconds: float, cycles: int) ->
     try:
         for _ in range(cycles):
             for kind in kinds:
-                for eye, target in targets.items():
+                views = window.views(tuple(str(e) for e in wall.eyes)) if hasattr(window, "views") else {}
+                for key, target in targets.items():
+                    eye = str(getattr(views.get(key), "eye", key))  # a projector output's key names its eye
                     rgb = eye_images(wall, kind, target.size)[eye]
                     rgba = np.concatenate([rgb, np.full(rgb.shape[:2] + (1,), 255, np.uint8)], axis=2)
                     target.texture.write(np.ascontiguousarray(rgba[::-1]).tobytes())

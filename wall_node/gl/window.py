@@ -106,7 +106,7 @@ class WindowOutput:
 
     def eyes_shown(self, eyes: tuple[str, ...], parity: int) -> tuple[str, ...]:
         """The eyes this frame's passes show (frame-sequential: only the parity's eye)."""
-        return tuple(dict.fromkeys(p.eye for p in stereo.passes(self.stereo, self.size, parity)))
+        return tuple(dict.fromkeys(p.eye for p in stereo.passes(self.stereo, self.size, parity, self.wall.swap_eyes)))
 
     def show(self, targets: Mapping[str, OffscreenTarget], parity: int) -> None:
         """Draw each output's eye images into their draw buffers and viewports of the back buffer."""
@@ -117,7 +117,7 @@ class WindowOutput:
         shown = []
         for plan in self.plans:
             x0, y0, w, h = self.viewports[plan.name]
-            passes = stereo.passes(self.stereo, (w, h), parity)
+            passes = stereo.passes(self.stereo, (w, h), parity, self.wall.swap_eyes)
             for p in passes:
                 key = p.eye if not self.wall.outputs else view_key(plan.name, p.eye)
                 target = targets[key]
