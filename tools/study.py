@@ -184,7 +184,7 @@ def show_condition(base: Config, study: Study, condition: Condition, folder: Pat
     first, last = (min(ts), max(ts)) if ts else (float("inf"), float("-inf"))
     heads: list[tuple[float, float, float]] = []
     try:  # the head samples of the frames shown (not those of the start-up before them)
-        heads = [s.pos for s in iter_log(record) if s.sensor == "head" and first <= s.t <= last]
+        heads = [s.pos for s in iter_log(record) if s.sensor == "head" and first - 1e-3 <= s.t <= last + 1e-3]
     except TrackLogError as exc:
         log.warning("condition %s: no head samples recorded (%s)", condition.id, exc)
     return {"shown_from": round(started, 3), "shown_to": round(ended, 3), "frames": len(frames),

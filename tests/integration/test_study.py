@@ -22,7 +22,7 @@ def setup(tmp_path):
     walls["walls"][0]["resolution"] = [64, 48]
     walls["tracking"]["log"] = str(ROOT / "config" / "demo_tracklog.jsonl")
     (tmp_path / "walls.yaml").write_text(yaml.safe_dump(walls))
-    study = {"kind": "cave study", "version": 1, "name": "mini", "duration_s": 0.5, "order": "fixed",
+    study = {"kind": "cave study", "version": 1, "name": "mini", "duration_s": 1.0, "order": "fixed",
              "objects": {"A": {"mesh": "builtin:sphere", "diffuse": [0.7] * 3, "scale": 0.2},
                          "C": {"mesh": "builtin:sphere", "diffuse": [0.3] * 3, "scale": 0.2}},
              "conditions": {"object": ["A", "C"], "darkening": [0.1, 0.3]},
