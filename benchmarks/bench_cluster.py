@@ -5,7 +5,9 @@
 Real processes on this machine (2 cores): one master and N wall nodes with the null renderer,
 over ZeroMQ on 127.0.0.1. The scene's object is made matte so that walls do no highlight
 classification: what is measured is the synchronisation. The bare ZeroMQ loopback round trip is
-measured in the same run for comparison.
+measured in the same run for comparison, and so is the barrier's floor: N do-nothing pyzmq
+subscriber processes that answer each FRAME-sized message at once (Table 2b, interleaved with
+the cluster runs).
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ import zmq
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from cluster.sockets import free_port  # noqa: E402
+
+#: cluster and floor runs alternate this many times per wall count
+ROUNDS = 4
 
 
 def pct(values, q):
@@ -133,6 +138,61 @@ def loopback_rtt(n=2000, gap_s=0.0):
     return rtts
 
 
+FLOOR_WALL = (
+    "import sys,zmq\nc=zmq.Context()\ns=c.socket(zmq.SUB);s.setsockopt(zmq.SUBSCRIBE,b'');s.connect(sys.argv[1])\n"
+    "o=c.socket(zmq.PUSH);o.connect(sys.argv[2])\nwhile True:\n m=s.recv()\n if m==b'q':break\n o.send(m[:16])\n"
+)
+
+
+def floor_barrier(n_walls: int, frames: int, frame_rate: float = 60.0, size: int = 600) -> list[float]:
+    """The do-nothing floor of the barrier: N subscriber processes that answer each FRAME-sized
+    PUB message at once on PUSH (nothing else); publish -> last answer, us, paced at ``frame_rate``."""
+    a, b = free_port(), free_port()
+    ctx = zmq.Context()
+    pub, pull = ctx.socket(zmq.PUB), ctx.socket(zmq.PULL)
+    pub.bind(f"tcp://127.0.0.1:{a}")
+    pull.bind(f"tcp://127.0.0.1:{b}")
+    procs = [subprocess.Popen([sys.executable, "-c", FLOOR_WALL, f"tcp://127.0.0.1:{a}", f"tcp://127.0.0.1:{b}"])
+             for _ in range(n_walls)]  # fmt: skip
+    poller = zmq.Poller()
+    poller.register(pull, zmq.POLLIN)
+    # wait until every subscriber answers one round (a slow joiner misses PUB messages)
+    deadline = time.monotonic() + 30
+    k, answers = 0, 0
+    while answers < n_walls:
+        if time.monotonic() > deadline:
+            raise RuntimeError("the floor's subscribers did not answer within 30 s")
+        k += 1
+        hello = b"H%015d" % k
+        pub.send(hello)
+        answers = 0
+        while poller.poll(50):
+            answers += pull.recv() == hello
+    waits = []
+    period = 1.0 / frame_rate
+    next_t = time.monotonic()
+    for f in range(frames):
+        next_t += period
+        idle = next_t - time.monotonic()
+        if idle > 0:
+            zmq.Poller().poll(int(idle * 1000))  # nothing registered: a bounded idle wait
+        body = b"F%015d" % f + b"x" * (size - 16)
+        t = time.perf_counter()
+        pub.send(body)
+        got = 0
+        while got < n_walls:
+            if not poller.poll(2000):
+                raise RuntimeError(f"floor frame {f}: {got} of {n_walls} answers within 2 s")
+            if pull.recv()[:16] == body[:16]:
+                got += 1
+        waits.append((time.perf_counter() - t) * 1e6)
+    pub.send(b"q")
+    for proc in procs:
+        proc.wait(10)
+    ctx.destroy(linger=0)
+    return waits
+
+
 def master_memory(tmp: Path, seconds: float):
     """Master RSS while one of three walls is stopped (SIGSTOP: it never reads again)."""
     config = config_for(tmp, 3, 60.0)
@@ -180,14 +240,30 @@ def main() -> int:
     print(f"\nTable 2. Synchronisation at 60 Hz, null renderers, {frames} frames")
     print(f"{'walls':>5} {'master us p50':>14} {'p99':>6} {'FRAME->wall us p50':>19} {'p99':>6} "
           f"{'barrier us p50':>15} {'p99':>7} {'p99 / paced loopback p99':>25} {'late':>5}")  # fmt: skip
+    floors: dict[int, tuple[list[float], list[float]]] = {}
     for n in (3, 8):
-        rows, lat, _, _ = run_cluster(tmp, n, frames, 60.0)
-        waits = [r["barrier_wait_ms"] * 1e3 for r in rows]
+        rows, lat, waits, floor = [], [], [], []
+        for _ in range(ROUNDS):  # interleaved: cluster, floor, cluster, floor, ...
+            r, la, _, _ = run_cluster(tmp, n, frames // ROUNDS, 60.0)
+            rows += r
+            lat += la
+            waits += [x["barrier_wait_ms"] * 1e3 for x in r]
+            floor += floor_barrier(n, frames // ROUNDS)
+        floors[n] = (waits, floor)
         late = sum(len(r["late"]) for r in rows)
         master_us = _master_times(rows)
         print(f"{n:>5} {pct(master_us, 0.5):>14.0f} {pct(master_us, 0.99):>6.0f} {pct(lat, 0.5):>19.0f} "
               f"{pct(lat, 0.99):>6.0f} {pct(waits, 0.5):>15.0f} {pct(waits, 0.99):>7.0f} "
               f"{pct(waits, 0.99) / pct(paced, 0.99):>24.1f}x {late:>5}")  # fmt: skip
+    print(f"\nTable 2b. The barrier against its floor: N do-nothing pyzmq subscribers answering each FRAME-sized "
+          f"message at once, measured in the same run, {ROUNDS} interleaved rounds")  # fmt: skip
+    print(f"{'walls':>5} {'barrier us p50':>15} {'p99':>7} {'floor us p50':>13} {'p99':>7} {'p50 ratio':>10} "
+          f"{'p99 ratio':>10} {'target':>7}")  # fmt: skip
+    for n, (waits, floor) in floors.items():
+        target = 1.5 if n <= 3 else 2.0
+        print(f"{n:>5} {pct(waits, 0.5):>15.0f} {pct(waits, 0.99):>7.0f} {pct(floor, 0.5):>13.0f} "
+              f"{pct(floor, 0.99):>7.0f} {pct(waits, 0.5) / pct(floor, 0.5):>9.2f}x "
+              f"{pct(waits, 0.99) / pct(floor, 0.99):>9.2f}x {target:>6.1f}x")  # fmt: skip
     rows, _, fps, _ = run_cluster(tmp, 3, frames, 1000.0)
     print("\nTable 3. Highest frame rate the synchronisation alone sustains (3 walls, frame_rate 1000)")
     print(f"{'frames':>7} {'fps':>8} {'barrier p50 us':>15}")
