@@ -237,13 +237,17 @@ def test_cave_check_accepts_both_examples_and_reports_the_overlap(capsys):
     assert "overlap front_a / front_b: 0.600 m x 2.400 m" in out
 
 
-def test_cave_render_draws_the_five_sided_cave(tmp_path, capsys):
+def test_cave_render_draws_the_five_sided_cave(tmp_path):
+    """As a command, in its own process (its own EGL context: this module's stays current)."""
+    import subprocess
+    import sys
+
     from PIL import Image
 
-    from tools.render import main as render_main
-
-    assert render_main(["--config", str(ROOT / "config" / "five_sided.yaml"), "--out", str(tmp_path),
-                        "--resolution", "80x64", "--msaa", "0"]) == 0  # fmt: skip
+    r = subprocess.run([sys.executable, "-m", "tools.cli", "render", "--config", str(ROOT / "config" / "five_sided.yaml"),
+                        "--out", str(tmp_path), "--resolution", "80x64", "--msaa", "0"],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)  # fmt: skip
+    assert r.returncode == 0, r.stderr
     names = {p.name for p in tmp_path.iterdir()}
     for wall in ("left", "front", "right", "floor", "ceiling"):
         assert {f"{wall}_left.png", f"{wall}_right.png"} <= names
