@@ -283,10 +283,12 @@ def not_defaults(tmp_path: Path) -> dict:
     walls = base()["walls"]
     for wall, stereo in zip(walls, ("frame_sequential", "side_by_side", "mono"), strict=True):
         wall.update(display="window", stereo=stereo, monitor=1, window=[10, 20, 640, 480])
+        wall.update(swap_eyes=True, crosstalk=[0.03, 0.04])
     return {
         "version": 1,
         "units": "m",
-        "viewer": {"eye_separation": 0.07, "head_to_eyes": [0.01, -0.1, -0.04], "outside_margin": 0.5},
+        "viewer": {"eye_separation": 0.07, "head_to_eyes": [0.01, -0.1, -0.04], "outside_margin": 0.5,
+                   "protect_distance": 0.25},
         "tracking": {
             "source": "fastrak", "port": "loop://", "baudrate": 9600, "format": "ascii", "log": "session.jsonl",
             "server": "tcp://10.0.0.2:5600", "udp_port": 5001,
@@ -301,7 +303,7 @@ def not_defaults(tmp_path: Path) -> dict:
             "master": "tcp://10.0.0.1:6000", "ready": "tcp://10.0.0.1:6001", "frame_rate": 90,
             "barrier_timeout_ms": 150, "max_message_bytes": 65536,
             "security": {"curve": True, "master_key": "keys/master", "wall_keys": "keys/walls"},
-            "readmit_frames": 5, "readmit_frames_max": 80,
+            "readmit_frames": 5, "readmit_frames_max": 80, "swap_group": 1, "swap_barrier": 1,
         },
         "highlight": {
             "threshold_omega": 3.0, "switch_step": 0.1, "darkening": 0.3, "neighbour_rings": 2,
