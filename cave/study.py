@@ -24,6 +24,8 @@ order, what an answer looks like on disk and what the paper's tables are made of
       - {id: emphasized, text: Do you feel the highlight emphasized?, scale: yes_no}
       - {id: metallic, text: ..., scale: 1-7, when: {darkening: [0.1]}}
     report: {darkening_from: emphasized}
+    answer_buttons: {yes: 1, no: 2, confirm: 1}   # wand buttons (bit i = button i); up, down, axis
+    answer_timeout_s: 30          # s per question answered with the wand (default: none)
 
 Relative mesh paths are read relative to the study file. Validation collects every problem;
 :class:`StudyError` holds one line per problem, each naming the file and the key.
@@ -67,6 +69,7 @@ from typing import IO, Any
 
 import yaml
 
+from cave.answering import AnswerButtons
 from cave.config import Config, Material, SceneObject
 from cave.config.model import BUILTIN_MESHES
 from cave.config.reader import Reader, show
@@ -180,6 +183,8 @@ class Study:
     questions: tuple[Question, ...]
     darkening_from: str = ""
     digest: str = ""  # sha256 of the design (conditions, questions, repetitions): results name it
+    answer_buttons: AnswerButtons = AnswerButtons()  # wand buttons that answer (cave.answering)
+    answer_timeout_s: float | None = None  # s a wand question waits for its answer; None = no limit
 
     def condition(self, cid: str) -> Condition:
         return next(c for c in self.conditions if c.id == cid)
@@ -189,7 +194,7 @@ class Study:
 
 
 _TOP_KEYS = ("kind", "version", "name", "duration_s", "repetitions", "order", "seed", "participants",
-             "objects", "conditions", "questions", "report")  # fmt: skip
+             "objects", "conditions", "questions", "report", "answer_buttons", "answer_timeout_s")  # fmt: skip
 _OBJECT_KEYS = tuple(f.name for f in dataclasses.fields(StudyObject) if f.name != "label")
 _CONDITION_KEYS = ("label", *FACTORS)
 _QUESTION_KEYS = ("id", "text", "scale", "when", "labels")
@@ -400,12 +405,40 @@ def parse_study(data: Any, path: str = "<memory>", base: Path | str = ".") -> St
     for q in questions:
         if conditions and not any(q.asked_for(c) for c in conditions):
             r.error(f"questions.{q.id}.when", "matches no condition")
+    buttons = _read_buttons(r, top.get("answer_buttons"))
+    timeout = None if top.get("answer_timeout_s") is None else r.number(top, "answer_timeout_s", "study", positive=True)
     if r.errors:
         raise StudyError([f"{path}: {e}" for e in r.errors])
     digest_src = json.dumps([repetitions, [dataclasses.astuple(c) for c in conditions],
                              [(q.id, q.scale.kind, q.scale.lo, q.scale.hi) for q in questions]])  # fmt: skip
     return Study(name, path, duration, repetitions, order, seed, participants, objects, tuple(conditions),
-                 tuple(questions), darkening_from, hashlib.sha256(digest_src.encode()).hexdigest()[:16])  # fmt: skip
+                 tuple(questions), darkening_from, hashlib.sha256(digest_src.encode()).hexdigest()[:16],
+                 buttons, timeout)  # fmt: skip
+
+
+_BUTTON_KEYS = ("yes", "no", "confirm", "up", "down", "axis")
+
+
+def _read_buttons(r: Reader, raw: Any) -> AnswerButtons:
+    """``answer_buttons``: the wand buttons (and joystick axis) that answer; defaults for the rest."""
+    m = r.mapping(raw, "answer_buttons", _BUTTON_KEYS)
+    d = AnswerButtons()
+    values: dict[str, Any] = {}
+    for key in _BUTTON_KEYS:
+        value = m.get(key, getattr(d, key))
+        if key in ("up", "down") and value is None:
+            values[key] = None
+            continue
+        top = 15 if key == "axis" else 31
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= top:
+            r.error(f"answer_buttons.{key}", f"expected a {'joystick axis' if key == 'axis' else 'button'} "
+                    f"number 0..{top}, got {show(value)}")  # fmt: skip
+            value = getattr(d, key)
+        values[key] = value
+    buttons = AnswerButtons(**values)
+    for problem in buttons.problems():
+        r.error("answer_buttons", problem)
+    return buttons
 
 
 def load_study(path: str | Path) -> Study:

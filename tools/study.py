@@ -7,9 +7,11 @@ the configuration derived for the condition (:func:`cave.study.condition_config`
 and every wall, and a tracking server that replays ``--log`` (default: the config's
 ``tracking.log``) or, with ``--live``, reads the configured tracker, and records the samples
 of the showing (``logs/track.jsonl``), for ``duration_s`` seconds. Then the questions of the
-condition are asked: typed in the terminal (``y``/``n``, or a score), or taken from a scripted
-answers file (``--answers``). Every answer goes to the results file at once (flushed and
-fsynced). Run the same command again after a crash or Ctrl-C: answered trials are skipped,
+condition are asked (``--answer-with``): typed in the terminal (``keyboard``, the default:
+``y``/``n``, or a score), taken from a scripted answers file (``script``, ``--answers FILE``),
+or given with the wand's buttons and joystick (``wand``, :mod:`tools.study_wand`: a tracking
+server publishes the wand's samples while the questions are asked). Every answer goes to the
+results file at once (flushed and fsynced). Run the same command again after a crash or Ctrl-C: answered trials are skipped,
 a trial with questions left is shown again and only those are asked.
 
 Folders: ``--out`` (default ``study_out``) holds ``<participant>/<condition>_r<rep>/`` with each
@@ -69,6 +71,7 @@ from tools.run import resolution_text, wait_for_endpoints
 from tools.supervise import Supervisor
 
 log = logging.getLogger("cave.study")
+ANSWER_WITH = ("keyboard", "script", "wand")
 #: images of a showing are written this rarely (a study needs none; the logs are kept)
 EVERY = 1_000_000
 
@@ -91,6 +94,12 @@ class ScriptedAnswers:
             raise StudyError([f"{path}: expected a mapping of condition id to {{question: answer}}"])
         self.data = {str(k): {str(q): a for q, a in v.items()} for k, v in data.items()}
 
+    def begin(self, config_path: Path, replay_log: str, logs: Path) -> None:
+        """Nothing to open for a script."""
+
+    def end(self) -> None:
+        """Nothing to close."""
+
     def ask(self, trial: Trial, question: Question) -> bool | int:
         for key in (f"{trial.condition}#{trial.repetition}", trial.condition, "*"):
             if question.id in self.data.get(key, {}):
@@ -105,6 +114,12 @@ class ScriptedAnswers:
 
 class KeyboardAnswers:
     """Answers typed in the terminal; a bad answer is asked again, end of input stops the session."""
+
+    def begin(self, config_path: Path, replay_log: str, logs: Path) -> None:
+        """Nothing to open for the keyboard."""
+
+    def end(self) -> None:
+        """Nothing to close."""
 
     def ask(self, trial: Trial, question: Question) -> bool | int:
         while True:
@@ -202,7 +217,13 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--participant", required=True, help="the participant's id (letters, digits, _ . -)")
     p.add_argument("--config", type=input_file, default=str(default_config_path()),
                    help="walls.yaml (default: the bundled CAVE)")  # fmt: skip
-    p.add_argument("--answers", type=input_file, help="scripted answers (YAML) instead of the keyboard")
+    p.add_argument("--answer-with", choices=ANSWER_WITH,
+                   help="where answers come from: keyboard (the terminal), script (--answers FILE), wand (its buttons "
+                        "and joystick; docs/study.md) (default: script with --answers, else keyboard)")  # fmt: skip
+    p.add_argument("--answers", type=input_file, help="scripted answers (YAML; --answer-with script)")
+    p.add_argument("--wand-from", metavar="ADDR",
+                   help="--answer-with wand: subscribe to this running tracking server (tcp://HOST:PORT) "
+                        "(default: a cave track of the showing's tracker, started for the questions)")  # fmt: skip
     p.add_argument("--results", type=output_file, help="the results file (JSON Lines; default: OUT/results.jsonl)")
     p.add_argument("--out", type=output_folder, default="study_out", help="folder for each showing's run config and logs")
     p.add_argument("--log", type=input_file, help="tracking log replayed in every condition (default: tracking.log)")
@@ -225,13 +246,39 @@ def run_main(argv: list[str]) -> int:
             "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-"):  # fmt: skip
         print(f"error: --participant: expected letters, digits, '_', '.', '-', got {a.participant!r}", file=sys.stderr)
         return 2
+    mode = a.answer_with or ("script" if a.answers else "keyboard")
+    clash = ("--answer-with script needs --answers FILE" if mode == "script" and not a.answers else
+             f"--answers FILE is a script; it cannot go with --answer-with {mode}" if mode != "script" and a.answers else
+             f"--wand-from goes with --answer-with wand, not {mode}" if a.wand_from and mode != "wand" else "")  # fmt: skip
+    if clash:
+        print(f"error: {clash}", file=sys.stderr)
+        return 2
+    if a.wand_from and not a.wand_from.startswith(("tcp://", "ipc://")):
+        print(f"error: --wand-from: expected a ZeroMQ address tcp://HOST:PORT, got {a.wand_from!r}", file=sys.stderr)
+        return 2
     base = load_config_or_report(a.config)
     if base is None:
         return 2
     out = Path(a.out)
     results_path = Path(a.results) if a.results else out / "results.jsonl"
-    answers = ScriptedAnswers(a.answers) if a.answers else KeyboardAnswers()
-    writer = ResultsWriter(results_path, study)
+    context = None
+    if mode == "wand":
+        from cluster.sockets import new_context
+        from tools.study_wand import AskingServer, WandAnswers
+
+        context = new_context()
+        answers: Any = WandAnswers(AskingServer(a.wand_from, a.live, context), study.answer_buttons,
+                                   study.answer_timeout_s)  # fmt: skip
+    else:
+        answers = ScriptedAnswers(a.answers) if mode == "script" else KeyboardAnswers()
+    replay_log = str(Path(a.log).resolve()) if a.log else base.tracking.log
+    try:
+        writer = ResultsWriter(results_path, study)
+    except BaseException:
+        if context is not None:
+            context.term()
+        raise
+    missed = 0
     try:
         todo = remaining(study, a.participant, writer.results)
         total = len(todo)
@@ -246,16 +293,31 @@ def run_main(argv: list[str]) -> int:
             common = {"participant": a.participant, "condition": trial.condition, "repetition": trial.repetition,
                       "factors": factors_of(study, condition), **shown}  # fmt: skip
             writer.showing(common)
-            for q in questions:
-                asked = time.time()
-                value = answers.ask(trial, q)
-                scale = [q.scale.lo, q.scale.hi] if q.scale.kind == "score" else None
-                writer.answer({**common, "question": q.id, "answer": value, "scale": scale,
-                               "asked": round(asked, 3), "answered": round(time.time(), 3)})  # fmt: skip
+            if not questions:
+                continue
+            answers.begin(folder / "run_config.yaml", replay_log, folder / "logs")
+            try:
+                for q in questions:
+                    asked = time.time()
+                    value = answers.ask(trial, q)
+                    if value is None:  # the wand's answer_timeout_s ran out: nothing recorded
+                        missed += 1
+                        continue
+                    scale = [q.scale.lo, q.scale.hi] if q.scale.kind == "score" else None
+                    writer.answer({**common, "question": q.id, "answer": value, "scale": scale,
+                                   "asked": round(asked, 3), "answered": round(time.time(), 3)})  # fmt: skip
+            finally:
+                answers.end()
+        if missed:
+            print(f"cave study: participant {a.participant}: {missed} question(s) not answered in "
+                  f"{study.answer_timeout_s:g} s; run the same command to show those conditions again")  # fmt: skip
+            return 1
         print(f"cave study: participant {a.participant} done ({len(writer.results.answers)} answers in {results_path})")
         return 0
     finally:
         writer.close()
+        if context is not None:
+            context.term()
 
 
 def report_main(argv: list[str]) -> int:
