@@ -377,6 +377,9 @@ def main(argv: list[str] | None = None) -> int:
         for line in exc.errors:
             print(f"error: {line}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C while a question waits (the showing handles its own)
+        print("\nerror: interrupted: the session stops here; run the same command to go on", file=sys.stderr)
+        return 2
     except CaveError as exc:
         print(f"error: cave study {sub}: {exc}", file=sys.stderr)
         return 2

@@ -100,6 +100,7 @@ CASES = [
     ("study run MISSING --participant P1", "MISSING"),
     ("study run FILE --participant P1", "FILE"),
     ("study run FILE --participant P1 --answers MISSING", "--answers"),
+    ("study run FILE --participant P1 --answer-with nosuch", "--answer-with"),
     ("study report MISSING", "MISSING"),
     ("study report FILE", "FILE"),
     ("study report FILE --out FILE", "--out"),
