@@ -39,8 +39,9 @@ Conventions
   Made from the overlap geometry (:func:`blend_weights`): each output's weight at a point is its
   distance to the nearest edge of its region that is not on the wall's border, divided by the
   sum of those distances of every output covering the point, raised to ``exponent`` and
-  renormalised (1 = a linear ramp in light). Read from a grey PNG (8 or 16 bit), the values
-  are weights in light.
+  renormalised (1 = a linear ramp in light). Read from a grey PNG (8 or 16 bit; by
+  :func:`wall_node.gl.present.read_blend_image`, the core reads no images), the values are
+  weights in light.
 """
 
 from __future__ import annotations
@@ -422,23 +423,6 @@ def blend_weights(regions: Sequence[Sequence[float]], index: int, size: tuple[in
     return out
 
 
-def blend_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
-    """A grey PNG blend mask as weights in light (h, w) float64, rows bottom to top, resized."""
-    from PIL import Image  # Pillow: a dependency of the renderer's PNG output already
-
-    try:
-        with Image.open(path) as img:
-            img.load()
-            grey = img if img.mode in ("I;16", "I", "F", "L") else img.convert("L")
-            if grey.size != tuple(size):
-                grey = grey.convert("F").resize(tuple(size), Image.BILINEAR)
-            a = np.asarray(grey, dtype=np.float64)
-            top = 65535.0 if img.mode in ("I;16", "I") else (1.0 if img.mode == "F" else 255.0)
-    except (OSError, ValueError) as exc:
-        raise WarpError(f"{path}: cannot read the blend mask: {exc}") from None
-    return np.clip(a / top, 0.0, 1.0)[::-1].copy()
-
-
 def present_colour(c, weight=1.0, gain=(1.0, 1.0, 1.0), gamma: float = REFERENCE_GAMMA,
                    black: float = 0.0) -> np.ndarray:  # fmt: skip
     """The value an output sends for rendered value(s) ``c`` (..., 3) at blend ``weight``."""
@@ -497,14 +481,20 @@ class OutputPlan:
         """No keystone, mesh or mirror: each output pixel is the image pixel under it."""
         return self.to_image is None and self.mesh is None
 
-    def weights(self, image_size: tuple[int, int]) -> np.ndarray | None:
-        """Blend weights over an eye image of ``image_size`` (rows bottom up), or None: all 1."""
+    def weights(self, image_size: tuple[int, int], read_image=None) -> np.ndarray | None:
+        """Blend weights over an eye image of ``image_size`` (rows bottom up), or None: all 1.
+
+        A mask image is read by ``read_image(path, size)`` (the core reads no images:
+        :func:`wall_node.gl.present.read_blend_image`).
+        """
         if self.blend == "none":
             return None
         if self.blend == "auto":
             w = blend_weights(self.regions, self.index, image_size, self.wall_size_m, self.exponent)
+        elif read_image is None:
+            raise WarpError(f"output {self.name}: a blend mask image needs an image reader")
         else:
-            w = blend_image(self.blend, image_size)
+            w = np.asarray(read_image(self.blend, image_size), dtype=np.float64)
         return None if bool((w >= 1.0).all()) else w
 
     def plain_colour(self, weights: np.ndarray | None) -> bool:

@@ -287,3 +287,22 @@ def test_a_line_across_the_front_floor_seam_of_the_five_sided_cave_is_continuous
         crossing[wall] = slope * row_of_edge + offset  # the column where the line meets the edge
         r.close()
     assert abs(crossing["front"] - crossing["floor"]) <= 1.0, crossing  # both walls are 160 px over 3 m
+
+
+def test_a_blend_mask_image_weighs_the_light(ctx, tmp_path):
+    from PIL import Image
+
+    meshes, models = ball()
+    w, h = 160, 128
+    ramp = np.tile(np.linspace(0.0, 1.0, w), (h, 1))  # weights in light, rows top down
+    Image.fromarray((ramp * 65535).round().astype(np.uint16)).save(tmp_path / "mask.png")
+    plain = render(ctx, config(), meshes, models)
+    masked = render(ctx, config([{"name": "p", "blend": "mask.png"}], tmp=tmp_path), meshes, models)
+    c = plain.image("left").astype(float) / 255
+    weights = np.round(ramp * 65535) / 65535
+    expected = warp.from_light(weights[..., None] * warp.to_light(c))
+    got = masked.output.image("p", "left").astype(float) / 255
+    assert np.abs(got - expected).max() <= 1 / 255 + 1e-6
+    assert np.abs(got - c).max() > 0.1
+    plain.close()
+    masked.close()

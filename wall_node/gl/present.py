@@ -19,10 +19,12 @@ Pixels are (x, y) window pixels with the origin at the lower left (GL's conventi
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import moderngl
 import numpy as np
 
-from cave.warp import NO_OVERLAP, REFERENCE_GAMMA, OutputPlan
+from cave.warp import NO_OVERLAP, REFERENCE_GAMMA, OutputPlan, WarpError
 
 PRESENT_VERTEX = """
 #version 330
@@ -85,6 +87,23 @@ void main() {{
 """
 
 
+def read_blend_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
+    """A grey PNG blend mask as weights in light (h, w) float64, rows bottom to top, resized."""
+    from PIL import Image  # Pillow: a dependency of the renderer's PNG output already
+
+    try:
+        with Image.open(path) as img:
+            img.load()
+            grey = img if img.mode in ("I;16", "I", "F", "L") else img.convert("L")
+            if grey.size != tuple(size):
+                grey = grey.convert("F").resize(tuple(size), Image.BILINEAR)
+            a = np.asarray(grey, dtype=np.float64)
+            top = 65535.0 if img.mode in ("I;16", "I") else (1.0 if img.mode == "F" else 255.0)
+    except (OSError, ValueError) as exc:
+        raise WarpError(f"{path}: cannot read the blend mask: {exc}") from None
+    return np.clip(a / top, 0.0, 1.0)[::-1].copy()
+
+
 class OutputPass:
     """The final pass of one output, for eye images of one size; draws into the framebuffer in use."""
 
@@ -94,7 +113,7 @@ class OutputPass:
         self._triangle = ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], dtype="f4").tobytes())
         self._vao = ctx.vertex_array(self.program, [(self._triangle, "2f", "in_pos")])
         self._linear = ctx.sampler(filter=(moderngl.LINEAR, moderngl.LINEAR), repeat_x=False, repeat_y=False)
-        weights = plan.weights(self.image_size)
+        weights = plan.weights(self.image_size, read_blend_image)
         self.colour = not plan.plain_colour(weights)
         self._mask = self._mesh = None
         if weights is not None:
