@@ -284,6 +284,11 @@ def not_defaults(tmp_path: Path) -> dict:
     for wall, stereo in zip(walls, ("frame_sequential", "side_by_side", "mono"), strict=True):
         wall.update(display="window", stereo=stereo, monitor=1, window=[10, 20, 640, 480])
         wall.update(swap_eyes=True, crosstalk=[0.03, 0.04])
+        wall["outputs"] = [{"name": f"p{k}", "region": region, "resolution": [320, 240], "host": "r9", "monitor": 2,
+                            "window": [0, 0, 320, 240], "warp": [[0.01, 0], [1, 0.02], [0.98, 1], [0, 0.97]],
+                            "mirror": "x", "blend": "none", "blend_exponent": 2.0, "black_level": 0.01,
+                            "gain": [0.9, 0.8, 0.7], "gamma": 2.4}
+                           for k, region in enumerate(([0, 0, 0.6, 1], [0.4, 0, 1, 1]))]  # fmt: skip
     return {
         "version": 1,
         "units": "m",
