@@ -208,10 +208,6 @@ def test_curve_only_the_master_key_can_drive_a_wall(procs, tmp_path):
     assert [r["frame"] for r in presented(tmp_path, "front")] == list(range(20))
 
 
-def _fps(rows) -> float:
-    return (len(rows) - 1) / (rows[-1]["publish_t"] - rows[0]["publish_t"])
-
-
 def _session(procs, tmp_path, tag: str, fault=None) -> tuple[list[dict], Proc]:
     """Three null walls and a master for 420 frames; ``fault(wall_proc)`` runs while it lasts."""
     import threading
@@ -249,14 +245,16 @@ def test_a_flapping_wall_cannot_throttle_the_cave(procs, tmp_path):
             done.wait(0.25)  # ... stalls 0.25 s
             os.kill(proc.p.pid, signal.SIGCONT)
 
-    calm, _ = _session(procs, tmp_path, "calm")
     rough, master = _session(procs, tmp_path, "rough", stall)
-    assert len(calm) == len(rough) == 420
+    assert len(rough) == 420
     drops = sum(1 for r in rough if "left" in r["late"])
     # with back-off the stalling wall is left out after a few drops; without it, every stall
     # (about 10 in the session) would cost the whole CAVE a 200 ms barrier timeout
     assert 1 <= drops <= 4, drops
-    assert _fps(rough) >= 0.9 * _fps(calm), (_fps(rough), _fps(calm))
+    # the CAVE waited out the barrier timeout only at those drops: while the wall is on probation
+    # its stalls cost the others nothing (judged per frame, not by a frame rate the load can move)
+    timed_out = [r["frame"] for r in rough if r["barrier_wait_ms"] >= 0.75 * 200.0]
+    assert len(timed_out) <= drops, (timed_out, drops)
     assert any(r["probation"] == ["left"] for r in rough)
     summary = json.loads((tmp_path / "summaryrough.json").read_text())
     assert summary["drops"] == {"left": drops}
