@@ -24,14 +24,14 @@ LIGHT = [{"position": [0.3, 2.6, 0.6]}]
 EYES = ((-0.032, 1.55, 0.3), (0.032, 1.55, 0.3))
 
 
-def config(outputs=None, resolution=(160, 128), objects=None, lights=LIGHT, stereo="quad_buffer", tmp=None):
+def config(outputs=None, resolution=(160, 128), objects=None, lights=LIGHT, stereo="quad_buffer", tmp=None, msaa=0):
     data = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())
     wall = next(w for w in data["walls"] if w["name"] == "front")
     wall.update(resolution=list(resolution), stereo=stereo)
     if outputs is not None:
         wall["outputs"] = outputs
     data["walls"] = [wall]
-    data["render"]["msaa"] = 0
+    data["render"]["msaa"] = msaa
     data["scene"]["objects"] = objects or [{"name": "ball", "mesh": "builtin:sphere", "material": METAL}]
     data["scene"]["lights"] = lights
     return parse_config(data, base=tmp or ROOT / "config")
@@ -63,6 +63,7 @@ def test_one_output_with_an_identity_warp_is_the_unwarped_image_bit_for_bit(ctx)
         img = plain.image(eye)
         assert (img > 0).any() and img.std() > 10  # a real picture, not a blank one
         assert np.array_equal(warped.output.image("p", eye), img)
+        assert warped.output._passes[f"p/{eye}"].steps == ["blit"]  # no shader: glBlitFramebuffer
     plain.close()
     warped.close()
 
@@ -73,7 +74,7 @@ def test_the_homography_path_with_the_identity_is_the_image_bit_for_bit(ctx):
 
     meshes, models = ball()
     cfg = config([{"name": "p"}])
-    out = ProjectorOutputs(cfg.wall("front"))
+    out = ProjectorOutputs(cfg.wall("front"), fold=False)  # the resampling pass, not the folded projection
     out.plans = (warp.OutputPlan(**{**out.plans[0].__dict__, "to_image": np.eye(3)}),)
     r = render(ctx, cfg, meshes, models, output=out)
     plain = render(ctx, config(), meshes, models)
@@ -106,15 +107,22 @@ def blobs(img, threshold=20):
     return np.array([(x + 0.5, y + 0.5) for y, x in centres])
 
 
-def test_a_keystone_moves_a_rendered_grid_where_the_homography_puts_it(ctx):
+@pytest.mark.parametrize("fold", [True, False])
+def test_a_keystone_moves_a_rendered_grid_where_the_homography_puts_it(ctx, fold):
+    """Resampled by the pass, or folded into the projection (then each dot is rasterised afresh:
+    MSAA 4 measures the blobs' centroids to a fraction of a pixel, as the pass's bilinear
+    resampling of one image keeps its quantisation)."""
+    from wall_node.gl.outputs import ProjectorOutputs
+
     pytest.importorskip("scipy")
     mesh, _ = dots_scene()
     objects = [{"name": "dots", "mesh": "builtin:cube", "material": EMISSIVE}]
     corners = [[0.06, 0.03], [0.97, 0.0], [0.9, 0.98], [0.02, 0.92]]
     size = (320, 256)
-    plain = render(ctx, config(resolution=size, objects=objects), [mesh], [np.eye(4)])
-    warped = render(ctx, config([{"name": "k", "warp": corners}], resolution=size, objects=objects),
-                    [mesh], [np.eye(4)])  # fmt: skip
+    plain = render(ctx, config(resolution=size, objects=objects, msaa=4), [mesh], [np.eye(4)])
+    cfg = config([{"name": "k", "warp": corners}], resolution=size, objects=objects, msaa=4)
+    warped = render(ctx, cfg, [mesh], [np.eye(4)], output=ProjectorOutputs(cfg.wall("front"), fold=fold))
+    assert warped.output._passes["k/left"].folded is fold
     h = warp.keystone(corners)
     src = blobs(plain.image("left"))
     dst = blobs(warped.output.image("k", "left"))
@@ -189,17 +197,25 @@ def test_two_blended_outputs_sum_in_light_to_the_single_output_render(ctx):
         assert np.abs(ra - whole[:, :144]).max() <= 1 / 255 + 1e-9  # outside the overlap: the wall's pixels
         # the blend really ramps: in the overlap neither output shows the full picture
         assert (a[:, 96:144] < whole[:, 96:144] - 2 / 255).any()
+        # drawn as a blit and a masked pass over the overlap only (48 columns, a pixel of margin)
+        pa, pb = two.output._passes[f"a/{eye}"], two.output._passes[f"b/{eye}"]
+        assert pa.steps == pb.steps == ["blit", "mask rects"]
+        assert pa.rects == [(95, 0, 49, 128)] and pb.rects == [(0, 0, 49, 128)]
     two.close()
     one.close()
 
 
-def test_gain_gamma_and_black_level_follow_the_formula(ctx):
+@pytest.mark.parametrize("gain,gamma,black", [([0.8, 1.0, 0.6], 2.4, 0.02), ([0.8, 1.0, 0.6], 2.4, 0.0),
+                                              ([0.7, 1.3, 0.6], 2.2, 0.0), ([1.0, 1.0, 1.0], 1.8, 0.0)])
+def test_gain_gamma_and_black_level_follow_the_formula(ctx, gain, gamma, black):
+    """The full formula (black level), and its separable form (black 0: with pow, and without at 2.2)."""
     meshes, models = ball()
-    out = [{"name": "p", "gain": [0.8, 1.0, 0.6], "gamma": 2.4, "black_level": 0.02}]
+    out = [{"name": "p", "gain": gain, "gamma": gamma, "black_level": black}]
     plain = render(ctx, config(), meshes, models)
     graded = render(ctx, config(out), meshes, models)
+    assert graded.output._passes["p/left"].colour_kind == (2 if black else 1)
     c = plain.image("left").astype(float) / 255
-    expected = warp.present_colour(c, 1.0, (0.8, 1.0, 0.6), 2.4, 0.02)
+    expected = warp.present_colour(c, 1.0, gain, gamma, black)
     got = graded.output.image("p", "left").astype(float) / 255
     assert np.abs(got - expected).max() <= 1 / 255 + 1e-6
     assert np.abs(got - c).max() > 0.05  # it changed something
@@ -306,3 +322,66 @@ def test_a_blend_mask_image_weighs_the_light(ctx, tmp_path):
     assert np.abs(got - c).max() > 0.1
     plain.close()
     masked.close()
+
+
+def test_blend_with_gain_and_gamma_follows_the_formula_with_the_weights(ctx):
+    """Two outputs with blend, gain and gamma (black 0: the separable form, w^(1/gamma) stored)."""
+    meshes, models = ball()
+    size = (240, 128)
+    regions = [[0.0, 0.0, 0.6, 1.0], [0.4, 0.0, 1.0, 1.0]]
+    gain, gamma = [0.9, 1.0, 0.7], 2.5
+    two = render(ctx, config([{"name": "a", "region": regions[0], "gain": gain, "gamma": gamma},
+                              {"name": "b", "region": regions[1]}], resolution=size), meshes, models)  # fmt: skip
+    assert two.output._passes["a/left"].steps == ["pass"]
+    c = two.image("a/left").astype(float) / 255  # the region's own render
+    w = warp.blend_weights(regions, 0, (144, 128), (3.0, 2.4))[::-1]  # rows top down
+    expected = warp.present_colour(c, w, gain, gamma, 0.0)
+    got = two.output.image("a", "left").astype(float) / 255
+    assert np.abs(got - expected).max() <= 1 / 255 + 1e-6
+    assert np.abs(got[:, 100:] - c[:, 100:]).max() > 0.1  # the ramp is there
+    two.close()
+
+
+def test_a_folded_keystone_draws_like_the_resampling_pass_and_is_black_outside_its_quad(ctx):
+    """With blend and colour too: the warped mask of the fold against the pass's mask lookup."""
+    from wall_node.gl.outputs import ProjectorOutputs
+
+    meshes, models = ball()
+    corners = [[0.06, 0.03], [0.97, 0.0], [0.9, 0.98], [0.02, 0.92]]
+    outputs = [{"name": "k", "region": [0.0, 0.0, 0.6, 1.0], "warp": corners, "gain": [0.9, 0.95, 1.0]},
+               {"name": "m", "region": [0.4, 0.0, 1.0, 1.0]}]  # fmt: skip
+    cfg = config(outputs, resolution=(400, 256), msaa=4)
+    images = {}
+    for fold in (True, False):
+        r = render(ctx, cfg, meshes, models, output=ProjectorOutputs(cfg.wall("front"), fold=fold))
+        assert r.output._passes["k/left"].folded is fold
+        images[fold] = r.output.image("k", "left").astype(int)
+        r.close()
+    a, b = images[True], images[False]
+    assert a.std() > 10
+    # one renders in output pixels, the other resamples a render: close, not equal
+    assert np.abs(a - b).mean() < 1.0 and np.percentile(np.abs(a - b), 99) <= 12, np.abs(a - b).mean()
+    h, w = a.shape[:2]
+    u, v = np.meshgrid((np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h)
+    st = warp.apply_homography(np.linalg.inv(warp.keystone(corners)), np.stack([u, v], -1))[::-1]  # rows top down
+    outside = ((st < -0.01) | (st > 1.01)).any(axis=-1)
+    assert outside.sum() > 500 and a[outside].max() == 0  # black outside the quad
+
+
+def test_a_folded_keystone_keeps_the_depth_order(ctx):
+    """A ball in front of a wall-sized quad: folded, the ball still hides the quad behind it."""
+    from wall_node.gl.outputs import ProjectorOutputs
+
+    back = gs.quads([((-1.5, 0.0, -1.4), (3.0, 0, 0), (0, 2.4, 0))])
+    objects = [{"name": "ball", "mesh": "builtin:sphere", "material": METAL},
+               {"name": "back", "mesh": "builtin:cube", "material": EMISSIVE}]  # fmt: skip
+    corners = [[0.1, 0.05], [0.95, 0.0], [0.85, 1.0], [0.0, 0.9]]
+    cfg = config([{"name": "k", "warp": corners}], objects=objects, resolution=(320, 256), msaa=4)
+    imgs = {}
+    for fold in (True, False):
+        r = render(ctx, cfg, [sphere(4), back], [gs.translate(0.0, 1.3, -0.7, 0.5), np.eye(4)],
+                   output=ProjectorOutputs(cfg.wall("front"), fold=fold))  # fmt: skip
+        imgs[fold] = r.output.image("k", "left").astype(int)
+        r.close()
+    diff = np.abs(imgs[True] - imgs[False])
+    assert imgs[True].std() > 10 and diff.mean() < 1.5 and np.percentile(diff, 99) <= 16, diff.mean()

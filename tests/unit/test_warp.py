@@ -186,3 +186,52 @@ def test_bad_outputs_give_one_error_line_naming_the_key(outputs, message):
         _config(outputs)
     assert len(err.value.errors) == 1, err.value.errors
     assert message in err.value.errors[0] and "walls[1].outputs" in err.value.errors[0]
+
+
+def test_the_folded_projection_moves_ndc_by_the_keystone_and_keeps_the_depth_range():
+    present = pytest.importorskip("wall_node.gl.present")  # maths only: no GL context is made
+    corners = [[0.06, 0.03], [0.97, 0.0], [0.9, 0.98], [0.02, 0.92]]
+    h = warp.keystone(corners)
+    f = present.fold_matrix(h)
+    p, _ = off_axis_basis(FRONT, np.array([0.2, 1.6, 0.3]), 0.05, 100.0)
+    rng = np.random.default_rng(5)
+    ndc = rng.uniform(-1, 1, (200, 2))
+    z = rng.uniform(-1, 1, 200)
+    w = rng.uniform(0.1, 50.0, 200)
+    clip = np.c_[ndc * w[:, None], z * w, w]  # points inside the pre-warp clip volume
+    moved = clip @ f.T
+    got = moved[:, :2] / moved[:, 3:]
+    frac = warp.apply_homography(h, (ndc + 1) / 2)
+    assert np.allclose(got, 2 * frac - 1, atol=1e-9)  # NDC x, y moved where the keystone puts them
+    depth = moved[:, 2] / moved[:, 3]
+    assert (np.abs(depth) <= np.abs(z) + 1e-12).all()  # nothing in the old depth range is clipped
+    # per pre-warp position (one output pixel) the depth is the old depth times one positive factor
+    k = depth / z
+    pos = np.c_[ndc, np.ones(200)] @ (present._TO_NDC @ h @ np.linalg.inv(present._TO_NDC))[2]
+    assert np.allclose(k * pos, k[0] * pos[0], rtol=1e-9) and (k > 0).all()
+    assert np.linalg.det(f @ p) != 0
+    assert present.foldable_keystone(_plan(to_image=warp.output_to_image(h))) is not None
+    assert present.foldable_keystone(_plan(to_image=warp.output_to_image(h, mirror_x=True), mirror=(True, False))) is None
+
+
+def _plan(**kw):
+    base = dict(name="a", index=0, region=(0.0, 0.0, 0.6, 1.0), size=(60, 40), window=None, to_image=None,
+                mesh=None, mirror=(False, False), blend="auto", regions=((0.0, 0.0, 0.6, 1.0), (0.4, 0.0, 1.0, 1.0)),
+                wall_size_m=(3.0, 2.4))  # fmt: skip
+    return warp.OutputPlan(**{**base, **kw})
+
+
+def test_the_masked_pass_covers_every_weight_below_one_and_little_else():
+    present = pytest.importorskip("wall_node.gl.present")
+    plan = _plan()
+    w = plan.weights((60, 40))
+    rects = present.below_one_rects(w, plan)
+    covered = np.zeros(w.shape, bool)
+    for x, y, rw, rh in rects:
+        covered[y : y + rh, x : x + rw] = True
+    assert (covered | (w >= 1.0)).all()  # every weight below 1 is drawn
+    assert covered.sum() <= (w < 1.0).sum() + 2 * 40  # a column of margin each side at most
+    odd = np.ones((40, 60))
+    odd[10:12, 5:9] = 0.5  # a mask image: its bounding box
+    assert present.below_one_rects(odd, plan) == [(5, 10, 4, 2)]
+    assert present.below_one_rects(np.ones((40, 60)), plan) == []

@@ -31,7 +31,7 @@ import numpy as np
 from cave.errors import CaveError
 from cave.warp import OutputPlan, crop_matrix, plan_outputs
 from wall_node.gl.context import park
-from wall_node.gl.present import OutputPass
+from wall_node.gl.present import OutputPass, fold_matrix, foldable_keystone
 from wall_node.gl.targets import OffscreenTarget
 
 
@@ -65,6 +65,7 @@ class View:
     size: tuple[int, int]
     crop: np.ndarray | None = None  # 4x4 clip-space crop (cave.warp.crop_matrix); None = the whole wall
     output: str = ""  # the projector output it is for ("" = the wall's one output)
+    folded: bool = False  # the crop holds the output's keystone (wall_node.gl.present.fold_matrix)
 
     def apply(self, ev: Any) -> Any:
         """The eye view with this view's projection (the off-axis frustum of its region)."""
@@ -85,14 +86,22 @@ def view_key(output: str, eye: str) -> str:
     return f"{output}/{eye}"
 
 
-def output_views(plans: tuple[OutputPlan, ...], sizes: Mapping[tuple[str, str], tuple[int, int]]) -> dict[str, View]:
-    """One view per output and eye (``sizes[(output, eye)]``), each cropped to its output's region."""
+def output_views(plans: tuple[OutputPlan, ...], sizes: Mapping[tuple[str, str], tuple[int, int]],
+                 fold: bool = True) -> dict[str, View]:  # fmt: skip
+    """One view per output and eye (``sizes[(output, eye)]``), each cropped to its output's region.
+
+    ``fold``: a keystone that can be folded (:func:`wall_node.gl.present.foldable_keystone`) goes
+    into the view's projection, so the eye is rendered in output pixels and needs no resampling.
+    """
     out = {}
     for plan in plans:
         crop = None if plan.region == (0.0, 0.0, 1.0, 1.0) else crop_matrix(plan.region)
+        h = foldable_keystone(plan) if fold else None
+        if h is not None:
+            crop = fold_matrix(h) @ (np.eye(4) if crop is None else crop)
         for (name, eye), size in sizes.items():
             if name == plan.name:
-                out[view_key(name, eye)] = View(eye, tuple(size), crop, name)
+                out[view_key(name, eye)] = View(eye, tuple(size), crop, name, h is not None)
     return out
 
 
@@ -155,14 +164,15 @@ class ProjectorOutputs:
     """A wall's projector outputs, headless: per output, its region rendered and presented.
 
     ``scale`` multiplies every output's size (``cave wall --resolution``); ``folder`` (optional)
-    receives every ``every``-th presented frame as ``frame<N>_<output>_<eye>.png``.
+    receives every ``every``-th presented frame as ``frame<N>_<output>_<eye>.png``; ``fold``:
+    keystones go into the projection where they can (:func:`output_views`), else a warp pass.
     """
 
     ctx: moderngl.Context | None = None
 
     def __init__(self, wall: Any, scale: tuple[float, float] = (1.0, 1.0), folder: str | Path | None = None,
-                 every: int = 1):  # fmt: skip
-        self.wall, self.plans = wall, plan_outputs(wall, scale)
+                 every: int = 1, fold: bool = True):  # fmt: skip
+        self.wall, self.plans, self.fold = wall, plan_outputs(wall, scale), fold
         self.folder, self.every = (Path(folder) if folder else None), max(1, every)
         self.size = self.plans[0].size  # for describe_output: the first output's size
         self._passes: dict[str, OutputPass] = {}
@@ -171,7 +181,7 @@ class ProjectorOutputs:
 
     # ------------------------------------------------------------------ the output seam
     def views(self, eyes: tuple[str, ...]) -> dict[str, View]:
-        return output_views(self.plans, {(p.name, eye): p.size for p in self.plans for eye in eyes})
+        return output_views(self.plans, {(p.name, eye): p.size for p in self.plans for eye in eyes}, self.fold)
 
     def target_sizes(self, eyes: tuple[str, ...]) -> dict[str, tuple[int, int]]:
         return {key: v.size for key, v in self.views(eyes).items()}
@@ -186,12 +196,13 @@ class ProjectorOutputs:
             plan = plans[name]
             ctx = target.ctx
             if key not in self._passes:
-                self._passes[key] = OutputPass(ctx, plan, target.size)
+                folded = self.views((eye,))[key].folded
+                self._passes[key] = OutputPass(ctx, plan, target.size, folded)
                 tex = ctx.texture(plan.size, 4)
                 self._fbos[key] = ctx.framebuffer(color_attachments=[tex])
             fbo = self._fbos[key]
             fbo.use()
-            self._passes[key].draw(target.texture, (0, 0, *plan.size))
+            self._passes[key].draw(target.texture, (0, 0, *plan.size), target.resolved)
             self.shown[key] = (name, eye)
 
     def image(self, output: str, eye: str, components: int = 3) -> np.ndarray:

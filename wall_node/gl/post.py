@@ -26,6 +26,7 @@ import numpy as np
 from cave import protector
 from cave.config import Config, StereoMode, Wall
 from cave.patterns import MAJOR_PX
+from cave.warp import homography
 from wall_node.compute import WallFrame
 from wall_node.gl.crosstalk import VERTEX, CrosstalkPass
 from wall_node.gl.targets import OffscreenTarget
@@ -42,10 +43,11 @@ uniform vec2 size;     // image size, pixels
 uniform float spacing; // m
 uniform float half_width; // pixels
 uniform vec3 line_colour;
+uniform mat3 to_screen;   // image (u, v, 1) -> (a, b, 1) with the screen point origin + a du + b dv
 out vec4 colour;
 void main() {
-    vec2 uv = gl_FragCoord.xy / size;
-    vec3 p = origin + uv.x * du + uv.y * dv;
+    vec3 ab = to_screen * vec3(gl_FragCoord.xy / size, 1.0);
+    vec3 p = origin + (ab.x / ab.z) * du + (ab.y / ab.z) * dv;
     vec3 fw = abs(du) / size.x + abs(dv) / size.y;  // m per pixel along each CAVE axis
     bool line = false;
     for (int k = 0; k < 3; ++k) {
@@ -59,8 +61,15 @@ void main() {
 """
 
 
-def image_on_screen(wall: Wall, projection: np.ndarray, view: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(origin, du, dv)``: where the frustum's image lies on the wall's plane (CAVE frame, m)."""
+def image_on_screen(wall: Wall, projection: np.ndarray, view: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """``(origin, du, dv, to_screen)``: where the frustum's image lies on the wall's plane (CAVE frame, m).
+
+    An image point ``(u, v)`` (fractions) is on the screen at ``origin + a du + b dv`` with
+    ``(a, b)`` the homography ``to_screen`` of ``(u, v)``: the identity for a glFrustum, a
+    keystone for a projection with an output's keystone folded in (central projection of a
+    plane is projective, so four corners fix it).
+    """
     basis = wall.basis
     inv = np.linalg.inv(np.asarray(projection, np.float64) @ np.asarray(view, np.float64))
     eye = np.linalg.inv(np.asarray(view, np.float64))[:3, 3]
@@ -72,7 +81,10 @@ def image_on_screen(wall: Wall, projection: np.ndarray, view: np.ndarray) -> tup
         return eye + t * d
 
     o = hit(-1.0, -1.0)
-    return o, hit(1.0, -1.0) - o, hit(-1.0, 1.0) - o
+    du, dv = hit(1.0, -1.0) - o, hit(-1.0, 1.0) - o
+    a, b = np.linalg.lstsq(np.c_[du, dv], hit(1.0, 1.0) - o, rcond=None)[0]
+    corners = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    return o, du, dv, homography(corners, [[0.0, 0.0], [1.0, 0.0], [a, b], [0.0, 1.0]])
 
 
 class EyePost:
@@ -104,9 +116,9 @@ class EyePost:
 
         def partner(key: str) -> str | None:
             want = {"left": "right", "right": "left"}.get(eye_of(key))
-            region = getattr(views[key], "crop", None) if views is not None else None
+            region = getattr(views[key], "output", None) if views is not None else None  # the same output
             for k in targets:
-                if eye_of(k) == want and (views is None or getattr(views[k], "crop", None) == region):
+                if eye_of(k) == want and (views is None or getattr(views[k], "output", None) == region):
                     return k
             return None
 
@@ -138,8 +150,9 @@ class EyePost:
                 continue
             if views is not None and hasattr(views[key], "apply"):
                 ev = views[key].apply(ev)  # this output's frustum of the eye
-            origin, du, dv = image_on_screen(self.wall, ev.projection, ev.view)
+            origin, du, dv, to_screen = image_on_screen(self.wall, ev.projection, ev.view)
             prog["origin"].value, prog["du"].value, prog["dv"].value = (tuple(map(float, x)) for x in (origin, du, dv))
+            prog["to_screen"].write(np.ascontiguousarray(to_screen.T, dtype="f4").tobytes())  # column-major
             prog["size"].value = tuple(float(s) for s in target.size)
             target.resolved.use()
             self.ctx.viewport = (0, 0, *target.size)

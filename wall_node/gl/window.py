@@ -123,7 +123,8 @@ class WindowOutput:
                 target = targets[key]
                 final = self._passes.get(key)
                 if final is None:
-                    final = self._passes[key] = OutputPass(ctx, plan, target.size)
+                    folded = bool(self.wall.outputs) and self.views((p.eye,))[key].folded
+                    final = self._passes[key] = OutputPass(ctx, plan, target.size, folded)
                     ctx.screen.use()
                 vx, vy, vw, vh = p.viewport
                 if p.draw_buffer != stereo.BACK:
@@ -131,7 +132,7 @@ class WindowOutput:
                     # the default framebuffer's draw buffers behind our back
                     self._raw_gl().glDrawBuffer(DRAW_BUFFERS[p.draw_buffer])
                     selected = True
-                final.draw(target.texture, (x0 + vx, y0 + vy, vw, vh))
+                final.draw(target.texture, (x0 + vx, y0 + vy, vw, vh), target.resolved)
             shown.append("+".join(p.eye for p in passes))
         if selected:
             self._raw_gl().glDrawBuffer(GL_BACK)
