@@ -89,9 +89,10 @@ def object_darkening(darkening: float | DarkeningTable | None, diffuse_rgb) -> f
 class PreparedMesh:
     """Per-mesh data the classification reuses: normals, sample points, face adjacency.
 
-    Held: the vertex normals, the vertex -> faces index (int32 where the face count fits) and
-    what :meth:`warm` builds; face normals, centroids and centroid normals are computed when
-    asked for (the sample sets hold the copies the classification reads).
+    Held: the vertex normals, the vertex -> faces index and the face adjacency (CSR, both int32
+    where the counts fit) and what :meth:`warm` builds; face normals, centroids and centroid
+    normals are computed when asked for (the sample sets hold the float32 copies the
+    classification reads, see :class:`cave.saturation.SamplePoints`).
     """
 
     def __init__(self, mesh: Mesh):
@@ -107,11 +108,11 @@ class PreparedMesh:
         # vertex -> faces (CSR), to turn saturated vertices into faces without a full gather
         flat = f.ravel()
         by_vertex = np.argsort(flat, kind="stable")
-        index = np.int32 if len(f) < 2**31 else np.int64
         self._vertex_faces = (
-            np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=len(v)))]),
-            (by_vertex // 3).astype(index),
+            _narrow(np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=len(v)))])),
+            _narrow(by_vertex // 3),
         )
+        del by_vertex
         self._sets: dict[str, SamplePoints] = {}
         self._csr: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -211,16 +212,25 @@ def edge_adjacency(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     return np.stack([flat // len(f), flat % len(f)], axis=1)
 
 
+def _narrow(index: np.ndarray) -> np.ndarray:
+    """An index array as int32 where its values fit (half the memory), else int64."""
+    fits = len(index) == 0 or (int(index.min()) >= -(2**31) and int(index.max()) < 2**31)
+    return index.astype(np.int32 if fits else np.int64, copy=False)
+
+
 def _csr(pairs: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(indptr, indices) of the symmetric adjacency of ``pairs``, int32 where the counts fit."""
     both = np.vstack([pairs, pairs[:, ::-1]])
+    del pairs
     both = both[np.argsort(both[:, 0], kind="stable")]
     indptr = np.concatenate([[0], np.cumsum(np.bincount(both[:, 0], minlength=count))])
-    return indptr, np.ascontiguousarray(both[:, 1])
+    return _narrow(indptr), _narrow(np.ascontiguousarray(both[:, 1]))
 
 
 def _gather_ranges(indptr: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """Concatenated ``range(indptr[i], indptr[i + 1])`` for every i in ids (vectorised)."""
-    starts, lengths = indptr[ids], indptr[ids + 1] - indptr[ids]
+    starts = indptr[ids].astype(np.int64)
+    lengths = indptr[ids + 1] - starts
     total = int(lengths.sum())
     return np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(total)
 

@@ -1,8 +1,8 @@
 """Triangle meshes: the generated built-ins and files read through trimesh.
 
-A :class:`Mesh` holds float64 vertices ``(V, 3)`` and int64 faces ``(F, 3)`` in the object's
-own frame (units as the file has them; the scene's ``scale`` maps them to metres). It is
-compared and hashed by identity, so per-mesh caches (topology, GPU buffers) can key on it.
+A :class:`Mesh` holds float64 vertices ``(V, 3)`` and int32 faces ``(F, 3)`` (int64 from 2**31
+vertices on; products of two vertex indices must widen to int64 first) in the object's own
+frame (units as the file has them; the scene's ``scale`` maps them to metres). It is compared and hashed by identity, so per-mesh caches (topology, GPU buffers) can key on it.
 """
 
 from __future__ import annotations
@@ -48,6 +48,8 @@ def make_mesh(vertices, faces, name: str = "") -> Mesh:
         raise MeshError(f"{where}: vertex {bad} is not finite: {v[bad].tolist()}")
     if f.min() < 0 or f.max() >= len(v):
         raise MeshError(f"{where}: face indices must lie in [0, {len(v) - 1}], got {f.min()}..{f.max()}")
+    if len(v) < 2**31:
+        f = f.astype(np.int32)  # half the memory; every index fits
     v.setflags(write=False)
     f.setflags(write=False)
     return Mesh(v, f, name)
@@ -207,7 +209,7 @@ class MeshReport:
 
 def inspect_mesh(mesh: Mesh) -> MeshReport:
     """Edge counts by how many triangles share each edge (vertex indices, as the renderer sees them)."""
-    f = mesh.faces
+    f = mesh.faces.astype(np.int64)  # the keys below multiply two vertex indices
     edges = np.sort(np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2), axis=1)
     keys = edges[:, 0] * (len(mesh.vertices) + 1) + edges[:, 1]
     _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)

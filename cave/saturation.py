@@ -48,23 +48,40 @@ def barycentric_grid(k: int) -> np.ndarray:
 class SamplePoints:
     """Sample positions and unit normals (object frame), sorted into spatial patches.
 
-    The evaluation arrays are sorted along a Morton curve and padded to whole patches of
-    ``block`` rows, ``order`` mapping each sorted row back to its sample index; ``points`` and
-    ``normals`` in the caller's order are read back from them when asked for (not held: for a
-    1M-face mesh they were 69 MB). Each patch has a bounding sphere (``centre``, ``radius``)
-    and a normal cone (``axis``, half-angle ``cone`` in rad) for the culling bound.
+    The evaluation rows are sorted along a Morton curve and padded to whole patches of
+    ``block`` rows, ``order`` mapping each sorted row back to its sample index. They are held
+    as float32 (``stacked``: positions relative to ``origin``, the samples' bounding-box centre,
+    then normals), and every evaluation reads its rows back as float64 (:meth:`rows`), so the
+    float32 values *are* the samples: the float64 inputs move by at most ~6e-8 of the object's
+    extent (positions) and ~1e-7 rad (normals), and a normal's length is 1 within 1e-7 (the
+    culling bounds allow :data:`NORMAL_SLACK` for it). ``points`` and ``normals`` in the
+    caller's order are read back from the same rows when asked for. Each patch has a bounding
+    sphere (``centre`` relative to ``origin``, ``radius``) and a normal cone (``axis``, half-angle
+    ``cone`` in rad) for the culling bound, both of the float64 rows. Sets of fewer than
+    :data:`CULL_MIN_SAMPLES` rows (evaluated whole on every call) also keep their float64 rows.
     """
 
     count: int  # S, samples
-    order: np.ndarray  # (S_pad,) sample index of each sorted row
-    stacked: np.ndarray  # (S_pad, 6): points | normals, for one matrix product per call
-    n_dot_p: np.ndarray  # (S_pad,)
-    p_dot_p: np.ndarray  # (S_pad,)
+    order: np.ndarray  # (S_pad,) sample index of each sorted row (int32 below 2**31 samples)
+    stacked: np.ndarray  # (S_pad, 6) float32: points - origin | normals
+    origin: np.ndarray  # (3,) float64
     block: int
-    centre: np.ndarray  # (P, 3)
+    centre: np.ndarray  # (P, 3), relative to origin
     radius: np.ndarray  # (P,)
     axis: np.ndarray  # (P, 3)
     cone: np.ndarray  # (P,)
+    whole: tuple[np.ndarray, ...] | None = None  # small sets: every row's (p, n, n.p, p.p), float64
+
+    def rows(self, which: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """(points - origin, normals) of sorted rows, float64 ``(R, 3)`` each."""
+        return self.stacked[which, :3].astype(np.float64), self.stacked[which, 3:].astype(np.float64)
+
+    def evaluation_rows(self, which: np.ndarray | slice) -> tuple[np.ndarray, ...]:
+        """(p, n, n.p, p.p) of sorted rows in float64, for one evaluation."""
+        if self.whole is not None and isinstance(which, slice) and which == slice(None):
+            return self.whole
+        p, n = self.rows(which)
+        return p, n, np.einsum("ij,ij->i", n, p), np.einsum("ij,ij->i", p, p)
 
     def _rows(self) -> np.ndarray:
         """The sorted row of each sample (the first of its copies)."""
@@ -75,15 +92,17 @@ class SamplePoints:
     @property
     def points(self) -> np.ndarray:
         """Positions ``(S, 3)`` in the caller's order (a new array on each call)."""
-        return self.stacked[self._rows(), :3]
+        return self.rows(self._rows())[0] + self.origin
 
     @property
     def normals(self) -> np.ndarray:
         """Unit (or zero) normals ``(S, 3)`` in the caller's order (a new array on each call)."""
-        return self.stacked[self._rows(), 3:]
+        return self.rows(self._rows())[1]
 
 
 PATCH_BLOCK = 64
+#: How far from 1 the length of a stored (float32) normal may be, allowed for by the culling bounds.
+NORMAL_SLACK = 1e-6
 #: Below this many samples the patch test costs more than it saves (see the benchmark).
 CULL_MIN_SAMPLES = 20000
 
@@ -103,32 +122,45 @@ def _morton_order(points: np.ndarray) -> np.ndarray:
 
 
 def _sample_points(points: np.ndarray, normals: np.ndarray, patches: bool = True) -> SamplePoints:
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    normals = np.ascontiguousarray(normals, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
     count = len(points)
     block = PATCH_BLOCK if patches else max(count, 1)
     order = _morton_order(points) if patches and count > 1 else np.arange(count)
     pad = (-count) % block
-    order = np.concatenate([order, np.repeat(order[-1:], pad)])
-    p, nrm = points[order], normals[order]
-    tiles_p = p.reshape(-1, block, 3)
-    tiles_n = nrm.reshape(-1, block, 3)
-    centre = 0.5 * (tiles_p.min(axis=1) + tiles_p.max(axis=1))
-    radius = np.linalg.norm(tiles_p - centre[:, None], axis=2).max(axis=1) * (1 + 1e-9) + 1e-12
-    mean = tiles_n.sum(axis=1)
-    mean_len = np.linalg.norm(mean, axis=1)
-    axis = np.divide(mean, mean_len[:, None], out=np.zeros_like(mean), where=mean_len[:, None] > 1e-9)
-    cosines = np.einsum("pbc,pc->pb", tiles_n, axis)
-    nonzero = np.linalg.norm(tiles_n, axis=2) > 0.5
-    cosines = np.where(nonzero, cosines, 1.0)
-    cone = np.arccos(np.clip(cosines.min(axis=1), -1.0, 1.0)) + 1e-9
-    cone = np.where(mean_len > 1e-9, cone, np.pi)
-    return SamplePoints(
-        count, order,
-        np.ascontiguousarray(np.hstack([p, nrm])),
-        np.einsum("ij,ij->i", nrm, p), np.einsum("ij,ij->i", p, p),
-        block, centre, radius, axis, cone,
-    )  # fmt: skip
+    order = np.concatenate([order, np.repeat(order[-1:], pad)]).astype(np.int32 if count < 2**31 else np.int64)
+    origin = 0.5 * (points.min(axis=0) + points.max(axis=0)) if count else np.zeros(3)
+    stacked = np.empty((len(order), 6), dtype=np.float32)
+    np.subtract(points[order], origin, out=stacked[:, :3], casting="same_kind")
+    stacked[:, 3:] = np.asarray(normals, dtype=np.float64)[order]
+    samples = SamplePoints(count, order, stacked, origin, block, *_patch_bounds(stacked, block))
+    if len(order) < CULL_MIN_SAMPLES:  # evaluated whole every call: keep the float64 rows (< 1.3 MB)
+        object.__setattr__(samples, "whole", samples.evaluation_rows(np.arange(len(order))))
+    return samples
+
+
+def _patch_bounds(stacked: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(centre, radius, axis, cone) of each patch of ``block`` rows, from the rows as evaluated."""
+    centre = np.empty((len(stacked) // block, 3))
+    radius, axis, cone = np.empty(len(centre)), np.empty((len(centre), 3)), np.empty(len(centre))
+    step = max(1, 65536 // block)  # patches per chunk: float64 rows only a chunk at a time
+    for lo in range(0, len(centre), step):
+        hi = min(lo + step, len(centre))
+        data = stacked[lo * block : hi * block].astype(np.float64)
+        tiles_p = data[:, :3].reshape(-1, block, 3)
+        tiles_n = _unit_rows(data[:, 3:]).reshape(-1, block, 3)
+        c = 0.5 * (tiles_p.min(axis=1) + tiles_p.max(axis=1))
+        centre[lo:hi] = c
+        radius[lo:hi] = np.linalg.norm(tiles_p - c[:, None], axis=2).max(axis=1) * (1 + 1e-9) + 1e-12
+        mean = tiles_n.sum(axis=1)
+        mean_len = np.linalg.norm(mean, axis=1)
+        a = np.divide(mean, mean_len[:, None], out=np.zeros_like(mean), where=mean_len[:, None] > 1e-9)
+        axis[lo:hi] = a
+        cosines = np.einsum("pbc,pc->pb", tiles_n, a)
+        nonzero = np.linalg.norm(tiles_n, axis=2) > 0.5
+        cosines = np.where(nonzero, cosines, 1.0)
+        k = np.arccos(np.clip(cosines.min(axis=1), -1.0, 1.0)) + 1e-9
+        cone[lo:hi] = np.where(mean_len > 1e-9, k, np.pi)
+    return centre, radius, axis, cone
 
 
 def _light_arrays(lights) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +192,7 @@ def _rv_threshold(kd, ks, ka, n, intensities) -> float | None:
     Returns ``-inf`` when diffuse and ambient alone can saturate every channel.
     """
     total = intensities.sum(axis=0)
-    need = 1.0 - ka - kd * total
+    need = 1.0 - ka - kd * total * (1.0 + NORMAL_SLACK)  # N.L may exceed |L| by the normal's length
     threshold = -np.inf
     for c in range(3):
         if need[c] <= 0:
@@ -209,7 +241,7 @@ def _patch_candidates(
         psi_max = np.minimum(np.pi, angle + samples.cone + spread_h)
         sin2 = np.minimum(np.sin(psi_min) ** 2, np.sin(psi_max) ** 2)
         bound = 1.0 - 2.0 * np.cos(0.5 * gamma_max) ** 2 * sin2
-        ok |= inside | (h_len < 1e-9) | (bound >= threshold - 1e-9)
+        ok |= inside | (h_len < 1e-9) | (bound >= threshold - 4 * NORMAL_SLACK)  # R.V grows as |N|^2
     return ok
 
 
@@ -230,30 +262,28 @@ def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool =
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
     if not np.isfinite(eye).all() or not np.isfinite(lpos).all() or not np.isfinite(lint).all():
         raise ValueError("eye and light positions must be finite")
+    eye, lpos = eye - samples.origin, lpos - samples.origin  # the rows' frame
     if cull and threshold > 0 and len(samples.order) >= CULL_MIN_SAMPLES:
         keep = _patch_candidates(samples, eye, lpos, threshold)
-        rows = np.flatnonzero(np.repeat(keep, samples.block))
-        stacked, npp, pp = samples.stacked[rows], samples.n_dot_p[rows], samples.p_dot_p[rows]
+        rows: np.ndarray | slice = np.flatnonzero(np.repeat(keep, samples.block))
         ids = samples.order[rows]
     else:
-        stacked, npp, pp, ids = samples.stacked, samples.n_dot_p, samples.p_dot_p, samples.order
+        rows, ids = slice(None), samples.order
     if len(ids) == 0:
-        return ids
-    # One product gives p.e, n.e, p.lp and n.lp for every point and light.
-    z = np.zeros(3)
-    cols = [np.concatenate([eye, z]), np.concatenate([z, eye])]
-    for lp in lpos:
-        cols += [np.concatenate([lp, z]), np.concatenate([z, lp])]
-    dots = stacked @ np.array(cols).T  # (rows, 2 + 2L)
-    ndv = dots[:, 1] - npp
-    vv = np.maximum(eye @ eye - 2.0 * dots[:, 0] + pp, 0.0)
+        return ids.astype(np.int64)
+    p, nrm, npp, pp = samples.evaluation_rows(rows)
+    # Two products give p.e, p.lp and n.e, n.lp for every point and light.
+    targets = np.vstack([eye, lpos]).T  # (3, 1 + L)
+    p_dots, n_dots = p @ targets, nrm @ targets
+    ndv = n_dots[:, 0] - npp
+    vv = np.maximum(eye @ eye - 2.0 * p_dots[:, 0] + pp, 0.0)
     per_light = []
     candidate = np.zeros(len(ids), dtype=bool) if threshold > -np.inf else np.ones(len(ids), dtype=bool)
     for j, lp in enumerate(lpos):
-        pl = dots[:, 2 + 2 * j]
-        ndl = dots[:, 3 + 2 * j] - npp
+        pl = p_dots[:, 1 + j]
+        ndl = n_dots[:, 1 + j] - npp
         ll = np.maximum(lp @ lp - 2.0 * pl + pp, 0.0)
-        ldv = lp @ eye - dots[:, 0] - pl + pp
+        ldv = lp @ eye - p_dots[:, 0] - pl + pp
         x = 2.0 * ndl * ndv - ldv  # (R.V) * |l| * |v| for a unit normal
         lit = (ndl > 0.0) & (ll > _TINY)
         per_light.append((ndl, ll, x, lit))
@@ -264,7 +294,7 @@ def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool =
                 candidate |= lit
     idx = np.flatnonzero(candidate)
     if len(idx) == 0:
-        return idx
+        return idx.astype(np.int64)
     vlen = np.sqrt(vv[idx])
     colour = np.broadcast_to(ka, (len(idx), 3)).copy()
     for (ndl, ll, x, lit), intensity in zip(per_light, lint):
@@ -274,7 +304,7 @@ def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool =
         rv = np.divide(x[idx], llen * vlen, out=np.zeros(len(idx)), where=on & (vlen > 1e-12))
         spec = np.where(on, np.power(np.clip(rv, 0.0, 1.0), n), 0.0)
         colour += intensity * (kd * cos_d[:, None] + ks * spec[:, None])
-    return np.unique(ids[idx[(colour >= 1.0).all(axis=1)]])
+    return np.unique(ids[idx[(colour >= 1.0).all(axis=1)]]).astype(np.int64)
 
 
 def saturated_points(samples: SamplePoints, eye, material, lights, cull: bool = True) -> np.ndarray:
