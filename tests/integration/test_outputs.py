@@ -385,3 +385,25 @@ def test_a_folded_keystone_keeps_the_depth_order(ctx):
         r.close()
     diff = np.abs(imgs[True] - imgs[False])
     assert imgs[True].std() > 10 and diff.mean() < 1.5 and np.percentile(diff, 99) <= 16, diff.mean()
+
+
+def test_the_screen_protector_grid_lands_on_the_same_screen_points_when_the_keystone_is_folded(ctx):
+    """The grid is placed per pixel through the (projective) image-to-screen map of the frustum."""
+    from dataclasses import replace
+
+    from wall_node.gl.outputs import ProjectorOutputs
+
+    corners = [[0.1, 0.05], [0.95, 0.0], [0.85, 1.0], [0.0, 0.9]]
+    cfg = config([{"name": "k", "warp": corners}], resolution=(320, 256), msaa=4,
+                 objects=[{"name": "ball", "mesh": "builtin:sphere", "material": EMISSIVE}])  # fmt: skip
+    cfg = replace(cfg, viewer=replace(cfg.viewer, protect_distance=2.0))  # the head is 1.8 m from the front
+    imgs = {}
+    for fold in (True, False):
+        r = render(ctx, cfg, [sphere(2)], [gs.translate(0.0, -5.0, 0.0, 0.01)],
+                   output=ProjectorOutputs(cfg.wall("front"), fold=fold))  # fmt: skip
+        imgs[fold] = r.output.image("k", "left")[..., 0].astype(int)
+        r.close()
+    on = {k: v > 100 for k, v in imgs.items()}
+    assert on[False].sum() > 2000, "the protector grid is not drawn"
+    agree = (on[True] & on[False]).sum() / max(on[False].sum(), 1)
+    assert agree > 0.8, agree
