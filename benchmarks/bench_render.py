@@ -5,12 +5,15 @@
 Tables: (1) our frame with the emphasis (classification included) and without it (no
 classification: the same frustum, drawn plain) against a bare moderngl Phong of the same formula
 and vispy (``pip install vispy``; offscreen through EGL, ``EGL_PLATFORM=surfaceless``), cow and
-bunny, 640x512 and 1280x1024, MSAA 4 and 0, measured interleaved round by round, ratios with the
-min..max of the per-round ratios (``--quick``: 640x512 only, under a minute); (2) against pyvista
+bunny, 640x512 and 1280x1024, MSAA 4 and 0, measured interleaved round by round (``--rounds``
+rounds of ``--frames`` frames per contender), ratios with the min..max of the per-round ratios
+(``--quick``: 640x512 only, 11 rounds of 3 frames, about a minute); (2) against pyvista
 (``pip install pyvista``); error against run time of
 per-vertex / per-fragment shading and MSAA against a 4x4 supersampled reference; and the time
 saved by leaving out what a scene does not need. Times are medians, in ms, measured side by side
-in one process; GL work is synchronised with ``ctx.finish()`` (readback where marked).
+in one process; GL work is synchronised with ``ctx.finish()`` (readback where marked). numpy's
+BLAS is pinned to one thread for the whole process, as a wall process pins it
+(``wall_node.main.pin_blas_threads``): every column runs with it alike.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from cave.config import parse_config  # noqa: E402
 from cave.meshes import load_mesh, torus  # noqa: E402
 from wall_node.compute import WallComputer, load_scene  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
+from wall_node.main import pin_blas_threads  # noqa: E402
 
 METAL = {"diffuse": [0.7, 0.7, 0.7], "specular": [1.0, 1.0, 1.0], "shininess": 40}
 
@@ -210,7 +214,8 @@ def table_speed(ctx, quick: bool, rounds: int, frames: int):
     print(
         "\nTable 1. Frame time (ms, median of rounds; readback included): ours with the emphasis"
         " (classification included) and without (no classification), a bare moderngl Phong of the same"
-        " formula (no culling), vispy; ratios median [min..max of the per-round ratios]"
+        " formula (no culling), vispy; ratios median [min..max of the per-round ratios];"
+        f" {rounds} rounds of {frames} frames, numpy BLAS on one thread as in a wall"
     )
     vispy_note = None
     try:
@@ -400,16 +405,21 @@ def main() -> int:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--tables", default="1234", help="which tables to run, e.g. 1 or 24")
     p.add_argument("--repeat", type=int, help="timing repeats (default 7, quick 3)")
+    p.add_argument("--rounds", type=int, help="Table 1: interleaved rounds (default 15, quick 11)")
+    p.add_argument("--frames", type=int, help="Table 1: frames per contender and round (default 5, quick 3)")
     a = p.parse_args()
     if not COW.is_file():
         print(f"the cow is not at {COW}")
         return 1
+    blas = pin_blas_threads(1)  # as a wall process does (wall_node.main): for every column alike
     ctx = standalone_context()
     print(f"GL: {ctx.info['GL_RENDERER']}")
+    print("numpy BLAS threads: " + (", ".join(f"{k} {v}" for k, v in blas.items()) if blas
+                                    else "not pinned (threadpoolctl is not installed)"))  # fmt: skip
     repeat = a.repeat or (3 if a.quick else 7)
     sizes = [(640, 512)] if a.quick else [(640, 512), (1280, 1024), (1920, 1200)]
     if "1" in a.tables:
-        table_speed(ctx, a.quick, 3 if a.quick else 7, 1 if a.quick else 3)
+        table_speed(ctx, a.quick, a.rounds or (11 if a.quick else 15), a.frames or (3 if a.quick else 5))
     if "3" in a.tables:
         table_error(ctx, str(COW), repeat)
     if "4" in a.tables:

@@ -25,6 +25,10 @@ Where the classification runs (``highlight.classify``):
 
 * ``cpu``: here, at ``highlight.sample_points`` of every face; ``EyeView.classes`` is complete
   when ``compute`` returns, and equal on every wall for the same eye (same FRAME, same code).
+  With ``compute(..., defer=True)`` the classifications wait in ``EyeView.pending`` until
+  :meth:`EyeView.resolve` (the GL renderer calls it after an object's main pass, so that the
+  classification runs while the rasteriser draws that pass; :attr:`WallFrame.entries` resolves
+  what is left): the same classes, computed later.
 * ``gpu``: the GL renderer classifies while it draws (``wall_node.gl.classify``, before READY):
   ``compute`` marks the objects it must classify in ``EyeView.gpu``. With ``coverage: visible``
   their ``classes`` stay None until the renderer drew that eye; with ``coverage: all`` compute
@@ -42,7 +46,9 @@ from __future__ import annotations
 
 import logging
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -133,6 +139,14 @@ class EyeView:
     classes: list[Classification | None]  # per object; None: not specular or not visible (or not yet: gpu)
     gpu: list[bool] = field(default_factory=list)  # per object: the renderer classifies it (classify: gpu)
     base: list[Classification | None] = field(default_factory=list)  # per object: the cpu pass (gpu + all)
+    pending: dict[int, Callable[[], Classification]] = field(default_factory=dict)  # deferred cpu classes
+
+    def resolve(self, index: int | None = None) -> None:
+        """Compute the deferred classification of object ``index`` (None: of every object) into ``classes``."""
+        for i in list(self.pending) if index is None else [index]:
+            make = self.pending.pop(i, None)
+            if make is not None:
+                self.classes[i] = make()
 
 
 @dataclass
@@ -148,6 +162,7 @@ class WallFrame:
         """(object, eye code, classification digest) for every classification made."""
         out = []
         for ev in self.eyes:
+            ev.resolve()
             for i, c in enumerate(ev.classes):
                 if ev.gpu and ev.gpu[i]:  # only the deterministic cpu pass is compared (module docstring)
                     c = ev.base[i]
@@ -177,8 +192,10 @@ class WallComputer:
         self.undrawn = [0] * len(scene)  # per object: frames in which its model was not drawable
         self._undrawn_run = [0] * len(scene)
 
-    def compute(self, number: int, frame: Frame) -> WallFrame:
-        """Frusta, visibility and classes for one FRAME (see the module docstring)."""
+    def compute(self, number: int, frame: Frame, defer: bool = False) -> WallFrame:
+        """Frusta, visibility and classes for one FRAME (see the module docstring).
+
+        ``defer``: the cpu classifications (``classify: cpu``) wait in ``EyeView.pending``."""
         h = self.config.highlight
         lights = self.config.scene.lights
         gpu = h.classify == "gpu"
@@ -204,7 +221,7 @@ class WallComputer:
             if not result.fresh:
                 reasons.append(f"{eye} eye: {result.reason}")
             planes = frustum_planes(result.projection, result.view)
-            visible, classes, on_gpu, base = [], [], [], []
+            visible, classes, on_gpu, base, pending = [], [], [], [], {}
             for item, bound in zip(self.scene, bounds):
                 seen = bound is not None and sphere_visible(planes, bound[1], bound[2])
                 visible.append(seen)
@@ -212,12 +229,16 @@ class WallComputer:
                 on_gpu.append(wanted_class and gpu)
                 c = None
                 if wanted_class and not (gpu and h.coverage == "visible"):
-                    c = classify(item.prepared, bound[0], item.spec.material, lights, position,
-                                 h.neighbour_rings, h.sample_points)  # fmt: skip
+                    make = partial(classify, item.prepared, bound[0], item.spec.material, lights, position,
+                                   h.neighbour_rings, h.sample_points)  # fmt: skip
+                    if defer and not gpu:
+                        pending[len(classes)] = make
+                    else:
+                        c = make()
                 classes.append(c)
                 base.append(c if gpu else None)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
-                                on_gpu, base))  # fmt: skip
+                                on_gpu, base, pending))  # fmt: skip
         self._note_frusta(number, reasons)
         return WallFrame(number, frame, eyes)
 

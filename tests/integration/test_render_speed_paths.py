@@ -201,3 +201,59 @@ def test_specialised_variants_shade_as_the_generic_one(ctx, monkeypatch):
         assert (special != special[0, 0]).any(axis=-1).mean() > 0.1
         assert np.abs(special - generic).max() <= 1
         r.close()
+
+
+def test_a_main_pass_drawn_in_flushed_parts_looks_the_same(ctx, monkeypatch):
+    """A mesh of more than ``chunk_faces`` faces is drawn in flushed parts, pixel for pixel as in one draw."""
+    from wall_node.gl import GLRenderer
+    from wall_node.gl import eye as eye_mod
+
+    flushes = []
+    monkeypatch.setattr(eye_mod, "flush", lambda: flushes.append(1))
+    mesh = sphere(4)  # 5120 faces
+    cfg, items = scene(mesh, msaa=4)
+    wf = gs.compute(cfg, "front", items, gs.frame(cfg, *EYES, [fitted(mesh)]))
+    images = []
+    for chunk in (0, 1000):
+        r = GLRenderer(cfg, cfg.wall("front"), items, ctx=ctx)
+        r.eye_renderer.chunk_faces = chunk
+        flushes.clear()
+        r.render(wf)
+        images.append(r.image("left").astype(int))
+        assert len(flushes) == (0 if chunk == 0 else 2 * 6)  # both eyes, ceil(5120 / 1000) parts each
+        assert ctx.error == "GL_NO_ERROR"
+        r.close()
+    assert (images[0] != images[0][0, 0]).any(axis=-1).mean() > 0.1
+    assert np.array_equal(images[0], images[1])
+
+
+def test_a_deferred_classification_gives_the_same_frame(ctx, monkeypatch):
+    """compute(defer=True): classified after the main pass, the same classes, image and READY digest."""
+    from wall_node.compute import WallComputer
+    from wall_node.gl import GLRenderer
+    from wall_node.gl import eye as eye_mod
+
+    order = []
+    monkeypatch.setattr(eye_mod, "flush", lambda: order.append("flush"))
+    mesh = sphere(4)
+    cfg, items = scene(mesh)
+    fr = gs.frame(cfg, *EYES, [gs.translate(0.0, 1.3, -0.7, 0.35)])
+    eager = WallComputer(cfg, cfg.wall("front"), items).compute(0, fr)
+    deferred = WallComputer(cfg, cfg.wall("front"), items).compute(0, fr, defer=True)
+    assert all(ev.classes == [None] and set(ev.pending) == {0} for ev in deferred.eyes)
+    images = []
+    for wf in (eager, deferred):
+        r = GLRenderer(cfg, cfg.wall("front"), items, ctx=ctx)
+        r.render(wf)
+        images.append({eye: r.image(eye) for eye in ("left", "right")})
+        r.close()
+    assert order == ["flush", "flush"]  # one per eye, before the deferred classification, none for the eager frame
+    assert all(not ev.pending for ev in deferred.eyes)
+    for a, b in zip(eager.eyes, deferred.eyes):
+        assert a.classes[0].highlighted.any()
+        assert np.array_equal(a.classes[0].highlighted, b.classes[0].highlighted)
+        assert np.array_equal(a.classes[0].neighbour, b.classes[0].neighbour)
+    assert all(np.array_equal(images[0][e], images[1][e]) for e in images[0])
+    assert deferred.digest == eager.digest
+    undrawn = WallComputer(cfg, cfg.wall("front"), items).compute(0, fr, defer=True)  # never rendered
+    assert undrawn.entries == eager.entries and all(not ev.pending for ev in undrawn.eyes)

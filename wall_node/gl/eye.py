@@ -25,8 +25,12 @@ import numpy as np
 from cave.config import MAX_LIGHTS, Config, ConfigError
 from cave.projection import eye_relative_mvp
 from wall_node.compute import EyeView, SceneItem, WallFrame
+from wall_node.gl.flush import flush
 from wall_node.gl.scene import CLASS_WIDTH, GLScene
 from wall_node.shaders import defines
+
+#: Faces per flushed part of a main pass (:meth:`EyeRenderer._main_pass`).
+CHUNK_FACES = 8192
 
 
 def _mat4(m: np.ndarray) -> bytes:
@@ -78,6 +82,7 @@ class EyeRenderer:
             self._fixed.append(fixed)
             for key in k.values():  # compile now, not in the first frame
                 scene.program(key)
+        self.chunk_faces = CHUNK_FACES  # main pass in flushed parts of at most this many faces (0: one draw)
         self.uploads = 0  # emphasis buffer rewrites (a changed classification), for tests
 
     def draw(self, wf: WallFrame, ev: EyeView, face_ids: bool = False) -> int:
@@ -103,14 +108,16 @@ class EyeRenderer:
                 scene.face_id_vao(gobj).render()
                 drawn += 1
                 continue
-            classification = ev.classes[i]
             suppressed = state.suppressed == ev.eye
             values = self._object_uniforms(i, model, mvp, eye, light_pos)
             key = self._keys[i]["suppress" if suppressed else "plain"]
             self._apply(scene.program(key), values)
             ctx.depth_func = "<"
-            scene.vao(gobj, key).render()
-            # (the main pass is done: a GPU classification of this object would go here, before the emphasis)
+            self._main_pass(scene.vao(gobj, key), gobj.n_faces)
+            if i in ev.pending:  # a deferred classification (compute(defer=True)) runs while this pass rasterises
+                flush()
+                ev.resolve(i)
+            classification = ev.classes[i]
             if classification is not None and "emphasis" in self._keys[i]:
                 self._emphasis_pass(i, gobj, item, ev.eye, classification, values, suppressed)
             self.draws[(ev.eye, i)] = self.draws.get((ev.eye, i), 0) + 1
@@ -119,6 +126,18 @@ class EyeRenderer:
         ctx.front_face = "ccw"
         ctx.depth_func = "<"
         return drawn
+
+    def _main_pass(self, vao: moderngl.VertexArray, n_faces: int) -> None:
+        """Draw all faces; a mesh of more than ``chunk_faces`` in parts, each flushed to the rasteriser."""
+        chunk = self.chunk_faces
+        if not chunk or n_faces <= chunk:
+            vao.render()
+            return
+        parts = -(-n_faces // chunk)
+        for k in range(parts):
+            first = n_faces * k // parts
+            vao.render(first=3 * first, vertices=3 * (n_faces * (k + 1) // parts - first))
+            flush()  # llvmpipe rasterises this part while the next one is binned
 
     def _set_culling(self, ctx, gobj, model, view, view_sign, reach) -> None:
         """Cull back faces of a closed mesh the eye sees from outside; otherwise draw both sides."""
