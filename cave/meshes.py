@@ -20,6 +20,51 @@ class MeshError(CaveError, ValueError):
     """A mesh file could not be read or holds no usable triangles."""
 
 
+def import_trimesh_without_scipy() -> bool:
+    """Import trimesh with scipy hidden from it, where neither is imported yet; True if so.
+
+    trimesh imports scipy.spatial (and through it most of scipy) at import time, for kd-trees,
+    convex hulls and sparse graphs: 42 MiB of a wall's memory. What a wall calls (the readers
+    with ``process=False``, ``merge_vertices``, the built-ins) needs none of it, so ``cave wall``
+    imports trimesh this way before loading its scene: trimesh then holds its own placeholders
+    for the scipy names, and a reader that did need scipy raises ImportError (a MeshError
+    naming it in :func:`load_mesh`). scipy itself stays importable for other code.
+    """
+    import sys
+
+    if "trimesh" in sys.modules or "scipy" in sys.modules:
+        return False
+    sys.modules["scipy"] = None  # type: ignore[assignment]  # makes ``import scipy...`` raise ImportError
+    try:
+        import trimesh  # noqa: F401
+    finally:
+        del sys.modules["scipy"]
+    return True
+
+
+def vertex_components(n_vertices: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected-component label of each vertex of the graph with edges ``a[k] - b[k]``.
+
+    The label is the smallest vertex index of the component (union-find by hooking each edge's
+    larger root onto the smaller one, then pointer jumping, repeated until no edge joins two
+    roots; numpy only).
+    """
+    parent = np.arange(int(n_vertices), dtype=np.int64)
+    a, b = np.asarray(a, dtype=np.int64).ravel(), np.asarray(b, dtype=np.int64).ravel()
+    while True:
+        ra, rb = parent[a], parent[b]
+        join = ra != rb
+        if not join.any():
+            return parent
+        lo, hi = np.minimum(ra[join], rb[join]), np.maximum(ra[join], rb[join])
+        np.minimum.at(parent, hi, lo)
+        while True:  # pointer jumping: every vertex to its root
+            up = parent[parent]
+            if np.array_equal(up, parent):
+                break
+            parent = up
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     vertices: np.ndarray

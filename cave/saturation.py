@@ -127,7 +127,8 @@ def _sample_points(points: np.ndarray, normals: np.ndarray, patches: bool = True
     block = PATCH_BLOCK if patches else max(count, 1)
     order = _morton_order(points) if patches and count > 1 else np.arange(count)
     pad = (-count) % block
-    order = np.concatenate([order, np.repeat(order[-1:], pad)]).astype(np.int32 if count < 2**31 else np.int64)
+    index = np.int32 if count < 2**31 else np.int64
+    order = np.concatenate([order, np.repeat(order[-1:], pad)]).astype(index)
     origin = 0.5 * (points.min(axis=0) + points.max(axis=0)) if count else np.zeros(3)
     stacked = np.empty((len(order), 6), dtype=np.float32)
     np.subtract(points[order], origin, out=stacked[:, :3], casting="same_kind")

@@ -232,6 +232,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {line}", file=sys.stderr)
         return 2
     blas = pin_blas_threads(1)
+    from cave.meshes import import_trimesh_without_scipy
+
+    import_trimesh_without_scipy()  # 42 MiB less (see there)
     from cluster.sockets import SecurityError, new_context, wall_link
     from wall_node.compute import load_scene
     from wall_node.node import WallNode

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
+from cave.meshes import vertex_components
 from wall_node.compute import SceneItem
 from wall_node.shaders import FACE_ID, FLAT, FRAGMENT, VERTEX, source
 
@@ -55,11 +56,7 @@ def closed_orientation(vertices: np.ndarray, faces: np.ndarray) -> int:
     reverse = np.sort(b * n_v + a)
     if not np.array_equal(directed, reverse):  # some edge lacks its opposite traversal: open
         return 0
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n_v, n_v))
-    _, label = connected_components(graph, directed=False)
+    label = vertex_components(n_v, a, b)  # numpy only: a wall imports no scipy
     v = np.asarray(vertices, dtype=np.float64)
     p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     centre = v.mean(axis=0)  # volumes about a nearby point: less cancellation
@@ -136,10 +133,13 @@ class GLScene:
         self.programs = _Programs(self)
         self.objects: list[GLObject] = []
         for item in items:
-            data = np.hstack([item.mesh.vertices, item.prepared.vertex_normals]).astype("f4")
-            faces = np.ascontiguousarray(item.mesh.faces, dtype="u4")
-            vbo = ctx.buffer(data.tobytes())
-            ibo = ctx.buffer(faces.tobytes())
+            data = np.empty((len(item.mesh.vertices), 6), dtype="f4")  # interleaved, freed after the upload
+            data[:, :3], data[:, 3:] = item.mesh.vertices, item.prepared.vertex_normals
+            faces = item.mesh.faces
+            faces = faces.view("u4") if faces.dtype == np.int32 else np.ascontiguousarray(faces, dtype="u4")
+            vbo = ctx.buffer(data)
+            ibo = ctx.buffer(faces)
+            del data
             orientation = closed_orientation(item.mesh.vertices, item.mesh.faces)
             centre, radius = item.mesh.bounding_sphere
             self.objects.append(GLObject(vbo, ibo, len(faces), orientation, centre, radius))

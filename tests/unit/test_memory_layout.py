@@ -1,0 +1,128 @@
+"""How a wall stores a mesh (issue 15's memory): int32 indices, float32 sample rows relative to
+their centre, a connected-component search without scipy, and trimesh imported without scipy."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cave.config import Light, Material
+from cave.highlight import _narrow, classify, prepare
+from cave.meshes import inspect_mesh, make_mesh, torus, vertex_components
+from cave.saturation import _sample_points, phong_colour, saturated_points
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT.parent / "shared" / "data"
+METAL = Material(diffuse=(0.7, 0.7, 0.7), specular=(1, 1, 1), shininess=60)
+
+
+def test_prepared_torus_holds_narrow_indices_and_float32_rows():
+    p = prepare(torus(1.0, 0.4, 200, 100)).warm()
+    s = p.samples
+    assert p.mesh.faces.dtype == np.int32
+    assert s.stacked.dtype == np.float32 and s.stacked.shape == (len(s.order), 6)
+    assert s.order.dtype == np.int32
+    assert all(a.dtype == np.int32 for a in (*p.adjacency, *p._vertex_faces))
+    assert not hasattr(s, "n_dot_p") and not hasattr(s, "p_dot_p")
+    # the rows read back are the float32 values, and those are the float64 inputs to float32 precision
+    want = np.vstack([p.mesh.vertices, p.centroids])
+    assert np.abs(s.points - want).max() < 1e-6
+    assert np.abs(s.normals - np.vstack([p.vertex_normals, p.centroid_normals])).max() < 1e-6
+    assert np.abs(np.linalg.norm(s.normals, axis=1) - 1).max() < 1e-6
+
+
+def test_rows_are_stored_relative_to_their_centre():
+    """A mesh 10 km from its origin keeps sub-micrometre positions (absolute float32: ~1 mm)."""
+    m = torus(1.0, 0.4, 40, 20)
+    far = make_mesh(m.vertices + [1e4, -2e4, 5e3], m.faces)
+    s = _sample_points(far.vertices, prepare(far).vertex_normals)
+    assert np.allclose(s.origin, [1e4, -2e4, 5e3], atol=1e-9)
+    assert np.abs(s.points - far.vertices).max() < 1e-6
+    # and it is classified like the same mesh at the origin seen from the same relative eye
+    eye, light = np.array([0.3, 2.0, 1.5]), [Light((0.0, 2.8, 0.5))]
+    here = classify(m, np.eye(4), METAL, light, eye, rings=0)
+    moved = np.eye(4)
+    there = classify(far, moved, METAL, [Light(tuple(np.add((0.0, 2.8, 0.5), [1e4, -2e4, 5e3])))],
+                     eye + [1e4, -2e4, 5e3], rings=0)  # fmt: skip
+    assert here.highlighted.any()
+    assert np.array_equal(here.highlighted, there.highlighted)
+
+
+def test_float32_rows_evaluate_as_the_reference_on_the_same_rows():
+    """Culled and whole evaluation of the stored rows equal the reference formula on them."""
+    p = prepare(torus(1.0, 0.4, 240, 120))
+    s = p.samples
+    rng = np.random.default_rng(4)
+    hits = 0
+    for _ in range(12):
+        eye, lights = rng.uniform(-3, 3, 3), [Light(tuple(rng.uniform(-3, 3, 3)))]
+        want = (phong_colour(s.points, s.normals, eye, METAL, lights) >= 1).all(axis=1)
+        assert np.array_equal(saturated_points(s, eye, METAL, lights, cull=True), want)
+        assert np.array_equal(saturated_points(s, eye, METAL, lights, cull=False), want)
+        hits += int(want.sum())
+    assert hits > 0
+
+
+def test_inspect_mesh_edge_keys_do_not_overflow_with_int32_faces():
+    """With 2**17 vertices, int32 keys lo * 2**17 + hi would make edges (1, 40000) and
+    (32769, 40000) one edge: the two separate triangles would share it."""
+    vertices = np.random.default_rng(0).random((2**17 - 1, 3))
+    m = make_mesh(vertices, [[1, 40000, 2], [32769, 40000, 32770]])
+    assert m.faces.dtype == np.int32
+    r = inspect_mesh(m)
+    assert (r.boundary_edges, r.nonmanifold_edges, r.isolated_faces) == (6, 0, 2)
+
+
+def test_narrow_keeps_int64_where_int32_would_overflow():
+    assert _narrow(np.array([0, 2**31 - 1])).dtype == np.int32
+    assert _narrow(np.array([0, 2**31])).dtype == np.int64
+    assert _narrow(np.array([-(2**31) - 1, 0])).dtype == np.int64
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_vertex_components_partition_equals_scipy(seed):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(seed)
+    n = 3000
+    a, b = rng.integers(0, n, 1500), rng.integers(0, n, 1500)
+    label = vertex_components(n, a, b)
+    count, ref = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)), directed=False)
+    assert len(np.unique(label)) == count > 1
+    assert len(np.unique(np.stack([label, ref], axis=1), axis=0)) == count  # the same partition
+    assert (label <= np.arange(n)).all() and np.array_equal(label[label], label)  # smallest member, a root
+
+
+def test_wall_imports_trimesh_without_scipy_and_reads_the_same_meshes():
+    code = (
+        "import sys, zlib\n"
+        "from cave.meshes import import_trimesh_without_scipy, load_mesh\n"
+        "print(import_trimesh_without_scipy())\n"
+        "from wall_node.gl.scene import closed_orientation\n"
+        "import wall_node.compute, wall_node.gl\n"
+        "for spec in sys.argv[1:]:\n"
+        "    m = load_mesh(spec)\n"
+        "    print(zlib.crc32(m.vertices.tobytes()), zlib.crc32(m.faces.tobytes()),"
+        " closed_orientation(m.vertices, m.faces))\n"
+        "print('scipy' in sys.modules)\n"
+    )
+    specs = ["builtin:torus", "builtin:beads", str(DATA / "cow.obj"), str(DATA / "trimesh_torus.stl")]
+    out = subprocess.run([sys.executable, "-c", code, *specs], capture_output=True, text=True, cwd=ROOT,
+                         timeout=120, check=False)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split()
+    assert lines[0] == "True" and lines[-1] == "False"  # hidden, and nothing imported scipy later
+    import zlib
+
+    from cave.meshes import load_mesh
+    from wall_node.gl.scene import closed_orientation
+
+    want = []
+    for spec in specs:
+        m = load_mesh(spec)
+        want += [str(zlib.crc32(m.vertices.tobytes())), str(zlib.crc32(m.faces.tobytes())),
+                 str(closed_orientation(m.vertices, m.faces))]  # fmt: skip
+    assert lines[1:-1] == want
