@@ -191,14 +191,18 @@ def edge_adjacency(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     k (k - 1) / 2 pairs, so the neighbour rings cross it (trimesh's ``face_adjacency`` leaves such
     edges out). Degenerate edges (both ends one vertex) join nothing; each pair is listed once.
     """
-    f = np.asarray(faces, dtype=np.int64)
-    edges = np.sort(np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2), axis=1)
-    owner = np.repeat(np.arange(len(f), dtype=np.int64), 3)
-    real = edges[:, 0] != edges[:, 1]
-    keys = edges[real, 0] * (int(n_vertices) + 1) + edges[real, 1]
-    owner = owner[real]
-    order = np.argsort(keys, kind="stable")
-    keys, owner = keys[order], owner[order]
+    f = np.asarray(faces)
+    keys = np.empty(3 * len(f), dtype=np.int64)  # edge k of face i at 3 i + k; -1: degenerate
+    for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        a, b = f[:, i].astype(np.int64), f[:, j].astype(np.int64)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        keys[k::3] = np.where(lo != hi, lo * (int(n_vertices) + 1) + hi, -1)
+    del a, b, lo, hi
+    order = np.argsort(keys, kind="stable")  # stable: each key's faces in face order
+    keys = keys[order]
+    real = int(np.searchsorted(keys, 0))  # degenerate edges sort first and join nothing
+    keys, owner = keys[real:], order[real:] // 3
+    del order
     starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
     sizes = np.diff(np.append(starts, len(keys)))
     pairs = [np.stack([owner[starts[sizes == 2]], owner[starts[sizes == 2] + 1]], axis=1)]
