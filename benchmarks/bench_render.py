@@ -79,7 +79,7 @@ def time_wall(ctx, cfg, items, size, repeat, emphasis=True, per_vertex=False, re
     frame = one_frame(cfg)
 
     def run():
-        wf = computer.compute(0, frame)
+        wf = computer.compute(0, frame, defer=True)  # as a wall does
         r.render(wf)
         if readback:
             for eye in r.targets:
@@ -229,10 +229,10 @@ def table_speed(ctx, quick: bool, rounds: int, frames: int):
         print(f"  ({vispy_note})")
     else:
         print("  (vispy's offscreen render() draws into a single-sample framebuffer: its column is MSAA 0 always)")
-    print("  (defer: the emphasis on, classified after the main pass while llvmpipe rasterises it:"
-          " compute(defer=True))")
-    print(f"{'mesh':<6} {'size':>9} {'MSAA':>4} {'cover':>5} {'on':>7} {'defer':>7} {'off':>7} {'bare':>7} {'vispy':>7}"
-          f"  {'on/bare':<20} {'on/vispy':<20} {'on/off':<20} {'defer/on':<20}")  # fmt: skip
+    print("  (on: as a wall draws, each object classified after its main pass while llvmpipe rasterises"
+          " that pass, compute(defer=True); eager: the same, classified before drawing)")
+    print(f"{'mesh':<6} {'size':>9} {'MSAA':>4} {'cover':>5} {'on':>7} {'eager':>7} {'off':>7} {'bare':>7} {'vispy':>7}"
+          f"  {'on/bare':<20} {'on/vispy':<20} {'on/off':<20} {'eager/on':<20}")  # fmt: skip
     meshes = [("cow", COW)] + ([] if not BUNNY.is_file() else [("bunny", BUNNY)])
     sizes = [(640, 512)] if quick else [(640, 512), (1280, 1024)]
     for name, path in meshes:
@@ -248,12 +248,12 @@ def table_speed(ctx, quick: bool, rounds: int, frames: int):
                 off_r = GLRenderer(cfg, wall, items, ctx=ctx, size=size, msaa=msaa, emphasis=False)
                 eye = wall.eyes[0]
 
-                def on(on_r=on_r, computer=computer, frame=frame, eye=eye):
-                    on_r.render(computer.compute(0, frame))
+                def on(on_r=on_r, computer=computer, frame=frame, eye=eye):  # as a wall: classified after the main pass
+                    on_r.render(computer.compute(0, frame, defer=True))
                     return on_r.image(eye)
 
-                def defer(on_r=on_r, computer=computer, frame=frame, eye=eye):  # classified after the main pass
-                    on_r.render(computer.compute(0, frame, defer=True))
+                def eager(on_r=on_r, computer=computer, frame=frame, eye=eye):  # classified before drawing
+                    on_r.render(computer.compute(0, frame))
                     return on_r.image(eye)
 
                 def off(off_r=off_r, wf=wf, eye=eye):  # the same frustum, no classification
@@ -268,7 +268,7 @@ def table_speed(ctx, quick: bool, rounds: int, frames: int):
 
                     return run
 
-                contenders = {"on": mine(on), "defer": mine(defer), "off": mine(off), "bare": mine(bare.frame)}
+                contenders = {"on": mine(on), "eager": mine(eager), "off": mine(off), "bare": mine(bare.frame)}
                 cov = coverage(on())
                 peer = None
                 if not vispy_note:
@@ -293,9 +293,9 @@ def table_speed(ctx, quick: bool, rounds: int, frames: int):
 
                 med = {k: statistics.median(v) for k, v in times.items()}
                 vis = f"{med['vispy']:>7.2f}" if "vispy" in med else f"{'-':>7}"
-                print(f"{name:<6} {size[0]:>4}x{size[1]:<4} {msaa:>4} {cov:>5.3f} {med['on']:>7.2f} {med['defer']:>7.2f}"
+                print(f"{name:<6} {size[0]:>4}x{size[1]:<4} {msaa:>4} {cov:>5.3f} {med['on']:>7.2f} {med['eager']:>7.2f}"
                       f" {med['off']:>7.2f} {med['bare']:>7.2f} {vis}  {ratio('on', 'bare'):<20}"
-                      f" {ratio('on', 'vispy'):<20} {ratio('on', 'off'):<20} {ratio('defer', 'on'):<20}")  # fmt: skip
+                      f" {ratio('on', 'vispy'):<20} {ratio('on', 'off'):<20} {ratio('eager', 'on'):<20}")  # fmt: skip
                 ctx.mglo.__enter__()
                 on_r.close()
                 off_r.close()

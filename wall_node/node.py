@@ -107,7 +107,7 @@ class WallNode:
 
     def _frame(self, m: Message, received: float) -> None:
         started = self.clock()
-        wf = self.computer.compute(m.frame, m.body)
+        wf = self.computer.compute(m.frame, m.body, defer=True)  # classified after each main pass (compute.py)
         wf.received_t, wf.sent_t = received, m.send_time
         self.renderer.render(wf)
         self._rendered_t, self._latency = self.clock(), received - m.send_time

@@ -257,3 +257,30 @@ def test_a_deferred_classification_gives_the_same_frame(ctx, monkeypatch):
     assert deferred.digest == eager.digest
     undrawn = WallComputer(cfg, cfg.wall("front"), items).compute(0, fr, defer=True)  # never rendered
     assert undrawn.entries == eager.entries and all(not ev.pending for ev in undrawn.eyes)
+
+
+def test_objects_are_drawn_nearest_first_and_look_the_same(ctx, monkeypatch):
+    """Front to back (fewer hidden fragments shaded): the same pixels as the configured order."""
+    from wall_node.gl import GLRenderer
+    from wall_node.gl.eye import EyeRenderer
+
+    mesh = sphere(4)
+    objects = [{"name": name, "mesh": "builtin:sphere", "material": METAL} for name in ("far", "near")]
+    cfg = gs.config(resolution=(160, 128), lights=LIGHT, objects=objects)
+    items = gs.items_for(cfg, [mesh, mesh])
+    far, near = gs.translate(0.05, 1.3, -0.9, 0.4), gs.translate(-0.05, 1.4, -0.3, 0.15)  # the near one hides part
+    wf = gs.compute(cfg, "front", items, gs.frame(cfg, *EYES, [far, near]))
+    orders = []
+    order = EyeRenderer._order
+    monkeypatch.setattr(EyeRenderer, "_order", lambda self, *a: orders.append(order(self, *a)) or orders[-1])
+    images = []
+    for front_to_back in (False, True):
+        r = GLRenderer(cfg, cfg.wall("front"), items, ctx=ctx)
+        r.eye_renderer.front_to_back = front_to_back
+        orders.clear()
+        r.render(wf)
+        assert orders == ([[0, 1], [0, 1]] if not front_to_back else [[1, 0], [1, 0]])  # both eyes
+        images.append(r.image("left").astype(int))
+        r.close()
+    assert len({tuple(c) for c in images[0].reshape(-1, 3)[::7]}) > 20  # both spheres shaded, not a flat image
+    assert np.array_equal(images[0], images[1])

@@ -15,6 +15,17 @@ Back faces are culled for meshes :func:`wall_node.gl.scene.closed_orientation` f
 consistently wound, in both passes, unless the eye may see the inside: its bounding sphere
 (scaled by the model's largest stretch bound) reaches the eye or the near plane. A mirroring
 model or view (negative determinant) swaps which winding is the front.
+
+Order and overlap with the rasteriser (measured on llvmpipe, 2 cores, interleaved A/B, loaded machine):
+objects are drawn nearest bounding-sphere centre first (two overlapping meshes: 0.87-0.88x the
+frame time of back to front, the same pixels); a main pass of more than ``CHUNK_FACES`` faces is
+drawn in parts, each flushed (:mod:`wall_node.gl.flush`), so llvmpipe rasterises one part while
+this thread bins the next (bunny, 69k faces: 0.93-0.97x); a classification that compute deferred
+(``compute(defer=True)``, ``EyeView.pending``) runs right after the object's main pass is flushed,
+while it rasterises (0.93-0.97x the frame with the classification made before drawing). An
+early depth pre-pass was measured and not kept: 1.3-1.9x (llvmpipe bins every triangle twice),
+nor was the emphasis merged into the main pass (a per-face class texel read for every fragment:
+1.18x on the cow, 1.30x on the bunny, against a second pass over the emphasised faces only).
 """
 
 from __future__ import annotations
@@ -82,6 +93,7 @@ class EyeRenderer:
             self._fixed.append(fixed)
             for key in k.values():  # compile now, not in the first frame
                 scene.program(key)
+        self.front_to_back = True  # draw the nearest object first (fewer hidden fragments shaded)
         self.chunk_faces = CHUNK_FACES  # main pass in flushed parts of at most this many faces (0: one draw)
         self.uploads = 0  # emphasis buffer rewrites (a changed classification), for tests
 
@@ -95,9 +107,8 @@ class EyeRenderer:
         light_pos = (self._light_pos - eye).astype("f4").tobytes() if self.n_lights else b""
         view_sign = np.sign(np.linalg.det(np.asarray(ev.view, dtype=np.float64)[:3, :3]))
         reach = near_reach(ev.projection) if self.cull else 0.0
-        for i, (item, state, gobj) in enumerate(zip(self.items, wf.frame.objects, scene.objects)):
-            if not ev.visible[i]:
-                continue
+        for i in self._order(wf, ev, eye):
+            item, state, gobj = self.items[i], wf.frame.objects[i], scene.objects[i]
             model = state.matrix
             mvp = eye_relative_mvp(ev.projection, ev.view, model)
             self._set_culling(ctx, gobj, model, ev.view, view_sign, reach)
@@ -126,6 +137,19 @@ class EyeRenderer:
         ctx.front_face = "ccw"
         ctx.depth_func = "<"
         return drawn
+
+    def _order(self, wf: WallFrame, ev: EyeView, eye: np.ndarray) -> list[int]:
+        """The visible objects, nearest bounding-sphere centre first when ``front_to_back``."""
+        shown = [i for i in range(len(self.items)) if ev.visible[i]]
+        if not self.front_to_back or len(shown) < 2:
+            return shown
+        objs, states = self.scene.objects, wf.frame.objects
+
+        def distance(i: int) -> float:
+            m = states[i].matrix
+            return float(np.linalg.norm(m[:3, :3] @ objs[i].centre + m[:3, 3] - eye))
+
+        return sorted(shown, key=distance)
 
     def _main_pass(self, vao: moderngl.VertexArray, n_faces: int) -> None:
         """Draw all faces; a mesh of more than ``chunk_faces`` in parts, each flushed to the rasteriser."""
