@@ -23,7 +23,7 @@ drawn in parts, each flushed (:mod:`wall_node.gl.flush`), so llvmpipe rasterises
 this thread bins the next (bunny, 69k faces: 0.93-0.97x); a classification that compute deferred
 (``compute(defer=True)``, ``EyeView.pending``) runs right after the object's main pass is flushed,
 while it rasterises (on the loaded 2-core machine within the noise of the frame with the
-classification made before drawing, 0.93-1.08x over four runs; bench_render's "eager" column). An
+classification made before drawing: 0.93-1.09x in 3 benchmark runs and 4 A/B runs; bench_render's "eager" column). An
 early depth pre-pass was measured and not kept: 1.3-1.9x (llvmpipe bins every triangle twice),
 nor was the emphasis merged into the main pass (a per-face class texel read for every fragment:
 1.18x on the cow, 1.30x on the bunny, against a second pass over the emphasised faces only).
