@@ -50,6 +50,8 @@ if TYPE_CHECKING:
     from cave.config.model import DarkeningTable
 
 SAMPLE_MODES = ("centroid", "vertices", "vertices+centroid")
+#: Faces per block when building per-face arrays (bounds the temporaries: ~6 MB a block).
+BLOCK = 1 << 16
 
 #: Paper, Table 2, rows "feel highlight emphasized": votes per darkening level, per reflectivity.
 TABLE2_LEVELS = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30)
@@ -89,10 +91,12 @@ def object_darkening(darkening: float | DarkeningTable | None, diffuse_rgb) -> f
 class PreparedMesh:
     """Per-mesh data the classification reuses: normals, sample points, face adjacency.
 
-    Held: the vertex normals, the vertex -> faces index and the face adjacency (CSR, both int32
-    where the counts fit) and what :meth:`warm` builds; face normals, centroids and centroid
-    normals are computed when asked for (the sample sets hold the float32 copies the
-    classification reads, see :class:`cave.saturation.SamplePoints`).
+    Held: the vertex normals (float32: the values the sample sets and the GL upload use), the
+    vertex -> faces index and the face adjacency (CSR, both int32 where the counts fit) and what
+    :meth:`warm` builds; face normals, centroids and centroid normals are computed when asked
+    for (the sample sets hold the float32 copies the classification reads, see
+    :class:`cave.saturation.SamplePoints`). Everything is built in blocks of :data:`BLOCK`
+    faces, so the temporaries stay small (1M faces: tens of MB, not hundreds).
     """
 
     def __init__(self, mesh: Mesh):
@@ -103,14 +107,16 @@ class PreparedMesh:
         for corner in range(3):
             np.add.at(acc, f[:, corner], face_normals)
         del face_normals
-        self.vertex_normals = _unit_rows(acc)
+        self.vertex_normals = _unit_rows(acc).astype(np.float32)  # normalised in float64, then rounded
+        del acc
         self.n_vertices, self.n_faces = len(v), len(f)
         # vertex -> faces (CSR), to turn saturated vertices into faces without a full gather
         flat = f.ravel()
         by_vertex = np.argsort(flat, kind="stable")
+        np.floor_divide(by_vertex, 3, out=by_vertex)
         self._vertex_faces = (
             _narrow(np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=len(v)))])),
-            _narrow(by_vertex // 3),
+            _narrow(by_vertex),
         )
         del by_vertex
         self._sets: dict[str, SamplePoints] = {}
@@ -119,8 +125,12 @@ class PreparedMesh:
     def _area_normals(self) -> np.ndarray:
         """Face normals of length 2 * area, ``(F, 3)``."""
         v, f = self.mesh.vertices, self.mesh.faces
-        tri = v[f]
-        return np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        out = np.empty((len(f), 3))
+        for s in range(0, len(f), BLOCK):
+            g = f[s : s + BLOCK]
+            p0 = v[g[:, 0]]
+            out[s : s + BLOCK] = np.cross(v[g[:, 1]] - p0, v[g[:, 2]] - p0)
+        return out
 
     @property
     def face_normals(self) -> np.ndarray:
@@ -129,13 +139,26 @@ class PreparedMesh:
 
     @property
     def centroids(self) -> np.ndarray:
-        """Face centroids ``(F, 3)`` (computed on each call)."""
-        return self.mesh.vertices[self.mesh.faces].mean(axis=1)
+        """Face centroids ``(F, 3)`` (computed on each call): (v0 + v1 + v2) / 3."""
+        v, f = self.mesh.vertices, self.mesh.faces
+        out = np.empty((len(f), 3))
+        for s in range(0, len(f), BLOCK):
+            g = f[s : s + BLOCK]
+            out[s : s + BLOCK] = (v[g[:, 0]] + v[g[:, 1]] + v[g[:, 2]]) / 3.0
+        return out
 
     @property
     def centroid_normals(self) -> np.ndarray:
-        """Normalised sums of each face's vertex normals ``(F, 3)`` (computed on each call)."""
-        return _unit_rows(self.vertex_normals[self.mesh.faces].sum(axis=1))
+        """Normalised sums of each face's vertex normals ``(F, 3)``, float64 sums of the float32
+        normals (computed on each call)."""
+        n, f = self.vertex_normals, self.mesh.faces
+        out = np.empty((len(f), 3))
+        for s in range(0, len(f), BLOCK):
+            g = f[s : s + BLOCK]
+            out[s : s + BLOCK] = _unit_rows(
+                n[g[:, 0]].astype(np.float64) + n[g[:, 1]].astype(np.float64) + n[g[:, 2]].astype(np.float64)
+            )
+        return out
 
     # Topology ---------------------------------------------------------------------------
     @property
@@ -167,12 +190,14 @@ class PreparedMesh:
                 pts, nrm = self.centroids, self.centroid_normals
             elif mode == "vertices+centroid":
                 pts = np.vstack([self.mesh.vertices, self.centroids])
-                nrm = np.vstack([self.vertex_normals, self.centroid_normals])
+                nrm = np.vstack([self.vertex_normals, self.centroid_normals.astype(np.float32)])  # as stored
             elif mode.startswith("grid:") and mode[5:].isdigit():
                 w = barycentric_grid(int(mode[5:]))
                 f = self.mesh.faces
                 pts = np.einsum("sk,fkc->fsc", w, self.mesh.vertices[f]).reshape(-1, 3)
-                nrm = _unit_rows(np.einsum("sk,fkc->fsc", w, self.vertex_normals[f]).reshape(-1, 3))
+                nrm = _unit_rows(
+                    np.einsum("sk,fkc->fsc", w, self.vertex_normals[f].astype(np.float64)).reshape(-1, 3)
+                )
             else:
                 raise ValueError(f"samples must be one of {', '.join(SAMPLE_MODES)} or grid:K, got {mode!r}")
             self._sets[mode] = _sample_points(pts, nrm)

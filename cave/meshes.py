@@ -7,6 +7,7 @@ frame (units as the file has them; the scene's ``scale`` maps them to metres). I
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,10 +48,11 @@ def vertex_components(n_vertices: int, a: np.ndarray, b: np.ndarray) -> np.ndarr
 
     The label is the smallest vertex index of the component (union-find by hooking each edge's
     larger root onto the smaller one, then pointer jumping, repeated until no edge joins two
-    roots; numpy only).
+    roots; numpy only). Labels and the work arrays are int32 below 2**31 vertices.
     """
-    parent = np.arange(int(n_vertices), dtype=np.int64)
-    a, b = np.asarray(a, dtype=np.int64).ravel(), np.asarray(b, dtype=np.int64).ravel()
+    index = np.int32 if int(n_vertices) < 2**31 else np.int64
+    parent = np.arange(int(n_vertices), dtype=index)
+    a, b = np.asarray(a).astype(index, copy=False).ravel(), np.asarray(b).astype(index, copy=False).ravel()
     while True:
         ra, rb = parent[a], parent[b]
         join = ra != rb
@@ -198,7 +200,10 @@ def load_mesh(spec: str) -> Mesh:
     vertices = np.asarray(getattr(loaded, "vertices", ()), dtype=np.float64)
     if len(vertices) and np.isfinite(vertices).all():
         vertices = vertices - 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
-    return make_mesh(vertices, faces, path.name)
+    mesh = make_mesh(vertices, faces, path.name)
+    del loaded, faces, vertices
+    gc.collect()  # trimesh's objects sit in reference cycles: free them (1M faces: ~170 MB) before the caller works
+    return mesh
 
 
 def _check_stl(path: Path) -> None:

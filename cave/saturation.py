@@ -107,9 +107,13 @@ NORMAL_SLACK = 1e-6
 CULL_MIN_SAMPLES = 20000
 
 
+#: Rows per block when building a sample set (bounds the temporaries: a few MB a block).
+ROW_BLOCK = 1 << 17
+
+
 def _morton_order(points: np.ndarray) -> np.ndarray:
     lo, hi = points.min(axis=0), points.max(axis=0)
-    q = ((points - lo) / np.maximum(hi - lo, 1e-300) * 1023.0).astype(np.uint64)
+    span = np.maximum(hi - lo, 1e-300)
 
     def spread(x):
         x = (x | (x << np.uint64(16))) & np.uint64(0x030000FF)
@@ -117,7 +121,12 @@ def _morton_order(points: np.ndarray) -> np.ndarray:
         x = (x | (x << np.uint64(4))) & np.uint64(0x030C30C3)
         return (x | (x << np.uint64(2))) & np.uint64(0x09249249)
 
-    code = spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
+    code = np.empty(len(points), dtype=np.uint64)
+    for s in range(0, len(points), ROW_BLOCK):
+        q = ((points[s : s + ROW_BLOCK] - lo) / span * 1023.0).astype(np.uint64)
+        code[s : s + ROW_BLOCK] = (
+            spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
+        )
     return np.argsort(code, kind="stable")
 
 
@@ -131,8 +140,11 @@ def _sample_points(points: np.ndarray, normals: np.ndarray, patches: bool = True
     order = np.concatenate([order, np.repeat(order[-1:], pad)]).astype(index)
     origin = 0.5 * (points.min(axis=0) + points.max(axis=0)) if count else np.zeros(3)
     stacked = np.empty((len(order), 6), dtype=np.float32)
-    np.subtract(points[order], origin, out=stacked[:, :3], casting="same_kind")
-    stacked[:, 3:] = np.asarray(normals, dtype=np.float64)[order]
+    normals = np.asarray(normals)  # float64 or float32: stored as float32 either way
+    for s in range(0, len(order), ROW_BLOCK):
+        rows = order[s : s + ROW_BLOCK]
+        np.subtract(points[rows], origin, out=stacked[s : s + ROW_BLOCK, :3], casting="same_kind")
+        stacked[s : s + ROW_BLOCK, 3:] = normals[rows]
     samples = SamplePoints(count, order, stacked, origin, block, *_patch_bounds(stacked, block))
     if len(order) < CULL_MIN_SAMPLES:  # evaluated whole every call: keep the float64 rows (< 1.3 MB)
         object.__setattr__(samples, "whole", samples.evaluation_rows(np.arange(len(order))))

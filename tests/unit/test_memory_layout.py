@@ -126,3 +126,105 @@ def test_wall_imports_trimesh_without_scipy_and_reads_the_same_meshes():
         want += [str(zlib.crc32(m.vertices.tobytes())), str(zlib.crc32(m.faces.tobytes())),
                  str(closed_orientation(m.vertices, m.faces))]  # fmt: skip
     assert lines[1:-1] == want
+
+
+def _reference_orientation(vertices: np.ndarray, faces: np.ndarray) -> int:
+    """closed_orientation as first written: whole-array keys, scipy components, one volume pass."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, dtype=np.int64)
+    n_v = len(vertices)
+    if (f[:, 0] == f[:, 1]).any() or (f[:, 1] == f[:, 2]).any() or (f[:, 0] == f[:, 2]).any():
+        return 0
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    directed = np.sort(a * n_v + b)
+    if (directed[1:] == directed[:-1]).any() or not np.array_equal(directed, np.sort(b * n_v + a)):
+        return 0
+    _, label = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(n_v, n_v)), directed=False)
+    v = np.asarray(vertices, dtype=np.float64)
+    p0, p1, p2 = v[f[:, 0]] - v.mean(axis=0), v[f[:, 1]] - v.mean(axis=0), v[f[:, 2]] - v.mean(axis=0)
+    vol = np.einsum("ij,ij->i", p0, np.cross(p1, p2))
+    part = np.bincount(label[f[:, 0]], weights=vol)[np.bincount(label[f[:, 0]]) > 0]
+    scale = np.abs(vol).sum()
+    return 1 if (part > 1e-9 * scale).all() else -1 if (part < -1e-9 * scale).all() else 0
+
+
+def _orientation_cases() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    t = torus(1.0, 0.4, 300, 150)  # 90 000 faces: more than one block of the volume loop
+    v, f = t.vertices, t.faces.astype(np.int64)
+    shifted = np.vstack([v, v + [3.0, 0, 0]])
+    flipped = f[:, ::-1]
+    return {
+        "closed": (v, f),
+        "inward": (v, flipped),
+        "open (one face removed)": (v, f[1:]),
+        "one face flipped": (v, np.vstack([f[:1, ::-1], f[1:]])),
+        "a face twice": (v, np.vstack([f, f[:1]])),
+        "two parts outward": (shifted, np.vstack([f, f + len(v)])),
+        "two parts, one inward": (shifted, np.vstack([f, flipped + len(v)])),
+        "two parts inward, unused vertex": (np.vstack([shifted, [[9.0, 9, 9]]]), np.vstack([flipped, flipped + len(v)])),
+        "degenerate face": (v, np.vstack([f, [[0, 0, 1], [0, 1, 0]]])),
+        "fin (edge of four faces)": (v, np.vstack([f, f[:2], f[:2, ::-1]])),
+    }
+
+
+@pytest.mark.parametrize("case", list(_orientation_cases()))
+def test_closed_orientation_equals_the_whole_array_reference(case):
+    from wall_node.gl.scene import closed_orientation
+
+    v, f = _orientation_cases()[case]
+    got = closed_orientation(v, f)
+    assert got == _reference_orientation(v, f)
+    assert got == closed_orientation(v, f.astype(np.int32))
+    want = {"closed": 1, "inward": -1, "two parts outward": 1, "two parts inward, unused vertex": -1}
+    assert got == want.get(case, 0)
+
+
+def test_blocked_prepared_arrays_equal_the_whole_array_formulas(monkeypatch):
+    """Per-face arrays built in blocks are the unblocked formulas bit for bit (blocks of 1000 here)."""
+    import cave.highlight as highlight
+    import cave.saturation as saturation
+
+    monkeypatch.setattr(highlight, "BLOCK", 1000)
+    monkeypatch.setattr(saturation, "ROW_BLOCK", 1000)
+    m = torus(1.0, 0.4, 90, 45)  # 8100 faces: 9 blocks, the last one short
+    p = highlight.PreparedMesh(m)
+    tri = m.vertices[m.faces]
+    area = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert np.array_equal(p._area_normals(), area)
+    assert np.array_equal(p.centroids, tri.mean(axis=1))
+    acc = np.zeros_like(m.vertices)
+    for corner in range(3):
+        np.add.at(acc, m.faces[:, corner], area)
+    assert p.vertex_normals.dtype == np.float32
+    assert np.array_equal(p.vertex_normals, highlight._unit_rows(acc).astype(np.float32))
+    wide = p.vertex_normals.astype(np.float64)
+    assert np.array_equal(p.centroid_normals, highlight._unit_rows(wide[m.faces].sum(axis=1)))
+    s = p.samples
+    monkeypatch.setattr(saturation, "ROW_BLOCK", 1 << 30)  # one block: the whole-array computation
+    whole = _sample_points(np.vstack([m.vertices, p.centroids]),
+                           np.vstack([p.vertex_normals, p.centroid_normals.astype(np.float32)]))  # fmt: skip
+    assert np.array_equal(s.order, whole.order) and np.array_equal(s.stacked, whole.stacked)
+    assert np.array_equal(s.centre, whole.centre) and np.array_equal(s.cone, whole.cone)
+
+
+def test_load_mesh_frees_the_readers_objects():
+    """trimesh's mesh sits in reference cycles: load_mesh collects it, so only the Mesh's arrays stay."""
+    import gc
+    import tracemalloc
+
+    from cave.meshes import load_mesh
+
+    path = str(DATA / "stanford-bunny.obj")
+    load_mesh(path)  # readers and caches imported first
+    gc.disable()  # no automatic collection: only load_mesh's own
+    try:
+        tracemalloc.start()
+        m = load_mesh(path)
+        held, _ = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+    finally:
+        gc.enable()
+    arrays = m.vertices.nbytes + m.faces.nbytes  # 1.7 MB; trimesh's leftovers would add ~8 MB
+    assert arrays <= held < 1.2 * arrays

@@ -44,31 +44,62 @@ VARIANTS = {
 
 
 def closed_orientation(vertices: np.ndarray, faces: np.ndarray) -> int:
-    """+1: closed, consistent, outward (cull clockwise faces); -1: the same wound inward; 0: do not cull."""
-    f = np.asarray(faces, dtype=np.int64)
+    """+1: closed, consistent, outward (cull clockwise faces); -1: the same wound inward; 0: do not cull.
+
+    Memory: one int64 key per directed edge (sorted in place), the component search on two
+    edges per face, the volumes in blocks of faces (1M faces: ~60 MiB at most beyond the mesh).
+    """
+    f = np.asarray(faces)
+    if f.dtype.kind not in "iu":
+        f = f.astype(np.int64)
     n_v = len(vertices)
     if len(f) == 0 or (f[:, 0] == f[:, 1]).any() or (f[:, 1] == f[:, 2]).any() or (f[:, 0] == f[:, 2]).any():
         return 0
-    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()  # directed edges a -> b, three per face
-    directed = np.sort(a * n_v + b)
-    if (directed[1:] == directed[:-1]).any():  # an edge traversed twice the same way
+    if len(f) % 2 or n_v >= 2**31:  # an odd count of edges cannot pair up; keys below need n_v**2 < 2**62
         return 0
-    reverse = np.sort(b * n_v + a)
-    if not np.array_equal(directed, reverse):  # some edge lacks its opposite traversal: open
+    # key of directed edge a -> b: 2 (lo n + hi) + [a > b]. Sorted, the mesh is closed and consistently
+    # wound iff the keys pair up as (2u, 2u + 1): every edge once each way (a repeated direction, an
+    # edge of one face or of three or more breaks a pair).
+    keys = np.empty(3 * len(f), dtype=np.int64)
+    n = len(f)
+    for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        part = keys[k * n : (k + 1) * n]
+        lo, hi = np.minimum(f[:, i], f[:, j]), np.maximum(f[:, i], f[:, j])
+        np.multiply(lo, np.int64(n_v), out=part, dtype=np.int64)
+        part += hi
+        part *= 2
+        part += f[:, i] > f[:, j]
+    del lo, hi, part
+    keys.sort()
+    first, second = keys[0::2], keys[1::2]
+    paired = bool(((first & 1) == 0).all()) and bool(((second - first) == 1).all())
+    del keys, first, second
+    if not paired:
         return 0
-    label = vertex_components(n_v, a, b)  # numpy only: a wall imports no scipy
-    v = np.asarray(vertices, dtype=np.float64)
-    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    centre = v.mean(axis=0)  # volumes about a nearby point: less cancellation
-    vol = np.einsum("ij,ij->i", p0 - centre, np.cross(p1 - centre, p2 - centre))
-    part = np.bincount(label[f[:, 0]], weights=vol)
-    part = part[np.bincount(label[f[:, 0]]) > 0]
-    scale = np.abs(vol).sum()
+    # two edges per face join its three vertices: the same components as all three
+    label = vertex_components(n_v, np.concatenate([f[:, 0], f[:, 1]]), np.concatenate([f[:, 1], f[:, 2]]))
+    _, comp = np.unique(label, return_inverse=True)  # numpy only: a wall imports no scipy
+    del label
+    count = int(comp.max()) + 1
+    v = np.asarray(vertices)
+    centre = v.mean(axis=0, dtype=np.float64)  # volumes about a nearby point: less cancellation
+    part_volume, faces_in = np.zeros(count), np.zeros(count, dtype=np.int64)
+    scale = 0.0
+    block = 1 << 16
+    for s in range(0, len(f), block):
+        g = f[s : s + block]
+        p0, p1, p2 = (v[g[:, c]].astype(np.float64) - centre for c in range(3))
+        vol = np.einsum("ij,ij->i", p0, np.cross(p1, p2))
+        owner = comp[g[:, 0]]
+        part_volume += np.bincount(owner, weights=vol, minlength=count)
+        faces_in += np.bincount(owner, minlength=count)
+        scale += float(np.abs(vol).sum())
+    part_volume = part_volume[faces_in > 0]
     if scale <= 0 or not np.isfinite(scale):
         return 0
-    if (part > 1e-9 * scale).all():
+    if (part_volume > 1e-9 * scale).all():
         return 1
-    if (part < -1e-9 * scale).all():
+    if (part_volume < -1e-9 * scale).all():
         return -1
     return 0
 
