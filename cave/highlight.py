@@ -91,8 +91,8 @@ def object_darkening(darkening: float | DarkeningTable | None, diffuse_rgb) -> f
 class PreparedMesh:
     """Per-mesh data the classification reuses: normals, sample points, face adjacency.
 
-    Held: the vertex normals (float32: the values the sample sets and the GL upload use), the
-    vertex -> faces index and the face adjacency (CSR, both int32 where the counts fit) and what
+    Held: the vertex normals (float32: the values the sample sets and the GL upload use; after
+    :meth:`warm`, only in the vertex sample set), the vertex -> faces index and the face adjacency (CSR, both int32 where the counts fit) and what
     :meth:`warm` builds; face normals, centroids and centroid normals are computed when asked
     for (the sample sets hold the float32 copies the classification reads, see
     :class:`cave.saturation.SamplePoints`). Everything is built in blocks of :data:`BLOCK`
@@ -107,7 +107,7 @@ class PreparedMesh:
         for corner in range(3):
             np.add.at(acc, f[:, corner], face_normals)
         del face_normals
-        self.vertex_normals = _unit_rows(acc).astype(np.float32)  # normalised in float64, then rounded
+        self._normals: np.ndarray | None = _unit_rows(acc).astype(np.float32)  # normalised in float64, rounded
         del acc
         self.n_vertices, self.n_faces = len(v), len(f)
         # vertex -> faces (CSR), to turn saturated vertices into faces without a full gather
@@ -131,6 +131,23 @@ class PreparedMesh:
             p0 = v[g[:, 0]]
             out[s : s + BLOCK] = np.cross(v[g[:, 1]] - p0, v[g[:, 2]] - p0)
         return out
+
+    @property
+    def vertex_normals(self) -> np.ndarray:
+        """Unit vertex normals ``(V, 3)`` float32 (area-weighted face normals, normalised in float64).
+
+        Once :meth:`warm` has built a sample set of the vertices, that set holds them (the same
+        float32 values) and this array is read back from it on each call (:meth:`_release_normals`).
+        """
+        if self._normals is not None:
+            return self._normals
+        held = self._sets.get("vertices+centroid") or self._sets["vertices"]  # one exists once released
+        return held.stacked[held._rows()[: self.n_vertices], 3:]
+
+    def _release_normals(self) -> None:
+        """Drop the vertex normals' own array where a built sample set holds the same values."""
+        if any(mode in self._sets for mode in ("vertices+centroid", "vertices")):
+            self._normals = None
 
     @property
     def face_normals(self) -> np.ndarray:
@@ -173,6 +190,7 @@ class PreparedMesh:
         """Build the adjacency and the sample set now, so no frame pays for them."""
         _ = self.adjacency
         self.sample_set(samples)
+        self._release_normals()  # 1M faces: 6 MB the sample set holds already
         return self
 
     def faces_of_vertices(self, vertex_ids: np.ndarray) -> np.ndarray:
@@ -249,11 +267,12 @@ def _narrow(index: np.ndarray) -> np.ndarray:
 
 def _csr(pairs: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
     """(indptr, indices) of the symmetric adjacency of ``pairs``, int32 where the counts fit."""
-    both = np.vstack([pairs, pairs[:, ::-1]])
+    rows = _narrow(np.concatenate([pairs[:, 0], pairs[:, 1]]))  # each pair both ways: (i, j) then (j, i)
+    cols = _narrow(np.concatenate([pairs[:, 1], pairs[:, 0]]))
     del pairs
-    both = both[np.argsort(both[:, 0], kind="stable")]
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(both[:, 0], minlength=count))])
-    return _narrow(indptr), _narrow(np.ascontiguousarray(both[:, 1]))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=count))])
+    indices = cols[np.argsort(rows, kind="stable")]
+    return _narrow(indptr), indices
 
 
 def _gather_ranges(indptr: np.ndarray, ids: np.ndarray) -> np.ndarray:

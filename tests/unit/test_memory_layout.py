@@ -228,3 +228,21 @@ def test_load_mesh_frees_the_readers_objects():
         gc.enable()
     arrays = m.vertices.nbytes + m.faces.nbytes  # 1.7 MB; trimesh's leftovers would add ~8 MB
     assert arrays <= held < 1.2 * arrays
+
+
+def test_warm_releases_the_vertex_normals_the_sample_set_holds():
+    m = torus(1.0, 0.4, 120, 60)
+    fresh = prepare(make_mesh(m.vertices, m.faces)).vertex_normals.copy()
+    p = prepare(m)
+    assert p._normals is not None
+    p.warm()
+    assert p._normals is None  # only the sample set holds them now
+    back = p.vertex_normals
+    assert back.dtype == np.float32 and np.array_equal(back, fresh)
+    # sets built after the release read the same normals: classified as on a mesh that kept them
+    eye, lights = np.array([0.3, 2.0, 1.5]), [Light((0.0, 2.8, 0.5))]
+    other = prepare(make_mesh(m.vertices, m.faces))
+    for mode in ("centroid", "vertices", "grid:2"):
+        got = classify(p, np.eye(4), METAL, lights, eye, samples=mode)
+        want = classify(other, np.eye(4), METAL, lights, eye, samples=mode)
+        assert got.highlighted.any() and got.digest() == want.digest(), mode
