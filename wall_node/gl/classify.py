@@ -42,37 +42,15 @@ from cave.config import MAX_LIGHTS, Config
 from cave.highlight import Classification, classify, expand_rings
 from cave.projection import eye_relative_mvp
 from wall_node.compute import EyeView, SceneItem, WallFrame
-from wall_node.shaders import SHADING
+from wall_node.shaders import FLAT, SHADING, VERTEX
 
 log = logging.getLogger(__name__)
 
 #: GL version (``ctx.version_code``) the GPU classifier needs: shader storage buffers, 4.3.
 REQUIRED_GL = 430
 
-_VERTEX = """
-#version 430
-uniform mat4 mvp;            // projection @ view @ model
-uniform mat4 model_rel;      // T(-eye) @ model
-uniform mat3 normal_matrix;  // inverse transpose of model's 3x3
-in vec3 in_pos;
-in vec3 in_normal;
-out vec3 v_pos;
-out vec3 v_normal;
-invariant gl_Position;       // the same depth as the pre-pass
-#ifdef PER_VERTEX
-out vec3 v_diffuse;
-out vec3 v_specular;
-#endif
-SHADING
-void main() {
-    gl_Position = mvp * vec4(in_pos, 1.0);
-    v_pos = (model_rel * vec4(in_pos, 1.0)).xyz;
-    v_normal = normal_matrix * in_normal;
-#ifdef PER_VERTEX
-    phong(v_pos, normalize(v_normal), v_diffuse, v_specular);
-#endif
-}
-"""
+# the display's vertex shader and depth-only vertex shader, at the version the storage buffer needs
+_VERTEX = VERTEX.replace("#version 330", "#version 430", 1)
 
 _FRAGMENT = """
 #version 430
@@ -101,13 +79,7 @@ void main() {
 }
 """
 
-_DEPTH_VERTEX = """
-#version 430
-uniform mat4 mvp;
-in vec3 in_pos;
-invariant gl_Position;
-void main() { gl_Position = mvp * vec4(in_pos, 1.0); }
-"""
+_DEPTH_VERTEX = FLAT.replace("#version 330", "#version 430", 1)
 
 _DEPTH_FRAGMENT = """
 #version 430
