@@ -142,8 +142,9 @@ def rendered(ctx, leak, size=(96, 72)):
 def test_the_gl_pass_matches_the_reference_within_one_level(ctx, leak):
     raw, shown = rendered(ctx, leak)
     dl, dr = compensate(raw["left"], raw["right"], *leak)
-    assert np.abs(shown["left"].astype(int) - np.round(dl * 255)).max() <= 1
-    assert np.abs(shown["right"].astype(int) - np.round(dr * 255)).max() <= 1
+    # the reference rounded to bytes, exactly
+    np.testing.assert_array_equal(shown["left"], np.round(dl * 255))
+    np.testing.assert_array_equal(shown["right"], np.round(dr * 255))
     assert np.abs(shown["left"].astype(int) - raw["left"]).max() > 20  # and it did change the image
 
 
@@ -167,3 +168,52 @@ def test_the_suppressed_eye_sees_the_highlight_through_the_leak_and_not_after_co
                   black=levels(leak, leak))  # fmt: skip
     assert before == pytest.approx(leak, rel=0.35)  # a leak's worth of the highlight gets through
     assert abs(after) < 0.1 * leak  # compensated: under a tenth of it (8-bit rounding)
+
+
+@pytest.mark.parametrize("a,c", [(0.05, 0.05), (0.02, 0.1), (0.3, 0.0)])
+def test_the_lookup_table_is_the_reference_on_every_byte_pair(a, c):
+    from wall_node.gl.crosstalk import table
+
+    lut = table(a, c)
+    assert lut.shape == (256, 256, 2) and lut.dtype == np.uint8
+    for lb, rb in [(0, 0), (0, 255), (255, 0), (255, 255), (17, 200), (128, 3)]:
+        dl, dr = compensate(np.array([lb], np.uint8), np.array([rb], np.uint8), a, c)
+        assert tuple(lut[rb, lb]) == (round(dl[0] * 255), round(dr[0] * 255))  # [right byte, left byte]
+    assert lut[0, 255, 0] > lut[255, 255, 0] or c == 0  # the left eye is darkened where the right is bright
+
+
+def _upload(ctx, img):
+    from wall_node.gl.targets import OffscreenTarget
+
+    t = OffscreenTarget(ctx, (img.shape[1], img.shape[0]), 0)
+    rgba = np.dstack([img, np.full(img.shape[:2], 255, np.uint8)])
+    t.texture.write(np.ascontiguousarray(rgba[::-1]).tobytes())
+    return t
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("a,c", [(0.05, 0.05), (0.02, 0.1)])
+def test_the_gl_pass_on_every_byte_pair_is_the_reference_for_both_eyes_and_for_one(ctx, a, c):
+    from wall_node.gl.crosstalk import CrosstalkPass
+
+    byte = np.arange(256, dtype=np.uint8)
+    l, r = np.meshgrid(byte, byte)  # every (left, right) pair once, in each channel, shifted per channel
+    left = np.dstack([l, np.roll(l, 7, axis=1), np.roll(l, 101, axis=0)])
+    right = np.dstack([r, np.roll(r, 13, axis=0), np.roll(r, 55, axis=1)])
+    targets = {"left": _upload(ctx, left), "right": _upload(ctx, right)}
+    dl, dr = compensate(left, right, a, c)
+    want = {"left": np.round(dl * 255), "right": np.round(dr * 255)}
+    xp = CrosstalkPass(ctx, a, c)
+    try:
+        both = xp.apply(targets, targets)  # one pass, two outputs
+        for eye in ("left", "right"):
+            np.testing.assert_array_equal(both[eye].read(), want[eye], err_msg=eye)
+        for eye in ("right", "left"):  # frame-sequential: one eye shown, the other from the targets
+            one = xp.apply({eye: targets[eye]}, targets)
+            assert list(one) == [eye]
+            np.testing.assert_array_equal(one[eye].read(), want[eye], err_msg=eye)
+        np.testing.assert_array_equal(targets["left"].read(), left)  # the rendered images stay as they were
+    finally:
+        xp.release()
+        for t in targets.values():
+            t.release()
