@@ -1,13 +1,19 @@
 """Benchmark of the cluster (issue 4): master time, FRAME latency, barrier round trip, max rate, memory.
 
-    python benchmarks/bench_cluster.py [--quick]
+    python benchmarks/bench_cluster.py [--quick] [--only-2b]
 
 Real processes on this machine (2 cores): one master and N wall nodes with the null renderer,
 over ZeroMQ on 127.0.0.1. The scene's object is made matte so that walls do no highlight
 classification: what is measured is the synchronisation. The bare ZeroMQ loopback round trip is
 measured in the same run for comparison, and so is the barrier's floor: N do-nothing pyzmq
 subscriber processes that answer each FRAME-sized message at once (Table 2b, interleaved with
-the cluster runs).
+the cluster runs). ``--only-2b`` runs Tables 2 and 2b only.
+
+Both sides of Table 2b measure the same interval: publish -> the last READY (answer) received by
+the master. The barrier's figure starts just before the master encodes FRAME (a few us) and
+includes what every wall does before READY (decode, frusta, visibility, the null draw, encode):
+the column "wall work" is the walls' own figure for that work (READY ``render_ms``), which the
+do-nothing floor does not do. With N walls on 2 cores that work runs at most two at a time.
 """
 
 from __future__ import annotations
@@ -227,20 +233,22 @@ def master_memory(tmp: Path, seconds: float):
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true")
+    p.add_argument("--quick", action="store_true", help="fewer frames and shorter runs (default: off)")
+    p.add_argument("--only-2b", action="store_true", help="run only Tables 2 and 2b (default: all tables)")
     a = p.parse_args()
     frames = 300 if a.quick else 1200
     tmp = Path(tempfile.mkdtemp(prefix="cave-bench-"))
-    rtt = loopback_rtt(500 if a.quick else 3000)
     paced = loopback_rtt(150 if a.quick else 600, gap_s=1 / 60)
-    print("\nTable 1. Bare ZeroMQ loopback round trip (64-byte message to an echo process and back)")
-    print(f"{'pacing':<22} {'p50 us':>8} {'p99 us':>8}")
-    print(f"{'back to back':<22} {pct(rtt, 0.5):>8.0f} {pct(rtt, 0.99):>8.0f}")
-    print(f"{'one per 1/60 s':<22} {pct(paced, 0.5):>8.0f} {pct(paced, 0.99):>8.0f}")
+    if not a.only_2b:
+        rtt = loopback_rtt(500 if a.quick else 3000)
+        print("\nTable 1. Bare ZeroMQ loopback round trip (64-byte message to an echo process and back)")
+        print(f"{'pacing':<22} {'p50 us':>8} {'p99 us':>8}")
+        print(f"{'back to back':<22} {pct(rtt, 0.5):>8.0f} {pct(rtt, 0.99):>8.0f}")
+        print(f"{'one per 1/60 s':<22} {pct(paced, 0.5):>8.0f} {pct(paced, 0.99):>8.0f}")
     print(f"\nTable 2. Synchronisation at 60 Hz, null renderers, {frames} frames")
     print(f"{'walls':>5} {'master us p50':>14} {'p99':>6} {'FRAME->wall us p50':>19} {'p99':>6} "
           f"{'barrier us p50':>15} {'p99':>7} {'p99 / paced loopback p99':>25} {'late':>5}")  # fmt: skip
-    floors: dict[int, tuple[list[float], list[float]]] = {}
+    floors: dict[int, tuple[list[float], list[float], list[float]]] = {}
     for n in (3, 8):
         rows, lat, waits, floor = [], [], [], []
         for _ in range(ROUNDS):  # interleaved: cluster, floor, cluster, floor, ...
@@ -249,7 +257,7 @@ def main() -> int:
             lat += la
             waits += [x["barrier_wait_ms"] * 1e3 for x in r]
             floor += floor_barrier(n, frames // ROUNDS)
-        floors[n] = (waits, floor)
+        floors[n] = (waits, floor, [v * 1e3 for r in rows for v in r["render_ms"].values()])
         late = sum(len(r["late"]) for r in rows)
         master_us = _master_times(rows)
         print(f"{n:>5} {pct(master_us, 0.5):>14.0f} {pct(master_us, 0.99):>6.0f} {pct(lat, 0.5):>19.0f} "
@@ -258,12 +266,14 @@ def main() -> int:
     print(f"\nTable 2b. The barrier against its floor: N do-nothing pyzmq subscribers answering each FRAME-sized "
           f"message at once, measured in the same run, {ROUNDS} interleaved rounds")  # fmt: skip
     print(f"{'walls':>5} {'barrier us p50':>15} {'p99':>7} {'floor us p50':>13} {'p99':>7} {'p50 ratio':>10} "
-          f"{'p99 ratio':>10} {'target':>7}")  # fmt: skip
-    for n, (waits, floor) in floors.items():
+          f"{'p99 ratio':>10} {'target':>7} {'wall work us p50':>17}")  # fmt: skip
+    for n, (waits, floor, work) in floors.items():
         target = 1.5 if n <= 3 else 2.0
         print(f"{n:>5} {pct(waits, 0.5):>15.0f} {pct(waits, 0.99):>7.0f} {pct(floor, 0.5):>13.0f} "
               f"{pct(floor, 0.99):>7.0f} {pct(waits, 0.5) / pct(floor, 0.5):>9.2f}x "
-              f"{pct(waits, 0.99) / pct(floor, 0.99):>9.2f}x {target:>6.1f}x")  # fmt: skip
+              f"{pct(waits, 0.99) / pct(floor, 0.99):>9.2f}x {target:>6.1f}x {pct(work, 0.5):>17.0f}")  # fmt: skip
+    if a.only_2b:
+        return 0
     rows, _, fps, _ = run_cluster(tmp, 3, frames, 1000.0)
     print("\nTable 3. Highest frame rate the synchronisation alone sustains (3 walls, frame_rate 1000)")
     print(f"{'frames':>7} {'fps':>8} {'barrier p50 us':>15}")
