@@ -190,7 +190,7 @@ def _normaliser(points: np.ndarray) -> np.ndarray:
     return np.array([[s, 0.0, -s * centre[0]], [0.0, s, -s * centre[1]], [0.0, 0.0, 1.0]])
 
 
-def homography(src: Sequence[Sequence[float]], dst: Sequence[Sequence[float]]) -> np.ndarray:
+def homography(src: Sequence[Sequence[float]] | np.ndarray, dst: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
     """The 3x3 ``H`` with ``dst ~ H @ src`` for four point pairs (normalised DLT, ``H[2, 2] = 1``).
 
     Raises :class:`WarpError` for non-finite points, or three of either four on one line.
@@ -332,7 +332,8 @@ def read_pfm(path: str | Path) -> np.ndarray:
         raw = path.read_bytes()
     except OSError as exc:
         raise WarpError(f"{path}: cannot read the warp map: {exc.strerror}") from None
-    fields, pos = [], 0
+    fields: list[bytes] = []
+    pos = 0
     while len(fields) < 4:  # magic, width, height, scale: separated by white space
         while pos < len(raw) and raw[pos : pos + 1].isspace():
             pos += 1
@@ -386,7 +387,7 @@ def read_warp_map(path: str | Path) -> WarpMesh:
 # --------------------------------------------------------------------------------------------
 
 
-def _edge_distance(region: Region, x: np.ndarray, y: np.ndarray, size_m: tuple[float, float]) -> np.ndarray:
+def _edge_distance(region: Sequence[float], x: np.ndarray, y: np.ndarray, size_m: tuple[float, float]) -> np.ndarray:
     """Distance (m) from (x, y) (wall fractions) to the nearest blend edge of ``region``; 0 outside."""
     x0, y0, x1, y1 = region
     w, h = size_m
@@ -428,8 +429,8 @@ def present_colour(c, weight=1.0, gain=(1.0, 1.0, 1.0), gamma: float = REFERENCE
     """The value an output sends for rendered value(s) ``c`` (..., 3) at blend ``weight``."""
     c = np.asarray(c, dtype=np.float64)
     w = np.asarray(weight, dtype=np.float64)[..., None] if np.ndim(weight) else float(weight)
-    b = np.where(np.asarray(weight) >= NO_OVERLAP, black, 0.0)
-    b = b[..., None] if np.ndim(b) else float(b)
+    b_arr = np.where(np.asarray(weight) >= NO_OVERLAP, black, 0.0)
+    b = b_arr[..., None] if np.ndim(b_arr) else float(b_arr)
     light = np.clip(c, 0.0, 1.0) ** REFERENCE_GAMMA
     out = b + (1.0 - b) * np.asarray(gain, dtype=np.float64) * w * light
     return np.clip(out, 0.0, 1.0) ** (1.0 / gamma)
