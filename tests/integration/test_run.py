@@ -15,7 +15,7 @@ from cave.poses import eye_positions, gaze_direction, tool_position
 from cave.scene import SceneState
 from cave.switching import EyeSwitch
 from cave.tracklog import read_log
-from tests.integration.helpers import ROOT, cave
+from tests.integration.helpers import ROOT, Proc, cave
 
 pytestmark = pytest.mark.gl
 
@@ -337,24 +337,18 @@ def test_each_wall_reports_its_gl_renderer_msaa_and_one_blas_thread(run):
     assert f"msaa {header['msaa']} ({header['msaa_why']}); BLAS 1 thread" in line
 
 
-def test_a_wall_started_by_hand_pins_blas_to_one_thread(tmp_path):
+def test_a_wall_started_by_hand_pins_blas_to_one_thread(tmp_path, monkeypatch):
     """A BLAS of 2 threads by the environment: the wall itself brings it to one (threadpoolctl)."""
-    import time
 
     presented = tmp_path / "presented.jsonl"
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="2", OMP_NUM_THREADS="2")
-    proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "wall", "front", "--renderer", "null",
-                             "--presented", str(presented)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    wall = Proc("wall", "front", "--renderer", "null", "--presented", str(presented))
     try:
-        deadline = time.monotonic() + 60
-        while not (presented.is_file() and presented.read_text().endswith("\n")):
-            assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
-            assert time.monotonic() < deadline, "the wall wrote no presented header within 60 s"
-            time.sleep(0.05)
+        wall.expect("waiting for the master", timeout=60)  # the header is written before the wall waits
         header = json.loads(presented.read_text().splitlines()[0])
     finally:
-        proc.terminate()
-        proc.wait(10)
+        wall.p.terminate()
+        wall.p.wait(10)
     assert header["blas_threads"] and set(header["blas_threads"].values()) == {1}, header
     assert header["msaa"] is None  # the null renderer draws nothing
