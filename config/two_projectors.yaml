@@ -59,7 +59,6 @@ walls:
       - name: front_b                 # the right projector, rear-projected (mirrored in x)
         region: [0.4, 0.0, 1.0, 1.0]
         resolution: [1280, 1024]
-        host: render4
         warp: [[0.01, 0.03], [0.98, 0.0], [1.0, 0.97], [0.03, 0.99]]
         mirror: x
         blend: auto

@@ -91,7 +91,8 @@ scene:
 # A wall shown by several projectors lists them under outputs (docs/projectors.md; examples in
 # config/two_projectors.yaml and config/five_sided.yaml); each output has a name, a region
 # [x0, y0, x1, y1] (fractions of the wall from its lower-left corner, overlaps allowed), and
-# optionally a resolution, host, monitor, window (inside the wall's window), a warp (four
+# optionally a resolution, host (only the wall's own for now), monitor or window (a window of
+# its own: full screen on that monitor, or at [x, y, w, h]; else a part of the wall's), a warp (four
 # keystone corners or an MPCDI warp map .pfm), mirror (none | x | y | xy), blend (auto | none |
 # a PNG), blend_exponent, black_level, gain and gamma. No outputs: one output covers the wall.
 walls:

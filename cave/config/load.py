@@ -418,6 +418,11 @@ def _read_outputs(r: Reader, w: dict, p: str, base: Path) -> tuple[Output, ...]:
         if out.name in seen:
             r.error(f"{p}.outputs[{i}].name", f"duplicate output name {out.name!r} (also outputs[{seen[out.name]}])")
         seen.setdefault(out.name, i)
+        wall_host = w.get("host", Wall.__dataclass_fields__["host"].default)
+        if out.host and isinstance(wall_host, str) and out.host != wall_host:
+            r.error(f"{p}.outputs[{i}].host", f"{out.host!r} is not the wall's host {wall_host!r}: an output on "
+                    "another host is not supported yet (one wall process drives all of its wall's outputs); "
+                    "leave host out or split the wall")  # fmt: skip
     regions = [o.region for o in outputs]
     if outputs and all(math.isfinite(v) and 0 <= v <= 1 for reg in regions for v in reg) and all(
             reg[0] < reg[2] and reg[1] < reg[3] for reg in regions):  # fmt: skip

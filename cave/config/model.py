@@ -230,9 +230,9 @@ class Output:
     name: str  # unique within the wall; names the output's images (frame<N>_<output>_<eye>.png) and logs
     region: tuple[float, float, float, float] = field(default=(0.0, 0.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=1.0))  # x0, y0, x1, y1 as fractions of the wall's width and height from its lower-left corner; overlaps allowed
     resolution: tuple[int, int] | None = None  # pixels, width x height of the output; None = the region's share of the wall's resolution
-    host: str = ""  # the render node that drives this output ("" = the wall's host)
-    monitor: int = field(default=-1, metadata=_m(lo=-1))  # the monitor of the output (-1 = the wall's)
-    window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels) of the output inside the wall's window, from its top-left; None = the region's part of the window
+    host: str = ""  # the render node that drives this output ("" = the wall's host; another host is refused: not supported yet)
+    monitor: int = field(default=-1, metadata=_m(lo=-1))  # the monitor (glfw index) of a full-screen window of its own (-1 = none: a part of the wall's window unless window is set)
+    window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels) of a window of its own, on the desktop from its top-left; None = full screen on monitor, or the region's part of the wall's window
     warp: tuple[tuple[float, float], ...] | str = ""  # keystone: four [u, v] output positions (fractions, lower-left origin) of the image's lower-left, lower-right, upper-right, upper-left corners; or an MPCDI warp map (PFM) path; "" = none
     mirror: str = field(default="none", metadata=_m(choices=MIRRORS))  # flip the output for rear projection: none, x, y or xy
     blend: str = "auto"  # auto: ramps made from the overlaps with the other outputs; none; or a grey PNG of weights in light

@@ -272,6 +272,22 @@ def test_stereo_modes_and_eyes_are_enums_equal_to_their_names():
     ]
 
 
+def test_an_output_on_another_host_than_its_wall_is_one_clear_error_in_cave_check(tmp_path, capsys):
+    d = copy.deepcopy(base())
+    front = d["walls"][1]
+    ok = [{"name": "a", "region": [0, 0, 0.6, 1]}, {"name": "b", "region": [0.4, 0, 1, 1], "host": front["host"]}]
+    front["outputs"] = ok  # no host, or the wall's own: accepted
+    assert parse_config(d, base=ROOT / "config").wall("front").outputs[1].host == front["host"]
+    front["outputs"] = [dict(ok[0]), dict(ok[1], host="render9")]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(d))
+    assert check_main([str(bad)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert "walls[1].outputs[1].host" in lines[0] and "'render9'" in lines[0] and repr(front["host"]) in lines[0]
+    assert "not supported" in lines[0]
+
+
 # --------------------------------------------------------------------------------------------
 # dump_config round trips
 # --------------------------------------------------------------------------------------------
@@ -284,7 +300,7 @@ def not_defaults(tmp_path: Path) -> dict:
     for wall, stereo in zip(walls, ("frame_sequential", "side_by_side", "mono"), strict=True):
         wall.update(display="window", stereo=stereo, monitor=1, window=[10, 20, 640, 480])
         wall.update(swap_eyes=True, crosstalk=[0.03, 0.04])
-        wall["outputs"] = [{"name": f"p{k}", "region": region, "resolution": [320, 240], "host": "r9", "monitor": 2,
+        wall["outputs"] = [{"name": f"p{k}", "region": region, "resolution": [320, 240], "host": wall["host"], "monitor": 2,
                             "window": [0, 0, 320, 240], "warp": [[0.01, 0], [1, 0.02], [0.98, 1], [0, 0.97]],
                             "mirror": "x", "blend": "none", "blend_exponent": 2.0, "black_level": 0.01,
                             "gain": [0.9, 0.8, 0.7], "gamma": 2.4}

@@ -10,8 +10,8 @@ output says how big each target is and which eyes a frame needs, then presents t
   projection cropped: :func:`cave.warp.crop_matrix`) and draws it through its warp, blend and
   colour (:mod:`wall_node.gl.present`) into its own framebuffer, read back per output and eye or
   written as ``frame<N>_<output>_<eye>.png``;
-* :class:`wall_node.gl.window.WindowOutput`: draws them into a window by the stereo table, each
-  output in its viewport of the window.
+* :class:`wall_node.gl.window.WindowOutput`: draws them by the stereo table into the wall's
+  window, each output in its viewport, or into the output's own window (``monitor``/``window``).
 
 An output may say which images it wants drawn with :meth:`views` (key -> :class:`View`: eye, size,
 crop); one without it gets one image per eye of :meth:`target_sizes` (:func:`views_of`).

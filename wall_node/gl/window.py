@@ -8,9 +8,19 @@ draw buffer and viewport of the back buffer through the output's final pass
 and :meth:`WindowOutput.present` swaps (vsync on: frame-sequential stereo depends on it) in one
 method, :meth:`WindowOutput.swap`.
 
-A wall with projector outputs (``walls[].outputs``) shows each in its own viewport of the window
-(the output's ``window`` [x, y, w, h] from the window's top-left, else its region's part of the
-window), each with its own eye images (its own region's frustum) and stereo passes.
+A wall with projector outputs (``walls[].outputs``): an output that names its own ``monitor`` or
+``window`` gets a glfw window of its own (full screen on that monitor, or a desktop window at
+``window`` [x, y, w, h]) that it fills; the others are viewports of the wall's window (each its
+region's part of it). The first window opened (the wall's, else the first output's own) owns the
+context the renderer draws the eyes in; each other window is created sharing its objects
+(glfw's ``share``) and has a moderngl context of its own, which draws the eye textures (shared;
+framebuffers and vertex arrays are not, so each window makes its own) through the output's final
+pass after a ``glFinish`` in the first context. Each output gets its own eye images (its own
+region's frustum) and the wall's stereo passes in its viewport or window. :meth:`WindowOutput.swap`
+swaps every window of the wall on the one thread, the first window with vsync (interval 1), the
+others right after it with interval 0: with vsync on each, N windows could wait for N vertical
+blanks a frame (frame-sequential stereo would lose its eye order); without it on all, nothing
+would pace the frame.
 
 Quad-buffer stereo selects ``GL_BACK_LEFT``/``GL_BACK_RIGHT`` with a raw ``glDrawBuffer`` call
 (moderngl has no call for the default framebuffer's draw buffer); that raw GL stays in this
@@ -21,6 +31,7 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Mapping
+from typing import Any
 
 import moderngl
 import numpy as np
@@ -42,8 +53,25 @@ DRAW_BUFFERS = {stereo.BACK_LEFT: GL_BACK_LEFT, stereo.BACK_RIGHT: GL_BACK_RIGHT
 WAITING_COLOUR = (0.1, 0.1, 0.12)
 
 
+def own_window(output: Any) -> bool:
+    """Whether a projector output has a window of its own: it names a ``monitor`` or a ``window``."""
+    return output.window is not None or output.monitor >= 0
+
+
+class Surface:
+    """One glfw window of a wall with its moderngl context and the outputs it shows (viewports)."""
+
+    def __init__(self, window: Any, ctx: moderngl.Context, size: tuple[int, int], plans: tuple[OutputPlan, ...],
+                 whole: bool, gl: ctypes.CDLL | None):  # fmt: skip
+        self.window, self.ctx, self.size, self.plans, self.gl = window, ctx, size, plans, gl
+        # ``whole``: the window is one output's own, which fills it; else each output its region's part
+        self.viewports = {p.name: ((0, 0, *size) if whole else output_viewport(p, size)) for p in plans}
+        self.passes: dict[str, OutputPass] = {}  # per view key, made on first show
+        self.images: dict[str, tuple[moderngl.Texture, moderngl.Framebuffer]] = {}  # shared eye textures
+
+
 class WindowOutput:
-    """A glfw window for one wall, with the wall's stereo mode; it owns its GL context."""
+    """The glfw window(s) of one wall, with the wall's stereo mode; the first owns the GL context."""
 
     def __init__(self, wall: Wall, size: tuple[int, int] | None = None, fullscreen: bool | None = None):
         import glfw
@@ -58,35 +86,63 @@ class WindowOutput:
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
         glfw.window_hint(glfw.STEREO, quad)
         glfw.window_hint(glfw.SAMPLES, 0)  # the eye targets carry the MSAA
-        monitor = None
-        if fullscreen if fullscreen is not None else wall.window is None:
-            monitors = glfw.get_monitors() or []
-            monitor = monitors[wall.monitor] if wall.monitor < len(monitors) else None
-        if wall.window is not None:
-            x, y, w, h = wall.window
-        else:
-            w, h = size or wall.resolution
-            x = y = 0
-        self.window = glfw.create_window(w, h, f"cave: {wall.name}", monitor, None)
-        if not self.window:
-            glfw.terminate()
-            if quad:
-                raise DisplayError(QUAD_BUFFER_UNAVAILABLE)
-            raise DisplayError(f"the display refused an OpenGL 3.3 window of {w}x{h}")
-        if monitor is None:
-            glfw.set_window_pos(self.window, x, y)
-        glfw.make_context_current(self.window)
-        glfw.swap_interval(1)  # vsync: frame-sequential stereo depends on it
-        self.ctx = moderngl.create_context(require=330)
-        self.size: tuple[int, int] = tuple(glfw.get_framebuffer_size(self.window))  # type: ignore[assignment]
-        self.plans = plan_outputs(wall)
-        self.viewports = {p.name: output_viewport(p, self.size) for p in self.plans}
-        self._passes: dict[str, OutputPass] = {}  # per view key, made on first show
         self._gl = None
         if quad:  # raw GL: select GL_BACK_LEFT / GL_BACK_RIGHT
             self._gl = ctypes.CDLL("libGL.so.1")
             self._gl.glDrawBuffer.argtypes = [ctypes.c_uint]
+        self.plans = plan_outputs(wall)
+        owns = [bool(wall.outputs) and own_window(o) for o in wall.outputs] or [False]
+        shared = tuple(p for p, own in zip(self.plans, owns, strict=True) if not own)
+        self.surfaces: list[Surface] = []
+        try:
+            if shared:  # the wall's own window: a wall without outputs, or outputs without their own window
+                if fullscreen if fullscreen is not None else wall.window is None:
+                    rect, monitor = None, wall.monitor
+                else:
+                    rect, monitor = (wall.window if wall.window is not None else (0, 0, *(size or wall.resolution))), -1
+                self._open(f"cave: {wall.name}", rect, monitor, size or tuple(wall.resolution), shared, False, quad)
+            for plan, o, own in zip(self.plans, wall.outputs, owns, strict=False):
+                if own:
+                    self._open(f"cave: {wall.name}.{o.name}", o.window, o.monitor if o.window is None else -1,
+                               plan.size, (plan,), True, quad)  # fmt: skip
+        except BaseException:
+            self.close()
+            raise
+        main = self.surfaces[0]
+        glfw.make_context_current(main.window)
+        self.window, self.ctx, self.size = main.window, main.ctx, main.size
+        self.viewports = {name: vp for s in self.surfaces for name, vp in s.viewports.items()}
         self.shown: list[str] = []  # the eye(s) shown per frame, for tests
+
+    def _open(self, title: str, rect: tuple[int, int, int, int] | None, monitor_index: int,
+              size: tuple[int, int], plans: tuple[OutputPlan, ...], whole: bool, quad: bool) -> None:  # fmt: skip
+        """Open one window (full screen on ``monitor_index`` when ``rect`` is None and it exists,
+        else a desktop window at ``rect``), sharing the GL objects with the first one."""
+        glfw = self.glfw
+        monitor = None
+        if rect is None and monitor_index >= 0:
+            monitors = glfw.get_monitors() or []
+            monitor = monitors[monitor_index] if monitor_index < len(monitors) else None
+        x, y, w, h = rect if rect is not None else (0, 0, *size)
+        share = self.surfaces[0].window if self.surfaces else None
+        window = glfw.create_window(w, h, title, monitor, share)
+        if not window:
+            if quad:
+                raise DisplayError(QUAD_BUFFER_UNAVAILABLE)
+            raise DisplayError(f"{title}: the display refused an OpenGL 3.3 window of {w}x{h}")
+        if monitor is None:
+            glfw.set_window_pos(window, x, y)
+        glfw.make_context_current(window)
+        # vsync on the first window only: the others swap right after it, in the same vertical blank
+        # (each with vsync would wait for a blank of its own: N windows, N blanks a frame)
+        glfw.swap_interval(1 if not self.surfaces else 0)
+        try:
+            ctx = moderngl.create_context(require=330)
+        except BaseException:
+            glfw.destroy_window(window)
+            raise
+        fb: tuple[int, int] = tuple(glfw.get_framebuffer_size(window))  # type: ignore[assignment]
+        self.surfaces.append(Surface(window, ctx, fb, plans, whole, self._gl))
 
     # ------------------------------------------------------------------ the output seam
     def views(self, eyes: tuple[str, ...]) -> dict[str, View]:
@@ -109,22 +165,41 @@ class WindowOutput:
         return tuple(dict.fromkeys(p.eye for p in stereo.passes(self.stereo, self.size, parity, self.wall.swap_eyes)))
 
     def show(self, targets: Mapping[str, OffscreenTarget], parity: int) -> None:
-        """Draw each output's eye images into their draw buffers and viewports of the back buffer."""
-        ctx = self.ctx
+        """Draw each output's eye images into their draw buffers and viewports of its window's back buffer.
+
+        The eyes were drawn in the first window's context; a window of its own reads them as
+        shared textures, after a ``glFinish`` there (GL makes another context's changes visible
+        only once they are complete). The first window's context is current again on return.
+        """
+        several = len(self.surfaces) > 1
+        if several:
+            self.ctx.finish()
+        shown = []
+        for k, surface in enumerate(self.surfaces):
+            if several:
+                self.glfw.make_context_current(surface.window)
+            shown.extend(self._show(surface, k == 0, targets, parity))
+        if several:
+            self.glfw.make_context_current(self.window)
+        self.shown.append(shown[0] if len(shown) == 1 else ",".join(shown))
+
+    def _show(self, surface: Surface, main: bool, targets: Mapping[str, OffscreenTarget], parity: int) -> list[str]:
+        ctx = surface.ctx
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.screen.use()
         selected = False
         shown = []
-        for plan in self.plans:
-            x0, y0, w, h = self.viewports[plan.name]
+        for plan in surface.plans:
+            x0, y0, w, h = surface.viewports[plan.name]
             passes = stereo.passes(self.stereo, (w, h), parity, self.wall.swap_eyes)
             for p in passes:
                 key = p.eye if not self.wall.outputs else view_key(plan.name, p.eye)
                 target = targets[key]
-                final = self._passes.get(key)
+                texture, source = (target.texture, target.resolved) if main else self._shared(surface, key, target)
+                final = surface.passes.get(key)
                 if final is None:
                     folded = bool(self.wall.outputs) and self.views((p.eye,))[key].folded
-                    final = self._passes[key] = OutputPass(ctx, plan, target.size, folded)
+                    final = surface.passes[key] = OutputPass(ctx, plan, target.size, folded)
                     ctx.screen.use()
                 vx, vy, vw, vh = p.viewport
                 if p.draw_buffer != stereo.BACK:
@@ -132,26 +207,50 @@ class WindowOutput:
                     # the default framebuffer's draw buffers behind our back
                     self._raw_gl().glDrawBuffer(DRAW_BUFFERS[p.draw_buffer])
                     selected = True
-                final.draw(target.texture, (x0 + vx, y0 + vy, vw, vh), target.resolved)
+                final.draw(texture, (x0 + vx, y0 + vy, vw, vh), source)
             shown.append("+".join(p.eye for p in passes))
         if selected:
             self._raw_gl().glDrawBuffer(GL_BACK)
-        self.shown.append(shown[0] if len(shown) == 1 else ",".join(shown))
+        return shown
+
+    def _shared(self, surface: Surface, key: str,
+                target: OffscreenTarget) -> tuple[moderngl.Texture, moderngl.Framebuffer]:  # fmt: skip
+        """An eye target's texture as seen from another window's context (shared objects), with a
+        framebuffer of that context around it (framebuffers are not shared) for the plain blit."""
+        tex = target.texture
+        held = surface.images.get(key)
+        if held is None or held[0].glo != tex.glo:
+            if held is not None:
+                held[1].release()  # the framebuffer only: the texture is the first context's
+            shared = surface.ctx.external_texture(tex.glo, tex.size, tex.components, tex.samples, tex.dtype)
+            held = surface.images[key] = (shared, surface.ctx.framebuffer(color_attachments=[shared]))
+            surface.ctx.screen.use()
+        return held
 
     def present(self, number: int) -> None:
         self.swap()
 
     def waiting(self, text: str) -> None:
-        self.ctx.screen.use()
-        self.ctx.screen.clear(*WAITING_COLOUR, 1.0)
+        for surface in self.surfaces:
+            self.glfw.make_context_current(surface.window)
+            surface.ctx.screen.use()
+            surface.ctx.screen.clear(*WAITING_COLOUR, 1.0)
+        self.glfw.make_context_current(self.window)
         self.swap()
 
     def close(self) -> None:
-        for final in self._passes.values():
-            final.release()
-        self._passes = {}
-        self.glfw.destroy_window(self.window)
-        self.glfw.terminate()
+        glfw = self.glfw
+        for surface in reversed(self.surfaces):  # the first window (the shared objects' owner) last
+            glfw.make_context_current(surface.window)
+            for final in surface.passes.values():
+                final.release()
+            for _, fbo in surface.images.values():
+                fbo.release()
+            surface.passes, surface.images = {}, {}
+            glfw.make_context_current(None)
+            glfw.destroy_window(surface.window)
+        self.surfaces = []
+        glfw.terminate()
 
     # ------------------------------------------------------------------ helpers
     def _raw_gl(self) -> ctypes.CDLL:
@@ -159,29 +258,32 @@ class WindowOutput:
             raise DisplayError(f"wall {self.wall.name}: a {self.stereo} pass needs a quad-buffer window")
         return self._gl
 
-    def read(self) -> np.ndarray:
-        """The back buffer about to be shown, rows top to bottom, RGB uint8 (tests)."""
-        w, h = self.size
-        data = self.ctx.screen.read(viewport=(0, 0, w, h), components=3)
+    def read(self, index: int = 0) -> np.ndarray:
+        """The back buffer of window ``index`` (0: the first) about to be shown, rows top to bottom,
+        RGB uint8 (tests)."""
+        surface = self.surfaces[index]
+        if index:
+            self.glfw.make_context_current(surface.window)
+        w, h = surface.size
+        data = surface.ctx.screen.read(viewport=(0, 0, w, h), components=3)
+        if index:
+            self.glfw.make_context_current(self.window)
         return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
 
     def swap(self) -> None:
-        self.glfw.swap_buffers(self.window)
+        """Swap every window of the wall, the first (vsync) first, then the others (no vsync) at once."""
+        for surface in self.surfaces:
+            self.glfw.swap_buffers(surface.window)
         self.glfw.poll_events()
 
 
 def output_viewport(plan: OutputPlan, window_size: tuple[int, int]) -> tuple[int, int, int, int]:
-    """An output's viewport (x, y, w, h; GL pixels, lower-left origin) in a window of ``window_size``.
-
-    The output's ``window`` (from the window's top-left) where given, else its region's part of
-    the window (the whole window for a wall without outputs).
-    """
+    """An output's viewport (x, y, w, h; GL pixels, lower-left origin) in the wall's window of ``window_size``:
+    its region's part of the window (the whole window for a wall without outputs). An output with a
+    window of its own fills that window instead (:class:`Surface`)."""
     ww, wh = window_size
-    if plan.name == WHOLE_WALL and plan.region == (0.0, 0.0, 1.0, 1.0) and plan.window is None:
+    if plan.name == WHOLE_WALL and plan.region == (0.0, 0.0, 1.0, 1.0):
         return (0, 0, ww, wh)
-    if plan.window is not None:
-        x, y, w, h = plan.window
-        return (x, wh - y - h, w, h)
     x0, y0, x1, y1 = plan.region
     left, bottom = round(x0 * ww), round(y0 * wh)
     return (left, bottom, max(1, round(x1 * ww) - left), max(1, round(y1 * wh) - bottom))
