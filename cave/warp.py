@@ -174,6 +174,18 @@ def coverage(regions: Sequence[Sequence[float]]) -> Coverage:
     return Coverage(uncovered, outside, tuple(overlaps))
 
 
+def uncovered_box(regions: Sequence[Sequence[float]]) -> Region:
+    """The bounding box (wall fractions) of the parts of the wall no region covers (FULL if none)."""
+    regions = [check_region(r) for r in regions]
+    xs = sorted({0.0, 1.0, *(min(max(v, 0.0), 1.0) for r in regions for v in (r[0], r[2]))})
+    ys = sorted({0.0, 1.0, *(min(max(v, 0.0), 1.0) for r in regions for v in (r[1], r[3]))})
+    cells = [(xa, ya, xb, yb) for xa, xb in zip(xs, xs[1:]) for ya, yb in zip(ys, ys[1:])
+             if not any(r[0] <= 0.5 * (xa + xb) <= r[2] and r[1] <= 0.5 * (ya + yb) <= r[3] for r in regions)]  # fmt: skip
+    if not cells:
+        return FULL
+    return (min(c[0] for c in cells), min(c[1] for c in cells), max(c[2] for c in cells), max(c[3] for c in cells))
+
+
 # --------------------------------------------------------------------------------------------
 # Keystone: a homography from four corners
 # --------------------------------------------------------------------------------------------
@@ -237,8 +249,29 @@ def apply_homography(h: np.ndarray, points) -> np.ndarray:
     return out
 
 
+#: Keystone corners and warp-map nodes may lie at most this far (fractions) outside [0, 1].
+WARP_REACH = 1.0
+
+
 def keystone(corners: Sequence[Sequence[float]]) -> np.ndarray:
-    """The homography image -> output from the measured output corners (LL, LR, UR, UL)."""
+    """The homography image -> output from the measured output corners (LL, LR, UR, UL).
+
+    Raises :class:`WarpError` unless the corners are finite, within :data:`WARP_REACH` of the
+    framebuffer, and make a convex quadrilateral in that order (either winding: a mirrored
+    image is convex too). A crossed or concave quad has no projective warp that keeps the
+    image in one piece: the image's line at infinity would cross it.
+    """
+    pts = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+    if pts.shape == (4, 2) and np.isfinite(pts).all():
+        if (pts < -WARP_REACH).any() or (pts > 1.0 + WARP_REACH).any():
+            raise WarpError(f"keystone corners {pts.tolist()} reach more than {WARP_REACH:g} framebuffer outside "
+                            f"[0, 1]; they are fractions of the output's framebuffer")  # fmt: skip
+        _check_quad(pts, "warp")
+        d = np.roll(pts, -1, axis=0) - pts  # edge k: corner k -> corner k + 1
+        turns = d[:, 0] * np.roll(d, -1, axis=0)[:, 1] - d[:, 1] * np.roll(d, -1, axis=0)[:, 0]
+        if not (all(t > 0 for t in turns) or all(t < 0 for t in turns)):
+            raise WarpError(f"keystone corners {pts.tolist()} do not make a convex quadrilateral in the order "
+                            "lower-left, lower-right, upper-right, upper-left (crossed or concave)")  # fmt: skip
     return homography(UNIT_CORNERS, corners)
 
 
@@ -357,6 +390,9 @@ def read_pfm(path: str | Path) -> np.ndarray:
     need = w * h * channels * 4
     if len(raw) - pos < need:
         raise WarpError(f"{path}: PFM data too short: {len(raw) - pos} bytes for {w}x{h}x{channels} floats")
+    if len(raw) - pos > need:
+        raise WarpError(f"{path}: PFM data too long: {len(raw) - pos} bytes for {w}x{h}x{channels} floats "
+                        f"({need} bytes); is the header's size right?")  # fmt: skip
     dtype = "<f4" if scale < 0 else ">f4"
     data = np.frombuffer(raw, dtype=dtype, count=w * h * channels, offset=pos)
     return data.astype(np.float32).reshape(h, w, channels)
@@ -379,7 +415,33 @@ def read_warp_map(path: str | Path) -> WarpMesh:
         raise WarpError(f"{path}: a warp map needs at least 2x2 nodes, got {data.shape[1]}x{data.shape[0]}")
     st = np.empty((*data.shape[:2], 2), np.float32)
     st[..., 0], st[..., 1] = data[..., 0], 1.0 - data[..., 1]
+    check_mesh(st, str(path))
     return WarpMesh(st)
+
+
+def check_mesh(st: np.ndarray, where: str) -> None:
+    """Refuse a warp mesh that cannot show an image: :class:`WarpError` naming ``where``.
+
+    NaN nodes are outside the image (MPCDI's "no mapping") and allowed; infinite nodes, nodes
+    further than :data:`WARP_REACH` outside the image, a map of NaN only, a map with no node
+    on the image, and one whose nodes all show a single point are refused.
+    """
+    st = np.asarray(st, dtype=np.float64)
+    if np.isinf(st).any():
+        raise WarpError(f"{where}: the warp map has infinite nodes (NaN marks a node outside the image)")
+    ok = np.isfinite(st).all(axis=-1)
+    if not ok.any():
+        raise WarpError(f"{where}: every node of the warp map is NaN: the output would be black")
+    good = st[ok]
+    if (good < -WARP_REACH).any() or (good > 1.0 + WARP_REACH).any():
+        lo, hi = float(good.min()), float(good.max())
+        raise WarpError(f"{where}: warp map nodes reach {lo:.4g}..{hi:.4g}; they are image fractions in [0, 1] "
+                        f"(at most {WARP_REACH:g} outside; NaN for no mapping)")  # fmt: skip
+    if not ((good >= 0.0) & (good <= 1.0)).all(axis=-1).any():
+        raise WarpError(f"{where}: no node of the warp map lies on the image: the output would be black")
+    if float(np.ptp(good[:, 0])) <= 1e-6 or float(np.ptp(good[:, 1])) <= 1e-6:
+        raise WarpError(f"{where}: the warp map's nodes all lie on one line or point of the image "
+                        "(a map of zeros?)")  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -416,12 +478,58 @@ def blend_weights(regions: Sequence[Sequence[float]], index: int, size: tuple[in
     s = (np.arange(w) + 0.5) / w
     t = (np.arange(h) + 0.5) / h
     x, y = np.meshgrid(x0 + s * (x1 - x0), y0 + t * (y1 - y0))
-    dists = [_edge_distance(r, x, y, wall_size_m) ** exponent for r in regions]
-    total = np.sum(dists, axis=0)
-    own = dists[index]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.where(total > 0, own / total, 1.0)
+    raw = np.array([_edge_distance(r, x, y, wall_size_m) for r in regions])
+    top = raw.max(axis=0)  # per point: the ratios, hence the weights, do not change; no overflow
+    with np.errstate(divide="ignore", invalid="ignore", under="ignore"):
+        dists = np.where(top > 0, raw / np.where(top > 0, top, 1.0), 0.0) ** exponent
+        total = dists.sum(axis=0)
+        out = np.where(total > 0, dists[index] / np.where(total > 0, total, 1.0), 1.0)
     return out
+
+
+#: The PNG file signature.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: PNG colour types by number (the IHDR chunk's byte 9).
+PNG_COLOUR_TYPES = {0: "grey", 2: "RGB", 3: "palette", 4: "grey with alpha", 6: "RGBA"}
+
+
+def png_header(path: str | Path) -> tuple[int, int, int, int]:
+    """``(width, height, bit depth, colour type)`` from a PNG's IHDR chunk (no pixels decoded).
+
+    Raises :class:`WarpError` naming the file when it cannot be read or is not a PNG.
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(33)
+    except OSError as exc:
+        raise WarpError(f"{path}: cannot read the blend mask: {exc.strerror}") from None
+    if not head.startswith(PNG_SIGNATURE):
+        what = "an empty file" if not head else f"starts {head[:8]!r}"
+        raise WarpError(f"{path}: the blend mask is not a PNG image ({what})")
+    if len(head) < 33 or head[12:16] != b"IHDR":
+        raise WarpError(f"{path}: the blend mask is a broken PNG (no IHDR header chunk)")
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    return width, height, head[24], head[25]
+
+
+def check_blend_mask(path: str | Path, size: tuple[int, int] | None = None) -> tuple[int, int]:
+    """A blend mask's pixels ``(w, h)``; :class:`WarpError` unless it is an 8- or 16-bit grey PNG
+    of the shape (aspect ratio within 1 %) of an output of ``size`` pixels.
+
+    Only the header is read (the core decodes no images); the wall decodes the pixels.
+    """
+    width, height, depth, colour = png_header(path)
+    if width < 1 or height < 1:
+        raise WarpError(f"{path}: the blend mask is {width}x{height} pixels")
+    if colour != 0 or depth not in (8, 16):
+        kind = PNG_COLOUR_TYPES.get(colour, f"colour type {colour}")
+        raise WarpError(f"{path}: a blend mask is a grey PNG of 8 or 16 bits, this one is {kind}, {depth} bit")
+    if size is not None:
+        w, h = size
+        if abs((width / height) / (w / h) - 1.0) > 0.01:
+            raise WarpError(f"{path}: the blend mask is {width}x{height} pixels, not the shape of its output "
+                            f"({w}x{h}); it is stretched over the output's image, so make it {w}x{h}")  # fmt: skip
+    return width, height
 
 
 def present_colour(c, weight=1.0, gain=(1.0, 1.0, 1.0), gamma: float = REFERENCE_GAMMA,

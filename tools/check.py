@@ -52,6 +52,28 @@ def check_meshes(config: Config) -> MeshCheck:
     return out
 
 
+def check_blend_masks(config: Config) -> list[str]:
+    """Decode every output's blend mask image as its wall will (the load read only its header)."""
+    from cave.warp import WarpError, plan_outputs
+
+    masks = [(i, j, o) for i, w in enumerate(config.walls) for j, o in enumerate(w.outputs)
+             if o.blend not in ("auto", "none")]  # fmt: skip
+    if not masks:
+        return []
+    try:
+        from wall_node.gl.present import read_blend_image
+    except ImportError:  # no GL stack here: the header check at load is what there is
+        return []
+    errors = []
+    for i, j, o in masks:
+        plan = plan_outputs(config.walls[i])[j]
+        try:
+            read_blend_image(o.blend, plan.size)
+        except WarpError as exc:
+            errors.append(f"{config.path}: walls[{i}].outputs[{j}].blend: {exc}")
+    return errors
+
+
 def gl_renderer() -> str:
     """The GL renderer a wall on this host would get (headless EGL), or why there is none."""
     try:
@@ -150,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
         default=str(default_config_path()),
         help="configuration file (default: the bundled CAVE, config/walls.yaml)",
     )
+    parser.add_argument("--config", dest="config_option", metavar="CONFIG",
+                        help="the same as the positional config (as in the other commands)")  # fmt: skip
     parser.add_argument(
         "--dump", action="store_true", help="print every key with its value (defaults filled in) as YAML"
     )
@@ -157,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
         "--gl", action="store_true", help="also create a headless OpenGL context and name its renderer"
     )
     args = parser.parse_args(argv)
+    if args.config_option is not None:
+        if args.config != parser.get_default("config") and args.config != args.config_option:
+            print(f"error: two configuration files given: {args.config} and --config {args.config_option}",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        args.config = args.config_option
     config = load_config_or_report(args.config, sys.stderr)
     if config is None:
         return 2
@@ -164,9 +194,10 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(dump_config(config))
         return 0
     meshes = check_meshes(config)
-    for line in meshes.errors:
+    errors = meshes.errors + check_blend_masks(config)
+    for line in errors:
         print(f"error: {line}", file=sys.stderr)
-    if meshes.errors:
+    if errors:
         return 2
     print(summary(config, meshes))
     if args.gl:

@@ -62,7 +62,15 @@ from cave.config.model import (
 from cave.config.reader import MISSING, Reader, show
 from cave.darkening import DarkeningTableError, read_darkening_table
 from cave.screens import ScreenBasis, ScreenGeometryError, find_seams
-from cave.warp import WarpError, coverage, keystone, read_warp_map
+from cave.warp import (
+    WarpError,
+    check_blend_mask,
+    coverage,
+    keystone,
+    read_warp_map,
+    region_size,
+    uncovered_box,
+)
 
 #: The path of the top-level mapping in messages (``config.version``, ``config.walls``).
 TOP = "config"
@@ -252,6 +260,10 @@ def _check_security(r: Reader, security: Security, path: str) -> None:
         r.error(path, "curve: true needs master_key and wall_keys (make them with `cave keys DIR`)")
 
 
+#: GLX_NV_swap_group's group and barrier numbers are GLuint.
+GL_UINT_MAX = 2**32 - 1
+
+
 @_checks(Cluster)
 def _check_cluster(r: Reader, cluster: Cluster, p: str) -> None:
     if cluster.readmit_frames_max < cluster.readmit_frames:
@@ -260,6 +272,11 @@ def _check_cluster(r: Reader, cluster: Cluster, p: str) -> None:
         address = getattr(cluster, key)
         if address and not address.startswith(("tcp://", "ipc://", "inproc://")):
             r.error(f"{p}.{key}", f"expected a ZeroMQ address like tcp://HOST:PORT, got {address!r}")
+    for key in ("swap_group", "swap_barrier"):
+        if getattr(cluster, key) > GL_UINT_MAX:
+            r.error(f"{p}.{key}", f"{getattr(cluster, key)} is beyond the driver's range (at most {GL_UINT_MAX})")
+    if cluster.swap_barrier and not cluster.swap_group:
+        r.error(f"{p}.swap_barrier", f"{cluster.swap_barrier} needs a cluster.swap_group to bind to (swap_group is 0)")
 
 
 @_reads(HighlightConfig, "darkening")
@@ -329,12 +346,20 @@ def _check_scene(r: Reader, scene: Scene, path: str) -> None:
         r.warnings.append("scene.lights: no lights; every object will be drawn black")
 
 
+#: The largest framebuffer side (pixels) a wall or output may ask for (GL_MAX_TEXTURE_SIZE of large GPUs).
+MAX_RESOLUTION = 32768
+
+
 @_reads(Wall, "resolution")
 def _read_resolution(r: Reader, w: dict, p: str, base: Path) -> tuple[int, int]:
     resolution = r.vector(w, "resolution", p, size=2)
     res_ok = all(math.isfinite(v) for v in resolution)
     if res_ok and (min(resolution) < 1 or any(v != int(v) for v in resolution)):
         r.error(f"{p}.resolution", f"expected two positive integers, got {list(w['resolution'])}")
+        res_ok = False
+    elif res_ok and max(resolution) > MAX_RESOLUTION:
+        r.error(f"{p}.resolution", f"{list(w['resolution'])} has a side over {MAX_RESOLUTION} pixels, more than "
+                "a GPU framebuffer holds")  # fmt: skip
         res_ok = False
     return (int(resolution[0]), int(resolution[1])) if res_ok else (1, 1)
 
@@ -346,6 +371,8 @@ def _read_window(r: Reader, w: dict, p: str, base: Path) -> tuple[int, int, int,
     win = r.vector(w, "window", p, size=4)
     if all(math.isfinite(v) for v in win) and (win[2] < 1 or win[3] < 1):
         r.error(f"{p}.window", f"width and height must be positive, got {list(win)}")
+    elif all(math.isfinite(v) for v in win) and any(v != int(v) for v in win):
+        r.error(f"{p}.window", f"expected whole pixels x, y, width, height, got {list(w['window'])}")
     x, y, width, height = (int(v) if math.isfinite(v) else 0 for v in win)
     return (x, y, width, height)
 
@@ -396,7 +423,8 @@ def _read_blend(r: Reader, o: dict, p: str, base: Path) -> str:
         return text or "auto"
     path = _resolve(base, text)
     if not Path(path).is_file():
-        r.error(f"{p}.blend", f"blend mask {path!r} does not exist (or give auto or none)")
+        what = "is a folder, not a PNG file" if Path(path).is_dir() else "does not exist"
+        r.error(f"{p}.blend", f"blend mask {path!r} {what} (or give auto or none)")
     return path
 
 
@@ -412,7 +440,7 @@ def _read_outputs(r: Reader, w: dict, p: str, base: Path) -> tuple[Output, ...]:
     outputs = _read_list(r, r.items(w, "outputs", p), f"{p}.outputs", Output, base)
     seen: dict[str, int] = {}
     for i, out in enumerate(outputs):
-        if not WALL_NAME.fullmatch(out.name):
+        if out.name and not WALL_NAME.fullmatch(out.name):
             r.error(f"{p}.outputs[{i}].name", f"{out.name!r} is not a usable output name: letters, digits, "
                     "'_', '.' and '-' (it names files)")  # fmt: skip
         if out.name in seen:
@@ -428,9 +456,41 @@ def _read_outputs(r: Reader, w: dict, p: str, base: Path) -> tuple[Output, ...]:
             reg[0] < reg[2] and reg[1] < reg[3] for reg in regions):  # fmt: skip
         gap = coverage(regions).uncovered
         if gap > 1e-9:
-            r.error(f"{p}.outputs", f"the outputs' regions leave {gap * 100:.3g} % of the wall uncovered; "
-                    "every part of the wall needs an output (`cave check` lists the regions)")  # fmt: skip
+            gx0, gy0, gx1, gy1 = uncovered_box(regions)
+            r.error(f"{p}.outputs", f"the outputs' regions leave {gap * 100:.3g} % of the wall uncovered "
+                    f"(within x {gx0:.3g}..{gx1:.3g}, y {gy0:.3g}..{gy1:.3g} of it); every part of the wall "
+                    "needs an output")  # fmt: skip
+    _check_output_sizes(r, w, p, outputs)
     return tuple(outputs)
+
+
+def _check_output_sizes(r: Reader, w: dict, p: str, outputs: list[Output]) -> None:
+    """Each output's window inside the wall's window (when it has one); each blend mask a grey PNG
+    of its output's shape (the output's pixels as :func:`cave.warp.plan_outputs` sizes it)."""
+    win, res = w.get("window"), w.get("resolution")
+    wall_win = tuple(win[2:]) if isinstance(win, list) and len(win) == 4 and all(
+        isinstance(v, int) and not isinstance(v, bool) for v in win) else None  # fmt: skip
+    wall_res = tuple(res) if isinstance(res, list) and len(res) == 2 and all(
+        isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in res) else None  # fmt: skip
+    for i, out in enumerate(outputs):
+        where = f"{p}.outputs[{i}]"
+        if out.window is not None and wall_win is not None:
+            x, y, ow, oh = out.window
+            if x < 0 or y < 0 or x + ow > wall_win[0] or y + oh > wall_win[1]:
+                r.error(f"{where}.window", f"{list(out.window)} reaches outside the wall's window "
+                        f"({wall_win[0]}x{wall_win[1]} pixels, {p}.window)")  # fmt: skip
+        if out.blend in ("auto", "none") or not Path(out.blend).is_file():
+            continue
+        size = out.resolution or (tuple(out.window[2:]) if out.window is not None else None)
+        if size is None and wall_res is not None and all(math.isfinite(v) for v in out.region):
+            try:
+                size = region_size(out.region, wall_res)
+            except WarpError:
+                size = None  # an empty region: reported already
+        try:
+            check_blend_mask(out.blend, size)
+        except WarpError as exc:
+            r.error(f"{where}.blend", str(exc))
 
 
 #: a wall's name becomes file names, key names and a command-line argument
@@ -445,7 +505,7 @@ def _read_walls(r: Reader, root: dict, p: str, base: Path) -> tuple[Wall, ...]:
     walls = _read_list(r, raw_walls, "walls", Wall, base)
     seen: dict[str, int] = {}
     for i, wall in enumerate(walls):
-        if not WALL_NAME.fullmatch(wall.name):
+        if wall.name and not WALL_NAME.fullmatch(wall.name):
             r.error(f"walls[{i}].name", f"{wall.name!r} is not a usable wall name: letters, digits, '_', "
                     "'.' and '-', not starting with '-' or '.' (it names files, processes and keys)")  # fmt: skip
         if wall.name in seen:

@@ -50,6 +50,7 @@ class Reader:
             return {}
         if not isinstance(value, dict):
             self.error(path, f"expected a mapping, got {show(value)}")
+            self.mute(path)  # its keys' "missing value" follow from this
             return {}
         for key in value:
             if key not in allowed:
