@@ -39,6 +39,29 @@ class DarkeningTableError(CaveError, ValueError):
     """A darkening table file could not be used; the message is one line naming file and key."""
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, except that a key given twice in one mapping is an error (PyYAML
+    keeps the last silently: ``{0.3: 0.2, 0.30: 0.1}`` would lose a row)."""
+
+
+def _mapping(loader: _Loader, node: yaml.MappingNode) -> dict:
+    loader.flatten_mapping(node)
+    out: dict = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            again = key in out
+        except TypeError:  # an unhashable key: let the reader report it
+            again = False
+        if again:
+            raise DarkeningTableError(f"line {key_node.start_mark.line + 1}: key {key!r} given twice")
+        out[key] = loader.construct_object(value_node, deep=True)
+    return out
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping)
+
+
 def _number(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return None
@@ -48,8 +71,10 @@ def _number(value: Any) -> float | None:
 
 def parse_darkening_table(data: Any, where: str) -> Points:
     """The rows of an already-parsed table; raises :class:`DarkeningTableError` naming ``where``."""
+    if data is None:
+        raise DarkeningTableError(f"{where}: the file is empty (expected kind, version and darkening)")
     if not isinstance(data, dict):
-        raise DarkeningTableError(f"{where}: expected a mapping with kind, version and darkening")
+        raise DarkeningTableError(f"{where}: expected a mapping with kind, version and darkening, got {type(data).__name__}")
     unknown = sorted(str(k) for k in data if k not in ("kind", "version", "darkening", "source"))
     if unknown:
         raise DarkeningTableError(f"{where}: {unknown[0]}: unknown key (allowed: kind, version, darkening, source)")
@@ -85,8 +110,10 @@ def read_darkening_table(path: str | Path) -> Points:
     except UnicodeDecodeError:
         raise DarkeningTableError(f"{path}: not UTF-8 text") from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    except DarkeningTableError as exc:
+        raise DarkeningTableError(f"{path}: {exc}") from None
+    except (yaml.YAMLError, TypeError) as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark else ""
         raise DarkeningTableError(f"{path}: invalid YAML{at}") from None

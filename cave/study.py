@@ -197,7 +197,7 @@ _TOP_KEYS = ("kind", "version", "name", "duration_s", "repetitions", "order", "s
              "objects", "conditions", "questions", "report", "answer_buttons", "answer_timeout_s")  # fmt: skip
 _OBJECT_KEYS = tuple(f.name for f in dataclasses.fields(StudyObject) if f.name != "label")
 _CONDITION_KEYS = ("label", *FACTORS)
-_QUESTION_KEYS = ("id", "text", "scale", "when", "labels")
+_QUESTION_KEYS = ("id", "text", "scale", "when")
 ID_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")
 
 
@@ -217,7 +217,9 @@ def _read_object(r: Reader, label: str, raw: Any, where: str, base: Path) -> Stu
             r.error(f"{where}.mesh", f"unknown builtin mesh {mesh!r} ({', '.join(BUILTIN_MESHES)})")
     elif mesh:
         path = Path(mesh) if Path(mesh).is_absolute() else (base / mesh).resolve()
-        if not path.is_file():
+        if path.is_dir():
+            r.error(f"{where}.mesh", f"mesh file {str(path)!r} is a folder, not a file")
+        elif not path.is_file():
             r.error(f"{where}.mesh", f"mesh file {str(path)!r} does not exist")
         mesh = str(path)
     d = StudyObject(label, "")
@@ -276,7 +278,9 @@ def _read_conditions(r: Reader, raw: Any, where: str, objects: Mapping[str, Stud
     defaults: dict[str, Any] = {"object": default_obj, "darkening": "auto", "switching": True,
                                 "threshold_omega": PAPER_OMEGA}  # fmt: skip
     rows: list[tuple[str, dict[str, Any]]] = []  # (label, factors)
-    if isinstance(raw, dict):
+    if isinstance(raw, dict) and not raw:
+        r.error(where, f"expected at least one factor ({', '.join(FACTORS)}) with its values, got an empty mapping")
+    elif isinstance(raw, dict):
         m = r.mapping(raw, where, FACTORS)
         levels: dict[str, list[Any]] = {}
         for name in FACTORS:
@@ -285,6 +289,10 @@ def _read_conditions(r: Reader, raw: Any, where: str, objects: Mapping[str, Stud
                 r.error(f"{where}.{name}", f"expected a non-empty list of values, got {show(values)}")
                 values = []
             levels[name] = [_factor_value(r, name, v, f"{where}.{name}[{i}]", objects) for i, v in enumerate(values)]
+            for i, v in enumerate(levels[name]):
+                if v is not None and v in levels[name][:i]:
+                    r.error(f"{where}.{name}[{i}]", f"{show(values[i])} is listed twice (every value once)")
+                    levels[name][i] = None  # reported; no combination with it
         combos: list[dict[str, Any]] = [{}]
         for name in FACTORS:
             combos = [{**c, name: v} for c in combos for v in levels[name]]
@@ -318,8 +326,15 @@ def _read_conditions(r: Reader, raw: Any, where: str, objects: Mapping[str, Stud
     return out
 
 
+#: the most points a score scale may have (a histogram column and a wand step each)
+MAX_SCALE_POINTS = 101
+
+
 def _read_scale(r: Reader, m: dict, where: str) -> Scale:
-    raw = m.get("scale", "yes_no")
+    if "scale" not in m:  # no silent default: a 1-7 question asked as yes/no would waste the session
+        r.error(f"{where}.scale", "missing value (yes_no, 1-7 or {min, max, labels})")
+        return YES_NO
+    raw = m["scale"]
     if raw == "yes_no":
         return YES_NO
     if raw in ("1-7", "likert7"):
@@ -329,9 +344,16 @@ def _read_scale(r: Reader, m: dict, where: str) -> Scale:
         lo, hi = r.integer(s, "min", f"{where}.scale"), r.integer(s, "max", f"{where}.scale")
         if hi <= lo:
             r.error(f"{where}.scale", f"max must exceed min, got min {lo}, max {hi}")
+        elif hi - lo + 1 > MAX_SCALE_POINTS:
+            r.error(f"{where}.scale", f"at most {MAX_SCALE_POINTS} scores, got min {lo}, max {hi}")
         labels = s.get("labels") or {}
-        if not isinstance(labels, dict) or not all(isinstance(k, int) and isinstance(v, str) for k, v in labels.items()):
+        if not isinstance(labels, dict) or not all(isinstance(k, int) and not isinstance(k, bool)
+                                                   and isinstance(v, str) for k, v in labels.items()):  # fmt: skip
             r.error(f"{where}.scale.labels", f"expected a mapping of score to text, got {show(labels)}")
+            labels = {}
+        outside = [k for k in labels if hi > lo and not lo <= k <= hi]
+        if outside:
+            r.error(f"{where}.scale.labels", f"score {outside[0]} is outside min {lo} .. max {hi}")
             labels = {}
         return Scale("score", lo, hi, tuple(sorted(labels.items())))
     r.error(f"{where}.scale", f"expected yes_no, 1-7 or a mapping {{min, max, labels}}, got {show(raw)}")
@@ -352,6 +374,8 @@ def _read_questions(r: Reader, raw: Any, where: str, objects: Mapping[str, Study
         when: list[tuple[str, tuple[Any, ...]]] = []
         raw_when = m.get("when") or {}
         for name, values in (r.mapping(raw_when, f"{w}.when", FACTORS) or {}).items():
+            if name not in FACTORS:
+                continue  # reported as an unknown key
             vals = values if isinstance(values, list) else [values]
             parsed = [_factor_value(r, str(name), v, f"{w}.when.{name}", objects) for v in vals]
             when.append((str(name), tuple(None if v == "auto" else v for v in parsed)))
@@ -589,12 +613,32 @@ def _check_answer(rec: dict[str, Any], where: str) -> None:
     a = rec.get("answer")
     if not isinstance(a, bool | int):
         raise StudyError([f"{where}: answer: expected true/false or an integer, got {show(a)}"])
+    sc = rec.get("scale")
+    if "scale" not in rec:
+        pass  # a line written by hand without it: the answer's type says which table it goes to
+    elif sc is None:  # a yes/no question
+        if not isinstance(a, bool):
+            raise StudyError([f"{where}: answer: a yes/no question (scale null) needs true or false, got {show(a)}"])
+    elif not (isinstance(sc, list) and len(sc) == 2 and all(_integer(v) for v in sc) and sc[0] < sc[1]):
+        raise StudyError([f"{where}: scale: expected null (yes/no) or [min, max], got {show(sc)}"])
+    elif not _integer(a) or not sc[0] <= a <= sc[1]:
+        raise StudyError([f"{where}: answer: expected a score {sc[0]}..{sc[1]}, got {show(a)}"])
     f = rec["factors"]
-    if not isinstance(f.get("object"), str) or not isinstance(f.get("reflectivity"), int | float):
-        raise StudyError([f"{where}: factors: needs object and reflectivity"])
+    refl = f.get("reflectivity")
+    if not isinstance(f.get("object"), str) or not _fraction(refl):
+        raise StudyError([f"{where}: factors: needs object and reflectivity (a fraction in [0, 1]), "
+                          f"got {show(f.get('object'))}, {show(refl)}"])  # fmt: skip
     d = f.get("darkening")
-    if d is not None and (isinstance(d, bool) or not isinstance(d, int | float)):
-        raise StudyError([f"{where}: factors.darkening: expected a fraction or null, got {show(d)}"])
+    if d is not None and not _fraction(d):
+        raise StudyError([f"{where}: factors.darkening: expected a fraction in [0, 1] or null, got {show(d)}"])
+
+
+def _integer(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _fraction(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and 0.0 <= v <= 1.0
 
 
 def read_results(path: str | Path) -> Results:
@@ -612,6 +656,8 @@ def read_results(path: str | Path) -> Results:
     results: Results | None = None
     for n, line in enumerate(lines, 1):
         where = f"{path}: line {n}"
+        if not line.strip():
+            continue  # an empty line (an editor's): nothing lost, nothing to read
         try:
             rec = json.loads(line.decode("utf-8"))
             if not isinstance(rec, dict):
@@ -621,13 +667,14 @@ def read_results(path: str | Path) -> Results:
                 if results is not None:
                     results.dropped.append(f"{where}: torn last line dropped (written when it stopped)")
                 continue
+            if results is None:
+                raise StudyError([f"{where}: not a JSON object (not a cave study results file)"]) from None
             raise StudyError([f"{where}: not a JSON object"]) from None
-        if n == 1:
+        if results is None:
             if rec.get("format") != RESULTS_FORMAT or rec.get("version") != VERSION:
                 raise StudyError([f"{where}: not a cave study results file (format {RESULTS_FORMAT!r}, version {VERSION})"])
             results = Results(rec)
             continue
-        assert results is not None
         kind = rec.get("type")
         if kind == "answer":
             _check_answer(rec, where)
@@ -637,7 +684,8 @@ def read_results(path: str | Path) -> Results:
         else:
             raise StudyError([f"{where}: type: expected answer or showing, got {show(kind)}"])
     if results is None:
-        raise StudyError([f"{path}: empty results file"])
+        what = "empty results file" if not raw.strip() else "no complete header line (the file was cut short)"
+        raise StudyError([f"{path}: {what}"])
     return results
 
 
@@ -860,7 +908,7 @@ def format_report(results: Results) -> str:
     """The tables as plain text (what ``cave study report`` prints and writes to report.md)."""
     lines = [f"# Study {results.header.get('study')!r} (design {results.header.get('design')})", ""]
     parts = sorted({a["participant"] for a in results.answers})
-    lines.append(f"{len(results.answers)} answers from {len(parts)} participants: {', '.join(parts)}")
+    lines.append(f"{len(results.answers)} answer(s) from {len(parts)} participant(s): {', '.join(parts)}")
     for d in results.dropped:
         lines.append(f"note: {d}")
     t2 = table2(results.answers)

@@ -94,6 +94,23 @@ class ScriptedAnswers:
             raise StudyError([f"{path}: expected a mapping of condition id to {{question: answer}}"])
         self.data = {str(k): {str(q): a for q, a in v.items()} for k, v in data.items()}
 
+    def check(self, study: Study) -> None:
+        """Every key names a condition (``ID``, ``ID#REP``) or ``"*"``, and every question exists:
+        a typo would otherwise fall through to ``"*"`` and record the wrong answer."""
+        ids, qids = {c.id for c in study.conditions}, [q.id for q in study.questions]
+        problems = []
+        for key, answers in self.data.items():
+            cid, _, rep = key.partition("#")
+            if key != "*" and (cid not in ids or (rep and not (rep.isdigit() and 1 <= int(rep) <= study.repetitions))):
+                what = (f"repetition {rep!r} is not 1..{study.repetitions}" if cid in ids else
+                        f"no condition {cid!r} in {study.path} ({', '.join(sorted(ids))})")  # fmt: skip
+                problems.append(f"{self.path}: {key}: {what}")
+            for qid in answers:
+                if qid not in qids:
+                    problems.append(f"{self.path}: {key}.{qid}: no question {qid!r} in {study.path} ({', '.join(qids)})")
+        if problems:
+            raise StudyError(problems)
+
     def begin(self, config_path: Path, replay_log: str, logs: Path) -> None:
         """Nothing to open for a script."""
 
@@ -234,6 +251,24 @@ def _run_parser() -> argparse.ArgumentParser:
     return p
 
 
+def check_meshes(study: Study) -> None:
+    """Read every mesh file of the study once before the first showing: a bad one is one line
+    naming the object now, not a wall's exit after the showings before it."""
+    from cave.meshes import load_mesh
+
+    problems, seen = [], set()
+    for label, o in study.objects.items():
+        if o.mesh.startswith("builtin:") or o.mesh in seen:
+            continue
+        seen.add(o.mesh)
+        try:
+            load_mesh(o.mesh)
+        except CaveError as exc:
+            problems.append(f"{study.path}: objects.{label}.mesh: {exc}")
+    if problems:
+        raise StudyError(problems)
+
+
 def run_main(argv: list[str]) -> int:
     a = _run_parser().parse_args(argv)
     try:
@@ -259,6 +294,7 @@ def run_main(argv: list[str]) -> int:
     base = load_config_or_report(a.config)
     if base is None:
         return 2
+    check_meshes(study)
     out = Path(a.out)
     results_path = Path(a.results) if a.results else out / "results.jsonl"
     context = None
@@ -271,6 +307,8 @@ def run_main(argv: list[str]) -> int:
                                    study.answer_timeout_s)  # fmt: skip
     else:
         answers = ScriptedAnswers(a.answers) if mode == "script" else KeyboardAnswers()
+        if isinstance(answers, ScriptedAnswers):
+            answers.check(study)
     replay_log = str(Path(a.log).resolve()) if a.log else base.tracking.log
     try:
         writer = ResultsWriter(results_path, study)
@@ -329,8 +367,19 @@ def report_main(argv: list[str]) -> int:
     a = p.parse_args(argv)
     merged = None
     question = a.darkening_from
+    seen: dict[tuple[str, str, int, str], str] = {}  # an answer's key -> the file it came from
+    files: set[Path] = set()
     for path in a.results:
+        if Path(path).resolve() in files:
+            raise StudyError([f"{path}: given twice (its answers would count twice)"])
+        files.add(Path(path).resolve())
         res = read_results(path)
+        for rec in res.answers:
+            key = (rec["participant"], rec["condition"], rec["repetition"], rec["question"])
+            if key in seen:
+                raise StudyError([f"{path}: participant {key[0]!r} answered {key[1]}#{key[2]} {key[3]!r} "
+                                  f"already in {seen[key]} (the same answers twice?)"])  # fmt: skip
+            seen[key] = str(path)
         if merged is None:
             merged = res
         elif (res.header.get("study"), res.header.get("design")) != (merged.header.get("study"), merged.header.get("design")):
@@ -342,6 +391,13 @@ def report_main(argv: list[str]) -> int:
         if question is None:
             question = res.header.get("darkening_from") or None
     assert merged is not None
+    if a.darkening_from:
+        kinds = {rec["question"]: isinstance(rec["answer"], bool) for rec in merged.answers}
+        if a.darkening_from not in kinds:
+            raise StudyError([f"--darkening-from: no answers to a question {a.darkening_from!r} "
+                              f"(questions: {', '.join(sorted(kinds)) or 'none'})"])  # fmt: skip
+        if not kinds[a.darkening_from]:
+            raise StudyError([f"--darkening-from: {a.darkening_from!r} is a score question; it must be yes/no"])
     text = format_report(merged)
     points = darkening_points(merged.answers, question) if question else ()
     if question and not points:

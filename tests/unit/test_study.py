@@ -145,7 +145,7 @@ def test_orders_fixed_random_latin_square():
     ({"conditions": {"colour": [1]}}, "conditions.colour"),
     ({"objects": {"A": {"mesh": "nowhere.obj"}, "C": {"mesh": "builtin:cube"}}}, "objects.A.mesh"),
     ({"questions": [{"id": "q", "text": "?", "scale": "1-5"}]}, "questions[0].scale"),
-    ({"questions": [{"id": "q", "text": "?", "when": {"darkening": [0.5]}}]}, "questions.q.when"),
+    ({"questions": [{"id": "q", "text": "?", "scale": "yes_no", "when": {"darkening": [0.5]}}]}, "questions.q.when"),
     ({"report": {"darkening_from": "m"}}, "report.darkening_from"),
 ])  # fmt: skip
 def test_bad_study_files_get_one_line_naming_file_and_key(change, where):
