@@ -75,8 +75,9 @@ def parse_args(argv):
     p.add_argument("--log", type=options.input_file, help="tracking log of the omega trace (default: tracking.log, the demo)")
     p.add_argument("--head", help="head pose x,y,z[,qx,qy,qz,qw] in the CAVE frame (default: as cave render)")
     p.add_argument("--size", type=options.positive_float, default=0.6, help="largest side of the mesh's box, m")
-    p.add_argument("--resolution", type=options.size, default=(640, 480), help="figure size WxH, pixels")
-    p.add_argument("--levels", type=levels, default=DEFAULT_LEVELS, help="darkening fractions of the neighbours")
+    p.add_argument("--resolution", type=options.size, default="640x480", help="figure size WxH, pixels")
+    p.add_argument("--levels", type=levels, default=",".join(f"{v:g}" for v in DEFAULT_LEVELS),
+                   help="darkening fractions of the neighbours")  # fmt: skip
     p.add_argument("--msaa", type=int, choices=(0, 1, 2, 4, 8, 16), help="samples per pixel (default: render.msaa)")
     return p.parse_args(argv)
 
@@ -144,15 +145,24 @@ def region_image(obj: np.ndarray, face: np.ndarray, highlighted: np.ndarray, nei
     return out
 
 
-def render_figures(config: Config, head_text: str | None, resolution, levels_: tuple[float, ...],
-                   msaa: int | None, out: Path) -> dict:  # fmt: skip
-    """Render the object figures into ``out``; returns their summary (``figures.json``'s ``images``)."""
-    from PIL import Image
+def check_resolution(ctx, resolution: tuple[int, int]) -> None:
+    """``--resolution`` within what this GL can render to (else a framebuffer error mid-way)."""
+    info = ctx.info
+    limit = min(int(info["GL_MAX_TEXTURE_SIZE"]), int(info["GL_MAX_RENDERBUFFER_SIZE"]),
+                *(int(v) for v in info["GL_MAX_VIEWPORT_DIMS"]))  # fmt: skip
+    w, h = resolution
+    if w > limit or h > limit:
+        raise FiguresError(f"--resolution: {w}x{h} is larger than this OpenGL renders ({limit}x{limit} at most)")
 
+
+def render_figures(config: Config, head_text: str | None, resolution, levels_: tuple[float, ...],
+                   msaa: int | None, out: Path, progress=print) -> dict:  # fmt: skip
+    """Render the object figures into ``out``; returns their summary (``figures.json``'s ``images``).
+    ``progress`` gets each file's path as it is written."""
     from cave.compose import FrameComposer
     from tools.render import head_sample
-    from wall_node.compute import WallComputer, load_scene
-    from wall_node.gl import GLRenderer, standalone_context
+    from wall_node.compute import load_scene
+    from wall_node.gl import standalone_context
 
     composer = FrameComposer(config)
     composer.update(head_sample(head_text))
@@ -165,7 +175,20 @@ def render_figures(config: Config, head_text: str | None, resolution, levels_: t
     eye_mid = 0.5 * (np.asarray(frame.eye_left) + np.asarray(frame.eye_right))
     wall = figure_wall(centre, eye_mid, item.radius * scale, resolution)
     ctx = standalone_context()
-    written: dict = {"files": [], "resolution": list(resolution), "darkening": {}}
+    try:
+        check_resolution(ctx, resolution)
+        return _render(config, frame, item, wall, ctx, msaa, levels_, out, progress)
+    finally:
+        ctx.release()
+
+
+def _render(config: Config, frame, item, wall: Wall, ctx, msaa, levels_, out: Path, progress) -> dict:
+    from PIL import Image
+
+    from wall_node.compute import WallComputer
+    from wall_node.gl import GLRenderer
+
+    written: dict = {"files": [], "resolution": list(wall.resolution), "darkening": {}}
 
     def draw(dark: float, suppressed: str = "none"):
         its = [replace(item, darkening=dark)]
@@ -178,15 +201,22 @@ def render_figures(config: Config, head_text: str | None, resolution, levels_: t
     def save(img: np.ndarray, name: str) -> None:
         Image.fromarray(img).save(out / name)
         written["files"].append(name)
+        progress(out / name)
 
     r, wf = draw(0.0)
-    for ev, name in zip(wf.eyes, ("fig6_left.png", "fig7_right.png")):
-        save(r.image(ev.eye), name)
-    obj, face = r.face_ids(wf, "left")
     c = wf.eyes[0].classes[0]
     if c is None:
         raise FiguresError("the object is outside the figure screen's frustum")  # cannot happen: it is built around it
     highlighted, neighbour = c.highlighted, c.neighbour
+    if not highlighted.any():  # before any file: figures of darkening with nothing darkened mislead
+        r.close()
+        mesh = Path(config.scene.objects[0].mesh).name
+        raise FiguresError(f"--mesh: no face of {mesh!r} is highlighted in the left eye (diffuse + specular "
+                           f"reaches 1 in r, g and b nowhere it is seen, material of object "
+                           f"{config.scene.objects[0].name!r}): nothing to emphasise; try another --head or --object")  # fmt: skip
+    for ev, name in zip(wf.eyes, ("fig6_left.png", "fig7_right.png")):
+        save(r.image(ev.eye), name)
+    obj, face = r.face_ids(wf, "left")
     save(region_image(obj, face, highlighted, neighbour), "regions_left.png")
     r.close()
     for eye, name in (("left", "fig6_left_suppressed.png"), ("right", "fig7_right_suppressed.png")):
@@ -202,7 +232,6 @@ def render_figures(config: Config, head_text: str | None, resolution, levels_: t
         written["darkening"][name] = {"level": level, "neighbour_mean_lightness":
                                       float(_lightness(img)[mask].mean()) if mask.any() else None}  # fmt: skip
         r.close()
-    ctx.release()
     written.update(
         highlighted_faces=int(highlighted.sum()), neighbour_faces=int(neighbour.sum()),
         neighbour_pixels=int(mask.sum()), faces=int(len(highlighted)),
@@ -306,16 +335,20 @@ def main(argv: list[str] | None = None) -> int:
         fig_config, scale = figure_config(config, a.mesh, a.object, a.size)
         log_path = a.log or config.tracking.log or str(demo_log_path())
         out.mkdir(parents=True, exist_ok=True)
+        def progress(path: Path) -> None:
+            print(path, flush=True)
+
         summary = {"mesh": a.mesh, "object": fig_config.scene.objects[0].name, "scale": scale,
-                   "images": render_figures(fig_config, a.head, a.resolution, a.levels, a.msaa, out)}  # fmt: skip
+                   "images": render_figures(fig_config, a.head, a.resolution, a.levels, a.msaa, out, progress)}  # fmt: skip
         summary["omega"] = dict(plot_omega(omega_trace(fig_config, log_path), fig_config, out / "omega_trace.png"),
                                 log=str(log_path))  # fmt: skip
+        progress(out / "omega_trace.png")
         plot_table2(fig_config.scene.objects[0].material.diffuse, out / "table2.png")
+        progress(out / "table2.png")
+        summary["images"]["files"] += ["omega_trace.png", "table2.png"]
+        (out / "figures.json").write_text(json.dumps(summary, indent=2) + "\n")
+        progress(out / "figures.json")
     except (CaveError, OSError) as exc:
         print(f"error: cave figures: {exc}", file=sys.stderr)
         return 2
-    summary["images"]["files"] += ["omega_trace.png", "table2.png"]
-    (out / "figures.json").write_text(json.dumps(summary, indent=2) + "\n")
-    for name in summary["images"]["files"] + ["figures.json"]:
-        print(out / name)
     return 0

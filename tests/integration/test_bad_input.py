@@ -168,3 +168,29 @@ def test_secret_keys_are_readable_by_their_owner_only(tmp_path, capsys):
     assert len(secrets) == 4  # the master and the three walls
     for path in secrets:
         assert stat.S_IMODE(path.stat().st_mode) == 0o600, path
+
+
+# cave figures: meshes that load but cannot make the figures, and sizes GL cannot render
+_TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"  # flat, facing +z: no highlight from the default head
+
+
+@pytest.mark.parametrize("mesh, extra, want", [
+    (_TRIANGLE, [], "no face of 'm.obj' is highlighted"),  # was: exit 0 and darkening figures of nothing
+    (_TRIANGLE, ["--resolution", "99999x99999"], "--resolution: 99999x99999"),  # was: a moderngl traceback
+    ("v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", [], "vertex 0 is not finite"),
+    ("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n", [], "no extent"),
+])  # fmt: skip
+def test_figures_refuse_a_mesh_without_highlight_and_an_impossible_size(tmp_path, capsys, mesh, extra, want):
+    (tmp_path / "m.obj").write_text(mesh)
+    out = tmp_path / "out"
+    rc = cave_main(["figures", "--mesh", str(tmp_path / "m.obj"), "--out", str(out), "--resolution", "64x48", *extra])
+    o, e = capsys.readouterr()
+    _expect(rc, o + e, want, {})
+    assert not out.exists() or not any(out.iterdir())  # nothing half written
+
+
+def test_figures_help_shows_defaults_as_typed(capsys):
+    with pytest.raises(SystemExit):
+        cave_main(["figures", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: 640x480)" in text and "(default: 0.1,0.2,0.25)" in text
