@@ -81,10 +81,7 @@ def eye_images(wall: Wall, kind: str, size: tuple[int, int], region=(0.0, 0.0, 1
         img = pt.ramps(size)
         return {e: img for e in eyes}
     if kind == "regions":
-        w, h = size
-        rects = [(round(x0 * w), round((1 - y1) * h), round((x1 - x0) * w), round((y1 - y0) * h))
-                 for _, (x0, y0, x1, y1), _ in _outputs(wall)] or [(0, 0, w, h)]  # fmt: skip
-        img = pt.regions(size, rects)
+        img = _regions_image(wall, size, region)
         return {e: img for e in eyes}
     if kind == "eyes":
         return {e: pt.eye_symbol(size, e) for e in eyes}
@@ -95,6 +92,55 @@ def eye_images(wall: Wall, kind: str, size: tuple[int, int], region=(0.0, 0.0, 1
             return {eyes[0]: pt.crosstalk(size)["left"]}
         return pt.crosstalk(size, wall.crosstalk)
     raise PatternUsageError(f"--kind must be one of {', '.join(KIND_CHOICES)}, got {kind!r}")
+
+
+def _regions_image(wall: Wall, size: tuple[int, int], region) -> np.ndarray:
+    """The ``regions`` pattern of the whole wall, cropped to ``region`` at ``size`` pixels."""
+    x0, y0, x1, y1 = region
+    w, h = size
+    full_w, full_h = max(1, round(w / (x1 - x0))), max(1, round(h / (y1 - y0)))
+    rects = [(round(a * full_w), round((1 - d) * full_h), round((c - a) * full_w), round((d - b) * full_h))
+             for _, (a, b, c, d), _ in _outputs(wall)] or [(0, 0, full_w, full_h)]  # fmt: skip
+    img = pt.regions((full_w, full_h), rects)
+    left, top = round(x0 * full_w), round((1 - y1) * full_h)
+    crop = img[top : top + h, left : left + w]
+    if crop.shape[:2] != (h, w):  # rounding at the far edge: pad with its last row or column
+        crop = np.pad(crop, ((0, h - crop.shape[0]), (0, w - crop.shape[1]), (0, 0)), mode="edge")
+    return crop
+
+
+def prewarp(img: np.ndarray, to_image: np.ndarray) -> np.ndarray:
+    """``img`` (rows top down) as a folded output shows it: each output pixel takes the image pixel
+    at ``to_image`` of it (nearest; black outside the image), like a render in output pixels."""
+    from cave.warp import apply_homography
+
+    h, w = img.shape[:2]
+    u, v = np.meshgrid((np.arange(w) + 0.5) / w, 1.0 - (np.arange(h) + 0.5) / h)
+    st = apply_homography(np.asarray(to_image, dtype=np.float64), np.stack([u, v], axis=-1))
+    inside = np.isfinite(st).all(axis=-1) & (st >= 0).all(axis=-1) & (st <= 1).all(axis=-1)
+    st = np.nan_to_num(st)
+    cols = np.clip((st[..., 0] * w).astype(int), 0, w - 1)
+    rows = np.clip(((1.0 - st[..., 1]) * h).astype(int), 0, h - 1)
+    out = img[rows, cols]
+    out[~inside] = 0
+    return out
+
+
+def view_images(wall: Wall, kind: str, views: dict, plans: dict) -> dict[str, np.ndarray]:
+    """The pattern image of each of a window's views (by view key), for its output's region.
+
+    A view whose keystone is folded into its projection is shown without resampling, so its image
+    is drawn here in output pixels (:func:`prewarp`), as the renderer would render it.
+    """
+    out = {}
+    for key, view in views.items():
+        plan = plans.get(getattr(view, "output", ""))
+        region = plan.region if plan is not None else (0.0, 0.0, 1.0, 1.0)
+        img = eye_images(wall, kind, tuple(view.size), region)[str(view.eye)]
+        if getattr(view, "folded", False) and plan is not None and plan.to_image is not None:
+            img = prewarp(img, plan.to_image)
+        out[key] = img
+    return out
 
 
 def window_images(wall: Wall, kind: str, parity: int) -> dict[str, np.ndarray]:
@@ -142,24 +188,23 @@ def show_on_window(wall: Wall, kinds: list[str], seconds: float, cycles: int) ->
     from wall_node.gl.targets import OffscreenTarget
 
     window = WindowOutput(wall)
-    sizes = window.target_sizes(tuple(str(e) for e in wall.eyes))
-    targets = {eye: OffscreenTarget(window.ctx, size, 0) for eye, size in sizes.items()}
+    eyes = tuple(str(e) for e in wall.eyes)
+    views = window.views(eyes)  # by view key: the eye, or an output's eye
+    plans = {p.name: p for p in getattr(window, "plans", ())}
+    targets = {key: OffscreenTarget(window.ctx, tuple(v.size), 0) for key, v in views.items()}
     frames = 0
     try:
         for _ in range(cycles):
             for kind in kinds:
-                views = window.views(tuple(str(e) for e in wall.eyes)) if hasattr(window, "views") else {}
-                for key, target in targets.items():
-                    eye = str(getattr(views.get(key), "eye", key))  # a projector output's key names its eye
-                    rgb = eye_images(wall, kind, target.size)[eye]
+                for key, rgb in view_images(wall, kind, views, plans).items():
                     rgba = np.concatenate([rgb, np.full(rgb.shape[:2] + (1,), 255, np.uint8)], axis=2)
-                    target.texture.write(np.ascontiguousarray(rgba[::-1]).tobytes())
+                    targets[key].texture.write(np.ascontiguousarray(rgba[::-1]).tobytes())
                 print(f"wall {wall.name}: pattern {kind}", flush=True)
                 end = time.monotonic() + seconds
                 while time.monotonic() < end:
                     parity = frames % 2
-                    shown = window.eyes_shown(tuple(targets), parity)
-                    window.show({e: targets[e] for e in shown}, parity)
+                    shown = window.eyes_shown(eyes, parity)
+                    window.show({k: t for k, t in targets.items() if str(views[k].eye) in shown}, parity)
                     window.present(frames)
                     frames += 1
     finally:
