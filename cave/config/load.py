@@ -288,7 +288,9 @@ def _read_darkening(r: Reader, m: dict, p: str, base: Path) -> float | Darkening
     if isinstance(raw, dict):
         where = f"{p}.darkening"
         study = r.string(r.mapping(raw, where, ("from_study",)), "from_study", where)
-        if not study:
+        if isinstance(raw.get("from_study"), str) and not study.strip():
+            r.error(f"{where}.from_study", f"expected a darkening table file, got {study!r}")
+        if not study.strip():
             return None
         source = _resolve(base, study)
         try:
@@ -296,8 +298,22 @@ def _read_darkening(r: Reader, m: dict, p: str, base: Path) -> float | Darkening
         except DarkeningTableError as exc:
             r.error(f"{where}.from_study", str(exc))
             return None
+    if isinstance(raw, str):
+        r.error(f"{p}.darkening", f"expected a fraction in [0, 1], auto or {{from_study: FILE}}, got {raw!r}")
+        return None
     meta = _field(HighlightConfig, "darkening").metadata
     return r.number(m, "darkening", p, lo=meta["lo"], hi=meta["hi"])
+
+
+@_reads(HighlightConfig, "sample_points")
+def _read_sample_points(r: Reader, m: dict, p: str, base: Path) -> str:
+    """grid:K tests K*K barycentric points per face (K 1..16)."""
+    f = _field(HighlightConfig, "sample_points")
+    text = r.string(m, "sample_points", p, default_of(f))
+    if text and text not in f.metadata["choices"]:
+        r.error(f"{p}.sample_points", f"expected vertices+centroid, vertices, centroid or grid:K with K an integer "
+                f"1..16, got {text!r}")  # fmt: skip
+    return text
 
 
 def _write_darkening(value: float | DarkeningTable | None) -> Any:
@@ -465,20 +481,13 @@ def _read_outputs(r: Reader, w: dict, p: str, base: Path) -> tuple[Output, ...]:
 
 
 def _check_output_sizes(r: Reader, w: dict, p: str, outputs: list[Output]) -> None:
-    """Each output's window inside the wall's window (when it has one); each blend mask a grey PNG
-    of its output's shape (the output's pixels as :func:`cave.warp.plan_outputs` sizes it)."""
-    win, res = w.get("window"), w.get("resolution")
-    wall_win = tuple(win[2:]) if isinstance(win, list) and len(win) == 4 and all(
-        isinstance(v, int) and not isinstance(v, bool) for v in win) else None  # fmt: skip
+    """Each blend mask a grey PNG of its output's shape (the output's pixels as
+    :func:`cave.warp.plan_outputs` sizes it)."""
+    res = w.get("resolution")
     wall_res = tuple(res) if isinstance(res, list) and len(res) == 2 and all(
         isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in res) else None  # fmt: skip
     for i, out in enumerate(outputs):
         where = f"{p}.outputs[{i}]"
-        if out.window is not None and wall_win is not None:
-            x, y, ow, oh = out.window
-            if x < 0 or y < 0 or x + ow > wall_win[0] or y + oh > wall_win[1]:
-                r.error(f"{where}.window", f"{list(out.window)} reaches outside the wall's window "
-                        f"({wall_win[0]}x{wall_win[1]} pixels, {p}.window)")  # fmt: skip
         if out.blend in ("auto", "none") or not Path(out.blend).is_file():
             continue
         size = out.resolution or (tuple(out.window[2:]) if out.window is not None else None)

@@ -226,25 +226,12 @@ def with_wall(key, value):
     (set_output(0, "resolution", [100000, 100000]), ("walls[1].outputs[0].resolution", "32768")),
     (with_wall("resolution", [40000, 1120]), ("walls[1].resolution", "[40000, 1120]")),
     (set_output(0, "window", [0.5, 0, 100, 100]), ("walls[1].outputs[0].window", "whole pixels")),
-    (lambda d: (d["walls"][1].__setitem__("window", [0, 0, 1400, 1120]),
-                d["walls"][1]["outputs"][0].__setitem__("window", [5000, 0, 100, 100])),
-     ("walls[1].outputs[0].window", "[5000, 0, 100, 100]", "1400x1120")),
     (lambda d: d["walls"][1]["outputs"][0].pop("name"), ("walls[1].outputs[0].name", "missing value")),
     (with_wall("outputs", ["front_a"]), ("walls[1].outputs[0]", "expected a mapping")),
     (lambda d: d.__setitem__("walls", [d["walls"][0], "front"]), ("walls[1]", "expected a mapping")),
 ])  # fmt: skip
 def test_bad_sizes_windows_and_entries_are_one_line_each(tmp_path, capsys, edit, needles):
     assert_one_error(capsys, variant(tmp_path, edit), *needles)
-
-
-def test_an_output_window_inside_the_walls_window_is_accepted(tmp_path, capsys):
-    def edit(d):
-        d["walls"][1]["window"] = [0, 0, 2560, 1024]
-        d["walls"][1]["outputs"][0]["window"] = [0, 0, 1280, 1024]
-        d["walls"][1]["outputs"][1]["window"] = [1280, 0, 1280, 1024]
-
-    rc, err, _ = check(capsys, variant(tmp_path, edit))
-    assert rc == 0, err
 
 
 # --------------------------------------------------------------------------------------------
