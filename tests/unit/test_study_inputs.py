@@ -191,3 +191,42 @@ def test_darkening_table_key_given_twice_and_empty_file(tmp_path):
     p.write_text("kind: cave darkening table\nversion: 1\ndarkening: {0.5: 0.15}\n")  # one row: a constant
     assert read_darkening_table(p) == ((0.5, 0.15),)
     assert json.dumps(read_darkening_table(p))
+
+
+# ------------------------------------------------------------------------------------------
+# walls.yaml: highlight.darkening and highlight.sample_points
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("key, value, message", [
+    # was: from_study '' fell back to auto without a word
+    ("darkening", {"from_study": ""}, "highlight.darkening.from_study: expected a darkening table file, got ''"),
+    # was: "expected a number", which hides auto and from_study
+    ("darkening", "sometimes", "highlight.darkening: expected a fraction in [0, 1], auto or {from_study: FILE}, got 'sometimes'"),
+    # was: 19 choices and "did you mean 'grid:10'?" for grid:0 ('grid:7' for grid:17)
+    ("sample_points", "grid:0", "highlight.sample_points: expected vertices+centroid, vertices, centroid or grid:K "
+                                "with K an integer 1..16, got 'grid:0'"),
+    ("sample_points", "grid:17", "with K an integer 1..16, got 'grid:17'"),
+    ("sample_points", "grid:x", "with K an integer 1..16, got 'grid:x'"),
+    ("classify", "maybe", "highlight.classify: expected one of cpu, gpu, got 'maybe'"),
+])  # fmt: skip
+def test_highlight_values_are_one_line(tmp_path, key, value, message):
+    from cave.config import ConfigError, load_config
+
+    walls = yaml.safe_load((Path(__file__).resolve().parents[2] / "config" / "walls.yaml").read_text())
+    walls["highlight"][key] = value
+    (tmp_path / "walls.yaml").write_text(yaml.safe_dump(walls))
+    with pytest.raises(ConfigError) as caught:
+        load_config(tmp_path / "walls.yaml")
+    lines = str(caught.value).splitlines()
+    assert len(lines) == 1 and message in lines[0], lines
+
+
+@pytest.mark.parametrize("value", ["grid:1", "grid:16", "vertices", "centroid", "vertices+centroid"])
+def test_good_sample_points_load(tmp_path, value):
+    from cave.config import load_config
+
+    walls = yaml.safe_load((Path(__file__).resolve().parents[2] / "config" / "walls.yaml").read_text())
+    walls["highlight"]["sample_points"] = value
+    (tmp_path / "walls.yaml").write_text(yaml.safe_dump(walls))
+    assert load_config(tmp_path / "walls.yaml").highlight.sample_points == value
