@@ -251,6 +251,18 @@ def _run_parser() -> argparse.ArgumentParser:
     return p
 
 
+def wand_address_ok(address: str) -> bool:
+    """``tcp://HOST:PORT`` with a host to connect to and a port 1..65535, or ``ipc://PATH``: checked
+    before the first showing (zmq would refuse it, or wait for ever, only when the questions start)."""
+    if address.startswith("ipc://"):
+        return len(address) > len("ipc://")
+    if not address.startswith("tcp://"):
+        return False
+    host, _, port = address[len("tcp://"):].rpartition(":")
+    host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
+    return bool(host) and host != "*" and port.isdigit() and 1 <= int(port) <= 65535
+
+
 def check_meshes(study: Study) -> None:
     """Read every mesh file of the study once before the first showing: a bad one is one line
     naming the object now, not a wall's exit after the showings before it."""
@@ -288,8 +300,9 @@ def run_main(argv: list[str]) -> int:
     if clash:
         print(f"error: {clash}", file=sys.stderr)
         return 2
-    if a.wand_from and not a.wand_from.startswith(("tcp://", "ipc://")):
-        print(f"error: --wand-from: expected a ZeroMQ address tcp://HOST:PORT, got {a.wand_from!r}", file=sys.stderr)
+    if a.wand_from and not wand_address_ok(a.wand_from):
+        print(f"error: --wand-from: expected a ZeroMQ address tcp://HOST:PORT (port 1..65535) or ipc://PATH, "
+              f"got {a.wand_from!r}", file=sys.stderr)  # fmt: skip
         return 2
     base = load_config_or_report(a.config)
     if base is None:

@@ -230,3 +230,21 @@ def test_good_sample_points_load(tmp_path, value):
     walls["highlight"]["sample_points"] = value
     (tmp_path / "walls.yaml").write_text(yaml.safe_dump(walls))
     assert load_config(tmp_path / "walls.yaml").highlight.sample_points == value
+
+
+@pytest.mark.parametrize("address", ["garbage", "tcp://127.0.0.1:notaport", "tcp://:5", "tcp://127.0.0.1:99999",
+                                     "tcp://*:5556", "tcp://127.0.0.1:0", "ipc://"])  # fmt: skip
+def test_wand_from_is_checked_before_the_first_showing(files, capsys, address):
+    # was: a bad port or host showed the first condition, then failed (notaport) or waited for ever
+    rc = study_main(["run", str(files / "study.yaml"), "--participant", "P1", "--config", str(files / "walls.yaml"),
+                     "--answer-with", "wand", "--wand-from", address, "--out", str(files / "out"), "--renderer", "null"])  # fmt: skip
+    assert rc == 2
+    assert _err_lines(capsys) == [f"error: --wand-from: expected a ZeroMQ address tcp://HOST:PORT (port 1..65535) "
+                                  f"or ipc://PATH, got {address!r}"]  # fmt: skip
+    assert not (files / "out").exists()
+
+
+def test_good_wand_addresses_pass():
+    from tools.study import wand_address_ok
+
+    assert all(map(wand_address_ok, ["tcp://127.0.0.1:5556", "tcp://tracker.local:7000", "tcp://[::1]:5556", "ipc:///tmp/w"]))
