@@ -116,7 +116,7 @@ def test_bad_buttons_are_refused(buttons, text):
 
 def test_study_file_answer_buttons_and_timeout():
     d = {"kind": "cave study", "version": 1, "name": "s", "objects": {"A": {"mesh": "builtin:sphere"}},
-         "conditions": {"object": ["A"]}, "questions": [{"id": "q", "text": "?"}]}  # fmt: skip
+         "conditions": {"object": ["A"]}, "questions": [{"id": "q", "text": "?", "scale": "yes_no"}]}  # fmt: skip
     s = parse_study(d)
     assert s.answer_buttons == AnswerButtons(1, 2, 1) and s.answer_timeout_s is None
     s = parse_study({**d, "answer_buttons": {"yes": 4, "no": 5, "confirm": 6, "axis": 1}, "answer_timeout_s": 2.5})
