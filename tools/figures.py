@@ -147,9 +147,9 @@ def region_image(obj: np.ndarray, face: np.ndarray, highlighted: np.ndarray, nei
 
 def check_resolution(ctx, resolution: tuple[int, int]) -> None:
     """``--resolution`` within what this GL can render to (else a framebuffer error mid-way)."""
-    info = ctx.info
-    limit = min(int(info["GL_MAX_TEXTURE_SIZE"]), int(info["GL_MAX_RENDERBUFFER_SIZE"]),
-                *(int(v) for v in info["GL_MAX_VIEWPORT_DIMS"]))  # fmt: skip
+    from wall_node.gl.context import largest_image
+
+    limit = largest_image(ctx)
     w, h = resolution
     if w > limit or h > limit:
         raise FiguresError(f"--resolution: {w}x{h} is larger than this OpenGL renders ({limit}x{limit} at most)")

@@ -61,6 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     from tools.preview import unfolded
     from wall_node.compute import WallComputer, load_scene
     from wall_node.gl import GLRenderer, standalone_context
+    from wall_node.gl.context import largest_image
 
     composer = FrameComposer(config)
     try:
@@ -76,6 +77,14 @@ def main(argv: list[str] | None = None) -> int:
         size = a.resolution  # (w, h) or None
         items = load_scene(config)
         ctx = standalone_context()
+        limit = largest_image(ctx)
+        for wall in config.walls:
+            w, h = size or wall.resolution
+            if w > limit or h > limit:
+                where = "--resolution" if size else f"walls.{wall.name}.resolution"
+                print(f"error: {where}: {w}x{h} is larger than this OpenGL renders ({limit}x{limit} at most)",
+                      file=sys.stderr)  # fmt: skip
+                return 2
     except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

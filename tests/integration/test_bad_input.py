@@ -85,6 +85,7 @@ CASES = [
     ("render --out DIR --resolution 3by4", "--resolution"),
     ("render --out DIR --time -1", "--time"),
     ("render --out DIR --msaa 3", "--msaa"),
+    ("render --out DIR --resolution 99999x99999", "--resolution"),
     ("render --out DIR --head 1,2", "--head"),
     ("render --out DIR --log MISSING", "--log"),
     ("figures --out DIR --mesh MISSING", "--mesh"),

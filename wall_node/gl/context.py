@@ -42,3 +42,10 @@ def park(ctx: moderngl.Context) -> None:
     when it creates the next framebuffer: had that one been released, GL reports an error.
     """
     parking(ctx).use()
+
+
+def largest_image(ctx: moderngl.Context) -> int:
+    """The largest width or height (pixels) this context can render an image of."""
+    info = ctx.info
+    return min(int(info["GL_MAX_TEXTURE_SIZE"]), int(info["GL_MAX_RENDERBUFFER_SIZE"]),
+               *(int(v) for v in info["GL_MAX_VIEWPORT_DIMS"]))  # fmt: skip
