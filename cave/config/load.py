@@ -490,7 +490,8 @@ def _check_output_sizes(r: Reader, w: dict, p: str, outputs: list[Output]) -> No
         where = f"{p}.outputs[{i}]"
         if out.blend in ("auto", "none") or not Path(out.blend).is_file():
             continue
-        size = out.resolution or (tuple(out.window[2:]) if out.window is not None else None)
+        size: tuple[int, int] | None = out.resolution or (
+            (int(out.window[2]), int(out.window[3])) if out.window is not None else None)
         if size is None and wall_res is not None and all(math.isfinite(v) for v in out.region):
             try:
                 size = region_size(out.region, wall_res)
