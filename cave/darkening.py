@@ -27,6 +27,7 @@ from typing import Any
 import yaml
 
 from cave.errors import CaveError
+from cave.yamlfile import YamlFileError, read_yaml
 
 KIND = "cave darkening table"
 VERSION = 1
@@ -102,21 +103,10 @@ def parse_darkening_table(data: Any, where: str) -> Points:
 
 def read_darkening_table(path: str | Path) -> Points:
     """The rows of a darkening table file; one-line :class:`DarkeningTableError` on any problem."""
-    path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise DarkeningTableError(f"{path}: cannot read the darkening table: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise DarkeningTableError(f"{path}: not UTF-8 text") from None
-    try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
-    except DarkeningTableError as exc:
-        raise DarkeningTableError(f"{path}: {exc}") from None
-    except (yaml.YAMLError, TypeError) as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}" if mark else ""
-        raise DarkeningTableError(f"{path}: invalid YAML{at}") from None
+        data = read_yaml(path, "the darkening table", _Loader)
+    except YamlFileError as exc:
+        raise DarkeningTableError(str(exc)) from None
     return parse_darkening_table(data, str(path))
 
 

@@ -67,13 +67,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-import yaml
-
 from cave.answering import AnswerButtons
 from cave.config import Config, Material, SceneObject
 from cave.config.model import BUILTIN_MESHES
 from cave.config.reader import Reader, show
 from cave.errors import CaveError
+from cave.yamlfile import YamlFileError, read_yaml
 
 KIND = "cave study"
 VERSION = 1
@@ -469,17 +468,9 @@ def load_study(path: str | Path) -> Study:
     """Read and validate a study file (one :class:`StudyError` line per problem)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise StudyError([f"{path}: cannot read the study: {exc.strerror}"]) from None
-    except UnicodeDecodeError:
-        raise StudyError([f"{path}: not UTF-8 text"]) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise StudyError([f"{path}: invalid YAML{where}"]) from None
+        data = read_yaml(path, "the study")
+    except YamlFileError as exc:
+        raise StudyError([str(exc)]) from None
     return parse_study(data, str(path), path.resolve().parent)
 
 

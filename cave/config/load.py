@@ -71,6 +71,7 @@ from cave.warp import (
     region_size,
     uncovered_box,
 )
+from cave.yamlfile import YamlFileError, read_yaml
 
 #: The path of the top-level mapping in messages (``config.version``, ``config.walls``).
 TOP = "config"
@@ -451,18 +452,24 @@ def _check_output(r: Reader, out: Output, p: str) -> None:
         r.error(f"{p}.region", f"empty region {list(out.region)}: need x0 < x1 and y0 < y1")
 
 
+def _check_names(r: Reader, names: list[str], p: str, what: str, why: str) -> None:
+    """Each name usable (``WALL_NAME``) and unique in its list ``p``; one error line per problem."""
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if name and not WALL_NAME.fullmatch(name):
+            r.error(f"{p}[{i}].name", f"{name!r} is not a usable {what} name: letters, digits, '_', '.' and '-', "
+                    f"not starting with '-' or '.' {why}")  # fmt: skip
+        if name in seen:
+            r.error(f"{p}[{i}].name", f"duplicate {what} name {name!r} (also {p.rsplit('.', 1)[-1]}[{seen[name]}])")
+        seen.setdefault(name, i)
+
+
 @_reads(Wall, "outputs")
 def _read_outputs(r: Reader, w: dict, p: str, base: Path) -> tuple[Output, ...]:
     outputs = _read_list(r, r.items(w, "outputs", p), f"{p}.outputs", Output, base)
-    seen: dict[str, int] = {}
+    _check_names(r, [o.name for o in outputs], f"{p}.outputs", "output", "(it names files)")
+    wall_host = w.get("host", Wall.__dataclass_fields__["host"].default)
     for i, out in enumerate(outputs):
-        if out.name and not WALL_NAME.fullmatch(out.name):
-            r.error(f"{p}.outputs[{i}].name", f"{out.name!r} is not a usable output name: letters, digits, "
-                    "'_', '.' and '-' (it names files)")  # fmt: skip
-        if out.name in seen:
-            r.error(f"{p}.outputs[{i}].name", f"duplicate output name {out.name!r} (also outputs[{seen[out.name]}])")
-        seen.setdefault(out.name, i)
-        wall_host = w.get("host", Wall.__dataclass_fields__["host"].default)
         if out.host and isinstance(wall_host, str) and out.host != wall_host:
             r.error(f"{p}.outputs[{i}].host", f"{out.host!r} is not the wall's host {wall_host!r}: an output on "
                     "another host is not supported yet (one wall process drives all of its wall's outputs); "
@@ -513,14 +520,7 @@ def _read_walls(r: Reader, root: dict, p: str, base: Path) -> tuple[Wall, ...]:
     if not raw_walls and not any(e.startswith("config.walls") for e in r.errors):
         r.error("walls", "missing value (at least one wall is needed)")
     walls = _read_list(r, raw_walls, "walls", Wall, base)
-    seen: dict[str, int] = {}
-    for i, wall in enumerate(walls):
-        if wall.name and not WALL_NAME.fullmatch(wall.name):
-            r.error(f"walls[{i}].name", f"{wall.name!r} is not a usable wall name: letters, digits, '_', "
-                    "'.' and '-', not starting with '-' or '.' (it names files, processes and keys)")  # fmt: skip
-        if wall.name in seen:
-            r.error(f"walls[{i}].name", f"duplicate wall name {wall.name!r} (also walls[{seen[wall.name]}])")
-        seen.setdefault(wall.name, i)
+    _check_names(r, [w.name for w in walls], "walls", "wall", "(it names files, processes and keys)")
     _check_walls(r, walls)
     return tuple(walls)
 
@@ -611,18 +611,9 @@ def load_config(path: str | Path) -> Config:
     """Read and validate a walls.yaml file; raises :class:`ConfigError` listing every problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError([f"{path}: cannot read the configuration: {exc.strerror}"]) from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError([f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError([f"{path}: invalid YAML{where}: {problem}"]) from None
+        data = read_yaml(path, "the configuration")
+    except YamlFileError as exc:
+        raise ConfigError([str(exc)]) from None
     return parse_config(data, base=path.resolve().parent, path=str(path))
 
 

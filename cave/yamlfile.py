@@ -1,0 +1,44 @@
+"""Reading a YAML file the user wrote: one line naming the file and what is wrong with it.
+
+Every YAML file the project reads (walls.yaml, study files, darkening tables) goes through
+:func:`read_yaml`, so a missing file, a file that is not UTF-8 and a YAML syntax error read the
+same everywhere: ``PATH: cannot read WHAT: reason``, ``PATH: not UTF-8 text (reason at byte N)``,
+``PATH: invalid YAML at line L, column C: problem``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cave.errors import CaveError
+
+
+class YamlFileError(CaveError, ValueError):
+    """A YAML file could not be read or parsed; the message is one line naming the file."""
+
+
+def read_yaml(path: str | Path, what: str, loader: type = yaml.SafeLoader) -> Any:
+    """The data of the YAML file ``path`` (``what`` names it in errors, e.g. "the study").
+
+    ``loader`` must be :class:`yaml.SafeLoader` or a subclass of it; a :class:`CaveError` it
+    raises while constructing (a duplicate key, say) comes back as one line naming the file.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise YamlFileError(f"{path}: cannot read {what}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise YamlFileError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        return yaml.load(text, Loader=loader)  # noqa: S506 - SafeLoader or a subclass of it
+    except CaveError as exc:
+        raise YamlFileError(f"{path}: {exc}") from None
+    except (yaml.YAMLError, TypeError) as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or (str(exc).splitlines() or ["?"])[0]
+        raise YamlFileError(f"{path}: invalid YAML{where}: {problem}") from None
