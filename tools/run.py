@@ -35,13 +35,13 @@ import logging
 import math
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
@@ -183,6 +183,20 @@ def expected_seconds(o: RunOptions, log_path: str) -> float:
     return float(seconds) / o.speed
 
 
+def endpoints_into(run: Config, o: RunOptions, path: Path) -> Callable[[Any], str | None]:
+    """A supervisor's ``master_up``: wait for the master's bound addresses, then write ``run``
+    with them to ``path``, where the walls read their config (None, or why the master is not up)."""
+
+    def master_up(master) -> str | None:
+        found = wait_for_endpoints(master, endpoints_path(o))
+        if isinstance(found, str):
+            return found
+        path.write_text(dump_config(replace(run, cluster=replace(run.cluster, master=found[0], ready=found[1]))))
+        return None
+
+    return master_up
+
+
 def wait_for_endpoints(master, where: Path, timeout: float = 60.0) -> tuple[str, str] | str:
     """The (FRAME, READY) addresses the master bound, or an error text."""
     deadline = time.monotonic() + timeout
@@ -234,30 +248,8 @@ def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
     supervisor = Supervisor(
         plan(run, path, o, server), a.on_crash, expected, o.frames, o.out / "logs" / "frames.jsonl"
     )
-    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def interrupt(*_):
-        supervisor.interrupt()
-
-    for s in previous:
-        signal.signal(s, interrupt)
     log.info("cave run: %d walls from %s into %s", len(config.walls), run.tracking.log, o.out)
-
-    def master_up(master) -> str | None:
-        """Wait for the master's bound addresses, then write them where the walls read them."""
-        found = wait_for_endpoints(master, endpoints_path(o))
-        if isinstance(found, str):
-            return found
-        bound = replace(run, cluster=replace(run.cluster, master=found[0], ready=found[1]))
-        path.write_text(dump_config(bound))
-        return None
-
-    try:
-        status = supervisor.run(master_up)
-    finally:
-        supervisor.stop_all()
-        for s, h in previous.items():
-            signal.signal(s, h)
+    status = supervisor.run_interruptible(endpoints_into(run, o, path))
     interrupted = supervisor.interrupted and not supervisor.failed
     from PIL import UnidentifiedImageError
 

@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import logging
 import shutil
-import signal
 import sys
 import time
 from dataclasses import replace
@@ -66,8 +65,8 @@ from cave.study import (
 from cave.tracklog import TrackLogError, iter_log
 from cluster.sockets import free_port
 from master.stats import read_frame_stats
-from tools.launch import ChildPlan, RunOptions, endpoints_path, plan, run_config
-from tools.run import resolution_text, wait_for_endpoints
+from tools.launch import ChildPlan, RunOptions, plan, run_config
+from tools.run import endpoints_into, resolution_text
 from tools.supervise import Supervisor
 
 log = logging.getLogger("cave.study")
@@ -181,28 +180,11 @@ def show_condition(base: Config, study: Study, condition: Condition, folder: Pat
         children.append(child)
     supervisor = Supervisor(replace(p, children=tuple(children)), "stop", study.duration_s, None, logs / "frames.jsonl")
 
-    def master_up(master) -> str | None:
-        found = wait_for_endpoints(master, endpoints_path(o))
-        if isinstance(found, str):
-            return found
-        path.write_text(dump_config(replace(run, cluster=replace(run.cluster, master=found[0], ready=found[1]))))
-        return None
-
-    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def interrupt(*_):
+    def on_interrupt() -> None:
         stop[0] = True
-        supervisor.interrupt()
 
-    for s in previous:
-        signal.signal(s, interrupt)
     started = time.time()
-    try:
-        status = supervisor.run(master_up)
-    finally:
-        supervisor.stop_all()
-        for s, h in previous.items():
-            signal.signal(s, h)
+    status = supervisor.run_interruptible(endpoints_into(run, o, path), on_interrupt)
     ended = time.time()
     if supervisor.interrupted:
         raise StudyError(["interrupted: the session stops here; run the same command to go on"])

@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -214,3 +215,22 @@ class Supervisor:
     def stop_all(self) -> None:
         for child in [self.master, *self.children]:
             child.stop()
+
+    def run_interruptible(self, master_up: Callable[[Child], str | None] = lambda _: None,
+                          on_interrupt: Callable[[], None] = lambda: None) -> int:  # fmt: skip
+        """:meth:`run` with Ctrl-C and SIGTERM turned into :meth:`interrupt` (``on_interrupt`` is
+        called too); every child is stopped and the previous signal handlers are back after it."""
+        previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+        def interrupt(*_) -> None:
+            on_interrupt()
+            self.interrupt()
+
+        for s in previous:
+            signal.signal(s, interrupt)
+        try:
+            return self.run(master_up)
+        finally:
+            self.stop_all()
+            for s, h in previous.items():
+                signal.signal(s, h)
