@@ -36,6 +36,15 @@ Bodies (all little-endian; ``str`` = u8 byte length + UTF-8, at most 64 bytes, p
             f64 omega (rad/s)
             flags bit0: the tracking is stale (no head sample for ``tracking.stale_s``): the
             poses are the last good ones, held
+            flags bit1 (``FRAME_EXTENDED``, set by the encoder when the frame has any of it):
+            the objects are followed by the extension block
+              f64 navigation[16] (row-major 4x4, world -> CAVE; identity without navigation),
+              u8 n_viewers, per extra viewer: str name, u8 head_valid, f64 eye_left[3],
+                f64 eye_right[3], then per object (n_objects of them): u8 suppressed,
+                u8 flags (bit0 switching), u16 reserved (0), f64 omega
+              u32 n, then n bytes of application payload: UTF-8 JSON, one object
+                (``cave.app``: {"app", "v", "state", "events"}), at most ``MAX_PAYLOAD`` bytes;
+                strict JSON (no NaN or Infinity), empty (n = 0) when there is no application
 
 The decoder rejects wrong magic, version, type or length, non-finite numbers, non-unit
 quaternions, bad strings and out-of-range enums with :class:`ProtocolError`; it never uses
@@ -44,9 +53,10 @@ pickle or eval.
 
 from __future__ import annotations
 
+import json
 import math
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -69,6 +79,12 @@ SESSION_OVER = 1
 #: FRAME flag: the tracking is stale (no head sample for ``tracking.stale_s``); the poses are the
 #: last good ones, held.
 FRAME_TRACKING_STALE = 1
+#: FRAME flag: the extension block (navigation, extra viewers, application payload) follows.
+FRAME_EXTENDED = 2
+#: The largest application payload a FRAME may carry (bytes); ``app.max_payload_bytes`` is lower.
+MAX_PAYLOAD = 1 << 19
+MAX_VIEWERS = 8
+IDENTITY = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 SUPPRESSED = ("none", "left", "right")
 
 _FRAME_FIXED = struct.Struct("<d3d4d3d3d3d4dIBBH")
@@ -77,6 +93,9 @@ _READY = struct.Struct("<Id")
 _ENTRY = struct.Struct("<HBI")
 EYE_CODES = {"left": 0, "right": 1, "centre": 2}
 _SAMPLE = struct.Struct("<d3d4dIB")
+_NAV = struct.Struct("<16d")
+_VIEWER = struct.Struct("<B3d3d")
+_VIEWER_OBJECT = struct.Struct("<BBHd")
 
 
 class ProtocolError(CaveError, ValueError):
@@ -97,6 +116,30 @@ class ObjectState:
 
 
 @dataclass(frozen=True)
+class ViewerObject:
+    """One object's eye-switch state for an extra viewer (the FRAME's own objects are the main viewer's)."""
+
+    suppressed: str = "none"
+    switching: bool = False
+    omega: float = 0.0
+
+
+@dataclass(frozen=True)
+class ViewerState:
+    """An extra viewer's eyes (CAVE frame, m) and its eye-switch state of every object."""
+
+    name: str
+    eye_left: tuple[float, float, float]
+    eye_right: tuple[float, float, float]
+    head_valid: bool = True
+    objects: tuple[ViewerObject, ...] = ()
+
+    def eye(self, which: str) -> np.ndarray:
+        left, right = np.array(self.eye_left), np.array(self.eye_right)
+        return {"left": left, "right": right, "centre": 0.5 * (left + right)}[which]
+
+
+@dataclass(frozen=True)
 class Frame:
     sample_time: float
     head_pos: tuple[float, float, float]
@@ -109,10 +152,26 @@ class Frame:
     parity: int = 0
     head_valid: bool = True
     objects: tuple[ObjectState, ...] = ()
+    #: world -> CAVE (row-major 4x4): where the navigation has put the world; the objects' model
+    #: matrices above already include it (they map object -> CAVE)
+    navigation: tuple[float, ...] = IDENTITY
+    viewers: tuple[ViewerState, ...] = ()  # extra viewers (the head-tracked one is the frame's own)
+    app: bytes = b""  # the application payload, UTF-8 JSON (cave.app); b"" = none
+    #: the payload parsed (the decoder fills it; not compared: ``app`` is the content)
+    app_data: object = field(default=None, compare=False, repr=False)
 
     def eye(self, which: str) -> np.ndarray:
         left, right = np.array(self.eye_left), np.array(self.eye_right)
         return {"left": left, "right": right, "centre": 0.5 * (left + right)}[which]
+
+    @property
+    def extended(self) -> bool:
+        """Whether the frame needs the extension block on the wire."""
+        return bool(self.app) or bool(self.viewers) or self.navigation != IDENTITY
+
+    @property
+    def navigation_matrix(self) -> np.ndarray:
+        return np.array(self.navigation, dtype=np.float64).reshape(4, 4)
 
 
 @dataclass(frozen=True)
@@ -225,7 +284,10 @@ def encode(message: Message) -> bytes:
         body = _encode_frame(b)
     else:
         raise ProtocolError(f"cannot encode a {type(b).__name__}")
-    return HEADER.pack(MAGIC, VERSION, message.kind, message.flags, message.frame, message.send_time) + body
+    flags = message.flags
+    if isinstance(b, Frame):
+        flags = (flags | FRAME_EXTENDED) if b.extended else (flags & ~FRAME_EXTENDED)
+    return HEADER.pack(MAGIC, VERSION, message.kind, flags, message.frame, message.send_time) + body
 
 
 def _encode_frame(f: Frame) -> bytes:
@@ -244,6 +306,29 @@ def _encode_frame(f: Frame) -> bytes:
         _finite((*o.model, o.omega), f"FRAME object {i}")
         flags = int(o.switching) | (int(o.grabbed) << 1)
         parts.append(_OBJECT.pack(*o.model, SUPPRESSED.index(o.suppressed), flags, 0, o.omega))
+    if f.extended:
+        parts.append(_encode_extension(f))
+    return b"".join(parts)
+
+
+def _encode_extension(f: Frame) -> bytes:
+    if len(f.navigation) != 16:
+        raise ProtocolError("FRAME navigation must hold 16 values")
+    _finite(f.navigation, "FRAME navigation")
+    if len(f.viewers) > MAX_VIEWERS:
+        raise ProtocolError(f"FRAME: {len(f.viewers)} extra viewers, at most {MAX_VIEWERS}")
+    parts = [_NAV.pack(*f.navigation), bytes([len(f.viewers)])]
+    for v in f.viewers:
+        _finite((*v.eye_left, *v.eye_right), f"FRAME viewer {v.name}")
+        if len(v.objects) != len(f.objects):
+            raise ProtocolError(f"FRAME viewer {v.name}: {len(v.objects)} object states for {len(f.objects)} objects")
+        parts.append(_str(v.name) + _VIEWER.pack(int(v.head_valid), *v.eye_left, *v.eye_right))
+        for o in v.objects:
+            _finite([o.omega], f"FRAME viewer {v.name}")
+            parts.append(_VIEWER_OBJECT.pack(SUPPRESSED.index(o.suppressed), int(o.switching), 0, o.omega))
+    if len(f.app) > MAX_PAYLOAD:
+        raise ProtocolError(f"FRAME application payload of {len(f.app)} bytes, at most {MAX_PAYLOAD}")
+    parts.append(struct.pack("<I", len(f.app)) + bytes(f.app))
     return b"".join(parts)
 
 
@@ -325,7 +410,7 @@ def decode(data: bytes) -> Message:
     elif kind == SAMPLE:
         body, at = _decode_sample(data, at)
     else:
-        body, at = _decode_frame(data, at)
+        body, at = _decode_frame(data, at, bool(flags & FRAME_EXTENDED))
     _end(data, at, what)
     return Message(body, frame, send_time, flags, kind)
 
@@ -353,7 +438,7 @@ def _decode_sample(data: bytes, at: int) -> tuple[TrackerSample, int]:
     return sample, at
 
 
-def _decode_frame(data: bytes, at: int) -> tuple[Frame, int]:
+def _decode_frame(data: bytes, at: int, extended: bool = False) -> tuple[Frame, int]:
     if len(data) < at + _FRAME_FIXED.size:
         raise ProtocolError(f"FRAME: body of {len(data) - at} bytes is too short")
     v = _FRAME_FIXED.unpack_from(data, at)
@@ -362,7 +447,10 @@ def _decode_frame(data: bytes, at: int) -> tuple[Frame, int]:
     buttons, parity, head_valid, count = v[21:25]
     _check(parity in (0, 1) and head_valid in (0, 1), "FRAME: parity and head_valid must be 0 or 1")
     _check(count <= MAX_OBJECTS, f"FRAME: {count} objects, at most {MAX_OBJECTS}")
-    _check(len(data) == at + count * _OBJECT.size, f"FRAME: length does not match {count} objects")
+    if extended:
+        _check(len(data) >= at + count * _OBJECT.size, f"FRAME: too short for {count} objects")
+    else:
+        _check(len(data) == at + count * _OBJECT.size, f"FRAME: length does not match {count} objects")
     _unit(v[4:8], "FRAME head")
     _unit(v[17:21], "FRAME wand")
     objects = []
@@ -377,4 +465,57 @@ def _decode_frame(data: bytes, at: int) -> tuple[Frame, int]:
         v[0], v[1:4], v[4:8], v[8:11], v[11:14], v[14:17], v[17:21],
         buttons, parity, bool(head_valid), tuple(objects),
     )  # fmt: skip
+    if extended:
+        return _decode_extension(data, at, frame)
     return frame, at
+
+
+def _decode_extension(data: bytes, at: int, frame: Frame) -> tuple[Frame, int]:
+    _check(len(data) >= at + _NAV.size + 1, "FRAME: extension block too short")
+    nav = _NAV.unpack_from(data, at)
+    at += _NAV.size
+    _finite(nav, "FRAME navigation")
+    _check(nav[12:16] == (0.0, 0.0, 0.0, 1.0), "FRAME navigation is not affine")
+    n_viewers = data[at]
+    at += 1
+    _check(n_viewers <= MAX_VIEWERS, f"FRAME: {n_viewers} extra viewers, at most {MAX_VIEWERS}")
+    viewers = []
+    for _ in range(n_viewers):
+        name, at = _read_str(data, at, "FRAME viewer")
+        _check(len(data) >= at + _VIEWER.size + len(frame.objects) * _VIEWER_OBJECT.size,
+               f"FRAME viewer {name}: too short")  # fmt: skip
+        v = _VIEWER.unpack_from(data, at)
+        at += _VIEWER.size
+        _finite(v[1:], f"FRAME viewer {name}")
+        _check(v[0] in (0, 1), f"FRAME viewer {name}: head_valid must be 0 or 1")
+        states = []
+        for i in range(len(frame.objects)):
+            o = _VIEWER_OBJECT.unpack_from(data, at)
+            at += _VIEWER_OBJECT.size
+            _check(o[0] < 3 and o[1] < 2 and o[2] == 0 and math.isfinite(o[3]),
+                   f"FRAME viewer {name} object {i}: bad eye, flags or omega")  # fmt: skip
+            states.append(ViewerObject(SUPPRESSED[o[0]], bool(o[1]), o[3]))
+        viewers.append(ViewerState(name, v[1:4], v[4:7], bool(v[0]), tuple(states)))
+    _check(len(data) >= at + 4, "FRAME: missing application payload length")
+    (n,) = struct.unpack_from("<I", data, at)
+    at += 4
+    _check(n <= MAX_PAYLOAD and len(data) >= at + n, f"FRAME: application payload length {n} does not fit")
+    raw = data[at : at + n]
+    at += n
+    parsed = parse_payload(raw) if raw else None
+    return replace(frame, navigation=nav, viewers=tuple(viewers), app=raw, app_data=parsed), at
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not JSON")
+
+
+def parse_payload(raw: bytes) -> dict:
+    """The application payload parsed: strict JSON (no NaN/Infinity), one object; else ProtocolError."""
+    try:
+        value = json.loads(raw.decode("utf-8"), parse_constant=_no_constant)
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ProtocolError(f"FRAME application payload is not strict UTF-8 JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise ProtocolError(f"FRAME application payload is a JSON {type(value).__name__}, not an object")
+    return value

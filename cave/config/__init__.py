@@ -37,6 +37,7 @@ from cave.config.model import (
     SOURCES,
     STEREO_MODES,
     Calibration,
+    App,
     Cluster,
     Config,
     ConfigError,

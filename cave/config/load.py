@@ -42,6 +42,7 @@ import yaml
 from cave.config.model import (
     BUILTIN_MESHES,
     MAX_LIGHTS,
+    App,
     Cluster,
     Config,
     ConfigError,
@@ -324,6 +325,59 @@ def _write_darkening(value: float | DarkeningTable | None) -> Any:
 
 
 _FIELD_WRITERS[(HighlightConfig, "darkening")] = _write_darkening
+
+
+def _json_value(r: Reader, value: Any, path: str) -> bool:
+    """Whether ``value`` is strict JSON (finite numbers, string keys); reports the first bad part."""
+    if value is None or isinstance(value, bool | str):
+        return True
+    if isinstance(value, int | float):
+        if not math.isfinite(value):
+            r.error(path, f"expected a finite number, got {value!r}")
+            return False
+        return True
+    if isinstance(value, list):
+        return all(_json_value(r, v, f"{path}[{k}]") for k, v in enumerate(value))
+    if isinstance(value, dict):
+        for key, v in value.items():
+            if not isinstance(key, str):
+                r.error(path, f"keys must be strings, got {key!r}")
+                return False
+            if not _json_value(r, v, f"{path}.{key}"):
+                return False
+        return True
+    r.error(path, f"expected a JSON value (number, string, list, mapping), got {show(value)}")
+    return False
+
+
+@_reads(App, "options")
+def _read_app_options(r: Reader, m: dict, p: str, base: Path) -> dict[str, Any]:
+    raw = m.get("options", {})
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        r.error(f"{p}.options", f"expected a mapping, got {show(raw)}")
+        return {}
+    return dict(raw) if _json_value(r, raw, f"{p}.options") else {}
+
+
+@_reads(App, "name")
+def _read_app_name(r: Reader, m: dict, p: str, base: Path) -> str:
+    name = r.string(m, "name", p, "")
+    if not name:
+        return ""
+    target, sep, cls = name.rpartition(":")
+    if not sep or not target or not cls.isidentifier():
+        r.error(f"{p}.name", f"expected MODULE:CLASS or FILE.py:CLASS, got {name!r}")
+        return name
+    if target.endswith(".py"):
+        path = Path(target) if Path(target).is_absolute() else (base / target).resolve()
+        if not path.is_file():
+            r.error(f"{p}.name", f"no application file {str(path)!r}")
+        return f"{path}:{cls}"
+    if not all(part.isidentifier() for part in target.split(".")):
+        r.error(f"{p}.name", f"{target!r} is neither a module name nor a .py file")
+    return name
 
 
 @_reads(SceneObject, "mesh")

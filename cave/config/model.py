@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 from enum import StrEnum
 
 from cave.errors import CaveError
@@ -275,6 +276,15 @@ class Render:
 
 
 @dataclass(frozen=True)
+class App:
+    """The application the CAVE runs (``cave.app``); the built-in highlight viewer when ``name`` is empty."""
+
+    name: str = ""  # "MODULE:CLASS" or "FILE.py:CLASS" (a path resolved against the config file); "" = the built-in highlight viewer
+    options: dict[str, Any] = field(default_factory=dict)  # free-form JSON values handed to the application as app.options
+    max_payload_bytes: int = field(default=65536, metadata=_m(lo=2, hi=1 << 19))  # bytes; largest application payload (state and events) one FRAME carries
+
+
+@dataclass(frozen=True)
 class Config:
     version: int = field(metadata=_m(default=1))  # this cave reads version 1
     units: str = field(metadata=_m(default="m", choices=("m",)))  # length unit of the file (metres only)
@@ -285,6 +295,7 @@ class Config:
     scene: Scene
     walls: tuple[Wall, ...]
     render: Render = Render()
+    app: App = App()
     path: str = field(default="", metadata=_m(yaml=False))  # the file it was read from
     warnings: tuple[str, ...] = field(default=(), metadata=_m(yaml=False))
 
