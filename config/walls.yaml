@@ -60,6 +60,11 @@ highlight:                           # Watanabe & Makino's emphasised highlight 
   # whole_steps: true                # switching lasts whole switch_steps
   # omega_tau: 0.0                   # s; exponential smoothing of omega, 0 = none
 
+# app:                               # the application (cave.app; docs/app-tutorial.md)
+#   name: ""                         # MODULE:CLASS or FILE.py:CLASS; "" = the built-in highlight viewer
+#   options: {}                      # free-form JSON values handed to the application
+#   max_payload_bytes: 65536         # bytes; largest application payload (state and events) per FRAME
+
 render:
   near: 0.05                         # m
   far: 100.0                         # m, beyond near

@@ -25,8 +25,10 @@ from __future__ import annotations
 import collections
 import logging
 import time
+from dataclasses import replace
 from collections.abc import Callable
 
+from cave.app import Application, load_application
 from cave.compose import FrameComposer
 from cave.config import Config
 from cave.protocol import (
@@ -45,6 +47,7 @@ from cave.protocol import (
 )
 from cluster.inbox import RateLimitedWarning
 from cluster.sockets import MasterLink
+from master.app_host import MasterAppHost
 from master.barrier import Barrier, BarrierResult
 from master.stats import FrameStats, FrameStatsWriter, ObjectStats, Outage, Summary, rounded
 
@@ -69,9 +72,14 @@ class Master:
         link: MasterLink,
         clock: Callable[[], float] = time.monotonic,
         stats_path: str | None = None,
+        app: Application | None = None,
     ):
+        """``app``: the application (``cave.app``); default: the one walls.yaml names."""
         self.config, self.source, self.link, self.clock = config, source, link, clock
         self.composer = FrameComposer(config)
+        if app is None:
+            app = load_application(config.app.name, config.app.options)
+        self.app = MasterAppHost(config, app, self.composer)
         c = config.cluster
         self.barrier = Barrier([w.name for w in config.walls], c.barrier_timeout_ms / 1000.0,
                                c.readmit_frames, c.readmit_frames_max)  # fmt: skip
@@ -132,7 +140,10 @@ class Master:
                 self.drain(max(0.0, remaining))
             else:
                 for s in self.source.read(max(0.0, min(remaining, 0.05))):
-                    if self.composer.update(s) and s.sensor == "head":  # only a usable sample is news
+                    if not self.composer.update(s):
+                        continue
+                    self.app.sample(s)  # press / release / axis events for the application
+                    if s.sensor == "head":  # only a usable sample is news
                         self._last_head_arrival = self.clock()
                         if self.stats.first_head_t is None:
                             self.stats.first_head_t = s.t
@@ -141,7 +152,12 @@ class Master:
                 return
 
     def compose(self) -> Frame:
-        frame = self.composer.compose(self.frame_number)
+        number = self.frame_number
+        self.app.update(number, self.composer.latest)  # before composing: what it moves is in this frame
+        frame = self.composer.compose(number)
+        payload = self.app.payload(number, frame.sample_time)
+        if payload:
+            frame = replace(frame, app=payload)
         for e in self.composer.interaction_events:
             log.info("%s", e)
             self.interaction_log.append({"frame": self.frame_number, "event": e})
@@ -237,6 +253,15 @@ class Master:
     # ------------------------------------------------------------------ the loop
     def run(self, frames: int | None = None, duration: float | None = None, should_stop=lambda: False) -> int:
         period = 1.0 / self.config.cluster.frame_rate
+        self.app.start()
+        try:
+            self._loop(period, frames, duration, should_stop)
+        finally:
+            self.app.stop()
+        self._end_outage(self.clock())
+        return 0
+
+    def _loop(self, period: float, frames: int | None, duration: float | None, should_stop) -> None:
         start = next_t = self.clock()
         while not should_stop():
             if frames is not None and self.stats.frames >= frames:
@@ -250,14 +275,15 @@ class Master:
             now = self.clock()
             if next_t < now - period:  # the barrier was slower than a frame: no catch-up burst
                 next_t = now
-        self._end_outage(self.clock())
-        return 0
 
     def summary(self) -> Summary:
         """The session's outcome (read by ``cave run`` and its tests)."""
         c, s = self.composer, self.stats
         s.last_head_t = c.latest["head"].t if "head" in c.latest else None
         s.drops = dict(self.barrier.drops)
+        a = self.app
+        s.app, s.app_errors, s.app_payload_errors, s.app_dropped_messages = (
+            a.app.name, a.errors, a.payload_errors, a.dropped_messages)  # fmt: skip
         s.switch_events = list(c.switch_events)
         s.interaction_events = list(self.interaction_log)
         problems = self.source.problems

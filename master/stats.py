@@ -85,6 +85,10 @@ class Summary:
     skipped_log_lines: int = 0  # replayed tracking-log lines that could not be used
     tracking_problem_count: int = 0  # every problem the tracking source reported
     tracking_problems: list[str] = field(default_factory=list)  # the first few, in full
+    app: str = ""  # the application's class name (cave.app)
+    app_errors: int = 0  # master-side application callbacks that raised
+    app_payload_errors: int = 0  # frames whose payload did not fit app.max_payload_bytes (or was not JSON)
+    app_dropped_messages: int = 0  # application messages dropped with those payloads
 
     def write(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(asdict(self), indent=1))

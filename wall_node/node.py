@@ -33,6 +33,7 @@ from cave.protocol import (
     Ready,
 )
 from cluster.sockets import WallLink
+from wall_node.app_host import WallAppHost
 from wall_node.compute import WallComputer, load_scene
 from wall_node.renderer import Renderer
 
@@ -54,6 +55,7 @@ class WallNode:
         scene=None,
         presented_log: str | None = None,
         presented_header: dict | None = None,
+        app_host: WallAppHost | None = None,
     ):
         """``connect()`` returns a new :class:`cluster.sockets.WallLink` connected to the master.
 
@@ -66,6 +68,11 @@ class WallNode:
         self.connected_at = clock()
         self.wall = config.wall(name)
         self.computer = WallComputer(config, self.wall, scene if scene is not None else load_scene(config))
+        # the application's wall side (cave.app): its frame callback here, its drawing in the renderer
+        self.app = app_host if app_host is not None else WallAppHost(config, name)
+        attach = getattr(renderer, "attach_app", None)
+        if attach is not None:
+            attach(self.app)
         self.master_timeout_s, self.exit_on_bye = master_timeout_s, exit_on_bye
         self.drawn: int | None = None
         self.last_frame_at = -1e9
@@ -108,6 +115,7 @@ class WallNode:
     def _frame(self, m: Message, received: float) -> None:
         started = self.clock()
         wf = self.computer.compute(m.frame, m.body, defer=True)  # classified after each main pass (compute.py)
+        self.app.receive(m.frame, m.body)  # the application's state and events, before its eyes are drawn
         wf.received_t, wf.sent_t = received, m.send_time
         self.renderer.render(wf)
         self._rendered_t, self._latency = self.clock(), received - m.send_time
@@ -153,6 +161,7 @@ class WallNode:
                     self.state = "running"
                 if k < last_frame:
                     self.stale_frames += 1
+                    self.app.skipped(m.frame, m.body)  # its events still reach the application
                     continue
                 try:
                     self._frame(m, received)

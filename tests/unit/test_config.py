@@ -237,7 +237,7 @@ def test_allowed_keys_are_the_model_fields():
     for cls in (Viewer, Tracking, Cluster, HighlightConfig, SceneObject, Material, Wall, Render):
         assert keys_of(cls) == tuple(f.name for f in dataclasses.fields(cls))
     assert keys_of(Config) == ("version", "units", "viewer", "tracking", "cluster", "highlight", "scene",
-                               "walls", "render")  # fmt: skip
+                               "walls", "render", "app")  # fmt: skip
     d = base()
     d["render"]["bogus"] = 1
     assert errors_of(d) == ["t.yaml: render.bogus: unknown key (allowed: near, far, msaa)"]
@@ -343,6 +343,8 @@ def not_defaults(tmp_path: Path) -> dict:
         },
         "walls": walls,
         "render": {"near": 0.1, "far": 50.0, "msaa": 8},
+        "app": {"name": "cave.app:HighlightViewer", "options": {"level": 0.3, "menu": ["a", "b"]},
+                "max_payload_bytes": 4096},
     }  # fmt: skip
 
 

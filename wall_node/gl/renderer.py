@@ -10,6 +10,8 @@ wall's stereo table (``wall_node.gl.stereo``). :meth:`GLRenderer.render` draws (
 
 from __future__ import annotations
 
+from typing import Any
+
 import moderngl
 import numpy as np
 
@@ -70,11 +72,59 @@ class GLRenderer:
         self.eye_passes = 0
         self.post = EyePost(self.ctx, config, wall)  # screen protector, crosstalk (wall_node.gl.post)
         self.swap_lock = swapgroup.attach(self.output, wall.name, config.cluster.swap_group, config.cluster.swap_barrier)
+        self.per_vertex, self.emphasis, self.cull = per_vertex, emphasis, cull
+        self.app_host: Any = None  # the application's wall side (attach_app); None: the built-in scene only
+        self.app_meshes: Any = None
+        self.overlay: Any = None
         self.classifier = None  # highlight.classify: gpu (wall_node.gl.classify)
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
 
             self.classifier = EyeClassifier(self.ctx, config, items, wall.name, per_vertex)
+
+    def attach_app(self, host: Any) -> None:
+        """Run an application's wall side here (:class:`wall_node.app_host.WallAppHost`): its
+        ``gl_setup`` now, its ``draw`` and ``overlay`` per eye, its ``gl_cleanup`` at close."""
+        from cave.app import Application
+        from wall_node.gl.app_draw import AppMeshes, Overlay
+
+        self.app_host = host
+        self.app_meshes = AppMeshes(self.config, self.ctx, self.per_vertex, self.emphasis, self.cull)
+        if type(host.app).overlay is not Application.overlay:  # no overlay pass for an app without one
+            self.overlay = Overlay(self.ctx)
+        c = host.context
+        c.ctx, c._mesh_factory, c._darkening = self.ctx, self.app_meshes.make, self.set_darkening
+        host.gl_ready = host.call("gl_setup")
+
+    def set_darkening(self, name: str, fraction: float | None) -> None:
+        """Change a walls.yaml object's neighbour darkening (None: walls.yaml's own)."""
+        from dataclasses import replace
+
+        from cave.highlight import object_darkening
+
+        index = next((k for k, item in enumerate(self.items) if item.spec.name == name), None)
+        if index is None:
+            raise RendererSetupError(f"wall {self.wall.name}: no scene object named {name!r}")
+        item = self.items[index]
+        if fraction is None:
+            fraction = object_darkening(self.config.highlight.darkening, item.spec.material.diffuse)
+        elif not 0.0 <= float(fraction) <= 1.0:
+            raise RendererSetupError(f"wall {self.wall.name}: darkening of {name!r} must be in 0..1, got {fraction}")
+        self.items[index] = replace(item, darkening=float(fraction))
+
+    def _draw_eye(self, wf: WallFrame, view, size: tuple[int, int]) -> None:
+        host = self.app_host
+        if host is None:
+            self.eye_renderer.draw(wf, view)
+            return
+        from wall_node.gl.app_draw import EyeDraw
+
+        eye = EyeDraw(wf, view, size, lambda: self.eye_renderer.draw(wf, view), self.app_meshes)
+        if not host.call("draw", eye) and not eye.scene_drawn:
+            self.eye_renderer.draw(wf, view)  # the application's draw failed: the scene is still shown
+        if self.overlay is not None:
+            self.overlay.size, self.overlay.eye = size, view.eye
+            host.call("overlay", self.overlay)
 
     def render(self, wf: WallFrame) -> None:
         """Draw the eyes this frame shows into their targets, then hand them to the output."""
@@ -90,7 +140,7 @@ class GLRenderer:
             for key in keys:
                 target = self.targets[key]
                 target.begin(bg)
-                self.eye_renderer.draw(wf, self.views[key].apply(ev))
+                self._draw_eye(wf, self.views[key].apply(ev), target.size)
                 target.finish()
                 self.eye_passes += 1
         shown_targets = {key: self.targets[key] for key, v in self.views.items() if v.eye in shown}
@@ -120,6 +170,11 @@ class GLRenderer:
         return np.where(face > 0, obj, -1), face - 1
 
     def close(self) -> None:
+        if self.app_host is not None:
+            self.app_host.call("gl_cleanup")
+            self.app_meshes.release()
+            if self.overlay is not None:
+                self.overlay.release()
         for t in self.targets.values():
             t.release()
         if self.classifier is not None:

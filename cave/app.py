@@ -1,0 +1,393 @@
+"""The application API: what an author writes to put their own scene and logic on the walls.
+
+An application is a Python class derived from :class:`Application`, named in walls.yaml
+(``app: {name: "mymodule:MyApp"}`` or ``"path/to/file.py:MyApp"``, ``options: {...}``) or on the
+command line (``--app``). The same class runs in every process of the CAVE, in the style of SGCT
+and Vrui: one instance in the master, one in every wall.
+
+On the master only (the place for application logic; ``master`` is a :class:`MasterContext`):
+
+* ``start(master)`` once, before the first frame;
+* ``update(master, update)`` once per frame with the frame's newest tracker samples, the button
+  and joystick events since the last frame (:class:`Event`), the sample time and ``dt``;
+* ``stop(master)`` once, after the last frame.
+
+Whatever the master side puts in ``master.state`` (JSON values) travels to every wall in the
+frame's application payload; ``master.send(data)`` adds an application event to this frame.
+
+On every wall (``wall`` is a :class:`WallContext` made by the wall node, holding its moderngl
+context and its name):
+
+* ``gl_setup(wall)`` once, with the wall's GL context current;
+* ``frame(wall, app_frame)`` once per frame the wall draws, before its eyes, with the frame's
+  state and its events (:class:`AppFrame`); events of frames the wall skipped (a slow wall
+  draws only the newest frame) are delivered too, in order, so every wall sees every event;
+* ``draw(wall, eye)`` per eye (an :class:`EyeDraw`: the eye's projection and view, the
+  navigation, ``eye.draw_scene()`` for the walls.yaml scene and ``eye.draw_mesh(mesh, model)`` for
+  the application's own meshes, both shaded with the emphasised highlight model);
+* ``overlay(wall, overlay)`` per eye after ``draw``: 2-D drawing in pixels of the eye's image;
+* ``gl_cleanup(wall)`` once at the end.
+
+The built-in emphasised-highlight viewer is :class:`HighlightViewer`: its ``draw`` is
+``eye.draw_scene()``. An application that also wants the walls.yaml scene derives from it and
+calls ``super().draw(wall, eye)``.
+
+The payload (wire: ``cave.protocol`` FRAME extension) is one strict JSON object
+``{"app": NAME, "v": payload_version, "state": {...}, "events": [...]}`` of at most
+``app.max_payload_bytes``; never pickle. A payload that does not fit is a :class:`PayloadError`
+naming the application, the frame, the size, the limit and the largest parts of the state; the
+master then sends the last state that fitted with this frame's input events (application
+messages of that frame are dropped and counted), so the walls lose nothing that was already good.
+A wall that receives a payload of another application or version ignores its state and says so
+once.
+
+This module is pure (no GL, no sockets): the wall node supplies the GL parts of
+:class:`WallContext` and :class:`EyeDraw`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import math
+import sys
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cave.errors import CaveError
+from cave.samples import TrackerSample
+
+#: Joystick moves smaller than this (per axis, absolute) are not reported as axis events.
+AXIS_STEP = 0.05
+
+
+class AppError(CaveError, ValueError):
+    """An application that cannot be loaded or that broke the API's rules (the text says which)."""
+
+
+class PayloadError(AppError):
+    """An application payload that is not strict JSON or does not fit ``app.max_payload_bytes``."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened in a frame, delivered to the master's update and to every wall.
+
+    ``kind``: ``"press"`` / ``"release"`` (``button`` index, ``sensor``), ``"axis"`` (``axis``
+    index, ``value`` in -1..1), or ``"message"`` (``data``: what the application sent).
+    ``t`` is the sample time (s) of the input, or the frame's sample time for a message;
+    ``seq`` numbers every event of a session (0, 1, 2, ...), ``frame`` the FRAME that carried it.
+    """
+
+    kind: str
+    t: float = 0.0
+    sensor: str = ""
+    button: int = -1
+    axis: int = -1
+    value: float = 0.0
+    data: Any = None
+    seq: int = -1
+    frame: int = -1
+
+    def as_json(self) -> dict:
+        out: dict[str, Any] = {"kind": self.kind, "t": self.t, "seq": self.seq}
+        if self.sensor:
+            out["sensor"] = self.sensor
+        if self.button >= 0:
+            out["button"] = self.button
+        if self.axis >= 0:
+            out["axis"], out["value"] = self.axis, self.value
+        if self.data is not None:
+            out["data"] = self.data
+        return out
+
+    @classmethod
+    def from_json(cls, obj: Any, frame: int) -> Event:
+        """An event from its payload form; :class:`PayloadError` for anything else."""
+        if not isinstance(obj, dict) or not isinstance(obj.get("kind"), str):
+            raise PayloadError(f"frame {frame}: an event must be an object with a 'kind', got {obj!r:.80}")
+
+        def number(key: str, default: float) -> float:
+            v = obj.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise PayloadError(f"frame {frame}: event {key} must be a number, got {v!r:.40}")
+            return float(v)
+
+        return cls(obj["kind"], number("t", 0.0), str(obj.get("sensor", "")), int(number("button", -1)),
+                   int(number("axis", -1)), number("value", 0.0), obj.get("data"), int(number("seq", -1)),
+                   frame)  # fmt: skip
+
+
+class InputEvents:
+    """Press, release and joystick events from the stream of tracker samples (master side).
+
+    Every sample is seen (not only the newest per frame), so a press and release between two
+    frames are both reported. An axis event is reported when an axis moved by ``AXIS_STEP`` or
+    more since its last report, or came back to 0.
+    """
+
+    def __init__(self, step: float = AXIS_STEP):
+        self.step = step
+        self._buttons: dict[str, int] = {}
+        self._axes: dict[str, list[float]] = {}
+        self.pending: list[Event] = []
+
+    def sample(self, s: TrackerSample) -> None:
+        if s.sensor == "head":
+            return
+        before = self._buttons.get(s.sensor, 0)
+        now = int(s.buttons)
+        changed = before ^ now
+        bit = 0
+        while changed >> bit:
+            if changed >> bit & 1:
+                kind = "press" if now >> bit & 1 else "release"
+                self.pending.append(Event(kind, float(s.t), s.sensor, button=bit))
+            bit += 1
+        self._buttons[s.sensor] = now
+        last = self._axes.setdefault(s.sensor, [])
+        for k, v in enumerate(s.axes):
+            v = float(v)
+            if not math.isfinite(v):
+                continue
+            while len(last) <= k:
+                last.append(0.0)
+            if abs(v - last[k]) >= self.step or (v == 0.0 and last[k] != 0.0):
+                self.pending.append(Event("axis", float(s.t), s.sensor, axis=k, value=max(-1.0, min(1.0, v))))
+                last[k] = v
+
+    def take(self) -> list[Event]:
+        events, self.pending = self.pending, []
+        return events
+
+
+@dataclass
+class Update:
+    """One frame's input for :meth:`Application.update` (master side)."""
+
+    frame: int  # the FRAME number this update produces
+    t: float  # sample time of the newest head sample (s; the master's clock mapped), 0 before any
+    dt: float  # s since the previous update's t (0 on the first frame and when time stood still)
+    samples: Mapping[str, TrackerSample]  # the newest usable sample per sensor ("head", "wand", ...)
+    events: list[Event]  # press / release / axis events since the previous update, oldest first
+
+    @property
+    def head(self) -> TrackerSample | None:
+        return self.samples.get("head")
+
+    @property
+    def wand(self) -> TrackerSample | None:
+        return self.samples.get("wand")
+
+    def pressed(self, button: int, sensor: str = "wand") -> bool:
+        """Whether this update saw ``button`` of ``sensor`` go down."""
+        return any(e.kind == "press" and e.button == button and e.sensor == sensor for e in self.events)
+
+
+class MasterContext:
+    """What the master side of an application may use and change.
+
+    ``state`` (a dict of JSON values) is sent to every wall with every frame; ``send(data)``
+    adds an application event to this frame; ``navigation`` reads and ``navigate(matrix)`` sets
+    the world -> CAVE transform (when walls.yaml's navigation tools are on they move it too);
+    ``move_object(name, ...)`` places an object of the walls.yaml scene in the world.
+    """
+
+    def __init__(self, config, composer=None, options: Mapping[str, Any] | None = None):
+        self.config = config
+        self.options: dict[str, Any] = dict(options if options is not None else config.app.options)
+        self.state: dict[str, Any] = {}
+        self._composer = composer
+        self._messages: list[Event] = []
+
+    def send(self, data: Any) -> None:
+        """Deliver ``data`` (JSON values) to every wall as a ``"message"`` event of this frame."""
+        self._messages.append(Event("message", data=data))
+
+    def take_messages(self) -> list[Event]:
+        messages, self._messages = self._messages, []
+        return messages
+
+    @property
+    def navigation(self) -> np.ndarray:
+        """World -> CAVE (4x4, a copy)."""
+        nav = getattr(self._composer, "navigation", None)
+        return np.eye(4) if nav is None else np.array(nav.matrix, dtype=np.float64)
+
+    def navigate(self, matrix: Any) -> None:
+        """Set world -> CAVE (rigid with a uniform scale; anything else is refused, naming why)."""
+        nav = getattr(self._composer, "navigation", None)
+        if nav is None:
+            raise AppError("this master has no navigation transform")
+        nav.set(np.asarray(matrix, dtype=np.float64))
+
+    @property
+    def object_names(self) -> list[str]:
+        return [o.name for o in self.config.scene.objects]
+
+    def move_object(self, name: str, position: Iterable[float] | None = None,
+                    orientation: Iterable[float] | None = None, scale: float | None = None) -> None:  # fmt: skip
+        """Place a walls.yaml object: world position (m), orientation (x, y, z, w), uniform scale."""
+        scene = getattr(self._composer, "scene", None)
+        pose = next((o for o in getattr(scene, "objects", ()) if o.name == name), None)
+        if pose is None:
+            raise AppError(f"no scene object named {name!r} (objects: {', '.join(self.object_names) or 'none'})")
+        values = [*(position or ()), *(orientation or ()), *([] if scale is None else [scale])]
+        if not all(math.isfinite(float(v)) for v in values):
+            raise AppError(f"move_object {name!r}: non-finite pose")
+        if position is not None:
+            pose.position = np.asarray(list(position), dtype=np.float64).reshape(3)
+        if orientation is not None:
+            q = np.asarray(list(orientation), dtype=np.float64).reshape(4)
+            n = float(np.linalg.norm(q))
+            if n == 0:
+                raise AppError(f"move_object {name!r}: zero quaternion")
+            pose.orientation = q / n
+        if scale is not None:
+            if not float(scale) > 0:
+                raise AppError(f"move_object {name!r}: scale must be positive, got {scale}")
+            pose.scale = float(scale)
+
+
+@dataclass(frozen=True)
+class AppFrame:
+    """One frame as a wall's application sees it (from the FRAME's payload)."""
+
+    number: int  # the FRAME number
+    state: Mapping[str, Any]  # the master's ``state`` for this frame ({} when none)
+    events: tuple[Event, ...]  # this frame's events, and those of frames the wall skipped
+    navigation: np.ndarray = field(default_factory=lambda: np.eye(4))  # world -> CAVE
+    t: float = 0.0  # the frame's sample time
+
+
+class Application:
+    """Derive from this; override what you need (every callback does nothing by default)."""
+
+    #: Bump when the shape of ``state`` changes: walls ignore payloads of another version.
+    payload_version: int = 1
+
+    def __init__(self, options: Mapping[str, Any] | None = None):
+        self.options: dict[str, Any] = dict(options or {})
+
+    @property
+    def name(self) -> str:
+        return type(self).__name__
+
+    # master side
+    def start(self, master: MasterContext) -> None:
+        pass
+
+    def update(self, master: MasterContext, update: Update) -> None:
+        pass
+
+    def stop(self, master: MasterContext) -> None:
+        pass
+
+    # wall side
+    def gl_setup(self, wall: Any) -> None:
+        pass
+
+    def frame(self, wall: Any, frame: AppFrame) -> None:
+        pass
+
+    def draw(self, wall: Any, eye: Any) -> None:
+        pass
+
+    def overlay(self, wall: Any, overlay: Any) -> None:
+        pass
+
+    def gl_cleanup(self, wall: Any) -> None:
+        pass
+
+
+class HighlightViewer(Application):
+    """The built-in viewer: the walls.yaml scene with the emphasised highlight, nothing else."""
+
+    def draw(self, wall: Any, eye: Any) -> None:
+        eye.draw_scene()
+
+
+# ------------------------------------------------------------------------------- loading
+def load_application(spec: str, options: Mapping[str, Any] | None = None) -> Application:
+    """An instance of the application ``spec`` names: ``""`` (the built-in viewer),
+    ``"package.module:Class"`` or ``"/path/file.py:Class"``; :class:`AppError` naming what failed."""
+    if not spec:
+        return HighlightViewer(options)
+    target, sep, cls_name = spec.rpartition(":")
+    if not sep or not target or not cls_name.isidentifier():
+        raise AppError(f"app {spec!r}: expected MODULE:CLASS or FILE.py:CLASS")
+    try:
+        if target.endswith(".py"):
+            path = Path(target)
+            if not path.is_file():
+                raise AppError(f"app {spec!r}: no file {str(path)!r}")
+            name = f"cave_app_{path.stem}_{abs(hash(str(path.resolve()))):x}"
+            module_spec = importlib.util.spec_from_file_location(name, path)
+            if module_spec is None or module_spec.loader is None:
+                raise AppError(f"app {spec!r}: {str(path)!r} cannot be imported")
+            module = importlib.util.module_from_spec(module_spec)
+            sys.modules[name] = module  # dataclasses and pickling-free introspection need it
+            module_spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(target)
+    except AppError:
+        raise
+    except Exception as exc:  # the author's module failed to import: say where, in one line
+        raise AppError(f"app {spec!r}: importing it failed: {type(exc).__name__}: {exc}") from exc
+    cls = getattr(module, cls_name, None)
+    if cls is None:
+        raise AppError(f"app {spec!r}: {target} has no {cls_name}")
+    if not (isinstance(cls, type) and issubclass(cls, Application)):
+        raise AppError(f"app {spec!r}: {cls_name} is not a cave.app.Application")
+    try:
+        app = cls(options)
+    except Exception as exc:
+        raise AppError(f"app {spec!r}: {cls_name}(options) failed: {type(exc).__name__}: {exc}") from exc
+    if not isinstance(app.payload_version, int) or isinstance(app.payload_version, bool):
+        raise AppError(f"app {spec!r}: payload_version must be an int")
+    return app
+
+
+# ------------------------------------------------------------------------------- payload
+def encode_payload(app_name: str, version: int, state: Mapping[str, Any], events: list[Event],
+                   limit: int, frame: int = -1) -> bytes:  # fmt: skip
+    """The payload bytes; :class:`PayloadError` when not strict JSON or longer than ``limit``."""
+    body = {"app": app_name, "v": version, "state": state, "events": [e.as_json() for e in events]}
+    try:
+        raw = json.dumps(body, allow_nan=False, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+    except (TypeError, ValueError) as exc:
+        raise PayloadError(f"application {app_name!r}, frame {frame}: state is not strict JSON: {exc}") from None
+    if len(raw) > limit:
+        raise PayloadError(
+            f"application {app_name!r}, frame {frame}: payload of {len(raw)} bytes exceeds "
+            f"app.max_payload_bytes {limit}{_largest(state, events)}"
+        )
+    return raw
+
+
+def _largest(state: Mapping[str, Any], events: list[Event]) -> str:
+    sizes = [(len(json.dumps(v, default=str)), f"state.{k}") for k, v in state.items()]
+    sizes += [(len(json.dumps(e.as_json(), default=str)), f"event {e.kind}") for e in events]
+    top = sorted(sizes, reverse=True)[:3]
+    return ("; largest: " + ", ".join(f"{name} {n} B" for n, name in top)) if top else ""
+
+
+def decode_payload(data: Any, app_name: str, version: int, frame: int) -> tuple[dict, list[Event]]:
+    """(state, events) from a parsed payload; :class:`PayloadError` for another app or version."""
+    if not isinstance(data, dict):
+        raise PayloadError(f"frame {frame}: payload is not a JSON object")
+    if data.get("app") != app_name or data.get("v") != version:
+        raise PayloadError(
+            f"frame {frame}: payload of application {data.get('app')!r} version {data.get('v')!r}, "
+            f"this wall runs {app_name!r} version {version}"
+        )
+    state = data.get("state", {})
+    events = data.get("events", [])
+    if not isinstance(state, dict) or not isinstance(events, list):
+        raise PayloadError(f"frame {frame}: payload state must be an object and events a list")
+    return state, [Event.from_json(e, frame) for e in events]

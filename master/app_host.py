@@ -1,0 +1,121 @@
+"""The application's master side (``cave.app``): start, one update per frame, stop, the payload.
+
+Per frame the master calls :meth:`MasterAppHost.update` *before* it composes the FRAME (so what
+the application moved, or where it navigated, is in that same frame), then :meth:`payload` for
+the FRAME's application payload: the application's ``state`` and this frame's events (the input
+events from every tracker sample since the last frame, then the application's messages), each
+numbered in session order (``seq``).
+
+Errors never stop the frame clock: an ``update`` that raises is logged (traceback once, then
+counted); a payload that is not strict JSON or exceeds ``app.max_payload_bytes`` is one line
+(:class:`cave.app.PayloadError`: application, frame, size, limit, largest parts), and the frame
+carries the last state that fitted with this frame's input events; the messages of that frame
+are dropped and counted (``dropped_messages``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+from cave.app import Application, Event, HighlightViewer, InputEvents, MasterContext, PayloadError, Update, encode_payload
+from cave.config import Config
+from cave.samples import TrackerSample
+
+log = logging.getLogger("cave.master.app")
+
+
+class MasterAppHost:
+    def __init__(self, config: Config, app: Application, composer: Any):
+        self.config, self.app = config, app
+        self.context = MasterContext(config, composer, app.options)
+        self.inputs = InputEvents()
+        self.seq = 0
+        self.errors = 0
+        self.payload_errors = 0
+        self.dropped_messages = 0
+        self._last_state: dict[str, Any] = {}
+        self._last_t: float | None = None
+        self._events: list[Event] = []
+        self._said: set[str] = set()
+        self.started = False
+        # the built-in viewer has no master side and no state: its frames carry no payload
+        self.silent = type(app) in (Application, HighlightViewer)
+
+    def _call(self, callback: str, *args: Any) -> bool:
+        try:
+            getattr(self.app, callback)(self.context, *args)
+            return True
+        except Exception:
+            self.errors += 1
+            if callback not in self._said:
+                self._said.add(callback)
+                log.exception("application %s.%s failed (reported once; the CAVE keeps running)",
+                              self.app.name, callback)  # fmt: skip
+            return False
+
+    def start(self) -> None:
+        if not self.started:
+            self.started = True
+            self._call("start")
+
+    def stop(self) -> None:
+        if self.started:
+            self.started = False
+            self._call("stop")
+
+    def sample(self, s: TrackerSample) -> None:
+        """Every usable tracker sample, in order (press/release/axis events)."""
+        self.inputs.sample(s)
+
+    def _number(self, events: list[Event], frame: int) -> list[Event]:
+        out = []
+        for e in events:
+            out.append(Event(e.kind, e.t, e.sensor, e.button, e.axis, e.value, e.data, self.seq, frame))
+            self.seq += 1
+        return out
+
+    def update(self, frame: int, samples: dict[str, TrackerSample]) -> None:
+        """The application's update for FRAME ``frame`` (before it is composed)."""
+        head = samples.get("head")
+        t = float(head.t) if head is not None else 0.0
+        dt = 0.0 if self._last_t is None or not math.isfinite(t - self._last_t) else max(0.0, t - self._last_t)
+        self._last_t = t
+        inputs = self._number(self.inputs.take(), frame)
+        self._events = inputs
+        self._call("update", Update(frame, t, dt, dict(samples), list(inputs)))
+
+    def payload(self, frame: int, t: float) -> bytes:
+        """This frame's payload bytes (b"" for the built-in viewer with nothing to say)."""
+        inputs = self._events
+        messages = self.context.take_messages()
+        self._events = []
+        if self.silent and not self.context.state and not messages:
+            return b""
+        messages = self._number([Event("message", t, data=m.data) for m in messages], frame)
+        limit = self.config.app.max_payload_bytes
+        name, version = self.app.name, self.app.payload_version
+        try:
+            raw = encode_payload(name, version, self.context.state, inputs + messages, limit, frame)
+            self._last_state = _copy(self.context.state)
+            return raw
+        except PayloadError as exc:
+            self.payload_errors += 1
+            self.dropped_messages += len(messages)
+            log.error("%s; sending the last state that fitted", exc)
+        try:
+            return encode_payload(name, version, self._last_state, inputs, limit, frame)
+        except PayloadError as exc:  # even the input events do not fit: the state alone
+            log.error("%s; sending the last state without this frame's events", exc)
+        try:
+            return encode_payload(name, version, self._last_state, [], limit, frame)
+        except PayloadError:
+            return b""  # nothing fits: the walls keep the state they have
+
+
+def _copy(state: dict[str, Any]) -> dict[str, Any]:
+    """A deep copy of JSON values (the application may mutate its state in place)."""
+    import json
+
+    return json.loads(json.dumps(state, allow_nan=False))
