@@ -36,6 +36,8 @@ def parse_args(argv):
                    help="write the bound FRAME and READY addresses here as JSON (for ports given as *)")  # fmt: skip
     p.add_argument("--wait-walls", type=options.nonnegative_float, default=0.0, metavar="S",
                    help="wait up to S s for every wall's HELLO")  # fmt: skip
+    p.add_argument("--record-session", metavar="FILE", type=options.output_file,
+                   help="record every message published (and every wall's READY) here (docs/sessions.md)")  # fmt: skip
     return p.parse_args(argv)
 
 
@@ -70,6 +72,22 @@ def main(argv: list[str] | None = None) -> int:
         source.close()
         ctx.term()
         return 2
+    writer = None
+    if a.record_session:
+        from cave.config import dump_config
+        from cave.session import SessionWriter
+        from cluster.recording import record_link
+
+        try:
+            writer = SessionWriter(a.record_session, a.config, config_yaml=dump_config(config))
+        except (CaveError, OSError) as exc:
+            print(f"error: --record-session {a.record_session}: {getattr(exc, 'strerror', None) or exc}",
+                  file=sys.stderr)  # fmt: skip
+            source.close()
+            link.close()
+            ctx.term()
+            return 2
+        record_link(link, writer)
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     try:
@@ -79,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         source.close()
         link.close()
         ctx.term()
+        if writer is not None:
+            writer.close()
         return 2
     log.info("master publishing on %s, collecting READY on %s%s", *link.endpoints,
              " (CURVE)" if config.cluster.security.curve else "")  # fmt: skip
@@ -103,6 +123,9 @@ def main(argv: list[str] | None = None) -> int:
         source.close()
         link.close()
         ctx.term()
+        if writer is not None:
+            writer.close()
+            log.info("session recorded: %d messages in %s", writer.count, a.record_session)
     report_problems(source, log)  # what cave track reports too: the first few in full, then a count
     s = master.stats
     if a.summary:

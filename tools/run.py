@@ -45,7 +45,7 @@ from typing import IO, Any
 
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
-from cave.options import input_file, positive_float, positive_int, size
+from cave.options import input_file, output_file, positive_float, positive_int, size
 from cave.options import parser as options_parser
 from cave.tracklog import read_header
 from cluster.sockets import free_port
@@ -142,6 +142,8 @@ def parse_args(argv):
     p.add_argument("--msaa", type=int, choices=(0, 1, 2, 4, 8, 16),
                    help="MSAA samples of every wall (default: render.msaa if walls.yaml sets it, else "
                         "4 on a GPU and 0 on a software GL renderer such as llvmpipe)")  # fmt: skip
+    p.add_argument("--record-session", metavar="FILE", type=output_file,
+                   help="record the whole session (every FRAME, SWAP, READY) for cave replay (docs/sessions.md)")  # fmt: skip
     p.add_argument("--renderer", choices=("gl", "null"), default="gl", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
@@ -245,8 +247,12 @@ def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     server = f"tcp://127.0.0.1:{free_port()}" if run.tracking.source == "server" else None
+    children = plan(run, path, o, server)
+    if a.record_session:  # the master records: it is the one that publishes
+        argv = (*children.master.argv, "--record-session", str(Path(a.record_session).resolve()))
+        children = replace(children, master=replace(children.master, argv=argv))
     supervisor = Supervisor(
-        plan(run, path, o, server), a.on_crash, expected, o.frames, o.out / "logs" / "frames.jsonl"
+        children, a.on_crash, expected, o.frames, o.out / "logs" / "frames.jsonl"
     )
     log.info("cave run: %d walls from %s into %s", len(config.walls), run.tracking.log, o.out)
     status = supervisor.run_interruptible(endpoints_into(run, o, path))
