@@ -65,6 +65,21 @@ highlight:                           # Watanabe & Makino's emphasised highlight 
 #   options: {}                      # free-form JSON values handed to the application
 #   max_payload_bytes: 65536         # bytes; largest application payload (state and events) per FRAME
 
+# navigation:                        # the world in the CAVE and the wand's travel tools (docs/navigation.md)
+  # mode: none                       # joystick travel: none | fly (axis 1 along the wand) | walk (floor plane, axis 0 turns)
+  # speed: 1.0                       # m/s at full joystick deflection
+  # turn_rate: 45.0                  # degrees/s; walk: turning at full deflection of axis 0
+  # dead_zone: 0.1                   # joystick deflections up to this count as centred
+  # grab_world_button: -1            # wand button 1..31 that makes the world follow the wand while held; -1 = off
+  # scale_button: -1                 # wand button that scales the world about the wand tip (raise: bigger); -1 = off
+  # reset_button: -1                 # wand button whose press puts the world back where it started; -1 = off
+  # scale_rate: 2.0                  # 1/m; raising the tip 1 m multiplies the scale by e^scale_rate
+  # scale_min: 0.01                  # the scale tool's bounds (CAVE metres per world unit)
+  # scale_max: 100.0
+  # translate: [0.0, 0.0, 0.0]       # m; initial transform: the world's origin in the CAVE frame
+  # rotate_deg: [0.0, 0.0, 0.0]      # degrees; initial rotation of the world, R = Rz Ry Rx
+  # scale: 1.0                       # initial scale (world -> CAVE = T(translate) R S(scale))
+
 render:
   near: 0.05                         # m
   far: 100.0                         # m, beyond near

@@ -50,6 +50,7 @@ from cave.config.model import (
     DarkeningTable,
     HighlightConfig,
     Light,
+    Navigation,
     Output,
     Render,
     Scene,
@@ -628,6 +629,22 @@ def _check_render(r: Reader, render: Render, path: str) -> None:
         r.error("render.far", f"must exceed render.near ({render.near:g}), got {render.far:g}")
     if render.msaa not in (0, 1, 2, 4, 8, 16):
         r.error("render.msaa", f"expected 0, 1, 2, 4, 8 or 16 samples, got {render.msaa}")
+
+
+@_checks(Navigation)
+def _check_navigation(r: Reader, nav: Navigation, p: str) -> None:
+    seen: dict[int, str] = {}
+    for key in ("grab_world_button", "scale_button", "reset_button"):
+        button = getattr(nav, key)
+        if button == 0:
+            r.error(f"{p}.{key}", "button 0 is the object grab (cave.scene); expected 1..31 or -1 (off)")
+        elif button > 31:
+            r.error(f"{p}.{key}", f"expected a wand button 1..31 or -1 (off), got {button}")
+        elif button > 0 and button in seen:
+            r.error(f"{p}.{key}", f"button {button} is already navigation.{seen[button]}")
+        seen.setdefault(button, key)
+    if math.isfinite(nav.scale_min) and math.isfinite(nav.scale_max) and nav.scale_max < nav.scale_min:
+        r.error(f"{p}.scale_max", f"must be at least scale_min ({nav.scale_min:g}), got {nav.scale_max:g}")
 
 
 @_reads(Config, "version")

@@ -290,13 +290,13 @@ class Navigation:
     """Where the world (the scene's coordinates) sits in the CAVE, and the wand tools that move it (cave.navigation, docs/navigation.md)."""
 
     mode: str = field(default="none", metadata=_m(choices=NAV_MODES))  # joystick travel: none, fly (axis 1 along the wand's pointing direction) or walk (axis 1 on the floor plane, axis 0 turns)
-    speed: float = field(default=1.0, metadata=_m(lo=0.0, hi=1000.0))  # m/s; travel speed at full joystick deflection (CAVE metres, whatever the scale)
-    turn_rate: float = field(default=45.0, metadata=_m(lo=0.0, hi=720.0))  # degrees/s; walk: turn rate at full deflection of axis 0 (+1 turns right)
+    speed: float = field(default=1.0, metadata=_m(lo=0.0, hi=1000.0, unit="m/s"))  # travel speed at full joystick deflection (CAVE metres, whatever the scale)
+    turn_rate: float = field(default=45.0, metadata=_m(lo=0.0, hi=720.0, unit="degrees/s"))  # walk: turn rate at full deflection of axis 0 (+1 turns right)
     dead_zone: float = field(default=0.1, metadata=_m(lo=0.0, hi=0.95))  # fraction; joystick deflections up to this count as centred
     grab_world_button: int = field(default=-1, metadata=_m(lo=-1))  # wand button (bit, 1..31) that makes the world follow the wand while held (-1 = off; 0 is the object grab)
     scale_button: int = field(default=-1, metadata=_m(lo=-1))  # wand button (1..31) that scales the world about the wand tip while held (-1 = off)
     reset_button: int = field(default=-1, metadata=_m(lo=-1))  # wand button (1..31) whose press puts the world back at the initial transform (-1 = off)
-    scale_rate: float = field(default=2.0, metadata=_m(lo=0.0, hi=100.0))  # 1/m; raising the tip 1 m with the scale button held multiplies the scale by e^scale_rate
+    scale_rate: float = field(default=2.0, metadata=_m(lo=0.0, hi=100.0, unit="1/m"))  # raising the tip 1 m with the scale button held multiplies the scale by e^scale_rate
     scale_min: float = field(default=0.01, metadata=_m(lo=1e-6, hi=1e6))  # smallest scale the scale tool reaches (CAVE metres per world unit)
     scale_max: float = field(default=100.0, metadata=_m(lo=1e-6, hi=1e6))  # largest scale the scale tool reaches
     translate: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_m(lo=-1e9, hi=1e9))  # m; initial transform: where the world's origin sits in the CAVE frame

@@ -18,6 +18,7 @@ from cave.config import (
     HighlightConfig,
     Light,
     Material,
+    Navigation,
     Render,
     Scene,
     SceneObject,
@@ -237,7 +238,7 @@ def test_allowed_keys_are_the_model_fields():
     for cls in (Viewer, Tracking, Cluster, HighlightConfig, SceneObject, Material, Wall, Render):
         assert keys_of(cls) == tuple(f.name for f in dataclasses.fields(cls))
     assert keys_of(Config) == ("version", "units", "viewer", "tracking", "cluster", "highlight", "scene",
-                               "walls", "render", "app")  # fmt: skip
+                               "walls", "render", "app", "navigation")  # fmt: skip
     d = base()
     d["render"]["bogus"] = 1
     assert errors_of(d) == ["t.yaml: render.bogus: unknown key (allowed: near, far, msaa)"]
@@ -345,6 +346,9 @@ def not_defaults(tmp_path: Path) -> dict:
         "render": {"near": 0.1, "far": 50.0, "msaa": 8},
         "app": {"name": "cave.app:HighlightViewer", "options": {"level": 0.3, "menu": ["a", "b"]},
                 "max_payload_bytes": 4096},
+        "navigation": {"mode": "walk", "speed": 2.5, "turn_rate": 30.0, "dead_zone": 0.2, "grab_world_button": 1,
+                       "scale_button": 2, "reset_button": 3, "scale_rate": 1.5, "scale_min": 0.1, "scale_max": 10.0,
+                       "translate": [0.5, 0.0, -1.0], "rotate_deg": [0, 90, 0], "scale": 2.0},
     }  # fmt: skip
 
 
@@ -420,7 +424,7 @@ def test_walls_yaml_documents_every_key_with_its_true_default():
     # Every "# key: value" line states the key's default: uncommenting them all changes nothing.
     assert parse_config(yaml.safe_load(uncommented), base=ROOT / "config", path=str(DEFAULT)) == load_config(DEFAULT)
     for cls in (Config, Viewer, Tracking, Vrpn, Cluster, Security, HighlightConfig, SceneObject, Material, Light,
-                Scene, Wall, Render):  # fmt: skip
+                Scene, Wall, Render, Navigation):  # fmt: skip
         for key in keys_of(cls):
             assert re.search(rf"\b{key}\b", text), f"config/walls.yaml does not mention {cls.__name__}.{key}"
     assert f"at most {MAX_LIGHTS} lights" in text
