@@ -16,7 +16,7 @@ viewer:
   # protect_distance: 0.0            # m; a wall shows a grid while the head or wand is this close (0 = off)
 
 tracking:
-  source: replay                     # replay | fastrak | isense | flock | dtrack | vrpn | server
+  source: replay                     # replay | fastrak | isense | flock | dtrack | vrpn | server | simulator
   log: demo_tracklog.jsonl           # the bundled recorded session (relative to this file)
   port: /dev/ttyUSB0                 # any pyserial URL: /dev/..., loop://, socket://host:port
   baudrate: 115200

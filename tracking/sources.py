@@ -387,6 +387,7 @@ class SourceOptions:
     baudrate: int | None = None
     loop: bool = False
     context: Any = None
+    config: Config | None = None  # the whole configuration (the simulator draws its walls)
 
 
 Opened = tuple[TrackerSource, Stages]  # the raw source and the stages its samples already had
@@ -455,6 +456,12 @@ def _open_vrpn(t: Tracking, o: SourceOptions) -> Opened:
     return RecordSource(receiver, receiver.roles, receiver.name), Stages()
 
 
+def _open_simulator(t: Tracking, o: SourceOptions) -> Opened:
+    from tracking.simulator import SimulatorSource
+
+    return SimulatorSource(o.config), Stages(True)  # poses already in the CAVE frame, unfiltered
+
+
 #: name -> opener, one entry per name of :data:`cave.config.SOURCES` (a test keeps them equal)
 SOURCES: dict[str, SourceKind] = {
     "replay": SourceKind(_open_replay),
@@ -464,6 +471,7 @@ SOURCES: dict[str, SourceKind] = {
     "dtrack": SourceKind(_open_dtrack),
     "vrpn": SourceKind(_open_vrpn),
     "server": SourceKind(_open_server, remote=True),
+    "simulator": SourceKind(_open_simulator),
 }
 
 
@@ -493,7 +501,7 @@ def open_source(
     kind = source or t.source
     if kind not in SOURCES:
         raise SourceError(f"unknown tracking source {kind!r}; one of {', '.join(SOURCES)}")
-    options = SourceOptions(port, log_path, speed, binary, baudrate, loop, context)
+    options = SourceOptions(port, log_path, speed, binary, baudrate, loop, context, config)
     inner, upstream = SOURCES[kind].open(t, options)
     calibrated = CalibratedSource(inner, Calibration.from_config(t), PoseFilters.from_config(t), upstream)
     if kind == "replay":

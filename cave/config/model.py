@@ -29,7 +29,7 @@ Vec3 = tuple[float, float, float]
 
 #: The most lights the renderer draws (its shaders' light arrays have this size); more are refused.
 MAX_LIGHTS = 8
-SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server")
+SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server", "simulator")
 DISPLAYS = ("window", "headless")
 MIRRORS = ("none", "x", "y", "xy")
 FILTER_KINDS = ("none", "one_euro")

@@ -33,6 +33,8 @@ FORBIDDEN = {
     "master": {"zmq", "moderngl", "glfw", "serial", "PIL"},
     "tools": set(),
 }
+#: single files allowed a module their part forbids: the desktop simulator's window (imported lazily)
+EXCEPTIONS = {"tracking/simulator.py": {"glfw", "moderngl"}}
 
 
 def imports_of(path: Path) -> list[tuple[int, str]]:
@@ -52,7 +54,8 @@ def violations(part: str) -> list[str]:
         for line, name in imports_of(path):
             top = name.split(".")[0]
             where = f"{path.relative_to(ROOT)}:{line} imports {name}"
-            if top in PARTS and top not in ALLOWED[part] or top in FORBIDDEN[part]:
+            excused = top in EXCEPTIONS.get(str(path.relative_to(ROOT)), ())
+            if top in PARTS and top not in ALLOWED[part] or top in FORBIDDEN[part] and not excused:
                 bad.append(where)
     return bad
 
