@@ -93,7 +93,7 @@ class WallAppHost:
     def _new_events(self, number: int, events: list[Event]) -> list[Event]:
         if number < self._last_frame:  # a restarted master numbers its events from 0 again
             self._last_seq = -1
-        self._last_frame = max(self._last_frame, number) if number >= self._last_frame else number
+        self._last_frame = number
         fresh = [e for e in events if e.seq > self._last_seq]
         if fresh:
             self._last_seq = max(e.seq for e in fresh)
