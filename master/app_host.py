@@ -19,7 +19,16 @@ import logging
 import math
 from typing import Any
 
-from cave.app import Application, Event, HighlightViewer, InputEvents, MasterContext, PayloadError, Update, encode_payload
+from cave.app import (
+    Application,
+    Event,
+    HighlightViewer,
+    InputEvents,
+    MasterContext,
+    PayloadError,
+    Update,
+    encode_payload,
+)
 from cave.config import Config
 from cave.samples import TrackerSample
 
