@@ -60,7 +60,9 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -136,7 +138,7 @@ def _yaw_pitch_quat(yaw: float, pitch: float) -> tuple[float, float, float, floa
     sy, cy = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
     sp, cp = math.sin(0.5 * pitch), math.cos(0.5 * pitch)
     # (0, sy, 0, cy) * (sp, 0, 0, cp)
-    return (cy * sp, sy * cp, -sy * sp, cy * cp)
+    return (cy * sp, sy * cp, 0.0 - sy * sp, cy * cp)
 
 
 def _wrap(angle: float) -> float:
@@ -166,7 +168,7 @@ class SimulatorInput:
         self.wheel_m = _positive("wheel_m", wheel_m, 1.0)  # m per wheel step
         self.head_sensor, self.wand_sensor = str(head), str(wand)
         # the start pose: the eye midpoint at (0, EYE_HEIGHT, 0), looking toward -z (identity)
-        self.start_head: Vec3 = (-hte[0], EYE_HEIGHT - hte[1], -hte[2])
+        self.start_head: Vec3 = (0.0 - hte[0], EYE_HEIGHT - hte[1], 0.0 - hte[2])
         self.mode = "head"  # what a right drag turns
         self._held: set[str] = set()  # keys held now
         self._since_advance: set[str] = set()  # keys pressed since the last time step
@@ -391,7 +393,7 @@ class TopView:
         def at(p: Sequence[float]) -> tuple[float, float]:
             return ((p[0] - cx) * sx, -(p[2] - cz) * sy)
 
-        lines: list[tuple[Sequence[float], Sequence[float], tuple[float, float, float]]] = [
+        lines: list[tuple[Any, Any, tuple[float, float, float]]] = [  # (point, point, colour)
             (a, b, WALL_COLOUR) for a, b in self.walls
         ]
         hp, hq = np.asarray(head.pos), head.quat
@@ -472,8 +474,9 @@ class SimulatorSource:
 
     def _open_window(self, config: Config | None, size: tuple[int, int]) -> Any:
         glfw = self.glfw
-        if not glfw.init():
-            raise SimulatorDisplayError("cannot initialise GLFW for the simulator window: no display (set DISPLAY)")
+        ok, why = _glfw_call(glfw.init)
+        if not ok:
+            raise SimulatorDisplayError(f"cannot initialise GLFW for the simulator window: no display (set DISPLAY){why}")
         glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
@@ -481,9 +484,9 @@ class SimulatorSource:
         glfw.window_hint(glfw.STEREO, False)
         glfw.window_hint(glfw.SAMPLES, 0)
         w, h = int(size[0]), int(size[1])
-        window = glfw.create_window(w, h, "cave simulator", None, None)
+        window, why = _glfw_call(glfw.create_window, w, h, "cave simulator", None, None)
         if not window:
-            raise SimulatorDisplayError(f"cave simulator: the display refused an OpenGL 3.3 window of {w}x{h}")
+            raise SimulatorDisplayError(f"cave simulator: the display refused an OpenGL 3.3 window of {w}x{h}{why}")
         glfw.make_context_current(window)
         glfw.swap_interval(0)  # the sample clock paces the window, not the vertical blank
         try:
@@ -502,7 +505,7 @@ class SimulatorSource:
         setters = {"key": glfw.set_key_callback, "mouse_button": glfw.set_mouse_button_callback,
                    "cursor": glfw.set_cursor_pos_callback, "scroll": glfw.set_scroll_callback,
                    "focus": glfw.set_window_focus_callback}  # fmt: skip
-        handlers = {"key": self._on_key, "mouse_button": self._on_mouse_button, "cursor": self._on_cursor,
+        handlers: dict[str, Callable[..., None]] = {"key": self._on_key, "mouse_button": self._on_mouse_button, "cursor": self._on_cursor,
                     "scroll": self._on_scroll, "focus": self._on_focus}  # fmt: skip
         for name, setter in setters.items():
             self._previous[name] = setter(w, self._chain(name, handlers[name]))
@@ -623,6 +626,21 @@ class SimulatorSource:
             self.ctx = None
         self.glfw.destroy_window(self.window)
         self.window = None
+
+
+_GLFW_MESSAGE = re.compile(r"^\(\d+\) b['\"](.*)['\"]$")  # pyGLFW's "(65550) b'X11: ...'"
+
+
+def _glfw_call(call: Callable[..., Any], *args: Any) -> tuple[Any, str]:
+    """``call(*args)`` and what glfw said about it (its warnings or error) as " (...)", one line."""
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        try:
+            result = call(*args)
+        except Exception as exc:  # glfw set to raise its errors
+            return None, f" ({str(exc)[:160]})"
+    text = "; ".join(_GLFW_MESSAGE.sub(r"\1", str(w.message)) for w in said).replace("\n", " ")[:160]
+    return result, f" ({text})" if text and not result else ""
 
 
 def _glfw_action(glfw: Any, action: int) -> str:
