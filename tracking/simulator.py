@@ -505,8 +505,10 @@ class SimulatorSource:
         setters = {"key": glfw.set_key_callback, "mouse_button": glfw.set_mouse_button_callback,
                    "cursor": glfw.set_cursor_pos_callback, "scroll": glfw.set_scroll_callback,
                    "focus": glfw.set_window_focus_callback}  # fmt: skip
-        handlers: dict[str, Callable[..., None]] = {"key": self._on_key, "mouse_button": self._on_mouse_button, "cursor": self._on_cursor,
-                    "scroll": self._on_scroll, "focus": self._on_focus}  # fmt: skip
+        handlers: dict[str, Callable[..., None]] = {
+            "key": self._on_key, "mouse_button": self._on_mouse_button, "cursor": self._on_cursor,
+            "scroll": self._on_scroll, "focus": self._on_focus,
+        }  # fmt: skip
         for name, setter in setters.items():
             self._previous[name] = setter(w, self._chain(name, handlers[name]))
         self._setters = setters

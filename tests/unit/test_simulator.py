@@ -394,3 +394,184 @@ def test_importing_the_module_loads_no_window_library():
     code = "import sys, tracking.simulator; print('glfw' in sys.modules, 'moderngl' in sys.modules)"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert r.stdout.split() == ["False", "False"], r.stderr
+
+
+# ---------------------------------------------------------------------------------- the source, on a fake glfw
+class FakeGlfw:
+    """The glfw calls SimulatorSource makes on a window it is given, with a clock that the waits move."""
+
+    def __init__(self):
+        import glfw
+
+        for name in dir(glfw):
+            if name.isupper():
+                setattr(self, name, getattr(glfw, name))
+        self.now = 100.0
+        self.callbacks: dict[str, object] = {}
+        self.close = False
+        self.waits: list[float] = []
+        self.pending: list = []  # events delivered at the next poll or wait
+
+    def clock(self) -> float:
+        return self.now
+
+    def _set(self, kind, callback):
+        previous, self.callbacks[kind] = self.callbacks.get(kind), callback
+        return previous
+
+    def set_key_callback(self, window, callback):
+        return self._set("key", callback)
+
+    def set_mouse_button_callback(self, window, callback):
+        return self._set("mouse_button", callback)
+
+    def set_cursor_pos_callback(self, window, callback):
+        return self._set("cursor", callback)
+
+    def set_scroll_callback(self, window, callback):
+        return self._set("scroll", callback)
+
+    def set_window_focus_callback(self, window, callback):
+        return self._set("focus", callback)
+
+    def _deliver(self):
+        for kind, args in self.pending:
+            self.callbacks[kind]("window", *args)
+        self.pending.clear()
+
+    def poll_events(self):
+        self._deliver()
+
+    def wait_events_timeout(self, wait):
+        self.waits.append(wait)
+        self._deliver()
+        self.now += wait
+
+    def window_should_close(self, window):
+        return self.close
+
+
+@pytest.fixture
+def fake_glfw(monkeypatch):
+    fake = FakeGlfw()
+    monkeypatch.setitem(sys.modules, "glfw", fake)
+    return fake
+
+
+def test_the_source_gives_head_and_wand_at_its_rate_stamped_with_its_clock(fake_glfw):
+    from tracking.simulator import SimulatorSource
+
+    src = SimulatorSource(window="window", rate=50.0, clock=fake_glfw.clock)
+    first = src.read(1.0)
+    assert [s.sensor for s in first] == ["head", "wand"] and first[0].t == 100.0
+    assert src.read(0.0) == []  # not due yet, and no waiting for it
+    second = src.read(1.0)
+    assert second[0].t == pytest.approx(100.02) and fake_glfw.waits[-1] == pytest.approx(0.02)
+    assert src.read(0.005) == [] and fake_glfw.now == pytest.approx(100.025)  # waited out only the timeout
+    fake_glfw.now += 5.0  # a stalled loop: one pair, then the rate again (no burst of catch-up samples)
+    assert len(src.read(0.0)) == 2 and src.read(0.0) == []
+    assert src.status == "running" and not src.finished and src.problems == []
+
+
+def test_the_sources_callbacks_drive_the_input_and_chain_to_the_windows_own(fake_glfw):
+    from tracking.simulator import SimulatorSource
+
+    heard = []
+    fake_glfw.set_key_callback("window", lambda *args: heard.append(args))
+    src = SimulatorSource(window="window", rate=10.0, clock=fake_glfw.clock)
+    z0 = src.read(1.0)[0].pos[2]
+    fake_glfw.pending += [("key", (fake_glfw.KEY_W, 0, fake_glfw.PRESS, 0)),
+                          ("mouse_button", (fake_glfw.MOUSE_BUTTON_LEFT, fake_glfw.PRESS, 0)),
+                          ("key", (fake_glfw.KEY_RIGHT, 0, fake_glfw.PRESS, 0))]  # fmt: skip
+    head, wand = src.read(1.0)
+    assert head.pos[2] == pytest.approx(z0 - 0.1)  # 0.1 s of walking forward at 1 m/s
+    assert (wand.buttons, wand.axes) == (1, (1.0, 0.0))
+    assert heard == [("window", fake_glfw.KEY_W, 0, fake_glfw.PRESS, 0), ("window", fake_glfw.KEY_RIGHT, 0, fake_glfw.PRESS, 0)]
+    fake_glfw.pending.append(("focus", (0,)))  # focus lost: nothing stays held
+    src.read(1.0)
+    assert src.read(1.0)[1].buttons == 0
+    src.close()
+    assert fake_glfw.callbacks["key"] is not None and fake_glfw.callbacks["key"].__name__ == "<lambda>"
+    assert fake_glfw.callbacks["cursor"] is None  # the window's own callbacks back
+
+
+def test_an_event_handler_that_fails_is_a_problem_line_not_an_exception(fake_glfw):
+    from tracking.simulator import SimulatorSource
+
+    src = SimulatorSource(window="window", clock=fake_glfw.clock)
+    src.sim.cursor = None  # a broken handler
+    fake_glfw.pending.append(("cursor", (1.0, 2.0)))
+    assert len(src.read(1.0)) == 2
+    assert len(src.problems) == 1 and "cursor event failed" in src.problems[0]
+
+
+def test_a_closed_window_finishes_the_source(fake_glfw):
+    from tracking.simulator import SimulatorSource
+
+    src = SimulatorSource(window="window", clock=fake_glfw.clock)
+    assert src.read(1.0)
+    fake_glfw.close = True
+    assert src.read(1.0) == [] and src.finished
+    assert src.read(1.0) == [] and fake_glfw.now < 101.0  # finished: no more waiting either
+
+
+def test_without_polling_the_source_sleeps_and_leaves_the_events_to_the_windows_owner(fake_glfw):
+    from tracking.simulator import SimulatorSource
+
+    slept = []
+
+    def sleep(s):
+        slept.append(s)
+        fake_glfw.now += s
+
+    src = SimulatorSource(window="window", rate=20.0, poll=False, clock=fake_glfw.clock, sleep=sleep)
+    src.read(1.0)
+    fake_glfw.pending.append(("key", (fake_glfw.KEY_W, 0, fake_glfw.PRESS, 0)))
+    assert src.read(1.0)[0].t == pytest.approx(100.05)
+    assert slept == [pytest.approx(0.05)] and fake_glfw.waits == [] and fake_glfw.pending  # not delivered
+
+
+def test_the_source_records_what_it_produced_as_a_readable_tracking_log(fake_glfw, tmp_path):
+    from cave.tracklog import read_header, read_log
+    from tracking.simulator import SimulatorSource
+    from tracking.sources import Stages
+
+    path = tmp_path / "sim.jsonl"
+    src = SimulatorSource(window="window", record=str(path), clock=fake_glfw.clock)
+    fake_glfw.pending.append(("key", (fake_glfw.KEY_D, 0, fake_glfw.PRESS, 0)))
+    produced = [s for _ in range(5) for s in src.read(1.0)]
+    src.close()
+    got, problems = read_log(path)
+    assert got == produced and len(got) == 10 and problems.total == 0
+    header = read_header(path)
+    assert header["frame"] == "cave" and header["source"] == "simulator"
+    assert Stages.from_header(header, str(path)) == Stages(True)
+
+
+@pytest.mark.parametrize("rate", [0, -5.0, math.nan, math.inf, "60"])
+def test_a_bad_rate_is_one_clear_line(fake_glfw, rate):
+    from tracking.simulator import SimulatorSource
+
+    with pytest.raises(SimulatorError, match="simulator rate"):
+        SimulatorSource(window="window", rate=rate, clock=fake_glfw.clock)
+
+
+def test_the_registry_opens_the_simulator_as_a_cave_frame_source(fake_glfw, default_config_path, monkeypatch):
+    import tracking.simulator as simulator
+    from tracking.sources import SOURCES, open_source, servable
+
+    assert "simulator" in SOURCES and "simulator" in servable()
+    opened = {}
+
+    class Recorder(simulator.SimulatorSource):
+        def __init__(self, config=None, **kw):
+            opened["config"] = config
+            super().__init__(config, window="window", clock=fake_glfw.clock, **kw)
+
+    monkeypatch.setattr(simulator, "SimulatorSource", Recorder)
+    config = load_config(default_config_path)
+    src = open_source(config, "simulator")
+    assert opened["config"] is config
+    assert src.upstream.calibrated and src.calibration is None  # no tracker -> CAVE calibration applied
+    head = src.read(1.0)[0]
+    assert head.pos == pytest.approx(SimulatorInput.from_config(config).start_head)
