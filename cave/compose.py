@@ -2,12 +2,17 @@
 
 Used by the master every frame and by ``cave render`` for a single frame.
 
-* :meth:`FrameComposer.update` takes *every* sample, in order: a wand sample applies the grab
-  interaction (wand -> tip via ``tracking.wand_to_tip``), a head sample advances omega and the
-  eye-switch state of every object (:mod:`cave.switching`) on the sample's own time. So the
-  switching depends only on the sample stream, never on when frames happen to be drawn.
+* :meth:`FrameComposer.update` takes *every* sample, in order: a wand sample first moves the
+  navigation (``navigation``, a :class:`cave.navigation.Navigator`: world -> CAVE, on the
+  sample's time), then applies the grab interaction (wand -> tip via ``tracking.wand_to_tip``)
+  under it; a head sample advances omega and the eye-switch state of every object
+  (:mod:`cave.switching`) on the sample's own time, from the objects' CAVE-frame positions (so
+  flying past an object changes omega as moving it does). So the switching depends only on the
+  sample stream, never on when frames happen to be drawn.
 * :meth:`FrameComposer.compose` reads the newest state: head pose -> eyes (``viewer``), object
-  poses, switch states (the data lock: one consistent state per frame).
+  poses (``N @ model_world``: the FRAME's model matrices map to the CAVE frame), switch states,
+  and ``Frame.navigation`` = ``N`` (the data lock: one consistent state per frame). An
+  application moves the world with ``composer.navigation.set(matrix)``.
 
 Every finite sample is defined here, however absurd (a head 1e17 m away, a wand near the
 largest float64, a quaternion of length 1e-300 or 1e300, which is normalised): the FRAME
@@ -23,7 +28,8 @@ The walls meanwhile keep presenting from their last good frusta. The master take
 events with :meth:`FrameComposer.take_outside_events`.
 
 Memory is bounded: ``switch_events`` (a list of the newest ``EVENTS_KEPT`` eye-switch
-changes), ``interaction_events`` (a deque the master drains every frame) and the outside
+changes), ``interaction_events`` (a deque the master drains every frame: grab and navigation
+events) and the outside
 events keep at most ``EVENTS_KEPT`` entries each; ``switch_event_count`` counts them all.
 """
 
@@ -34,10 +40,11 @@ from collections import deque
 from dataclasses import asdict, dataclass, replace
 
 from cave.config import Config
+from cave.navigation import Navigator
 from cave.outside import Location, constraints, describe, is_outside, locate
 from cave.poses import Vec3, eye_positions, head_frame, quat_normalize, tool_position
 from cave.projection import MIN_EYE_DISTANCE
-from cave.protocol import Frame, ObjectState
+from cave.protocol import IDENTITY, Frame, ObjectState
 from cave.samples import TrackerSample
 from cave.scene import SceneState
 from cave.switching import EyeSwitch
@@ -71,6 +78,7 @@ class FrameComposer:
         self.config = config
         h = config.highlight
         self.scene = SceneState(config.scene)
+        self.navigation = Navigator(config.navigation, config.tracking.wand_to_tip)  # world -> CAVE
         self.switches = [
             EyeSwitch(
                 h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis, h.whole_steps, h.omega_tau
@@ -114,17 +122,27 @@ class FrameComposer:
             return True  # other stations (markers, props) are not part of the FRAME: not kept
         self.latest[sample.sensor] = sample
         v, t = self.config.viewer, self.config.tracking
+        nav = self.navigation
         if sample.sensor == "wand":
+            if nav.active:
+                self.interaction_events.extend(
+                    nav.update_wand(sample.t, sample.pos, sample.quat, sample.buttons, sample.axes)
+                )
             if not self.scene.idle(sample.buttons):
                 tip = tool_position(sample.pos, sample.quat, t.wand_to_tip)
-                self.interaction_events.extend(self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons))
+                self.interaction_events.extend(
+                    self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons, nav.similarity)
+                )
         elif sample.sensor == "head" and sample.t > self._last_head_t:
             self._last_head_t = sample.t
+            if nav.active:
+                nav.update_head(sample.pos)
+            world = nav.similarity
             left, right, centre, gaze = head_frame(sample.pos, sample.quat, v.eye_separation, v.head_to_eyes)
             self._track_outside(sample, {"left": left, "right": right, "centre": centre})
-            for pose, switch in zip(self.scene.objects, self.switches):
+            for i, (pose, switch) in enumerate(zip(self.scene.objects, self.switches)):
                 before = switch.state.suppressed
-                state = switch.update(sample.t, centre, gaze, pose.position)
+                state = switch.update(sample.t, centre, gaze, self.scene.cave_position(i, world))
                 if state.suppressed != before:
                     self._switch_events.append({"t": sample.t, "object": pose.name, "suppressed": state.suppressed})
                     self.switch_event_count += 1
@@ -171,16 +189,20 @@ class FrameComposer:
         valid = head is not None
         head = head or DEFAULT_HEAD
         eyes = eye_positions(head.pos, head.quat, v.eye_separation, v.head_to_eyes)
+        world = self.navigation.similarity
+        n = None if world.is_identity else world.matrix()
         objects = tuple(
             ObjectState(
-                tuple(pose.model.ravel().tolist()), st.suppressed, st.switching, pose.grabbed, st.omega
-            )
+                tuple((pose.model if n is None else n @ pose.model).ravel().tolist()), st.suppressed, st.switching,
+                pose.grabbed, st.omega,
+            )  # fmt: skip
             for pose, st in ((p, sw.state) for p, sw in zip(self.scene.objects, self.switches))
         )
         w = self.latest.get("wand") or TrackerSample(head.t, "wand", (0.0, 0.0, 0.0))
         return Frame(
             head.t, head.pos, head.quat, tuple(eyes["left"].tolist()), tuple(eyes["right"].tolist()),
             w.pos, w.quat, w.buttons, number % 2, valid, objects,
+            navigation=IDENTITY if n is None else tuple(n.ravel().tolist()),
         )  # fmt: skip
 
 
