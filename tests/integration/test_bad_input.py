@@ -107,6 +107,23 @@ CASES = [
     ("study report FILE --out FILE", "--out"),
     # cave run: what reaches the shared config loader (its --out and numbers: tools/run.py)
     ("run --config MISSING", "MISSING"),
+    ("run --record-session DIR", "--record-session"),
+    ("master --record-session UNDERFILE", "--record-session"),
+    # cave replay
+    ("replay MISSING", "MISSING"),
+    ("replay DIR", "DIR"),
+    ("replay FILE", "not a cave session file"),
+    ("replay FILE --config MISSING", "MISSING"),
+    ("replay FILE --speed -1", "--speed"),
+    ("replay FILE --wait-walls -1", "--wait-walls"),
+    ("replay FILE --endpoints UNDERFILE", "--endpoints"),
+    ("replay FILE --render FILE", "--render"),
+    ("replay FILE --render DIR --every 0", "--every"),
+    ("replay FILE --render DIR --resolution 3by4", "--resolution"),
+    ("replay FILE --render DIR --video DIR", "--video"),
+    ("replay FILE --render DIR --msaa 3", "--msaa"),
+    ("replay FILE --video out.mp4", "--video needs --render"),
+    ("replay FILE --render DIR --summary out.json", "--summary"),
 ]
 
 
@@ -140,7 +157,7 @@ def test_as_real_processes(args, want, paths):
     _expect(p.returncode, p.stdout + p.stderr, want, paths)
 
 
-@pytest.mark.parametrize("command", ["master", "wall", "track", "check", "render", "keys"])
+@pytest.mark.parametrize("command", ["master", "wall", "track", "check", "render", "keys", "replay"])
 def test_help_shows_the_defaults(command, capsys):
     with pytest.raises(SystemExit) as info:
         cave_main([command, "--help"])
