@@ -391,3 +391,21 @@ def decode_payload(data: Any, app_name: str, version: int, frame: int) -> tuple[
     if not isinstance(state, dict) or not isinstance(events, list):
         raise PayloadError(f"frame {frame}: payload state must be an object and events a list")
     return state, [Event.from_json(e, frame) for e in events]
+
+
+def with_app(config: Any, spec: str | None) -> Any:
+    """``config`` running the application ``spec`` (a command line's ``--app``; a ``FILE.py``
+    path is read relative to the current folder), checked as walls.yaml's ``app.name`` is."""
+    if spec is None:
+        return config
+    from dataclasses import replace
+
+    target, sep, cls_name = spec.rpartition(":")
+    if spec and (not sep or not target or not cls_name.isidentifier()):
+        raise AppError(f"--app {spec!r}: expected MODULE:CLASS or FILE.py:CLASS")
+    if target.endswith(".py"):
+        path = Path(target).resolve()
+        if not path.is_file():
+            raise AppError(f"--app {spec!r}: no file {str(path)!r}")
+        spec = f"{path}:{cls_name}"
+    return replace(config, app=replace(config.app, name=spec))

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reference": ("tools.reference", "print the walls.yaml reference (every key) as Markdown; --check FILE"),
     "bench": ("tools.bench", "run the benchmark scripts (core, tracking, cluster, render, fuzz, soak); they print tables"),
     "calibrate": ("tools.calibrate", "measure tracker_to_cave, wand_to_tip, head_to_eyes; write them into a copy of walls.yaml"),
+    "sim": ("tools.sim", "the whole CAVE in one desktop window, head and wand driven by mouse and keyboard"),
     "study": ("tools.study", "the paper's experiment: run a study's conditions on the walls, report its tables"),
     "figures": ("tools.figures", "render the paper's figures (Figs. 6-11, Table 2, omega trace) for a mesh as PNG"),
     "pattern": ("tools.pattern", "test patterns per wall and output (grid, regions, eyes, phase, crosstalk, ramps): PNG files or the real windows"),
