@@ -8,7 +8,6 @@ simulator's master thread and its three in-process walls.
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
