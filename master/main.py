@@ -21,6 +21,7 @@ def parse_args(argv):
     p.add_argument(
         "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
     )
+    p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
     p.add_argument("--source", help="override tracking.source (replay, server, fastrak, ...)")
     p.add_argument("--port", help="override the tracker port / address")
     p.add_argument("--log", type=options.input_file, help="tracking log to replay (source replay)")
@@ -53,6 +54,14 @@ def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     config = load_config_or_report(a.config)
     if config is None:
+        return 2
+    from cave.app import AppError, load_application, with_app
+
+    try:
+        config = with_app(config, a.app)
+        app = load_application(config.app.name, config.app.options)
+    except AppError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     from cluster.sockets import master_link, new_context
     from master.master import Master
@@ -91,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     try:
-        master = Master(config, source, link, stats_path=a.stats)
+        master = Master(config, source, link, stats_path=a.stats, app=app)
     except OSError as exc:  # the stats file cannot be written after all
         print(f"error: --stats {a.stats}: {exc.strerror or exc}", file=sys.stderr)
         source.close()

@@ -116,6 +116,7 @@ def parse_args(argv):
     p = options_parser("cave run", "The whole CAVE on this machine from a recorded tracking log.")
     p.add_argument("--config", type=input_file, default=str(default_config_path()),
                    help="walls.yaml (default: the bundled CAVE)")  # fmt: skip
+    p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
     p.add_argument("--log", type=input_file,
                    help="tracking log to replay (default: tracking.log of the config, the bundled demo)")  # fmt: skip
     stop = p.add_mutually_exclusive_group()
@@ -221,6 +222,14 @@ def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     config = load_config_or_report(a.config)
     if config is None:
+        return 2
+    from cave.app import AppError, load_application, with_app
+
+    try:
+        config = with_app(config, a.app)
+        load_application(config.app.name, config.app.options)  # a bad application: one line, before any process
+    except AppError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     if a.window and not os.environ.get("DISPLAY"):
         print("error: --window needs a display (DISPLAY is not set); use --headless", file=sys.stderr)

@@ -43,6 +43,7 @@ def parse_args(argv):
     p.add_argument(
         "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
     )
+    p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
     p.add_argument(
         "--renderer", choices=("gl", "null"), default="gl", help="gl (moderngl) or null (cluster tests)"
     )
@@ -231,6 +232,15 @@ def main(argv: list[str] | None = None) -> int:
         for line in exc.errors:
             print(f"error: {line}", file=sys.stderr)
         return 2
+    from cave.app import AppError, with_app
+    from wall_node.app_host import WallAppHost
+
+    try:
+        config = with_app(config, a.app)
+        app_host = WallAppHost(config, wall.name)  # the application loads here: a bad one is one line
+    except AppError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     blas = pin_blas_threads(1)
     from cave.meshes import import_trimesh_without_scipy
 
@@ -253,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         release_free_heap()
         node = WallNode(config, wall.name, lambda: wall_link(ctx, config.cluster, wall.name), renderer,
                         exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented,
-                        presented_header=run_header(renderer, blas))  # fmt: skip
+                        presented_header=run_header(renderer, blas), app_host=app_host)  # fmt: skip
     except (CaveError, OSError) as exc:
         print(f"error: wall {wall.name}: {exc}", file=sys.stderr)
         ctx.destroy(linger=0)

@@ -109,6 +109,17 @@ CASES = [
     ("run --config MISSING", "MISSING"),
     ("run --record-session DIR", "--record-session"),
     ("master --record-session UNDERFILE", "--record-session"),
+    # --app (cave.app): a module, a file or a class that is not there
+    ("run --app no_such_module:App", "no_such_module"),
+    ("run --app nowhere/app.py:App", "no file"),
+    ("master --app cave.app:Nope", "has no Nope"),
+    ("wall front --app cave.app:Event", "is not a cave.app.Application"),
+    ("sim --app FILE", "expected MODULE:CLASS"),
+    ("sim --config MISSING", "MISSING"),
+    ("sim --wall nowhere", "--wall 'nowhere'"),
+    ("sim --size 3by4", "--size"),
+    ("sim --rate 0", "--rate"),
+    ("sim --record UNDERFILE", "--record"),
     # cave replay
     ("replay MISSING", "MISSING"),
     ("replay DIR", "DIR"),
@@ -157,7 +168,7 @@ def test_as_real_processes(args, want, paths):
     _expect(p.returncode, p.stdout + p.stderr, want, paths)
 
 
-@pytest.mark.parametrize("command", ["master", "wall", "track", "check", "render", "keys", "replay"])
+@pytest.mark.parametrize("command", ["master", "wall", "track", "check", "render", "keys", "replay", "sim"])
 def test_help_shows_the_defaults(command, capsys):
     with pytest.raises(SystemExit) as info:
         cave_main([command, "--help"])
