@@ -80,6 +80,12 @@ highlight:                           # Watanabe & Makino's emphasised highlight 
   # rotate_deg: [0.0, 0.0, 0.0]      # degrees; initial rotation of the world, R = Rz Ry Rx
   # scale: 1.0                       # initial scale (world -> CAVE = T(translate) R S(scale))
 
+# viewers: []                       # extra viewers, drawn on request by `cave view --viewer NAME` (docs/viewers.md), e.g.
+#   - {name: second, sensor: viewer2}                            # a second tracked head (tracking.sensors names viewer2)
+#   - {name: audience, position: [0.0, 1.7, 1.4], rotate_deg: [-5.0, 0.0, 0.0]}   # a fixed audience head
+#   each: name (unique; not head or main), sensor ("" = fixed head at position, rotate_deg degrees R = Rz Ry Rx),
+#   eye_separation (m, 0.064 unless set) and head_to_eyes (m, [0.0, -0.08, -0.05] unless set)
+
 render:
   near: 0.05                         # m
   far: 100.0                         # m, beyond near

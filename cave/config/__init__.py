@@ -43,6 +43,7 @@ from cave.config.model import (
     ConfigError,
     Corners,
     Eye,
+    ExtraViewer,
     FilterConfig,
     HighlightConfig,
     Light,
@@ -62,7 +63,7 @@ from cave.config.model import (
 
 __all__ = [
     "BUILTIN_MESHES", "BUNDLED_PACKAGE", "DISPLAYS", "FILTER_KINDS", "MAX_LIGHTS", "SAMPLE_POINTS", "SOURCES",
-    "STEREO_MODES", "TOP_KEYS", "Calibration", "Cluster", "Config", "ConfigError", "Corners", "Eye",
+    "STEREO_MODES", "TOP_KEYS", "Calibration", "Cluster", "Config", "ConfigError", "Corners", "Eye", "ExtraViewer",
     "FilterConfig", "HighlightConfig", "Light", "Material", "Navigation", "Render", "Scene", "SceneObject", "Security",
     "StereoMode", "Tracking", "Vec3", "Viewer", "Vrpn", "Wall", "bundled_path", "config_data",
     "default_config_path", "demo_log_path", "dump_config", "load_config", "load_config_or_report", "parse_config",

@@ -48,6 +48,7 @@ from cave.config.model import (
     ConfigError,
     Corners,
     DarkeningTable,
+    ExtraViewer,
     HighlightConfig,
     Light,
     Navigation,
@@ -645,6 +646,40 @@ def _check_navigation(r: Reader, nav: Navigation, p: str) -> None:
         seen.setdefault(button, key)
     if math.isfinite(nav.scale_min) and math.isfinite(nav.scale_max) and nav.scale_max < nav.scale_min:
         r.error(f"{p}.scale_max", f"must be at least scale_min ({nav.scale_min:g}), got {nav.scale_max:g}")
+
+
+#: names the FRAME's own (head-tracked) viewer goes by, so no extra viewer may take them
+MAIN_VIEWER_NAMES = ("head", "main")
+
+
+@_checks(ExtraViewer)
+def _check_extra_viewer(r: Reader, viewer: ExtraViewer, p: str) -> None:
+    if math.isfinite(viewer.eye_separation) and not 0.04 <= viewer.eye_separation <= 0.08:
+        r.warnings.append(f"{p}.eye_separation: {viewer.eye_separation:g} m is outside the usual adult range 0.04-0.08 m")
+
+
+@_reads(Config, "viewers")
+def _read_viewers(r: Reader, root: dict, p: str, base: Path) -> tuple[ExtraViewer, ...]:
+    """A list of extra viewers (docs/viewers.md); each ``sensor`` must be a role of ``tracking.sensors``."""
+    from cave.protocol import MAX_VIEWERS
+
+    viewers = _read_list(r, r.items(root, "viewers", p), "viewers", ExtraViewer, base)
+    _check_names(r, [v.name for v in viewers], "viewers", "viewer", "(cave view --viewer names it)")
+    if len(viewers) > MAX_VIEWERS:
+        r.error("viewers", f"{len(viewers)} extra viewers; a FRAME carries at most {MAX_VIEWERS}")
+    tracking = root.get("tracking")
+    raw = tracking.get("sensors") if isinstance(tracking, dict) else None
+    roles = [str(k) for k in raw] if isinstance(raw, dict) else list(default_of(_field(Tracking, "sensors")))
+    for i, v in enumerate(viewers):
+        if v.name in MAIN_VIEWER_NAMES:
+            r.error(f"viewers[{i}].name", f"{v.name!r} is the head-tracked viewer's name; give the extra viewer another")
+        if v.sensor == "head":
+            r.error(f"viewers[{i}].sensor", "'head' is the main viewer's sensor; give the second viewer's own role "
+                    "(a key of tracking.sensors, e.g. viewer2) or \"\" for a fixed head")  # fmt: skip
+        elif v.sensor and v.sensor not in roles:
+            r.error(f"viewers[{i}].sensor", f"{v.sensor!r} is not a role of tracking.sensors ({', '.join(roles)}); "
+                    "add it there with its station, or give \"\" for a fixed head")  # fmt: skip
+    return tuple(viewers)
 
 
 @_reads(Config, "version")

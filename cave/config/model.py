@@ -305,6 +305,24 @@ class Navigation:
 
 
 @dataclass(frozen=True)
+class ExtraViewer:
+    """A viewer besides the head-tracked one (docs/viewers.md): a second tracked person or a fixed audience head.
+
+    Its views are drawn on request (``cave view --viewer NAME``), never on the walls, which follow
+    the head; the master runs the eye switch of every object for it too (``Frame.viewers``).
+    Names are unique, usable as file names and neither ``head`` nor ``main``; ``sensor`` is a
+    role of ``tracking.sensors`` other than ``head``; at most ``cave.protocol.MAX_VIEWERS`` of them.
+    """
+
+    name: str  # unique; `cave view --viewer NAME` and the FRAME name the viewer by it
+    sensor: str = ""  # tracking role (a key of tracking.sensors, e.g. viewer2) whose samples move this viewer's head; "" = a fixed head at position and rotate_deg
+    position: Vec3 = (0.0, 1.65, 0.5)  # m, CAVE frame; the fixed head (sensor ""), where a head sensor would be
+    rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees; the fixed head's rotation [x, y, z], R = Rz Ry Rx (all 0: looking at the front wall, toward -z)
+    eye_separation: float = field(default=0.064, metadata=_m(positive=True))  # m; distance between this viewer's eyes
+    head_to_eyes: Vec3 = (0.0, -0.08, -0.05)  # eye midpoint in this viewer's head frame, m
+
+
+@dataclass(frozen=True)
 class Config:
     version: int = field(metadata=_m(default=1))  # this cave reads version 1
     units: str = field(metadata=_m(default="m", choices=("m",)))  # length unit of the file (metres only)
@@ -317,6 +335,7 @@ class Config:
     render: Render = Render()
     app: App = App()
     navigation: Navigation = Navigation()  # the world in the CAVE: navigation transform and wand tools
+    viewers: tuple[ExtraViewer, ...] = ()  # extra viewers (docs/viewers.md): a second tracked head or a fixed audience head, drawn on request by `cave view`
     path: str = field(default="", metadata=_m(yaml=False))  # the file it was read from
     warnings: tuple[str, ...] = field(default=(), metadata=_m(yaml=False))
 

@@ -15,6 +15,7 @@ from cave.config import (
     Config,
     ConfigError,
     Eye,
+    ExtraViewer,
     HighlightConfig,
     Light,
     Material,
@@ -238,7 +239,7 @@ def test_allowed_keys_are_the_model_fields():
     for cls in (Viewer, Tracking, Cluster, HighlightConfig, SceneObject, Material, Wall, Render):
         assert keys_of(cls) == tuple(f.name for f in dataclasses.fields(cls))
     assert keys_of(Config) == ("version", "units", "viewer", "tracking", "cluster", "highlight", "scene",
-                               "walls", "render", "app", "navigation")  # fmt: skip
+                               "walls", "render", "app", "navigation", "viewers")  # fmt: skip
     d = base()
     d["render"]["bogus"] = 1
     assert errors_of(d) == ["t.yaml: render.bogus: unknown key (allowed: near, far, msaa)"]
@@ -349,6 +350,8 @@ def not_defaults(tmp_path: Path) -> dict:
         "navigation": {"mode": "walk", "speed": 2.5, "turn_rate": 30.0, "dead_zone": 0.2, "grab_world_button": 1,
                        "scale_button": 2, "reset_button": 3, "scale_rate": 1.5, "scale_min": 0.1, "scale_max": 10.0,
                        "translate": [0.5, 0.0, -1.0], "rotate_deg": [0, 90, 0], "scale": 2.0},
+        "viewers": [{"name": "second", "sensor": "prop", "position": [0.2, 1.5, 0.8], "rotate_deg": [0, 15, 0],
+                     "eye_separation": 0.07, "head_to_eyes": [0.0, -0.1, -0.04]}],
     }  # fmt: skip
 
 
@@ -424,7 +427,7 @@ def test_walls_yaml_documents_every_key_with_its_true_default():
     # Every "# key: value" line states the key's default: uncommenting them all changes nothing.
     assert parse_config(yaml.safe_load(uncommented), base=ROOT / "config", path=str(DEFAULT)) == load_config(DEFAULT)
     for cls in (Config, Viewer, Tracking, Vrpn, Cluster, Security, HighlightConfig, SceneObject, Material, Light,
-                Scene, Wall, Render, Navigation):  # fmt: skip
+                Scene, Wall, Render, Navigation, ExtraViewer):  # fmt: skip
         for key in keys_of(cls):
             assert re.search(rf"\b{key}\b", text), f"config/walls.yaml does not mention {cls.__name__}.{key}"
     assert f"at most {MAX_LIGHTS} lights" in text
