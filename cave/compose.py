@@ -14,6 +14,17 @@ Used by the master every frame and by ``cave render`` for a single frame.
   and ``Frame.navigation`` = ``N`` (the data lock: one consistent state per frame). An
   application moves the world with ``composer.navigation.set(matrix)``.
 
+Extra viewers (``viewers:`` in walls.yaml, docs/viewers.md): each has its own
+:class:`~cave.switching.EyeSwitch` per object. A tracked one (``sensor: viewer2``) is advanced by
+the samples of its sensor, on their own sample time, with its own eyes and line of sight; a
+fixed one (``sensor: ""``, an audience head at ``position`` / ``rotate_deg``) on the head
+sensor's sample time, so its omega comes from the objects' motion (grab, navigation) relative
+to its fixed eye midpoint. Both use the objects' CAVE-frame positions, as the main viewer's does.
+:meth:`FrameComposer.compose` fills ``Frame.viewers`` (one :class:`~cave.protocol.ViewerState`
+per extra viewer, in the config's order); the FRAME's own eyes and object states stay the
+head-tracked viewer's, so a config without ``viewers:`` composes exactly the FRAMEs it did
+before. Samples of sensors that no viewer names, other than head and wand, are still dropped.
+
 Every finite sample is defined here, however absurd (a head 1e17 m away, a wand near the
 largest float64, a quaternion of length 1e-300 or 1e300, which is normalised): the FRAME
 composed from it always encodes and decodes. A sample with a non-finite value or a zero
@@ -39,12 +50,12 @@ import math
 from collections import deque
 from dataclasses import asdict, dataclass, replace
 
-from cave.config import Config
+from cave.config import Config, ExtraViewer
 from cave.navigation import Navigator
 from cave.outside import Location, constraints, describe, is_outside, locate
-from cave.poses import Vec3, eye_positions, head_frame, quat_normalize, tool_position
+from cave.poses import Vec3, eye_positions, head_frame, quat_normalize, rotation_deg_xyz, tool_position
 from cave.projection import MIN_EYE_DISTANCE
-from cave.protocol import IDENTITY, Frame, ObjectState
+from cave.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
 from cave.samples import TrackerSample
 from cave.scene import SceneState
 from cave.switching import EyeSwitch
@@ -73,6 +84,46 @@ class OutsideEvent:
         return asdict(self)
 
 
+class ViewerTrack:
+    """One extra viewer's eye-switch state: a switch per object, its newest head sample."""
+
+    def __init__(self, spec: ExtraViewer, switches: list[EyeSwitch]):
+        self.spec = spec
+        self.switches = switches
+        self.fixed = not spec.sensor
+        # the fixed head (and a tracked viewer's pose until its first sample), a unit quaternion
+        qx, qy, qz, qw = (float(v) for v in rotation_deg_xyz(spec.rotate_deg))
+        self.rest = TrackerSample(0.0, spec.sensor or spec.name, _vec(spec.position), (qx, qy, qz, qw))
+        self.sample: TrackerSample | None = None  # newest sample of its sensor (tracked viewers)
+        self.last_t = -math.inf
+        self.updates = 0  # samples that advanced its switches
+
+    def head(self) -> TrackerSample:
+        return self.sample if self.sample is not None else self.rest
+
+    def advance(self, t: float, head: TrackerSample, positions) -> None:
+        """Every object's switch to sample time ``t`` from ``head``'s eyes (``positions``: CAVE frame)."""
+        if not t > self.last_t:
+            return
+        self.last_t = t
+        self.updates += 1
+        _, _, centre, gaze = head_frame(head.pos, head.quat, self.spec.eye_separation, self.spec.head_to_eyes)
+        for switch, position in zip(self.switches, positions):
+            switch.update(t, centre, gaze, position)
+
+    def state(self, objects: int) -> ViewerState:
+        head = self.head()
+        eyes = eye_positions(head.pos, head.quat, self.spec.eye_separation, self.spec.head_to_eyes)
+        states = tuple(ViewerObject(sw.state.suppressed, sw.state.switching, sw.state.omega)
+                       for sw in self.switches[:objects])  # fmt: skip
+        valid = self.fixed or self.sample is not None
+        return ViewerState(self.spec.name, _vec(eyes["left"]), _vec(eyes["right"]), valid, states)
+
+
+def _vec(v) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 class FrameComposer:
     def __init__(self, config: Config):
         self.config = config
@@ -85,6 +136,13 @@ class FrameComposer:
             )
             for _ in config.scene.objects
         ]
+        # extra viewers (walls.yaml viewers:), each with its own switch per object
+        self.viewers = [
+            ViewerTrack(spec, [EyeSwitch(h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis,
+                                         h.whole_steps, h.omega_tau) for _ in config.scene.objects])
+            for spec in config.viewers
+        ]  # fmt: skip
+        self._viewer_sensors = {v.spec.sensor for v in self.viewers if v.spec.sensor}
         self.latest: dict[str, TrackerSample] = {}
         self._last_head_t = -math.inf
         self._switch_events: deque[dict] = deque(maxlen=EVENTS_KEPT)
@@ -119,6 +177,9 @@ class FrameComposer:
             return False
         sample = usable
         if sample.sensor not in ("head", "wand"):
+            if sample.sensor in self._viewer_sensors:  # an extra viewer's head
+                self.latest[sample.sensor] = sample
+                self._advance_viewers(sample)
             return True  # other stations (markers, props) are not part of the FRAME: not kept
         self.latest[sample.sensor] = sample
         v, t = self.config.viewer, self.config.tracking
@@ -146,7 +207,22 @@ class FrameComposer:
                 if state.suppressed != before:
                     self._switch_events.append({"t": sample.t, "object": pose.name, "suppressed": state.suppressed})
                     self.switch_event_count += 1
+        if self.viewers and (sample.sensor in self._viewer_sensors or sample.sensor == "head"):
+            self._advance_viewers(sample)
         return True
+
+    def _advance_viewers(self, sample: TrackerSample) -> None:
+        """The extra viewers this sample moves: those on its sensor, and on a head sample the fixed ones."""
+        positions = None
+        for viewer in self.viewers:
+            if viewer.spec.sensor == sample.sensor:
+                viewer.sample = sample
+            elif not (viewer.fixed and sample.sensor == "head"):
+                continue
+            if positions is None:
+                world = self.navigation.similarity
+                positions = [self.scene.cave_position(i, world) for i in range(len(self.scene.objects))]
+            viewer.advance(sample.t, viewer.head(), positions)
 
     def _where(self, sample: TrackerSample, eyes: dict[str, Vec3], slack: float) -> tuple | None:
         """(wall, text, distance) when the head is out (``slack`` m of hysteresis), else None."""
@@ -203,6 +279,7 @@ class FrameComposer:
             head.t, head.pos, head.quat, tuple(eyes["left"].tolist()), tuple(eyes["right"].tolist()),
             w.pos, w.quat, w.buttons, number % 2, valid, objects,
             navigation=IDENTITY if n is None else tuple(n.ravel().tolist()),
+            viewers=tuple(viewer.state(len(objects)) for viewer in self.viewers),
         )  # fmt: skip
 
 
