@@ -16,7 +16,7 @@ every message the master published, byte for byte, and the READYs it received. T
 * **into images** (``--render DIR``), as fast as this machine draws: every FRAME is computed
   and drawn for each wall (``--walls``) in this process, with one headless GL context
   (:class:`wall_node.compute.WallComputer` and :class:`wall_node.gl.GLRenderer`, as ``cave
-  wall`` draws; the application's wall callbacks are not run here). Every ``--every``-th frame
+  wall`` draws, with the application's wall side attached: :mod:`wall_node.app_host`). Every ``--every``-th frame
   is written as ``DIR/frames/<wall>/frame<N>_<eye>.png`` and ``DIR/preview/frame<N>.png`` (the
   unfolded walls, left eye above right), the names and pixels ``cave run`` writes, and with
   ``--video FILE`` the previews become an H.264 MP4 (imageio-ffmpeg; ``pip install
@@ -401,10 +401,16 @@ def into_images(a: argparse.Namespace, session: Path, config: Config, total: int
     log.info("replay: %d walls (%s) into %s, msaa %d (%s), every %d frame(s)", len(walls), ", ".join(chosen),
              out, msaa, why, a.every)  # fmt: skip
     (out / "preview").mkdir(parents=True, exist_ok=True)
-    computers = {w.name: WallComputer(config, w, items) for w in walls}
-    renderers = {w.name: GLRenderer(config, w, items, ctx=ctx, msaa=msaa,
+    from wall_node.app_host import WallAppHost
+
+    own = {w.name: list(items) for w in walls}  # per wall: an application may change one wall's darkening
+    computers = {w.name: WallComputer(config, w, own[w.name]) for w in walls}
+    renderers = {w.name: GLRenderer(config, w, own[w.name], ctx=ctx, msaa=msaa,
                                     output=headless_output(w, a.resolution, out / "frames" / w.name, 1))
                  for w in walls}  # fmt: skip
+    hosts = {w.name: WallAppHost(config, w.name) for w in walls}  # the application's wall side, as on the walls
+    for name, host in hosts.items():
+        renderers[name].attach_app(host)
     progress = Progress(total, "drawn")
     written = previews = 0
     try:
@@ -418,7 +424,9 @@ def into_images(a: argparse.Namespace, session: Path, config: Config, total: int
             for wall in walls:
                 wf = computers[wall.name].compute(number, m.body, defer=True)  # every frame: frusta keep their state
                 if not draw:
+                    hosts[wall.name].skipped(number, m.body)  # its events reach the application with the next drawn
                     continue
+                hosts[wall.name].receive(number, m.body)
                 r = renderers[wall.name]
                 r.render(wf)
                 for path in r.output.write(number):  # type: ignore[attr-defined]  # what present writes

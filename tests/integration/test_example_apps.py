@@ -1,0 +1,114 @@
+"""The example applications, unchanged, in ``cave run`` from a log, on the cluster (separate
+``cave master`` and ``cave wall`` processes) and in ``cave sim``: the flythrough example flies
+through its first gates from a recorded joystick, and every wall gets the gate messages in the
+same frame.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from cave.protocol import FRAME
+from cave.samples import TrackerSample
+from cave.session import read_session
+from cave.tracklog import TrackLogWriter
+from tests.integration.helpers import ROOT, Proc, cave, free_port
+
+EXAMPLE = ROOT / "examples" / "flythrough.yaml"
+
+
+def fly_log(path: Path, seconds: float = 3.5, rate: float = 60.0) -> Path:
+    """A head at gate height and a wand pointing ahead (-z) with the joystick pushed forward."""
+    with TrackLogWriter(path) as w:
+        for k in range(int(seconds * rate)):
+            t = k / rate
+            w.write(TrackerSample(t, "head", (0.0, 1.45, 0.0), (0.0, 0.0, 0.0, 1.0)))
+            w.write(TrackerSample(t, "wand", (0.1, 1.2, -0.2), (0.0, 0.0, 0.0, 1.0), 0, (0.0, 1.0)))
+    return path
+
+
+def states(session: Path) -> list[tuple[int, dict, list]]:
+    _, records, problems = read_session(session)
+    assert problems.total == 0
+    out = []
+    for r in records:
+        m = r.message
+        if m.kind == FRAME and not r.incoming and m.body.app:
+            out.append((m.frame, m.body.app_data["state"], m.body.app_data["events"]))
+    return out
+
+
+def check_flight(session: Path) -> None:
+    got = states(session)
+    assert got and all(s["gates"] == 12 for _, s, _ in got)
+    passed = got[-1][1]["passed"]
+    assert passed[:2] == [0, 1], passed  # flying straight ahead at 2 m/s passes the first two gates
+    sent = [(f, e["data"]["gate"]) for f, _, events in got for e in events if e["kind"] == "message"]
+    assert [g for _, g in sent] == passed
+    firsts = {g: next(f for f, s, _ in got if g in s["passed"]) for g in passed}
+    assert all(firsts[g] == f for f, g in sent)  # the message rides in the frame whose state first has the gate
+
+
+def test_flythrough_in_cave_run_from_a_log(tmp_path):
+    log = fly_log(tmp_path / "fly.jsonl")
+    session = tmp_path / "session.jsonl"
+    r = cave("run", "--config", str(EXAMPLE), "--log", str(log), "--frames", "200", "--every", "100",
+             "--resolution", "160x128", "--out", str(tmp_path / "out"), "--record-session", str(session),
+             timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    check_flight(session)
+    for wall in ("left", "front", "right"):
+        assert (tmp_path / "out" / "frames" / wall / "frame000100_left.png").is_file()
+
+
+def test_flythrough_on_the_cluster(tmp_path):
+    data = yaml.safe_load(EXAMPLE.read_text())
+    data["cluster"]["master"] = f"tcp://127.0.0.1:{free_port()}"
+    data["cluster"]["ready"] = f"tcp://127.0.0.1:{free_port()}"
+    data["app"]["name"] = str(ROOT / "examples" / "flythrough.py") + ":Flythrough"
+    data["tracking"]["log"] = str(fly_log(tmp_path / "fly.jsonl"))
+    config = tmp_path / "walls.yaml"
+    config.write_text(yaml.safe_dump(data))
+    session = tmp_path / "session.jsonl"
+    walls = [Proc("wall", "front", "--config", str(config), "--headless", "--out", str(tmp_path / "front"),
+                  "--every", "50", "--resolution", "160x128", "--exit-on-bye")]  # fmt: skip
+    walls += [Proc("wall", n, "--config", str(config), "--renderer", "null", "--exit-on-bye") for n in ("left", "right")]
+    master = Proc("master", "--config", str(config), "--frames", "200", "--wait-walls", "60",
+                  "--record-session", str(session))  # fmt: skip
+    try:
+        assert master.wait(120) == 0, master.text
+        for w in walls:
+            assert w.wait(60) == 0, w.text
+    finally:
+        for p in (master, *walls):
+            p.kill()
+    check_flight(session)
+    assert "failed" not in walls[0].text  # no application callback raised on the GL wall
+    images = sorted((tmp_path / "front").rglob("frame*_left.png"))
+    assert images
+    from PIL import Image
+
+    assert len(np.unique(np.asarray(Image.open(images[0])).reshape(-1, 3), axis=0)) > 20
+
+
+@pytest.mark.gl
+def test_flythrough_in_cave_sim(display, tmp_path):
+    shot = tmp_path / "sim.png"
+    env = dict(os.environ, DISPLAY=display)
+    r = subprocess.run([sys.executable, "-m", "tools.cli", "sim", "--config", str(EXAMPLE), "--frames", "30",
+                        "--wall-resolution", "160x128", "--screenshot", str(shot)],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=180)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "application Flythrough" in r.stderr and "failed" not in r.stderr
+    from PIL import Image
+
+    image = np.asarray(Image.open(shot))
+    bar = image[14:24, image.shape[1] // 3 + 30 : 2 * image.shape[1] // 3 - 30]  # the front wall's HUD bar
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 20 and (bar > 20).any()
