@@ -112,3 +112,60 @@ def test_flythrough_in_cave_sim(display, tmp_path):
     image = np.asarray(Image.open(shot))
     bar = image[14:24, image.shape[1] // 3 + 30 : 2 * image.shape[1] // 3 - 30]  # the front wall's HUD bar
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 20 and (bar > 20).any()
+
+
+COW = ROOT.parent / "shared" / "data" / "cow.obj"
+
+
+@pytest.mark.gl
+def test_cow_menu_steps_the_darkening_on_the_walls(ctx, tmp_path):
+    """Wand button 1 presses step the level on the master; the wall darkens and lights the next box."""
+    if not COW.is_file():
+        pytest.skip(f"the test cow {COW} is not here")
+    from dataclasses import replace
+
+    from cave.compose import FrameComposer
+    from cave.config import load_config
+    from cave.protocol import Message, decode, encode
+    from master.app_host import MasterAppHost
+    from wall_node.app_host import WallAppHost
+    from wall_node.compute import WallComputer, load_scene
+    from wall_node.gl import GLRenderer
+
+    text = (ROOT / "examples" / "cow_menu.yaml").read_text().replace("mesh: cow.obj", f"mesh: {COW}")
+    (tmp_path / "cow_menu.yaml").write_text(text)
+    (tmp_path / "cow_menu.py").write_text((ROOT / "examples" / "cow_menu.py").read_text())
+    config = load_config(tmp_path / "cow_menu.yaml")
+    front = replace(config.wall("front"), resolution=(320, 256))
+    config = replace(config, walls=(front,), render=replace(config.render, msaa=0))
+    from cave.app import load_application
+
+    composer = FrameComposer(config)
+    master = MasterAppHost(config, load_application(config.app.name, config.app.options), composer)
+    items = load_scene(config)
+    host = WallAppHost(config, "front")
+    r = GLRenderer(config, front, items, ctx=ctx)
+    r.attach_app(host)
+    computer = WallComputer(config, front, items)
+    master.start()
+    head = TrackerSample(0.0, "head", (0.0, 1.3, 0.4), (0.0, 0.0, 0.0, 1.0))
+    images, levels = [], []
+    for n, buttons in enumerate([0, 2, 0, 2, 0]):  # press button 1 twice
+        for s in (replace(head, t=n * 0.1), TrackerSample(n * 0.1, "wand", (0.3, 1.0, 0.0), (0, 0, 0, 1), buttons)):
+            composer.update(s)
+            master.sample(s)
+        master.update(n, composer.latest)
+        frame = composer.compose(n)
+        frame = decode(encode(Message(replace(frame, app=master.payload(n, frame.sample_time)), frame=n))).body
+        host.receive(n, frame)
+        r.render(computer.compute(n, frame))
+        images.append(r.image("left"))
+        levels.append(host.context.state["level"])
+    r.close()
+    assert levels == [0, 1, 1, 2, 2]
+    assert [i.darkening for i in items] == [0.1] * 3  # level 2 of [auto, 0.0, 0.1, ...]
+    lit = [tuple(img[30, 16 + k * 34 + 14]) for img in (images[0], images[1], images[3]) for k in (0, 1, 2)]
+    amber = (lit[0], lit[4], lit[8])  # box 0 lit at level 0, box 1 at level 1, box 2 at level 2
+    assert all(c[0] > 200 and c[2] < 120 for c in amber), lit
+    scene = slice(60, 256)  # below the menu: the cows; level 1 (no darkening) differs from auto
+    assert not np.array_equal(images[0][scene], images[1][scene])
