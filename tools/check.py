@@ -20,6 +20,7 @@ import numpy as np
 
 from cave import options
 from cave.config import Config, default_config_path, dump_config, load_config_or_report
+from cave.errors import CaveError
 from cave.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
 from cave.screens import find_seams
 
@@ -195,11 +196,20 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     meshes = check_meshes(config)
     errors = meshes.errors + check_blend_masks(config)
+    app_line = ""
+    try:
+        from cave.app import load_application
+
+        app = load_application(config.app.name, config.app.options)  # imports it, as every process will
+        app_line = f"application: {app.name} ({config.app.name or 'built-in'}), payload version {app.payload_version}"
+    except CaveError as exc:
+        errors.append(f"{config.path}: app.name: {exc}")
     for line in errors:
         print(f"error: {line}", file=sys.stderr)
     if errors:
         return 2
     print(summary(config, meshes))
+    print(f"\n{app_line}")
     if args.gl:
         print(f"\nGL renderer: {gl_renderer()}")
     return 0
