@@ -169,3 +169,31 @@ def test_cow_menu_steps_the_darkening_on_the_walls(ctx, tmp_path):
     assert all(c[0] > 200 and c[2] < 120 for c in amber), lit
     scene = slice(60, 256)  # below the menu: the cows; level 1 (no darkening) differs from auto
     assert not np.array_equal(images[0][scene], images[1][scene])
+
+
+def test_the_tutorial_app_runs_from_the_command_line(tmp_path):
+    """docs/app-tutorial.md's WandBall, named with --app: the ball follows the tip while button 1 is held."""
+    log = tmp_path / "hold.jsonl"
+    with TrackLogWriter(log) as w:
+        for k in range(120):
+            t = k / 60.0
+            w.write(TrackerSample(t, "head", (0.0, 1.6, 0.3), (0.0, 0.0, 0.0, 1.0)))
+            held = 2 if 20 <= k < 60 else 0
+            colour = 4 if 80 <= k < 85 else 0
+            w.write(TrackerSample(t, "wand", (0.2 + 0.002 * min(k, 59), 1.1, -0.3), (0.0, 0.0, 0.0, 1.0), held | colour))
+    session = tmp_path / "s.jsonl"
+    r = cave("run", "--app", "examples/wand_ball.py:WandBall", "--log", str(log), "--frames", "110", "--every", "200",
+             "--resolution", "160x128", "--out", str(tmp_path / "out"), "--record-session", str(session), timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    got = states(session)
+    last = got[-1][1]
+    from cave.config import load_config
+
+    offset = load_config(ROOT / "config" / "walls.yaml").tracking.wand_to_tip
+    # the update sees the newest sample of each frame: the ball is where the tip was in one of the
+    # last held samples (a frame holds one to three samples at the same rates), not at the start
+    held = [0.2 + 0.002 * k + offset[0] for k in range(55, 60)]
+    assert any(abs(last["ball"][0] - x) < 1e-9 for x in held), last["ball"]
+    assert last["ball"][1:] == pytest.approx([1.1 + offset[1], -0.3 + offset[2]], abs=1e-9)
+    assert last["colour"] == 1  # one press of button 2
+    assert sum(e["kind"] == "message" for _, _, events in got for e in events) == 1
