@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "study": ("tools.study", "the paper's experiment: run a study's conditions on the walls, report its tables"),
     "figures": ("tools.figures", "render the paper's figures (Figs. 6-11, Table 2, omega trace) for a mesh as PNG"),
     "pattern": ("tools.pattern", "test patterns per wall and output (grid, regions, eyes, phase, crosstalk, ramps): PNG files or the real windows"),
+    "view": ("tools.view", "draw the walls as an extra viewer (walls.yaml viewers:) sees them, from the master's FRAMEs: PNGs or a window"),
     "replay": ("tools.replay", "replay a recorded session (--record-session) to the walls, or into PNG images and an MP4"),
     "render": (
         "tools.render",

@@ -120,6 +120,16 @@ CASES = [
     ("sim --size 3by4", "--size"),
     ("sim --rate 0", "--rate"),
     ("sim --record UNDERFILE", "--record"),
+    # cave view (an extra viewer's view)
+    ("view --viewer main", "--out --window"),
+    ("view --viewer nobody --out DIR", "--viewer 'nobody'"),
+    ("view --viewer main --out DIR --wall nowhere", "--wall 'nowhere'"),
+    ("view --viewer main --out FILE", "--out"),
+    ("view --viewer main --out DIR --frames 0", "--frames"),
+    ("view --viewer main --out DIR --resolution 3by4", "--resolution"),
+    ("view --viewer main --out DIR --wait 0", "--wait"),
+    ("view --viewer main --out DIR --config MISSING", "MISSING"),
+    ("view --viewer main --out DIR --app FILE", "expected MODULE:CLASS"),
     # cave replay
     ("replay MISSING", "MISSING"),
     ("replay DIR", "DIR"),
@@ -168,7 +178,7 @@ def test_as_real_processes(args, want, paths):
     _expect(p.returncode, p.stdout + p.stderr, want, paths)
 
 
-@pytest.mark.parametrize("command", ["master", "wall", "track", "check", "render", "keys", "replay", "sim"])
+@pytest.mark.parametrize("command", ["master", "wall", "track", "check", "render", "keys", "replay", "sim", "view"])
 def test_help_shows_the_defaults(command, capsys):
     with pytest.raises(SystemExit) as info:
         cave_main([command, "--help"])

@@ -1,0 +1,131 @@
+"""``cave view``: an extra viewer's view, drawn from a real master's FRAMEs, outside the barrier.
+
+A tracking log with a still head and a still second viewer (sensor ``viewer2``, standing to
+the right, turned toward the front-left) drives ``cave master``; ``cave view --viewer second
+--wall front`` subscribes and writes PNGs. Its pictures must be the second viewer's (an
+in-process render of the same FRAME with the second viewer's eyes, computed here from its
+pose, gives the same pixels) and not the main viewer's (a render from the head's eyes differs).
+The master runs with no walls at all: the view never enters its barrier.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cave.config import load_config
+from cave.samples import TrackerSample
+from cave.tracklog import TrackLogWriter
+from tests.integration.helpers import Proc, cluster_config, jsonl
+
+pytestmark = pytest.mark.gl
+HEAD = (0.0, 1.65, 0.5)
+SECOND = (0.9, 1.5, 0.9)
+YAW = 25.0  # degrees about +y: the second viewer looks toward the front-left
+SIZE = (160, 128)
+
+
+def yaw_quat(deg: float) -> tuple[float, float, float, float]:
+    h = math.radians(deg) / 2
+    return (0.0, math.sin(h), 0.0, math.cos(h))
+
+
+@pytest.fixture
+def procs():
+    started: list[Proc] = []
+
+    def start(*args):
+        p = Proc(*args)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        p.kill()
+
+
+def still_log(path, seconds=20.0, rate=60.0):
+    with TrackLogWriter(path) as w:
+        for k in range(int(seconds * rate)):
+            t = k / rate
+            w.write(TrackerSample(t, "head", HEAD, (0.0, 0.0, 0.0, 1.0)))
+            w.write(TrackerSample(t, "viewer2", SECOND, yaw_quat(YAW)))
+            w.write(TrackerSample(t, "wand", (0.3, 1.0, 0.2), (0.0, 0.0, 0.0, 1.0)))
+    return path
+
+
+def render_front(ctx, config, frame) -> dict[str, np.ndarray]:
+    from dataclasses import replace
+
+    from wall_node.compute import WallComputer, load_scene
+    from wall_node.gl import GLRenderer
+    from wall_node.gl.outputs import OffscreenOutput
+
+    wall = replace(config.wall("front"), outputs=(), display="headless", resolution=SIZE)
+    items = load_scene(config)
+    wf = WallComputer(config, wall, items).compute(0, frame, defer=True)
+    r = GLRenderer(config, wall, items, ctx=ctx, msaa=0, output=OffscreenOutput(SIZE))
+    r.render(wf)
+    images = {ev.eye: r.image(ev.eye) for ev in wf.eyes}
+    r.close()
+    return images
+
+
+def test_view_draws_the_second_viewers_eyes_from_a_real_master(procs, tmp_path, ctx):
+    log = still_log(tmp_path / "two.jsonl")
+    path = cluster_config(tmp_path, tracking={"log": str(log), "sensors": {"head": 1, "wand": 2, "viewer2": 3}},
+                          viewers=[{"name": "second", "sensor": "viewer2"},
+                                   {"name": "audience", "position": [0.0, 1.7, 1.4]}])  # fmt: skip
+    out = tmp_path / "view"
+    view = procs("view", "--viewer", "second", "--wall", "front", "--out", str(out), "--frames", "10",
+                 "--resolution", f"{SIZE[0]}x{SIZE[1]}", "--msaa", "0", "--config", str(path), "--wait", "60")  # fmt: skip
+    master = procs("master", "--config", str(path), "--frames", "1100")
+    assert view.wait(120) == 0, view.text + "\n--- master:\n" + master.text
+    assert "10 frames drawn" in view.text
+    assert master.p.poll() is None and not any("joined" in line for line in master.lines)  # no wall joined
+    rows = jsonl(out / "view.jsonl")
+    assert len(rows) == 10 and all(r["viewer"] == "second" and r["head_valid"] for r in rows)
+    numbers = [r["frame"] for r in rows]
+    assert numbers == sorted(set(numbers))
+    # the second viewer's eyes, from its pose here: midpoint at head_to_eyes in the turned frame
+    config = load_config(path)
+    c, s = math.cos(math.radians(YAW)), math.sin(math.radians(YAW))
+    rot = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    centre = np.array(SECOND) + rot @ np.array(config.viewers[0].head_to_eyes)
+    half = rot @ np.array([config.viewers[0].eye_separation / 2, 0.0, 0.0])
+    for r in rows:
+        np.testing.assert_allclose(r["eye_left"], centre - half, atol=1e-9)
+        np.testing.assert_allclose(r["eye_right"], centre + half, atol=1e-9)
+    # the same frame in this process: the master's state from the same samples
+    from cave.compose import FrameComposer
+    from tools.view import viewer_frame
+
+    composer = FrameComposer(config)
+    composer.update(TrackerSample(0.0, "head", HEAD, (0.0, 0.0, 0.0, 1.0)))
+    composer.update(TrackerSample(0.0, "viewer2", SECOND, yaw_quat(YAW)))
+    composer.update(TrackerSample(0.0, "wand", (0.3, 1.0, 0.2), (0.0, 0.0, 0.0, 1.0)))
+    frame = composer.compose(numbers[-1])
+    second = render_front(ctx, config, viewer_frame(frame, "second"))
+    main = render_front(ctx, config, viewer_frame(frame, "main"))
+    for eye in ("left", "right"):
+        png = out / "frames" / "front" / f"frame{numbers[-1]:06d}_{eye}.png"
+        got = np.asarray(Image.open(png).convert("RGB")).astype(int)
+        assert got.shape == (SIZE[1], SIZE[0], 3)
+        assert np.abs(got - second[eye].astype(int)).max() <= 2, eye  # the second viewer's view
+        differs = np.abs(got - main[eye].astype(int)).max(axis=2) > 16
+        assert differs.mean() > 0.01, eye  # not the main viewer's
+    assert (out / "preview" / f"frame{numbers[-1]:06d}.png").is_file()
+    assert len(list((out / "frames" / "front").glob("frame*_left.png"))) == 10
+
+
+def test_view_refuses_a_viewer_the_config_does_not_list(tmp_path):
+    from tests.integration.helpers import cave
+
+    path = cluster_config(tmp_path)
+    p = cave("view", "--viewer", "nobody", "--out", str(tmp_path / "o"), "--config", str(path))
+    assert p.returncode == 2 and "--viewer 'nobody': no such viewer" in p.stderr
+    assert json.dumps("nobody") not in p.stdout
