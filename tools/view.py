@@ -20,7 +20,8 @@ Output: ``--out DIR`` writes ``DIR/frames/<wall>/frame<N>_<eye>.png`` (every ``-
 drawn frame), ``DIR/preview/frame<N>.png`` (the walls unfolded, left eye above right, as ``cave
 run`` writes them) and ``DIR/view.jsonl`` (per drawn frame: number, sample time, the viewer's
 eyes in m, CAVE frame, head_valid, each object's suppressed eye and omega in rad/s);
-``--window`` shows one eye (``--eye``) of the wall(s) in a desktop window (glfw) instead. Each
+``--window`` shows one eye (``--eye``) of the wall(s) in a desktop window (glfw) instead
+(``--screenshot FILE`` keeps the last picture shown). Each
 wall is drawn plain, at its resolution or ``--resolution``, without projector warps or blends
 (those belong to the projectors). ``--frames N`` stops after N drawn frames; the master's BYE
 at the end of a session, Esc or closing the window, Ctrl+C, or no FRAME for ``--wait`` s stop
@@ -71,6 +72,7 @@ def parse_args(argv):
     p.add_argument("--eye", choices=("left", "right", "centre"), default="left",
                    help="--window: the eye shown (a mono wall shows its centre eye)")  # fmt: skip
     p.add_argument("--size", type=opt.size, default=(1200, 420), help="--window: the window's size WxH")
+    p.add_argument("--screenshot", type=opt.output_file, help="--window: write the last picture shown here (PNG)")
     p.add_argument("--msaa", type=int, choices=(0, 1, 2, 4, 8, 16), help="override render.msaa")
     p.add_argument("--wait", type=opt.positive_float, default=30.0, metavar="S",
                    help="give up after S s without a FRAME from the master")  # fmt: skip
@@ -337,6 +339,10 @@ def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
         if files is not None:
             files.close()
         if window is not None:
+            if a.screenshot and window.composer.last is not None:
+                from PIL import Image
+
+                Image.fromarray(window.composer.last).save(a.screenshot)
             window.close()
     where = f"; {files.written} PNG in {Path(a.out) / 'frames'}" if files is not None else ""
     print(f"cave view: viewer {a.viewer}: {drawn} frames drawn, {skipped} skipped{where}"

@@ -129,3 +129,44 @@ def test_view_refuses_a_viewer_the_config_does_not_list(tmp_path):
     p = cave("view", "--viewer", "nobody", "--out", str(tmp_path / "o"), "--config", str(path))
     assert p.returncode == 2 and "--viewer 'nobody': no such viewer" in p.stderr
     assert json.dumps("nobody") not in p.stdout
+
+
+def test_view_window_shows_a_fixed_audience_view_on_a_desktop(procs, tmp_path, ctx, display):
+    """``--window`` under Xvfb: the last picture shown is the fixed audience head's left eye."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.integration.helpers import ROOT
+
+    log = still_log(tmp_path / "two.jsonl", seconds=20.0)
+    audience = {"name": "audience", "position": [0.2, 1.7, 1.3], "rotate_deg": [-5.0, 10.0, 0.0]}
+    path = cluster_config(tmp_path, tracking={"log": str(log)}, viewers=[audience])
+    shot = tmp_path / "shot.png"
+    env = dict(os.environ, DISPLAY=display, PYTHONUNBUFFERED="1")
+    view = subprocess.Popen([sys.executable, "-m", "tools.cli", "view", "--viewer", "audience", "--wall", "front",
+                             "--window", "--size", f"{SIZE[0]}x{SIZE[1]}", "--resolution", f"{SIZE[0]}x{SIZE[1]}",
+                             "--msaa", "0", "--frames", "5", "--screenshot", str(shot), "--config", str(path),
+                             "--wait", "60"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    master = procs("master", "--config", str(path), "--frames", "1100")
+    try:
+        out, _ = view.communicate(timeout=120)
+    finally:
+        if view.poll() is None:
+            view.kill()
+            view.communicate()
+    assert view.returncode == 0, out + "\n--- master:\n" + master.text
+    assert "5 frames drawn" in out
+    from cave.compose import FrameComposer
+    from tools.view import viewer_frame
+
+    config = load_config(path)
+    composer = FrameComposer(config)
+    composer.update(TrackerSample(0.0, "head", HEAD, (0.0, 0.0, 0.0, 1.0)))
+    frame = viewer_frame(composer.compose(0), "audience")
+    expected = render_front(ctx, config, frame)["left"].astype(int)
+    got = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    assert got.shape == expected.shape and np.abs(got - expected).max() <= 2
+    main = render_front(ctx, config, viewer_frame(composer.compose(0), "main"))["left"].astype(int)
+    assert (np.abs(got - main).max(axis=2) > 16).mean() > 0.01
