@@ -357,12 +357,29 @@ def load_application(spec: str, options: Mapping[str, Any] | None = None) -> App
 def encode_payload(app_name: str, version: int, state: Mapping[str, Any], events: list[Event],
                    limit: int, frame: int = -1) -> bytes:  # fmt: skip
     """The payload bytes; :class:`PayloadError` when not strict JSON or longer than ``limit``."""
-    body = {"app": app_name, "v": version, "state": state, "events": [e.as_json() for e in events]}
+    return encode_parts(app_name, version, dump_state(state, app_name, frame), events, limit, frame, state)
+
+
+def dump_state(state: Mapping[str, Any], app_name: str = "", frame: int = -1) -> str:
+    """The state as strict JSON text; :class:`PayloadError` when it is not JSON."""
     try:
-        raw = json.dumps(body, allow_nan=False, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+        return json.dumps(state, allow_nan=False, separators=(",", ":"), ensure_ascii=False)
     except (TypeError, ValueError) as exc:
         raise PayloadError(f"application {app_name!r}, frame {frame}: state is not strict JSON: {exc}") from None
+
+
+def encode_parts(app_name: str, version: int, state_json: str, events: list[Event], limit: int, frame: int = -1,
+                 state: Mapping[str, Any] | None = None) -> bytes:  # fmt: skip
+    """The payload from the state's JSON text (:func:`dump_state`) and the events."""
+    try:
+        events_json = json.dumps([e.as_json() for e in events], allow_nan=False, separators=(",", ":"),
+                                 ensure_ascii=False)  # fmt: skip
+    except (TypeError, ValueError) as exc:
+        raise PayloadError(f"application {app_name!r}, frame {frame}: a message is not strict JSON: {exc}") from None
+    head = json.dumps({"app": app_name, "v": version}, ensure_ascii=False, separators=(",", ":"))[:-1]
+    raw = f'{head},"state":{state_json},"events":{events_json}}}'.encode()
     if len(raw) > limit:
+        state = state if state is not None else json.loads(state_json)
         raise PayloadError(
             f"application {app_name!r}, frame {frame}: payload of {len(raw)} bytes exceeds "
             f"app.max_payload_bytes {limit}{_largest(state, events)}"

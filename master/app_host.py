@@ -27,7 +27,8 @@ from cave.app import (
     MasterContext,
     PayloadError,
     Update,
-    encode_payload,
+    dump_state,
+    encode_parts,
 )
 from cave.config import Config
 from cave.samples import TrackerSample
@@ -44,7 +45,7 @@ class MasterAppHost:
         self.errors = 0
         self.payload_errors = 0
         self.dropped_messages = 0
-        self._last_state: dict[str, Any] = {}
+        self._last_state = "{}"  # JSON text of the last state that fitted
         self._last_t: float | None = None
         self._events: list[Event] = []
         self._said: set[str] = set()
@@ -105,26 +106,22 @@ class MasterAppHost:
         messages = self._number([Event("message", t, data=m.data) for m in messages], frame)
         limit = self.config.app.max_payload_bytes
         name, version = self.app.name, self.app.payload_version
+        state = self.context.state
         try:
-            raw = encode_payload(name, version, self.context.state, inputs + messages, limit, frame)
-            self._last_state = _copy(self.context.state)
+            text = dump_state(state, name, frame)
+            raw = encode_parts(name, version, text, inputs + messages, limit, frame, state)
+            self._last_state = text  # the JSON text is its own copy: the application may change state in place
             return raw
         except PayloadError as exc:
             self.payload_errors += 1
             self.dropped_messages += len(messages)
             log.error("%s; sending the last state that fitted", exc)
         try:
-            return encode_payload(name, version, self._last_state, inputs, limit, frame)
+            return encode_parts(name, version, self._last_state, inputs, limit, frame)
         except PayloadError as exc:  # even the input events do not fit: the state alone
             log.error("%s; sending the last state without this frame's events", exc)
         try:
-            return encode_payload(name, version, self._last_state, [], limit, frame)
+            return encode_parts(name, version, self._last_state, [], limit, frame)
         except PayloadError:
             return b""  # nothing fits: the walls keep the state they have
 
-
-def _copy(state: dict[str, Any]) -> dict[str, Any]:
-    """A deep copy of JSON values (the application may mutate its state in place)."""
-    import json
-
-    return json.loads(json.dumps(state, allow_nan=False))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import moderngl
@@ -122,13 +123,13 @@ class AppMeshes:
         if not sphere_visible(frustum_planes(ev.projection, ev.view), centre, item.radius * stretch):
             return False
         h = self.config.highlight
-        classes = None
-        if item.specular and self.emphasis:
-            classes = classify(item.prepared, model, item.spec.material, self.config.scene.lights, ev.position,
-                               h.neighbour_rings, h.sample_points)  # fmt: skip
+        pending = {}
+        if item.specular and self.emphasis:  # classified while the main pass rasterises (as the scene is)
+            pending[0] = partial(classify, item.prepared, model, item.spec.material, self.config.scene.lights,
+                                 ev.position, h.neighbour_rings, h.sample_points)  # fmt: skip
         state = ObjectState(tuple(model.ravel().tolist()), ev.eye if suppressed else "none")
         frame = replace(wf.frame, objects=(state,))
-        view = EyeView(ev.eye, ev.position, ev.projection, ev.view, ev.fresh, [True], [classes])
+        view = EyeView(ev.eye, ev.position, ev.projection, ev.view, ev.fresh, [True], [None], pending=pending)
         mesh.renderer.draw(WallFrame(wf.number, frame, [view]), view)
         mesh.draws += 1
         return True

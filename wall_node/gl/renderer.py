@@ -76,6 +76,7 @@ class GLRenderer:
         self.app_host: Any = None  # the application's wall side (attach_app); None: the built-in scene only
         self.app_meshes: Any = None
         self.overlay: Any = None
+        self._scene_drawn = False  # whether this frame's application drew the walls.yaml scene
         self.classifier = None  # highlight.classify: gpu (wall_node.gl.classify)
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
@@ -122,6 +123,8 @@ class GLRenderer:
         eye = EyeDraw(wf, view, size, lambda: self.eye_renderer.draw(wf, view), self.app_meshes)
         if not host.call("draw", eye) and not eye.scene_drawn:
             self.eye_renderer.draw(wf, view)  # the application's draw failed: the scene is still shown
+            eye.scene_drawn = True
+        self._scene_drawn = self._scene_drawn or eye.scene_drawn
         if self.overlay is not None:
             self.overlay.size, self.overlay.eye = size, view.eye
             host.call("overlay", self.overlay)
@@ -131,6 +134,7 @@ class GLRenderer:
         bg = self.config.scene.background
         parity = self.swap_lock.parity(wf.frame.parity)  # the hardware frame counter's, where one exists
         shown = self.output.eyes_shown(self.eyes, parity)
+        self._scene_drawn = False
         for ev in wf.eyes:
             if ev.eye not in shown:
                 continue
@@ -143,6 +147,9 @@ class GLRenderer:
                 self._draw_eye(wf, self.views[key].apply(ev), target.size)
                 target.finish()
                 self.eye_passes += 1
+        if self.app_host is not None and not self._scene_drawn:
+            for ev in wf.eyes:  # an application that draws no walls.yaml scene: its classification is not needed
+                ev.pending.clear()
         shown_targets = {key: self.targets[key] for key, v in self.views.items() if v.eye in shown}
         self.output.show(self.post.apply(wf, shown_targets, self.targets, self.views), parity)
         self.last = wf
