@@ -48,6 +48,7 @@ class MasterAppHost:
         self._last_state = "{}"  # JSON text of the last state that fitted
         self._last_t: float | None = None
         self._events: list[Event] = []
+        self.latest: dict[str, TrackerSample] = {}
         self._said: set[str] = set()
         self.started = False
         # the built-in viewer has no master side and no state: its frames carry no payload
@@ -76,8 +77,10 @@ class MasterAppHost:
             self._call("stop")
 
     def sample(self, s: TrackerSample) -> None:
-        """Every usable tracker sample, in order (press/release/axis events)."""
+        """Every usable tracker sample, in order (press/release/axis events; the newest per sensor,
+        props and extra viewers included, for ``Update.samples``)."""
         self.inputs.sample(s)
+        self.latest[s.sensor] = s
 
     def _number(self, events: list[Event], frame: int) -> list[Event]:
         out = []
@@ -94,7 +97,8 @@ class MasterAppHost:
         self._last_t = t
         inputs = self._number(self.inputs.take(), frame)
         self._events = inputs
-        self._call("update", Update(frame, t, dt, dict(samples), list(inputs)))
+        newest = {**self.latest, **samples}  # the composer's (normalised) head and wand win
+        self._call("update", Update(frame, t, dt, newest, list(inputs)))
 
     def payload(self, frame: int, t: float) -> bytes:
         """This frame's payload bytes (b"" for the built-in viewer with nothing to say)."""

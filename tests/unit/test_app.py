@@ -201,3 +201,16 @@ def test_move_object_and_navigation_from_the_master_context():
         ctx.move_object(name, position=(float("nan"), 0, 0))
     with pytest.raises(AppError, match="scale must be positive"):
         ctx.move_object(name, scale=0.0)
+
+
+def test_update_sees_the_newest_sample_of_every_sensor():
+    seen = {}
+
+    class Props(Application):
+        def update(self, master, update):
+            seen.update({k: v.pos for k, v in update.samples.items()})
+
+    composer, master, _ = host_pair(Props)
+    prop = TrackerSample(0.5, "prop", (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0))
+    frame_of(composer, master, 0, [press(0.4, 0), prop, TrackerSample(0.6, "head", (0, 1.6, 0), (0, 0, 0, 1))])
+    assert seen == {"wand": (0.0, 1.0, -0.3), "prop": (1.0, 2.0, 3.0), "head": (0, 1.6, 0)}
