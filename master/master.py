@@ -25,8 +25,8 @@ from __future__ import annotations
 import collections
 import logging
 import time
-from dataclasses import replace
 from collections.abc import Callable
+from dataclasses import replace
 
 from cave.app import Application, load_application
 from cave.compose import FrameComposer
