@@ -8,8 +8,8 @@ the course's progress as a bar (the 2-D overlay).
 It shows the API's parts:
 
 * the master side keeps the logic: where the user's head is in the *world* (the inverse of the
-  navigation applied to the head sample), which gates were passed, and when; it sends a message
-  for each gate passed;
+  navigation applied to the head sample), which gates its path went through, and when; it sends
+  a message for each gate passed;
 * the state (``passed``) travels in every FRAME; every wall draws the gates itself, as its own
   meshes (``wall.mesh``), shaded with the emphasised highlight model (``eye.draw_mesh``), placed in
   the world (the navigation moves them), after the walls.yaml scene (``super().draw``);
@@ -47,6 +47,18 @@ def gate_model(centre, radius: float) -> np.ndarray:
     return m
 
 
+def crossed(a: np.ndarray, b: np.ndarray, centre: np.ndarray, radius: float) -> bool:
+    """Whether the path a -> b (world, m) went through the gate: it crossed the gate's plane
+    (z = centre z) within ``radius`` of its centre. A path, not a point, so a slow frame rate
+    cannot fly through a gate unseen."""
+    da, db = a[2] - centre[2], b[2] - centre[2]
+    if da == db or da * db > 0:
+        return False
+    f = da / (da - db)
+    at = a + f * (b - a)
+    return bool(np.hypot(at[0] - centre[0], at[1] - centre[1]) < radius)
+
+
 class Flythrough(HighlightViewer):
     payload_version = 1
 
@@ -56,6 +68,7 @@ class Flythrough(HighlightViewer):
         self.gates = course(int(o.get("gates", 12)), float(o.get("spacing", 2.5)), float(o.get("start", 2.0)))
         self.radius = float(o.get("radius", 0.5))  # m, the ring's size; flying within it passes the gate
         self.hud_wall = str(o.get("hud_wall", "front"))
+        self._last: np.ndarray | None = None  # master: the head's previous world position
 
     # ---------------------------------------------------------------- master
     def start(self, master):
@@ -65,10 +78,13 @@ class Flythrough(HighlightViewer):
         head = update.head
         if head is None:
             return
-        world = np.linalg.inv(master.navigation) @ np.array([*head.pos, 1.0])  # the head in the world
+        world = (np.linalg.inv(master.navigation) @ np.array([*head.pos, 1.0]))[:3]  # the head in the world
+        before, self._last = self._last, world
+        if before is None:
+            return
         passed = master.state["passed"]
         for k, centre in enumerate(self.gates):
-            if k not in passed and np.linalg.norm(world[:3] - np.asarray(centre)) < self.radius:
+            if k not in passed and crossed(before, world, np.asarray(centre), self.radius):
                 passed.append(k)
                 master.send({"gate": k, "t": update.t})
         if len(passed) == len(self.gates) and master.state["finished_at"] is None:
