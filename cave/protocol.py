@@ -53,7 +53,6 @@ pickle or eval.
 
 from __future__ import annotations
 
-import json
 import math
 import struct
 from dataclasses import dataclass, field, replace
@@ -61,6 +60,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from cave.errors import CaveError
+from cave.jsonlines import BadLineError, strict_json
 from cave.samples import SampleError, TrackerSample
 
 MAGIC = b"CAVE"
@@ -506,15 +506,11 @@ def _decode_extension(data: bytes, at: int, frame: Frame) -> tuple[Frame, int]:
     return replace(frame, navigation=nav, viewers=tuple(viewers), app=raw, app_data=parsed), at
 
 
-def _no_constant(name: str):
-    raise ValueError(f"{name} is not JSON")
-
-
 def parse_payload(raw: bytes) -> dict:
     """The application payload parsed: strict JSON (no NaN/Infinity), one object; else ProtocolError."""
     try:
-        value = json.loads(raw.decode("utf-8"), parse_constant=_no_constant)
-    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        value = strict_json(raw, MAX_PAYLOAD)
+    except BadLineError as exc:
         raise ProtocolError(f"FRAME application payload is not strict UTF-8 JSON: {exc}") from None
     if not isinstance(value, dict):
         raise ProtocolError(f"FRAME application payload is a JSON {type(value).__name__}, not an object")

@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
+from cave.jsonlines import BadLineError, iter_lines, read_line, strict_json
 from cave.protocol import HEADER, Message, ProtocolError, decode
 from cave.tracklog import LogProblems
 
@@ -55,8 +56,8 @@ VERSION = 1
 #: in base64; the header holds the configuration); longer lines are skipped unread
 MAX_LINE_BYTES = 1 << 22
 #: every kind of bad line the reader reports (and counts in ``LogProblems.kinds``)
-KINDS = ("invalid JSON", "not UTF-8 text", "line too long", "invalid record", "time goes back",
-         "bad base64", "bad message", "torn last line")  # fmt: skip
+KINDS = ("invalid JSON", "not UTF-8 text", "line too long", "non-finite value", "too deeply nested",
+         "number out of range", "invalid record", "time goes back", "bad base64", "bad message", "torn last line")  # fmt: skip
 _SEND_TIME_AT = 16  # byte offset of the f64 send time in the protocol header (cave.protocol)
 
 
@@ -64,12 +65,8 @@ class SessionError(CaveError, ValueError):
     """The session file cannot be read at all (missing, no header, wrong format or version)."""
 
 
-class BadRecordError(CaveError, ValueError):
+class BadRecordError(BadLineError):
     """One line that is not a good record; ``kind`` names the problem (see :data:`KINDS`)."""
-
-    def __init__(self, kind: str, detail: str = ""):
-        super().__init__(f"{kind} ({detail})" if detail else kind)
-        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -167,27 +164,8 @@ class SessionWriter:
 # Reading
 
 
-def _no_constant(name: str) -> Any:
-    raise BadRecordError("invalid record", f"{name} is not a number")
-
-
 def _json(raw: bytes) -> Any:
-    if len(raw) > MAX_LINE_BYTES:
-        raise BadRecordError("line too long", f"{len(raw)} bytes, at most {MAX_LINE_BYTES}")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise BadRecordError("not UTF-8 text", f"byte {exc.start + 1}") from None
-    try:
-        return json.loads(text, parse_constant=_no_constant)
-    except json.JSONDecodeError as exc:
-        raise BadRecordError("invalid JSON", f"{exc.msg} at column {exc.colno}") from None
-    except RecursionError:
-        raise BadRecordError("invalid JSON", "nested too deeply") from None
-    except BadRecordError:
-        raise
-    except ValueError as exc:  # an integer of more digits than Python converts
-        raise BadRecordError("invalid record", str(exc)[:60]) from None
+    return strict_json(raw, MAX_LINE_BYTES)
 
 
 def parse_record(raw: bytes, line: int = 0, after: float = 0.0) -> Record:
@@ -219,25 +197,13 @@ def parse_record(raw: bytes, line: int = 0, after: float = 0.0) -> Record:
     return Record(line, float(t), data, message, incoming)
 
 
-def _read_line(f: IO[bytes]) -> tuple[bytes, bool]:
-    """The next line of at most MAX_LINE_BYTES (+1: too long, the rest is skipped unread);
-    returns (line, whether it ended with a newline)."""
-    raw = f.readline(MAX_LINE_BYTES + 1)
-    if len(raw) > MAX_LINE_BYTES and not raw.endswith(b"\n"):
-        while True:
-            more = f.readline(1 << 16)
-            if not more or more.endswith(b"\n"):
-                return raw, bool(more)
-    return raw, raw.endswith(b"\n")
-
-
 def _header(path: Path, first: bytes) -> dict:
     what = f"{path}:1: not a cave session file"
     if not first.strip():
         raise SessionError(f"{what} (it is empty)")
     try:
         head = _json(first.strip())
-    except BadRecordError as exc:
+    except BadLineError as exc:
         raise SessionError(f"{what} (the first line: {exc})") from None
     if not isinstance(head, dict) or head.get("format") != FORMAT:
         raise SessionError(f"{what} (format must be {FORMAT!r})")
@@ -254,7 +220,7 @@ def read_header(path: str | Path) -> dict:
     path = Path(path)
     try:
         with path.open("rb") as f:
-            first, _ = _read_line(f)
+            first, _ = read_line(f, MAX_LINE_BYTES)
     except OSError as exc:
         raise SessionError(f"{path}: cannot read the session file: {exc.strerror}") from None
     return _header(path, first)
@@ -266,37 +232,19 @@ def iter_session(path: str | Path, problems: LogProblems | None = None) -> Itera
     Raises :class:`SessionError` only before the first record (no file, bad header); after
     that no line, however bad, ends the iteration."""
     path = Path(path)
-    problems = problems if problems is not None else LogProblems()
-    try:
-        f = path.open("rb")
-    except OSError as exc:
-        raise SessionError(f"{path}: cannot read the session file: {exc.strerror}") from None
-    with f:
-        first, _ = _read_line(f)
-        _header(path, first)
-        number, last_t = 1, 0.0
-        while True:
-            try:
-                raw, complete = _read_line(f)
-            except OSError as exc:  # the file went away under us: report, stop like at the end
-                problems.add(path, number + 1, "invalid record", f"cannot read on: {exc.strerror}")
-                return
-            if not raw:
-                return
-            number += 1
-            if not raw.strip():
-                continue
-            try:
-                record = parse_record(raw.strip(), number, last_t)
-            except BadRecordError as exc:
-                if not complete and exc.kind != "line too long":
-                    problems.torn_tail = True
-                    problems.add(path, number, "torn last line", "torn last line (the writer stopped mid-line)")
-                else:
-                    problems.add(path, number, exc.kind, str(exc))
-                continue
-            last_t = record.t
-            yield record
+    last_t = 0.0
+
+    def parse(raw: bytes, number: int) -> Record:
+        nonlocal last_t
+        record = parse_record(raw, number, last_t)
+        last_t = record.t
+        return record
+
+    def cannot_open(exc: OSError) -> SessionError:
+        return SessionError(f"{path}: cannot read the session file: {exc.strerror}")
+
+    yield from iter_lines(path, problems if problems is not None else LogProblems(), MAX_LINE_BYTES, _header,
+                          parse, cannot_open, "invalid record")  # fmt: skip
 
 
 def read_session(path: str | Path) -> tuple[dict, list[Record], LogProblems]:

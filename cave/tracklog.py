@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
+from cave.jsonlines import BadLineError, iter_lines, read_line, strict_json
 from cave.poses import UNIT_TOLERANCE
 from cave.problems import Problems
 from cave.samples import SampleError, TrackerSample
@@ -45,14 +46,6 @@ VERSION = 1
 
 class TrackLogError(CaveError, ValueError):
     """The log cannot be read at all (missing, no header, wrong format or version)."""
-
-
-class BadLineError(CaveError, ValueError):
-    """One log line that is not a good sample; ``kind`` names the problem (see :data:`KINDS`)."""
-
-    def __init__(self, kind: str, detail: str = ""):
-        super().__init__(f"{kind} ({detail})" if detail else kind)
-        self.kind = kind
 
 
 #: every kind of bad line the reader reports (and counts in :attr:`LogProblems.kinds`)
@@ -178,44 +171,13 @@ def _sample_from(obj: Any) -> TrackerSample:
         raise BadLineError("invalid sample", str(exc)) from None
 
 
-def _no_constant(name: str) -> Any:
-    raise BadLineError("non-finite value", name)
-
-
 def parse_line(raw: bytes) -> TrackerSample:
     """One sample line (bytes, without or with its newline) -> a sample, or :class:`BadLineError`.
 
     Only json is used (never eval/pickle); ``NaN``/``Infinity`` are refused, numbers must fit a
     float, and no exception other than :class:`BadLineError` leaves this function."""
-    if len(raw) > MAX_LINE_BYTES:
-        raise BadLineError("line too long", f"{len(raw)} bytes, at most {MAX_LINE_BYTES}")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise BadLineError("not UTF-8 text", f"byte {exc.start + 1}") from None
-    try:
-        obj = json.loads(text, parse_constant=_no_constant)
-    except json.JSONDecodeError as exc:
-        raise BadLineError("invalid JSON", f"{exc.msg} at column {exc.colno}") from None
-    except RecursionError:
-        raise BadLineError("too deeply nested") from None
-    except BadLineError:  # NaN / Infinity, from parse_constant
-        raise
-    except ValueError as exc:  # an integer of more digits than Python converts
-        raise BadLineError("number out of range", str(exc)[:60]) from None
+    obj = strict_json(raw, MAX_LINE_BYTES)
     return _sample_from(obj)
-
-
-def _read_line(f: IO[bytes]) -> tuple[bytes, bool]:
-    """The next line of at most MAX_LINE_BYTES (+1: too long, the rest is skipped unread);
-    returns (line, whether it ended with a newline)."""
-    raw = f.readline(MAX_LINE_BYTES + 1)
-    if len(raw) > MAX_LINE_BYTES and not raw.endswith(b"\n"):
-        while True:
-            more = f.readline(1 << 16)
-            if not more or more.endswith(b"\n"):
-                return raw, bool(more)
-    return raw, raw.endswith(b"\n")
 
 
 def read_header(path: str | Path) -> dict:
@@ -223,23 +185,20 @@ def read_header(path: str | Path) -> dict:
     path = Path(path)
     try:
         with path.open("rb") as f:
-            first, _ = _read_line(f)
+            first, _ = read_line(f, MAX_LINE_BYTES)
     except OSError as exc:
         raise TrackLogError(f"{path}: cannot read the tracking log: {exc.strerror}") from None
     return _header(path, first)
 
 
 def _header(path: Path, first: bytes) -> dict:
-    if len(first) > MAX_LINE_BYTES:
-        raise TrackLogError(f"{path}:1: not a cave tracking log (the first line is too long)")
     try:
-        text = first.decode("utf-8")
-    except UnicodeDecodeError:
-        raise TrackLogError(f"{path}:1: not UTF-8 text") from None
-    try:
-        head = json.loads(text, parse_constant=_no_constant)
-    except (ValueError, RecursionError):  # JSONDecodeError, BadLineError, huge integers
-        raise TrackLogError(f"{path}:1: not a cave tracking log (the first line is not JSON)") from None
+        head = strict_json(first, MAX_LINE_BYTES)
+    except BadLineError as exc:
+        why = {"line too long": "the first line is too long", "not UTF-8 text": None}.get(exc.kind, "the first line is not JSON")
+        if why is None:
+            raise TrackLogError(f"{path}:1: not UTF-8 text") from None
+        raise TrackLogError(f"{path}:1: not a cave tracking log ({why})") from None
     if not isinstance(head, dict) or head.get("format") != FORMAT:
         raise TrackLogError(f"{path}:1: not a cave tracking log (format must be {FORMAT!r})")
     if head.get("version") != VERSION:
@@ -257,34 +216,12 @@ def iter_log(path: str | Path, problems: LogProblems | None = None) -> Iterator[
     Raises :class:`TrackLogError` only before the first sample (no file, bad header); after
     that no line, however bad, ends the iteration."""
     path = Path(path)
-    problems = problems if problems is not None else LogProblems()
-    try:
-        f = path.open("rb")
-    except OSError as exc:
-        raise TrackLogError(f"{path}: cannot read the tracking log: {exc.strerror}") from None
-    with f:
-        first, _ = _read_line(f)
-        _header(path, first)
-        number = 1
-        while True:
-            try:
-                raw, complete = _read_line(f)
-            except OSError as exc:  # the file went away under us: report, stop like at the end
-                problems.add(path, number + 1, "invalid sample", f"cannot read on: {exc.strerror}")
-                return
-            if not raw:
-                return
-            number += 1
-            if not raw.strip():
-                continue
-            try:
-                yield parse_line(raw.strip())
-            except BadLineError as exc:
-                if not complete and exc.kind != "line too long":
-                    problems.torn_tail = True
-                    problems.add(path, number, "torn last line", "torn last line (the writer stopped mid-line)")
-                else:
-                    problems.add(path, number, exc.kind, str(exc))
+
+    def cannot_open(exc: OSError) -> TrackLogError:
+        return TrackLogError(f"{path}: cannot read the tracking log: {exc.strerror}")
+
+    yield from iter_lines(path, problems if problems is not None else LogProblems(), MAX_LINE_BYTES, _header,
+                          lambda raw, _number: parse_line(raw), cannot_open, "invalid sample")  # fmt: skip
 
 
 def read_log(path: str | Path) -> tuple[list[TrackerSample], LogProblems]:

@@ -108,7 +108,7 @@ def test_a_torn_last_line_is_reported_and_the_rest_kept(tmp_path):
     (b"{not json", "invalid JSON"),
     (b'{"t": 0.5}', "invalid record"),
     (b'{"t": -1, "m": "AAAA"}', "invalid record"),
-    (b'{"t": NaN, "m": "AAAA"}', "invalid record"),
+    (b'{"t": NaN, "m": "AAAA"}', "non-finite value"),
     (b'{"t": 0.5, "m": "AAAA", "x": 1}', "invalid record"),
     (b'{"t": 0.5, "m": "AAAA", "in": 3}', "invalid record"),
     (b'{"t": 0.5, "m": "@@@"}', "bad base64"),
