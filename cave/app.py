@@ -305,6 +305,29 @@ class Application:
         pass
 
 
+class Callbacks:
+    """Runs an application's callbacks for one process: ``run(name, context, *args)`` is False when
+    the callback raised; each failing callback is logged once with its traceback (``where`` says
+    which process and what keeps going), every failure counted in ``errors``."""
+
+    def __init__(self, app: Application, logger: Any, where: str):
+        self.app, self.log, self.where = app, logger, where
+        self.errors = 0
+        self._said: set[str] = set()
+
+    def run(self, callback: str, context: Any, *args: Any) -> bool:
+        try:
+            getattr(self.app, callback)(context, *args)
+            return True
+        except Exception:
+            self.errors += 1
+            if callback not in self._said:
+                self._said.add(callback)
+                self.log.exception("%sapplication %s.%s failed (reported once; %s)", self.where, self.app.name,
+                                   callback, "the wall keeps drawing" if self.where else "the CAVE keeps running")  # fmt: skip
+            return False
+
+
 class HighlightViewer(Application):
     """The built-in viewer: the walls.yaml scene with the emphasised highlight, nothing else."""
 
@@ -408,6 +431,13 @@ def decode_payload(data: Any, app_name: str, version: int, frame: int) -> tuple[
     if not isinstance(state, dict) or not isinstance(events, list):
         raise PayloadError(f"frame {frame}: payload state must be an object and events a list")
     return state, [Event.from_json(e, frame) for e in events]
+
+
+def configured(config: Any, spec: str | None) -> tuple[Any, Application]:
+    """(``config`` with ``--app spec`` applied, the application it names, loaded): what every
+    command does first; :class:`AppError` naming what failed."""
+    config = with_app(config, spec)
+    return config, load_application(config.app.name, config.app.options)
 
 
 def with_app(config: Any, spec: str | None) -> Any:

@@ -70,6 +70,15 @@ def read_line(f: IO[bytes], max_bytes: int) -> tuple[bytes, bool]:
     return raw, raw.endswith(b"\n")
 
 
+def first_line(path: Path, max_bytes: int, cannot_open: Callable[[OSError], Exception]) -> bytes:
+    """The first line of a file (for its header check); ``cannot_open(exc)`` when it cannot be read."""
+    try:
+        with path.open("rb") as f:
+            return read_line(f, max_bytes)[0]
+    except OSError as exc:
+        raise cannot_open(exc) from None
+
+
 def iter_lines(path: Path, problems: Any, max_bytes: int, header: Callable[[Path, bytes], Any],
                parse: Callable[[bytes, int], T], cannot_open: Callable[[OSError], Exception],
                read_kind: str) -> Iterator[T]:  # fmt: skip

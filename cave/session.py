@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
-from cave.jsonlines import BadLineError, iter_lines, read_line, strict_json
+from cave.jsonlines import BadLineError, first_line, iter_lines, strict_json
 from cave.protocol import HEADER, Message, ProtocolError, decode
 from cave.tracklog import LogProblems
 
@@ -218,12 +218,7 @@ def _header(path: Path, first: bytes) -> dict:
 def read_header(path: str | Path) -> dict:
     """The first line of a session file, checked; raises :class:`SessionError` (naming line 1)."""
     path = Path(path)
-    try:
-        with path.open("rb") as f:
-            first, _ = read_line(f, MAX_LINE_BYTES)
-    except OSError as exc:
-        raise SessionError(f"{path}: cannot read the session file: {exc.strerror}") from None
-    return _header(path, first)
+    return _header(path, first_line(path, MAX_LINE_BYTES, lambda exc: SessionError(f"{path}: cannot read the session file: {exc.strerror}")))
 
 
 def iter_session(path: str | Path, problems: LogProblems | None = None) -> Iterator[Record]:

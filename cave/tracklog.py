@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
-from cave.jsonlines import BadLineError, iter_lines, read_line, strict_json
+from cave.jsonlines import BadLineError, first_line, iter_lines, strict_json
 from cave.poses import UNIT_TOLERANCE
 from cave.problems import Problems
 from cave.samples import SampleError, TrackerSample
@@ -183,12 +183,7 @@ def parse_line(raw: bytes) -> TrackerSample:
 def read_header(path: str | Path) -> dict:
     """The first line of a log, checked; raises :class:`TrackLogError` (always naming line 1)."""
     path = Path(path)
-    try:
-        with path.open("rb") as f:
-            first, _ = read_line(f, MAX_LINE_BYTES)
-    except OSError as exc:
-        raise TrackLogError(f"{path}: cannot read the tracking log: {exc.strerror}") from None
-    return _header(path, first)
+    return _header(path, first_line(path, MAX_LINE_BYTES, lambda exc: TrackLogError(f"{path}: cannot read the tracking log: {exc.strerror}")))
 
 
 def _header(path: Path, first: bytes) -> dict:

@@ -21,6 +21,7 @@ from typing import Any
 
 from cave.app import (
     Application,
+    Callbacks,
     Event,
     HighlightViewer,
     InputEvents,
@@ -42,29 +43,23 @@ class MasterAppHost:
         self.context = MasterContext(config, composer, app.options)
         self.inputs = InputEvents()
         self.seq = 0
-        self.errors = 0
+        self.callbacks = Callbacks(app, log, "")
         self.payload_errors = 0
         self.dropped_messages = 0
         self._last_state = "{}"  # JSON text of the last state that fitted
         self._last_t: float | None = None
         self._events: list[Event] = []
         self.latest: dict[str, TrackerSample] = {}
-        self._said: set[str] = set()
         self.started = False
         # the built-in viewer has no master side and no state: its frames carry no payload
         self.silent = type(app) in (Application, HighlightViewer)
 
     def _call(self, callback: str, *args: Any) -> bool:
-        try:
-            getattr(self.app, callback)(self.context, *args)
-            return True
-        except Exception:
-            self.errors += 1
-            if callback not in self._said:
-                self._said.add(callback)
-                log.exception("application %s.%s failed (reported once; the CAVE keeps running)",
-                              self.app.name, callback)  # fmt: skip
-            return False
+        return self.callbacks.run(callback, self.context, *args)
+
+    @property
+    def errors(self) -> int:
+        return self.callbacks.errors
 
     def start(self) -> None:
         if not self.started:

@@ -55,11 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    from cave.app import AppError, load_application, with_app
+    from cave.app import AppError, configured
 
     try:
-        config = with_app(config, a.app)
-        app = load_application(config.app.name, config.app.options)
+        config, app = configured(config, a.app)
     except AppError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

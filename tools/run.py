@@ -223,11 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    from cave.app import AppError, load_application, with_app
+    from cave.app import AppError, configured
 
     try:
-        config = with_app(config, a.app)
-        load_application(config.app.name, config.app.options)  # a bad application: one line, before any process
+        config, _ = configured(config, a.app)  # a bad application: one line, before any process
     except AppError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

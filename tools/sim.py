@@ -193,26 +193,6 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _window(size: tuple[int, int]):
-    import glfw
-
-    from wall_node.gl.context import DisplayError
-
-    if not glfw.init():
-        raise DisplayError("cave sim needs a display: glfw could not initialise (is DISPLAY set?)")
-    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
-    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-    window = glfw.create_window(size[0], size[1], "cave sim", None, None)
-    if not window:
-        glfw.terminate()
-        raise DisplayError(f"cave sim: the display refused an OpenGL 3.3 window of {size[0]}x{size[1]}")
-    glfw.make_context_current(window)
-    glfw.swap_interval(0)
-    return glfw, window
-
-
 def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -> int:
     import moderngl
 
@@ -223,9 +203,10 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
     from wall_node.app_host import WallAppHost
     from wall_node.compute import load_scene
     from wall_node.gl import GLRenderer
+    from wall_node.gl.context import desktop_window
     from wall_node.node import WallNode
 
-    glfw, window = _window(a.size)
+    glfw, window = desktop_window("cave sim", a.size, "cave sim")
     ctx = moderngl.create_context(require=330)
     zctx = new_context()
     link = master_link(zctx, run.cluster)

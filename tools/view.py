@@ -201,25 +201,13 @@ class Window:
     """``--window``: one eye of the wall(s) (unfolded when several) in a glfw window; Esc closes."""
 
     def __init__(self, size: tuple[int, int], title: str):
-        import glfw
         import moderngl
 
         from tools.sim import Composer
-        from wall_node.gl.context import DisplayError
+        from wall_node.gl.context import desktop_window
 
-        if not glfw.init():
-            raise DisplayError("cave view --window needs a display: glfw could not initialise (is DISPLAY set?)")
-        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
-        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-        self.glfw = glfw
-        self.window = glfw.create_window(size[0], size[1], title, None, None)
-        if not self.window:
-            glfw.terminate()
-            raise DisplayError(f"cave view: the display refused an OpenGL 3.3 window of {size[0]}x{size[1]}")
-        glfw.make_context_current(self.window)
-        glfw.swap_interval(0)
+        self.glfw, self.window = desktop_window(title, size, "cave view --window")
+        glfw = self.glfw
 
         def on_key(win, key, scancode, action, mods) -> None:
             if key == glfw.KEY_ESCAPE and action == glfw.PRESS:

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from cave.app import AppFrame, Application, Event, PayloadError, decode_payload, load_application
+from cave.app import AppFrame, Application, Callbacks, Event, PayloadError, decode_payload, load_application
 from cave.config import Config
 from cave.protocol import Frame
 
@@ -67,7 +67,7 @@ class WallAppHost:
         self.config = config
         self.app = app if app is not None else load_application(config.app.name, config.app.options)
         self.context = WallContext(config, name, self.app.options)
-        self.errors = 0
+        self.callbacks = Callbacks(self.app, log, f"wall {name}: ")
         self.ignored_payloads = 0
         self._said: set[str] = set()
         self._queued: list[Event] = []
@@ -122,13 +122,8 @@ class WallAppHost:
     # ------------------------------------------------------------------ callbacks
     def call(self, callback: str, *args: Any) -> bool:
         """Run ``app.<callback>(context, *args)``; False (logged once, counted) when it raised."""
-        try:
-            getattr(self.app, callback)(self.context, *args)
-            return True
-        except Exception:
-            self.errors += 1
-            if callback not in self._said:
-                self._said.add(callback)
-                log.exception("wall %s: application %s.%s failed (reported once; the wall keeps drawing)",
-                              self.context.name, self.app.name, callback)  # fmt: skip
-            return False
+        return self.callbacks.run(callback, self.context, *args)
+
+    @property
+    def errors(self) -> int:
+        return self.callbacks.errors

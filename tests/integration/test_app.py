@@ -10,28 +10,12 @@ from __future__ import annotations
 import json
 import math
 
-import pytest
-
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
-from tests.integration.helpers import Proc, cluster_config, jsonl
+from tests.integration.helpers import cluster_config, jsonl
 
 WALLS = ("left", "front", "right")
 APP = "tests.integration.apps:EventLog"
-
-
-@pytest.fixture
-def procs():
-    started: list[Proc] = []
-
-    def start(*args):
-        p = Proc(*args)
-        started.append(p)
-        return p
-
-    yield start
-    for p in started:
-        p.kill()
 
 
 def press_log(path, seconds=3.0, rate=60.0, presses=((0.5, 0.7), (1.2, 1.25), (2.0, 2.4))):

@@ -11,20 +11,6 @@ from tests.integration.helpers import Proc, cave, cluster_config, jsonl
 WALLS = ("left", "front", "right")
 
 
-@pytest.fixture
-def procs():
-    started: list[Proc] = []
-
-    def start(*args):
-        p = Proc(*args)
-        started.append(p)
-        return p
-
-    yield start
-    for p in started:
-        p.kill()
-
-
 def wall(start, config, name, tmp_path, *extra, tag=""):
     return start("wall", name, "--config", str(config), "--renderer", "null",
                  "--presented", str(tmp_path / f"presented_{name}{tag}.jsonl"), *extra)  # fmt: skip

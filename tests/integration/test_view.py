@@ -20,7 +20,7 @@ from PIL import Image
 from cave.config import load_config
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
-from tests.integration.helpers import Proc, cluster_config, jsonl
+from tests.integration.helpers import cluster_config, jsonl
 
 pytestmark = pytest.mark.gl
 HEAD = (0.0, 1.65, 0.5)
@@ -32,20 +32,6 @@ SIZE = (160, 128)
 def yaw_quat(deg: float) -> tuple[float, float, float, float]:
     h = math.radians(deg) / 2
     return (0.0, math.sin(h), 0.0, math.cos(h))
-
-
-@pytest.fixture
-def procs():
-    started: list[Proc] = []
-
-    def start(*args):
-        p = Proc(*args)
-        started.append(p)
-        return p
-
-    yield start
-    for p in started:
-        p.kill()
 
 
 def still_log(path, seconds=20.0, rate=60.0):

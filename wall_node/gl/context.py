@@ -49,3 +49,24 @@ def largest_image(ctx: moderngl.Context) -> int:
     info = ctx.info
     return min(int(info["GL_MAX_TEXTURE_SIZE"]), int(info["GL_MAX_RENDERBUFFER_SIZE"]),
                *(int(v) for v in info["GL_MAX_VIEWPORT_DIMS"]))  # fmt: skip
+
+
+def desktop_window(title: str, size: tuple[int, int], who: str):
+    """(glfw, window): an OpenGL 3.3 core desktop window, its context current, no vsync (the
+    caller paces it): ``cave sim``'s and ``cave view --window``'s. ``who`` names the command in
+    the :class:`DisplayError` a missing display or a refused window raises."""
+    import glfw
+
+    if not glfw.init():
+        raise DisplayError(f"{who} needs a display: glfw could not initialise (is DISPLAY set?)")
+    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+    window = glfw.create_window(size[0], size[1], title, None, None)
+    if not window:
+        glfw.terminate()
+        raise DisplayError(f"{who}: the display refused an OpenGL 3.3 window of {size[0]}x{size[1]}")
+    glfw.make_context_current(window)
+    glfw.swap_interval(0)
+    return glfw, window
