@@ -99,6 +99,20 @@ def restamp(data: bytes, send_time: float) -> bytes:
     return bytes(out)
 
 
+def free_path(path: Path) -> Path:
+    """``path`` if it holds nothing yet, else the first free ``<stem>-2<suffix>``, ``-3``, ...: a
+    second recording (a master restarted by ``cave run --on-crash restart``, the same command run
+    again) never truncates the first."""
+    if not path.exists() or (path.is_file() and path.stat().st_size == 0):
+        return path
+    k = 2
+    while True:
+        candidate = path.with_name(f"{path.stem}-{k}{path.suffix}")
+        if not candidate.exists():
+            return candidate
+        k += 1
+
+
 class SessionWriter:
     """Append messages to a session file, one flushed line each; ``fsync`` on close.
 
@@ -108,7 +122,8 @@ class SessionWriter:
 
     def __init__(self, path: str | Path, config: str | Path | None = None, clock: Callable[[], float] = time.monotonic,
                  **header: Any):  # fmt: skip
-        self.path = Path(path)
+        self.asked = Path(path)
+        self.path = free_path(self.asked)  # never over a recording that is already there
         self.clock = clock
         head: dict[str, Any] = {"format": FORMAT, "version": VERSION}
         if config is not None:

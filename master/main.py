@@ -88,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             writer = SessionWriter(a.record_session, a.config, config_yaml=dump_config(config))
+            if writer.path != writer.asked:
+                log.warning("%s already holds a session; recording into %s", writer.asked, writer.path)
         except (CaveError, OSError) as exc:
             print(f"error: --record-session {a.record_session}: {getattr(exc, 'strerror', None) or exc}",
                   file=sys.stderr)  # fmt: skip
@@ -133,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         ctx.term()
         if writer is not None:
             writer.close()
-            log.info("session recorded: %d messages in %s", writer.count, a.record_session)
+            log.info("session recorded: %d messages in %s", writer.count, writer.path)
     report_problems(source, log)  # what cave track reports too: the first few in full, then a count
     s = master.stats
     if a.summary:

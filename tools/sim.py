@@ -218,6 +218,8 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
         from cluster.recording import record_link
 
         writer = SessionWriter(a.record_session, a.config, config_yaml=dump_config(run))
+        if writer.path != writer.asked:
+            log.warning("%s already holds a session; recording into %s", writer.asked, writer.path)
         record_link(link, writer)
     source = QueueSource()
 

@@ -247,3 +247,20 @@ def test_a_recording_that_fails_stops_alone_and_the_master_keeps_sending(tmp_pat
         ctx.term()
     _, records, _ = read_session(tmp_path / "s.jsonl")
     assert [r.message.frame for r in records] == [0]  # what was written stays readable
+
+
+def test_a_second_recording_never_truncates_the_first(tmp_path):
+    path = tmp_path / "s.jsonl"
+    names = []
+    for k in range(3):
+        with SessionWriter(path) as w:
+            w.write(encode(Message(Swap(), frame=k)))
+            names.append(w.path.name)
+    assert names == ["s.jsonl", "s-2.jsonl", "s-3.jsonl"]
+    for k, name in enumerate(names):
+        _, records, _ = read_session(tmp_path / name)
+        assert [r.message.frame for r in records] == [k]
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    with SessionWriter(empty) as w:
+        assert w.path == empty  # an empty file holds no recording: it is used
