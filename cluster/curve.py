@@ -28,6 +28,16 @@ def wall_key_path(cluster: Cluster, wall: str) -> Path:
     return Path(cluster.security.wall_keys) / f"{wall}.key"
 
 
+#: The name the master gives the monitor key (``cave view``): no wall can be named so ("(" is
+#: not allowed in a wall name), so a monitor may subscribe but never speaks for a wall.
+MONITOR = "(monitor)"
+
+
+def monitor_key_path(cluster: Cluster) -> Path:
+    """``monitor.key`` beside the master's key (``cave keys`` writes it): ``cave view``'s key pair."""
+    return Path(cluster.security.master_key).parent / "monitor.key"
+
+
 def load_key(path: Path, secret: bool) -> tuple[bytes, bytes | None]:
     """(public, secret) Z85 keys of ``path`` (``path`` + ``_secret`` when ``secret``)."""
     target = path.with_name(path.name + ("_secret" if secret else ""))
@@ -43,12 +53,16 @@ def load_key(path: Path, secret: bool) -> tuple[bytes, bytes | None]:
 
 
 def wall_public_keys(cluster: Cluster, walls: list[str]) -> dict[bytes, str]:
-    """Public key (Z85) -> wall name, for every wall whose key file exists."""
+    """Public key (Z85) -> wall name, for every wall whose key file exists, and the monitor key
+    (:data:`MONITOR`) when there is one."""
     out: dict[bytes, str] = {}
     for name in walls:
         path = wall_key_path(cluster, name)
         if path.is_file():
             out[load_key(path, secret=False)[0]] = name
+    monitor = monitor_key_path(cluster)
+    if monitor.is_file():
+        out.setdefault(load_key(monitor, secret=False)[0], MONITOR)
     return out
 
 

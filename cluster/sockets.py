@@ -28,7 +28,15 @@ import zmq
 
 from cave.config import Cluster
 from cave.protocol import Message, encode
-from cluster.curve import SecurityError, load_key, master_key_path, wall_key_path, wall_public_keys
+from cluster.curve import (
+    MONITOR,
+    SecurityError,
+    load_key,
+    master_key_path,
+    monitor_key_path,
+    wall_key_path,
+    wall_public_keys,
+)
 from cluster.inbox import Inbox
 
 log = logging.getLogger("cave.cluster")
@@ -39,7 +47,7 @@ PUSH_HWM = 8
 SAMPLE_HWM = 1000
 SAMPLE_MAX_BYTES = 1 << 16
 
-__all__ = ["SecurityError", "Outbox", "MasterLink", "WallLink", "new_context", "master_link", "wall_link",
+__all__ = ["SecurityError", "Outbox", "MasterLink", "WallLink", "new_context", "master_link", "wall_link", "monitor_link",
            "sample_publisher", "sample_subscriber", "bind_random"]  # fmt: skip
 
 
@@ -137,7 +145,7 @@ def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = No
                     raise SecurityError(f"CURVE key {str(master_key_path(cluster))!r} is not a valid key") from None
             auth = ThreadAuthenticator(ctx)
             auth.start()
-            auth.configure_curve(domain="*", location=str(folder))
+            auth.configure_curve_callback(domain="*", credentials_provider=_AllowedKeys(keys))
         try:
             pub.bind(cluster.master)
             pull.bind(cluster.ready)
@@ -157,6 +165,16 @@ def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = No
                         " and ".join(exposed))  # fmt: skip
     bound = (_endpoint(pub), _endpoint(pull))
     return MasterLink(Outbox(pub), Inbox(pull, "master", identify=curve), auth, keys, bound, curve)
+
+
+class _AllowedKeys:
+    """The ZAP handler's CURVE check: the configured walls' public keys and the monitor's, no other."""
+
+    def __init__(self, keys: dict[str, str]):
+        self.keys = frozenset(k.encode("ascii") for k in keys)
+
+    def callback(self, domain: str, key: bytes) -> bool:
+        return key in self.keys
 
 
 def _endpoint(sock: zmq.Socket) -> str:
@@ -191,9 +209,21 @@ class WallLink:
 
 def wall_link(ctx: zmq.Context, cluster: Cluster, wall: str) -> WallLink:
     """Connect a wall's sockets to the master (raises :class:`SecurityError` for bad keys)."""
+    return _link(ctx, cluster, wall, wall_key_path(cluster, wall) if cluster.security.curve else None)
+
+
+def monitor_link(ctx: zmq.Context, cluster: Cluster) -> WallLink:
+    """A subscription to the master's FRAMEs for a monitor (``cave view``): with CURVE it uses the
+    monitor key pair (:func:`cluster.curve.monitor_key_path`), which the master accepts but never
+    counts as a wall. Send nothing on its ``out``."""
+    return _link(ctx, cluster, MONITOR, monitor_key_path(cluster) if cluster.security.curve else None)
+
+
+def _link(ctx: zmq.Context, cluster: Cluster, wall: str, key: Path | None) -> WallLink:
     if cluster.security.curve:
+        assert key is not None
         server_public, _ = load_key(master_key_path(cluster), secret=False)
-        public, secret = load_key(wall_key_path(cluster, wall), secret=True)
+        public, secret = load_key(key, secret=True)
     sub = ctx.socket(zmq.SUB)
     push = ctx.socket(zmq.PUSH)
     _common(sub, cluster.max_message_bytes)

@@ -38,12 +38,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         walls.mkdir(parents=True, exist_ok=True)
         generate(root, "master")
+        generate(root, "monitor")  # cave view's: it may watch, never speak for a wall
         for wall in config.walls:
             generate(walls, wall.name)
     except OSError as exc:
         print(f"error: cannot write the keys into {root}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    print(f"wrote keys for the master and {len(config.walls)} walls to {root}")
+    print(f"wrote keys for the master, {len(config.walls)} walls and the monitor (cave view) to {root}")
     print(
         f"set in walls.yaml: cluster.security: {{curve: true, master_key: {root / 'master'}, wall_keys: {walls}}}"
     )

@@ -25,8 +25,9 @@ eyes in m, CAVE frame, head_valid, each object's suppressed eye and omega in rad
 wall is drawn plain, at its resolution or ``--resolution``, without projector warps or blends
 (those belong to the projectors). ``--frames N`` stops after N drawn frames; the master's BYE
 at the end of a session, Esc or closing the window, Ctrl+C, or no FRAME for ``--wait`` s stop
-too. Under ``cluster.security.curve`` the subscription needs a listed wall's key pair (the
-first wall drawn): run it where that wall's secret key is.
+too. Under ``cluster.security.curve`` it subscribes with the monitor key pair ``cave keys`` writes
+beside the master's (``monitor.key``, ``monitor.key_secret``): the master lets it watch and never
+counts it as a wall; with older keys (no monitor pair) it uses the first drawn wall's.
 """
 
 from __future__ import annotations
@@ -276,7 +277,14 @@ def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
     drawer = Drawer(config, walls, ctx, a.msaa)
     files = Files(config, a.out, a.every, a.viewer) if a.out else None
     zctx = new_context()
-    link = wall_link(zctx, config.cluster, walls[0])  # subscribe only: nothing is ever sent on link.out
+    from cluster.curve import monitor_key_path
+    from cluster.sockets import monitor_link
+
+    if not config.cluster.security.curve or monitor_key_path(config.cluster).is_file():
+        link = monitor_link(zctx, config.cluster)  # subscribe only: nothing is ever sent on link.out
+    else:  # keys made before `cave keys` wrote a monitor pair: a wall's (it must be on this host)
+        log.info("cave view: no %s; subscribing with wall %s's key pair", monitor_key_path(config.cluster), walls[0])
+        link = wall_link(zctx, config.cluster, walls[0])
     link.out.close()
     log.info("cave view: viewer %s, walls %s, from the master at %s (not in the barrier)", a.viewer,
              ", ".join(walls), config.cluster.master)  # fmt: skip

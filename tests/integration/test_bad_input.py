@@ -204,7 +204,7 @@ def test_version(capsys):
 def test_secret_keys_are_readable_by_their_owner_only(tmp_path, capsys):
     assert cave_main(["keys", str(tmp_path / "keys")]) == 0
     secrets = sorted((tmp_path / "keys").rglob("*.key_secret"))
-    assert len(secrets) == 4  # the master and the three walls
+    assert len(secrets) == 5  # the master, the three walls and the monitor (cave view)
     for path in secrets:
         assert stat.S_IMODE(path.stat().st_mode) == 0o600, path
 

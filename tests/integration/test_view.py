@@ -20,7 +20,7 @@ from PIL import Image
 from cave.config import load_config
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
-from tests.integration.helpers import cluster_config, jsonl
+from tests.integration.helpers import ROOT, cave, cluster_config, jsonl
 
 pytestmark = pytest.mark.gl
 HEAD = (0.0, 1.65, 0.5)
@@ -156,3 +156,49 @@ def test_view_window_shows_a_fixed_audience_view_on_a_desktop(procs, tmp_path, c
     assert got.shape == expected.shape and np.abs(got - expected).max() <= 2
     main = render_front(ctx, config, viewer_frame(composer.compose(0), "main"))["left"].astype(int)
     assert (np.abs(got - main).max(axis=2) > 16).mean() > 0.01
+
+
+def test_view_under_curve_watches_with_the_monitor_key_and_cannot_speak_for_a_wall(procs, tmp_path):
+    """cave keys writes a monitor pair; the master lets cave view subscribe with it and the wall's
+    barrier is untouched."""
+    from cluster.curve import MONITOR, monitor_key_path, wall_public_keys
+
+    keys = tmp_path / "keys"
+    assert cave("keys", str(keys)).returncode == 0
+    assert (keys / "monitor.key").is_file() and (keys / "monitor.key_secret").is_file()
+    security = {"curve": True, "master_key": str(keys / "master"), "wall_keys": str(keys / "walls")}
+    import yaml
+
+    walls = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())["walls"]
+    path = cluster_config(tmp_path, cluster={"security": security}, walls=[w for w in walls if w["name"] == "front"])
+    config = load_config(path)
+    assert monitor_key_path(config.cluster) == keys / "monitor.key"
+    assert MONITOR in wall_public_keys(config.cluster, ["front"]).values()
+    out = tmp_path / "view"
+    wall = procs("wall", "front", "--config", str(path), "--renderer", "null", "--exit-on-bye")
+    view = procs("view", "--viewer", "main", "--wall", "front", "--out", str(out), "--frames", "5",
+                 "--resolution", "64x48", "--msaa", "0", "--config", str(path), "--wait", "60")  # fmt: skip
+    master = procs("master", "--config", str(path), "--frames", "400", "--wait-walls", "20")
+    assert view.wait(120) == 0, view.text + "\n--- master:\n" + master.text
+    assert "5 frames drawn" in view.text and "subscribing with wall" not in view.text
+    assert master.wait(60) == 0, master.text
+    assert wall.wait(30) == 0
+    assert len(list((out / "frames" / "front").glob("frame*_left.png"))) == 5
+
+
+def test_the_monitor_key_cannot_speak_for_a_wall(tmp_path):
+    import logging
+    from types import SimpleNamespace
+
+    from cluster.curve import MONITOR
+    from cluster.inbox import RateLimitedWarning
+    from master.master import Master
+
+    link = SimpleNamespace(curve=True, wall_keys={"K-monitor": MONITOR, "K-front": "front"})
+    master = Master.__new__(Master)  # only the speaker check: no sockets
+    master.link, master.stats = link, SimpleNamespace(impostors=0)
+
+
+    master._impostor = RateLimitedWarning(logging.getLogger("test"))
+    assert master._speaker_ok("front", "K-front")
+    assert not master._speaker_ok("front", "K-monitor") and master.stats.impostors == 1
