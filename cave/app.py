@@ -71,7 +71,12 @@ class AppError(CaveError, ValueError):
 
 
 class PayloadError(AppError):
-    """An application payload that is not strict JSON or does not fit ``app.max_payload_bytes``."""
+    """An application payload that is not strict JSON or does not fit ``app.max_payload_bytes``;
+    ``kind`` says which ("size", or the path of the part that is not JSON)."""
+
+    def __init__(self, text: str, kind: str = ""):
+        super().__init__(text)
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -310,22 +315,45 @@ class Callbacks:
     the callback raised; each failing callback is logged once with its traceback (``where`` says
     which process and what keeps going), every failure counted in ``errors``."""
 
+    #: distinct failures (callback, exception type, where it was raised) logged in full per callback
+    DISTINCT = 5
+
     def __init__(self, app: Application, logger: Any, where: str):
         self.app, self.log, self.where = app, logger, where
         self.errors = 0
-        self._said: set[str] = set()
+        self.by_callback: dict[str, int] = {}
+        self._said: dict[str, set[tuple[str, str]]] = {}
+        self._file = getattr(sys.modules.get(type(app).__module__), "__file__", None)
 
     def run(self, callback: str, context: Any, *args: Any) -> bool:
         try:
             getattr(self.app, callback)(context, *args)
             return True
-        except Exception:
+        except Exception as exc:
             self.errors += 1
-            if callback not in self._said:
-                self._said.add(callback)
-                self.log.exception("%sapplication %s.%s failed (reported once; %s)", self.where, self.app.name,
-                                   callback, "the wall keeps drawing" if self.where else "the CAVE keeps running")  # fmt: skip
+            self.by_callback[callback] = self.by_callback.get(callback, 0) + 1
+            said = self._said.setdefault(callback, set())
+            key = (type(exc).__name__, raised_at(exc, self._file))
+            if key not in said and len(said) < self.DISTINCT:  # each different bug once, not each frame
+                said.add(key)
+                more = "" if len(said) < self.DISTINCT else f"; further different failures of {callback} are only counted"
+                self.log.exception("%sapplication %s.%s failed (%s, reported once; %s%s)", self.where, self.app.name,
+                                   callback, key[1], "the wall keeps drawing" if self.where else "the CAVE keeps running",
+                                   more)  # fmt: skip
             return False
+
+
+def raised_at(exc: BaseException, prefer: str | None = None) -> str:
+    """``file:line`` where the exception was raised, for one-line reports: the innermost frame in
+    the file ``prefer`` (the application's own) when there is one, else the innermost frame."""
+    import traceback
+
+    frames = traceback.extract_tb(exc.__traceback__)
+    if not frames:
+        return "?"
+    own = [f for f in frames if prefer and Path(f.filename) == Path(prefer)]
+    last = (own or frames)[-1]
+    return f"{Path(last.filename).name}:{last.lineno}"
 
 
 class HighlightViewer(Application):
@@ -349,6 +377,9 @@ def load_application(spec: str, options: Mapping[str, Any] | None = None) -> App
             path = Path(target)
             if not path.is_file():
                 raise AppError(f"app {spec!r}: no file {str(path)!r}")
+            folder = str(path.resolve().parent)
+            if folder not in sys.path:  # as when the file runs as a script: it may import its neighbours
+                sys.path.insert(0, folder)
             name = f"cave_app_{path.stem}_{abs(hash(str(path.resolve()))):x}"
             module_spec = importlib.util.spec_from_file_location(name, path)
             if module_spec is None or module_spec.loader is None:
@@ -361,7 +392,8 @@ def load_application(spec: str, options: Mapping[str, Any] | None = None) -> App
     except AppError:
         raise
     except Exception as exc:  # the author's module failed to import: say where, in one line
-        raise AppError(f"app {spec!r}: importing it failed: {type(exc).__name__}: {exc}") from exc
+        where = "" if isinstance(exc, SyntaxError) else f" at {raised_at(exc, target if target.endswith('.py') else None)}"
+        raise AppError(f"app {spec!r}: importing it failed{where}: {type(exc).__name__}: {exc}") from exc
     cls = getattr(module, cls_name, None)
     if cls is None:
         raise AppError(f"app {spec!r}: {target} has no {cls_name}")
@@ -388,7 +420,27 @@ def dump_state(state: Mapping[str, Any], app_name: str = "", frame: int = -1) ->
     try:
         return json.dumps(state, allow_nan=False, separators=(",", ":"), ensure_ascii=False)
     except (TypeError, ValueError) as exc:
-        raise PayloadError(f"application {app_name!r}, frame {frame}: state is not strict JSON: {exc}") from None
+        where = not_json(state, "state") or "state"
+        raise PayloadError(f"application {app_name!r}, frame {frame}: {where} is not strict JSON: {exc}", where) from None
+
+
+def not_json(value: Any, path: str) -> str | None:
+    """The path (``state.pos``, ``state.items[3]``) of the first part of ``value`` that is not
+    strict JSON (a numpy array, NaN, a set, a non-string key...), or None when all of it is."""
+    if value is None or isinstance(value, bool | str):
+        return None
+    if isinstance(value, int | float):
+        return None if math.isfinite(value) else path
+    if isinstance(value, list | tuple):
+        return next((p for k, v in enumerate(value) if (p := not_json(v, f"{path}[{k}]"))), None)
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if not isinstance(k, str | int | float | bool) or k is None:
+                return f"{path} (key {k!r})"
+            if p := not_json(v, f"{path}.{k}"):
+                return p
+        return None
+    return f"{path} ({type(value).__name__})"
 
 
 def encode_parts(app_name: str, version: int, state_json: str, events: list[Event], limit: int, frame: int = -1,
@@ -405,14 +457,17 @@ def encode_parts(app_name: str, version: int, state_json: str, events: list[Even
         state = state if state is not None else json.loads(state_json)
         raise PayloadError(
             f"application {app_name!r}, frame {frame}: payload of {len(raw)} bytes exceeds "
-            f"app.max_payload_bytes {limit}{_largest(state, events)}"
+            f"app.max_payload_bytes {limit}{_largest(state, events)}", "size"
         )
     return raw
 
 
 def _largest(state: Mapping[str, Any], events: list[Event]) -> str:
-    sizes = [(len(json.dumps(v, default=str)), f"state.{k}") for k, v in state.items()]
-    sizes += [(len(json.dumps(e.as_json(), default=str)), f"event {e.kind}") for e in events]
+    def size(v: Any) -> int:  # as the payload writes it
+        return len(json.dumps(v, default=str, separators=(",", ":"), ensure_ascii=False).encode("utf-8"))
+
+    sizes = [(size(v), f"state.{k}") for k, v in state.items()]
+    sizes += [(size(e.as_json()), f"event {e.kind}") for e in events]
     top = sorted(sizes, reverse=True)[:3]
     return ("; largest: " + ", ".join(f"{name} {n} B" for n, name in top)) if top else ""
 

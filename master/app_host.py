@@ -30,6 +30,7 @@ from cave.app import (
     Update,
     dump_state,
     encode_parts,
+    not_json,
 )
 from cave.config import Config
 from cave.samples import TrackerSample
@@ -46,6 +47,8 @@ class MasterAppHost:
         self.callbacks = Callbacks(app, log, "")
         self.payload_errors = 0
         self.dropped_messages = 0
+        self.dropped_inputs = 0  # input events dropped because even the last good state left no room
+        self._said_payload: set[str] = set()
         self._last_state = "{}"  # JSON text of the last state that fitted
         self._last_t: float | None = None
         self._events: list[Event] = []
@@ -102,9 +105,18 @@ class MasterAppHost:
         self._events = []
         if self.silent and not self.context.state and not messages:
             return b""
-        messages = self._number([Event("message", t, data=m.data) for m in messages], frame)
-        limit = self.config.app.max_payload_bytes
         name, version = self.app.name, self.app.payload_version
+        good = []
+        for m in messages:  # a message that is not JSON is dropped alone: the state and the others go on
+            where = not_json(m.data, "master.send(...)")
+            if where is None:
+                good.append(m)
+                continue
+            self.dropped_messages += 1
+            self._error("message", f"application {name!r}, frame {frame}: {where} is not strict JSON; that message "
+                                   "is dropped")  # fmt: skip
+        messages = self._number([Event("message", t, data=m.data) for m in good], frame)
+        limit = self.config.app.max_payload_bytes
         state = self.context.state
         try:
             text = dump_state(state, name, frame)
@@ -114,13 +126,20 @@ class MasterAppHost:
         except PayloadError as exc:
             self.payload_errors += 1
             self.dropped_messages += len(messages)
-            log.error("%s; sending the last state that fitted", exc)
+            self._error(exc.kind, f"{exc}; sending the last state that fitted")
         try:
             return encode_parts(name, version, self._last_state, inputs, limit, frame)
         except PayloadError as exc:  # even the input events do not fit: the state alone
-            log.error("%s; sending the last state without this frame's events", exc)
+            self.dropped_inputs += len(inputs)
+            self._error("inputs", f"{exc}; sending the last state without this frame's input events")
         try:
             return encode_parts(name, version, self._last_state, [], limit, frame)
         except PayloadError:
             return b""  # nothing fits: the walls keep the state they have
 
+    def _error(self, kind: str, text: str) -> None:
+        """One error line per kind of payload problem (the first time); every one is counted."""
+        if kind in self._said_payload:
+            return
+        self._said_payload.add(kind)
+        log.error("%s (reported once; repeats are counted in summary.json: app_payload_errors)", text)

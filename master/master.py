@@ -284,6 +284,7 @@ class Master:
         a = self.app
         s.app, s.app_errors, s.app_payload_errors, s.app_dropped_messages = (
             a.app.name, a.errors, a.payload_errors, a.dropped_messages)  # fmt: skip
+        s.app_errors_by_callback = dict(a.callbacks.by_callback)
         s.switch_events = list(c.switch_events)
         s.interaction_events = list(self.interaction_log)
         problems = self.source.problems

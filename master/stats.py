@@ -87,6 +87,7 @@ class Summary:
     tracking_problems: list[str] = field(default_factory=list)  # the first few, in full
     app: str = ""  # the application's class name (cave.app)
     app_errors: int = 0  # master-side application callbacks that raised
+    app_errors_by_callback: dict[str, int] = field(default_factory=dict)  # the same, per callback (update, start, stop)
     app_payload_errors: int = 0  # frames whose payload did not fit app.max_payload_bytes (or was not JSON)
     app_dropped_messages: int = 0  # application messages dropped with those payloads
 

@@ -224,6 +224,10 @@ def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -
     from master.main import write_endpoints
 
     c = config.cluster
+    if not a.config and not a.endpoints and "*" in (c.master + c.ready):
+        raise ReplayError(f"{session}: it was recorded with ports the system chose ({c.master}, {c.ready}: "
+                          "cave run or cave sim), which no wall knows; give the walls' walls.yaml with --config "
+                          "FILE, or --endpoints FILE to say where the ports are")  # fmt: skip
     names = [w.name for w in config.walls]
     ctx = new_context()
     try:

@@ -361,6 +361,43 @@ def rendering_line(headers: Mapping[str, Mapping[str, Any]]) -> str:
     return "; ".join(f"{', '.join(ws)}: {text}" for text, ws in groups.items())
 
 
+def app_report(summary: Summary, records: Mapping[str, list[dict]]) -> dict[str, Any]:
+    """The application's outcome: the master's counts (summary.json) and each wall's (the last
+    record of its presented log, written when the wall stops)."""
+    walls = {}
+    for name, rs in records.items():
+        last = next((r for r in reversed(rs) if isinstance(r, dict) and "app_errors" in r), None)
+        if last is not None:
+            walls[name] = {"errors": last["app_errors"], "by_callback": last.get("app_errors_by_callback", {}),
+                           "ignored_payloads": last.get("app_ignored_payloads", 0)}  # fmt: skip
+    problems = (summary.app_errors + summary.app_payload_errors + summary.app_dropped_messages
+                + sum(w["errors"] + w["ignored_payloads"] for w in walls.values()))  # fmt: skip
+    return {"name": summary.app or "HighlightViewer", "master_errors": summary.app_errors,
+            "master_errors_by_callback": summary.app_errors_by_callback, "payload_errors": summary.app_payload_errors,
+            "dropped_messages": summary.app_dropped_messages, "walls": walls, "problems": problems}  # fmt: skip
+
+
+def app_line(a: Mapping[str, Any]) -> str:
+    """One summary line: the application and what went wrong with it, where to look."""
+    if not a["problems"]:
+        return f"{a['name']}: no errors"
+    parts = []
+
+    def calls(by: Mapping[str, int]) -> str:
+        return ", ".join(f"{k} {v}" for k, v in by.items())
+
+    if a["master_errors"]:
+        parts.append(f"master {a['master_errors']} errors ({calls(a['master_errors_by_callback'])})")
+    if a["payload_errors"] or a["dropped_messages"]:
+        parts.append(f"{a['payload_errors']} payloads not sent, {a['dropped_messages']} messages dropped")
+    for wall, w in a["walls"].items():
+        if w["errors"]:
+            parts.append(f"{wall} {w['errors']} errors ({calls(w['by_callback'])})")
+        if w["ignored_payloads"]:
+            parts.append(f"{wall} ignored {w['ignored_payloads']} payloads")
+    return f"{a['name']}: " + "; ".join(parts) + " (the first of each in logs/master.log, logs/wall_*.log)"
+
+
 def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, Any] | None = None) -> str:
     """Write stats.json, the plots, previews and GIF into ``out``; return the summary table.
 
@@ -373,6 +410,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
     presented = {name: [r["frame"] for r in rs if "frame" in r] for name, rs in records.items()}
     rendering = {name: rs[0] for name, rs in records.items() if rs and isinstance(rs[0], dict) and "frame" not in rs[0]}
     same, why_not = same_frames(presented)
+    application = app_report(summary, records)
     t0 = time_origin(rows, summary)
     events = [dict(e, t=_rel(e.get("t"), t0)) for e in summary.switch_events]
     blink_count = blinks(summary.switch_events)
@@ -411,6 +449,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         "divergences": summary.divergences,
         "bad_messages": summary.bad_messages,
         "impostors": summary.impostors,
+        "application": application,
         "latency_ms": latency,
         "first_head_t": _rel(summary.first_head_t, t0),
         "last_head_t": _rel(summary.last_head_t, t0),
@@ -456,6 +495,8 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         + f"; {len(events)} state changes; omega up to {omega_max:.2f} rad/s, threshold "
         f"{config.highlight.threshold_omega:.2f}",
         f"  wand                    {', '.join(e['event'] for e in summary.interaction_events) or 'no grab'}",
+        *([f"  application             {app_line(application)}"] if application["name"] != "HighlightViewer"
+          or application["problems"] else []),
         f"  tracking                {summary.stale_frames} stale frames in {len(summary.outages)} outages "
         f"({outage_s:.1f} s); {summary.skipped_log_lines} log lines skipped; head outside the CAVE "
         f"{summary.outside_episodes}x",

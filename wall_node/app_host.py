@@ -46,7 +46,7 @@ class WallContext:
         self._mesh_factory: Callable[..., Any] | None = None
         self._darkening: Callable[[str, float | None], None] | None = None
 
-    def mesh(self, vertices: Any, faces: Any = None, material: Any = None, name: str = "mesh") -> Any:
+    def mesh(self, vertices: Any, faces: Any = None, material: Any = None, name: str = "") -> Any:
         """A mesh of the application (vertices N x 3 and faces M x 3, or a path / ``builtin:`` name
         as in walls.yaml), with a walls.yaml-style ``material`` (a ``cave.config.Material`` or a
         mapping of its keys); drawn with ``eye.draw_mesh(mesh, model)``."""

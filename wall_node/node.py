@@ -214,5 +214,8 @@ class WallNode:
                 break
         self._send(Bye(self.name))
         if self._log:
+            a = self.app
+            self._note({"app": a.app.name, "app_errors": a.errors, "app_errors_by_callback": a.callbacks.by_callback,
+                        "app_ignored_payloads": a.ignored_payloads})  # fmt: skip
             self._log.close()
         return 0

@@ -162,7 +162,7 @@ def _read_value(r: Reader, m: dict, path: str, f: dataclasses.Field, hint: Any, 
     if hint is bool:
         return r.boolean(m, key, path, default)
     if hint is int:
-        return r.integer(m, key, path, default, lo=meta.get("lo"))
+        return r.integer(m, key, path, default, lo=meta.get("lo"), hi=meta.get("hi"))
     if hint is float:
         return r.number(m, key, path, default, meta.get("lo"), meta.get("hi"), meta.get("positive", False))
     if isinstance(hint, type) and issubclass(hint, StrEnum):

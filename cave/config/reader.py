@@ -99,16 +99,19 @@ class Reader:
             self.error(where, f"must be within [{lo}, {hi}], got {value:g}")
         return value
 
-    def integer(self, m: dict, key: str, path: str, default: Any = MISSING, lo: int | None = None) -> int:
+    def integer(self, m: dict, key: str, path: str, default: Any = MISSING, lo: int | None = None,
+                hi: int | None = None) -> int:  # fmt: skip
         value = self._fetch(m, key, path, default)
         if value is MISSING:
             return 0
         where = f"{path}.{key}"
         if isinstance(value, bool) or not isinstance(value, int):
             self.error(where, f"expected an integer, got {show(value)}")
-            return 0
+            return default if isinstance(default, int) and not isinstance(default, bool) else 0
         if lo is not None and value < lo:
             self.error(where, f"must be at least {lo}, got {value}")
+        if hi is not None and value > hi:
+            self.error(where, f"must be at most {hi}, got {value}")
         return value
 
     def boolean(self, m: dict, key: str, path: str, default: Any = MISSING) -> bool:

@@ -38,3 +38,14 @@ class EventLog(HighlightViewer):
                "events": [[e.seq, e.kind, e.button, e.frame, e.data] for e in frame.events]}
         with out.open("a", encoding="utf-8") as f:
             f.write(json.dumps(row) + "\n")
+
+
+class Clumsy(HighlightViewer):
+    """An application with bugs on both sides: its update fails from frame 5, its draw always."""
+
+    def update(self, master, update):
+        if update.frame >= 5:
+            raise ZeroDivisionError("update bug")
+
+    def draw(self, wall, eye):
+        raise RuntimeError("draw bug")

@@ -73,3 +73,20 @@ def test_a_payload_over_the_limit_is_one_line_and_the_walls_keep_the_last_good_s
     front = {r["frame"]: r for r in rows["front"]}
     assert front[39]["state"]["count"] == 40
     assert all(front[f]["state"]["count"] == 40 for f in range(40, 60) if f in front)  # the last state that fitted
+
+
+def test_cave_run_reports_the_applications_failures_on_both_sides(tmp_path):
+    from tests.integration.helpers import cave
+
+    out = tmp_path / "out"
+    r = cave("run", "--app", "tests.integration.apps:Clumsy", "--frames", "30", "--every", "100",
+             "--resolution", "64x48", "--out", str(out), timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    line = next(x for x in r.stdout.splitlines() if x.strip().startswith("application"))
+    assert "Clumsy: master 25 errors (update 25)" in line, line
+    stats = json.loads((out / "stats.json").read_text())["application"]
+    assert stats["master_errors"] == 25 and stats["problems"] > 25
+    for wall in ("left", "front", "right"):
+        drawn = stats["walls"][wall]["by_callback"]["draw"]
+        assert drawn >= 60 and f"{wall} {stats['walls'][wall]['errors']} errors (draw {drawn})" in line
+    assert "draw bug" in (out / "logs" / "wall_front.log").read_text()

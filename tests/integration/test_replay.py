@@ -167,3 +167,12 @@ def test_a_wall_that_shows_something_else_is_reported(recorded, tmp_path):
     assert s["ready_differ"] > 0 and s["differences"][0].startswith("frame ")
     errors = [line for line in r.stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and "differ from the recording" in errors[0]
+
+
+def test_a_cave_run_session_to_walls_without_their_config_is_one_line(recorded, capsys):
+    from tools.replay import main
+
+    _, session = recorded
+    assert main([str(session), "--wait-walls", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "ports the system chose" in err and "--config" in err

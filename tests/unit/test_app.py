@@ -214,3 +214,60 @@ def test_update_sees_the_newest_sample_of_every_sensor():
     prop = TrackerSample(0.5, "prop", (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0))
     frame_of(composer, master, 0, [press(0.4, 0), prop, TrackerSample(0.6, "head", (0, 1.6, 0), (0, 0, 0, 1))])
     assert seen == {"wand": (0.0, 1.0, -0.3), "prop": (1.0, 2.0, 3.0), "head": (0, 1.6, 0)}
+
+
+def test_a_state_that_is_not_json_names_its_part_once_and_the_walls_keep_the_last_good(caplog):
+    np = pytest.importorskip("numpy")
+
+    class Bad(Application):
+        def update(self, master, update):
+            master.state["n"] = update.frame
+            if update.frame >= 2:
+                master.state["pos"] = np.zeros(3)
+
+    composer, master, wall = host_pair(Bad)
+    for n in range(6):
+        wall.receive(n, frame_of(composer, master, n))
+    assert wall.context.state == {"n": 1} and master.payload_errors == 4
+    lines = [r.message for r in caplog.records if "not strict JSON" in r.message]
+    assert len(lines) == 1 and "frame 2: state.pos (ndarray) is not strict JSON" in lines[0]
+
+
+def test_a_bad_message_is_dropped_alone():
+    class Sends(Application):
+        def update(self, master, update):
+            master.state["n"] = update.frame
+            master.send({"bad": float("nan")})
+            master.send({"good": update.frame})
+
+    composer, master, wall = host_pair(Sends)
+    seen = []
+    wall.app.frame = lambda w, f: seen.extend(e.data for e in f.events)
+    for n in range(3):
+        wall.receive(n, frame_of(composer, master, n))
+    assert seen == [{"good": 0}, {"good": 1}, {"good": 2}] and wall.context.state == {"n": 2}
+    assert master.dropped_messages == 3 and master.payload_errors == 0
+
+
+def test_different_failures_of_one_callback_are_each_reported(caplog):
+    class TwoBugs(Application):
+        def update(self, master, update):
+            if update.frame < 3:
+                raise ZeroDivisionError("first")
+            raise KeyError("later_bug")
+
+    composer, master, _ = host_pair(TwoBugs)
+    for n in range(8):
+        frame_of(composer, master, n)
+    lines = [r.message for r in caplog.records if "TwoBugs.update failed" in r.message]
+    assert master.errors == 8 and len(lines) == 2 and "test_app.py:" in lines[0]
+
+
+def test_an_app_file_imports_its_neighbours_and_import_errors_say_where(tmp_path):
+    (tmp_path / "helper_mod.py").write_text("VALUE = 42\n")
+    (tmp_path / "uses.py").write_text("from helper_mod import VALUE\nfrom cave.app import Application\n"
+                                      "class Uses(Application):\n    payload_version = VALUE\n")  # fmt: skip
+    assert load_application(f"{tmp_path / 'uses.py'}:Uses").payload_version == 42
+    (tmp_path / "broken2.py").write_text("x = 1\ny = undefined_name\n")
+    with pytest.raises(AppError, match=r"importing it failed at broken2.py:2: NameError"):
+        load_application(f"{tmp_path / 'broken2.py'}:App")

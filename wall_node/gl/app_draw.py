@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import moderngl
@@ -88,17 +89,23 @@ class AppMeshes:
         self.per_vertex, self.emphasis, self.cull = per_vertex, emphasis, cull
         self.meshes: list[AppMesh] = []
 
-    def make(self, vertices: Any, faces: Any = None, material: Any = None, name: str = "mesh") -> AppMesh:
-        if isinstance(vertices, str):
-            mesh: Mesh = load_mesh(vertices)
+    def make(self, vertices: Any, faces: Any = None, material: Any = None, name: str = "") -> AppMesh:
+        if isinstance(vertices, str | Path):
+            spec = str(vertices)
+            if not spec.startswith("builtin:") and not Path(spec).is_absolute():
+                # as walls.yaml's meshes: relative to the configuration file's folder (the same on every host)
+                spec = str((Path(self.config.path).parent if self.config.path else Path.cwd()) / spec)
+            name = name or str(vertices)
+            mesh: Mesh = load_mesh(spec)
         elif isinstance(vertices, Mesh):
             mesh = vertices
         else:
             if faces is None:
                 raise AppMeshError(f"mesh {name!r}: give faces with the vertices")
             mesh = make_mesh(vertices, faces, name)
+        name = name or "mesh"
         m = _material(material, name)
-        spec_obj = replace(_dummy_object(name), material=m)
+        spec_obj = replace(_dummy_object(name, vertices if isinstance(vertices, str) else ""), material=m)
         prepared = prepare(mesh)
         if m.has_specular:
             prepared.warm(self.config.highlight.sample_points)
@@ -140,10 +147,10 @@ class AppMeshes:
         self.meshes.clear()
 
 
-def _dummy_object(name: str):
+def _dummy_object(name: str, mesh: str = ""):
     from cave.config import SceneObject
 
-    return SceneObject(name=name, mesh="builtin:sphere")
+    return SceneObject(name=name, mesh=mesh or "(arrays)")
 
 
 class EyeDraw:
@@ -170,15 +177,28 @@ class EyeDraw:
         (``world=True``) or to the CAVE frame; returns False when the eye cannot see it."""
         if self._meshes is None:
             raise AppMeshError("this renderer draws no application meshes")
-        m = np.eye(4) if model is None else np.asarray(model, dtype=np.float64)
+        m = _model(model, getattr(mesh, "name", "mesh"))
         cave_model = self.navigation @ m if world else m
         return self._meshes.draw(mesh, self._wf, self._ev, cave_model, suppressed)
 
     def mvp(self, model: Any = None, world: bool = True) -> np.ndarray:
-        """projection @ view @ (navigation @) model, composed relative to the eye in float64,
-        as float32 column-major bytes' matrix (write with ``prog["mvp"].write(m.T.astype("f4"))``)."""
-        m = np.eye(4) if model is None else np.asarray(model, dtype=np.float64)
+        """projection @ view @ (navigation @) model, composed in float64 (relative to the eye),
+        returned as a float32 4x4 (row-major: write it to GL with ``prog["mvp"].write(m.T.tobytes())``)."""
+        m = _model(model, "mvp")
         return eye_relative_mvp(self.projection, self.view, self.navigation @ m if world else m)
+
+
+def _model(model: Any, what: str) -> np.ndarray:
+    """A 4x4 float64 model matrix (None: identity); :class:`AppMeshError` naming ``what`` otherwise."""
+    if model is None:
+        return np.eye(4)
+    try:
+        m = np.asarray(model, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise AppMeshError(f"{what}: the model must be a 4x4 matrix of numbers") from None
+    if m.shape != (4, 4) or not np.isfinite(m).all():
+        raise AppMeshError(f"{what}: the model must be a finite 4x4 matrix, got shape {m.shape}")
+    return m
 
 
 _OVERLAY_VS = """
