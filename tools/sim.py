@@ -57,7 +57,7 @@ def parse_args(argv):
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--frames", type=opt.positive_int, help="stop after this many frames")
     stop.add_argument("--duration", type=opt.positive_float, help="stop after this many seconds")
-    p.add_argument("--screenshot", type=opt.output_file, help="write the last window image here (PNG)")
+    p.add_argument("--screenshot", type=opt.output_file, help="write the last image of the walls the window showed here (PNG, at the walls' size)")
     p.add_argument("--keys", action="store_true", help="print the key map and exit")
     return p.parse_args(argv)
 
