@@ -209,6 +209,7 @@ class MasterContext:
         self.state: dict[str, Any] = {}
         self._composer = composer
         self._messages: list[Event] = []
+        self._switches: dict[str, list[Any]] = {}  # name -> [EyeSwitch, CAVE position]
 
     def send(self, data: Any) -> None:
         """Deliver ``data`` (JSON values) to every wall as a ``"message"`` event of this frame."""
@@ -230,6 +231,38 @@ class MasterContext:
         if nav is None:
             raise AppError("this master has no navigation transform")
         nav.set(np.asarray(matrix, dtype=np.float64))
+
+    def eye_switch(self, name: str, position: Iterable[float], world: bool = True) -> Any:
+        """The paper's eye switch (§2.3, :mod:`cave.switching`) for an object of the application's own:
+        call it every update with the object's centre (world, or CAVE frame with ``world=False``).
+        Every head sample advances it, with walls.yaml's ``highlight`` settings, exactly as the
+        walls.yaml objects' switches; returns its :class:`cave.switching.SwitchState` and puts
+        the suppressed eye into ``state["eye_switch"][name]``, which ``eye.draw_mesh(...,
+        switch=name)`` reads on every wall."""
+        from cave.switching import EyeSwitch
+
+        p = np.asarray(list(position), dtype=np.float64).reshape(3)
+        if not np.isfinite(p).all():
+            raise AppError(f"eye_switch {name!r}: non-finite position")
+        if world:
+            p = (self.navigation @ np.array([*p, 1.0]))[:3]
+        entry = self._switches.get(name)
+        if entry is None:
+            h = self.config.highlight
+            entry = [EyeSwitch(h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis, h.whole_steps,
+                               h.omega_tau), p]  # fmt: skip
+            self._switches[name] = entry
+        entry[1] = p
+        state = entry[0].state
+        self.state.setdefault("eye_switch", {})[name] = state.suppressed
+        return state
+
+    def head_sample(self, t: float, centre: Any, gaze: Any) -> None:
+        """Advance every :meth:`eye_switch` with one head sample (the master calls it)."""
+        for name, (switch, position) in self._switches.items():
+            switch.update(t, centre, gaze, position)
+            if "eye_switch" in self.state:
+                self.state["eye_switch"][name] = switch.state.suppressed
 
     @property
     def object_names(self) -> list[str]:

@@ -33,6 +33,7 @@ from cave.app import (
     not_json,
 )
 from cave.config import Config
+from cave.poses import head_frame
 from cave.samples import TrackerSample
 
 log = logging.getLogger("cave.master.app")
@@ -79,6 +80,10 @@ class MasterAppHost:
         props and extra viewers included, for ``Update.samples``)."""
         self.inputs.sample(s)
         self.latest[s.sensor] = s
+        if s.sensor == "head" and self.context._switches:  # the application's own eye switches
+            v = self.config.viewer
+            _, _, centre, gaze = head_frame(s.pos, s.quat, v.eye_separation, v.head_to_eyes)
+            self.context.head_sample(float(s.t), centre, gaze)
 
     def _number(self, events: list[Event], frame: int) -> list[Event]:
         out = []

@@ -133,3 +133,33 @@ def test_a_draw_that_raises_still_shows_the_scene(ctx, caplog):
     shown, host = draw(ctx, cfg, Crashes())
     assert np.array_equal(shown[0], good[0]) and host.errors == 2  # once per eye
     assert sum("Crashes.draw failed" in r.message for r in caplog.records) == 1
+
+
+class Switched(OwnSphere):
+    def draw(self, wall, eye):
+        eye.draw_mesh(self.mesh, self.model, switch="ball")
+
+
+def test_draw_mesh_takes_the_highlight_from_the_eye_the_masters_switch_names(ctx):
+    from dataclasses import replace as _replace
+
+    cfg = gs.config(resolution=(96, 72), objects=[{"name": "o", "mesh": "builtin:sphere", "material": METAL}],
+                    lights=LIGHT)  # fmt: skip
+    plain, _ = draw(ctx, cfg, Switched())
+    from wall_node.gl import GLRenderer
+
+    items = gs.items_for(cfg, [sphere()])
+    host = WallAppHost(cfg, "front", Switched())
+    r = GLRenderer(cfg, cfg.wall("front"), items, ctx=ctx)
+    r.attach_app(host)
+    fr = gs.frame(cfg, *EYES, [AT])
+    payload = b'{"app":"Switched","v":1,"state":{"eye_switch":{"ball":"left"}},"events":[]}'
+    from cave.protocol import Message, decode, encode
+
+    fr = decode(encode(Message(_replace(fr, app=payload)))).body
+    host.receive(0, fr)
+    r.render(gs.compute(cfg, "front", items, fr))
+    left, right = r.image("left"), r.image("right")
+    r.close()
+    assert np.array_equal(right, plain[1]) and not np.array_equal(left, plain[0])
+    assert left.astype(int).sum() < plain[0].astype(int).sum()  # the highlight is gone from the left eye

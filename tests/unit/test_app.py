@@ -271,3 +271,28 @@ def test_an_app_file_imports_its_neighbours_and_import_errors_say_where(tmp_path
     (tmp_path / "broken2.py").write_text("x = 1\ny = undefined_name\n")
     with pytest.raises(AppError, match=r"importing it failed at broken2.py:2: NameError"):
         load_application(f"{tmp_path / 'broken2.py'}:App")
+
+
+def test_the_apps_own_eye_switch_follows_the_head_as_the_scenes_does():
+    """An eye_switch at the position of the walls.yaml object switches exactly as that object."""
+    import math as m
+
+    position = tuple(CONFIG.scene.objects[0].position)
+
+    class Own(Application):
+        def update(self, master, update):
+            master.eye_switch("ball", position)
+
+    composer, master, wall = host_pair(Own)
+    got, expected = [], []
+    for n in range(90):
+        samples = []
+        for k in range(2):  # two head samples per frame, turning at 3 rev/s for a while
+            t = (2 * n + k) / 120.0
+            yaw = 6 * m.pi * t if 20 <= n < 60 else 0.0
+            samples.append(TrackerSample(t, "head", (0.0, 1.6, 0.4), (0.0, m.sin(yaw / 2), 0.0, m.cos(yaw / 2))))
+        frame = frame_of(composer, master, n, samples)
+        wall.receive(n, frame)
+        got.append(wall.context.state["eye_switch"]["ball"])
+        expected.append(frame.objects[0].suppressed)
+    assert got == expected and {"left", "right"} <= set(got) and got[-1] == "none"

@@ -156,7 +156,8 @@ def _dummy_object(name: str, mesh: str = ""):
 class EyeDraw:
     """One eye of one frame, as ``Application.draw`` sees it (module docstring)."""
 
-    def __init__(self, wf: WallFrame, ev: EyeView, size: tuple[int, int], draw_scene, meshes: AppMeshes | None):
+    def __init__(self, wf: WallFrame, ev: EyeView, size: tuple[int, int], draw_scene, meshes: AppMeshes | None,
+                 state: Mapping[str, Any] | None = None):  # fmt: skip
         self.eye: str = ev.eye
         self.position = np.asarray(ev.position, dtype=np.float64)
         self.projection = np.asarray(ev.projection, dtype=np.float64)
@@ -165,18 +166,28 @@ class EyeDraw:
         self.size = size
         self.frame = wf.number
         self._wf, self._ev, self._draw_scene, self._meshes = wf, ev, draw_scene, meshes
+        self._state = state or {}
         self.scene_drawn = False
+
+    def suppressed(self, switch: str) -> bool:
+        """Whether the master's ``eye_switch(switch, ...)`` takes the highlight from this eye now."""
+        table = self._state.get("eye_switch")
+        return isinstance(table, Mapping) and table.get(switch) == self.eye
 
     def draw_scene(self) -> None:
         """The walls.yaml scene, as the built-in viewer draws it (emphasis, eye switch, culling)."""
         self._draw_scene()
         self.scene_drawn = True
 
-    def draw_mesh(self, mesh: AppMesh, model: Any = None, world: bool = True, suppressed: bool = False) -> bool:
+    def draw_mesh(self, mesh: AppMesh, model: Any = None, world: bool = True, suppressed: bool = False,
+                  switch: str = "") -> bool:  # fmt: skip
         """Draw an application mesh; ``model`` (4x4, default identity) maps it to the world
-        (``world=True``) or to the CAVE frame; returns False when the eye cannot see it."""
+        (``world=True``) or to the CAVE frame; ``suppressed`` (or ``switch``: the name of the
+        master's ``eye_switch`` for it) removes the highlight from this eye; returns False when
+        the eye cannot see it."""
         if self._meshes is None:
             raise AppMeshError("this renderer draws no application meshes")
+        suppressed = suppressed or (bool(switch) and self.suppressed(switch))
         m = _model(model, getattr(mesh, "name", "mesh"))
         cave_model = self.navigation @ m if world else m
         return self._meshes.draw(mesh, self._wf, self._ev, cave_model, suppressed)

@@ -120,7 +120,7 @@ class GLRenderer:
             return
         from wall_node.gl.app_draw import EyeDraw
 
-        eye = EyeDraw(wf, view, size, lambda: self.eye_renderer.draw(wf, view), self.app_meshes)
+        eye = EyeDraw(wf, view, size, lambda: self.eye_renderer.draw(wf, view), self.app_meshes, host.context.state)
         if not host.call("draw", eye) and not eye.scene_drawn:
             self.eye_renderer.draw(wf, view)  # the application's draw failed: the scene is still shown
             eye.scene_drawn = True
