@@ -13,6 +13,8 @@ It shows the API's parts:
 * the state (``passed``) travels in every FRAME; every wall draws the gates itself, as its own
   meshes (``wall.mesh``), shaded with the emphasised highlight model (``eye.draw_mesh``), placed in
   the world (the navigation moves them), after the walls.yaml scene (``super().draw``);
+* the paper's eye switch runs for every gate (``master.eye_switch``; ``draw_mesh(..., switch=)``):
+  a gate that sweeps fast across the line of sight loses its highlight in one eye, alternating;
 * the overlay is drawn on one wall only (``options.hud_wall``).
 
 Run it: ``cave sim --config examples/flythrough.yaml`` (arrow up flies), ``cave run --config
@@ -75,6 +77,8 @@ class Flythrough(HighlightViewer):
         master.state.update(passed=[], gates=len(self.gates), finished_at=None)
 
     def update(self, master, update):
+        for k, centre in enumerate(self.gates):  # the paper's eye switch for each gate (flying past fast blinks it)
+            master.eye_switch(f"gate{k}", centre)
         head = update.head
         if head is None:
             return
@@ -105,7 +109,7 @@ class Flythrough(HighlightViewer):
         super().draw(wall, eye)  # the walls.yaml scene
         passed = set(wall.state.get("passed", ()))
         for k, model in enumerate(self.models):
-            eye.draw_mesh(self.gold if k in passed else self.metal, model)  # world coordinates
+            eye.draw_mesh(self.gold if k in passed else self.metal, model, switch=f"gate{k}")  # world coordinates
 
     def overlay(self, wall, overlay):
         if wall.name != self.hud_wall:
