@@ -308,6 +308,11 @@ class Application:
 
     #: Bump when the shape of ``state`` changes: walls ignore payloads of another version.
     payload_version: int = 1
+    #: Optional schema of ``state``: key -> JSON type (``int``, ``float``, ``str``, ``bool``,
+    #: ``list``, ``dict``; a tuple of them for a choice; ``None`` allows null). With one, the master
+    #: refuses a state with a missing, unknown or mistyped key (one line naming it; the walls keep
+    #: the last good state) and each wall checks what it receives the same way.
+    state_schema: Mapping[str, Any] | None = None
 
     def __init__(self, options: Mapping[str, Any] | None = None):
         self.options: dict[str, Any] = dict(options or {})
@@ -503,6 +508,34 @@ def _largest(state: Mapping[str, Any], events: list[Event]) -> str:
     sizes += [(size(e.as_json()), f"event {e.kind}") for e in events]
     top = sorted(sizes, reverse=True)[:3]
     return ("; largest: " + ", ".join(f"{name} {n} B" for n, name in top)) if top else ""
+
+
+_JSON_TYPES = {int: "an integer", float: "a number", str: "a string", bool: "true or false", list: "a list",
+               dict: "an object", None: "null"}  # fmt: skip
+
+
+def check_schema(state: Mapping[str, Any], schema: Mapping[str, Any] | None, app_name: str, frame: int) -> None:
+    """:class:`PayloadError` naming the first key of ``state`` that ``schema`` does not allow."""
+    if not schema:
+        return
+    for key in state:
+        if key not in schema and key != "eye_switch":
+            raise PayloadError(f"application {app_name!r}, frame {frame}: state.{key} is not in the application's "
+                               f"state_schema ({', '.join(schema)})", f"schema {key}")  # fmt: skip
+    for key, allowed in schema.items():
+        if key not in state:
+            raise PayloadError(f"application {app_name!r}, frame {frame}: state.{key} is missing (state_schema)",
+                               f"schema {key}")  # fmt: skip
+        kinds = allowed if isinstance(allowed, tuple) else (allowed,)
+        value = state[key]
+        ok = any((value is None) if k is None else
+                 (isinstance(value, int | float) and not isinstance(value, bool)) if k is float else
+                 (isinstance(value, int) and not isinstance(value, bool)) if k is int else
+                 isinstance(value, k) for k in kinds)  # fmt: skip
+        if not ok:
+            want = " or ".join(_JSON_TYPES.get(k, str(k)) for k in kinds)
+            raise PayloadError(f"application {app_name!r}, frame {frame}: state.{key} must be {want} "
+                               f"(state_schema), got {type(value).__name__}", f"schema {key}")  # fmt: skip
 
 
 def decode_payload(data: Any, app_name: str, version: int, frame: int) -> tuple[dict, list[Event]]:

@@ -16,6 +16,7 @@ COLOURS = [[0.7, 0.7, 0.7], [0.75, 0.55, 0.15], [0.55, 0.2, 0.2]]
 
 class WandBall(HighlightViewer):
     payload_version = 1
+    state_schema = {"ball": list, "colour": int}  # the master refuses anything else, naming the key
 
     # master side: the logic
     def start(self, master):

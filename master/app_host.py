@@ -28,6 +28,7 @@ from cave.app import (
     MasterContext,
     PayloadError,
     Update,
+    check_schema,
     dump_state,
     encode_parts,
     not_json,
@@ -124,6 +125,7 @@ class MasterAppHost:
         limit = self.config.app.max_payload_bytes
         state = self.context.state
         try:
+            check_schema(state, self.app.state_schema, name, frame)
             text = dump_state(state, name, frame)
             raw = encode_parts(name, version, text, inputs + messages, limit, frame, state)
             self._last_state = text  # the JSON text is its own copy: the application may change state in place

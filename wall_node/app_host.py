@@ -22,7 +22,16 @@ from typing import Any
 
 import numpy as np
 
-from cave.app import AppFrame, Application, Callbacks, Event, PayloadError, decode_payload, load_application
+from cave.app import (
+    AppFrame,
+    Application,
+    Callbacks,
+    Event,
+    PayloadError,
+    check_schema,
+    decode_payload,
+    load_application,
+)
 from cave.config import Config
 from cave.protocol import Frame
 
@@ -81,7 +90,9 @@ class WallAppHost:
         if not frame.app:
             return None, []
         try:
-            return decode_payload(frame.app_data, self.app.name, self.app.payload_version, number)
+            state, events = decode_payload(frame.app_data, self.app.name, self.app.payload_version, number)
+            check_schema(state, self.app.state_schema, self.app.name, number)
+            return state, events
         except PayloadError as exc:
             self.ignored_payloads += 1
             kind = str(exc).split(": ", 1)[-1][:60]

@@ -296,3 +296,33 @@ def test_the_apps_own_eye_switch_follows_the_head_as_the_scenes_does():
         got.append(wall.context.state["eye_switch"]["ball"])
         expected.append(frame.objects[0].suppressed)
     assert got == expected and {"left", "right"} <= set(got) and got[-1] == "none"
+
+
+def test_a_state_schema_refuses_missing_unknown_and_mistyped_keys(caplog):
+    class Typed(Application):
+        state_schema = {"level": int, "name": str, "ratio": (float, None)}
+
+        def start(self, master):
+            master.state.update(level=0, name="a", ratio=None)
+
+        def update(self, master, update):
+            master.state["level"] = update.frame
+            if update.frame == 2:
+                master.state["level"] = "two"  # mistyped
+            if update.frame == 3:
+                master.state["extra"] = 1  # unknown
+            if update.frame == 4:
+                del master.state["extra"]
+                master.state["ratio"] = 0.5
+
+    composer, master, wall = host_pair(Typed)
+    master.start()
+    levels = []
+    for n in range(6):
+        wall.receive(n, frame_of(composer, master, n))
+        levels.append(wall.context.state["level"])
+    assert levels == [0, 1, 1, 1, 4, 5] and master.payload_errors == 2
+    text = " ".join(r.message for r in caplog.records)
+    assert "state.level must be an integer (state_schema), got str" in text
+    assert "state.extra is not in the application's state_schema (level, name, ratio)" in text
+    assert wall.context.state["ratio"] == 0.5 and wall.ignored_payloads == 0
