@@ -12,8 +12,10 @@ On the master only (the place for application logic; ``master`` is a :class:`Mas
   and joystick events since the last frame (:class:`Event`), the sample time and ``dt``;
 * ``stop(master)`` once, after the last frame.
 
-Whatever the master side puts in ``master.state`` (JSON values) travels to every wall in the
-frame's application payload; ``master.send(data)`` adds an application event to this frame.
+Whatever the master side puts in ``master.state`` (JSON values; checked against the class's
+optional ``state_schema``) travels to every wall in the frame's application payload;
+``master.send(data)`` adds an application event to this frame; ``master.eye_switch(name,
+centre)`` runs the paper's eye switch for an object of the application's own.
 
 On every wall (``wall`` is a :class:`WallContext` made by the wall node, holding its moderngl
 context and its name):
