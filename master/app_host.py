@@ -79,6 +79,8 @@ class MasterAppHost:
     def sample(self, s: TrackerSample) -> None:
         """Every usable tracker sample, in order (press/release/axis events; the newest per sensor,
         props and extra viewers included, for ``Update.samples``)."""
+        if self.silent:  # the built-in viewer: no update to feed, no payload to fill
+            return
         self.inputs.sample(s)
         self.latest[s.sensor] = s
         if s.sensor == "head" and self.context._switches:  # the application's own eye switches
@@ -95,6 +97,8 @@ class MasterAppHost:
 
     def update(self, frame: int, samples: dict[str, TrackerSample]) -> None:
         """The application's update for FRAME ``frame`` (before it is composed)."""
+        if self.silent:
+            return
         head = samples.get("head")
         t = float(head.t) if head is not None else 0.0
         dt = 0.0 if self._last_t is None or not math.isfinite(t - self._last_t) else max(0.0, t - self._last_t)
@@ -105,12 +109,12 @@ class MasterAppHost:
         self._call("update", Update(frame, t, dt, newest, list(inputs)))
 
     def payload(self, frame: int, t: float) -> bytes:
-        """This frame's payload bytes (b"" for the built-in viewer with nothing to say)."""
+        """This frame's payload bytes (b"" for the built-in viewer: it has nothing to say)."""
+        if self.silent:
+            return b""
         inputs = self._events
         messages = self.context.take_messages()
         self._events = []
-        if self.silent and not self.context.state and not messages:
-            return b""
         name, version = self.app.name, self.app.payload_version
         good = []
         for m in messages:  # a message that is not JSON is dropped alone: the state and the others go on
