@@ -49,7 +49,6 @@ class MasterAppHost:
         self.callbacks = Callbacks(app, log, "")
         self.payload_errors = 0
         self.dropped_messages = 0
-        self.dropped_inputs = 0  # input events dropped because even the last good state left no room
         self._said_payload: set[str] = set()
         self._last_state = "{}"  # JSON text of the last state that fitted
         self._last_t: float | None = None
@@ -141,7 +140,6 @@ class MasterAppHost:
         try:
             return encode_parts(name, version, self._last_state, inputs, limit, frame)
         except PayloadError as exc:  # even the input events do not fit: the state alone
-            self.dropped_inputs += len(inputs)
             self._error("inputs", f"{exc}; sending the last state without this frame's input events")
         try:
             return encode_parts(name, version, self._last_state, [], limit, frame)

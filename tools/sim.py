@@ -234,7 +234,7 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
     shown = [w.name for w in run.walls if not a.wall or w.name == a.wall]
     nodes: dict[str, WallNode] = {}
     for w in run.walls:
-        eye_items = [replace(i) for i in items]  # each wall may change its own darkening
+        eye_items = list(items)  # each wall may change its own darkening (set_darkening replaces list entries)
         renderer = GLRenderer(run, w, eye_items, ctx=ctx, output=one_eye_output(w.resolution, _eye(run, w.name, a.eye)))
         nodes[w.name] = WallNode(run, w.name, lambda n=w.name: wall_link(zctx, run.cluster, n), renderer,
                                  master_timeout_s=5.0, exit_on_bye=True, scene=eye_items,

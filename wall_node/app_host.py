@@ -83,7 +83,6 @@ class WallAppHost:
         self._last_seq = -1
         self._last_frame = -1
         self.delivered = 0  # events handed to the application (tests)
-        self.gl_ready = False
 
     # ------------------------------------------------------------------ payload
     def _parse(self, number: int, frame: Frame) -> tuple[dict | None, list[Event]]:

@@ -74,7 +74,6 @@ class AppMesh:
     item: SceneItem
     scene: GLScene
     renderer: EyeRenderer
-    draws: int = 0
 
     def release(self) -> None:
         self.scene.release()
@@ -138,7 +137,6 @@ class AppMeshes:
         frame = replace(wf.frame, objects=(state,))
         view = EyeView(ev.eye, ev.position, ev.projection, ev.view, ev.fresh, [True], [None], pending=pending)
         mesh.renderer.draw(WallFrame(wf.number, frame, [view]), view)
-        mesh.draws += 1
         return True
 
     def release(self) -> None:
@@ -244,7 +242,6 @@ class Overlay:
         self.vao = ctx.vertex_array(self.prog, [(self.vbo, "2f 2f", "pos", "uv")])
         self.size: tuple[int, int] = (1, 1)
         self.eye = ""
-        self.shapes = 0
 
     def _quad(self, x: float, y: float, w: float, h: float) -> None:
         q = np.array([[x, y, 0, 0], [x + w, y, 1, 0], [x + w, y + h, 1, 1],
@@ -257,7 +254,6 @@ class Overlay:
         ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
         self.vao.render()
         ctx.disable(moderngl.BLEND)
-        self.shapes += 1
 
     def rect(self, x: float, y: float, w: float, h: float, rgba: Any = (1.0, 1.0, 1.0, 1.0)) -> None:
         c = tuple(float(v) for v in rgba)

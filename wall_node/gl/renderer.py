@@ -95,7 +95,7 @@ class GLRenderer:
             self.overlay = Overlay(self.ctx)
         c = host.context
         c.ctx, c._mesh_factory, c._darkening = self.ctx, self.app_meshes.make, self.set_darkening
-        host.gl_ready = host.call("gl_setup")
+        host.call("gl_setup")
 
     def set_darkening(self, name: str, fraction: float | None) -> None:
         """Change a walls.yaml object's neighbour darkening (None: walls.yaml's own)."""
