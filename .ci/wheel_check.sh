@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # CI: the wheel works on its own. Build a wheel of this working tree, install it with its
-# runtime dependencies (extras [all], from PyPI) into a fresh virtual environment, then, from an
-# unrelated folder, run `cave check` and a short `cave run` on the bundled CAVE and demo log,
+# runtime dependencies (extras [all], from PyPI, at the pins of constraints/test.txt) into a
+# fresh virtual environment, then, from an unrelated folder, run `cave check` and a short `cave run` on the bundled CAVE and demo log,
 # which must come from inside the wheel (importlib.resources), not from this checkout.
 #
 #   .ci/wheel_check.sh            (PYTHON=python3.12 .ci/wheel_check.sh for another interpreter)
@@ -40,7 +40,8 @@ done
 
 step "installing $(basename "${wheels[0]}")[all] into a fresh venv"
 "$python" -m venv "$work/venv"
-"$work/venv/bin/python" -m pip install --quiet --disable-pip-version-check "${wheels[0]}[all]"
+"$work/venv/bin/python" -m pip install --quiet --disable-pip-version-check -c "$repo/constraints/test.txt" \
+  "${wheels[0]}[all]"
 
 # From an unrelated folder, with nothing of the checkout on the path.
 mkdir "$work/elsewhere"

@@ -9,8 +9,25 @@ from pathlib import Path
 
 import pytest
 
+from tests.timing import SLOWNESS, scaled
+
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
+
+
+def pytest_report_header(config) -> str:
+    return f"machine slowness factor {SLOWNESS:.2f} (tests/timing.py; every deadline is scaled by it)"
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """pytest-timeout's limit (``timeout`` in pyproject.toml, or a test's own mark) scaled by
+    the machine's slowness: it catches a hung test, and a slow machine is not a hung test."""
+    base = float(config.getini("timeout") or 0)
+    for item in items:
+        mark = item.get_closest_marker("timeout")
+        seconds = float(mark.args[0]) if mark and mark.args else base
+        if seconds > 0:
+            item.add_marker(pytest.mark.timeout(scaled(seconds)), append=False)
 
 
 @pytest.fixture

@@ -27,27 +27,30 @@ from pathlib import Path
 import yaml
 
 from cluster.sockets import free_port  # noqa: F401  (tests import it from here)
+from tests.timing import scaled
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def read_until(source, want: int, timeout: float = 5.0) -> list:
-    """Read from a source (each read blocks at most 50 ms) until ``want`` items or the deadline."""
+    """Read from a source (each read blocks at most 50 ms) until ``want`` items or the deadline
+    (``timeout`` scaled to the machine's speed, tests/timing.py)."""
     out: list = []
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while len(out) < want and time.monotonic() < deadline:
         out += source.read(0.05)
     return out
 
 
 def cave(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:
+    """``cave ARGS`` to its end; ``timeout`` (scaled, tests/timing.py) only catches a hang."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.run(
         [sys.executable, "-m", "tools.cli", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=timeout,
+        timeout=scaled(timeout),
         env=env,
         **kw,
     )
@@ -88,14 +91,16 @@ class Proc:
             self._q.put(line.rstrip("\n"))
         self._q.put(None)
 
-    def expect(self, pattern: str, timeout: float = 15.0, new: bool = False) -> str:
-        """Wait for a stderr line matching ``pattern``; fail the test after ``timeout`` s.
+    def expect(self, pattern: str, timeout: float = 30.0, new: bool = False) -> str:
+        """Wait for a stderr line matching ``pattern``; fail the test after ``timeout`` s (scaled
+        to the machine's speed, tests/timing.py: a deadline only catches a process that hangs).
 
         ``new``: only a line not seen by an earlier ``expect`` counts (the next occurrence)."""
         rx = re.compile(pattern)
         for line in [] if new else self.lines:
             if rx.search(line):
                 return line
+        timeout = scaled(timeout)
         deadline = time.monotonic() + timeout
         while True:
             remaining = deadline - time.monotonic()
@@ -117,8 +122,9 @@ class Proc:
             if rx.search(line):
                 return line
 
-    def wait(self, timeout: float = 30.0) -> int:
-        rc = self.p.wait(timeout)
+    def wait(self, timeout: float = 60.0) -> int:
+        """The exit status; ``timeout`` (scaled, tests/timing.py) only catches a hang."""
+        rc = self.p.wait(scaled(timeout))
         while True:  # collect the rest of stderr
             try:
                 line = self._q.get(timeout=2.0)
@@ -132,7 +138,7 @@ class Proc:
     def kill(self, sig=signal.SIGKILL) -> None:
         if self.p.poll() is None:
             self.p.send_signal(sig)
-            self.p.wait(10)
+            self.p.wait(scaled(10))
 
     @property
     def text(self) -> str:

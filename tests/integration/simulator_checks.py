@@ -16,6 +16,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from tests.timing import scaled
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 BUTTONS = {"left": 1, "middle": 2, "right": 3}
@@ -27,7 +29,7 @@ class WaitTimeoutError(AssertionError):
 
 def wait_for(what: str, condition: Callable[[], object], timeout: float = 20.0, step: Callable[[], None] | None = None):
     """Call ``step`` (default: a short pause) until ``condition()`` is truthy; its value, or WaitTimeoutError."""
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while True:
         value = condition()
         if value:

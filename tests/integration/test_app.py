@@ -13,6 +13,7 @@ import math
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from tests.integration.helpers import cluster_config, jsonl
+from tests.timing import scaled
 
 WALLS = ("left", "front", "right")
 APP = "tests.integration.apps:EventLog"
@@ -37,9 +38,9 @@ def run_cluster(procs, tmp_path, frames=150, **options):
     walls = [procs("wall", n, "--config", str(config), "--renderer", "null", "--exit-on-bye") for n in WALLS]
     master = procs("master", "--config", str(config), "--frames", str(frames), "--wait-walls", "20",
                    "--summary", str(tmp_path / "summary.json"))  # fmt: skip
-    assert master.wait(90) == 0, master.text
+    assert master.wait(scaled(90)) == 0, master.text
     for w in walls:
-        assert w.wait(30) == 0, w.text
+        assert w.wait(scaled(30)) == 0, w.text
     rows = {n: [r for r in jsonl(tmp_path / f"app_{n}.jsonl") if r["frame"] >= 0] for n in WALLS}
     return rows, master
 
@@ -80,7 +81,7 @@ def test_cave_run_reports_the_applications_failures_on_both_sides(tmp_path):
 
     out = tmp_path / "out"
     r = cave("run", "--app", "tests.integration.apps:Clumsy", "--frames", "30", "--every", "100",
-             "--resolution", "64x48", "--out", str(out), timeout=300)  # fmt: skip
+             "--resolution", "64x48", "--out", str(out), timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr
     line = next(x for x in r.stdout.splitlines() if x.strip().startswith("application"))
     assert "Clumsy: master 25 errors (update 25)" in line, line

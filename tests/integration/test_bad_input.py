@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from tests.integration.helpers import ROOT
+from tests.timing import scaled
 from tools.cli import main as cave_main
 
 
@@ -174,7 +175,7 @@ def test_a_bad_path_or_number_is_one_error_line(args, want, paths, capsys):
                                         ("check BADMESH", "readme.obj")])  # fmt: skip
 def test_as_real_processes(args, want, paths):
     p = subprocess.run([sys.executable, "-m", "tools.cli", *_argv(args, paths)], capture_output=True,
-                       text=True, timeout=60, cwd=ROOT)  # fmt: skip
+                       text=True, timeout=scaled(60), cwd=ROOT)  # fmt: skip
     _expect(p.returncode, p.stdout + p.stderr, want, paths)
 
 

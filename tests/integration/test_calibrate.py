@@ -20,6 +20,7 @@ from cave.fit import matrix_from_rotate_deg
 from cave.poses import quat_from_matrix, quat_to_matrix
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
+from tests.timing import scaled
 from tools import calibrate
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -70,7 +71,7 @@ def write_raw_log(path: Path, points=POINTS, scale: float = 1.0, seed: int = 5, 
 
 def cave(*args: str, stdin: str = "") -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "tools.cli", *args], capture_output=True, text=True, cwd=ROOT,
-                          input=stdin, timeout=120)  # fmt: skip
+                          input=stdin, timeout=scaled(120))  # fmt: skip
 
 
 def _angle_deg(a, b) -> float:

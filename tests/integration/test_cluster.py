@@ -7,6 +7,7 @@ import zmq
 
 from cave.protocol import Frame, Message, ObjectState, Swap, encode
 from tests.integration.helpers import Proc, cave, cluster_config, jsonl
+from tests.timing import scaled
 
 WALLS = ("left", "front", "right")
 
@@ -25,9 +26,9 @@ def test_three_walls_stay_in_lockstep(procs, tmp_path):
     walls = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in WALLS]
     master = procs("master", "--config", str(config), "--frames", "90", "--wait-walls", "20",
                    "--stats", str(tmp_path / "stats.jsonl"))  # fmt: skip
-    assert master.wait(60) == 0, master.text
+    assert master.wait(scaled(60)) == 0, master.text
     for w in walls:
-        assert w.wait(30) == 0, w.text
+        assert w.wait(scaled(30)) == 0, w.text
     frames = {n: [r["frame"] for r in presented(tmp_path, n)] for n in WALLS}
     assert frames["left"] == frames["front"] == frames["right"] == list(range(90))
     stats = jsonl(tmp_path / "stats.jsonl")
@@ -50,11 +51,11 @@ def test_killed_wall_is_dropped_and_rejoins_after_restart(procs, tmp_path):
     victim.kill()
     master.expect("wall left missed the 200 ms barrier")
     again = wall(procs, config, "left", tmp_path, "--exit-on-bye", tag="2")
-    master.expect("wall left is back", timeout=20)
+    master.expect("wall left is back", timeout=scaled(20))
     again.expect("drawing from frame")
-    assert master.wait(60) == 0
+    assert master.wait(scaled(60)) == 0
     for w in others + [again]:
-        assert w.wait(30) == 0
+        assert w.wait(scaled(30)) == 0
     stats = jsonl(tmp_path / "stats.jsonl")
     dropped = [s for s in stats if "left" in s["late"]]
     assert len(dropped) == 1  # reported once, then left out of the barrier
@@ -81,9 +82,9 @@ def test_late_wall_draws_from_its_first_frame(procs, tmp_path):
     late = wall(procs, config, "right", tmp_path, "--exit-on-bye")
     first = int(late.expect(r"drawing from frame (\d+)").rsplit(" ", 1)[1])
     master.expect("wall right (joined|is back)")
-    assert master.wait(60) == 0
+    assert master.wait(scaled(60)) == 0
     for w in early + [late]:
-        assert w.wait(30) == 0
+        assert w.wait(scaled(30)) == 0
     mine = [r["frame"] for r in presented(tmp_path, "right")]
     assert mine and mine[0] >= first > 0
     assert set(mine) <= {r["frame"] for r in presented(tmp_path, "front")}
@@ -103,11 +104,11 @@ def test_walls_wait_for_a_restarted_master(procs, tmp_path):
     w = wall(procs, config, "front", tmp_path)
     first = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", "20")
     w.expect("drawing from frame 0")
-    assert first.wait(30) == 0
+    assert first.wait(scaled(30)) == 0
     w.expect("waiting for the master")
     second = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", "20")
     w.expect("drawing from frame 0")  # again, from the new master
-    assert second.wait(30) == 0
+    assert second.wait(scaled(30)) == 0
     w.kill(sig=15)
     frames = [r["frame"] for r in presented(tmp_path, "front")]
     assert frames.count(0) == 2 and len(frames) == 60
@@ -189,8 +190,8 @@ def test_curve_only_the_master_key_can_drive_a_wall(procs, tmp_path):
     assert presented(tmp_path, "front") == []
     assert w.p.poll() is None  # still running
     master = procs("master", "--config", str(config), "--frames", "20", "--wait-walls", "20")
-    assert master.wait(30) == 0, master.text
-    assert w.wait(30) == 0
+    assert master.wait(scaled(30)) == 0, master.text
+    assert w.wait(scaled(30)) == 0
     assert [r["frame"] for r in presented(tmp_path, "front")] == list(range(20))
 
 
@@ -209,7 +210,7 @@ def _session(procs, tmp_path, tag: str, fault=None) -> tuple[list[dict], Proc]:
     if worker:
         worker.start()
     try:
-        assert master.wait(90) == 0, master.text
+        assert master.wait(scaled(90)) == 0, master.text
     finally:
         done.set()
         if worker:

@@ -16,6 +16,7 @@ import time
 import pytest
 
 from tests.integration.helpers import ROOT, cave, cluster_config
+from tests.timing import scaled
 from tracking.dtrack import FLYSTICK_BASE, DTrackReceiver
 from tracking.dtrack_emulator import DTrackEmulator
 from tracking.sources import RecordSource
@@ -34,7 +35,7 @@ class FakeClock:
 def read_until(read, done, timeout: float = 5.0) -> list:
     """Call ``read()`` (each call blocks at most ~50 ms) until ``done(items)`` or fail."""
     got: list = []
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline:
         got += read()
         if done(got):
@@ -44,7 +45,7 @@ def read_until(read, done, timeout: float = 5.0) -> list:
 
 def drain(rx: DTrackReceiver, timeout: float = 2.0) -> None:
     """Read until one read of 0.1 s brings nothing (a datagram in flight has arrived), or fail."""
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + scaled(timeout)
     while time.monotonic() < deadline:
         if rx.read(0.1) == []:
             return
@@ -158,10 +159,10 @@ def test_the_emulator_command_line(link):
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        read_until(lambda: rx.read(0.05), lambda g: len(g) >= 10 and rx.bad_datagrams >= 1, timeout=15.0)
+        read_until(lambda: rx.read(0.05), lambda g: len(g) >= 10 and rx.bad_datagrams >= 1, timeout=scaled(15.0))
     finally:
         proc.terminate()
-        out, err = proc.communicate(timeout=10)
+        out, err = proc.communicate(timeout=scaled(10))
     assert "sending to udp://127.0.0.1" in out and "Traceback" not in err
 
 
@@ -186,7 +187,7 @@ def test_cave_track_survives_a_late_sender_and_garbage(tmp_path):
     try:
         result = cave("track", "--config", str(config), "--source", "dtrack", "--port", str(port),
                       "--duration", "5", "--record", str(record), "--publish", f"tcp://127.0.0.1:{free_port()}",
-                      timeout=30)  # fmt: skip
+                      timeout=scaled(30))  # fmt: skip
     finally:
         emu.stop()
     assert result.returncode == 0, result.stderr[-2000:]

@@ -20,6 +20,7 @@ from cave.samples import TrackerSample
 from cave.session import read_session
 from cave.tracklog import TrackLogWriter
 from tests.integration.helpers import ROOT, Proc, cave, free_port
+from tests.timing import scaled
 
 EXAMPLE = ROOT / "examples" / "flythrough.yaml"
 
@@ -61,7 +62,7 @@ def test_flythrough_in_cave_run_from_a_log(tmp_path):
     session = tmp_path / "session.jsonl"
     r = cave("run", "--config", str(EXAMPLE), "--log", str(log), "--frames", "200", "--every", "100",
              "--resolution", "160x128", "--out", str(tmp_path / "out"), "--record-session", str(session),
-             timeout=300)  # fmt: skip
+             timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr
     check_flight(session)
     for wall in ("left", "front", "right"):
@@ -83,9 +84,9 @@ def test_flythrough_on_the_cluster(tmp_path):
     master = Proc("master", "--config", str(config), "--frames", "200", "--wait-walls", "60",
                   "--record-session", str(session))  # fmt: skip
     try:
-        assert master.wait(120) == 0, master.text
+        assert master.wait(scaled(120)) == 0, master.text
         for w in walls:
-            assert w.wait(60) == 0, w.text
+            assert w.wait(scaled(60)) == 0, w.text
     finally:
         for p in (master, *walls):
             p.kill()
@@ -104,7 +105,7 @@ def test_flythrough_in_cave_sim(display, tmp_path):
     env = dict(os.environ, DISPLAY=display)
     r = subprocess.run([sys.executable, "-m", "tools.cli", "sim", "--config", str(EXAMPLE), "--frames", "30",
                         "--wall-resolution", "160x128", "--screenshot", str(shot)],
-                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=180)  # fmt: skip
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=scaled(180))  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "application Flythrough" in r.stderr and "failed" not in r.stderr
     from PIL import Image
@@ -183,7 +184,7 @@ def test_the_tutorial_app_runs_from_the_command_line(tmp_path):
             w.write(TrackerSample(t, "wand", (0.2 + 0.002 * min(k, 59), 1.1, -0.3), (0.0, 0.0, 0.0, 1.0), held | colour))
     session = tmp_path / "s.jsonl"
     r = cave("run", "--app", "examples/wand_ball.py:WandBall", "--log", str(log), "--frames", "110", "--every", "200",
-             "--resolution", "160x128", "--out", str(tmp_path / "out"), "--record-session", str(session), timeout=300)  # fmt: skip
+             "--resolution", "160x128", "--out", str(tmp_path / "out"), "--record-session", str(session), timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr
     got = states(session)
     last = got[-1][1]

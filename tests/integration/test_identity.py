@@ -10,6 +10,7 @@ import pytest
 from cave.protocol import HELLO_RECEIVING, Hello, Message, Ready
 from cluster.curve import generate
 from cluster.sockets import is_loopback, master_link, new_context, wall_link
+from tests.timing import scaled
 
 
 def _cluster(config, tmp_path, curve: bool):
@@ -27,7 +28,7 @@ def _cluster(config, tmp_path, curve: bool):
 
 
 def _collect(link, want: int, timeout: float = 10.0):
-    got, deadline = [], time.monotonic() + timeout
+    got, deadline = [], time.monotonic() + scaled(timeout)
     while len(got) < want and time.monotonic() < deadline:
         got += link.inbox.drain(0.05)
     return got
@@ -103,13 +104,13 @@ def test_an_impostor_with_its_own_key_counts_for_nobody(tmp_path):
     try:
         master.expect("wall front joined")
         answered = 0
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + scaled(60)
         while master.p.poll() is None and time.monotonic() < deadline:
             for r in impostor.inbox.drain(0.05):
                 if r.message.kind == FRAME:
                     impostor.out.send(Message(Hello("left"), flags=HELLO_RECEIVING))
                     answered += impostor.out.send(Message(Ready("left", 0, 1.0), frame=r.message.frame))
-        assert master.wait(30) == 0, master.text
+        assert master.wait(scaled(30)) == 0, master.text
     finally:
         impostor.close()
         ctx.term()
@@ -145,7 +146,7 @@ def test_a_missing_or_invalid_master_key_is_one_error_and_leaves_nothing_open(tm
             master_link(ctx, replace(cluster), [w.name for w in config.walls])
         done = threading.Event()
         threading.Thread(target=lambda c=ctx, d=done: (c.term(), d.set()), daemon=True).start()
-        assert done.wait(5.0), f"{damage}: the context could not be terminated (a socket was left open)"
+        assert done.wait(scaled(5.0)), f"{damage}: the context could not be terminated (a socket was left open)"
 
 
 def test_a_malformed_tracking_server_address_is_one_error(tmp_path):

@@ -26,6 +26,7 @@ import pytest
 import yaml
 
 from tests.integration.helpers import Proc, alive, cave, cluster_config, free_port
+from tests.timing import scaled
 
 SSHD = shutil.which("sshd") or next((p for p in ("/usr/sbin/sshd", "/usr/bin/sshd") if Path(p).is_file()), None)
 HOSTS = ("h1", "h2", "h3")
@@ -42,8 +43,8 @@ class Sshd:
     def __init__(self, tmp: Path):
         tmp.mkdir()
         keygen = ["ssh-keygen", "-q", "-t", "ed25519", "-N", ""]
-        subprocess.run([*keygen, "-f", str(tmp / "host_key")], check=True, timeout=30)
-        subprocess.run([*keygen, "-f", str(tmp / "id")], check=True, timeout=30)
+        subprocess.run([*keygen, "-f", str(tmp / "host_key")], check=True, timeout=scaled(30))
+        subprocess.run([*keygen, "-f", str(tmp / "id")], check=True, timeout=scaled(30))
         (tmp / "authorized_keys").write_text((tmp / "id.pub").read_text())
         self.port = free_port()
         (tmp / "sshd_config").write_text(
@@ -77,7 +78,7 @@ class Sshd:
         self._q.put(None)
 
     def expect(self, pattern: str, timeout: float) -> str:
-        deadline = time.monotonic() + timeout
+        deadline = time.monotonic() + scaled(timeout)
         while (left := deadline - time.monotonic()) > 0:
             try:
                 line = self._q.get(timeout=left)
@@ -92,7 +93,7 @@ class Sshd:
 
     def stop(self) -> None:
         self.p.terminate()
-        self.p.wait(10)
+        self.p.wait(scaled(10))
 
 
 @pytest.fixture
@@ -116,7 +117,7 @@ def launches():
         if p.p.poll() is None:
             p.p.send_signal(signal.SIGINT)
             try:
-                p.p.wait(40)
+                p.p.wait(scaled(40))
             except subprocess.TimeoutExpired:
                 p.kill()
 
@@ -173,7 +174,7 @@ def test_launch_brings_up_master_and_three_walls_reports_a_killed_wall_and_resta
     assert re.search(rf"^left\s+h1\s+running, pid {again}$", status.stdout, re.M), status.stdout
 
     session.p.send_signal(signal.SIGINT)  # the operator's Ctrl-C: every node stopped, none left behind
-    assert session.wait(60) == 0, session.text
+    assert session.wait(scaled(60)) == 0, session.text
     session.expect(r"stop asked: stopping every node", 1)
     assert "right: restarting" not in session.text
     for name, pid in {**pids, "left": again}.items():
@@ -193,7 +194,7 @@ def test_session_ends_with_the_master_and_stops_the_walls(sshd, launches, tmp_pa
     args = common(sshd, config, tmp_path)
     session = launches("start", *args, "--out", str(tmp_path / "run"),
                        "--master-args=--frames 30 --wait-walls 60", "--wall-args=--renderer null")  # fmt: skip
-    assert session.wait(120) == 0, session.text
+    assert session.wait(scaled(120)) == 0, session.text
     session.expect(r"master: ended on h1 \(status 0\)", 1)
     session.expect(r"^master\s* \| .*30 frames", 1)
     for name in ("left", "front", "right"):  # still running when the master ended: stopped by the launcher
@@ -207,13 +208,13 @@ def test_a_node_that_fails_shows_its_error_line_and_an_unreachable_host_its_ssh_
     # the master on a dead host: ssh's own error
     session = launches("start", "master", *common(sshd, config, tmp_path, master_host="dead"),
                        "--out", str(tmp_path / "run1"))  # fmt: skip
-    assert session.wait(60) == 1, session.text
+    assert session.wait(scaled(60)) == 1, session.text
     session.expect(r"master: ssh to dead failed: .*Connection refused", 1)
     session.expect(r"nodes that failed: master", 1)
     # a wall with a bad option: the wall's error line, restarted with --restart, then given up
     session = launches("start", "left", *common(sshd, config, tmp_path), "--out", str(tmp_path / "run2"),
                        "--wall-args=--renderer null --bogus", "--restart", "--max-restarts", "1")  # fmt: skip
-    assert session.wait(60) == 1, session.text
+    assert session.wait(scaled(60)) == 1, session.text
     line = r"left: died on h1 \(status 2, pid \d+\): cave wall: error: unrecognized arguments: --bogus"
     assert len(re.findall(line, session.text)) == 2, session.text
     session.expect(r"left: restarting in 1 s \(restart 1 of 1\)", 1)

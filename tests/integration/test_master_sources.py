@@ -15,6 +15,7 @@ import yaml
 
 from cluster.sockets import free_port
 from tests.integration.helpers import ROOT, Proc, jsonl
+from tests.timing import scaled
 from tracking.dtrack_emulator import DTrackEmulator
 from tracking.vrpn_emulator import VrpnEmulator
 
@@ -40,8 +41,8 @@ def test_dtrack_with_no_sender_for_3_s_then_a_sender(tmp_path):
     m = master(tmp_path, config, "--duration", "7")
     m.expect("tracking stale: no head sample yet")
     with DTrackEmulator(udp, rate_hz=60.0, start_after_s=3.0):
-        m.expect("tracking back after", timeout=20)
-        assert m.wait(30) == 0, m.text
+        m.expect("tracking back after", timeout=scaled(20))
+        assert m.wait(scaled(30)) == 0, m.text
     rows = jsonl(tmp_path / "stats.jsonl")
     span = rows[-1]["publish_t"] - rows[0]["publish_t"]
     assert (len(rows) - 1) / span >= 0.9 * 60  # the frame clock never waited for the tracker
@@ -69,15 +70,15 @@ def test_vrpn_server_that_freezes_resets_and_restarts(tmp_path):
             emu.stop()  # the port refuses for a while: the client keeps trying
             m.expect("tracking stale: no head sample for", new=True)
             emu.start()
-            m.expect("tracking back after", timeout=30, new=True)
+            m.expect("tracking back after", timeout=scaled(30), new=True)
             emu.restart()  # on the same port
             emu.freeze()
             m.expect("tracking stale: no head sample for", new=True)
             emu.thaw()
-            m.expect("tracking back after", timeout=30, new=True)
+            m.expect("tracking back after", timeout=scaled(30), new=True)
         finally:
             m.kill(sig=15)
-        assert m.wait(30) == 0, m.text
+        assert m.wait(scaled(30)) == 0, m.text
     assert "Traceback" not in m.text
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert len(summary["outages"]) >= 3

@@ -25,6 +25,7 @@ from cave.samples import TrackerSample
 from cave.session import read_session
 from cave.tracklog import TrackLogWriter, read_log
 from tests.integration.helpers import ROOT, Proc
+from tests.timing import scaled
 
 SPEED = 1.5  # m/s
 DT = 0.01  # s between wand samples
@@ -85,7 +86,7 @@ def test_the_master_publishes_the_navigation_it_flew_from_a_log(tmp_path):
     config = write_config(tmp_path, write_log(tmp_path / "fly.jsonl"))
     session = tmp_path / "session.jsonl"
     m = Proc("master", "--config", str(config), "--frames", "90", "--record-session", str(session))
-    assert m.wait(60) == 0, m.text
+    assert m.wait(scaled(60)) == 0, m.text
     _, records, problems = read_session(session)
     assert problems.lines.total == 0
     frames = [r.message.body for r in records if r.message.kind == FRAME and not r.incoming]

@@ -14,6 +14,7 @@ from cave.config import parse_config
 from cave.meshes import sphere
 from tests.integration import glscene as gs
 from tests.integration.helpers import ROOT
+from tests.timing import scaled
 
 moderngl = pytest.importorskip("moderngl")
 pytestmark = pytest.mark.gl
@@ -262,7 +263,7 @@ def test_cave_render_draws_the_five_sided_cave(tmp_path):
 
     r = subprocess.run([sys.executable, "-m", "tools.cli", "render", "--config", str(ROOT / "config" / "five_sided.yaml"),
                         "--out", str(tmp_path), "--resolution", "80x64", "--msaa", "0"],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT)  # fmt: skip
+                       capture_output=True, text=True, timeout=scaled(120), cwd=ROOT)  # fmt: skip
     assert r.returncode == 0, r.stderr
     names = {p.name for p in tmp_path.iterdir()}
     for wall in ("left", "front", "right", "floor", "ceiling"):

@@ -16,6 +16,7 @@ import yaml
 from cave import warp
 from cave.config import parse_config
 from tests.integration.helpers import ROOT
+from tests.timing import scaled
 from tools import pattern
 
 BASE = yaml.safe_load((ROOT / "config" / "two_projectors.yaml").read_text())
@@ -76,7 +77,7 @@ def test_cave_pattern_window_runs_on_a_wall_of_outputs(display, tmp_path):
     path = tmp_path / "walls.yaml"
     path.write_text(yaml.safe_dump(small_front()))
     r = subprocess.run([sys.executable, "-m", "tools.cli", "pattern", "--config", str(path), "--wall", "front",
-                        "--window", "--seconds", "0.05"], capture_output=True, text=True, timeout=120,
+                        "--window", "--seconds", "0.05"], capture_output=True, text=True, timeout=scaled(120),
                        cwd=ROOT, env=dict(os.environ, DISPLAY=display))  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr

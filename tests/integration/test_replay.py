@@ -17,6 +17,7 @@ import yaml
 from cave.protocol import BYE, FRAME, READY, SESSION_OVER, SWAP, encode
 from cave.session import read_session
 from tests.integration.helpers import Proc, cave, cluster_config
+from tests.timing import scaled
 from tools.cli import main as cave_main
 
 pytestmark = pytest.mark.gl
@@ -29,7 +30,7 @@ def recorded(tmp_path_factory):
     base = tmp_path_factory.mktemp("session")
     out, session = base / "run", base / "session.jsonl"
     r = cave("run", "--frames", str(FRAMES), "--every", "1", "--resolution", "160x128", "--msaa", "0",
-             "--out", str(out), "--record-session", str(session), timeout=300)  # fmt: skip
+             "--out", str(out), "--record-session", str(session), timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr + r.stdout
     return out, session
 
@@ -67,7 +68,7 @@ def test_the_session_holds_every_message_the_master_published(recorded):
 def test_replayed_images_equal_the_images_of_the_run_byte_for_byte(recorded, tmp_path):
     out, session = recorded
     r = cave("replay", str(session), "--render", str(tmp_path / "replay"), "--resolution", "160x128", "--msaa", "0",
-             timeout=300)  # fmt: skip
+             timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr + r.stdout
     assert f"{FRAMES} frames drawn for 3 walls" in r.stdout
     assert "replay: drawn 20/20 frames (100 %)" in r.stderr  # progress
@@ -83,7 +84,7 @@ def test_every_walls_and_video(recorded, tmp_path):
     out, session = recorded
     video = tmp_path / "s.mp4"
     r = cave("replay", str(session), "--render", str(tmp_path / "r"), "--resolution", "160x128", "--msaa", "0",
-             "--every", "5", "--walls", "front", "--video", str(video), timeout=300)  # fmt: skip
+             "--every", "5", "--walls", "front", "--video", str(video), timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr + r.stdout
     got = pngs(tmp_path / "r" / "frames")
     want = {f"front/frame{k:06d}_{eye}.png" for k in (0, 5, 10, 15) for eye in ("left", "right")}
@@ -113,7 +114,7 @@ def test_a_session_with_bad_lines_replays_the_good_ones(recorded, tmp_path):
     lines[frame_lines[1]] = b'{"t": 0.5, "m": "not base64!"}\n'  # the first published HELLO heartbeat or FRAME
     broken.write_bytes(b"".join(lines) + b'{"t": 99, "m": "Q0FW')  # and a torn tail
     r = cave("replay", str(broken), "--render", str(tmp_path / "r"), "--resolution", "32x24", "--msaa", "0",
-             "--walls", "front", timeout=300)  # fmt: skip
+             "--walls", "front", timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert f"{broken}:{frame_lines[1] + 1}: bad base64" in r.stderr and "torn last line" in r.stderr
 
@@ -135,9 +136,9 @@ def _replay_to(walls_config: Path, session: Path, tmp_path: Path, gl_front: bool
     try:
         summary = tmp_path / "summary.json"
         r = cave("replay", str(session), "--config", str(walls_config), "--wait-walls", "120", "--summary",
-                 str(summary), timeout=300)  # fmt: skip
+                 str(summary), timeout=scaled(300))  # fmt: skip
         for p in procs:
-            assert p.wait(60) == 0
+            assert p.wait(scaled(60)) == 0
     finally:
         for p in procs:
             p.kill()  # only one that is still running (after a failure)

@@ -16,6 +16,7 @@ from cave.scene import SceneState
 from cave.switching import EyeSwitch
 from cave.tracklog import read_log
 from tests.integration.helpers import ROOT, Proc, cave
+from tests.timing import scaled
 
 pytestmark = pytest.mark.gl
 
@@ -38,7 +39,7 @@ def children_of(run_dir: Path) -> list[int]:
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     r = cave(
-        "run", "--duration", "7", "--resolution", "160x128", "--every", "1", "--out", str(out), timeout=300
+        "run", "--duration", "7", "--resolution", "160x128", "--every", "1", "--out", str(out), timeout=scaled(300)
     )
     return r, out
 
@@ -181,7 +182,7 @@ def started_run(out, *extra):
 def test_a_crashed_wall_is_reported_with_its_status(tmp_path):
     proc = started_run(tmp_path, "--duration", "30")
     os.kill(wall_pid(tmp_path, "front"), signal.SIGKILL)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=scaled(120))
     assert proc.returncode == 1
     assert "error: wall front exited with status -9" in err
     assert children_of(tmp_path) == []
@@ -190,7 +191,7 @@ def test_a_crashed_wall_is_reported_with_its_status(tmp_path):
 def test_a_crashed_wall_is_restarted_when_asked(tmp_path):
     proc = started_run(tmp_path, "--duration", "8", "--on-crash", "restart")
     os.kill(wall_pid(tmp_path, "front"), signal.SIGKILL)
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate(timeout=scaled(120))
     assert proc.returncode == 0, err
     assert "wall front exited with status -9; restarting it" in err
     assert children_of(tmp_path) == []
@@ -207,7 +208,7 @@ def test_a_second_run_into_the_same_folder_is_refused_and_ctrl_c_stops_every_chi
     )
     assert (tmp_path / "run_config.yaml").read_text() == before  # the first run's outputs are untouched
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=scaled(60))
     assert proc.returncode == 130 and "interrupted" in err
     assert children_of(tmp_path) == []
 
@@ -231,7 +232,7 @@ def test_run_with_a_tracking_server_in_the_loop(tmp_path):
         "3",
         "--out",
         str(out),
-        timeout=120,
+        timeout=scaled(120),
     )
     assert r.returncode == 0, r.stderr
     assert "tracking from replay, publishing on tcp://127.0.0.1:" in (out / "logs" / "track.log").read_text()
@@ -269,14 +270,14 @@ def old_outputs(out: Path) -> None:
 
 def test_a_folder_with_an_old_run_is_refused_or_overwritten(tmp_path):
     old_outputs(tmp_path)
-    r = cave("run", "--renderer", "null", "--duration", "2", "--out", str(tmp_path), timeout=120)
+    r = cave("run", "--renderer", "null", "--duration", "2", "--out", str(tmp_path), timeout=scaled(120))
     assert r.returncode == 2 and "cave run summary" not in r.stdout
     assert r.stderr.startswith(f"error: --out {tmp_path} is not empty") and "--overwrite" in r.stderr
     assert (
         len(r.stderr.strip().splitlines()) == 1 and (tmp_path / "stats.json").read_text() == '{"frames": 999}'
     )
     r = cave(
-        "run", "--renderer", "null", "--duration", "2", "--overwrite", "--out", str(tmp_path), timeout=120
+        "run", "--renderer", "null", "--duration", "2", "--overwrite", "--out", str(tmp_path), timeout=scaled(120)
     )
     assert r.returncode == 0, r.stderr
     assert not (tmp_path / "frames").exists() and not list((tmp_path / "preview").iterdir())
@@ -307,7 +308,7 @@ def test_every_failing_wall_is_reported_with_its_reason(tmp_path, display):
     env = dict(os.environ, DISPLAY=display, PYTHONUNBUFFERED="1")
     r = subprocess.run([sys.executable, "-m", "tools.cli", "run", "--window", "--stereo", "quad_buffer",
                         "--resolution", "160x128", "--duration", "5", "--out", str(tmp_path)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=180, env=env)  # fmt: skip
+                       cwd=ROOT, capture_output=True, text=True, timeout=scaled(180), env=env)  # fmt: skip
     assert r.returncode == 1, r.stderr
     for wall in ("left", "front", "right"):
         line = next(
@@ -345,10 +346,10 @@ def test_a_wall_started_by_hand_pins_blas_to_one_thread(tmp_path, monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "2")
     wall = Proc("wall", "front", "--renderer", "null", "--presented", str(presented))
     try:
-        wall.expect("waiting for the master", timeout=60)  # the header is written before the wall waits
+        wall.expect("waiting for the master", timeout=scaled(60))  # the header is written before the wall waits
         header = json.loads(presented.read_text().splitlines()[0])
     finally:
         wall.p.terminate()
-        wall.p.wait(10)
+        wall.p.wait(scaled(10))
     assert header["blas_threads"] and set(header["blas_threads"].values()) == {1}, header
     assert header["msaa"] is None  # the null renderer draws nothing

@@ -20,6 +20,7 @@ from tests.integration.helpers import ROOT, cluster_config, jsonl
 
 pytest.importorskip("Xlib.ext.xtest", reason="python-xlib (the test extra) drives the window")
 from tests.integration.simulator_checks import XInput, wait_for  # noqa: E402
+from tests.timing import scaled
 
 pytestmark = pytest.mark.gl
 WALLS = ("left", "front", "right")
@@ -48,21 +49,21 @@ def test_cave_sim_drives_the_app_on_every_wall_from_the_keyboard(display, tmp_pa
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
     x = XInput(display)
     try:
-        window = wait_for("the cave sim window", lambda: x.find("cave sim"), timeout=60)
+        window = wait_for("the cave sim window", lambda: x.find("cave sim"), timeout=scaled(60))
         x.focus(window)
-        wait_for("frames on every wall", lambda: all(len(rows(tmp_path, w)) > 5 for w in WALLS), timeout=60)
+        wait_for("frames on every wall", lambda: all(len(rows(tmp_path, w)) > 5 for w in WALLS), timeout=scaled(60))
         z0 = heads(record)[-1].pos[2]
         x.key("w", True)  # walk forward: toward -z
-        wait_for("the head to walk forward", lambda: heads(record)[-1].pos[2] < z0 - 0.1, timeout=30)
+        wait_for("the head to walk forward", lambda: heads(record)[-1].pos[2] < z0 - 0.1, timeout=scaled(30))
         x.key("w", False)
         x.key("2", True)  # wand button 1
         wait_for("the press on every wall", lambda: all(
             any(e[1] == "press" and e[2] == 1 for r in rows(tmp_path, w) for e in r["events"]) for w in WALLS),
-            timeout=30)  # fmt: skip
+            timeout=scaled(30))  # fmt: skip
         x.key("2", False)
         x.key("Escape", True)
         x.key("Escape", False)
-        out, _ = proc.communicate(timeout=60)
+        out, _ = proc.communicate(timeout=scaled(60))
     finally:
         x.close()
         if proc.poll() is None:

@@ -21,6 +21,7 @@ from tests.integration.helpers import ROOT
 
 pytest.importorskip("Xlib.ext.xtest", reason="python-xlib (the test extra) drives the window")
 from tests.integration.simulator_checks import WaitTimeoutError, XInput, wait_for  # noqa: E402
+from tests.timing import scaled
 
 pytestmark = pytest.mark.gl
 
@@ -53,7 +54,7 @@ def tracking_server(display, tmp_path):
         x.close()
         if proc.poll() is None:
             proc.kill()
-        proc.communicate(timeout=30)
+        proc.communicate(timeout=scaled(30))
 
 
 def find_window(proc, x):
@@ -62,7 +63,7 @@ def find_window(proc, x):
             raise AssertionError(f"cave track ended early: {proc.communicate()[1][-2000:]}")
         return x.find("cave simulator")
 
-    return wait_for("the simulator window", found, timeout=60)
+    return wait_for("the simulator window", found, timeout=scaled(60))
 
 
 def test_keys_and_buttons_sent_to_the_window_drive_the_recorded_head_and_wand(tracking_server):
@@ -92,7 +93,7 @@ def test_keys_and_buttons_sent_to_the_window_drive_the_recorded_head_and_wand(tr
 
     x.close_window(window)  # closing the window finishes the source: the server stops by itself
     try:
-        proc.wait(30)
+        proc.wait(scaled(30))
     except subprocess.TimeoutExpired as exc:
         raise WaitTimeoutError("cave track did not stop when its simulator window was closed") from exc
     assert proc.returncode == 0, proc.communicate()[1][-2000:]
@@ -113,7 +114,7 @@ def test_keys_and_buttons_sent_to_the_window_drive_the_recorded_head_and_wand(tr
 def test_a_window_owned_by_someone_else_keeps_its_callbacks_and_drives_the_samples(display, tmp_path):
     record = tmp_path / "attached.jsonl"
     r = subprocess.run([sys.executable, str(ROOT / "tests" / "integration" / "simulator_checks.py"), "attached",
-                        str(record)], capture_output=True, text=True, timeout=120,
+                        str(record)], capture_output=True, text=True, timeout=scaled(120),
                        env=dict(os.environ, DISPLAY=display))  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
@@ -132,7 +133,7 @@ def test_a_window_owned_by_someone_else_keeps_its_callbacks_and_drives_the_sampl
 def test_no_display_is_one_clear_line(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     r = subprocess.run([sys.executable, "-m", "tools.cli", "track", "--source", "simulator", "--count", "1"],
-                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)  # fmt: skip
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=scaled(60))  # fmt: skip
     assert r.returncode == 2
     lines = [line for line in r.stderr.splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and "simulator" in lines[0] and "display" in lines[0], r.stderr

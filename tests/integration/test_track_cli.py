@@ -11,6 +11,7 @@ from cave.protocol import decode
 from cave.samples import TrackerSample
 from cave.tracklog import read_log
 from tests.integration.helpers import ROOT, cave, free_port
+from tests.timing import scaled
 from tracking.emulator import Emulator
 
 DEMO = str(ROOT / "config" / "demo_tracklog.jsonl")
@@ -34,7 +35,7 @@ def test_replay_publishes_and_records(tmp_path):
     poller.register(sub, zmq.POLLIN)
     while len(received) < 50 and poller.poll(5000):
         received.append(decode(sub.recv()).body)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=scaled(30))
     sub.close()
     ctx.term()
     assert proc.returncode == 0, err

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tests.integration.helpers import read_until
+from tests.timing import scaled
 from tracking.dtrack import DTrackReceiver
 from tracking.emulator import Emulator
 from tracking.serial_driver import SerialTracker
@@ -66,10 +67,10 @@ def test_watchdog_resets_a_silent_device_and_recovers(emulators):
     assert len(read_until(d, 10)) >= 10
     emu.silent = True
     before = emu.commands.count(b"O1,")
-    read_until(d, 1, timeout=1.0)
+    read_until(d, 1, timeout=scaled(1.0))
     assert d.stats.resets >= 1
     emu.silent = False
-    assert len(read_until(d, 10, timeout=3.0)) >= 10
+    assert len(read_until(d, 10, timeout=scaled(3.0))) >= 10
     assert emu.commands.count(b"O1,") > before  # the initialisation was sent again
     assert b"\rc" in emu.commands  # escalation level 1 prefixes a CR
     d.close()
@@ -88,7 +89,7 @@ def test_port_disappears_mid_stream_and_driver_reconnects(emulators, tmp_path):
     second = emulators("fastrak")  # plugged in again (a new pty behind the same name)
     os.unlink(link)
     os.symlink(second.path, link)
-    assert len(read_until(d, 10, timeout=5.0)) >= 10
+    assert len(read_until(d, 10, timeout=scaled(5.0))) >= 10
     assert d.stats.reconnects >= 1 and d.status == "running"
     d.close()
 

@@ -21,6 +21,7 @@ from cave.config import load_config
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from tests.integration.helpers import ROOT, cave, cluster_config, jsonl
+from tests.timing import scaled
 
 pytestmark = pytest.mark.gl
 HEAD = (0.0, 1.65, 0.5)
@@ -70,7 +71,7 @@ def test_view_draws_the_second_viewers_eyes_from_a_real_master(procs, tmp_path, 
     view = procs("view", "--viewer", "second", "--wall", "front", "--out", str(out), "--frames", "10",
                  "--resolution", f"{SIZE[0]}x{SIZE[1]}", "--msaa", "0", "--config", str(path), "--wait", "60")  # fmt: skip
     master = procs("master", "--config", str(path), "--frames", "1100")
-    assert view.wait(120) == 0, view.text + "\n--- master:\n" + master.text
+    assert view.wait(scaled(120)) == 0, view.text + "\n--- master:\n" + master.text
     assert "10 frames drawn" in view.text
     assert master.p.poll() is None and not any("joined" in line for line in master.lines)  # no wall joined
     rows = jsonl(out / "view.jsonl")
@@ -137,7 +138,7 @@ def test_view_window_shows_a_fixed_audience_view_on_a_desktop(procs, tmp_path, c
                             stderr=subprocess.STDOUT, text=True)  # fmt: skip
     master = procs("master", "--config", str(path), "--frames", "1100")
     try:
-        out, _ = view.communicate(timeout=120)
+        out, _ = view.communicate(timeout=scaled(120))
     finally:
         if view.poll() is None:
             view.kill()
@@ -179,10 +180,10 @@ def test_view_under_curve_watches_with_the_monitor_key_and_cannot_speak_for_a_wa
     view = procs("view", "--viewer", "main", "--wall", "front", "--out", str(out), "--frames", "5",
                  "--resolution", "64x48", "--msaa", "0", "--config", str(path), "--wait", "60")  # fmt: skip
     master = procs("master", "--config", str(path), "--frames", "400", "--wait-walls", "20")
-    assert view.wait(120) == 0, view.text + "\n--- master:\n" + master.text
+    assert view.wait(scaled(120)) == 0, view.text + "\n--- master:\n" + master.text
     assert "5 frames drawn" in view.text and "subscribing with wall" not in view.text
-    assert master.wait(60) == 0, master.text
-    assert wall.wait(30) == 0
+    assert master.wait(scaled(60)) == 0, master.text
+    assert wall.wait(scaled(30)) == 0
     assert len(list((out / "frames" / "front").glob("frame*_left.png"))) == 5
 
 

@@ -14,6 +14,7 @@ import pytest
 
 from cave.config import Vrpn
 from tests.integration.helpers import free_port
+from tests.timing import scaled
 from tracking.sources import RecordSource
 from tracking.vrpn import VrpnReceiver
 from tracking.vrpn_emulator import VrpnEmulator
@@ -31,7 +32,7 @@ class Pump:
         self.statuses: list[str] = [rx.status]
 
     def until(self, cond: Callable[[], bool], timeout: float = 5.0, what: str = "") -> None:
-        deadline = time.monotonic() + timeout
+        deadline = time.monotonic() + scaled(timeout)
         while not cond():
             assert time.monotonic() < deadline, f"timed out waiting for {what or cond}; status {self.rx.status}, " \
                                                 f"problems {list(self.rx.problems)}"  # fmt: skip
@@ -155,7 +156,7 @@ def test_buttons_and_axes_reach_the_wand_samples(emulator):
         return lambda: any(s.sensor == "wand" and s.buttons == buttons and s.axes == axes for s in got)
 
     def pump(cond: Callable[[], bool], what: str) -> None:
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + scaled(5.0)
         while not cond():
             assert time.monotonic() < deadline, f"timed out waiting for {what}"
             got.extend(source.read(0.05))
@@ -185,7 +186,7 @@ def test_open_source_builds_the_receiver_from_the_config_and_survives_the_server
     got: list = []
 
     def pump(cond: Callable[[], bool], what: str) -> None:
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + scaled(5.0)
         while not cond():
             assert time.monotonic() < deadline, f"timed out waiting for {what}; {source.status} {source.problems}"
             got.extend(source.read(0.05))

@@ -12,13 +12,14 @@ import sys
 import pytest
 
 from tests.integration.helpers import ROOT
+from tests.timing import scaled
 
 pytestmark = pytest.mark.gl
 
 
 def check(name, display, *args):
     r = subprocess.run([sys.executable, str(ROOT / "tests" / "integration" / "window_checks.py"), name, *args],
-                       capture_output=True, text=True, timeout=120, env=dict(os.environ, DISPLAY=display))  # fmt: skip
+                       capture_output=True, text=True, timeout=scaled(120), env=dict(os.environ, DISPLAY=display))  # fmt: skip
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 

@@ -12,6 +12,7 @@ from cave.config import Light, Material
 from cave.highlight import _narrow, classify, prepare
 from cave.meshes import inspect_mesh, make_mesh, torus, vertex_components
 from cave.saturation import _sample_points, phong_colour, saturated_points
+from tests.timing import scaled
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"
@@ -111,7 +112,7 @@ def test_wall_imports_trimesh_without_scipy_and_reads_the_same_meshes():
     )
     specs = ["builtin:torus", "builtin:beads", str(DATA / "cow.obj"), str(DATA / "trimesh_torus.stl")]
     out = subprocess.run([sys.executable, "-c", code, *specs], capture_output=True, text=True, cwd=ROOT,
-                         timeout=120, check=False)  # fmt: skip
+                         timeout=scaled(120), check=False)  # fmt: skip
     assert out.returncode == 0, out.stderr
     lines = out.stdout.split()
     assert lines[0] == "True" and lines[-1] == "False"  # hidden, and nothing imported scipy later

@@ -5,6 +5,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+from tests.timing import scaled
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -25,7 +27,7 @@ def test_core_imports_without_heavy_packages():
         print('PURE-OK')
         """
     )
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=scaled(60))
     assert out.returncode == 0, out.stderr
     assert "PURE-OK" in out.stdout
 
@@ -45,6 +47,6 @@ def test_cluster_imports_without_gl_or_serial():
         print('CLUSTER-OK')
         """
     )
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=scaled(60))
     assert out.returncode == 0, out.stderr
     assert "CLUSTER-OK" in out.stdout

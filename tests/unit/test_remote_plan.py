@@ -14,6 +14,7 @@ import pytest
 from cave.config import default_config_path, load_config
 from cave.errors import CaveError
 from tests.integration.helpers import alive
+from tests.timing import scaled
 from tools import remote
 from tools.remote import LaunchError, LaunchOptions, NodePlan
 
@@ -180,7 +181,7 @@ def sh(script: str, timeout: float = 30) -> subprocess.CompletedProcess:
 def test_scripts_are_one_line_sh_run_explicitly_by_sh():
     for script in (remote.start_script(NODE, "d"), remote.stop_script(NODE, "d"), remote.status_script(NODE, "d")):
         assert "\n" not in script  # a csh/tcsh login refuses a newline inside quotes
-        assert subprocess.run(["sh", "-n", "-c", script], timeout=10).returncode == 0
+        assert subprocess.run(["sh", "-n", "-c", script], timeout=scaled(10)).returncode == 0
         words = shlex.split(remote.ssh_argv("h", script)[-1])
         assert words[:3] == ["exec", "/bin/sh", "-c"] and words[3] == script
 
@@ -231,7 +232,7 @@ def test_stop_ends_the_nodes_process_group_so_a_wrapper_does_not_leave_the_node_
         sleeper = int(inner.read_text())  # written before the wrapper waits; the start line came after setsid
         stop = sh(remote.stop_script(wrapper, str(tmp_path), grace_s=5))
         assert stop.stdout.strip() == f"cave-launch: stopped {pid}", stop.stdout + stop.stderr
-        assert start.wait(10) == 143 and "stopped-on-request" in start.stdout.read()
+        assert start.wait(scaled(10)) == 143 and "stopped-on-request" in start.stdout.read()
         assert not alive(sleeper), "the wrapper's child survived the stop"
         assert not (tmp_path / "wall-a_b.pid").exists()
     finally:

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from cave.config import Viewer, load_config
 from cave.poses import eye_positions, gaze_direction, quat_to_matrix
 from tests.conftest import ROOT
+from tests.timing import scaled
 from tracking.simulator import (
     CONTROL,
     EYE_HEIGHT,
@@ -392,7 +393,7 @@ def test_the_top_view_outlines_every_wall(default_config_path):
 
 def test_importing_the_module_loads_no_window_library():
     code = "import sys, tracking.simulator; print('glfw' in sys.modules, 'moderngl' in sys.modules)"
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=scaled(60))
     assert r.stdout.split() == ["False", "False"], r.stderr
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from cave.config import STEREO_MODES, Corners, StereoMode, Wall
+from tests.timing import scaled
 from wall_node.gl import stereo
 from wall_node.gl.stereo import BACK, BACK_LEFT, BACK_RIGHT, Pass, StereoError
 
@@ -143,6 +144,6 @@ def test_the_table_loads_and_runs_without_moderngl():
         "from wall_node.gl import stereo\n"
         "print(stereo.passes('side_by_side', (5, 2), 1)[1].viewport)\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=scaled(60))
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "(2, 0, 3, 2)"

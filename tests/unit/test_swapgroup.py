@@ -12,6 +12,7 @@ import threading
 
 import pytest
 
+from tests.timing import scaled
 from wall_node.gl import swapgroup
 from wall_node.gl.swapgroup import EXTENSION, SwapLockError, join
 
@@ -188,7 +189,7 @@ def test_the_renderer_joins_on_its_own_thread_and_takes_the_hardware_parity(ctx,
 @pytest.mark.gl
 def test_on_a_display_without_the_extension_the_wall_says_so_and_runs_on_the_software_barrier(display):
     r = subprocess.run([sys.executable, os.path.join(ROOT, "tests", "integration", "swapgroup_checks.py"), "window",
-                        "1", "1"], capture_output=True, text=True, timeout=120, env=dict(os.environ, DISPLAY=display))  # fmt: skip
+                        "1", "1"], capture_output=True, text=True, timeout=scaled(120), env=dict(os.environ, DISPLAY=display))  # fmt: skip
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["stats"] == {"swap_lock": "software", "frame_counter": None}

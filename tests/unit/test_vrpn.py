@@ -12,6 +12,7 @@ import pytest
 
 from cave.config import Vrpn
 from cave.errors import CaveError
+from tests.timing import scaled
 from tracking.vrpn import (
     ANALOG_TYPE,
     BUTTON_CHANGE_TYPE,
@@ -314,7 +315,7 @@ def test_a_peer_that_is_not_vrpn_is_a_failed_attempt_not_an_exception():
     server.listen(1)
     rx = VrpnReceiver(f"Tracker0@127.0.0.1:{server.getsockname()[1]}", reconnect_max_s=5.0)
     conn = None
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + scaled(5)
     while conn is None and time.monotonic() < deadline:
         rx.read(0.02)
         server.settimeout(0.02)
@@ -324,7 +325,7 @@ def test_a_peer_that_is_not_vrpn_is_a_failed_attempt_not_an_exception():
             pass
     assert conn is not None
     conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + scaled(5)
     while not rx.problems and time.monotonic() < deadline:
         rx.read(0.02)
     assert rx.status == "waiting" and "not a VRPN server" in rx.problems[0]
