@@ -235,7 +235,7 @@ def edge_adjacency(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     edges out). Degenerate edges (both ends one vertex) join nothing; each pair is listed once.
     """
     f = np.asarray(faces)
-    keys = np.empty(3 * len(f), dtype=np.int64)  # edge k of face i at 3 i + k; -1: degenerate
+    keys: np.ndarray = np.empty(3 * len(f), dtype=np.int64)  # edge k of face i at 3 i + k; -1: degenerate
     for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
         a, b = f[:, i].astype(np.int64), f[:, j].astype(np.int64)
         lo, hi = np.minimum(a, b), np.maximum(a, b)

@@ -1,4 +1,5 @@
-"""Triangle meshes: the generated built-ins and files read through trimesh.
+"""Triangle meshes: the generated built-ins and files read through trimesh (imported only for
+a file, the torus and the cube: the spheres and beads are made here, as trimesh makes them).
 
 A :class:`Mesh` holds float64 vertices ``(V, 3)`` and int32 faces ``(F, 3)`` (int64 from 2**31
 vertices on; products of two vertex indices must widen to int64 first) in the object's own
@@ -11,6 +12,7 @@ import gc
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +45,30 @@ def import_trimesh_without_scipy() -> bool:
     return True
 
 
+#: set by :func:`trimesh_without_scipy_when_needed`
+_HIDE_SCIPY = False
+
+
+def trimesh_without_scipy_when_needed() -> None:
+    """Import trimesh as :func:`import_trimesh_without_scipy` does, when a mesh first needs it.
+
+    ``cave wall`` calls this instead of importing trimesh up front: the built-in spheres and
+    beads (:func:`icosphere`) need no trimesh, so a wall showing only those never imports it
+    (a third of its start-up imports); a mesh file, the torus or the cube imports it then.
+    """
+    global _HIDE_SCIPY
+    _HIDE_SCIPY = True
+
+
+def _trimesh() -> Any:
+    """The trimesh module (imported without scipy after :func:`trimesh_without_scipy_when_needed`)."""
+    if _HIDE_SCIPY:
+        import_trimesh_without_scipy()
+    import trimesh
+
+    return trimesh
+
+
 def vertex_components(n_vertices: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Connected-component label of each vertex of the graph with edges ``a[k] - b[k]``.
 
@@ -50,7 +76,7 @@ def vertex_components(n_vertices: int, a: np.ndarray, b: np.ndarray) -> np.ndarr
     larger root onto the smaller one, then pointer jumping, repeated until no edge joins two
     roots; numpy only). Labels and the work arrays are int32 below 2**31 vertices.
     """
-    index = np.int32 if int(n_vertices) < 2**31 else np.int64
+    index: type[np.signedinteger[Any]] = np.int32 if int(n_vertices) < 2**31 else np.int64
     parent = np.arange(int(n_vertices), dtype=index)
     a, b = np.asarray(a).astype(index, copy=False).ravel(), np.asarray(b).astype(index, copy=False).ravel()
     while True:
@@ -104,9 +130,7 @@ def make_mesh(vertices, faces, name: str = "") -> Mesh:
 
 def torus(major_radius=1.0, minor_radius=0.4, major_sections=96, minor_sections=48) -> Mesh:
     """A closed torus around the y axis (outward normals), 2 * major * minor faces."""
-    import trimesh
-
-    m = trimesh.creation.torus(
+    m = _trimesh().creation.torus(
         major_radius=major_radius,
         minor_radius=minor_radius,
         major_sections=major_sections,
@@ -123,6 +147,51 @@ def ring(major_radius=1.0, minor_radius=0.09, major_sections=256, minor_sections
     return Mesh(m.vertices, m.faces, "builtin:ring")
 
 
+#: trimesh's icosahedron (``trimesh.creation.icosahedron``, from its resources), which
+#: :func:`icosphere` subdivides
+ICOSAHEDRON_VERTICES = (
+    (-0.5257311121191336, 0.85065080835204, 0.0), (0.5257311121191336, 0.85065080835204, 0.0),
+    (-0.5257311121191336, -0.85065080835204, 0.0), (0.5257311121191336, -0.85065080835204, 0.0),
+    (0.0, -0.5257311121191336, 0.85065080835204), (0.0, 0.5257311121191336, 0.85065080835204),
+    (0.0, -0.5257311121191336, -0.85065080835204), (0.0, 0.5257311121191336, -0.85065080835204),
+    (0.85065080835204, 0.0, -0.5257311121191336), (0.85065080835204, 0.0, 0.5257311121191336),
+    (-0.85065080835204, 0.0, -0.5257311121191336), (-0.85065080835204, 0.0, 0.5257311121191336),
+)  # fmt: skip
+ICOSAHEDRON_FACES = (
+    (0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2), (10, 7, 6),
+    (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10),
+    (8, 6, 7), (9, 8, 1),
+)  # fmt: skip
+
+
+def _subdivide(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every face into four, as ``trimesh.remesh.subdivide``: one midpoint per edge, appended in
+    the order of trimesh's row hash of the sorted edge, which orders by (larger, smaller) index."""
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape((-1, 2)), axis=1)
+    key = edges[:, 1] * (int(edges.max()) + 1) + edges[:, 0]
+    _, unique, inverse = np.unique(key, return_index=True, return_inverse=True)
+    mid = vertices[edges[unique]].mean(axis=1)
+    m = inverse.reshape((-1, 3)) + len(vertices)
+    f = np.column_stack([faces[:, 0], m[:, 0], m[:, 2], m[:, 0], faces[:, 1], m[:, 1], m[:, 2], m[:, 1],
+                         faces[:, 2], m[:, 0], m[:, 1], m[:, 2]]).reshape((-1, 3))  # fmt: skip
+    return np.vstack((vertices, mid)), f
+
+
+def icosphere(subdivisions: int = 3, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices (float64) and faces (int64) of ``trimesh.creation.icosphere``, bit for bit,
+    computed the same way without importing trimesh (a third of a wall's start-up imports)."""
+    radius, subdivisions = float(radius), int(subdivisions)
+    vertices = np.array(ICOSAHEDRON_VERTICES, dtype=np.float64)
+    faces = np.array(ICOSAHEDRON_FACES, dtype=np.int64)
+    for _ in range(max(1, subdivisions)):
+        if subdivisions > 0:
+            vertices, faces = _subdivide(vertices, faces)
+        scalar = np.sqrt(np.dot(vertices**2, [1, 1, 1]))
+        unit = vertices / scalar.reshape((-1, 1))
+        vertices += unit * (radius - scalar).reshape((-1, 1))
+    return vertices, faces
+
+
 def beads(
     count: int = 10, circle_radius: float = 1.0, bead_radius: float = 0.15, subdivisions: int = 3
 ) -> Mesh:
@@ -131,28 +200,22 @@ def beads(
     Each bead is a sphere, so each shows its own highlight from any light and eye: the object
     appears, highlighted, on every wall around the user.
     """
-    import trimesh
-
-    ball = trimesh.creation.icosphere(subdivisions=subdivisions, radius=bead_radius)
+    ball_vertices, ball_faces = icosphere(subdivisions=subdivisions, radius=bead_radius)
     verts, faces = [], []
     for k in range(count):
         a = 2 * np.pi * (k + 0.5) / count
-        verts.append(ball.vertices + [circle_radius * np.sin(a), 0.0, -circle_radius * np.cos(a)])
-        faces.append(ball.faces + k * len(ball.vertices))
+        verts.append(ball_vertices + [circle_radius * np.sin(a), 0.0, -circle_radius * np.cos(a)])
+        faces.append(ball_faces + k * len(ball_vertices))
     return make_mesh(np.vstack(verts), np.vstack(faces), "builtin:beads")
 
 
 def sphere(subdivisions: int = 4, radius: float = 1.0) -> Mesh:
-    import trimesh
-
-    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
-    return make_mesh(m.vertices, m.faces, "builtin:sphere")
+    vertices, faces = icosphere(subdivisions=subdivisions, radius=radius)
+    return make_mesh(vertices, faces, "builtin:sphere")
 
 
 def cube(size: float = 1.0) -> Mesh:
-    import trimesh
-
-    m = trimesh.creation.box(extents=(size, size, size))
+    m = _trimesh().creation.box(extents=(size, size, size))
     return make_mesh(m.vertices, m.faces, "builtin:cube")
 
 
@@ -176,7 +239,7 @@ def load_mesh(spec: str) -> Mesh:
         if spec not in makers:
             raise MeshError(f"unknown builtin mesh {spec!r} (known: {', '.join(makers)})")
         return makers[spec]()
-    import trimesh
+    trimesh = _trimesh()
 
     path = Path(spec)
     if not path.is_file():

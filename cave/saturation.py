@@ -19,6 +19,7 @@ point (:func:`phong_colour` is the reference; both are tested against each other
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -136,7 +137,7 @@ def _sample_points(points: np.ndarray, normals: np.ndarray, patches: bool = True
     block = PATCH_BLOCK if patches else max(count, 1)
     order = _morton_order(points) if patches and count > 1 else np.arange(count)
     pad = (-count) % block
-    index = np.int32 if count < 2**31 else np.int64
+    index: type[np.signedinteger[Any]] = np.int32 if count < 2**31 else np.int64
     order = np.concatenate([order, np.repeat(order[-1:], pad)]).astype(index)
     origin = 0.5 * (points.min(axis=0) + points.max(axis=0)) if count else np.zeros(3)
     stacked = np.empty((len(order), 6), dtype=np.float32)

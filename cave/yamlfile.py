@@ -15,6 +15,13 @@ import yaml
 
 from cave.errors import CaveError
 
+#: PyYAML's SafeLoader on libyaml (``yaml.CSafeLoader``: the same constructors and resolver,
+#: the scanner and parser in C; 4 ms for walls.yaml against 40 ms), where PyYAML has it; None
+#: where it does not. :func:`read_yaml` tries it first for plain :class:`yaml.SafeLoader` reads
+#: of text without tabs (libyaml takes a tab after a value or in a flow list, which PyYAML
+#: refuses); anything it refuses is read again by PyYAML, whose error is the one reported.
+FAST_LOADER: type | None = getattr(yaml, "CSafeLoader", None)
+
 
 class YamlFileError(CaveError, ValueError):
     """A YAML file could not be read or parsed; the message is one line naming the file."""
@@ -33,6 +40,11 @@ def read_yaml(path: str | Path, what: str, loader: type = yaml.SafeLoader) -> An
         raise YamlFileError(f"{path}: cannot read {what}: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         raise YamlFileError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    if loader is yaml.SafeLoader and FAST_LOADER is not None and "\t" not in text:
+        try:
+            return yaml.load(text, Loader=FAST_LOADER)  # noqa: S506 - libyaml's SafeLoader
+        except (yaml.YAMLError, TypeError, ValueError):
+            pass  # the pure-Python parser below decides, and says what is wrong as it always did
     try:
         return yaml.load(text, Loader=loader)  # noqa: S506 - SafeLoader or a subclass of it
     except CaveError as exc:

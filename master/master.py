@@ -32,17 +32,15 @@ from cave.app import Application, load_application
 from cave.compose import FrameComposer
 from cave.config import Config
 from cave.protocol import (
-    BYE,
     FRAME_TRACKING_STALE,
-    HELLO,
     HELLO_RECEIVING,
-    READY,
     ROLE_MONITOR,
     SESSION_OVER,
     Bye,
     Frame,
     Hello,
     Message,
+    Ready,
     Swap,
 )
 from cluster.inbox import RateLimitedWarning
@@ -106,15 +104,16 @@ class Master:
         return False
 
     def _handle(self, m: Message, peer: str | None, now: float) -> None:
-        if m.kind in (HELLO, READY, BYE) and not self._speaker_ok(m.body.name, peer):
+        b = m.body
+        if isinstance(b, (Hello, Ready, Bye)) and not self._speaker_ok(b.name, peer):
             return
-        if m.kind == HELLO:
-            self.barrier.join(m.body.name, bool(m.flags & HELLO_RECEIVING))
-        elif m.kind == READY:
-            self.barrier.ready(m.frame, m.body, now)
-        elif m.kind == BYE:
-            self.barrier.leave(m.body.name)
-            log.info("wall %s left", m.body.name)
+        if isinstance(b, Hello):
+            self.barrier.join(b.name, bool(m.flags & HELLO_RECEIVING))
+        elif isinstance(b, Ready):
+            self.barrier.ready(m.frame, b, now)
+        elif isinstance(b, Bye):
+            self.barrier.leave(b.name)
+            log.info("wall %s left", b.name)
 
     def drain(self, timeout: float = 0.0) -> None:
         """Handle every waiting wall message (waiting up to ``timeout`` s for the first)."""
@@ -162,12 +161,12 @@ class Master:
             log.info("%s", e)
             self.interaction_log.append({"frame": self.frame_number, "event": e})
         self.composer.interaction_events.clear()
-        for e in self.composer.take_outside_events():
-            (log.warning if e.kind == "outside" else log.info)("%s", e.text)
-            if e.kind == "outside":
+        for o in self.composer.take_outside_events():
+            (log.warning if o.kind == "outside" else log.info)("%s", o.text)
+            if o.kind == "outside":
                 self.stats.outside_episodes += 1
                 if len(self.stats.outside_events) < 20:
-                    self.stats.outside_events.append(e.text)
+                    self.stats.outside_events.append(o.text)
         return frame
 
     def _tracking_stale(self, now: float) -> bool:

@@ -99,7 +99,7 @@ def read_points(path: str | Path) -> list[Point]:
 
 
 def _csv_points(path: Path, text: str) -> list[Point]:
-    out = []
+    out: list[Point] = []
     for number, row in enumerate(csv.reader(text.splitlines()), 1):
         cells = [c.strip() for c in row]
         if not cells or not any(cells) or cells[0].startswith("#"):

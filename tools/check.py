@@ -152,13 +152,13 @@ def summary(config: Config, meshes: MeshCheck | None = None) -> str:
             size = "x".join(f"{v * o.scale:.3g}" for v in r.extent)
             lines.append(f"{o.name:<12} {size:>20} {r.faces:>10} {r.boundary_edges:>9} "
                          f"{r.nonmanifold_edges:>13}  {o.mesh}")  # fmt: skip
-    h = config.highlight
-    dark = "auto (paper's Table 2)" if h.darkening is None else (
-        f"{h.darkening:.3f}" if isinstance(h.darkening, float) else f"from study {h.darkening.from_study}")
+    hl = config.highlight
+    dark = "auto (paper's Table 2)" if hl.darkening is None else (
+        f"{hl.darkening:.3f}" if isinstance(hl.darkening, float) else f"from study {hl.darkening.from_study}")
     lines += [
         "",
-        f"highlight: threshold {h.threshold_omega:.4f} rad/s, step {h.switch_step:g} s, "
-        f"darkening {dark}, {h.neighbour_rings} neighbour ring(s)",
+        f"highlight: threshold {hl.threshold_omega:.4f} rad/s, step {hl.switch_step:g} s, "
+        f"darkening {dark}, {hl.neighbour_rings} neighbour ring(s)",
     ]
     warnings = list(config.warnings) + (meshes.warnings if meshes is not None else [])
     lines += ["", f"warnings: {len(warnings)}"] + [f"  {w}" for w in warnings]

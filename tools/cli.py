@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import sys
 
 #: subcommand -> (module with ``main(argv) -> int``, one-line help)
@@ -33,6 +34,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "render one frame of every wall and eye to PNG, plus the unfolded preview",
     ),
 }
+
+
+#: subcommands whose process runs numpy's BLAS on one thread (``wall_node.main.pin_blas_threads``)
+ONE_BLAS_THREAD = ("wall",)
 
 
 def _usage() -> str:
@@ -66,6 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cave: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    if name in ONE_BLAS_THREAD and "numpy" not in sys.modules:
+        # said before numpy loads, OpenBLAS starts no worker threads to stop again: their start-up
+        # spin costs 130 ms of CPU, which the other processes of a cave run are waiting for
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     module = importlib.import_module(COMMANDS[name][0])
     from cave.errors import CaveError
 

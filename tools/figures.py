@@ -125,7 +125,7 @@ def figure_wall(centre, eye_mid, radius: float, resolution: tuple[int, int]) -> 
     span = 2.0 * radius * (1.0 + MARGIN)
     width, height = (span * w / h, span) if w >= h else (span, span * h / w)
     pa = centre - right * width / 2 - up * height / 2
-    corners = Corners(tuple(pa), tuple(pa + right * width), tuple(pa + up * height))  # type: ignore[arg-type]
+    corners = Corners(tuple(pa), tuple(pa + right * width), tuple(pa + up * height))
     return Wall("figure", corners, (int(w), int(h)))
 
 

@@ -48,11 +48,14 @@ class ChildPlan:
     name: str  # "wall front", "master", "tracking server"
     argv: tuple[str, ...]  # the ``cave`` subcommand and its arguments
     log_path: Path
+    #: started together with the master, not once it is up: it waits for the master's addresses
+    #: itself (a wall with ``--master-endpoints``), and loads its scene and GL meanwhile
+    with_master: bool = False
 
 
 @dataclass(frozen=True)
 class Plan:
-    children: tuple[ChildPlan, ...]  # started first: walls (and the tracking server)
+    children: tuple[ChildPlan, ...]  # walls and a tracking server; those not ``with_master`` start once it is up
     master: ChildPlan
 
 
@@ -103,7 +106,7 @@ def walls_used(config: Config, o: RunOptions) -> dict[str, WallUse]:
             out[w.name] = WallUse((0, 0), "none", "none", configured)
         elif o.window:
             out[w.name] = WallUse(
-                _size(o.resolution) or tuple(w.resolution), "window", str(w.stereo), configured
+                _size(o.resolution) or (w.resolution[0], w.resolution[1]), "window", str(w.stereo), configured
             )
         else:
             size = _size(o.resolution or HEADLESS_RESOLUTION) or (0, 0)
@@ -115,7 +118,11 @@ def walls_used(config: Config, o: RunOptions) -> dict[str, WallUse]:
 def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = None) -> Plan:
     """Each child's command line; ``server`` is the tracking server's address where one is used.
 
-    The master writes the addresses it bound to ``logs/endpoints.json`` (``--endpoints``).
+    The master writes the addresses it bound to ``logs/endpoints.json`` (``--endpoints``). When
+    the master reads the tracker itself (no ``server``), the walls read them there
+    (``--master-endpoints``) and start together with the master. With a tracking server they
+    start with it once the master is up, as it does: walls ready before the server publishes
+    would have the master start its frames without samples.
     """
     logs, frames_dir = o.out / "logs", o.out / "frames"
     resolution = o.resolution or HEADLESS_RESOLUTION
@@ -124,9 +131,12 @@ def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = 
     except ValueError:
         width = 480  # the wall reports the bad --resolution itself
     children = []
+    early = server is None
     for k, wall in enumerate(config.walls):
         argv = ["wall", wall.name, "--config", str(config_path), "--exit-on-bye", "--renderer", o.renderer,
                 "--presented", str(logs / f"presented_{wall.name}.jsonl")]  # fmt: skip
+        if early:
+            argv += ["--master-endpoints", str(endpoints_path(o))]
         if o.renderer == "gl":
             if o.window:  # desktop windows side by side, in the walls' order
                 argv += ["--window", "--window-at", f"{20 + k * (width + 16)},40"]
@@ -135,7 +145,7 @@ def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = 
             argv += ["--resolution", resolution]
             if o.msaa is not None:
                 argv += ["--msaa", o.msaa]
-        children.append(ChildPlan(f"wall {wall.name}", tuple(argv), logs / f"wall_{wall.name}.log"))
+        children.append(ChildPlan(f"wall {wall.name}", tuple(argv), logs / f"wall_{wall.name}.log", with_master=early))
     margs = ["master", "--config", str(config_path), "--speed", str(o.speed), "--wait-walls", str(WAIT_WALLS_S),
              "--stats", str(logs / "frames.jsonl"), "--summary", str(logs / "summary.json"),
              "--endpoints", str(endpoints_path(o))]  # fmt: skip

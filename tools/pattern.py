@@ -54,15 +54,16 @@ class PatternUsageError(CaveError, ValueError):
 
 def _outputs(wall: Wall) -> list[tuple[str, tuple[float, float, float, float], tuple[int, int]]]:
     """(name, region x0, y0, x1, y1 as fractions from the lower left, pixels) of each output."""
-    found = []
+    found: list[tuple[str, tuple[float, float, float, float], tuple[int, int]]] = []
     for o in getattr(wall, "outputs", ()) or ():
         x0, y0, x1, y1 = o.region
         res = o.resolution or (max(1, round((x1 - x0) * wall.resolution[0])), max(1, round((y1 - y0) * wall.resolution[1])))
-        found.append((o.name, (x0, y0, x1, y1), tuple(res)))
+        found.append((o.name, (x0, y0, x1, y1), (res[0], res[1])))
     return found
 
 
-def region_frame(wall: Wall, region: tuple[float, float, float, float]):
+def region_frame(wall: Wall, region: tuple[float, float, float, float]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """``(origin, du, dv)`` of a region of the wall (fractions from its lower-left corner)."""
     b = wall.basis
     x0, y0, x1, y1 = region
@@ -177,8 +178,8 @@ def write_pngs(config: Config, walls: list[Wall], kinds: list[str], out: Path) -
                     save(img, f"{wall.name}_{kind}_window{parity}_{buffer}.png")
             if kind != "regions":
                 for name, region, res in _outputs(wall):
-                    for eye, img in eye_images(wall, kind, res, region).items():
-                        save(img, f"{wall.name}.{name}_{kind}_{eye}.png")
+                    for e, img in eye_images(wall, kind, res, region).items():
+                        save(img, f"{wall.name}.{name}_{kind}_{e}.png")
     return written
 
 
@@ -191,7 +192,7 @@ def show_on_window(wall: Wall, kinds: list[str], seconds: float, cycles: int) ->
     eyes = tuple(str(e) for e in wall.eyes)
     views = window.views(eyes)  # by view key: the eye, or an output's eye
     plans = {p.name: p for p in getattr(window, "plans", ())}
-    targets = {key: OffscreenTarget(window.ctx, tuple(v.size), 0) for key, v in views.items()}
+    targets = {key: OffscreenTarget(window.ctx, v.size, 0) for key, v in views.items()}
     frames = 0
     try:
         for _ in range(cycles):

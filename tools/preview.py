@@ -41,7 +41,7 @@ def unfolded(
     for w in walls:
         b = bases[w.name]
         size = (max(1, round(b.width * ppm)), max(1, round(b.height * ppm)))
-        scaled[w.name] = np.asarray(Image.fromarray(images[w.name]).resize(size, Image.BILINEAR))
+        scaled[w.name] = np.asarray(Image.fromarray(images[w.name]).resize(size, Image.Resampling.BILINEAR))
     top = max((bases[w.name].pa[1] + bases[w.name].height for w in vertical), default=0.0)
     row_h = max((round((top - bases[w.name].pa[1]) * ppm) for w in vertical), default=0)
     row_w = sum(scaled[w.name].shape[1] for w in vertical) + gap * max(0, len(vertical) - 1)

@@ -477,13 +477,13 @@ class Session:
                 if node.restart_at is not None and node.restart_at <= now and not self.stop_asked:
                     self._start(node)
             return
-        node = self.nodes.get(name)
-        if node is None or gen != node.gen:
+        sender = self.nodes.get(name)
+        if sender is None or gen != sender.gen:
             return  # the stop request's wake-up, or a line of a start already replaced
         if line is None:
-            self._ended(node)
+            self._ended(sender)
         else:
-            self._line(node, line)
+            self._line(sender, line)
 
     def stop_all(self) -> None:
         """Stop the running nodes (walls first, the tracking server last) and wait for their ends."""
@@ -504,9 +504,9 @@ class Session:
                 name, gen, line = self.q.get(timeout=0.5)
             except queue.Empty:
                 continue
-            node = self.nodes.get(name)
-            if node is not None and gen == node.gen:
-                self._ended(node) if line is None else self._line(node, line)
+            sender = self.nodes.get(name)
+            if sender is not None and gen == sender.gen:
+                self._ended(sender) if line is None else self._line(sender, line)
         for node in self._active():  # a session that did not end: hang up (the node gets SIGTERM)
             assert node.proc is not None
             node.active = False

@@ -42,7 +42,7 @@ from typing import Any
 from cave import options
 from cave.config import Config, ConfigError, load_config, parse_config
 from cave.errors import CaveError
-from cave.protocol import FRAME, READY, Frame, Message
+from cave.protocol import FRAME, Frame, Message, Ready
 from cave.session import Record, file_sha256, iter_session, read_header
 from cave.tracklog import LogProblems
 
@@ -146,7 +146,8 @@ def groups(session: Path) -> Iterator[tuple[Record, dict[str, int]]]:
             if pending is not None:
                 yield pending, ready
             pending, ready = r, {}
-        elif r.incoming and m.kind == READY and pending is not None and m.frame == pending.message.frame:
+        elif (r.incoming and isinstance(m.body, Ready) and pending is not None
+              and m.frame == pending.message.frame):  # fmt: skip
             ready.setdefault(m.body.name, m.body.digest)
     if pending is not None:
         yield pending, ready
@@ -216,7 +217,7 @@ class Comparison:
 
 
 def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -> int:
-    from cave.protocol import BYE, HELLO, HELLO_RECEIVING, ROLE_MONITOR, SESSION_OVER, Bye, Hello, Swap
+    from cave.protocol import HELLO_RECEIVING, ROLE_MONITOR, SESSION_OVER, Bye, Hello, Swap
     from cave.session import restamp
     from cluster.recording import send_bytes
     from cluster.sockets import master_link, new_context
@@ -243,15 +244,15 @@ def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -
 
     def drain(timeout: float) -> None:
         for r in link.inbox.drain(timeout):
-            m = r.message
-            if m.kind == HELLO:
-                barrier.join(m.body.name, bool(m.flags & HELLO_RECEIVING))
-            elif m.kind == READY:
-                if barrier.ready(m.frame, m.body, clock()) and m.frame == open_frame[0]:
-                    got[m.body.name] = m.body.digest
-            elif m.kind == BYE:
-                barrier.leave(m.body.name)
-                log.info("wall %s left", m.body.name)
+            m, b = r.message, r.message.body
+            if isinstance(b, Hello):
+                barrier.join(b.name, bool(m.flags & HELLO_RECEIVING))
+            elif isinstance(b, Ready):
+                if barrier.ready(m.frame, b, clock()) and m.frame == open_frame[0]:
+                    got[b.name] = b.digest
+            elif isinstance(b, Bye):
+                barrier.leave(b.name)
+                log.info("wall %s left", b.name)
 
     frames = late = 0
     late_walls: dict[str, int] = {}
@@ -273,6 +274,7 @@ def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -
         for record, recorded in groups(session):
             m = record.message
             if start is None:
+                assert isinstance(m.body, Frame)  # groups() yields FRAME records
                 check_scene(config, m.body, f"{session}:{record.line}")
                 start, first_t = clock(), record.t
                 progress = Progress(total, "sent")
@@ -420,17 +422,19 @@ def into_images(a: argparse.Namespace, session: Path, config: Config, total: int
     try:
         for k, (record, _) in enumerate(groups(session)):
             m = record.message
+            frame = m.body
+            assert isinstance(frame, Frame)  # groups() yields FRAME records
             if k == 0:
-                check_scene(config, m.body, f"{session}:{record.line}")
+                check_scene(config, frame, f"{session}:{record.line}")
             number = m.frame
             draw = number % a.every == 0
             files: dict[str, dict[str, Path]] = {}
             for wall in walls:
-                wf = computers[wall.name].compute(number, m.body, defer=True)  # every frame: frusta keep their state
+                wf = computers[wall.name].compute(number, frame, defer=True)  # every frame: frusta keep their state
                 if not draw:
-                    hosts[wall.name].skipped(number, m.body)  # its events reach the application with the next drawn
+                    hosts[wall.name].skipped(number, frame)  # its events reach the application with the next drawn
                     continue
-                hosts[wall.name].receive(number, m.body)
+                hosts[wall.name].receive(number, frame)
                 r = renderers[wall.name]
                 r.render(wf)
                 for path in r.output.write(number):  # type: ignore[attr-defined]  # what present writes

@@ -98,7 +98,8 @@ def same_frames(presented: Mapping[str, list[int]]) -> tuple[bool, str]:
 
 def _switch_intervals(rows: list[FrameStats], name: str):
     """(start, end, eye) from per-frame object states."""
-    out, current, since = [], "none", None
+    out: list[tuple[float | None, float | None, str]] = []
+    current, since = "none", None
     for r in rows:
         o = next((x for x in r.objects if x.name == name), None)
         t = r.sample_t
@@ -157,7 +158,7 @@ def write_plots(out: Path, config: Config, rows: list[FrameStats], t0: float | N
     rows = [r for r in rows if r.sample_t is not None]
     if not rows:
         return paths
-    t0 = rows[0].sample_t if t0 is None else t0
+    t0 = (rows[0].sample_t or 0.0) if t0 is None else t0  # rows[0] has a sample_t
     t = np.array([(r.sample_t or 0.0) - t0 for r in rows])
     fig = latency_figure(t, rows)
     paths.append(out / "latency.png")

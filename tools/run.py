@@ -48,7 +48,6 @@ from cave.errors import CaveError
 from cave.options import input_file, output_file, positive_float, positive_int, size
 from cave.options import parser as options_parser
 from cave.tracklog import read_header
-from cluster.sockets import free_port
 from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config, walls_used
 from tools.supervise import Supervisor, exit_line
 
@@ -151,11 +150,11 @@ def parse_args(argv):
 
 def msaa_is_set(config_path: str) -> bool:
     """Whether the walls.yaml at ``config_path`` gives ``render.msaa`` itself (not the default)."""
-    import yaml
+    from cave.yamlfile import YamlFileError, read_yaml
 
     try:
-        data = yaml.safe_load(Path(config_path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        data = read_yaml(config_path, "the configuration")
+    except YamlFileError:
         return False  # load_config has read it already; an unreadable file never gets here
     render = data.get("render") if isinstance(data, dict) else None
     return isinstance(render, dict) and "msaa" in render
@@ -188,13 +187,17 @@ def expected_seconds(o: RunOptions, log_path: str) -> float:
 
 def endpoints_into(run: Config, o: RunOptions, path: Path) -> Callable[[Any], str | None]:
     """A supervisor's ``master_up``: wait for the master's bound addresses, then write ``run``
-    with them to ``path``, where the walls read their config (None, or why the master is not up)."""
+    with them to ``path`` (None, or why the master is not up). Written whole (``os.replace``):
+    walls started with the master may be reading ``path`` then (they take the addresses from the
+    master's endpoints file, ``--master-endpoints``)."""
 
     def master_up(master) -> str | None:
         found = wait_for_endpoints(master, endpoints_path(o))
         if isinstance(found, str):
             return found
-        path.write_text(dump_config(replace(run, cluster=replace(run.cluster, master=found[0], ready=found[1]))))
+        part = path.with_name(path.name + ".part")
+        part.write_text(dump_config(replace(run, cluster=replace(run.cluster, master=found[0], ready=found[1]))))
+        os.replace(part, path)
         return None
 
     return master_up
@@ -211,7 +214,7 @@ def wait_for_endpoints(master, where: Path, timeout: float = 60.0) -> tuple[str,
             except (json.JSONDecodeError, KeyError, TypeError):
                 pass  # written as we read: look again
         try:
-            rc = master.proc.wait(0.05)
+            rc = master.proc.wait(0.02)
         except subprocess.TimeoutExpired:
             continue
         return exit_line("master", rc, master.plan.log_path, when=" before binding its sockets")
@@ -254,7 +257,11 @@ def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
     except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    server = f"tcp://127.0.0.1:{free_port()}" if run.tracking.source == "server" else None
+    server = None
+    if run.tracking.source == "server":
+        from cluster.sockets import free_port  # ZeroMQ: only for a tracking server's port
+
+        server = f"tcp://127.0.0.1:{free_port()}"
     children = plan(run, path, o, server)
     if a.record_session:  # the master records: it is the one that publishes
         argv = (*children.master.argv, "--record-session", str(Path(a.record_session).resolve()))

@@ -27,6 +27,7 @@ import sys
 import threading
 import time
 from dataclasses import replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -236,7 +237,7 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
     for w in run.walls:
         eye_items = list(items)  # each wall may change its own darkening (set_darkening replaces list entries)
         renderer = GLRenderer(run, w, eye_items, ctx=ctx, output=one_eye_output(w.resolution, _eye(run, w.name, a.eye)))
-        nodes[w.name] = WallNode(run, w.name, lambda n=w.name: wall_link(zctx, run.cluster, n), renderer,
+        nodes[w.name] = WallNode(run, w.name, partial(wall_link, zctx, run.cluster, w.name), renderer,
                                  master_timeout_s=5.0, exit_on_bye=True, scene=eye_items,
                                  app_host=WallAppHost(run, w.name, wall_apps[w.name]))  # fmt: skip
     master = Master(run, source, link, app=master_app)

@@ -1,7 +1,10 @@
 """Child processes of ``cave run``: start, watch, restart or stop, and show progress.
 
-The master starts first and binds free ports itself (no probe-then-bind race); once it has
-said where it is, the walls (and a tracking server) start.
+The master binds free ports itself (no probe-then-bind race). Children planned
+``with_master`` (the walls, when the master reads the tracker itself) start together with it:
+they load their scenes and make their GL contexts while it starts, then read its addresses from
+the file it writes. The others (a tracking server, and the walls beside one) start once it has
+said where it is.
 
 :class:`Supervisor` runs the planned children (:mod:`tools.launch`) until the master ends, a
 child crashes (``on_crash="stop"``: the run ends with an error naming it; ``"restart"``: it is
@@ -117,20 +120,28 @@ class Supervisor:
     def run(self, master_up: Callable[[Child], str | None] = lambda _: None) -> int:
         """0 when the master ended cleanly and no child failed, else 1.
 
-        The master starts first; ``master_up(master)`` then waits until it is bound (and may
-        write what the walls need to find it), returning an error text if it never is; then the
-        other children start.
+        The master starts first, then the children planned ``with_master``; ``master_up(master)``
+        then waits until it is bound (and may write what the walls need to find it), returning an
+        error text if it never is; then the other children start. A master that never comes up is
+        the failure reported: the children started with it (waiting for it) are stopped unreported.
         """
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.master.start(env)
         assert self.master.proc is not None
+        early = [child for child in self.children if child.plan.with_master]
+        for child in early:
+            child.start(env)
         problem = master_up(self.master)
         if problem:
             self.failed.append(problem)
             self.stop_requested = True
+            for child in early:
+                child.stop()
+                child.proc = None  # it waited for a master that never came: not a failure of its own
         else:
             for child in self.children:
-                child.start(env)
+                if not child.plan.with_master:
+                    child.start(env)
         start, last_report = time.monotonic(), 0.0
         tty = sys.stdout.isatty()
         while not self.stop_requested:

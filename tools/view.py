@@ -98,7 +98,8 @@ def viewer_frame(frame: Frame, name: str) -> Frame:
         raise ViewError(f"FRAME: viewer {name!r} has {len(v.objects)} object states for {len(frame.objects)} objects")
     objects = tuple(replace(o, suppressed=s.suppressed, switching=s.switching, omega=s.omega)
                     for o, s in zip(frame.objects, v.objects))  # fmt: skip
-    mid = tuple(0.5 * (a + b) for a, b in zip(v.eye_left, v.eye_right))
+    (lx, ly, lz), (rx, ry, rz) = v.eye_left, v.eye_right
+    mid = (0.5 * (lx + rx), 0.5 * (ly + ry), 0.5 * (lz + rz))
     return replace(frame, eye_left=v.eye_left, eye_right=v.eye_right, head_pos=mid, head_valid=v.head_valid,
                    objects=objects, viewers=())  # fmt: skip
 
@@ -261,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
-    from cave.protocol import BYE, FRAME, SESSION_OVER
+    from cave.protocol import BYE, SESSION_OVER
     from cluster.sockets import new_context, wall_link
     from wall_node.gl import standalone_context
     from wall_node.gl.context import largest_image
@@ -298,7 +299,7 @@ def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
                 break
             batch = [r.message for r in link.inbox.drain(0.05)]
             now = time.monotonic()
-            frames = [m for m in batch if m.kind == FRAME]
+            frames = [(m, m.body) for m in batch if isinstance(m.body, Frame)]
             if not frames:
                 if any(m.kind == BYE and m.flags & SESSION_OVER for m in batch):
                     ended = "the master ended the session"
@@ -310,11 +311,11 @@ def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
                     break
                 continue
             last_frame_at = now
-            for m in frames[:-1]:  # only the newest is drawn; the application still gets their events
-                drawer.skipped(m.frame, m.body)
+            for m, body in frames[:-1]:  # only the newest is drawn; the application still gets their events
+                drawer.skipped(m.frame, body)
                 skipped += 1
-            m = frames[-1]
-            frame = viewer_frame(m.body, a.viewer)
+            m, body = frames[-1]
+            frame = viewer_frame(body, a.viewer)
             images = drawer.draw(m.frame, frame)
             drawn += 1
             if drawn == 1:

@@ -32,8 +32,9 @@ class Calibration:
     @classmethod
     def from_config(cls, tracking: Tracking) -> Calibration:
         c = tracking.tracker_to_cave
-        q = rotation_deg_xyz(c.rotate_deg)
-        return cls(tuple(float(v) for v in q), tuple(c.translate), c.scale)
+        qx, qy, qz, qw = (float(v) for v in rotation_deg_xyz(c.rotate_deg))
+        tx, ty, tz = c.translate
+        return cls((qx, qy, qz, qw), (tx, ty, tz), c.scale)
 
     def __post_init__(self) -> None:
         m = quat_to_matrix(self.rotation)

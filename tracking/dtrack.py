@@ -167,8 +167,8 @@ def _quat_from_rows(r0, r1, r2) -> tuple[float, float, float, float]:
         s = 2.0 * math.sqrt(max(1.0 - r0[0] - r1[1] + r2[2], 0.0))
         q = ((r0[2] + r2[0]) / s, (r1[2] + r2[1]) / s, s / 4, (r1[0] - r0[1]) / s)
     n = math.sqrt(sum(v * v for v in q))
-    q = tuple(v / n for v in q)
-    return q if q[3] >= 0 else tuple(-v for v in q)
+    x, y, z, w = (v / n for v in q)
+    return (x, y, z, w) if w >= 0 else (-x, -y, -z, -w)
 
 
 def _quality(token: str) -> float:
@@ -535,7 +535,7 @@ class DTrackReceiver:
             ready = wait_for(self.sock, timeout)
         except (OSError, ValueError) as exc:
             self._socket_failed(exc)
-            ready = []
+            ready = 0
         for _ in range(MAX_DATAGRAMS_PER_READ if ready else 0):
             try:
                 data = self.sock.recv(65536)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import re
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from tracking.records import ParseResult, Record, quat_from_zyx_deg, scan, unit_quat, zyx_deg_from_quat
@@ -116,8 +117,11 @@ def _decode_at(buf, i: int, fmt: FastrakFormat, layout) -> Record | None:
     err = buf[i + 2]
     if not (err == 0x20 or 0x41 <= err <= 0x5A or 0x61 <= err <= 0x7A):
         return None
-    pos = euler = quat = None
-    buttons, axes, device_time = 0, (), None
+    pos: tuple[float, float, float] | None = None
+    euler: Sequence[float] | None = None
+    quat: tuple[float, float, float, float] | None = None
+    buttons, device_time = 0, None
+    axes: tuple[float, ...] = ()
     for item, off, size in layout:
         field = bytes(buf[i + off : i + off + size])
         if item == 0:
@@ -131,6 +135,7 @@ def _decode_at(buf, i: int, fmt: FastrakFormat, layout) -> Record | None:
                 return None
             buttons |= field[1] - 0x30
         elif item in (2, 4, 11):
+            values: Sequence[float] | None
             if fmt.binary:
                 values = struct.unpack("<3f" if size == 12 else "<4f", field)
             else:
@@ -142,7 +147,8 @@ def _decode_at(buf, i: int, fmt: FastrakFormat, layout) -> Record | None:
             if item == 2:
                 if max(abs(v) for v in values) > MAX_POSITION:
                     return None
-                pos = tuple(v * fmt.unit_m for v in values)
+                x, y, z = values
+                pos = (x * fmt.unit_m, y * fmt.unit_m, z * fmt.unit_m)
             elif item == 4:
                 if max(abs(v) for v in values) > 360.0:
                     return None
@@ -168,11 +174,13 @@ def _decode_at(buf, i: int, fmt: FastrakFormat, layout) -> Record | None:
                 return None
             buttons |= value
         elif item == 23:
-            raw = (field[0], field[1]) if fmt.binary else (_ascii_int(field[:4]), _ascii_int(field[4:]))
-            if any(r is None or not 0 <= r <= 255 for r in raw):
+            a, b = (field[0], field[1]) if fmt.binary else (_ascii_int(field[:4]), _ascii_int(field[4:]))
+            if a is None or b is None or not (0 <= a <= 255 and 0 <= b <= 255):
                 return None
-            axes = tuple(max(-1.0, min(1.0, (r - 127) / 128.0)) for r in raw)
+            axes = tuple(max(-1.0, min(1.0, (r - 127) / 128.0)) for r in (a, b))
+    assert pos is not None  # FastrakFormat requires item 2 (position)
     if quat is None:
+        assert euler is not None  # ... and item 4 where item 11 (the quaternion) is missing
         quat = quat_from_zyx_deg(*euler)
     return Record(station, pos, quat, buttons, axes, device_time, chr(err))
 

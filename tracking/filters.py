@@ -83,7 +83,9 @@ class OneEuro:
         delta = quat_multiply(q, np.concatenate([-q_prev[:3], q_prev[3:]]))
         if np.linalg.norm(delta[:3]) > 1e-12:
             self.spin_axis = delta[:3] / np.linalg.norm(delta[:3]) * (1 if delta[3] >= 0 else -1)
-        return replace(s, pos=tuple(float(v) for v in pos), quat=tuple(float(v) for v in quat))
+        px, py, pz = (float(v) for v in pos)
+        qx, qy, qz, qw = (float(v) for v in quat)
+        return replace(s, pos=(px, py, pz), quat=(qx, qy, qz, qw))
 
     def predict(self, horizon: float) -> TrackerSample | None:
         """Constant-velocity extrapolation of the last output by ``horizon`` seconds."""

@@ -53,9 +53,15 @@ STATUSES = ("waiting", "running", "lost")
 
 @runtime_checkable
 class TrackerSource(Protocol):
-    finished: bool
-    status: str  # one of STATUSES
-    problems: Sequence[str]
+    # read-only members: a plain attribute or a property (CalibratedSource's) both satisfy them
+    @property
+    def finished(self) -> bool: ...
+
+    @property
+    def status(self) -> str: ...  # one of STATUSES
+
+    @property
+    def problems(self) -> Sequence[str]: ...
 
     def read(self, timeout: float) -> list[TrackerSample]: ...
 
@@ -264,8 +270,8 @@ class ReplaySource:
 
     def _next(self) -> TrackerSample | None:
         if self._pending is not None:
-            s, self._pending = self._pending, None
-            return s
+            pending, self._pending = self._pending, None
+            return pending
         s = next(self._iter, None)
         if s is None and self.loop and self.count and self._first is not None:
             self._shift += self._last - self._first + 1.0 / 120.0

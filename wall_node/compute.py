@@ -203,7 +203,8 @@ class WallComputer:
             raise SceneMismatchError(
                 f"FRAME has {len(frame.objects)} objects, this wall's scene has {len(self.scene)}"
             )
-        bounds = []  # (model, bounding-sphere centre, radius) in the CAVE frame, or None
+        # (model, bounding-sphere centre, radius) in the CAVE frame, or None
+        bounds: list[tuple[np.ndarray, np.ndarray, float] | None] = []
         for item, state in zip(self.scene, frame.objects):
             model, stretch, why = model_problem(state)
             self._note_object(item, number, why)
@@ -218,10 +219,13 @@ class WallComputer:
             result = self.trackers[eye].update(wanted)
             classify_ok = result.fresh or isinstance(result.error, EyeOnScreenError | EyeBehindScreenError)
             position = wanted if classify_ok else result.eye
+            assert position is not None  # FrustumTracker.update always gives the eye it kept
             if not result.fresh:
                 reasons.append(f"{eye} eye: {result.reason}")
             planes = frustum_planes(result.projection, result.view)
-            visible, classes, on_gpu, base, pending = [], [], [], [], {}
+            classes: list[Classification | None] = []
+            pending: dict[int, Callable[[], Classification]] = {}
+            visible, on_gpu, base = [], [], []
             for item, bound in zip(self.scene, bounds):
                 seen = bound is not None and sphere_visible(planes, bound[1], bound[2])
                 visible.append(seen)
@@ -229,6 +233,7 @@ class WallComputer:
                 on_gpu.append(wanted_class and gpu)
                 c = None
                 if wanted_class and not (gpu and h.coverage == "visible"):
+                    assert bound is not None  # wanted_class implies seen
                     make = partial(classify, item.prepared, bound[0], item.spec.material, lights, position,
                                    h.neighbour_rings, h.sample_points)  # fmt: skip
                     if defer and not gpu:

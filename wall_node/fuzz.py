@@ -38,30 +38,35 @@ def _value(rng: np.random.Generator) -> float:
     return float(rng.choice((-1.0, 1.0)) * rng.choice(MAGNITUDES) * rng.uniform(0.5, 1.0))
 
 
+def _xyz(v: np.ndarray) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
 def _vec(rng: np.random.Generator, near: np.ndarray | None = None) -> tuple[float, float, float]:
     """A point: sane (near ``near``), extreme in some components, or on a screen plane."""
     kind = rng.integers(6)
     if kind == 0 or near is None:
-        return tuple(_value(rng) for _ in range(3))
+        return _value(rng), _value(rng), _value(rng)
     if kind == 1:  # one extreme component
         v = near.copy()
         v[rng.integers(3)] = _value(rng)
-        return tuple(float(x) for x in v)
+        return _xyz(v)
     if kind == 2:  # on or near a wall plane of the bundled CAVE (|x| or |z| = 1.5)
         v = near.copy()
         v[rng.choice((0, 2))] = float(rng.choice((-1.5, 1.5))) + float(rng.choice((0.0, 1e-9, -1e-9, -0.1, 1e-3)))
-        return tuple(float(x) for x in v)
-    return tuple(float(x) for x in near + rng.normal(0.0, 0.3, 3))
+        return _xyz(v)
+    return _xyz(near + rng.normal(0.0, 0.3, 3))
 
 
 def _unit_quat(rng: np.random.Generator) -> tuple[float, float, float, float]:
     if rng.random() < 0.3:
-        q = np.zeros(4)
+        q: np.ndarray = np.zeros(4)
         q[rng.integers(4)] = rng.choice((-1.0, 1.0))
     else:
         q = rng.normal(size=4)
         q /= np.linalg.norm(q)
-    return tuple(float(x) * float(rng.choice((1.0, 1.0 + 9e-4, 1.0 - 9e-4))) for x in q)
+    x, y, z, w = (float(c) * float(rng.choice((1.0, 1.0 + 9e-4, 1.0 - 9e-4))) for c in q)
+    return x, y, z, w
 
 
 def _block(rng: np.random.Generator) -> np.ndarray:
@@ -136,10 +141,12 @@ def fuzz_frames(n: int, seed: int = 0, config: Config | None = None, failures: l
     for number in range(n):
         frame = random_frame(rng, len(scene))
         try:
-            frame = decode(encode(Message(frame, frame=number))).body
+            body = decode(encode(Message(frame, frame=number))).body
         except ProtocolError:
             counts["undecodable"] += 1
             continue
+        assert isinstance(body, Frame)  # a FRAME decodes to a Frame
+        frame = body
         for computer in computers:
             try:
                 with warnings.catch_warnings():

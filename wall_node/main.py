@@ -8,14 +8,21 @@ Two things a wall sets for itself at start, both logged:
   GPU and uses :data:`SOFTWARE_MSAA` samples on a software GL renderer
   (:data:`SOFTWARE_RENDERERS`, matched in ``GL_RENDERER``), where the multisampled resolve costs
   about half the frame. A number, or no ``--msaa``, is used as given on every renderer.
+
+``--master-endpoints FILE`` (what ``cave run`` passes): the master's addresses are those it
+writes to FILE (``cave master --endpoints``) once it has bound its sockets, not walls.yaml's. The
+wall loads its scene and makes its GL renderer first, then waits for FILE: so ``cave run`` starts
+the walls together with the master, whose ports are only known once it is up.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -60,6 +67,9 @@ def parse_args(argv):
     p.add_argument("--presented", type=options.output_file, help="log each presented frame number here (JSON Lines)")
     p.add_argument("--max-frames", type=options.positive_int, help="exit after presenting this many frames")
     p.add_argument("--exit-on-bye", action="store_true", help="exit when the master ends its session")
+    p.add_argument("--master-endpoints", metavar="FILE", type=options.output_file,
+                   help="connect to the addresses the master writes here (cave master --endpoints), "
+                        "waiting for it after the scene is loaded, instead of walls.yaml's")  # fmt: skip
     p.add_argument("--msaa", choices=MSAA_CHOICES, default=None,
                    help="samples per pixel: a number, or auto = render.msaa on a GPU and "
                         f"{SOFTWARE_MSAA} on a software GL renderer (default: render.msaa)")  # fmt: skip
@@ -135,6 +145,29 @@ def pin_blas_threads(threads: int = 1) -> dict[str, int]:
     threadpool_limits(threads, user_api="blas")
     return {str(i.get("internal_api", "blas")): int(i["num_threads"]) for i in threadpool_info()
             if i.get("user_api") == "blas"}  # fmt: skip
+
+
+#: how long a wall waits for ``--master-endpoints`` (s), and how often it looks
+ENDPOINTS_TIMEOUT_S = 120.0
+ENDPOINTS_POLL_S = 0.01
+
+
+def wait_for_master_endpoints(path: str, timeout: float = ENDPOINTS_TIMEOUT_S) -> tuple[str, str]:
+    """The (FRAME, READY) addresses in the master's ``--endpoints`` file, once it is there.
+
+    Raises :class:`WallArgumentError` when it does not appear within ``timeout`` seconds.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            d = json.loads(Path(path).read_text(encoding="utf-8"))
+            return str(d["master"]), str(d["ready"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass  # not written yet (the master writes it whole: a reader never sees half a file)
+        if time.monotonic() >= deadline:
+            raise WallArgumentError(f"--master-endpoints {path}: no master wrote its addresses there "
+                                    f"within {timeout:g} s")  # fmt: skip
+        time.sleep(ENDPOINTS_POLL_S)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -242,25 +275,36 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     blas = pin_blas_threads(1)
-    from cave.meshes import import_trimesh_without_scipy
+    from cave.meshes import trimesh_without_scipy_when_needed
 
-    import_trimesh_without_scipy()  # 42 MiB less (see there)
+    trimesh_without_scipy_when_needed()  # 42 MiB less (see there); the built-in beads need no trimesh
     from cluster.sockets import SecurityError, new_context, wall_link
     from wall_node.compute import load_scene
     from wall_node.node import WallNode
 
     ctx = new_context()
-    try:
-        wall_link(ctx, config.cluster, wall.name).close()  # check the keys once, up front
-    except SecurityError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        ctx.term()
-        return 2
+    if not a.master_endpoints:  # (with them: once the master's addresses are known)
+        try:
+            wall_link(ctx, config.cluster, wall.name).close()  # check the keys once, up front
+        except SecurityError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            ctx.term()
+            return 2
     try:
         items = load_scene(config)
         release_free_heap()
         renderer = make_renderer(a, config, wall, items)
         release_free_heap()
+        if a.master_endpoints:
+            master, ready = wait_for_master_endpoints(a.master_endpoints)
+            config = replace(config, cluster=replace(config.cluster, master=master, ready=ready))
+            try:
+                wall_link(ctx, config.cluster, wall.name).close()  # check the keys once, up front
+            except SecurityError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                renderer.close()
+                ctx.destroy(linger=0)
+                return 2
         node = WallNode(config, wall.name, lambda: wall_link(ctx, config.cluster, wall.name), renderer,
                         exit_on_bye=a.exit_on_bye, scene=items, presented_log=a.presented,
                         presented_header=run_header(renderer, blas), app_host=app_host)  # fmt: skip

@@ -28,6 +28,7 @@ from cave.protocol import (
     SESSION_OVER,
     SWAP,
     Bye,
+    Frame,
     Hello,
     Message,
     Ready,
@@ -113,6 +114,7 @@ class WallNode:
         self.last_hello = self.clock()
 
     def _frame(self, m: Message, received: float) -> None:
+        assert isinstance(m.body, Frame)  # poll passes FRAME messages only
         started = self.clock()
         wf = self.computer.compute(m.frame, m.body, defer=True)  # classified after each main pass (compute.py)
         self.app.receive(m.frame, m.body)  # the application's state and events, before its eyes are drawn
@@ -154,7 +156,7 @@ class WallNode:
             self.hello()  # receiving (again): now the master may count on this wall
         last_frame = max((k for k, m in enumerate(batch) if m.kind == FRAME), default=-1)
         for k, m in enumerate(batch):
-            if m.kind == FRAME:
+            if m.kind == FRAME and isinstance(m.body, Frame):
                 self.last_frame_at = self.clock()
                 if self.state != "running":
                     log.info("wall %s: drawing from frame %d", self.name, m.frame)
@@ -191,7 +193,7 @@ class WallNode:
         Shader compilation and the first upload happen here (on software GL they take longer than
         a barrier timeout), not in the first frame the master waits for.
         """
-        from cave.protocol import Frame, ObjectState
+        from cave.protocol import ObjectState
         from cave.scene import SceneState
 
         v = self.config.viewer

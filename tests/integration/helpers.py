@@ -27,7 +27,7 @@ from pathlib import Path
 import yaml
 
 from cluster.sockets import free_port  # noqa: F401  (tests import it from here)
-from tests.timing import scaled
+from tests.timing import SLOWNESS, scaled
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -56,11 +56,18 @@ def cave(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess
     )
 
 
+#: the barrier timeout of a test's cluster: the bundled 200 ms, scaled to the machine (a wall on
+#: a busy machine is slow, not dead); tests that judge the barrier judge it against this
+BARRIER_MS = round(200 * SLOWNESS)
+
+
 def cluster_config(tmp_path, **overrides) -> Path:
-    """The bundled config with random loopback ports (and any top-level section overrides)."""
+    """The bundled config with random loopback ports and the barrier timeout :data:`BARRIER_MS`
+    (and any top-level section overrides)."""
     data = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())
     data["cluster"]["master"] = f"tcp://127.0.0.1:{free_port()}"
     data["cluster"]["ready"] = f"tcp://127.0.0.1:{free_port()}"
+    data["cluster"]["barrier_timeout_ms"] = BARRIER_MS
     data["tracking"]["log"] = str(ROOT / "config" / "demo_tracklog.jsonl")
     for key, value in overrides.items():
         if isinstance(value, dict) and isinstance(data.get(key), dict):

@@ -16,9 +16,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from tests.timing import scaled
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from tests.timing import scaled  # noqa: E402  (run as a script: the checkout onto the path first)
 
 BUTTONS = {"left": 1, "middle": 2, "right": 3}
 

@@ -6,7 +6,7 @@ import pytest
 import zmq
 
 from cave.protocol import Frame, Message, ObjectState, Swap, encode
-from tests.integration.helpers import Proc, cave, cluster_config, jsonl
+from tests.integration.helpers import BARRIER_MS, Proc, cave, cluster_config, jsonl
 from tests.timing import scaled
 
 WALLS = ("left", "front", "right")
@@ -49,7 +49,7 @@ def test_killed_wall_is_dropped_and_rejoins_after_restart(procs, tmp_path):
     master.expect("wall left joined")
     victim.expect("presented 60 frames")
     victim.kill()
-    master.expect("wall left missed the 200 ms barrier")
+    master.expect(f"wall left missed the {BARRIER_MS} ms barrier")
     again = wall(procs, config, "left", tmp_path, "--exit-on-bye", tag="2")
     master.expect("wall left is back", timeout=scaled(20))
     again.expect("drawing from frame")
@@ -60,10 +60,10 @@ def test_killed_wall_is_dropped_and_rejoins_after_restart(procs, tmp_path):
     dropped = [s for s in stats if "left" in s["late"]]
     assert len(dropped) == 1  # reported once, then left out of the barrier
     k = stats.index(dropped[0])
-    assert 200 <= dropped[0]["barrier_wait_ms"] < 400
+    assert BARRIER_MS <= dropped[0]["barrier_wait_ms"] < 2 * BARRIER_MS
     assert all("left" not in s["live"] for s in stats[k : k + 5])
     after = [s["barrier_wait_ms"] for s in stats[k + 1 : k + 30]]
-    assert max(after) < 200  # the others go on without waiting for the dead wall
+    assert max(after) < BARRIER_MS  # the others go on without waiting for the dead wall
     back = [s for s in stats if s["rejoined"] == ["left"]]
     # back in: from the frame after its return, every barrier includes it again
     assert back and all("left" in s["ready_ms"] for s in stats[stats.index(back[0]) + 1 :])
@@ -222,25 +222,26 @@ def _session(procs, tmp_path, tag: str, fault=None) -> tuple[list[dict], Proc]:
 
 @pytest.mark.slow
 def test_a_flapping_wall_cannot_throttle_the_cave(procs, tmp_path):
-    """Wall left stalls for 0.25 s every 0.6 s (a lossy, slow link or an overloaded host)."""
+    """Wall left stalls for 0.25 s every 0.6 s (a lossy, slow link or an overloaded host); both
+    times, like the barrier timeout (BARRIER_MS), scaled to the machine's slowness."""
     import os
     import signal
 
     def stall(proc, done):
-        while not done.wait(0.35):  # runs 0.35 s ...
+        while not done.wait(scaled(0.35)):  # runs 0.35 s ...
             os.kill(proc.p.pid, signal.SIGSTOP)
-            done.wait(0.25)  # ... stalls 0.25 s
+            done.wait(scaled(0.25))  # ... stalls 0.25 s, longer than the barrier timeout
             os.kill(proc.p.pid, signal.SIGCONT)
 
     rough, master = _session(procs, tmp_path, "rough", stall)
     assert len(rough) == 420
     drops = sum(1 for r in rough if "left" in r["late"])
     # with back-off the stalling wall is left out after a few drops; without it, every stall
-    # (about 10 in the session) would cost the whole CAVE a 200 ms barrier timeout
+    # (about 10 in the session) would cost the whole CAVE a barrier timeout
     assert 1 <= drops <= 4, drops
     # the CAVE waited out the barrier timeout only at those drops: while the wall is on probation
     # its stalls cost the others nothing (judged per frame, not by a frame rate the load can move)
-    timed_out = [r["frame"] for r in rough if r["barrier_wait_ms"] >= 0.75 * 200.0]
+    timed_out = [r["frame"] for r in rough if r["barrier_wait_ms"] >= 0.75 * BARRIER_MS]
     assert len(timed_out) <= drops, (timed_out, drops)
     assert any(r["probation"] == ["left"] for r in rough)
     summary = json.loads((tmp_path / "summaryrough.json").read_text())

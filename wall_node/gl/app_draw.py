@@ -18,7 +18,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
@@ -29,11 +29,12 @@ import numpy as np
 
 from cave.config import Config, Material
 from cave.errors import CaveError
-from cave.highlight import classify, object_darkening, prepare
+from cave.highlight import Classification, classify, object_darkening, prepare
 from cave.meshes import Mesh, load_mesh, make_mesh
 from cave.projection import eye_relative_mvp, frustum_planes, sphere_visible
 from cave.protocol import ObjectState
 from wall_node.compute import EyeView, SceneItem, WallFrame
+from wall_node.gl.context import uniform
 from wall_node.gl.eye import EyeRenderer
 from wall_node.gl.scene import GLScene
 
@@ -110,7 +111,8 @@ class AppMeshes:
             prepared.warm(self.config.highlight.sample_points)
         centre, radius = mesh.bounding_sphere
         dark = object_darkening(self.config.highlight.darkening, m.diffuse)
-        item = SceneItem(0, spec_obj, mesh, prepared, radius, dark, tuple(float(c) for c in centre))
+        cx, cy, cz = (float(c) for c in centre)
+        item = SceneItem(0, spec_obj, mesh, prepared, radius, dark, (cx, cy, cz))
         scene = GLScene(self.ctx, [item])
         renderer = EyeRenderer(self.config, scene, [item], self.per_vertex, self.emphasis, self.cull)
         app_mesh = AppMesh(name, item, scene, renderer)
@@ -129,7 +131,7 @@ class AppMeshes:
         if not sphere_visible(frustum_planes(ev.projection, ev.view), centre, item.radius * stretch):
             return False
         h = self.config.highlight
-        pending = {}
+        pending: dict[int, Callable[[], Classification]] = {}
         if item.specular and self.emphasis:  # classified while the main pass rasterises (as the scene is)
             pending[0] = partial(classify, item.prepared, model, item.spec.material, self.config.scene.lights,
                                  ev.position, h.neighbour_rings, h.sample_points)  # fmt: skip
@@ -247,7 +249,7 @@ class Overlay:
         q = np.array([[x, y, 0, 0], [x + w, y, 1, 0], [x + w, y + h, 1, 1],
                       [x, y, 0, 0], [x + w, y + h, 1, 1], [x, y + h, 0, 1]], dtype="f4")  # fmt: skip
         self.vbo.write(q.tobytes())
-        self.prog["size"].value = (float(self.size[0]), float(self.size[1]))
+        uniform(self.prog, "size").value = (float(self.size[0]), float(self.size[1]))
         ctx = self.ctx
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         ctx.enable(moderngl.BLEND)
@@ -259,8 +261,8 @@ class Overlay:
         c = tuple(float(v) for v in rgba)
         if len(c) == 3:
             c = (*c, 1.0)
-        self.prog["textured"].value = False
-        self.prog["colour"].value = c
+        uniform(self.prog, "textured").value = False
+        uniform(self.prog, "colour").value = c
         self._quad(x, y, w, h)
 
     def image(self, rgba: Any, x: float, y: float) -> None:
@@ -273,8 +275,8 @@ class Overlay:
         tex = self.ctx.texture((a.shape[1], a.shape[0]), 4, a.tobytes())
         try:
             tex.use(0)
-            self.prog["image"].value = 0
-            self.prog["textured"].value = True
+            uniform(self.prog, "image").value = 0
+            uniform(self.prog, "textured").value = True
             self._quad(x, y, a.shape[1], a.shape[0])
         finally:
             tex.release()

@@ -42,6 +42,7 @@ from cave.config import MAX_LIGHTS, Config
 from cave.highlight import Classification, classify, expand_rings
 from cave.projection import eye_relative_mvp
 from wall_node.compute import EyeView, SceneItem, WallFrame
+from wall_node.gl.context import uniform
 from wall_node.shaders import FLAT, SHADING, VERTEX
 
 log = logging.getLogger(__name__)
@@ -166,12 +167,12 @@ class GPUClassifier:
             if not ev.visible[i]:
                 continue
             mvps[i] = eye_relative_mvp(ev.projection, ev.view, state.matrix)
-            self.depth_program["mvp"].write(_mat4(mvps[i]))
+            uniform(self.depth_program, "mvp").write(_mat4(mvps[i]))
             self._vaos[i][1].render()
         self.flags.clear()
         self.flags.bind_to_storage_buffer(0)
         ctx.depth_func = "<="  # 2. the frontmost fragments of the marked objects
-        ctx.depth_mask = False
+        fbo.depth_mask = False  # no depth writes (a framebuffer's mask: a moderngl Context has none)
         try:
             prog = self.program
             self._shared_uniforms(eye)
@@ -180,15 +181,18 @@ class GPUClassifier:
                 rel = model.copy()
                 rel[:3, 3] -= eye
                 m = self.items[i].spec.material
-                prog["mvp"].write(_mat4(mvps[i]))
-                prog["model_rel"].write(_mat4(rel))
-                prog["normal_matrix"].write(np.ascontiguousarray(np.linalg.inv(model[:3, :3]), dtype="f4").tobytes())
-                prog["kd"].value, prog["ks"].value, prog["ka"].value = m.diffuse, m.specular, m.ambient
-                prog["shininess"].value = m.shininess
-                prog["flag_base"].value = int(self.offsets[i])
+                uniform(prog, "mvp").write(_mat4(mvps[i]))
+                uniform(prog, "model_rel").write(_mat4(rel))
+                normal_matrix = np.ascontiguousarray(np.linalg.inv(model[:3, :3]), dtype="f4")
+                uniform(prog, "normal_matrix").write(normal_matrix.tobytes())
+                uniform(prog, "kd").value = m.diffuse
+                uniform(prog, "ks").value = m.specular
+                uniform(prog, "ka").value = m.ambient
+                uniform(prog, "shininess").value = m.shininess
+                uniform(prog, "flag_base").value = int(self.offsets[i])
                 self._vaos[i][0].render()
         finally:
-            ctx.depth_mask = True
+            fbo.depth_mask = True
             ctx.depth_func = "<"
         ctx.memory_barrier(0x200)  # GL_BUFFER_UPDATE_BARRIER_BIT: the shader's writes before the read-back
         words = np.frombuffer(self.flags.read(), dtype="<u4")  # 3. one read-back per eye
@@ -201,9 +205,9 @@ class GPUClassifier:
 
     def _shared_uniforms(self, eye: np.ndarray) -> None:
         prog = self.program
-        prog["light_pos"].write((self._light_pos - eye).astype("f4").tobytes())
-        prog["light_int"].write(self._light_int.tobytes())
-        prog["n_lights"].value = self._n_lights
+        uniform(prog, "light_pos").write((self._light_pos - eye).astype("f4").tobytes())
+        uniform(prog, "light_int").write(self._light_int.tobytes())
+        uniform(prog, "n_lights").value = self._n_lights
 
     def release(self) -> None:
         for shade, depth in self._vaos:
@@ -211,9 +215,9 @@ class GPUClassifier:
             depth.release()
         for b in self._buffers:
             b.release()
-        for fbo, depth in self._fbos.values():
+        for fbo, depth_rb in self._fbos.values():
             fbo.release()
-            depth.release()
+            depth_rb.release()
         self.flags.release()
         self.program.release()
         self.depth_program.release()

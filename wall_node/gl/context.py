@@ -1,6 +1,8 @@
-"""The headless OpenGL context (EGL) and the parking framebuffer each context keeps."""
+"""The headless OpenGL context (EGL), the parking framebuffer each context keeps, and typed uniforms."""
 
 from __future__ import annotations
+
+from typing import cast
 
 import moderngl
 
@@ -16,7 +18,8 @@ class DisplayError(CaveError, RuntimeError):
 def standalone_context() -> moderngl.Context:
     """A headless OpenGL 3.3+ context through EGL (Mesa llvmpipe is enough)."""
     try:
-        return moderngl.create_standalone_context(backend="egl", require=330)
+        # the stubs type ``**settings`` as dicts; moderngl takes backend="egl"
+        return moderngl.create_standalone_context(backend="egl", require=330)  # type: ignore[arg-type]
     except Exception as exc:  # moderngl raises plain Exception when EGL is missing
         raise DisplayError(f"cannot create a headless OpenGL context through EGL: {exc}") from None
 
@@ -42,6 +45,12 @@ def park(ctx: moderngl.Context) -> None:
     when it creates the next framebuffer: had that one been released, GL reports an error.
     """
     parking(ctx).use()
+
+
+def uniform(prog: moderngl.Program, name: str) -> moderngl.Uniform:
+    """``prog[name]`` as the uniform it names (the stubs type a member as any of uniform, uniform
+    block, attribute or varying)."""
+    return cast(moderngl.Uniform, prog[name])
 
 
 def largest_image(ctx: moderngl.Context) -> int:

@@ -29,6 +29,7 @@ import moderngl
 import numpy as np
 
 from cave.crosstalk import DISPLAY_GAMMA, compensate, levels
+from wall_node.gl.context import uniform
 from wall_node.gl.targets import OffscreenTarget
 
 VERTEX = """
@@ -90,7 +91,9 @@ class CrosstalkPass:
         self._vaos: dict[str, moderngl.VertexArray] = {}
         for what, source in FRAGMENT.items():
             prog = self.programs[what] = ctx.program(vertex_shader=VERTEX, fragment_shader=source)
-            prog["left_eye"].value, prog["right_eye"].value, prog["table"].value = 0, 1, 2
+            uniform(prog, "left_eye").value = 0
+            uniform(prog, "right_eye").value = 1
+            uniform(prog, "table").value = 2
             self._vaos[what] = ctx.vertex_array(prog, [(self._triangle, "2f", "in_pos")])
         self.out: dict[str, OffscreenTarget] = {}
         self._pairs: dict[tuple[str, str], tuple[moderngl.Framebuffer, OffscreenTarget, OffscreenTarget]] = {}
@@ -127,6 +130,7 @@ class CrosstalkPass:
             if eye not in OTHER or other is None or other.size != target.size:  # a centre eye, or no pair
                 result[key] = target
                 continue
+            assert other_key is not None  # other is None without a partner's key
             left, right = (target, other) if eye == "left" else (other, target)
             left.texture.use(0)
             right.texture.use(1)
@@ -156,6 +160,8 @@ class CrosstalkPass:
         for t in self.out.values():
             t.release()
         self.out = {}
-        for obj in (*self._vaos.values(), *self.programs.values(), self._triangle, self.table):
+        owned: tuple[moderngl.VertexArray | moderngl.Program | moderngl.Buffer | moderngl.Texture, ...]
+        owned = (*self._vaos.values(), *self.programs.values(), self._triangle, self.table)
+        for obj in owned:
             obj.release()
         self._vaos, self.programs = {}, {}

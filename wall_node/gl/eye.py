@@ -37,6 +37,7 @@ import numpy as np
 from cave.config import MAX_LIGHTS, Config, ConfigError
 from cave.projection import eye_relative_mvp
 from wall_node.compute import EyeView, SceneItem, WallFrame
+from wall_node.gl.context import uniform
 from wall_node.gl.flush import flush
 from wall_node.gl.scene import CLASS_WIDTH, GLScene
 from wall_node.shaders import defines
@@ -115,8 +116,8 @@ class EyeRenderer:
             self._set_culling(ctx, gobj, model, ev.view, view_sign, reach)
             if face_ids:
                 prog = scene.face_id_program()
-                prog["mvp"].write(_mat4(mvp))
-                prog["object_id"].value = i
+                uniform(prog, "mvp").write(_mat4(mvp))
+                uniform(prog, "object_id").value = i
                 scene.face_id_vao(gobj).render()
                 drawn += 1
                 continue

@@ -42,7 +42,8 @@ class OutputError(CaveError, ValueError):
 class Output(Protocol):
     """What :class:`wall_node.gl.renderer.GLRenderer` asks of an output."""
 
-    ctx: moderngl.Context | None  # a window brings its own context; None: any context will do
+    @property
+    def ctx(self) -> moderngl.Context | None: ...  # a window brings its own; None: any context will do
 
     def target_sizes(self, eyes: tuple[str, ...]) -> dict[str, tuple[int, int]]: ...
 
@@ -101,7 +102,7 @@ def output_views(plans: tuple[OutputPlan, ...], sizes: Mapping[tuple[str, str], 
             crop = fold_matrix(h) @ (np.eye(4) if crop is None else crop)
         for (name, eye), size in sizes.items():
             if name == plan.name:
-                out[view_key(name, eye)] = View(eye, tuple(size), crop, name, h is not None)
+                out[view_key(name, eye)] = View(eye, (size[0], size[1]), crop, name, h is not None)
     return out
 
 

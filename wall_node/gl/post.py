@@ -28,6 +28,7 @@ from cave.config import Config, StereoMode, Wall
 from cave.patterns import MAJOR_PX
 from cave.warp import homography
 from wall_node.compute import WallFrame
+from wall_node.gl.context import uniform
 from wall_node.gl.crosstalk import VERTEX, CrosstalkPass
 from wall_node.gl.targets import OffscreenTarget
 
@@ -95,7 +96,8 @@ class EyePost:
         self.protect = config.viewer.protect_distance > 0.0
         self.protecting = False  # the state of the last frame
         self.grid: moderngl.Program | None = None
-        self._vao = self._triangle = None
+        self._vao: moderngl.VertexArray | None = None
+        self._triangle: moderngl.Buffer | None = None
         a, c = wall.crosstalk
         two_eyes = wall.stereo != StereoMode.MONO
         self.crosstalk = CrosstalkPass(ctx, a, c) if (a or c) and two_eyes else None
@@ -138,11 +140,12 @@ class EyePost:
             self.grid = self.ctx.program(vertex_shader=VERTEX, fragment_shader=GRID_FRAGMENT)
             self._triangle = self.ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], dtype="f4").tobytes())
             self._vao = self.ctx.vertex_array(self.grid, [(self._triangle, "2f", "in_pos")])
+        assert self._vao is not None  # made with the grid
         by_eye = {str(ev.eye): ev for ev in wf.eyes}
         prog = self.grid
-        prog["spacing"].value = protector.GRID_SPACING_M
-        prog["half_width"].value = MAJOR_PX / 2
-        prog["line_colour"].value = GRID_COLOUR
+        uniform(prog, "spacing").value = protector.GRID_SPACING_M
+        uniform(prog, "half_width").value = MAJOR_PX / 2
+        uniform(prog, "line_colour").value = GRID_COLOUR
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
         for key, target in shown.items():
             ev = by_eye.get(eye_of(key))
@@ -151,9 +154,11 @@ class EyePost:
             if views is not None and hasattr(views[key], "apply"):
                 ev = views[key].apply(ev)  # this output's frustum of the eye
             origin, du, dv, to_screen = image_on_screen(self.wall, ev.projection, ev.view)
-            prog["origin"].value, prog["du"].value, prog["dv"].value = (tuple(map(float, x)) for x in (origin, du, dv))
-            prog["to_screen"].write(np.ascontiguousarray(to_screen.T, dtype="f4").tobytes())  # column-major
-            prog["size"].value = tuple(float(s) for s in target.size)
+            for name, x in (("origin", origin), ("du", du), ("dv", dv)):
+                uniform(prog, name).value = tuple(map(float, x))
+            column_major = np.ascontiguousarray(to_screen.T, dtype="f4")
+            uniform(prog, "to_screen").write(column_major.tobytes())
+            uniform(prog, "size").value = tuple(float(s) for s in target.size)
             target.resolved.use()
             self.ctx.viewport = (0, 0, *target.size)
             self._vao.render(moderngl.TRIANGLES, vertices=3)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 from pathlib import Path
+from typing import Literal
 
 import moderngl
 import numpy as np
@@ -136,12 +137,13 @@ def read_blend_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
     """A grey PNG blend mask as weights in light (h, w) float64, rows bottom to top, resized."""
     from PIL import Image  # Pillow: a dependency of the renderer's PNG output already
 
+    width, height = size
     try:
         with Image.open(path) as img:
             img.load()
             grey = img if img.mode in ("I;16", "I", "F", "L") else img.convert("L")
-            if grey.size != tuple(size):
-                grey = grey.convert("F").resize(tuple(size), Image.BILINEAR)
+            if grey.size != (width, height):
+                grey = grey.convert("F").resize((width, height), Image.Resampling.BILINEAR)
             a = np.asarray(grey, dtype=np.float64)
             top = 65535.0 if img.mode in ("I;16", "I") else (1.0 if img.mode == "F" else 255.0)
     except (OSError, ValueError) as exc:
@@ -195,7 +197,8 @@ def fold_matrix(h: np.ndarray) -> np.ndarray:
     hn = hn / den.max()  # scale-free: w'/w <= 1 at the corners, so s = min(den) / max(den)
     s = float((corners @ hn[2]).min())
     f = np.zeros((4, 4))
-    f[np.ix_([0, 1, 3], [0, 1, 3])] = hn
+    xyw = np.array([0, 1, 3])
+    f[np.ix_(xyw, xyw)] = hn
     f[2, 2] = s
     return f
 
@@ -283,7 +286,7 @@ def below_one_rects(weights: np.ndarray, plan: OutputPlan | None = None, margin:
 
 GL_READ_FRAMEBUFFER, GL_DRAW_FRAMEBUFFER, GL_FRAMEBUFFER = 0x8CA8, 0x8CA9, 0x8D40
 GL_DRAW_FRAMEBUFFER_BINDING, GL_COLOR_BUFFER_BIT, GL_NEAREST = 0x8CA6, 0x4000, 0x2600
-_GL: ctypes.CDLL | None | bool = False  # False: not looked for yet
+_GL: ctypes.CDLL | None | Literal[False] = False  # False: not looked for yet
 
 
 def raw_gl() -> ctypes.CDLL | None:
@@ -343,6 +346,7 @@ class OutputPass:
         self._triangle = self._keep(ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], dtype="f4").tobytes()))
         weights = plan.weights(self.image_size, read_blend_image)
         if self.folded and weights is not None:
+            assert plan.to_image is not None  # a foldable plan has a keystone
             weights = warp_weights(weights, plan.to_image, self.image_size)
             weights[weights >= 1.0 - 1e-12] = 1.0
         self.geometry = 0 if (plan.plain_geometry or self.folded) else (2 if plan.mesh is not None else 1)
@@ -391,6 +395,7 @@ class OutputPass:
         if self.geometry == 0 and self.colour_kind == 0:
             self.steps.append("blit")  # the values pass unchanged where the weight is 1
             if masked:
+                assert weights is not None  # the mask holds them
                 self.rects = below_one_rects(weights, None if self.folded else plan)
                 self._over = program(True, 0)
                 self.steps.append("mask rects")
@@ -398,8 +403,9 @@ class OutputPass:
             self._base = program(masked, self.colour_kind)
             self.steps.append("pass")
         self._copy = program(False, 0) if "blit" in self.steps else None  # the blit's fallback
-        self._black = None
+        self._black: tuple[moderngl.VertexArray, int] | None = None
         if self.folded:
+            assert self._fold_h is not None  # checked above
             bp = self._keep(ctx.program(vertex_shader=PRESENT_VERTEX, fragment_shader=BLACK_FRAGMENT))
             tris = self._keep(ctx.buffer(fold_quad_triangles(self._fold_h).tobytes()))
             self._black = (self._keep(ctx.vertex_array(bp, [(tris, "2f", "in_pos")])), 24)
@@ -427,8 +433,7 @@ class OutputPass:
         x0, y0, vw, vh = viewport
         for step in self.steps:
             if step == "blit":
-                same = source is not None and tuple(source.size) == (vw, vh)
-                if not (same and blit(source, viewport)):
+                if not (source is not None and tuple(source.size) == (vw, vh) and blit(source, viewport)):
                     self._run(self._copy, image, viewport)
             elif step == "pass":
                 self._run(self._base, image, viewport)
@@ -436,6 +441,7 @@ class OutputPass:
                 for rx, ry, rw, rh in self.rects:
                     self._run(self._over, image, viewport, (x0 + rx, y0 + ry, rw, rh))
             else:  # black outside the folded keystone's quad
+                assert self._black is not None  # a step only where it was made
                 vao, n = self._black
                 ctx.viewport = viewport
                 vao.render(moderngl.TRIANGLES, vertices=n)

@@ -83,7 +83,8 @@ def closed_orientation(vertices: np.ndarray, faces: np.ndarray) -> int:
     count = int(comp.max()) + 1
     v = np.asarray(vertices)
     centre = v.mean(axis=0, dtype=np.float64)  # volumes about a nearby point: less cancellation
-    part_volume, faces_in = np.zeros(count), np.zeros(count, dtype=np.int64)
+    part_volume: np.ndarray = np.zeros(count)
+    faces_in = np.zeros(count, dtype=np.int64)
     scale = 0.0
     block = 1 << 16
     for s in range(0, len(f), block):

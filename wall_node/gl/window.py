@@ -36,7 +36,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from cave.config import Wall
+from cave.config import Eye, Wall
 from cave.warp import WHOLE_WALL, OutputPlan, plan_outputs
 from wall_node.gl import stereo
 from wall_node.gl.context import DisplayError
@@ -100,7 +100,7 @@ class WindowOutput:
                     rect, monitor = None, wall.monitor
                 else:
                     rect, monitor = (wall.window if wall.window is not None else (0, 0, *(size or wall.resolution))), -1
-                self._open(f"cave: {wall.name}", rect, monitor, size or tuple(wall.resolution), shared, False, quad)
+                self._open(f"cave: {wall.name}", rect, monitor, size or wall.resolution, shared, False, quad)
             for plan, o, own in zip(self.plans, wall.outputs, owns, strict=False):
                 if own:
                     self._open(f"cave: {wall.name}.{o.name}", o.window, o.monitor if o.window is None else -1,
@@ -141,7 +141,7 @@ class WindowOutput:
         except BaseException:
             glfw.destroy_window(window)
             raise
-        fb: tuple[int, int] = tuple(glfw.get_framebuffer_size(window))  # type: ignore[assignment]
+        fb: tuple[int, int] = tuple(glfw.get_framebuffer_size(window))
         self.surfaces.append(Surface(window, ctx, fb, plans, whole, self._gl))
 
     # ------------------------------------------------------------------ the output seam
@@ -149,11 +149,11 @@ class WindowOutput:
         """Each output's eye images, at the size of the eye's viewport in the output's viewport."""
         if not self.wall.outputs:
             sizes = stereo.eye_sizes(self.stereo, self.size)
-            return {eye: View(eye, sizes[eye]) for eye in eyes}
+            return {eye: View(eye, sizes[Eye(eye)]) for eye in eyes}
         wanted = {}
         for p in self.plans:
             sizes = stereo.eye_sizes(self.stereo, self.viewports[p.name][2:])
-            wanted.update({(p.name, eye): sizes[eye] for eye in eyes})
+            wanted.update({(p.name, eye): sizes[Eye(eye)] for eye in eyes})
         return output_views(self.plans, wanted)
 
     def target_sizes(self, eyes: tuple[str, ...]) -> dict[str, tuple[int, int]]:
