@@ -25,7 +25,8 @@ trees run interleaved, A/B/A/B, each with its own cwd and ``PYTHONPATH`` so that
 own code, and the tables give both sides (median, min and max of ``--runs`` runs each). The
 machine's load (``os.getloadavg``) is printed before and after, and the share of the CPU in use
 (``/proc/stat``) for half a second before each run, when none of the runs is: on 2 shared cores
-the figures move with whatever else runs.
+the figures move with whatever else runs, so Table 1 leaves out the rounds where others used more
+than ``--busy-limit`` percent of it (and says how many it kept).
 """
 
 from __future__ import annotations
@@ -193,6 +194,9 @@ def main() -> int:
     p.add_argument("--baseline", type=Path, help="a second checkout, run interleaved with --tree")
     p.add_argument("--no-imports", action="store_true", help="skip the -X importtime runs")
     p.add_argument("--keep", type=Path, help="copy each run's folder (logs, outputs) under this folder")
+    p.add_argument("--busy-limit", type=float, default=25.0, metavar="PCT",
+                   help="leave out of Table 1 the rounds (one run per tree) where, just before a run, "
+                        "others used more than PCT %% of the CPU (default 25; 100 keeps every round)")  # fmt: skip
     a = p.parse_args()
     runs = a.runs or (2 if a.quick else 5)
     frames = a.frames or (10 if a.quick else 30)
@@ -224,7 +228,13 @@ def main() -> int:
     print(f"load average after: {loadavg()} (these runs count in it); CPU in use by others between runs: "
           f"median {100 * statistics.median(others):.0f} %, max {100 * max(others):.0f} %\n")
     names = list(trees)
-    print("Table 1. cave run to first frame, seconds since launch: median (min-max)\n")
+    kept = [k for k in range(runs) if all(100 * results[n][k]["others"] <= a.busy_limit for n in names)]
+    if not kept:
+        print(f"every round had others above {a.busy_limit:g} % of the CPU: Table 1 shows them all")
+        kept = list(range(runs))
+    results = {n: [results[n][k] for k in kept] for n in names}
+    print(f"Table 1. cave run to first frame, seconds since launch: median (min-max) of {len(kept)} of {runs} "
+          f"rounds\n(those where others used at most {a.busy_limit:g} % of the CPU just before each run)\n")
     print("| | " + " | ".join(names) + " |")
     print("|---|" + "---:|" * len(names))
     rows = [("first frame, first wall", "first_any"), ("first frame, every wall", "first_all"),

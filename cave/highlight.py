@@ -44,6 +44,7 @@ from cave.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, sa
     phong_colour,
     saturated_indices,
     saturated_points,
+    sorted_unique,
 )
 
 if TYPE_CHECKING:
@@ -249,13 +250,13 @@ def edge_adjacency(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
     sizes = np.diff(np.append(starts, len(keys)))
     pairs = [np.stack([owner[starts[sizes == 2]], owner[starts[sizes == 2] + 1]], axis=1)]
-    for k in np.unique(sizes[sizes > 2]):  # non-manifold edges, grouped by how many faces they join
+    for k in sorted_unique(sizes[sizes > 2]):  # non-manifold edges, grouped by how many faces they join
         a, b = np.triu_indices(int(k), 1)
         group = owner[starts[sizes == k][:, None] + np.arange(k)]  # (edges, k) faces on each edge
         pairs.append(np.stack([group[:, a].ravel(), group[:, b].ravel()], axis=1))
     out = np.sort(np.concatenate(pairs), axis=1)
     out = out[out[:, 0] != out[:, 1]]
-    flat = np.unique(out[:, 0] * len(f) + out[:, 1])  # each pair once, sorted
+    flat = sorted_unique(out[:, 0] * len(f) + out[:, 1])  # each pair once, sorted
     return np.stack([flat // len(f), flat % len(f)], axis=1)
 
 
@@ -319,7 +320,7 @@ def expand_rings(adjacency: tuple[np.ndarray, np.ndarray], highlighted: np.ndarr
     for _ in range(rings):
         if len(frontier) == 0:
             break
-        near = np.unique(indices[_gather_ranges(indptr, frontier)])
+        near = sorted_unique(indices[_gather_ranges(indptr, frontier)])
         frontier = near[~reached[near]]
         reached[frontier] = True
     return reached & ~highlighted

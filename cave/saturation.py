@@ -31,6 +31,13 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
     return np.divide(v, n, out=np.zeros_like(v), where=n > 1e-300)
 
 
+def sorted_unique(values: np.ndarray) -> np.ndarray:
+    """``np.unique(values)``: the values flattened, sorted, each once; without the import of
+    ``numpy.ma`` that ``np.unique`` makes on its first call (20-50 ms of a wall's start-up)."""
+    s = np.sort(np.asarray(values), axis=None)
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
 def barycentric_grid(k: int) -> np.ndarray:
     """Weights ``(k*k, 3)`` of the centroids of the k^2 sub-triangles of a regular subdivision."""
     if k < 1:
@@ -318,7 +325,7 @@ def saturated_indices(samples: SamplePoints, eye, material, lights, cull: bool =
         rv = np.divide(x[idx], llen * vlen, out=np.zeros(len(idx)), where=on & (vlen > 1e-12))
         spec = np.where(on, np.power(np.clip(rv, 0.0, 1.0), n), 0.0)
         colour += intensity * (kd * cos_d[:, None] + ks * spec[:, None])
-    return np.unique(ids[idx[(colour >= 1.0).all(axis=1)]]).astype(np.int64)
+    return sorted_unique(ids[idx[(colour >= 1.0).all(axis=1)]]).astype(np.int64)
 
 
 def saturated_points(samples: SamplePoints, eye, material, lights, cull: bool = True) -> np.ndarray:

@@ -37,6 +37,9 @@ def parse_args(argv):
                    help="write the bound FRAME and READY addresses here as JSON (for ports given as *)")  # fmt: skip
     p.add_argument("--wait-walls", type=options.nonnegative_float, default=0.0, metavar="S",
                    help="wait up to S s for every wall's HELLO")  # fmt: skip
+    p.add_argument("--wait-tracking", type=options.nonnegative_float, default=0.0, metavar="S",
+                   help="wait up to S s for the first head sample before the first frame (a tracking "
+                        "server that starts beside the master: --duration then counts tracked time)")  # fmt: skip
     p.add_argument("--record-session", metavar="FILE", type=options.output_file,
                    help="record every message published (and every wall's READY) here (docs/sessions.md)")  # fmt: skip
     return p.parse_args(argv)
@@ -121,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
                 log.warning(
                     "starting without walls %s (no HELLO within %.1f s)", ", ".join(missing), a.wait_walls
                 )
+        if a.wait_tracking > 0 and not master.wait_for_tracking(a.wait_tracking):
+            log.warning("starting without tracking (no head sample within %.1f s)", a.wait_tracking)
         source.restart_clock()  # a replay's session starts now, not when the log was opened
         master.run(a.frames, a.duration, should_stop=lambda: stop["now"])
     except KeyboardInterrupt:

@@ -130,6 +130,14 @@ class Master:
             self.drain(min(0.1, max(0.0, deadline - self.clock())))
         return sorted(set(self.barrier.known) - self.barrier.live)
 
+    def wait_for_tracking(self, timeout: float) -> bool:
+        """Read the tracker (serving the walls) until its first usable head sample, or the timeout;
+        whether one came. What it read is kept, as in any frame: the first frame shows it."""
+        deadline = self.clock() + timeout
+        while self.stats.first_head_t is None and not self.source.finished and self.clock() < deadline:
+            self._read_tracker(min(deadline, self.clock() + 0.1))
+        return self.stats.first_head_t is not None
+
     # ------------------------------------------------------------------ one frame
     def _read_tracker(self, until: float) -> None:
         """Until ``until``: keep the newest sample per sensor and serve the walls' messages."""

@@ -48,8 +48,9 @@ class ChildPlan:
     name: str  # "wall front", "master", "tracking server"
     argv: tuple[str, ...]  # the ``cave`` subcommand and its arguments
     log_path: Path
-    #: started together with the master, not once it is up: it waits for the master's addresses
-    #: itself (a wall with ``--master-endpoints``), and loads its scene and GL meanwhile
+    #: started together with the master, not once it is up: it needs nothing from the master (a
+    #: tracking server) or waits for its addresses itself (a wall with ``--master-endpoints``,
+    #: which loads its scene and GL meanwhile)
     with_master: bool = False
 
 
@@ -120,9 +121,10 @@ def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = 
 
     The master writes the addresses it bound to ``logs/endpoints.json`` (``--endpoints``). When
     the master reads the tracker itself (no ``server``), the walls read them there
-    (``--master-endpoints``) and start together with the master. With a tracking server they
-    start with it once the master is up, as it does: walls ready before the server publishes
-    would have the master start its frames without samples.
+    (``--master-endpoints``) and start together with the master. With a tracking server, the
+    server starts together with the master (it needs nothing from it) and the walls once the
+    master is up: walls ready before the server publishes would have the master start its
+    frames without samples.
     """
     logs, frames_dir = o.out / "logs", o.out / "frames"
     resolution = o.resolution or HEADLESS_RESOLUTION
@@ -153,8 +155,9 @@ def plan(config: Config, config_path: Path, o: RunOptions, server: str | None = 
     if server is not None:
         children.append(ChildPlan("tracking server", ("track", "--config", str(config_path), "--source", "replay",
                                   "--log", log, "--speed", str(o.speed), "--publish", server),
-                                  logs / "track.log"))  # fmt: skip
-        margs += ["--source", "server", "--port", server]
+                                  logs / "track.log", with_master=True))  # fmt: skip
+        # it starts beside the master: the first frame (and --duration) waits for its first sample
+        margs += ["--source", "server", "--port", server, "--wait-tracking", str(WAIT_WALLS_S)]
     else:
         margs += ["--source", "replay", "--log", log]
     if o.frames:

@@ -65,7 +65,7 @@ from cave.study import (
 from cave.tracklog import TrackLogError, iter_log
 from cluster.sockets import free_port
 from master.stats import read_frame_stats
-from tools.launch import ChildPlan, RunOptions, plan, run_config
+from tools.launch import RunOptions, plan, run_config
 from tools.run import endpoints_into, resolution_text
 from tools.supervise import Supervisor
 
@@ -176,7 +176,7 @@ def show_condition(base: Config, study: Study, condition: Condition, folder: Pat
             argv: tuple[str, ...] = ("track", "--config", str(path), "--publish", server, "--record", str(record))
             if not a.live:
                 argv += ("--source", "replay", "--log", run.tracking.log)
-            child = ChildPlan(child.name, argv, child.log_path)
+            child = replace(child, argv=argv)  # started as planned (with the master)
         children.append(child)
     supervisor = Supervisor(replace(p, children=tuple(children)), "stop", study.duration_s, None, logs / "frames.jsonl")
 

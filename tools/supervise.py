@@ -1,10 +1,10 @@
 """Child processes of ``cave run``: start, watch, restart or stop, and show progress.
 
 The master binds free ports itself (no probe-then-bind race). Children planned
-``with_master`` (the walls, when the master reads the tracker itself) start together with it:
-they load their scenes and make their GL contexts while it starts, then read its addresses from
-the file it writes. The others (a tracking server, and the walls beside one) start once it has
-said where it is.
+``with_master`` start together with it: a tracking server, or (when the master reads the tracker
+itself) the walls, which load their scenes and make their GL contexts while it starts, then read
+its addresses from the file it writes. The others (the walls beside a tracking server) start once
+it has said where it is.
 
 :class:`Supervisor` runs the planned children (:mod:`tools.launch`) until the master ends, a
 child crashes (``on_crash="stop"``: the run ends with an error naming it; ``"restart"``: it is
@@ -123,7 +123,7 @@ class Supervisor:
         The master starts first, then the children planned ``with_master``; ``master_up(master)``
         then waits until it is bound (and may write what the walls need to find it), returning an
         error text if it never is; then the other children start. A master that never comes up is
-        the failure reported: the children started with it (waiting for it) are stopped unreported.
+        the failure reported: the children started with it are stopped unreported.
         """
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.master.start(env)
@@ -137,7 +137,7 @@ class Supervisor:
             self.stop_requested = True
             for child in early:
                 child.stop()
-                child.proc = None  # it waited for a master that never came: not a failure of its own
+                child.proc = None  # it was there for a master that never came: not a failure of its own
         else:
             for child in self.children:
                 if not child.plan.with_master:

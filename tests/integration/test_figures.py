@@ -17,7 +17,8 @@ from cave.highlight import phong_colour
 from tests.integration import glscene as gs
 
 pytest.importorskip("moderngl")
-pytestmark = pytest.mark.gl
+# one xdist worker for the whole file: its module fixture (every figure of the cow) is made once
+pytestmark = [pytest.mark.gl, pytest.mark.xdist_group("figures")]
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 COW = DATA / "cow.obj"

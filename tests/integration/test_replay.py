@@ -20,7 +20,8 @@ from tests.integration.helpers import Proc, cave, cluster_config
 from tests.timing import scaled
 from tools.cli import main as cave_main
 
-pytestmark = pytest.mark.gl
+# one xdist worker for the whole file: its module fixture (a whole recorded run) is made once
+pytestmark = [pytest.mark.gl, pytest.mark.xdist_group("replay")]
 FRAMES = 20
 WALLS = ("left", "front", "right")
 

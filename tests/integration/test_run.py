@@ -18,7 +18,8 @@ from cave.tracklog import read_log
 from tests.integration.helpers import ROOT, Proc, cave
 from tests.timing import scaled
 
-pytestmark = pytest.mark.gl
+# one xdist worker for the whole file: its module fixture (a whole run) is made once
+pytestmark = [pytest.mark.gl, pytest.mark.xdist_group("run")]
 
 
 def children_of(run_dir: Path) -> list[int]:

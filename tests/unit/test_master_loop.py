@@ -189,3 +189,26 @@ def test_with_curve_an_admitted_key_of_no_configured_wall_speaks_for_nobody(conf
     link.inbox.queue = [Received(Message(Hello("left"), flags=HELLO_RECEIVING), "SOME-ADMITTED-KEY")]
     m.drain()
     assert m.barrier.live == set() and m.stats.impostors == 1
+
+
+def test_wait_for_tracking_waits_for_the_first_head_sample_and_keeps_it(config):
+    """A tracking server that starts beside the master: silent for its first 2 s (fake clock)."""
+    clock = Clock()
+    link = FakeLink(clock)
+    m = Master(config, GappySource(clock, (0.0, 2.0)), link, clock=clock)
+    assert m.wait_for_tracking(10.0)
+    waited = clock.t - 100.0
+    assert 2.0 <= waited < 2.2  # back at the first sample, not at the deadline
+    assert m.stats.first_head_t is not None and m.stats.first_head_t >= 102.0
+    m.run(frames=3)
+    frames = [x for x in link.out.sent if x.kind == FRAME]
+    assert len(frames) == 3 and not any(x.flags & FRAME_TRACKING_STALE for x in frames)
+    m.close()
+
+
+def test_wait_for_tracking_gives_up_at_its_deadline(config):
+    clock = Clock()
+    m = Master(config, GappySource(clock, (0.0, 60.0)), FakeLink(clock), clock=clock)
+    assert not m.wait_for_tracking(1.5)
+    assert 1.5 <= clock.t - 100.0 < 1.7 and m.stats.first_head_t is None
+    m.close()
