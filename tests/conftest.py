@@ -12,6 +12,9 @@ import pytest
 from tests.timing import SLOWNESS, scaled
 
 ROOT = Path(__file__).resolve().parent.parent
+# The suite starts hundreds of `cave` processes: let them keep the project's compiled bytecode
+# (__pycache__, git-ignored) instead of compiling every module again in each one.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 SHARED_DATA = ROOT.parent / "shared" / "data"
 
 

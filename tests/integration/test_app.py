@@ -36,7 +36,7 @@ def run_cluster(procs, tmp_path, frames=150, **options):
     config = cluster_config(tmp_path, app={"name": APP, "options": {"out": str(tmp_path), **options}},
                             tracking={"log": str(log)})
     walls = [procs("wall", n, "--config", str(config), "--renderer", "null", "--exit-on-bye") for n in WALLS]
-    master = procs("master", "--config", str(config), "--frames", str(frames), "--wait-walls", "20",
+    master = procs("master", "--config", str(config), "--frames", str(frames), "--wait-walls", f"{scaled(20):.1f}",
                    "--summary", str(tmp_path / "summary.json"))  # fmt: skip
     assert master.wait(scaled(90)) == 0, master.text
     for w in walls:

@@ -24,7 +24,7 @@ def presented(tmp_path, name, tag=""):
 def test_three_walls_stay_in_lockstep(procs, tmp_path):
     config = cluster_config(tmp_path)
     walls = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in WALLS]
-    master = procs("master", "--config", str(config), "--frames", "90", "--wait-walls", "20",
+    master = procs("master", "--config", str(config), "--frames", "90", "--wait-walls", f"{scaled(20):.1f}",
                    "--stats", str(tmp_path / "stats.jsonl"))  # fmt: skip
     assert master.wait(scaled(60)) == 0, master.text
     for w in walls:
@@ -44,7 +44,7 @@ def test_killed_wall_is_dropped_and_rejoins_after_restart(procs, tmp_path):
     config = cluster_config(tmp_path)
     others = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in ("front", "right")]
     victim = wall(procs, config, "left", tmp_path, "--exit-on-bye")
-    master = procs("master", "--config", str(config), "--frames", "420", "--wait-walls", "20",
+    master = procs("master", "--config", str(config), "--frames", "420", "--wait-walls", f"{scaled(20):.1f}",
                    "--stats", str(tmp_path / "stats.jsonl"))  # fmt: skip
     master.expect("wall left joined")
     victim.expect("presented 60 frames")
@@ -77,7 +77,7 @@ def test_late_wall_draws_from_its_first_frame(procs, tmp_path):
     early = [wall(procs, config, n, tmp_path, "--exit-on-bye") for n in ("left", "front")]
     for w in early:  # up and running (start-up takes seconds on a loaded machine)
         w.expect("waiting for the master")
-    master = procs("master", "--config", str(config), "--frames", "300", "--wait-walls", "3")
+    master = procs("master", "--config", str(config), "--frames", "300", "--wait-walls", f"{scaled(3):.1f}")
     master.expect("starting without walls right")
     late = wall(procs, config, "right", tmp_path, "--exit-on-bye")
     first = int(late.expect(r"drawing from frame (\d+)").rsplit(" ", 1)[1])
@@ -102,11 +102,11 @@ def front_only(tmp_path, **overrides):
 def test_walls_wait_for_a_restarted_master(procs, tmp_path):
     config = front_only(tmp_path)
     w = wall(procs, config, "front", tmp_path)
-    first = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", "20")
+    first = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", f"{scaled(20):.1f}")
     w.expect("drawing from frame 0")
     assert first.wait(scaled(30)) == 0
     w.expect("waiting for the master")
-    second = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", "20")
+    second = procs("master", "--config", str(config), "--frames", "30", "--wait-walls", f"{scaled(20):.1f}")
     w.expect("drawing from frame 0")  # again, from the new master
     assert second.wait(scaled(30)) == 0
     w.kill(sig=15)
@@ -189,7 +189,7 @@ def test_curve_only_the_master_key_can_drive_a_wall(procs, tmp_path):
     assert not rogue_frames(address, w, 40, curve_keys=zmq.curve_keypair())  # CURVE, not the master's key
     assert presented(tmp_path, "front") == []
     assert w.p.poll() is None  # still running
-    master = procs("master", "--config", str(config), "--frames", "20", "--wait-walls", "20")
+    master = procs("master", "--config", str(config), "--frames", "20", "--wait-walls", f"{scaled(20):.1f}")
     assert master.wait(scaled(30)) == 0, master.text
     assert w.wait(scaled(30)) == 0
     assert [r["frame"] for r in presented(tmp_path, "front")] == list(range(20))
@@ -202,7 +202,7 @@ def _session(procs, tmp_path, tag: str, fault=None) -> tuple[list[dict], Proc]:
     (tmp_path / tag).mkdir()
     config = cluster_config(tmp_path / tag)
     walls = {n: wall(procs, config, n, tmp_path, "--exit-on-bye", tag=tag) for n in WALLS}
-    master = procs("master", "--config", str(config), "--frames", "420", "--wait-walls", "20",
+    master = procs("master", "--config", str(config), "--frames", "420", "--wait-walls", f"{scaled(20):.1f}",
                    "--stats", str(tmp_path / f"stats{tag}.jsonl"), "--summary", str(tmp_path / f"summary{tag}.json"))  # fmt: skip
     master.expect("wall left joined")
     done = threading.Event()

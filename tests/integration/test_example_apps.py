@@ -60,7 +60,9 @@ def check_flight(session: Path) -> None:
 def test_flythrough_in_cave_run_from_a_log(tmp_path):
     log = fly_log(tmp_path / "fly.jsonl")
     session = tmp_path / "session.jsonl"
-    r = cave("run", "--config", str(EXAMPLE), "--log", str(log), "--frames", "200", "--every", "100",
+    # at twice the log's speed (the head flies 4 m/s): the first two gates in 110 frames, not 200
+    # (each frame draws 12 emphasised gates per eye on all three GL walls)
+    r = cave("run", "--config", str(EXAMPLE), "--log", str(log), "--frames", "110", "--speed", "2", "--every", "100",
              "--resolution", "160x128", "--out", str(tmp_path / "out"), "--record-session", str(session),
              timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -81,7 +83,7 @@ def test_flythrough_on_the_cluster(tmp_path):
     walls = [Proc("wall", "front", "--config", str(config), "--headless", "--out", str(tmp_path / "front"),
                   "--every", "50", "--resolution", "160x128", "--exit-on-bye")]  # fmt: skip
     walls += [Proc("wall", n, "--config", str(config), "--renderer", "null", "--exit-on-bye") for n in ("left", "right")]
-    master = Proc("master", "--config", str(config), "--frames", "200", "--wait-walls", "60",
+    master = Proc("master", "--config", str(config), "--frames", "200", "--wait-walls", f"{scaled(60):.1f}",
                   "--record-session", str(session))  # fmt: skip
     try:
         assert master.wait(scaled(120)) == 0, master.text

@@ -97,7 +97,9 @@ def test_an_impostor_with_its_own_key_counts_for_nobody(tmp_path):
                                                                  "wall_keys": str(keys / "walls")}})  # fmt: skip
     config = load_config(config_path)
     walls = [Proc("wall", n, "--config", str(config_path), "--renderer", "null", "--exit-on-bye") for n in ("front", "right")]
-    master = Proc("master", "--config", str(config_path), "--frames", "120", "--wait-walls", "20",
+    for w in walls:  # up before the master: it then waits only for left, which never comes
+        w.expect("waiting for the master")
+    master = Proc("master", "--config", str(config_path), "--frames", "120", "--wait-walls", f"{scaled(3):.1f}",
                   "--stats", str(tmp_path / "stats.jsonl"), "--summary", str(tmp_path / "summary.json"))  # fmt: skip
     ctx = new_context()
     impostor = wall_link(ctx, replace(config.cluster), "front")  # front's own key pair

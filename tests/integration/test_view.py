@@ -179,7 +179,7 @@ def test_view_under_curve_watches_with_the_monitor_key_and_cannot_speak_for_a_wa
     wall = procs("wall", "front", "--config", str(path), "--renderer", "null", "--exit-on-bye")
     view = procs("view", "--viewer", "main", "--wall", "front", "--out", str(out), "--frames", "5",
                  "--resolution", "64x48", "--msaa", "0", "--config", str(path), "--wait", "60")  # fmt: skip
-    master = procs("master", "--config", str(path), "--frames", "400", "--wait-walls", "20")
+    master = procs("master", "--config", str(path), "--frames", "400", "--wait-walls", f"{scaled(20):.1f}")
     assert view.wait(scaled(120)) == 0, view.text + "\n--- master:\n" + master.text
     assert "5 frames drawn" in view.text and "subscribing with wall" not in view.text
     assert master.wait(scaled(60)) == 0, master.text
