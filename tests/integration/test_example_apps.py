@@ -60,9 +60,9 @@ def check_flight(session: Path) -> None:
 def test_flythrough_in_cave_run_from_a_log(tmp_path):
     log = fly_log(tmp_path / "fly.jsonl")
     session = tmp_path / "session.jsonl"
-    # at twice the log's speed (the head flies 4 m/s): the first two gates in 110 frames, not 200
-    # (each frame draws 12 emphasised gates per eye on all three GL walls)
-    r = cave("run", "--config", str(EXAMPLE), "--log", str(log), "--frames", "110", "--speed", "2", "--every", "100",
+    # 150 frames (2.5 s flying at 2 m/s: gates 0 and 1 at 2 m and 4.5 m), not 200: each frame
+    # draws 12 emphasised gates per eye on all three GL walls
+    r = cave("run", "--config", str(EXAMPLE), "--log", str(log), "--frames", "150", "--every", "100",
              "--resolution", "160x128", "--out", str(tmp_path / "out"), "--record-session", str(session),
              timeout=scaled(300))  # fmt: skip
     assert r.returncode == 0, r.stderr
