@@ -43,12 +43,16 @@ def hog() -> None:  # pragma: no cover - runs in its own process until terminate
         pass
 
 
-def run_pytest(tree: Path, args: list[str], env: dict[str, str] | None = None) -> tuple[float, int, str]:
-    """(wall seconds, exit status, pytest's last line) of ``python -m pytest ARGS`` in ``tree``."""
+def run_pytest(tree: Path, args: list[str], env: dict[str, str] | None = None,
+               keep: Path | None = None) -> tuple[float, int, str]:
+    """(wall seconds, exit status, pytest's last line) of ``python -m pytest ARGS`` in ``tree``;
+    its whole output is written to ``keep`` when given."""
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args], cwd=tree,
                        capture_output=True, text=True, env=env)  # fmt: skip
     seconds = time.perf_counter() - t0
+    if keep is not None:
+        keep.write_text(p.stdout + p.stderr)
     lines = [line for line in p.stdout.splitlines() if line.strip()]
     return seconds, p.returncode, lines[-1] if lines else p.stderr.strip()[-200:]
 
@@ -110,7 +114,8 @@ def load(a: argparse.Namespace, extra: list[str]) -> int:
             sampler.start()
             env = dict(os.environ)
             env.pop("CAVE_TEST_SLOWNESS", None)  # measured by the run itself, under the hogs
-            seconds, rc, last = run_pytest(ROOT, ["-rf", *extra], env)
+            keep = Path(a.keep) / f"run{k + 1}.txt" if a.keep else None
+            seconds, rc, last = run_pytest(ROOT, ["-rf", *extra], env, keep)
             done.set()
             sampler.join()
             slow = measure()  # what tests/timing.py reads here now, under the hogs
@@ -144,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     ld = sub.add_parser("load", help="the whole suite several times with CPU hogs beside it")
     ld.add_argument("--hogs", type=int, default=2)
     ld.add_argument("--runs", type=int, default=3)
+    ld.add_argument("--keep", metavar="DIR", help="write each run's whole pytest output to DIR/runN.txt")
     a = p.parse_args(argv)
     if a.what == "times":
         if extra:

@@ -193,10 +193,16 @@ def test_the_tutorial_app_runs_from_the_command_line(tmp_path):
     from cave.config import load_config
 
     offset = load_config(ROOT / "config" / "walls.yaml").tracking.wand_to_tip
-    # the update sees the newest sample of each frame: the ball is where the tip was in one of the
-    # last held samples (a frame holds one to three samples at the same rates), not at the start
-    held = [0.2 + 0.002 * k + offset[0] for k in range(55, 60)]
-    assert any(abs(last["ball"][0] - x) < 1e-9 for x in held), last["ball"]
+    # the update sees the newest sample of each frame: while button 1 is held the ball is where
+    # the tip was in that frame's newest sample, and after the release it stays where it was last
+    # moved. How many samples a frame holds depends on the machine's load, so which held sample
+    # was a frame's newest is judged from the frames themselves, not from the frame rate.
+    xs = [s["ball"][0] for _, s, _ in got if s.get("ball") is not None]
+    ks = [(x - 0.2 - offset[0]) / 0.002 for x in xs]
+    moved = [k for k in ks if abs(k - round(k)) < 1e-3 and 20 <= round(k) <= 59]  # state: 6 decimals
+    assert len(set(map(round, moved))) >= 2, xs  # it followed the tip through the hold
+    assert last["ball"][0] == max(xs) and round(ks[-1]) in map(round, moved), (last["ball"], xs)
+    assert round(ks[-1]) > 20  # moved with the tip, not left at the press
     assert last["ball"][1:] == pytest.approx([1.1 + offset[1], -0.3 + offset[2]], abs=1e-9)
     assert last["colour"] == 1  # one press of button 2
     assert sum(e["kind"] == "message" for _, _, events in got for e in events) == 1
