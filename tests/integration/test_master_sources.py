@@ -44,8 +44,12 @@ def test_dtrack_with_no_sender_for_3_s_then_a_sender(tmp_path):
         m.expect("tracking back after", timeout=scaled(20))
         assert m.wait(scaled(30)) == 0, m.text
     rows = jsonl(tmp_path / "stats.jsonl")
-    span = rows[-1]["publish_t"] - rows[0]["publish_t"]
-    assert (len(rows) - 1) / span >= 0.9 * 60  # the frame clock never waited for the tracker
+    # the frame clock never waited for the tracker: frames went out all through the 3 s of silence
+    # with no gap a wait would leave (judged frame by frame, not by a rate the load can move)
+    times = [r["publish_t"] for r in rows]
+    silent = [r["publish_t"] for r in rows if r["sample_t"] is None]
+    assert silent and silent[-1] - silent[0] >= 2.0, (len(silent), silent[:1], silent[-1:])
+    assert max(b - a for a, b in zip(times, times[1:], strict=False)) < scaled(0.5)
     stale = [r["tracking_stale"] for r in rows]
     first_live = stale.index(False)
     assert all(stale[:first_live]) and not any(stale[first_live:])  # stale until the sender came
