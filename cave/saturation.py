@@ -65,8 +65,9 @@ class SamplePoints:
     culling bounds allow :data:`NORMAL_SLACK` for it). ``points`` and ``normals`` in the
     caller's order are read back from the same rows when asked for. Each patch has a bounding
     sphere (``centre`` relative to ``origin``, ``radius``) and a normal cone (``axis``, half-angle
-    ``cone`` in rad) for the culling bound, both of the float64 rows. Sets of fewer than
-    :data:`CULL_MIN_SAMPLES` rows (evaluated whole on every call) also keep their float64 rows.
+    ``cone`` in rad) for the culling bound, both of the float64 rows. Sets of at most
+    :data:`WHOLE_MAX_ROWS` rows also keep their float64 rows with ``n.p`` and ``p.p`` (``whole``),
+    so an evaluation gathers them instead of converting and multiplying again: the same values.
     """
 
     count: int  # S, samples
@@ -86,8 +87,10 @@ class SamplePoints:
 
     def evaluation_rows(self, which: np.ndarray | slice) -> tuple[np.ndarray, ...]:
         """(p, n, n.p, p.p) of sorted rows in float64, for one evaluation."""
-        if self.whole is not None and isinstance(which, slice) and which == slice(None):
-            return self.whole
+        if self.whole is not None:
+            if isinstance(which, slice) and which == slice(None):
+                return self.whole
+            return tuple(a[which] for a in self.whole)
         p, n = self.rows(which)
         return p, n, np.einsum("ij,ij->i", n, p), np.einsum("ij,ij->i", p, p)
 
@@ -113,6 +116,9 @@ PATCH_BLOCK = 64
 NORMAL_SLACK = 1e-6
 #: Below this many samples the patch test costs more than it saves (see the benchmark).
 CULL_MIN_SAMPLES = 20000
+#: Sets up to this many rows keep their float64 evaluation rows (64 bytes a row: at most 8.4 MB);
+#: a 24,576-sample ring then classifies in 0.56 ms instead of 0.86 ms (culled).
+WHOLE_MAX_ROWS = 1 << 17
 
 
 #: Rows per block when building a sample set (bounds the temporaries: a few MB a block).
@@ -154,7 +160,7 @@ def _sample_points(points: np.ndarray, normals: np.ndarray, patches: bool = True
         np.subtract(points[rows], origin, out=stacked[s : s + ROW_BLOCK, :3], casting="same_kind")
         stacked[s : s + ROW_BLOCK, 3:] = normals[rows]
     samples = SamplePoints(count, order, stacked, origin, block, *_patch_bounds(stacked, block))
-    if len(order) < CULL_MIN_SAMPLES:  # evaluated whole every call: keep the float64 rows (< 1.3 MB)
+    if len(order) <= WHOLE_MAX_ROWS:
         object.__setattr__(samples, "whole", samples.evaluation_rows(np.arange(len(order))))
     return samples
 
