@@ -62,10 +62,13 @@ from typing import Any
 import numpy as np
 
 from cave.errors import CaveError
+from cave.numbers import brief, finite, integer
 from cave.samples import TrackerSample
 
 #: Joystick moves smaller than this (per axis, absolute) are not reported as axis events.
 AXIS_STEP = 0.05
+#: The largest button index (bit of a 32-bit mask), axis index and event number an event may carry.
+MAX_BUTTON, MAX_AXIS, MAX_SEQ = 31, 255, 2**63 - 1
 
 
 class AppError(CaveError, ValueError):
@@ -120,13 +123,19 @@ class Event:
             raise PayloadError(f"frame {frame}: an event must be an object with a 'kind', got {obj!r:.80}")
 
         def number(key: str, default: float) -> float:
-            v = obj.get(key, default)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise PayloadError(f"frame {frame}: event {key} must be a number, got {v!r:.40}")
-            return float(v)
+            v = finite(obj.get(key, default))
+            if v is None:
+                raise PayloadError(f"frame {frame}: event {key} must be a finite number, got {brief(obj.get(key))}")
+            return v
 
-        return cls(obj["kind"], number("t", 0.0), str(obj.get("sensor", "")), int(number("button", -1)),
-                   int(number("axis", -1)), number("value", 0.0), obj.get("data"), int(number("seq", -1)),
+        def index(key: str, hi: int) -> int:
+            v = integer(obj.get(key, -1), -1, hi)
+            if v is None:
+                raise PayloadError(f"frame {frame}: event {key} must be an integer -1..{hi}, got {brief(obj.get(key))}")
+            return v
+
+        return cls(obj["kind"], number("t", 0.0), str(obj.get("sensor", "")), index("button", MAX_BUTTON),
+                   index("axis", MAX_AXIS), number("value", 0.0), obj.get("data"), index("seq", MAX_SEQ),
                    frame)  # fmt: skip
 
 
