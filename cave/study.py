@@ -340,8 +340,11 @@ def _read_scale(r: Reader, m: dict, where: str) -> Scale:
         return LIKERT7
     if isinstance(raw, dict):
         s = r.mapping(raw, f"{where}.scale", ("min", "max", "labels"))
+        before = len(r.errors)
         lo, hi = r.integer(s, "min", f"{where}.scale"), r.integer(s, "max", f"{where}.scale")
-        if hi <= lo:
+        if len(r.errors) > before:
+            pass  # min or max is not an integer (reported): no second line about their order
+        elif hi <= lo:
             r.error(f"{where}.scale", f"max must exceed min, got min {lo}, max {hi}")
         elif hi - lo + 1 > MAX_SCALE_POINTS:
             r.error(f"{where}.scale", f"at most {MAX_SCALE_POINTS} scores, got min {lo}, max {hi}")

@@ -8,6 +8,8 @@ same everywhere: ``PATH: cannot read WHAT: reason``, ``PATH: not UTF-8 text (rea
 
 from __future__ import annotations
 
+import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +23,8 @@ from cave.errors import CaveError
 #: of text without tabs (libyaml takes a tab after a value or in a flow list, which PyYAML
 #: refuses); anything it refuses is read again by PyYAML, whose error is the one reported.
 FAST_LOADER: type | None = getattr(yaml, "CSafeLoader", None)
+#: Python's limit on the digits of an integer read from text (``sys.get_int_max_str_digits``).
+MAX_DIGITS = sys.get_int_max_str_digits()
 
 
 class YamlFileError(CaveError, ValueError):
@@ -49,6 +53,11 @@ def read_yaml(path: str | Path, what: str, loader: type = yaml.SafeLoader) -> An
         return yaml.load(text, Loader=loader)  # noqa: S506 - SafeLoader or a subclass of it
     except CaveError as exc:
         raise YamlFileError(f"{path}: {exc}") from None
+    except ValueError as exc:  # an integer of more digits than Python converts (int's own limit)
+        digits = re.search(r"\d{" + str(MAX_DIGITS + 1) + ",}", text)
+        where = f" at line {text.count(chr(10), 0, digits.start()) + 1}" if digits else ""
+        problem = f"a number of more than {MAX_DIGITS} digits" if digits else str(exc)[:80]
+        raise YamlFileError(f"{path}: invalid YAML{where}: {problem}") from None
     except (yaml.YAMLError, TypeError) as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

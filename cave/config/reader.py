@@ -8,6 +8,11 @@ One mistake gives one error line. An unknown key close to an allowed one is repo
 as *given under the wrong name*: its own "missing value", and the missing values of every key
 below it (a misspelt section), are not reported again. Likewise a missing section is reported
 once, not once per key inside it (see :meth:`Reader.muted`).
+
+Numbers (issue 21): a number must be finite as a float (an integer of 400 digits, valid YAML,
+is "expected a finite number", not an ``OverflowError``); an integer outside the key's own
+bounds, or outside 32 bits where the key names none (:data:`INT_LO` .. :data:`INT_HI`), is an
+error naming the key; values are shown cut short (:func:`cave.numbers.brief`).
 """
 
 from __future__ import annotations
@@ -16,8 +21,13 @@ import difflib
 import math
 from typing import Any
 
+from cave.numbers import brief, finite
+
 #: "No default": a missing key is an error.
 MISSING: Any = object()
+#: The integers a key takes where its field names no bounds of its own (32-bit signed): a YAML
+#: integer of any length is valid YAML, but no count, port, index or seed of this project is larger.
+INT_LO, INT_HI = -(2**31), 2**31 - 1
 
 
 class Reader:
@@ -90,10 +100,12 @@ class Reader:
         if isinstance(value, bool) or not isinstance(value, int | float):
             self.error(where, f"expected a number, got {show(value)}")
             return math.nan
-        value = float(value)
-        if not math.isfinite(value):
-            self.error(where, f"expected a finite number, got {value}")
-        elif positive and value <= 0:
+        f = finite(value)
+        if f is None:
+            self.error(where, f"expected a finite number, got {brief(value)}")
+            return math.nan
+        value = f
+        if positive and value <= 0:
             self.error(where, f"must be positive, got {value:g}")
         elif lo is not None and value < lo or hi is not None and value > hi:
             self.error(where, f"must be within [{lo}, {hi}], got {value:g}")
@@ -108,11 +120,14 @@ class Reader:
         if isinstance(value, bool) or not isinstance(value, int):
             self.error(where, f"expected an integer, got {show(value)}")
             return default if isinstance(default, int) and not isinstance(default, bool) else 0
-        if lo is not None and value < lo:
-            self.error(where, f"must be at least {lo}, got {value}")
-        if hi is not None and value > hi:
-            self.error(where, f"must be at most {hi}, got {value}")
-        return value
+        low, high = INT_LO if lo is None else lo, INT_HI if hi is None else hi
+        if value < low:
+            self.error(where, f"must be at least {low}, got {brief(value)}")
+        elif value > high:
+            self.error(where, f"must be at most {high}, got {brief(value)}")
+        else:
+            return value
+        return default if isinstance(default, int) and not isinstance(default, bool) else 0
 
     def boolean(self, m: dict, key: str, path: str, default: Any = MISSING) -> bool:
         value = self._fetch(m, key, path, default)
@@ -150,10 +165,12 @@ class Reader:
         if not ok:
             self.error(where, f"expected a list of {size} numbers, got {show(value)}")
             return (math.nan,) * size
-        out = tuple(float(v) for v in value)
-        if not all(math.isfinite(v) for v in out):
-            self.error(where, f"expected finite numbers, got {list(value)}")
-        elif lo is not None and min(out) < lo or hi is not None and max(out) > hi:
+        numbers = [finite(v) for v in value]
+        if any(v is None for v in numbers):
+            self.error(where, f"expected finite numbers, got [{', '.join(brief(v, 24) for v in value)}]")
+            return (math.nan,) * size
+        out = tuple(v for v in numbers if v is not None)
+        if lo is not None and min(out) < lo or hi is not None and max(out) > hi:
             self.error(where, f"values must be within [{lo}, {hi}], got {list(value)}")
         return out
 
@@ -168,7 +185,4 @@ class Reader:
 
 
 def show(value: Any) -> str:
-    text = repr(value)
-    if len(text) > 60:
-        text = text[:57] + "..."
-    return f"{type(value).__name__} {text}"
+    return f"{type(value).__name__} {brief(value, 60)}"

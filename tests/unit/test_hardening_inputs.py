@@ -99,14 +99,17 @@ def _walls(tmp_path: Path, old: str, new: str) -> Path:
     ("eye_separation: 0.064", f"eye_separation: {BIG}", "viewer.eye_separation"),  # reader.number
     ("head_to_eyes: [0.0, -0.08, -0.05]", f"head_to_eyes: [0.0, {BIG}, -0.05]", "viewer.head_to_eyes"),  # vector
     ("baudrate: 115200", f"baudrate: {BIG}", "tracking.baudrate"),  # an integer no serial port takes
-    ("baudrate: 115200", "baudrate: 1" + "0" * 5000, "tracking.baudrate"),  # more digits than Python converts
+    ("baudrate: 115200", "baudrate: 1" + "0" * 5000, "invalid YAML at line "),
 ])  # fmt: skip
 def test_a_huge_number_in_walls_yaml_is_one_config_error(tmp_path, old, new, where):
     path = _walls(tmp_path, old, new)
     with pytest.raises(ConfigError) as caught:
         load_config(path)
     lines = caught.value.errors
-    assert len(lines) == 1 and where in lines[0] or "number out of range" in lines[0], lines
+    assert len(lines) == 1 and where in lines[0], lines
+    if "invalid YAML" in where:  # the line of the number, found in the text
+        number = 1 + path.read_text(encoding="utf-8")[: path.read_text(encoding="utf-8").index("1" + "0" * 5000)].count("\n")
+        assert f"at line {number}: a number of more than 4300 digits" in lines[0], lines
     assert str(path) in lines[0] and len(lines[0]) < 300, lines
 
 
