@@ -42,7 +42,10 @@ written (a torn last line is dropped when the file is opened again). An answer l
 participant, condition, repetition, the factors (object, reflectivity, darkening, switching,
 threshold), the question, the answer (true/false or an integer), the times (s since the epoch:
 shown from/to, asked, answered) and a head summary (mean head-sensor position, m, CAVE frame;
-path length, m; sample count).
+path length, m; sample count). :func:`read_results` checks every field the report reads, bounded
+(a scale of at most :data:`MAX_SCALE_POINTS` scores, integers within 32 bits, fractions in
+[0, 1], a positive threshold, strict JSON): a bad line is one :class:`StudyError` naming
+file and line, never a report that crashes or does not end.
 
 **Report** (:func:`report`): Table 2 layout per yes/no question: for each object and the other
 factors, the number of participants (per repetition) whose *first* "yes", i.e. at the lowest
@@ -72,6 +75,8 @@ from cave.config import Config, Material, SceneObject
 from cave.config.model import BUILTIN_MESHES
 from cave.config.reader import Reader, show
 from cave.errors import CaveError
+from cave.jsonlines import strict_json
+from cave.numbers import finite
 from cave.yamlfile import YamlFileError, read_yaml
 
 KIND = "cave study"
@@ -245,21 +250,21 @@ def _factor_value(r: Reader, name: str, value: Any, where: str, objects: Mapping
     if name == "darkening":
         if value == "auto" or value is None:
             return "auto"
-        ok = isinstance(value, int | float) and not isinstance(value, bool) and 0.0 <= float(value) <= 1.0
-        if not ok:
+        f = finite(value)
+        if f is None or not 0.0 <= f <= 1.0:
             r.error(where, f"expected a fraction in [0, 1] or auto, got {show(value)}")
             return None
-        return float(value)
+        return f
     if name == "switching":
         if not isinstance(value, bool):
             r.error(where, f"expected true or false, got {show(value)}")
             return None
         return value
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-    if not ok:
+    f = finite(value)
+    if f is None or f <= 0:
         r.error(where, f"expected a positive number (rad/s), got {show(value)}")
         return None
-    return float(value)
+    return f
 
 
 def _text(name: str, value: Any) -> str:
@@ -589,7 +594,7 @@ class Results:
     dropped: list[str] = field(default_factory=list)  # torn last line (a crash while writing)
 
     def shown(self, participant: str) -> set[tuple[str, int]]:
-        return {(str(s.get("condition")), int(s.get("repetition") or 0)) for s in self.showings
+        return {(s["condition"], s["repetition"]) for s in self.showings
                 if s.get("participant") == participant}  # fmt: skip
 
     def answered(self, participant: str) -> set[tuple[str, int, str]]:
@@ -597,15 +602,33 @@ class Results:
                 if a["participant"] == participant}  # fmt: skip
 
 
-_ANSWER_KEYS = {"participant": str, "condition": str, "repetition": int, "question": str, "factors": dict}
+_ANSWER_KEYS: dict[str, type] = {"participant": str, "condition": str, "question": str, "factors": dict}
+#: The largest repetition number and score a results line may carry (a study file's integers
+#: are 32-bit, :data:`cave.config.reader.INT_HI`).
+MAX_RESULT_INT = 2**31 - 1
+#: The most bytes of one results line (an answer line is a few hundred).
+MAX_RESULTS_LINE = 1 << 20
+
+
+def _check_trial(rec: dict[str, Any], where: str, keys: Mapping[str, type]) -> None:
+    """The keys an answer or a showing line shares: names, the repetition (1, 2, ...)."""
+    for key, kind in keys.items():
+        if not isinstance(rec.get(key), kind):
+            raise StudyError([f"{where}: {key}: expected {_KIND_NAMES[kind]}, got {show(rec.get(key))}"])
+    rep = rec.get("repetition")
+    if not (_integer(rep) and isinstance(rep, int) and rep >= 1):
+        raise StudyError([f"{where}: repetition: expected an integer 1..{MAX_RESULT_INT}, got {show(rec.get('repetition'))}"])
+
+
+_KIND_NAMES: dict[type, str] = {str: "a string", dict: "an object"}
+_SHOWING_KEYS: dict[str, type] = {"participant": str, "condition": str}
 
 
 def _check_answer(rec: dict[str, Any], where: str) -> None:
-    for key, kind in _ANSWER_KEYS.items():
-        if not isinstance(rec.get(key), kind) or isinstance(rec.get(key), bool):
-            raise StudyError([f"{where}: {key}: expected {kind.__name__}, got {show(rec.get(key))}"])
+    """Every field of an answer line the report reads, bounded: one :class:`StudyError` line."""
+    _check_trial(rec, where, _ANSWER_KEYS)
     a = rec.get("answer")
-    if not isinstance(a, bool | int):
+    if not (isinstance(a, bool) or _integer(a)):
         raise StudyError([f"{where}: answer: expected true/false or an integer, got {show(a)}"])
     sc = rec.get("scale")
     if "scale" not in rec:
@@ -613,8 +636,11 @@ def _check_answer(rec: dict[str, Any], where: str) -> None:
     elif sc is None:  # a yes/no question
         if not isinstance(a, bool):
             raise StudyError([f"{where}: answer: a yes/no question (scale null) needs true or false, got {show(a)}"])
-    elif not (isinstance(sc, list) and len(sc) == 2 and all(_integer(v) for v in sc) and sc[0] < sc[1]):
+    elif not (isinstance(sc, list) and len(sc) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in sc) and sc[0] < sc[1]):
         raise StudyError([f"{where}: scale: expected null (yes/no) or [min, max], got {show(sc)}"])
+    elif sc[1] - sc[0] + 1 > MAX_SCALE_POINTS:
+        raise StudyError([f"{where}: scale: at most {MAX_SCALE_POINTS} scores (as a study file allows), "
+                          f"got {show(sc)}"])  # fmt: skip
     elif not _integer(a) or not sc[0] <= a <= sc[1]:
         raise StudyError([f"{where}: answer: expected a score {sc[0]}..{sc[1]}, got {show(a)}"])
     f = rec["factors"]
@@ -625,14 +651,21 @@ def _check_answer(rec: dict[str, Any], where: str) -> None:
     d = f.get("darkening")
     if d is not None and not _fraction(d):
         raise StudyError([f"{where}: factors.darkening: expected a fraction in [0, 1] or null, got {show(d)}"])
+    if not isinstance(f.get("switching", True), bool):
+        raise StudyError([f"{where}: factors.switching: expected true or false, got {show(f.get('switching'))}"])
+    omega = finite(f.get("threshold_omega", PAPER_OMEGA))
+    if omega is None or omega <= 0:
+        raise StudyError([f"{where}: factors.threshold_omega: expected a positive number (rad/s), "
+                          f"got {show(f.get('threshold_omega'))}"])  # fmt: skip
 
 
 def _integer(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
+    return isinstance(v, int) and not isinstance(v, bool) and -MAX_RESULT_INT <= v <= MAX_RESULT_INT
 
 
 def _fraction(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and 0.0 <= v <= 1.0
+    f = finite(v)
+    return f is not None and 0.0 <= f <= 1.0
 
 
 def read_results(path: str | Path) -> Results:
@@ -653,10 +686,10 @@ def read_results(path: str | Path) -> Results:
         if not line.strip():
             continue  # an empty line (an editor's): nothing lost, nothing to read
         try:
-            rec = json.loads(line.decode("utf-8"))
+            rec = strict_json(line, MAX_RESULTS_LINE)  # no NaN, no nesting beyond the interpreter's
             if not isinstance(rec, dict):
                 raise ValueError("not an object")
-        except (UnicodeDecodeError, ValueError):
+        except ValueError:  # BadLineError: not UTF-8, not JSON, too long, too deeply nested
             if n == len(lines) and torn:
                 if results is not None:
                     results.dropped.append(f"{where}: torn last line dropped (written when it stopped)")
@@ -674,6 +707,7 @@ def read_results(path: str | Path) -> Results:
             _check_answer(rec, where)
             results.answers.append(rec)
         elif kind == "showing":
+            _check_trial(rec, where, _SHOWING_KEYS)
             results.showings.append(rec)
         else:
             raise StudyError([f"{where}: type: expected answer or showing, got {show(kind)}"])
@@ -841,7 +875,10 @@ def table3(answers: Iterable[dict[str, Any]], scales: Mapping[str, tuple[int, in
     for q, vals in scores.items():
         lo, hi = bounds.get(q, (min(min(vals), 1), max(max(vals), 7)))
         lo, hi = min(lo, min(vals)), max(hi, max(vals))
-        counts = {s: 0 for s in range(hi, lo - 1, -1)}
+        # every score of the scale a column, the highest first; lines of one question with scales
+        # far apart (each bounded by its own line) get the scores given alone, not a column per integer
+        dense = hi - lo + 1 <= MAX_SCALE_POINTS
+        counts = {s: 0 for s in (range(hi, lo - 1, -1) if dense else sorted(set(vals), reverse=True))}
         for v in vals:
             counts[v] = counts.get(v, 0) + 1
         rows.append(Table3Row(q, lo, hi, counts))
