@@ -220,10 +220,11 @@ def _png(size=(64, 48)) -> bytes:
 
 
 def _broken_chunk_png() -> bytes:
-    """A grey PNG whose data chunk's length field lies: Pillow raises SyntaxError ("broken PNG file")."""
+    """A grey PNG whose data chunk says it is empty: the next "chunk" is compressed data, and
+    Pillow raises SyntaxError ("broken PNG file") from load()."""
     data = bytearray(_png())
     at = data.index(b"IDAT") - 4
-    data[at : at + 4] = (0x7FFF0000).to_bytes(4, "big")
+    data[at : at + 4] = (0).to_bytes(4, "big")
     return bytes(data)
 
 

@@ -43,7 +43,7 @@ from typing import Literal
 import moderngl
 import numpy as np
 
-from cave.warp import NO_OVERLAP, REFERENCE_GAMMA, OutputPlan, WarpError, apply_homography
+from cave.warp import NO_OVERLAP, REFERENCE_GAMMA, OutputPlan, WarpError, apply_homography, png_header
 
 PRESENT_VERTEX = """
 #version 330
@@ -133,11 +133,25 @@ def fragment_source(geometry: int, mask: bool, colour: int, use_pow: bool) -> st
     return head + PRESENT_BODY
 
 
+#: The most pixels of a blend mask image that is decoded (an 8K output is 33 Mpx; a header that
+#: claims more is refused before any pixel is decoded, so a small file cannot claim gigabytes).
+MAX_BLEND_PIXELS = 64 * 1024 * 1024
+
+
 def read_blend_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
-    """A grey PNG blend mask as weights in light (h, w) float64, rows bottom to top, resized."""
+    """A grey PNG blend mask as weights in light (h, w) float64, rows bottom to top, resized.
+
+    :class:`WarpError` naming the file for anything that is not a readable image: Pillow's
+    ``OSError`` and ``ValueError``, its ``SyntaxError`` for a broken chunk, its
+    ``DecompressionBombError`` and a header of more than :data:`MAX_BLEND_PIXELS` pixels.
+    """
     from PIL import Image  # Pillow: a dependency of the renderer's PNG output already
 
     width, height = size
+    w, h, _, _ = png_header(path)  # WarpError unless a PNG; its size before Pillow opens it
+    if w * h > MAX_BLEND_PIXELS:
+        raise WarpError(f"{path}: the blend mask is {w}x{h} pixels, more than {MAX_BLEND_PIXELS} "
+                        "(it is stretched over its output: make it the output's size)")  # fmt: skip
     try:
         with Image.open(path) as img:
             img.load()
@@ -146,8 +160,10 @@ def read_blend_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
                 grey = grey.convert("F").resize((width, height), Image.Resampling.BILINEAR)
             a = np.asarray(grey, dtype=np.float64)
             top = 65535.0 if img.mode in ("I;16", "I") else (1.0 if img.mode == "F" else 255.0)
-    except (OSError, ValueError) as exc:
-        raise WarpError(f"{path}: cannot read the blend mask: {exc}") from None
+    except Image.DecompressionBombError as exc:  # before ours: Pillow's own limit, at open
+        raise WarpError(f"{path}: the blend mask is too large: {str(exc)[:80]}") from None
+    except (OSError, ValueError, SyntaxError) as exc:  # SyntaxError: Pillow's "broken PNG file"
+        raise WarpError(f"{path}: cannot read the blend mask: {str(exc)[:120]}") from None
     return np.clip(a / top, 0.0, 1.0)[::-1].copy()
 
 
