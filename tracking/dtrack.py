@@ -29,8 +29,10 @@ that is not a number, non-finite or absurd values, a matrix that is not a rotati
 count that DTrack cannot send) is dropped alone, counted in :attr:`DTrackFrame.dropped` and
 named in :attr:`DTrackFrame.problems`; the rest of the datagram is kept. A line whose blocks do
 not form whole bodies is dropped as a whole (its bodies cannot be told apart). Unknown line
-identifiers are ignored, as the format requires. Only a datagram in which nothing is DTrack
-output at all raises :class:`DTrackError`.
+identifiers are ignored, as the format requires. A datagram in which nothing is DTrack output
+at all raises :class:`DTrackError`, and so does one whose ``fr`` or ``ts`` line is malformed
+(``fr x12``, ``ts 1e9``): ART's DTrackSDK drops such a datagram whole (its parser stops at the
+line), so its bodies, whose frame is unknown, are not used either.
 
 Stations: 6d body ``id`` (0 .. 98) -> station ``id + 1``; Flystick ``id`` (0 .. 898) ->
 ``FLYSTICK_BASE + id + 1``; 3d marker ``id`` -> ``MARKER_BASE + id + 1`` (position only).
@@ -304,7 +306,8 @@ def _bodies(kind: str, line: str, out: DTrackFrame) -> None:
 
 
 def parse_dtrack(datagram: bytes) -> DTrackFrame:
-    """Decode one DTrack datagram (see the module docstring); per-body problems never raise."""
+    """Decode one DTrack datagram (see the module docstring); per-body problems never raise, a
+    malformed ``fr`` / ``ts`` line or a datagram of no DTrack line raises :class:`DTrackError`."""
     text = bytes(datagram).decode("ascii", errors="replace")  # a bad byte spoils only its body
     out = DTrackFrame()
     recognised = False
@@ -319,23 +322,14 @@ def parse_dtrack(datagram: bytes) -> DTrackFrame:
             continue
         recognised = True
         try:
-            if kind == "fr":
-                tokens = line.split()
-                if len(tokens) != 2:
-                    raise _BodyError("expected 'fr <n>'")
-                out.frame = _uint(tokens[1], "frame counter", MAX_FRAME)
-            elif kind == "ts":
-                tokens = line.split()
-                if len(tokens) != 2:
-                    raise _BodyError("expected 'ts <seconds>'")
-                (value,) = _numbers(tokens[1:], "timestamp")
-                if not 0.0 <= value <= MAX_TIMESTAMP_S:
-                    raise _BodyError(f"timestamp {value:g} s outside one day")
-                out.timestamp = value
+            if kind in ("fr", "ts"):
+                _frame_line(kind, line, out)
             elif kind in _KINDS:
                 _bodies(kind, line, out)
             # every other identifier (6dcal, 6di, 6dmt, gl, ts2, ...) is ignored
         except _BodyError as exc:
+            if kind in ("fr", "ts"):  # as ART's SDK: a datagram whose frame line is bad is not used
+                raise DTrackError(f"DTrack line {_short(line)}: {exc}; datagram dropped") from None
             out.problems.append(f"DTrack line {_short(line)}: {exc}; ignored")
     if not recognised:
         raise DTrackError(
@@ -343,6 +337,22 @@ def parse_dtrack(datagram: bytes) -> DTrackFrame:
             + (f" ({out.problems[0]})" if out.problems else "")
         )
     return out
+
+
+def _frame_line(kind: str, line: str, out: DTrackFrame) -> None:
+    """``fr <n>`` or ``ts <seconds>`` into ``out``; :class:`_BodyError` when malformed."""
+    tokens = line.split()
+    if kind == "fr":
+        if len(tokens) != 2:
+            raise _BodyError("expected 'fr <n>'")
+        out.frame = _uint(tokens[1], "frame counter", MAX_FRAME)
+        return
+    if len(tokens) != 2:
+        raise _BodyError("expected 'ts <seconds>'")
+    (value,) = _numbers(tokens[1:], "timestamp")
+    if not 0.0 <= value <= MAX_TIMESTAMP_S:
+        raise _BodyError(f"timestamp {value:g} s outside one day")
+    out.timestamp = value
 
 
 # --------------------------------------------------------------------------- the UDP receiver

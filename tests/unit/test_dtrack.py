@@ -202,9 +202,11 @@ def test_duplicate_ids_keep_the_first():
     assert "twice" in f.problems[0]
 
 
-def test_bad_frame_and_timestamp_lines_keep_the_bodies():
-    f = parse_dtrack(f"fr 1e60\nts 1e9\n6d 1 {HEAD}\n".encode())
-    assert f.frame is None and f.timestamp is None and len(f.records) == 1 and len(f.problems) == 2
+def test_bad_frame_and_timestamp_lines_drop_the_datagram():
+    # issue 21.5: as ART's SDK, a datagram whose fr or ts line is malformed is not used at all
+    for bad in ("fr 1e60", "ts 1e9"):
+        with pytest.raises(DTrackError, match="datagram dropped"):
+            parse_dtrack(f"{bad}\n6d 1 {HEAD}\n".encode())
 
 
 def test_non_ascii_bytes_spoil_only_their_body():

@@ -59,7 +59,6 @@ def test_dtrack_v1_blocks_without_angles_are_accepted():
         ("6d 1 [0 1.0][1 2 3][1 0 0 0 1 0 0 0 2]", 0),  # not a rotation
         ("6d 1 [0 1.0][1 2 x][1 0 0 0 1 0 0 0 1]", 0),
         ("6d 1 [0 1.0][1 2 nan][1 0 0 0 1 0 0 0 1]", 0),
-        ("fr abc", 0),
         ("6df2 1 1 [0 1.0 8 2][1 2 3][1 0 0 0 1 0 0 0 1][5 0.5]", 0),  # controls missing
     ],
 )
