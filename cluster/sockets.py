@@ -14,6 +14,11 @@ in ``wall_keys`` (so only listed walls can subscribe or send READY) and reports 
 key, so the master can check that a wall speaks only for itself; walls are CURVE clients that
 require the master's public key (so they accept FRAME and SWAP only from the master).
 
+Plaintext beyond loopback is refused (:func:`check_exposure`, as Redis' protected mode): a
+master or tracking server without CURVE that would bind anything but loopback does not start
+unless ``cluster.security: {plaintext: true}`` says so (and then it warns), since in plaintext
+anyone on that network can send HELLO and READY as any wall, or read every FRAME and sample.
+
 Contexts are always passed in (:func:`new_context` makes one per process).
 """
 
@@ -21,12 +26,13 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import zmq
 
-from cave.config import Cluster
+from cave.config import Cluster, Security
 from cave.protocol import Message, encode
 from cluster.curve import (
     MONITOR,
@@ -48,7 +54,7 @@ SAMPLE_HWM = 1000
 SAMPLE_MAX_BYTES = 1 << 16
 
 __all__ = ["SecurityError", "Outbox", "MasterLink", "WallLink", "new_context", "master_link", "wall_link", "monitor_link",
-           "sample_publisher", "sample_subscriber", "bind_random"]  # fmt: skip
+           "sample_publisher", "sample_subscriber", "bind_random", "check_exposure"]  # fmt: skip
 
 
 def new_context() -> zmq.Context:
@@ -117,6 +123,8 @@ def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = No
     cannot be bound; nothing is left open then (so the context can be terminated).
     """
     curve = cluster.security.curve
+    check_exposure((cluster.master, cluster.ready), cluster.security, "the master", curve,
+                   "anyone on that network can send HELLO and READY as any wall or read every FRAME")  # fmt: skip
     keys: dict[str, str] = {}
     if curve:
         public, secret = load_key(master_key_path(cluster), secret=True)
@@ -157,12 +165,6 @@ def master_link(ctx: zmq.Context, cluster: Cluster, walls: list[str] | None = No
         if auth is not None:
             auth.stop()
         raise
-    if not curve:
-        exposed = [a for a in (cluster.master, cluster.ready) if not is_loopback(a)]
-        if exposed:
-            log.warning("the cluster is plaintext on %s: anyone on that network can send READY and HELLO "
-                        "as any wall or read every FRAME; set cluster.security.curve (cave keys DIR)",
-                        " and ".join(exposed))  # fmt: skip
     bound = (_endpoint(pub), _endpoint(pull))
     return MasterLink(Outbox(pub), Inbox(pull, "master", identify=curve), auth, keys, bound, curve)
 
@@ -175,6 +177,24 @@ class _AllowedKeys:
 
     def callback(self, domain: str, key: bytes) -> bool:
         return key in self.keys
+
+
+def check_exposure(addresses: Sequence[str], security: Security, who: str, encrypted: bool, risk: str) -> None:
+    """Refuse to bind plaintext sockets beyond loopback unless ``cluster.security.plaintext``.
+
+    ``who`` names the process (``"the master"``), ``encrypted`` whether its sockets use CURVE
+    (then any address is fine), ``risk`` what anyone on the network could then do. Raises
+    :class:`SecurityError` (one line naming ``cluster.security``) before anything is bound; with
+    ``plaintext: true`` it logs one warning instead."""
+    exposed = [a for a in addresses if not encrypted and not is_loopback(a)]
+    if not exposed:
+        return
+    where = " and ".join(exposed)
+    if not security.plaintext:
+        raise SecurityError(f"{who} would bind {where} in plaintext, where {risk}; refusing to start: set "
+                            "cluster.security.curve (keys from `cave keys DIR`), bind a loopback address, or "
+                            "accept it with cluster.security: {plaintext: true}")  # fmt: skip
+    log.warning("%s is plaintext on %s (cluster.security.plaintext: true): %s", who, where, risk)
 
 
 def _endpoint(sock: zmq.Socket) -> str:

@@ -40,7 +40,7 @@ cluster:
   ready: tcp://127.0.0.1:5551        # READY collector (the master binds here)
   frame_rate: 60
   barrier_timeout_ms: 200
-  security: {curve: false}           # curve: true needs master_key and wall_keys (`cave keys DIR`)
+  security: {curve: false, plaintext: false}  # curve: true needs master_key and wall_keys (`cave keys DIR`); without curve a master binding beyond loopback refuses to start unless plaintext: true
   # max_message_bytes: 1048576       # bytes; the largest message a socket accepts
   # readmit_frames: 10               # a dropped wall meets the barrier this many frames in a row
   # readmit_frames_max: 640          # that count doubles with each drop, up to this

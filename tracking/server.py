@@ -3,7 +3,9 @@
 Every sample (calibrated into the CAVE frame) is published as one SAMPLE message
 (:mod:`cave.protocol`) on a ZeroMQ PUB socket, so the master can run on another host with
 ``tracking.source: server``; ``--record`` writes the same samples to a tracking log, whose
-header says which stages (calibration, filter, prediction) they went through.
+header says which stages (calibration, filter, prediction) they went through. The samples are
+not encrypted: ``--publish`` beyond loopback is refused unless walls.yaml says
+``cluster.security: {plaintext: true}`` (:func:`cluster.sockets.check_exposure`).
 
 A device that is not there yet, or goes away, never ends the server: the source waits and
 reconnects (its status), and the server keeps serving. Nothing in :class:`Relay` grows per
@@ -28,7 +30,7 @@ from cave.poses import head_frame, quat_to_matrix, tool_position
 from cave.protocol import Message, ProtocolError
 from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
-from cluster.sockets import new_context, sample_publisher
+from cluster.sockets import SecurityError, check_exposure, new_context, sample_publisher
 from tracking.sources import CalibratedSource, open_source, report_problems, servable
 
 log = logging.getLogger("cave.track")
@@ -176,7 +178,8 @@ def parse_args(argv):
     p.add_argument("--speed", type=options.nonnegative_float, default=1.0, help="replay speed factor (0 = as fast as possible)")
     p.add_argument("--record", type=options.output_file, help="write the samples to this tracking log")
     p.add_argument(
-        "--publish", help="ZeroMQ address to publish SAMPLE messages on, e.g. tcp://127.0.0.1:5560"
+        "--publish", help="ZeroMQ address to publish SAMPLE messages on, e.g. tcp://127.0.0.1:5560 (beyond "
+        "loopback only with cluster.security: {plaintext: true}: the samples are not encrypted)"
     )
     p.add_argument("--count", type=options.positive_int, help="stop after this many samples")
     p.add_argument("--duration", type=options.positive_float, help="stop after this many seconds")
@@ -189,6 +192,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     config = load_config_or_report(args.config)
     if config is None:
+        return 2
+    try:  # the samples are plaintext: beyond loopback only when walls.yaml says so
+        check_exposure([args.publish] if args.publish else [], config.cluster.security,
+                       "cave track --publish", False, "anyone on that network can read every head and wand pose")  # fmt: skip
+    except SecurityError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     kind = args.source or config.tracking.source
     if kind == "replay" and not (args.log or config.tracking.log):

@@ -141,6 +141,7 @@ class Security:
     curve: bool = False  # CurveZMQ on the master's sockets; needs both keys below
     master_key: str = field(default="", metadata=_m(path=True))  # "<dir>/master": master.key(_secret)
     wall_keys: str = field(default="", metadata=_m(path=True))  # folder of "<wall>.key(_secret)"
+    plaintext: bool = False  # bind beyond loopback without curve anyway (the master; `cave track --publish`, which has no curve): anyone on that network can then speak for any wall; off, such a start is refused
 
 
 @dataclass(frozen=True)

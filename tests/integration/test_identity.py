@@ -1,4 +1,5 @@
-"""CURVE identity over real sockets: a wall cannot speak for another; plaintext off-host warns."""
+"""CURVE identity over real sockets: a wall cannot speak for another; plaintext off-host is refused
+(or, where walls.yaml allows it, warned about)."""
 
 from __future__ import annotations
 
@@ -65,13 +66,14 @@ def test_loopback_addresses(address, loopback):
     assert is_loopback(address) is loopback
 
 
-def test_plaintext_on_a_non_loopback_address_warns(tmp_path, default_config_path, caplog):
+def test_plaintext_on_a_non_loopback_address_warns_when_the_config_allows_it(tmp_path, default_config_path, caplog):
     from dataclasses import replace
 
     from cave.config import load_config
 
     config = load_config(default_config_path)
     cluster = replace(_cluster(config, tmp_path, curve=False), master="tcp://0.0.0.0:*")
+    cluster = replace(cluster, security=replace(cluster.security, plaintext=True))
     ctx = new_context()
     with caplog.at_level(logging.WARNING, logger="cave.cluster"):
         link = master_link(ctx, cluster)
@@ -79,6 +81,20 @@ def test_plaintext_on_a_non_loopback_address_warns(tmp_path, default_config_path
     ctx.term()
     (line,) = [r.getMessage() for r in caplog.records if "plaintext" in r.getMessage()]
     assert "0.0.0.0" in line and "127.0.0.1" not in line
+
+
+def test_cave_master_on_every_interface_without_curve_refuses_to_start_in_one_line(tmp_path):
+    """The real command: exit 2 and one line naming cluster.security, before it binds anything."""
+    from tests.integration.helpers import cave, cluster_config, free_port
+
+    port = free_port()
+    config = cluster_config(tmp_path, cluster={"master": f"tcp://0.0.0.0:{port}"})
+    done = cave("master", "--config", str(config), "--frames", "1")
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f"error: the master would bind tcp://0.0.0.0:{port} in plaintext, where anyone on that network can send "
+        "HELLO and READY as any wall or read every FRAME; refusing to start: set cluster.security.curve (keys from "
+        "`cave keys DIR`), bind a loopback address, or accept it with cluster.security: {plaintext: true}"]  # fmt: skip
 
 
 @pytest.mark.slow

@@ -325,7 +325,7 @@ def not_defaults(tmp_path: Path) -> dict:
         "cluster": {
             "master": "tcp://10.0.0.1:6000", "ready": "tcp://10.0.0.1:6001", "frame_rate": 90,
             "barrier_timeout_ms": 150, "max_message_bytes": 65536,
-            "security": {"curve": True, "master_key": "keys/master", "wall_keys": "keys/walls"},
+            "security": {"curve": True, "master_key": "keys/master", "wall_keys": "keys/walls", "plaintext": True},
             "readmit_frames": 5, "readmit_frames_max": 80, "swap_group": 1, "swap_barrier": 1,
         },
         "highlight": {
