@@ -4,8 +4,9 @@
   frames from the first FRAME it receives; when several FRAMEs wait (a slow wall), only the
   newest is drawn (the others are stale: conflation by the reader).
 * SWAP N presents frame N only if N is the frame this wall drew; any other SWAP is ignored.
-* No FRAME for ``master_timeout_s``: the wall shows "waiting for the master" and repeats HELLO
-  every second, so a restarted master finds it; it recovers with the next FRAME. While waiting
+* No FRAME for ``master_timeout_s`` of listening: the wall shows "waiting for the master" and
+  repeats HELLO every second (the time the wall spent drawing or presenting its own frame is not
+  the master's silence: it counts from the FRAME's arrival or the end of that work, the later), so a restarted master finds it; it recovers with the next FRAME. While waiting
   it rebuilds its sockets every ``reconnect_s``: libzmq ends a connection for good after a
   handshake error (a rogue or misconfigured peer on the master's address), so a wall that only
   waited could never see the real master again.
@@ -77,6 +78,7 @@ class WallNode:
         self.master_timeout_s, self.exit_on_bye = master_timeout_s, exit_on_bye
         self.drawn: int | None = None
         self.last_frame_at = -1e9
+        self.worked_until = clock()  # when the wall last finished drawing or presenting (its own time)
         self.last_hello = -1e9
         self.bad_messages = 0
         self.stale_frames = 0
@@ -129,7 +131,8 @@ class WallNode:
     def poll(self, timeout: float) -> bool:
         """Handle what arrives within ``timeout`` s; False when the session is over."""
         now = self.clock()
-        if now - self.last_frame_at > self.master_timeout_s:
+        silent = now - max(self.last_frame_at, self.worked_until)  # listening, not drawing
+        if silent > self.master_timeout_s:
             if self.state != "waiting":
                 # before any master was seen this is the normal start-up wait, not a problem
                 level = logging.WARNING if self.seen_master else logging.INFO
@@ -139,7 +142,7 @@ class WallNode:
                 self._note({"waiting": f"waiting for the master at {self.config.cluster.master}", "t": now})
             self.state = "waiting"
             self.renderer.waiting(f"waiting for the master at {self.config.cluster.master}")
-            if now - self.connected_at >= self.reconnect_s and now - self.last_frame_at >= self.reconnect_s:
+            if now - self.connected_at >= self.reconnect_s and silent >= self.reconnect_s:
                 self._reconnect()
             if now - self.last_hello >= 1.0:
                 self.hello()
@@ -155,6 +158,7 @@ class WallNode:
         if fresh:
             self.hello()  # receiving (again): now the master may count on this wall
         last_frame = max((k for k, m in enumerate(batch) if m.kind == FRAME), default=-1)
+        worked = False
         for k, m in enumerate(batch):
             if m.kind == FRAME and isinstance(m.body, Frame):
                 self.last_frame_at = self.clock()
@@ -165,6 +169,7 @@ class WallNode:
                     self.stale_frames += 1
                     self.app.skipped(m.frame, m.body)  # its events still reach the application
                     continue
+                worked = True
                 try:
                     self._frame(m, received)
                 except ValueError as exc:  # a FRAME that does not fit this wall's scene
@@ -172,6 +177,7 @@ class WallNode:
                     log.warning("wall %s: FRAME %d ignored: %s", self.name, m.frame, exc)
             elif m.kind == SWAP:
                 if m.frame == self.drawn:
+                    worked = True
                     self.renderer.present(m.frame)
                     self.presented += 1
                     lock = getattr(self.renderer, "swap_lock", None)  # GL: hardware or software swap lock
@@ -185,6 +191,8 @@ class WallNode:
             elif m.kind == BYE and isinstance(m.body, Bye) and m.flags & SESSION_OVER and self.exit_on_bye:
                 log.info("wall %s: the master ended the session", self.name)
                 return False
+        if worked:
+            self.worked_until = self.clock()
         return True
 
     def warm_up(self) -> None:
