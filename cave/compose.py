@@ -38,6 +38,12 @@ of hysteresis) adds one more (``kind "back"``, with the episode's length and sam
 The walls meanwhile keep presenting from their last good frusta. The master takes the new
 events with :meth:`FrameComposer.take_outside_events`.
 
+Sample time that jumps back (a log that starts again at 0 s after 1000 s, a tracker restarted):
+a head sample more than :data:`cave.switching.CLOCK_RESTART_S` older than the newest restarts
+the head clock and every eye switch (the main viewer's and the fixed viewers'; a tracked
+viewer's on its own sensor's jump) with one warning and counts it in ``clock_restarts``; a
+smaller step back is an out-of-order sample and does not move the switches.
+
 Memory is bounded: ``switch_events`` (a list of the newest ``EVENTS_KEPT`` eye-switch
 changes), ``interaction_events`` (a deque the master drains every frame: grab and navigation
 events) and the outside
@@ -46,6 +52,7 @@ events keep at most ``EVENTS_KEPT`` entries each; ``switch_event_count`` counts 
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 from dataclasses import asdict, dataclass, replace
@@ -58,13 +65,14 @@ from cave.projection import MIN_EYE_DISTANCE
 from cave.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
 from cave.samples import TrackerSample
 from cave.scene import SceneState
-from cave.switching import EyeSwitch
+from cave.switching import CLOCK_RESTART_S, EyeSwitch
 
 DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))
 #: The most events of each kind the composer holds (the oldest are dropped first).
 EVENTS_KEPT = 1000
 #: How far (m) a head must come back inside before its episode outside ends.
 OUTSIDE_HYSTERESIS_M = 0.01
+log = logging.getLogger("cave.compose")
 
 
 @dataclass(frozen=True)
@@ -103,6 +111,10 @@ class ViewerTrack:
 
     def advance(self, t: float, head: TrackerSample, positions) -> None:
         """Every object's switch to sample time ``t`` from ``head``'s eyes (``positions``: CAVE frame)."""
+        if t < self.last_t - CLOCK_RESTART_S and not self.fixed:  # its sensor's clock restarted
+            log.warning("viewer %s: sample time jumped back from %.6g s to %.6g s; its eye switches restart",
+                        self.spec.name, self.last_t, t)  # fmt: skip
+            self.restart()
         if not t > self.last_t:
             return
         self.last_t = t
@@ -110,6 +122,12 @@ class ViewerTrack:
         _, _, centre, gaze = head_frame(head.pos, head.quat, self.spec.eye_separation, self.spec.head_to_eyes)
         for switch, position in zip(self.switches, positions):
             switch.update(t, centre, gaze, position)
+
+    def restart(self) -> None:
+        """Its switches and its clock start afresh (see :meth:`cave.switching.EyeSwitch.restart`)."""
+        self.last_t = -math.inf
+        for switch in self.switches:
+            switch.restart()
 
     def state(self, objects: int) -> ViewerState:
         head = self.head()
@@ -149,6 +167,7 @@ class FrameComposer:
         self.switch_event_count = 0
         self.interaction_events: deque[str] = deque(maxlen=EVENTS_KEPT)
         self.rejected = 0  # samples not used: they break an invariant
+        self.clock_restarts = 0  # head sample times that jumped back by more than CLOCK_RESTART_S
         self._cave = constraints([(w.name, w.basis) for w in config.walls])
         self._outside_events: deque[OutsideEvent] = deque(maxlen=EVENTS_KEPT)
         self.outside: OutsideEvent | None = None  # the open episode's first event, if any
@@ -194,7 +213,17 @@ class FrameComposer:
                 self.interaction_events.extend(
                     self.scene.update_wand(tip, sample.pos, sample.quat, sample.buttons, nav.similarity)
                 )
-        elif sample.sensor == "head" and sample.t > self._last_head_t:
+        elif sample.sensor == "head" and sample.t < self._last_head_t - CLOCK_RESTART_S:
+            log.warning("head sample time jumped back from %.6g s to %.6g s (a log that starts again, a tracker "
+                        "restarted): every eye switch restarts its clock", self._last_head_t, sample.t)  # fmt: skip
+            self.clock_restarts += 1
+            self._last_head_t = -math.inf
+            for switch in self.switches:
+                switch.restart()
+            for viewer in self.viewers:
+                if viewer.fixed:  # on head time; a tracked viewer restarts on its own sensor's jump
+                    viewer.restart()
+        if sample.sensor == "head" and sample.t > self._last_head_t:
             self._last_head_t = sample.t
             if nav.active:
                 nav.update_head(sample.pos)

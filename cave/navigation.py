@@ -59,6 +59,7 @@ import numpy as np
 from cave.config import Navigation
 from cave.errors import CaveError
 from cave.poses import quat_from_matrix, quat_normalize, rotation_deg_xyz
+from cave.switching import CLOCK_RESTART_S
 
 #: The longest sample interval (s) one step of travel uses: a longer gap travels this long.
 MAX_DT = 0.1
@@ -346,6 +347,8 @@ class Navigator:
 
     def _advance(self, t: float) -> float:
         last = self._last_t
+        if last is not None and t < last - CLOCK_RESTART_S:  # the clock restarted (a log that starts again)
+            last = None  # this sample starts it afresh (the composer warns on the head's jump)
         if last is None or not t > last:
             self._last_t = t if last is None else last
             return 0.0

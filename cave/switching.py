@@ -15,6 +15,12 @@ Robustness:
 
 * ``dt <= 0`` (duplicate or out-of-order time stamps), non-finite input and zero-length
   ``O`` or ``D`` leave the state unchanged and are counted; nothing divides by them.
+* A clock that jumps back by more than :data:`CLOCK_RESTART_S` (a log that starts again at 0 s
+  after 1000 s, a tracker restarted) is not out of order: the switch restarts its clock from that
+  sample, as a new switch would (no eye suppressed), logs one warning and counts it in
+  ``restarts``; otherwise every later sample would be rejected and one eye could stay without
+  its highlight for good. :meth:`EyeSwitch.restart` does the same silently (the composer restarts
+  all of its switches at once, with one warning of its own).
 * Tracker noise: omega differences two noisy angles, so noise of ``sigma`` RMS in theta gives
   ``RMS(omega) = sqrt(2) sigma / dt``: 0.15 deg (a FASTRAK) at 120 Hz gives 0.44 rad/s (mean
   0.35), far below 2 pi. The demo log's noise (0.15 deg about a random axis, about a third of
@@ -49,6 +55,7 @@ Robustness:
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -57,6 +64,10 @@ import numpy as np
 from cave.errors import CaveError
 
 NO_EYE, LEFT, RIGHT = "none", "left", "right"
+#: A sample this much (s) older than the last accepted one means the clock restarted; a smaller
+#: step back is an out-of-order sample and is rejected.
+CLOCK_RESTART_S = 1.0
+log = logging.getLogger("cave.switching")
 #: Angular velocities (rad/s) are capped here: a 1e-300 s interval cannot make omega infinite.
 MAX_OMEGA = 1e12
 
@@ -142,6 +153,13 @@ class EyeSwitch:
         self.state = SwitchState()
         self._ref: tuple[float, float] | None = None  # (t, theta) of the differencing reference
         self.rejected = 0  # updates ignored: bad input or dt <= 0
+        self.restarts = 0  # clocks that jumped back by more than CLOCK_RESTART_S
+
+    def restart(self) -> None:
+        """Forget the clock and the switching (the next update starts afresh), without a warning."""
+        self.state = SwitchState()
+        self._ref = None
+        self._last_above = math.nan
 
     def _steps(self, t: float, since: float) -> int | None:
         """Whole steps from ``since`` to ``t``; None when the span overflows (a clock reset)."""
@@ -164,6 +182,11 @@ class EyeSwitch:
             self.rejected += 1
             return self.state
         s = self.state
+        if self._ref is not None and t < max(s.t, self._ref[0]) - CLOCK_RESTART_S:
+            log.warning("eye switch: sample time jumped back from %.6g s to %.6g s; its clock restarts",
+                        max(s.t, self._ref[0]), t)  # fmt: skip
+            self.restarts += 1
+            self.restart()
         if self._ref is None:
             self._ref = (t, theta)
             self.state = SwitchState(t, 0.0, theta, False, NO_EYE, math.nan)

@@ -269,6 +269,14 @@ def test_the_composer_restarts_every_switch_on_a_head_clock_that_jumps_back(capl
     assert len(lines) == 1 and "head sample time jumped back" in lines[0], lines
 
 
+def test_navigation_steps_go_on_after_the_clock_jumps_back():
+    from cave.navigation import Navigator
+
+    nav = Navigator(CONFIG.navigation, CONFIG.tracking.wand_to_tip)
+    steps = [nav._advance(t) for t in (1000.0, 1000.05, 1000.04, 0.0, 0.05, 0.1)]
+    assert steps == pytest.approx([0.0, 0.05, 0.0, 0.0, 0.05, 0.05])  # 10 ms back: out of order; 1000 s: a restart
+
+
 # --- 12. a failed update publishes nothing new ------------------------------------------------
 
 

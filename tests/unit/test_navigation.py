@@ -222,7 +222,8 @@ def flown(times: list[float]) -> float:
 
 def test_repeated_older_and_far_apart_sample_times_never_jump():
     assert flown([5.0, 5.0, 5.0]) == 0.0  # dt = 0
-    assert flown([5.0, 5.02, 4.0, 5.03]) == pytest.approx(0.03)  # back in time: 0, and the clock stays at 5.02
+    assert flown([5.0, 5.02, 4.99, 5.03]) == pytest.approx(0.03)  # out of order: 0, and the clock stays at 5.02
+    assert flown([5.0, 5.02, 0.0, 0.03]) == pytest.approx(0.05)  # a clock that restarts (> 1 s back) starts afresh
     assert flown([5.0, 105.0]) == pytest.approx(MAX_DT)  # a 100 s gap travels MAX_DT
     assert flown([1e300, 1e300 + 1e290]) == pytest.approx(MAX_DT)
     assert flown([-1e300, 1e300]) == pytest.approx(MAX_DT)  # the difference overflows: still MAX_DT
