@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import logging
-import os
 import signal
 import sys
-from pathlib import Path
 
 from cave import options
 from cave.config import default_config_path, load_config_or_report
 from cave.errors import CaveError
+from cluster.endpoints import write_endpoints
 
 log = logging.getLogger("cave.master")
 
@@ -43,14 +41,6 @@ def parse_args(argv):
     p.add_argument("--record-session", metavar="FILE", type=options.output_file,
                    help="record every message published (and every wall's READY) here (docs/sessions.md)")  # fmt: skip
     return p.parse_args(argv)
-
-
-def write_endpoints(path: str, endpoints: tuple[str, str]) -> None:
-    """``{"master": ..., "ready": ...}``, written whole (a reader never sees half a file)."""
-    target = Path(path)
-    part = target.with_name(target.name + ".part")
-    part.write_text(json.dumps({"master": endpoints[0], "ready": endpoints[1]}))
-    os.replace(part, target)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,8 +16,9 @@ Tracking that fails never stops the frame clock: when no head sample has arrived
 (``FRAME_TRACKING_STALE``) and its stats row, logs one line when the outage starts and one when
 it ends, and counts each outage (frames and seconds) in the summary.
 
-With CURVE, every HELLO, READY and BYE must name the wall whose key signed it (the ZAP handler
-reports the sender's key); a message that speaks for another wall is dropped and counted.
+Steps 3 to 5 and the walls' messages are the :class:`master.conductor.Conductor`'s (also used by
+``cave replay``): with CURVE, every HELLO, READY and BYE must name the wall whose key signed it;
+a message that speaks for another wall is dropped and counted.
 """
 
 from __future__ import annotations
@@ -31,22 +32,11 @@ from dataclasses import replace
 from cave.app import Application, load_application
 from cave.compose import FrameComposer
 from cave.config import Config
-from cave.protocol import (
-    FRAME_TRACKING_STALE,
-    HELLO_RECEIVING,
-    ROLE_MONITOR,
-    SESSION_OVER,
-    Bye,
-    Frame,
-    Hello,
-    Message,
-    Ready,
-    Swap,
-)
-from cluster.inbox import RateLimitedWarning
+from cave.protocol import FRAME_TRACKING_STALE, Frame, Message
 from cluster.sockets import MasterLink
 from master.app_host import MasterAppHost
 from master.barrier import Barrier, BarrierResult
+from master.conductor import Conductor
 from master.stats import FrameStats, FrameStatsWriter, ObjectStats, Outage, Summary, rounded
 
 log = logging.getLogger("cave.master")
@@ -88,47 +78,24 @@ class Master:
         self.process_us: collections.deque[float] = collections.deque(maxlen=4096)  # bounded
         self._last_head_arrival: float | None = None
         self._outage_start: tuple[int, float] | None = None  # (first frame, when) of a running outage
-        self._impostor = RateLimitedWarning(log)
+        self.conductor = Conductor(link, self.barrier, clock)  # publish, barrier, swap, sender checks
 
     # ------------------------------------------------------------------ incoming
-    def _speaker_ok(self, name: str, peer: str | None) -> bool:
-        """With CURVE: does the key that signed the message belong to the wall it names?"""
-        if not self.link.curve:
-            return True
-        owner = self.link.wall_keys.get(peer or "")
-        if owner == name:
-            return True
-        self.stats.impostors += 1
-        self._impostor("a message naming wall %s was signed by %s: ignored", name,
-                       f"wall {owner}'s key" if owner else "an unknown key")  # fmt: skip
-        return False
-
-    def _handle(self, m: Message, peer: str | None, now: float) -> None:
-        b = m.body
-        if isinstance(b, (Hello, Ready, Bye)) and not self._speaker_ok(b.name, peer):
-            return
-        if isinstance(b, Hello):
-            self.barrier.join(b.name, bool(m.flags & HELLO_RECEIVING))
-        elif isinstance(b, Ready):
-            self.barrier.ready(m.frame, b, now)
-        elif isinstance(b, Bye):
-            self.barrier.leave(b.name)
-            log.info("wall %s left", b.name)
-
     def drain(self, timeout: float = 0.0) -> None:
         """Handle every waiting wall message (waiting up to ``timeout`` s for the first)."""
-        for r in self.link.inbox.drain(timeout):
-            self._handle(r.message, r.peer, self.clock())
-        self.stats.bad_messages = self.link.inbox.bad
+        self.conductor.drain(timeout)
+        self._count()
+
+    def _count(self) -> None:
+        c = self.conductor
+        self.stats.bad_messages, self.stats.impostors = c.bad_messages, c.impostors
+        self.stats.divergences, self.stats.late = c.divergences, dict(c.late)
 
     def wait_for_walls(self, timeout: float) -> list[str]:
         """Wait until every configured wall said HELLO (or the timeout); returns the missing."""
-        deadline = self.clock() + timeout
-        while set(self.barrier.known) - self.barrier.live and self.clock() < deadline:
-            # a heartbeat the walls can receive: they answer HELLO flagged "receiving"
-            self.link.out.send(Message(Hello("master", ROLE_MONITOR), send_time=self.clock()))
-            self.drain(min(0.1, max(0.0, deadline - self.clock())))
-        return sorted(set(self.barrier.known) - self.barrier.live)
+        missing = self.conductor.wait_for_walls(timeout)
+        self._count()
+        return missing
 
     def wait_for_tracking(self, timeout: float) -> bool:
         """Read the tracker (serving the walls) until its first usable head sample, or the timeout;
@@ -212,21 +179,12 @@ class Master:
         frame = self.compose()
         stale = self._tracking_stale(started)
         number = self.frame_number
-        sent = self.clock()
-        self.link.out.send(
-            Message(frame, frame=number, send_time=sent, flags=FRAME_TRACKING_STALE if stale else 0)
+        flags = FRAME_TRACKING_STALE if stale else 0
+        sent, result = self.conductor.conduct(
+            number, lambda t: self.link.out.send(Message(frame, frame=number, send_time=t, flags=flags))
         )
+        self._count()
         self.process_us.append((sent - started) * 1e6)
-        self.barrier.open(number, sent)
-        while not self.barrier.complete(self.clock()):
-            self.drain(self.barrier.remaining(self.clock()))
-        result = self.barrier.close(self.clock())
-        self.link.out.send(Message(Swap(), frame=number, send_time=self.clock()))
-        for line in result.divergence:
-            log.warning("divergence: %s", line)
-        self.stats.divergences += len(result.divergence)
-        for name in result.late:
-            self.stats.late[name] = self.stats.late.get(name, 0) + 1
         if self._writer:
             self._writer.write(self._row(frame, number, sent, result, stale))
         self.frame_number += 1
@@ -308,6 +266,6 @@ class Master:
 
     def close(self) -> None:
         """Tell the walls the session is over (BYE; kept up to 0.5 s to reach them)."""
-        self.link.out.send_last(Message(Bye("master"), frame=self.frame_number, flags=SESSION_OVER))
+        self.conductor.finish(self.frame_number)
         if self._writer:
             self._writer.close()

@@ -6,8 +6,9 @@ every message the master published, byte for byte, and the READYs it received. T
 * **to the walls** (the default): this process acts as the master. It binds the configured
   sockets (``tcp://HOST:*`` ports with ``--endpoints FILE``, as ``cave master``), waits up to
   ``--wait-walls`` s for the walls' HELLO, publishes each recorded FRAME at its recorded time
-  (divided by ``--speed``; 0 = as fast as the walls answer), collects READY with the master's
-  barrier (:class:`master.barrier.Barrier`) and sends SWAP, so ``cave wall`` processes show the
+  (divided by ``--speed``; 0 = as fast as the walls answer), collects READY and sends SWAP
+  with the master's own frame loop (:class:`master.conductor.Conductor`: with CURVE, a message
+  naming another wall than its key's is ignored), so ``cave wall`` processes show the
   session exactly. The FRAMEs go out as recorded (frame number, flags, body and extension
   block); only the header's send time is this process's clock (:func:`cave.session.restamp`).
   Each wall's READY digest is compared with the recorded one of the same wall and frame, and
@@ -42,7 +43,7 @@ from typing import Any
 from cave import options
 from cave.config import Config, ConfigError, load_config, parse_config
 from cave.errors import CaveError
-from cave.protocol import FRAME, Frame, Message, Ready
+from cave.protocol import FRAME, Frame, Ready
 from cave.session import Record, file_sha256, iter_session, read_header
 from cave.tracklog import LogProblems
 
@@ -216,100 +217,89 @@ class Comparison:
                 "divergences": self.divergences, "ready_by_wall": self.answered}  # fmt: skip
 
 
-def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -> int:
-    from cave.protocol import HELLO_RECEIVING, ROLE_MONITOR, SESSION_OVER, Bye, Hello, Swap
-    from cave.session import restamp
-    from cluster.recording import send_bytes
+def _bind(a: argparse.Namespace, session: Path, config: Config):
+    """(ZeroMQ context, the master's sockets) for a replay to the walls, bound as ``cave master``."""
     from cluster.sockets import master_link, new_context
-    from master.barrier import Barrier
-    from master.main import write_endpoints
 
     c = config.cluster
     if not a.config and not a.endpoints and "*" in (c.master + c.ready):
         raise ReplayError(f"{session}: it was recorded with ports the system chose ({c.master}, {c.ready}: "
                           "cave run or cave sim), which no wall knows; give the walls' walls.yaml with --config "
                           "FILE, or --endpoints FILE to say where the ports are")  # fmt: skip
-    names = [w.name for w in config.walls]
     ctx = new_context()
     try:
-        link = master_link(ctx, c, names)
+        return ctx, master_link(ctx, c, [w.name for w in config.walls])
     except (CaveError, OSError) as exc:
         ctx.term()
         raise ReplayError(str(exc)) from None
-    barrier = Barrier(names, c.barrier_timeout_ms / 1000.0, c.readmit_frames, c.readmit_frames_max)
+
+
+def _send_session(a: argparse.Namespace, session: Path, config: Config, conductor, comparison: Comparison,
+                  progress: Progress) -> tuple[int, float]:  # fmt: skip
+    """Each recorded FRAME at its time, through the master's barrier; (frames sent, the largest
+    |sent - due| in ms of a FRAME sent on time: the schedule is rebased after a slow barrier)."""
+    from cave.session import restamp
+    from cluster.recording import send_bytes
+
+    clock, out = conductor.clock, conductor.link.out
+    frames, timing_ms = 0, 0.0
+    start: float | None = None
+    first_t = 0.0
+    for record, recorded in groups(session):
+        m = record.message
+        if start is None:
+            assert isinstance(m.body, Frame)  # groups() yields FRAME records
+            check_scene(config, m.body, f"{session}:{record.line}")
+            start, first_t = clock(), record.t
+            progress.start = progress.last = clock()
+        due = start + (record.t - first_t) / a.speed if a.speed > 0 else clock()
+        while clock() < due:
+            conductor.drain(min(0.05, max(0.0, due - clock())))
+        if clock() - due > 0.1:  # behind (a slow barrier): keep the recorded spacing from now on
+            start += clock() - due
+            due = clock()
+        sent, _ = conductor.conduct(m.frame, lambda t, data=record.data: send_bytes(out, restamp(data, t)))
+        timing_ms = max(timing_ms, abs(sent - due) * 1e3)
+        comparison.check(m.frame, recorded, conductor.digests)
+        frames += 1
+        progress.tick()
+    return frames, timing_ms
+
+
+def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -> int:
+    from cluster.endpoints import write_endpoints
+    from master.barrier import Barrier
+    from master.conductor import Conductor
+
+    c = config.cluster
+    ctx, link = _bind(a, session, config)
+    barrier = Barrier([w.name for w in config.walls], c.barrier_timeout_ms / 1000.0, c.readmit_frames,
+                      c.readmit_frames_max)  # fmt: skip
+    conductor = Conductor(link, barrier, time.monotonic, log)
     comparison = Comparison()
-    clock = time.monotonic
-    got: dict[str, int] = {}
-    open_frame = [-1]
-
-    def drain(timeout: float) -> None:
-        for r in link.inbox.drain(timeout):
-            m, b = r.message, r.message.body
-            if isinstance(b, Hello):
-                barrier.join(b.name, bool(m.flags & HELLO_RECEIVING))
-            elif isinstance(b, Ready):
-                if barrier.ready(m.frame, b, clock()) and m.frame == open_frame[0]:
-                    got[b.name] = b.digest
-            elif isinstance(b, Bye):
-                barrier.leave(b.name)
-                log.info("wall %s left", b.name)
-
-    frames = late = 0
-    late_walls: dict[str, int] = {}
+    frames, timing_ms = 0, 0.0
     progress = Progress(total, "sent")
-    timing_ms = 0.0  # the largest |sent - due| of a FRAME sent on time (the schedule rebased after a slow barrier)
     try:
         log.info("replay publishing on %s, collecting READY on %s", *link.endpoints)
         if a.endpoints:
             write_endpoints(a.endpoints, link.endpoints)
-        deadline = clock() + a.wait_walls
-        while set(names) - barrier.live and clock() < deadline:
-            link.out.send(Message(Hello("master", ROLE_MONITOR), send_time=clock()))
-            drain(min(0.1, max(0.0, deadline - clock())))
-        missing = sorted(set(names) - barrier.live)
+        missing = conductor.wait_for_walls(a.wait_walls)
         if missing:
             log.warning("starting without walls %s (no HELLO within %.1f s)", ", ".join(missing), a.wait_walls)
-        start: float | None = None
-        first_t = 0.0
-        for record, recorded in groups(session):
-            m = record.message
-            if start is None:
-                assert isinstance(m.body, Frame)  # groups() yields FRAME records
-                check_scene(config, m.body, f"{session}:{record.line}")
-                start, first_t = clock(), record.t
-                progress = Progress(total, "sent")
-            due = start + (record.t - first_t) / a.speed if a.speed > 0 else clock()
-            while clock() < due:
-                drain(min(0.05, max(0.0, due - clock())))
-            if clock() - due > 0.1:  # behind (a slow barrier): keep the recorded spacing from now on
-                start += clock() - due
-                due = clock()
-            number = m.frame
-            got.clear()
-            open_frame[0] = number
-            sent = clock()
-            timing_ms = max(timing_ms, abs(sent - due) * 1e3)
-            send_bytes(link.out, restamp(record.data, sent))
-            barrier.open(number, sent)
-            while not barrier.complete(clock()):
-                drain(barrier.remaining(clock()))
-            result = barrier.close(clock())
-            link.out.send(Message(Swap(), frame=number, send_time=clock()))
-            comparison.check(number, recorded, got)
-            for line in result.divergence:
-                log.warning("divergence: %s", line)
-            comparison.divergences += len(result.divergence)
-            for name in result.late:
-                late_walls[name] = late_walls.get(name, 0) + 1
-                late += 1
-            frames += 1
-            progress.tick()
+        frames, timing_ms = _send_session(a, session, config, conductor, comparison, progress)
     except KeyboardInterrupt:
         print("cave replay: interrupted", file=sys.stderr)
     finally:
-        link.out.send_last(Message(Bye("master"), frame=max(0, open_frame[0] + 1), flags=SESSION_OVER))
+        conductor.finish(max(0, barrier.frame + 1))
         link.close()
         ctx.term()
+    comparison.divergences = conductor.divergences
+    return _report_to_walls(a, frames, progress, timing_ms, comparison, dict(conductor.late))
+
+
+def _report_to_walls(a: argparse.Namespace, frames: int, progress: Progress, timing_ms: float,
+                     comparison: Comparison, late_walls: dict[str, int]) -> int:  # fmt: skip
+    """The summary file and line of a replay to the walls; 1 where digests differ."""
     summary = {"frames": frames, "speed": a.speed, "fps": round(progress.fps, 2), "timing_error_ms": round(timing_ms, 3),
                "late": late_walls, **comparison.as_dict()}  # fmt: skip
     if a.summary:

@@ -188,18 +188,12 @@ def test_view_under_curve_watches_with_the_monitor_key_and_cannot_speak_for_a_wa
 
 
 def test_the_monitor_key_cannot_speak_for_a_wall(tmp_path):
-    import logging
     from types import SimpleNamespace
 
     from cluster.curve import MONITOR
-    from cluster.inbox import RateLimitedWarning
-    from master.master import Master
+    from master.conductor import Conductor
 
     link = SimpleNamespace(curve=True, wall_keys={"K-monitor": MONITOR, "K-front": "front"})
-    master = Master.__new__(Master)  # only the speaker check: no sockets
-    master.link, master.stats = link, SimpleNamespace(impostors=0)
-
-
-    master._impostor = RateLimitedWarning(logging.getLogger("test"))
-    assert master._speaker_ok("front", "K-front")
-    assert not master._speaker_ok("front", "K-monitor") and master.stats.impostors == 1
+    conductor = Conductor(link, None, lambda: 0.0)  # type: ignore[arg-type]  # only the speaker check: no sockets
+    assert conductor.speaker_ok("front", "K-front")
+    assert not conductor.speaker_ok("front", "K-monitor") and conductor.impostors == 1
