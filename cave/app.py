@@ -565,19 +565,26 @@ def decode_payload(data: Any, app_name: str, version: int, frame: int) -> tuple[
     return state, [Event.from_json(e, frame) for e in events]
 
 
-def configured(config: Any, spec: str | None) -> tuple[Any, Application]:
-    """(``config`` with ``--app spec`` applied, the application it names, loaded): what every
-    command does first; :class:`AppError` naming what failed."""
-    config = with_app(config, spec)
+def configured(config: Any, spec: str | None, options: Iterable[tuple[str, Any]] = ()) -> tuple[Any, Application]:
+    """(``config`` with ``--app spec`` and ``--app-option`` pairs applied, the application it
+    names, loaded): what every command does first; :class:`AppError` naming what failed."""
+    config = with_app(config, spec, options)
     return config, load_application(config.app.name, config.app.options)
 
 
-def with_app(config: Any, spec: str | None) -> Any:
+def with_app(config: Any, spec: str | None, options: Iterable[tuple[str, Any]] = ()) -> Any:
     """``config`` running the application ``spec`` (a command line's ``--app``; a ``FILE.py``
-    path is read relative to the current folder), checked as walls.yaml's ``app.name`` is."""
+    path is read relative to the current folder), checked as walls.yaml's ``app.name`` is, with
+    ``options`` (``--app-option KEY=VALUE`` pairs, :func:`cave.options.app_option`) set over
+    ``app.options``: the application gets them as it gets walls.yaml's, in ``self.options``
+    (every process: ``cave run`` writes them into the run's config)."""
+    from dataclasses import replace
+
+    pairs = list(options or ())
+    if pairs:
+        config = replace(config, app=replace(config.app, options={**config.app.options, **dict(pairs)}))
     if spec is None:
         return config
-    from dataclasses import replace
 
     target, sep, cls_name = spec.rpartition(":")
     if spec and (not sep or not target or not cls_name.isidentifier()):

@@ -113,3 +113,47 @@ def size(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(f"must be at least 1x1 pixels, got {text!r}")
     return w, h
 
+
+
+#: ``--help`` of ``--app-option`` (every command that takes ``--app`` has it)
+APP_OPTION_HELP = ("an option for the application, KEY=VALUE (repeatable; VALUE read as a YAML scalar "
+                   "such as 3, 0.5, true, [1, 0, 0], else as text), over walls.yaml's app.options")  # fmt: skip
+
+
+def app_option(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` (``--app-option``): the key, and the value read by ``yaml.safe_load`` when it
+    is a JSON value (number, boolean, null, text, list, mapping), else the text as given."""
+    import yaml
+
+    key, sep, value_text = text.partition("=")
+    if not sep or not key or key != key.strip() or any(c.isspace() for c in key):
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (a key without spaces), got {text!r}")
+    try:
+        value = yaml.safe_load(value_text) if value_text.strip() else value_text
+    except yaml.YAMLError:
+        return key, value_text
+    if not _json(value):
+        return key, value_text  # a date, a set, ...: the text as given
+    if not _finite(value):
+        raise argparse.ArgumentTypeError(f"{text!r}: the value must be finite (JSON has no NaN or infinity)")
+    return key, value
+
+
+def _json(value: object) -> bool:
+    if value is None or isinstance(value, bool | int | float | str):
+        return True
+    if isinstance(value, list):
+        return all(_json(v) for v in value)
+    if isinstance(value, dict):
+        return all(isinstance(k, str) and _json(v) for k, v in value.items())
+    return False
+
+
+def _finite(value: object) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, list):
+        return all(_finite(v) for v in value)
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    return True

@@ -143,6 +143,84 @@ def _fmt(v) -> str:
     return "(" + ", ".join(f"{float(x):.3g}" for x in v) + ")"
 
 
+#: The nearest the near plane comes to the eye (m): an object nearer than this to the eye is clipped.
+MIN_NEAR_M = 1e-3
+
+
+def reversed_infinite(projection, near: float) -> np.ndarray:
+    """``projection`` (a :func:`frustum_matrix`, float64) with reversed-Z depth and no far plane.
+
+    Its depth row becomes ``(0, 0, 0, near)``: clip ``z = near`` and ``w = -z_eye``, so with
+    ``glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE)`` a fragment's depth is ``near / distance``
+    along the view axis: 1 on the near plane, falling toward 0 at infinity (clear depth 0, depth
+    test GREATER). In a float32 depth buffer that keeps about 2^-24 of the distance at every
+    distance (floats are dense near 0); nothing beyond the near plane is clipped. The x, y and
+    w rows are kept as they are (bit for bit), so the same pixels are covered.
+    """
+    if not (math.isfinite(near) and near > 0.0):
+        raise FrustumError(f"need a finite near > 0, got {near}")
+    p = np.array(projection, dtype=np.float64).reshape(4, 4)
+    p[2] = (0.0, 0.0, 0.0, near)
+    return p
+
+
+def is_reversed(projection) -> bool:
+    """Whether ``projection`` (possibly cropped or folded) has :func:`reversed_infinite`'s depth row."""
+    p = np.asarray(projection, dtype=np.float64)
+    return bool(p[2, 0] == 0.0 and p[2, 1] == 0.0 and p[2, 2] == 0.0 and p[2, 3] > 0.0)
+
+
+def with_depth_range(projection, near: float, far: float) -> np.ndarray:
+    """``projection`` (a :func:`frustum_matrix`) with the depth row of ``glFrustum(..., near, far)``."""
+    if not (math.isfinite(near) and math.isfinite(far) and 0.0 < near < far):
+        raise FrustumError(f"need 0 < near < far, got near={near}, far={far}")
+    p = np.array(projection, dtype=np.float64).reshape(4, 4)
+    p[2] = (0.0, 0.0, -(far + near) / (far - near), -2.0 * far * near / (far - near))
+    return p
+
+
+@dataclass(frozen=True)
+class DepthRange:
+    """The near and far distances (m, along the screen normal from the eye) fitted to an eye's objects.
+
+    ``clipped``: indices (into the spheres given) of the objects whose bounding sphere reaches
+    nearer to the eye than ``MIN_NEAR_M`` (their nearest part may be clipped).
+    """
+
+    near: float
+    far: float
+    clipped: tuple[int, ...] = ()
+
+
+def fit_depth_range(view, eye, spheres, near: float, far: float, min_near: float = MIN_NEAR_M) -> DepthRange:
+    """The depth range for what ``eye`` sees: bounding spheres ``(centre, radius)`` (CAVE frame, m).
+
+    ``near``: the configured near distance, the most the near plane may be (so what is drawn
+    beside the scene, an application's own meshes, is clipped no nearer than before); it comes
+    nearer, down to ``min_near``, where a sphere reaches nearer. ``far``: the configured far
+    distance, the least the far plane may be; it goes out to the farthest sphere's back (times
+    1 + 1e-6). None entries are skipped. Distances are along the view axis (the screen normal),
+    computed from ``centre - eye`` in float64, so they hold for any finite eye and object.
+    """
+    axis = np.asarray(view, dtype=np.float64)[2, :3]
+    eye = np.asarray(eye, dtype=np.float64).reshape(3)
+    lo, hi, clipped = near, far, []
+    for i, sphere in enumerate(spheres):
+        if sphere is None:
+            continue
+        centre, radius = sphere
+        with np.errstate(over="ignore", invalid="ignore"):
+            ahead = -float(axis @ (np.asarray(centre, dtype=np.float64) - eye))
+        if not (math.isfinite(ahead) and math.isfinite(radius)) or ahead + radius <= 0.0:
+            continue  # behind the eye (or undefined): not seen
+        front, back = ahead - radius, ahead + radius
+        if front < min_near:
+            clipped.append(i)
+        lo = min(lo, max(front, min_near))
+        hi = max(hi, back * (1.0 + 1e-6))
+    return DepthRange(lo, hi, tuple(clipped))
+
+
 def eye_relative_mvp(projection, view, model) -> np.ndarray:
     """``projection @ view @ model`` composed in float64, then cast to float32 for GL."""
     return (np.asarray(projection) @ (np.asarray(view) @ np.asarray(model))).astype(np.float32)

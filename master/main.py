@@ -20,6 +20,8 @@ def parse_args(argv):
         "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
     )
     p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
+    p.add_argument("--app-option", dest="app_option", metavar="KEY=VALUE", action="append", default=[],
+                   type=options.app_option, help=options.APP_OPTION_HELP)  # fmt: skip
     p.add_argument("--source", help="override tracking.source (replay, server, fastrak, ...)")
     p.add_argument("--port", help="override the tracker port / address")
     p.add_argument("--log", type=options.input_file, help="tracking log to replay (source replay)")
@@ -51,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     from cave.app import AppError, configured
 
     try:
-        config, app = configured(config, a.app)
+        config, app = configured(config, a.app, a.app_option)
     except AppError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -45,7 +45,15 @@ from typing import IO, Any
 
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
-from cave.options import input_file, output_file, positive_float, positive_int, size
+from cave.options import (
+    APP_OPTION_HELP,
+    app_option,
+    input_file,
+    output_file,
+    positive_float,
+    positive_int,
+    size,
+)
 from cave.options import parser as options_parser
 from cave.tracklog import read_header
 from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config, walls_used
@@ -116,6 +124,8 @@ def parse_args(argv):
     p.add_argument("--config", type=input_file, default=str(default_config_path()),
                    help="walls.yaml (default: the bundled CAVE)")  # fmt: skip
     p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
+    p.add_argument("--app-option", dest="app_option", metavar="KEY=VALUE", action="append", default=[],
+                   type=app_option, help=APP_OPTION_HELP)  # fmt: skip
     p.add_argument("--log", type=input_file,
                    help="tracking log to replay (default: tracking.log of the config, the bundled demo)")  # fmt: skip
     stop = p.add_mutually_exclusive_group()
@@ -229,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     from cave.app import AppError, configured
 
     try:
-        config, _ = configured(config, a.app)  # a bad application: one line, before any process
+        config, _ = configured(config, a.app, a.app_option)  # a bad application: one line, before any process
     except AppError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -46,6 +46,8 @@ def parse_args(argv):
     p = opt.parser("cave sim", __doc__.split("\n\n")[0])
     p.add_argument("--config", type=opt.input_file, default=str(default_config_path()), help="walls.yaml")
     p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
+    p.add_argument("--app-option", dest="app_option", metavar="KEY=VALUE", action="append", default=[],
+                   type=opt.app_option, help=opt.APP_OPTION_HELP)  # fmt: skip
     p.add_argument("--wall", help="show this wall only (default: every wall, unfolded)")
     p.add_argument("--eye", choices=("left", "right", "centre"), default="left",
                    help="the eye shown (a mono wall shows its centre eye)")
@@ -177,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     if config is None:
         return 2
     try:
-        config = with_app(config, a.app)
+        config = with_app(config, a.app, a.app_option)
         names = [w.name for w in config.walls]
         if a.wall and a.wall not in names:
             raise CaveError(f"--wall {a.wall!r}: no such wall (configured: {', '.join(names)})")

@@ -61,6 +61,8 @@ def parse_args(argv):
     p.add_argument("--viewer", required=True, help="the viewer's name in walls.yaml viewers: (main = the head-tracked one)")
     p.add_argument("--config", type=opt.input_file, default=str(default_config_path()), help="walls.yaml (the master's)")
     p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
+    p.add_argument("--app-option", dest="app_option", metavar="KEY=VALUE", action="append", default=[],
+                   type=opt.app_option, help=opt.APP_OPTION_HELP)  # fmt: skip
     which = p.add_mutually_exclusive_group()
     which.add_argument("--wall", help="draw this wall only")
     which.add_argument("--all", action="store_true", help="draw every wall (the default)")
@@ -249,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     from cave.app import AppError, with_app
 
     try:
-        config = with_app(config, a.app)
+        config = with_app(config, a.app, a.app_option)
         run, walls = view_config(config, a)
     except (AppError, CaveError) as exc:
         print(f"error: {exc}", file=sys.stderr)

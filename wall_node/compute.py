@@ -57,10 +57,13 @@ from cave.errors import CaveError
 from cave.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
 from cave.meshes import Mesh, load_mesh
 from cave.projection import (
+    MIN_NEAR_M,
     EyeBehindScreenError,
     EyeOnScreenError,
     FrustumTracker,
+    fit_depth_range,
     frustum_planes,
+    reversed_infinite,
     sphere_visible,
 )
 from cave.protocol import EYE_CODES, Frame, ObjectState
@@ -140,6 +143,8 @@ class EyeView:
     gpu: list[bool] = field(default_factory=list)  # per object: the renderer classifies it (classify: gpu)
     base: list[Classification | None] = field(default_factory=list)  # per object: the cpu pass (gpu + all)
     pending: dict[int, Callable[[], Classification]] = field(default_factory=dict)  # deferred cpu classes
+    near: float = 0.05  # m: the depth range fitted to the visible objects (cave.projection.fit_depth_range)
+    far: float = 100.0  # m: (the renderer draws with no far plane where its GL reverses depth)
 
     def resolve(self, index: int | None = None) -> None:
         """Compute the deferred classification of object ``index`` (None: of every object) into ``classes``."""
@@ -191,6 +196,8 @@ class WallComputer:
         self._kept_run = 0
         self.undrawn = [0] * len(scene)  # per object: frames in which its model was not drawable
         self._undrawn_run = [0] * len(scene)
+        self.clipped = [0] * len(scene)  # per object: frames in which it reached nearer than MIN_NEAR_M to an eye
+        self._clipped_run = [0] * len(scene)
 
     def compute(self, number: int, frame: Frame, defer: bool = False) -> WallFrame:
         """Frusta, visibility and classes for one FRAME (see the module docstring).
@@ -214,6 +221,7 @@ class WallComputer:
             centre = model[:3, :3] @ np.asarray(item.centre) + model[:3, 3]
             bounds.append((model, centre, item.radius * stretch))
         eyes, reasons = [], []
+        clipped: set[int] = set()
         for eye in self.wall.eyes:
             wanted = _eye(frame, eye)
             result = self.trackers[eye].update(wanted)
@@ -222,7 +230,8 @@ class WallComputer:
             assert position is not None  # FrustumTracker.update always gives the eye it kept
             if not result.fresh:
                 reasons.append(f"{eye} eye: {result.reason}")
-            planes = frustum_planes(result.projection, result.view)
+            # the sides and the nearest near plane, no far plane: nothing in view is culled for its distance
+            planes = frustum_planes(reversed_infinite(result.projection, MIN_NEAR_M), result.view)
             classes: list[Classification | None] = []
             pending: dict[int, Callable[[], Classification]] = {}
             visible, on_gpu, base = [], [], []
@@ -242,9 +251,14 @@ class WallComputer:
                         c = make()
                 classes.append(c)
                 base.append(c if gpu else None)
+            seen_bounds = [(b[1], b[2]) if b is not None and v else None for b, v in zip(bounds, visible)]
+            depth = fit_depth_range(result.view, result.eye, seen_bounds, self.trackers[eye].near,
+                                    self.trackers[eye].far)  # fmt: skip
+            clipped.update(depth.clipped)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
-                                on_gpu, base, pending))  # fmt: skip
+                                on_gpu, base, pending, depth.near, depth.far))  # fmt: skip
         self._note_frusta(number, reasons)
+        self._note_clipped(number, clipped)
         return WallFrame(number, frame, eyes)
 
     def _note_frusta(self, number: int, reasons: list[str]) -> None:
@@ -262,6 +276,22 @@ class WallComputer:
             log.info("wall %s: new frusta again at frame %d after %d frames on the last good one",
                      name, number, self._kept_run)  # fmt: skip
             self._kept_from, self._kept_run = None, 0
+
+    def _note_clipped(self, number: int, clipped: set[int]) -> None:
+        """Log once when an object starts reaching nearer than ``MIN_NEAR_M`` to an eye, once when it stops."""
+        for item in self.scene:
+            i = item.index
+            if i in clipped:
+                self.clipped[i] += 1
+                self._clipped_run[i] += 1
+                if self._clipped_run[i] == 1:
+                    log.warning("wall %s: from frame %d, object '%s' reaches within %g m of an eye (the nearest "
+                                "the near plane comes); its nearest part may be clipped", self.wall.name, number,
+                                item.spec.name, MIN_NEAR_M)  # fmt: skip
+            elif self._clipped_run[i]:
+                log.info("wall %s: object '%s' clear of the near plane again at frame %d after %d frames",
+                         self.wall.name, item.spec.name, number, self._clipped_run[i])  # fmt: skip
+                self._clipped_run[i] = 0
 
     def _note_object(self, item: SceneItem, number: int, why: str) -> None:
         i = item.index

@@ -51,6 +51,8 @@ def parse_args(argv):
         "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
     )
     p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
+    p.add_argument("--app-option", dest="app_option", metavar="KEY=VALUE", action="append", default=[],
+                   type=options.app_option, help=options.APP_OPTION_HELP)  # fmt: skip
     p.add_argument(
         "--renderer", choices=("gl", "null"), default="gl", help="gl (moderngl) or null (cluster tests)"
     )
@@ -269,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     from wall_node.app_host import WallAppHost
 
     try:
-        config = with_app(config, a.app)
+        config = with_app(config, a.app, a.app_option)
         app_host = WallAppHost(config, wall.name)  # the application loads here: a bad one is one line
     except AppError as exc:
         print(f"error: {exc}", file=sys.stderr)

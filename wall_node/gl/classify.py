@@ -40,9 +40,10 @@ import numpy as np
 
 from cave.config import MAX_LIGHTS, Config
 from cave.highlight import Classification, classify, expand_rings
-from cave.projection import eye_relative_mvp
+from cave.projection import eye_relative_mvp, is_reversed
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform
+from wall_node.gl.depth import depth_funcs, depth_mode, depth_renderbuffer
 from wall_node.shaders import FLAT, SHADING, VERTEX
 
 log = logging.getLogger(__name__)
@@ -146,7 +147,7 @@ class GPUClassifier:
     def _fbo(self, size: tuple[int, int]) -> moderngl.Framebuffer:
         key = (int(size[0]) * self.supersample, int(size[1]) * self.supersample)
         if key not in self._fbos:
-            depth = self.ctx.depth_renderbuffer(key)
+            depth = depth_renderbuffer(self.ctx, key)
             self._fbos[key] = (self.ctx.framebuffer(depth_attachment=depth), depth)
         return self._fbos[key][0]
 
@@ -158,11 +159,25 @@ class GPUClassifier:
         ctx = self.ctx
         fbo = self._fbo(size)
         fbo.use()
-        fbo.clear(depth=1.0)
+        reversed_z = is_reversed(ev.projection)  # as the eye is drawn (wall_node.gl.depth)
+        less, equal = depth_funcs(reversed_z)
+        fbo.clear(depth=0.0 if reversed_z else 1.0)
         ctx.enable(moderngl.DEPTH_TEST)
+        mode = depth_mode(ctx) if reversed_z else None
+        if mode is not None:
+            mode.begin()
+        try:
+            return self._classify(wf, ev, wanted, fbo, less, equal)
+        finally:
+            if mode is not None:
+                mode.end()
+
+    def _classify(self, wf: WallFrame, ev: EyeView, wanted: list[int], fbo: moderngl.Framebuffer, less: str,
+                  equal: str) -> dict[int, np.ndarray]:  # fmt: skip
+        ctx = self.ctx
         eye = np.asarray(ev.position, dtype=np.float64)
         mvps = {}
-        ctx.depth_func = "<"
+        ctx.depth_func = less
         for i, state in enumerate(wf.frame.objects):  # 1. depth of everything the eye can see
             if not ev.visible[i]:
                 continue
@@ -171,7 +186,7 @@ class GPUClassifier:
             self._vaos[i][1].render()
         self.flags.clear()
         self.flags.bind_to_storage_buffer(0)
-        ctx.depth_func = "<="  # 2. the frontmost fragments of the marked objects
+        ctx.depth_func = equal  # 2. the frontmost fragments of the marked objects
         fbo.depth_mask = False  # no depth writes (a framebuffer's mask: a moderngl Context has none)
         try:
             prog = self.program

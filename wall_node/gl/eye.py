@@ -4,6 +4,9 @@ Per object and eye: an object outside the eye's frustum is not drawn; a specular
 the emphasis shader with its per-face classes (uploaded as an integer texture, one byte per
 face); a matte object uses the plain shader and was never classified. Matrices go to GL
 column-major as float32, composed eye-relative in float64 first (see ``wall_node.shaders``).
+An eye whose projection has reversed-Z depth (:func:`cave.projection.is_reversed`, what
+:class:`wall_node.gl.renderer.GLRenderer` gives where the GL allows: :mod:`wall_node.gl.depth`)
+is drawn with GREATER / GEQUAL and depth on [0, 1]; any other with LESS / LEQUAL as GL's default.
 
 Each object draws with a program specialised for it (:func:`wall_node.shaders.defines`: the
 scene's light count, the material's ``shininess == 0`` or not, emphasis, the suppressed eye),
@@ -35,9 +38,10 @@ import moderngl
 import numpy as np
 
 from cave.config import MAX_LIGHTS, Config, ConfigError
-from cave.projection import eye_relative_mvp
+from cave.projection import eye_relative_mvp, is_reversed
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform
+from wall_node.gl.depth import depth_funcs, depth_mode
 from wall_node.gl.flush import flush
 from wall_node.gl.scene import CLASS_WIDTH, GLScene
 from wall_node.shaders import defines
@@ -53,7 +57,7 @@ def _mat4(m: np.ndarray) -> bytes:
 def near_reach(projection: np.ndarray) -> float:
     """Distance (m) from the eye to the farthest corner of a glFrustum's near rectangle."""
     p = np.asarray(projection, dtype=np.float64)
-    near = p[2, 3] / (p[2, 2] - 1.0)
+    near = p[2, 3] if is_reversed(p) else p[2, 3] / (p[2, 2] - 1.0)  # reversed-Z: clip z is the near distance
     half_w, half_h = near / p[0, 0], near / p[1, 1]  # (r - l) / 2, (t - b) / 2
     x = abs(p[0, 2]) * half_w + half_w  # max(|l|, |r|)
     y = abs(p[1, 2]) * half_h + half_h
@@ -98,12 +102,29 @@ class EyeRenderer:
         self.front_to_back = True  # draw the nearest object first (fewer hidden fragments shaded)
         self.chunk_faces = CHUNK_FACES  # main pass in flushed parts of at most this many faces (0: one draw)
         self.uploads = 0  # emphasis buffer rewrites (a changed classification), for tests
+        self._less, self._equal = "<", "<="  # the depth tests of the eye being drawn (reversed: ">", ">=")
 
     def draw(self, wf: WallFrame, ev: EyeView, face_ids: bool = False) -> int:
         """Draw every visible object for eye ``ev``; returns how many were drawn."""
         scene = self.scene
         ctx = scene.ctx
         ctx.enable(moderngl.DEPTH_TEST)
+        reversed_z = is_reversed(ev.projection)  # GLRenderer gave it reversed-Z depth (wall_node.gl.depth)
+        self._less, self._equal = depth_funcs(reversed_z)
+        mode = depth_mode(ctx) if reversed_z else None
+        if mode is not None:
+            mode.begin()
+        try:
+            return self._draw(wf, ev, face_ids)
+        finally:
+            if mode is not None:
+                mode.end()
+            ctx.depth_func = "<"
+
+    def _draw(self, wf: WallFrame, ev: EyeView, face_ids: bool) -> int:
+        scene = self.scene
+        ctx = scene.ctx
+        ctx.depth_func = self._less
         drawn = 0
         eye = np.asarray(ev.position, dtype=np.float64)
         light_pos = (self._light_pos - eye).astype("f4").tobytes() if self.n_lights else b""
@@ -125,7 +146,7 @@ class EyeRenderer:
             values = self._object_uniforms(i, model, mvp, eye, light_pos)
             key = self._keys[i]["suppress" if suppressed else "plain"]
             self._apply(scene.program(key), values)
-            ctx.depth_func = "<"
+            ctx.depth_func = self._less
             self._main_pass(scene.vao(gobj, key), gobj.n_faces)
             if i in ev.pending:  # a deferred classification (compute(defer=True)) runs while this pass rasterises
                 flush()
@@ -137,7 +158,6 @@ class EyeRenderer:
             drawn += 1
         ctx.disable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
-        ctx.depth_func = "<"
         return drawn
 
     def _order(self, wf: WallFrame, ev: EyeView, eye: np.ndarray) -> list[int]:
@@ -237,5 +257,5 @@ class EyeRenderer:
         self._apply(prog, values)
         buf.classes.use(0)
         self._apply(prog, {"face_class": 0, "class_width": CLASS_WIDTH, "darkening": float(item.darkening)})
-        scene.ctx.depth_func = "<="
+        scene.ctx.depth_func = self._equal
         scene.emphasis_vao(gobj, buf, key).render(vertices=3 * buf.count)

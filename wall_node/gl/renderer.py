@@ -1,7 +1,8 @@
 """GLRenderer: the wall renderer behind :class:`wall_node.renderer.Renderer`.
 
 One path for every wall: each eye the frame needs is drawn (off-axis, with the emphasised
-highlight: ``wall_node.gl.eye``) into its own offscreen target (multisampled, then resolved:
+highlight: ``wall_node.gl.eye``; reversed-Z float depth with no far plane where the GL allows:
+``wall_node.gl.depth``) into its own offscreen target (multisampled, then resolved:
 ``wall_node.gl.targets``); an *output* (``wall_node.gl.outputs``, ``wall_node.gl.window``) then
 presents the targets: kept for reading back, written as PNG files, or copied into a window by the
 wall's stereo table (``wall_node.gl.stereo``). :meth:`GLRenderer.render` draws (before READY),
@@ -10,6 +11,7 @@ wall's stereo table (``wall_node.gl.stereo``). :meth:`GLRenderer.render` draws (
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import moderngl
@@ -17,9 +19,11 @@ import numpy as np
 
 from cave.config import Config, Wall
 from cave.errors import CaveError
-from wall_node.compute import SceneItem, WallFrame
+from cave.projection import reversed_infinite, with_depth_range
+from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl import swapgroup
 from wall_node.gl.context import standalone_context
+from wall_node.gl.depth import depth_mode
 from wall_node.gl.eye import EyeRenderer
 from wall_node.gl.outputs import OffscreenOutput, Output, views_of
 from wall_node.gl.post import EyePost
@@ -62,6 +66,7 @@ class GLRenderer:
             raise RendererSetupError(f"wall {wall.name}: the output draws in its own GL context, not in ctx")
         self.ctx = ctx or own or standalone_context()
         self.msaa = config.render.msaa if msaa is None else msaa
+        self.depth = depth_mode(self.ctx)  # reversed-Z float depth where the GL allows (wall_node.gl.depth)
         self.scene = GLScene(self.ctx, items)
         self.eye_renderer = EyeRenderer(config, self.scene, items, per_vertex, emphasis, cull)
         eyes = tuple(wall.eyes)
@@ -129,6 +134,14 @@ class GLRenderer:
             self.overlay.size, self.overlay.eye = size, view.eye
             host.call("overlay", self.overlay)
 
+    def depth_view(self, ev: EyeView) -> EyeView:
+        """The eye with the depth it is drawn with: reversed-Z from its fitted near plane and no far
+        plane (:func:`cave.projection.reversed_infinite`) where the context reverses depth, else its
+        fitted near and far (:func:`cave.projection.with_depth_range`)."""
+        if self.depth.reversed:
+            return replace(ev, projection=reversed_infinite(ev.projection, ev.near))
+        return replace(ev, projection=with_depth_range(ev.projection, ev.near, ev.far))
+
     def render(self, wf: WallFrame) -> None:
         """Draw the eyes this frame shows into their targets, then hand them to the output."""
         bg = self.config.scene.background
@@ -138,12 +151,13 @@ class GLRenderer:
         for ev in wf.eyes:
             if ev.eye not in shown:
                 continue
+            ev = self.depth_view(ev)
             keys = [key for key, v in self.views.items() if v.eye == ev.eye]  # one per projector output
             if self.classifier is not None:
                 self.classifier.fill(wf, ev, self.targets[keys[0]].size)
             for key in keys:
                 target = self.targets[key]
-                target.begin(bg)
+                target.begin(bg, self.depth.clear_depth)
                 self._draw_eye(wf, self.views[key].apply(ev), target.size)
                 target.finish()
                 self.eye_passes += 1
@@ -166,9 +180,9 @@ class GLRenderer:
 
     def face_ids(self, wf: WallFrame, eye: str) -> tuple[np.ndarray, np.ndarray]:
         """(object, face) index images of an eye: -1 where no object (for tests and analysis)."""
-        ev = next(e for e in wf.eyes if e.eye == eye)
+        ev = self.depth_view(next(e for e in wf.eyes if e.eye == eye))
         target = OffscreenTarget(self.ctx, self.targets[eye].size, 0)
-        target.begin((0.0, 0.0, 0.0))
+        target.begin((0.0, 0.0, 0.0), self.depth.clear_depth)
         self.eye_renderer.draw(wf, ev, face_ids=True)
         rgba = target.read(4).astype(np.int64)
         target.release()

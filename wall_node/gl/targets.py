@@ -4,6 +4,7 @@ Every eye of every wall renders into one of these; an output then presents the r
 (read back for PNG files, or drawn into a window by the stereo table). Sizes are (width,
 height) in pixels; images read back are RGB(A) uint8, rows top to bottom (GL's rows go
 bottom-up); the resolved colour is an RGBA8 texture, nearest-filtered, for the window to draw.
+Depth is float32 where the context reverses depth (:mod:`wall_node.gl.depth`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import moderngl
 import numpy as np
 
 from wall_node.gl.context import park
+from wall_node.gl.depth import depth_renderbuffer
 
 
 class OffscreenTarget:
@@ -26,18 +28,19 @@ class OffscreenTarget:
         # with samples the resolved image needs no depth: resolving colour only measured 0.55x the time
         # of colour and depth at 1280x1024 on llvmpipe
         self.resolved = ctx.framebuffer(color_attachments=[self.texture],
-                                        depth_attachment=None if samples else ctx.depth_renderbuffer(size))  # fmt: skip
+                                        depth_attachment=None if samples else depth_renderbuffer(ctx, size))  # fmt: skip
         self.multi: moderngl.Framebuffer | None = None
         if samples:
             self.multi = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, 4, samples=samples)],
-                                         depth_attachment=ctx.depth_renderbuffer(size, samples=samples))  # fmt: skip
+                                         depth_attachment=depth_renderbuffer(ctx, size, samples))  # fmt: skip
 
-    def begin(self, background: tuple[float, float, float]) -> None:
-        """Bind the target, set the viewport to all of it and clear it to ``background`` (RGB 0-1)."""
+    def begin(self, background: tuple[float, float, float], depth: float = 1.0) -> None:
+        """Bind the target, set the viewport to all of it and clear it to ``background`` (RGB 0-1)
+        and ``depth`` (0 for a reversed-Z eye: :mod:`wall_node.gl.depth`)."""
         fbo = self.multi or self.resolved
         fbo.use()
         self.ctx.viewport = (0, 0, *self.size)
-        fbo.clear(*background, 1.0, depth=1.0)
+        fbo.clear(*background, 1.0, depth=depth)
 
     def finish(self) -> None:
         """Resolve the samples into the readable image."""
