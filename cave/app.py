@@ -386,9 +386,10 @@ class Callbacks:
             if key not in said and len(said) < self.DISTINCT:  # each different bug once, not each frame
                 said.add(key)
                 more = "" if len(said) < self.DISTINCT else f"; further different failures of {callback} are only counted"
-                self.log.exception("%sapplication %s.%s failed (%s, reported once; %s%s)", self.where, self.app.name,
-                                   callback, key[1], "the wall keeps drawing" if self.where else "the CAVE keeps running",
-                                   more)  # fmt: skip
+                text = str(exc).strip().splitlines()
+                self.log.exception("%sapplication %s.%s failed: %s%s (%s, reported once; %s%s)", self.where,
+                                   self.app.name, callback, key[0], f": {text[0]}" if text else "", key[1],
+                                   "the wall keeps drawing" if self.where else "the CAVE keeps running", more)  # fmt: skip
             return False
 
 

@@ -6,8 +6,11 @@ the FRAME's application payload: the application's ``state`` and this frame's ev
 events from every tracker sample since the last frame, then the application's messages), each
 numbered in session order (``seq``).
 
-Errors never stop the frame clock: an ``update`` that raises is logged (traceback once, then
-counted); a payload that is not strict JSON or exceeds ``app.max_payload_bytes`` is one line
+Errors never stop the frame clock: an ``update`` that raises is logged (its exception type and
+where it was raised in the line, the traceback once, then counted in ``failed_updates``) and
+publishes nothing new: what it changed in ``state`` before the error, and the messages it sent,
+do not reach the walls; the frame carries the last good state with this frame's input events
+(the messages are dropped and counted). A payload that is not strict JSON or exceeds ``app.max_payload_bytes`` is one line
 (:class:`cave.app.PayloadError`: application, frame, size, limit, largest parts), and the frame
 carries the last state that fitted with this frame's input events; the messages of that frame
 are dropped and counted (``dropped_messages``).
@@ -48,6 +51,8 @@ class MasterAppHost:
         self.seq = 0
         self.callbacks = Callbacks(app, log, "")
         self.payload_errors = 0
+        self.failed_updates = 0  # updates that raised: their frames carried the last good state
+        self._failed = False  # this frame's update raised
         self.dropped_messages = 0
         self._said_payload: set[str] = set()
         self._last_state = "{}"  # JSON text of the last state that fitted
@@ -105,7 +110,8 @@ class MasterAppHost:
         inputs = self._number(self.inputs.take(), frame)
         self._events = inputs
         newest = {**self.latest, **samples}  # the composer's (normalised) head and wand win
-        self._call("update", Update(frame, t, dt, newest, list(inputs)))
+        self._failed = not self._call("update", Update(frame, t, dt, newest, list(inputs)))
+        self.failed_updates += int(self._failed)
 
     def payload(self, frame: int, t: float) -> bytes:
         """This frame's payload bytes (b"" for the built-in viewer: it has nothing to say)."""
@@ -115,6 +121,11 @@ class MasterAppHost:
         messages = self.context.take_messages()
         self._events = []
         name, version = self.app.name, self.app.payload_version
+        limit = self.config.app.max_payload_bytes
+        if self._failed:  # a failed update publishes nothing new: the last good state, the input events
+            self._failed = False
+            self.dropped_messages += len(messages)
+            return self._last_good(name, version, inputs, limit, frame)
         good = []
         for m in messages:  # a message that is not JSON is dropped alone: the state and the others go on
             where = not_json(m.data, "master.send(...)")
@@ -125,7 +136,6 @@ class MasterAppHost:
             self._error("message", f"application {name!r}, frame {frame}: {where} is not strict JSON; that message "
                                    "is dropped")  # fmt: skip
         messages = self._number([Event("message", t, data=m.data) for m in good], frame)
-        limit = self.config.app.max_payload_bytes
         state = self.context.state
         try:
             check_schema(state, self.app.state_schema, name, frame)
@@ -137,6 +147,10 @@ class MasterAppHost:
             self.payload_errors += 1
             self.dropped_messages += len(messages)
             self._error(exc.kind, f"{exc}; sending the last state that fitted")
+        return self._last_good(name, version, inputs, limit, frame)
+
+    def _last_good(self, name: str, version: int, inputs: list[Event], limit: int, frame: int) -> bytes:
+        """The last state that was published whole, with this frame's input events if they fit."""
         try:
             return encode_parts(name, version, self._last_state, inputs, limit, frame)
         except PayloadError as exc:  # even the input events do not fit: the state alone
