@@ -277,9 +277,10 @@ def gif_schedule(times: list[float], max_frames: int = GIF_MAX_FRAMES, min_s: fl
 
 
 def write_previews(
-    out: Path, config: Config, frame_times: Mapping[int, float] | None = None
+    out: Path, config: Config, frame_times: Mapping[int, float] | None = None, dest: Path | None = None
 ) -> tuple[list[Path], Path | None]:
-    """``preview/frame<N>.png`` (both eyes) for every frame written, and ``preview.gif``.
+    """``preview/frame<N>.png`` (both eyes) for every frame written under ``out/frames``, and
+    ``preview.gif``, into ``dest`` (default ``out``).
 
     ``frame_times``: frame number -> seconds (the run's clock), for a GIF in real time; frames
     without a time are placed at the configured frame rate.
@@ -289,7 +290,8 @@ def write_previews(
     frames = _frame_files(out, config)
     previews: list[Path] = []
     numbers: list[int] = []
-    folder = out / "preview"
+    dest = out if dest is None else dest
+    folder = dest / "preview"
     folder.mkdir(exist_ok=True)
     for number in sorted(frames):
         picture = both_eyes(config, frames[number])
@@ -313,7 +315,7 @@ def write_previews(
                 pictures.append(
                     im.convert("RGB").resize((max(1, int(im.width * scale)), max(1, int(im.height * scale))))
                 )
-        gif = out / "preview.gif"
+        gif = dest / "preview.gif"
         pictures[0].save(gif, save_all=True, append_images=pictures[1:], duration=durations, loop=0)
     return previews, gif
 
@@ -399,11 +401,16 @@ def app_line(a: Mapping[str, Any]) -> str:
     return f"{a['name']}: " + "; ".join(parts) + " (the first of each in logs/master.log, logs/wall_*.log)"
 
 
-def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, Any] | None = None) -> str:
-    """Write stats.json, the plots, previews and GIF into ``out``; return the summary table.
+def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, Any] | None = None,
+                 dest: Path | None = None) -> str:
+    """Write stats.json, the plots, previews and GIF of the run in ``out`` into ``dest``
+    (default ``out``; ``cave run`` gives a folder it then moves into ``out``, so that an
+    interrupted report is whole or absent); return the summary table, which names the files as
+    they are in ``out``.
 
     ``used``: wall -> :class:`tools.launch.WallUse`, what each wall drew in this run.
     """
+    dest = out if dest is None else dest
     logs = out / "logs"
     rows = read_frame_stats(logs / "frames.jsonl")
     summary = Summary.read(logs / "summary.json")
@@ -424,9 +431,10 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
     }
     span = rows[-1].publish_t - rows[0].publish_t if len(rows) > 1 else 0.0
     fps = (len(rows) - 1) / span if span > 0 else 0.0
-    plots = write_plots(out, config, rows, t0)
+    plots = [out / p.name for p in write_plots(dest, config, rows, t0)]
     frame_times = {r.frame: (r.sample_t if r.sample_t is not None else r.publish_t) for r in rows}
-    previews, gif = write_previews(out, config, frame_times)
+    previews, written_gif = write_previews(out, config, frame_times, dest)
+    gif = out / written_gif.name if written_gif is not None else None
     outage_s = sum(o.seconds for o in summary.outages)
     per_frame = []
     for r in rows:
@@ -466,7 +474,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         "tracking_problems": summary.tracking_problems,
         "per_frame": per_frame,
     }
-    (out / "stats.json").write_text(json.dumps(stats, indent=1))
+    (dest / "stats.json").write_text(json.dumps(stats, indent=1))
     omega_max = max((o.omega for r in rows for o in r.objects), default=0.0)
     images = sum(1 for _ in (out / "frames").rglob("*.png")) if (out / "frames").is_dir() else 0
 

@@ -24,6 +24,13 @@ is given, which first removes every output a previous run left there (:data:`RUN
 other files stay). The run holds ``OUT/.lock`` (``flock``) while it runs, so a second ``cave
 run`` into the same folder exits with status 2 instead of mixing its outputs in. A report that
 cannot be written ends the run with status 1 and its reason (docs/outputs.md).
+
+Inputs are checked before anything is written: the tracking log must be a cave tracking log
+with a sample (an error names ``--log``, or the config's ``tracking.log`` and file), exit status
+2. A run that draws no frame leaves nothing in ``--out`` (the children's logs move to a
+temporary folder its error lines name) and prints no summary. The report (previews, GIF, plots,
+``stats.json``) is written into ``OUT/.report.part`` and moved into ``OUT`` with Ctrl-C held
+back, so it is there whole or not at all; Ctrl-C while it is written abandons it (status 130).
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ import logging
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -61,8 +69,10 @@ from tools.supervise import Supervisor, exit_line
 
 log = logging.getLogger("cave.run")
 #: what a run writes into --out (and --overwrite removes first)
+#: the folder under --out a report is written into before it is moved into place
+REPORT_PART = ".report.part"
 RUN_OUTPUTS = ("frames", "preview", "logs", "stats.json", "preview.gif", "latency.png", "omega.png",
-               "run_config.yaml")  # fmt: skip
+               "run_config.yaml", REPORT_PART)  # fmt: skip
 LOCK_NAME = ".lock"
 #: written into every run folder: --overwrite clears only folders that hold one
 MARKER = ".cave-run"
@@ -172,9 +182,9 @@ def msaa_is_set(config_path: str) -> bool:
 
 def walls_msaa(a: argparse.Namespace) -> str | None:
     """Each wall's ``--msaa``: the option, else None (walls.yaml sets it), else ``auto``."""
-    if getattr(a, "msaa", None) is not None:
-        return str(a.msaa)
-    return None if msaa_is_set(a.config) else "auto"
+    from wall_node.host import wall_msaa_option
+
+    return wall_msaa_option(getattr(a, "msaa", None), msaa_is_set(a.config))
 
 
 def options(a: argparse.Namespace) -> RunOptions:
@@ -231,10 +241,32 @@ def wait_for_endpoints(master, where: Path, timeout: float = 60.0) -> tuple[str,
     return f"master did not bind its sockets within {timeout:.0f} s (log: {master.plan.log_path})"
 
 
+def check_log(path: str, where: str) -> str | None:
+    """None when the log at ``path`` can be replayed (a cave tracking log with at least one good
+    sample), else the error text, after ``where`` (``--log``, or the config's ``tracking.log``)."""
+    from cave.tracklog import LogProblems, TrackLogError, iter_log
+
+    problems = LogProblems(keep=1)
+    try:
+        for _ in iter_log(path, problems):
+            return None
+    except TrackLogError as exc:
+        return f"{where}: {exc}"
+    return f"{where}: {path} holds no sample to replay ({problems.summary()})"
+
+
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     config = load_config_or_report(a.config)
     if config is None:
+        return 2
+    if a.log:
+        bad_log = check_log(a.log, "--log")
+    else:  # the config's log: its key and file are the culprits, not an option never given
+        bad_log = check_log(config.tracking.log, f"{config.path}: tracking.log")
+        bad_log = bad_log and f"{bad_log} (fix tracking.log, or give --log FILE)"
+    if bad_log:
+        print(f"error: {bad_log}", file=sys.stderr)
         return 2
     from cave.app import AppError, configured
 
@@ -247,12 +279,16 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --window needs a display (DISPLAY is not set); use --headless", file=sys.stderr)
         return 2
     o = options(a)
+    existed = o.out.exists()
     lock = claim_out(o.out, a.overwrite)
     if isinstance(lock, str):
         print(f"error: {lock}", file=sys.stderr)
         return 2
     with lock:  # held until the report is written
-        return _run(a, o, config)
+        status = _run(a, o, config)
+    if not existed and o.out.is_dir() and not any(o.out.iterdir()):
+        o.out.rmdir()  # a run that produced nothing leaves nothing
+    return status
 
 
 def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
@@ -280,28 +316,105 @@ def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
         children, a.on_crash, expected, o.frames, o.out / "logs" / "frames.jsonl"
     )
     log.info("cave run: %d walls from %s into %s", len(config.walls), run.tracking.log, o.out)
-    status = supervisor.run_interruptible(endpoints_into(run, o, path))
+
+    def say_stopping() -> None:  # in the signal handler: one unbuffered write
+        os.write(2, b"\ncave run: stopping every child (Ctrl-C); the report follows\n")
+
+    status = supervisor.run_interruptible(endpoints_into(run, o, path), say_stopping)
     interrupted = supervisor.interrupted and not supervisor.failed
-    from PIL import UnidentifiedImageError
+    from master.stats import count_frames
 
-    from tools.report import write_report
-
-    report_error = None
-    try:
-        summary = write_report(o.out, config, run.tracking.log, walls_used(run, o))
-    except (CaveError, OSError, ValueError, UnidentifiedImageError) as exc:
-        report_error = f"could not write the report into {o.out}: {exc}"
-        summary = None
+    if count_frames(o.out / "logs" / "frames.jsonl") == 0 and (status or supervisor.interrupted):
+        return _nothing_drawn(o, supervisor.failed, status)
+    if interrupted:
+        print("cave run: interrupted; every child stopped", file=sys.stderr, flush=True)
+    summary, report_error, abandoned = _report(o, config, run, interrupted)
     if summary:
         print(summary)
     for line in supervisor.failed:
         print(f"error: {line}", file=sys.stderr)
     if report_error:
         print(f"error: {report_error}", file=sys.stderr)
-    if interrupted:
-        print("cave run: interrupted; every child stopped", file=sys.stderr)
+    if interrupted or abandoned:
         return 130
     return status or (1 if report_error else 0)
+
+
+def _nothing_drawn(o: RunOptions, failed: list[str], status: int) -> int:
+    """A run that drew no frame: no summary of nothing, and nothing left in ``--out`` (the
+    children's logs move to a temporary folder the error lines name)."""
+    import tempfile
+
+    logs = o.out / "logs"
+    kept = Path(tempfile.mkdtemp(prefix="cave-run-logs-")) / "logs"
+    try:
+        shutil.move(logs, kept)
+    except OSError:
+        kept = logs
+    for name in (*RUN_OUTPUTS, MARKER, LOCK_NAME):
+        p = o.out / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        elif p.exists() or p.is_symlink():
+            p.unlink(missing_ok=True)
+    for line in failed:
+        print(f"error: {line.replace(str(logs), str(kept))}", file=sys.stderr)
+    if status:
+        print(f"error: no frame was drawn: nothing is kept in {o.out} (the children's logs: {kept})",
+              file=sys.stderr)  # fmt: skip
+        return status
+    print(f"cave run: interrupted before the first frame; nothing is kept in {o.out}", file=sys.stderr)
+    return 130
+
+
+def _report(o: RunOptions, config: Config, run: Config, interrupted: bool) -> tuple[str | None, str | None, bool]:
+    """(the summary, or None; why the report failed, or None; whether Ctrl-C abandoned it).
+
+    The report is written into ``OUT/.report.part`` and then moved into ``OUT`` with Ctrl-C
+    held back, so ``OUT`` holds all of it or none of it; Ctrl-C (or SIGTERM) while it is
+    written abandons it and removes the part written."""
+    from PIL import UnidentifiedImageError
+
+    from tools.report import write_report
+
+    part = o.out / REPORT_PART
+    shutil.rmtree(part, ignore_errors=True)
+    front = o.out / "frames"
+    pictures = len({p.name.split("_")[0] for p in front.rglob("frame*.png")}) if front.is_dir() else 0
+    again = "again " if interrupted else ""
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM too: whole or absent
+    try:
+        print(f"cave run: writing the report into {o.out}: {pictures} previews, the GIF, plots, stats.json "
+              f"(Ctrl-C {again}abandons it)", file=sys.stderr, flush=True)  # fmt: skip
+        part.mkdir()
+        summary = write_report(o.out, config, run.tracking.log, walls_used(run, o), dest=part)
+        _publish(part, o.out)
+        return summary, None, False
+    except KeyboardInterrupt:
+        if not part.exists():  # the signal came as the report was moved in: it is whole
+            return None, None, True
+        shutil.rmtree(part, ignore_errors=True)
+        print(f"cave run: report abandoned (Ctrl-C): no stats.json, plots or previews written; the frames "
+              f"and logs are in {o.out}", file=sys.stderr)  # fmt: skip
+        return None, None, True
+    except (CaveError, OSError, ValueError, UnidentifiedImageError) as exc:
+        shutil.rmtree(part, ignore_errors=True)
+        return None, f"could not write the report into {o.out}: {exc}", False
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _publish(part: Path, out: Path) -> None:
+    """Move the report from ``part`` into ``out`` (``stats.json`` last), Ctrl-C and SIGTERM held
+    back until every file is in place, then remove ``part``."""
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        names = sorted((p.name for p in part.iterdir()), key=lambda n: n == "stats.json")
+        for name in names:
+            os.replace(part / name, out / name)
+        part.rmdir()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
 if __name__ == "__main__":

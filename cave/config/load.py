@@ -245,8 +245,21 @@ def _read_sensors(r: Reader, m: dict, p: str, base: Path) -> dict[str, int]:
 
 @_reads(Tracking, "log")
 def _read_log(r: Reader, m: dict, p: str, base: Path) -> str:
+    """``tracking.log``: relative to the file; a bare file name that is not there but is one of
+    the bundled files (a copied walls.yaml naming ``demo_tracklog.jsonl``) is the bundled one.
+    A log that does not exist is a warning (only a replay needs it: ``cave run``, ``--source
+    replay``)."""
     log = _read_value(r, m, p, _field(Tracking, "log"), str, base)
-    return log or str(demo_log_path())  # no log named: the bundled demo session
+    if not log:
+        return str(demo_log_path())  # no log named: the bundled demo session
+    raw = m.get("log")
+    if Path(log).exists() or not isinstance(raw, str):
+        return log
+    if Path(raw).name == raw and bundled_path(raw).is_file():
+        r.warnings.append(f"{p}.log: {raw!r} is not next to this file; using the bundled {bundled_path(raw)}")
+        return str(bundled_path(raw).resolve())
+    r.warnings.append(f"{p}.log: {log!r} does not exist (a replay needs it: cave run, --source replay)")
+    return log
 
 
 @_reads(Tracking, "vrpn")

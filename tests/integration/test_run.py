@@ -316,14 +316,15 @@ def test_every_failing_wall_is_reported_with_its_reason(tmp_path, display):
             (x for x in r.stderr.splitlines() if x.startswith(f"error: wall {wall} exited with status 2: ")),
             "",
         )
-        assert "quad-buffer" in line and f"(log: {tmp_path / 'logs' / f'wall_{wall}.log'})" in line, r.stderr
-    assert "every wall presented the same frames: yes" not in r.stdout
-    assert "presented no frame" in r.stdout
+        assert "quad-buffer" in line and f"/logs/wall_{wall}.log)" in line, r.stderr
+        assert "quad-buffer" in Path(line.rsplit("(log: ", 1)[1].rstrip(")")).read_text()  # moved, kept
+    assert r.stdout == ""  # no frame was drawn: no summary, and nothing left in --out
+    assert list(tmp_path.iterdir()) == []
     assert children_of(tmp_path) == []
 
 
 def test_each_wall_reports_its_gl_renderer_msaa_and_one_blas_thread(run):
-    from wall_node.main import is_software
+    from wall_node.host import is_software
 
     r, out = run
     line = next(x for x in r.stdout.splitlines() if x.strip().startswith("rendering"))
