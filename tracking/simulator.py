@@ -47,11 +47,16 @@ Start pose: the head sensor stands where the eye midpoint (``viewer.head_to_eyes
 the head sensor, pointing toward -z. Mouse angles are ``turn_deg_per_px`` degrees per pixel,
 wand drags ``wand_m_per_px`` metres per pixel, one wheel step ``wheel_m`` metres.
 
-Time: poses integrate the held keys' velocities over sample time; a time step ``dt <= 0`` (or
-not finite) does nothing and a step above ``max_dt`` (0.1 s) counts as ``max_dt``, so a stalled
-window never teleports the head. A key, a button or a joystick direction pressed and released
-between two samples still shows in the next one (it moves the head for that one interval,
-sets its bit, or its axis), so no click is lost. Positions stay within bounds (head: +-100 m
+Time: poses integrate the held keys' velocities over sample time, so the head walks at
+``speed`` m/s at any update rate (2 fps as 60); a time step ``dt <= 0`` (or not finite) does
+nothing and a step above :data:`MAX_DT` (1 s) counts as ``MAX_DT``, so a stalled window never
+teleports the head. A key, a button or a joystick direction pressed and released between two
+samples still shows in the next one (it moves the head for that interval, at most
+:data:`MAX_TAP_S`, sets its bit, or its axis), so no click is lost.
+
+Walls: made for a CAVE (:meth:`SimulatorInput.from_config`), the head stops
+:data:`WALL_MARGIN` in front of each vertical wall it walks into (within the wall's width) and
+slides along it; an open side (the back of a three-wall CAVE) lets it walk out. Positions stay within bounds (head: +-100 m
 across, 0.1 .. 5 m up; wand: +-2 m from the head in each body axis), so poses are always
 finite and quaternions unit.
 """
@@ -64,6 +69,7 @@ import re
 import time
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -78,7 +84,8 @@ from cave.tracklog import TrackLogWriter
 log = logging.getLogger("cave.tracking")
 
 HELP = """cave simulator: the keyboard and the mouse drive the head and the wand
-  W A S D          walk forward / left / back / right (relative to the head's heading)
+  W A S D          walk forward / left / back / right (relative to the head's heading, 1 m/s;
+                   the walls stop the head 0.2 m before them)
   Q E, PgDn PgUp   head down / up
   right drag       turn the head (in wand mode, Tab: turn the wand)
   Shift+left drag  move the wand right / up in the view plane; wheel: farther / nearer
@@ -99,7 +106,9 @@ PITCH_LIMIT = math.radians(89.0)  # rad
 HEAD_ACROSS = 100.0  # m; |x|, |z| of the head at most
 HEAD_LOW, HEAD_HIGH = 0.1, 5.0  # m; head sensor height bounds
 WAND_REACH = 2.0  # m; |offset| per body axis at most
-MAX_DT = 0.1  # s; a longer step counts as this
+MAX_DT = 1.0  # s; a longer step counts as this (a stalled window moves the head 1 s worth at most)
+MAX_TAP_S = 0.1  # s; a key pressed and released between two samples moves the head this long at most
+WALL_MARGIN = 0.2  # m; the head sensor stops this far in front of a wall it walks into
 
 #: key name -> (forward, right, up) unit velocity
 MOVE_KEYS: dict[str, tuple[int, int, int]] = {
@@ -147,6 +156,36 @@ def _wrap(angle: float) -> float:
     return (a + 2.0 * math.pi if a <= 0 else a) - math.pi
 
 
+@dataclass(frozen=True)
+class WallStop:
+    """A vertical wall the simulated head cannot walk through, on the floor plane (x, z), metres:
+    the wall's lower-left corner ``origin``, its unit ``normal`` into the CAVE, its unit
+    ``along`` axis (lower-left to lower-right) and its ``width``."""
+
+    origin: tuple[float, float]
+    normal: tuple[float, float]
+    along: tuple[float, float]
+    width: float
+
+
+def wall_stops(config: Config) -> tuple[WallStop, ...]:
+    """The CAVE's vertical walls (a floor or a ceiling stops nothing) as :class:`WallStop`."""
+    out = []
+    for w in config.walls:
+        b = w.basis
+        n = np.asarray(b.normal, dtype=np.float64)
+        if abs(n[1]) > 0.5:
+            continue  # a floor (or a ceiling)
+        flat = math.hypot(n[0], n[2])
+        r = np.asarray(b.right, dtype=np.float64)
+        rf = math.hypot(r[0], r[2])
+        if flat < 1e-9 or rf < 1e-9:
+            continue
+        out.append(WallStop((float(b.pa[0]), float(b.pa[2])), (float(n[0] / flat), float(n[2] / flat)),
+                            (float(r[0] / rf), float(r[2] / rf)), float(b.width * rf)))  # fmt: skip
+    return tuple(out)
+
+
 class SimulatorInput:
     """Keyboard and mouse events -> head and wand poses, wand buttons and joystick axes (pure).
 
@@ -157,7 +196,8 @@ class SimulatorInput:
 
     def __init__(self, head_to_eyes: Sequence[float] = Viewer().head_to_eyes, speed: float = 1.0,
                  vertical_speed: float = 0.5, turn_deg_per_px: float = 0.25, wand_m_per_px: float = 0.002,
-                 wheel_m: float = 0.05, head: str = "head", wand: str = "wand"):  # fmt: skip
+                 wheel_m: float = 0.05, head: str = "head", wand: str = "wand",
+                 walls: Sequence[WallStop] = ()):  # fmt: skip
         hte = [float(v) for v in head_to_eyes]
         if len(hte) != 3 or not all(math.isfinite(v) and abs(v) < 1.0 for v in hte):
             raise SimulatorError(f"simulator head_to_eyes must be three numbers within 1 m, got {head_to_eyes!r}")
@@ -167,6 +207,7 @@ class SimulatorInput:
         self.wand_step = _positive("wand_m_per_px", wand_m_per_px, 1.0)  # m/px
         self.wheel_m = _positive("wheel_m", wheel_m, 1.0)  # m per wheel step
         self.head_sensor, self.wand_sensor = str(head), str(wand)
+        self.walls = tuple(walls)  # the head walks up to these and no further
         # the start pose: the eye midpoint at (0, EYE_HEIGHT, 0), looking toward -z (identity)
         self.start_head: Vec3 = (0.0 - hte[0], EYE_HEIGHT - hte[1], 0.0 - hte[2])
         self.mode = "head"  # what a right drag turns
@@ -182,8 +223,12 @@ class SimulatorInput:
 
     @classmethod
     def from_config(cls, config: Config | None, **kwargs: Any) -> SimulatorInput:
-        """The simulator for a CAVE: its viewer's ``head_to_eyes`` (the default viewer's without one)."""
-        return cls(config.viewer.head_to_eyes if config is not None else Viewer().head_to_eyes, **kwargs)
+        """The simulator for a CAVE: its viewer's ``head_to_eyes`` (the default viewer's without
+        one); the head stops at its vertical walls (:func:`wall_stops`)."""
+        if config is None:
+            return cls(Viewer().head_to_eyes, **kwargs)
+        kwargs.setdefault("walls", wall_stops(config))
+        return cls(config.viewer.head_to_eyes, **kwargs)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -313,8 +358,13 @@ class SimulatorInput:
             return
         self._t = t
         dt = min(dt, MAX_DT)
-        keys = self._held | self._since_advance
+        tapped = self._since_advance - self._held  # pressed and released since the last step
         self._since_advance.clear()
+        self._move(self._held, dt)  # speeds are per second, whatever the update rate
+        self._move(tapped, min(dt, MAX_TAP_S))
+
+    def _move(self, keys: set[str], dt: float) -> None:
+        """Walk (and rise) for ``dt`` seconds as the movement keys ``keys`` say; stop at the walls."""
         fwd = right = up = 0
         for name, (f, r, u) in MOVE_KEYS.items():
             if name in keys:
@@ -324,11 +374,30 @@ class SimulatorInput:
             n = math.hypot(fwd, right)
             step = self.speed * dt / n
             c, s = math.cos(self.yaw), math.sin(self.yaw)
+            before = (self.head_pos[0], self.head_pos[2])
             # forward = Ry(yaw) @ (0, 0, -1) = (-s, 0, -c); right = Ry(yaw) @ (1, 0, 0) = (c, 0, -s)
             self.head_pos[0] = _clamp(self.head_pos[0] + step * (-s * fwd + c * right), -HEAD_ACROSS, HEAD_ACROSS)
             self.head_pos[2] = _clamp(self.head_pos[2] + step * (-c * fwd - s * right), -HEAD_ACROSS, HEAD_ACROSS)
+            self._stop_at_walls(before)
         if up:
             self.head_pos[1] = _clamp(self.head_pos[1] + up * self.vertical_speed * dt, HEAD_LOW, HEAD_HIGH)
+
+    def _stop_at_walls(self, before: tuple[float, float]) -> None:
+        """Keep the head :data:`WALL_MARGIN` in front of every wall it was in front of at
+        ``before`` (x, z) and walks into within the wall's width: it slides along the wall."""
+        for _ in range(3):  # a corner: each push may bring the other wall's plane back in
+            pushed = False
+            for w in self.walls:
+                was = (before[0] - w.origin[0]) * w.normal[0] + (before[1] - w.origin[1]) * w.normal[1]
+                dx, dz = self.head_pos[0] - w.origin[0], self.head_pos[2] - w.origin[1]
+                d = dx * w.normal[0] + dz * w.normal[1]
+                along = dx * w.along[0] + dz * w.along[1]
+                if was >= WALL_MARGIN - 1e-9 and d < WALL_MARGIN and -WALL_MARGIN <= along <= w.width + WALL_MARGIN:
+                    self.head_pos[0] += (WALL_MARGIN - d) * w.normal[0]
+                    self.head_pos[2] += (WALL_MARGIN - d) * w.normal[1]
+                    pushed = True
+            if not pushed:
+                return
 
     def samples(self, t: float) -> list[TrackerSample]:
         """Advance to ``t`` and give the head and the wand samples at ``t`` (s); the wand carries
