@@ -19,9 +19,12 @@ its render node), switching kind every ``--seconds`` and the frame parity every 
 
 from __future__ import annotations
 
+import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
@@ -157,7 +160,60 @@ def window_images(wall: Wall, kind: str, parity: int) -> dict[str, np.ndarray]:
     return out
 
 
-def write_pngs(config: Config, walls: list[Wall], kinds: list[str], out: Path) -> list[Path]:
+class Progress:
+    """How far a job of planned steps is: one line per step on ``stream`` (stderr), with the
+    seconds so far and an estimate of those left.
+
+    ``plan``: (label, group, weight) per step, in order; a step's weight is the work it does
+    (pixels). The estimate takes each group's own seconds per weight once a step of it is done
+    (a crosstalk pattern costs more per pixel than a grid), else the average of the steps done."""
+
+    def __init__(self, plan: list[tuple[str, str, float]], clock: Callable[[], float] = time.monotonic,
+                 stream: IO[str] | None = None):  # fmt: skip
+        self.plan, self.clock, self.stream = list(plan), clock, stream
+        self.started = self.last = clock()
+        self.count = 0
+        self.spent: dict[str, list[float]] = {}  # group -> [seconds, weight] done
+
+    def left(self) -> float:
+        """Seconds left, estimated (nan before the first step)."""
+        seconds = sum(s for s, _ in self.spent.values())
+        weight = sum(w for _, w in self.spent.values())
+        if weight <= 0:
+            return math.nan
+        rate = {g: s / w for g, (s, w) in self.spent.items() if w > 0}
+        return sum(w * rate.get(g, seconds / weight) for _, g, w in self.plan[self.count :])
+
+    def step(self) -> None:
+        """The next planned step is done."""
+        now = self.clock()
+        label, group, weight = self.plan[self.count]
+        spent = self.spent.setdefault(group, [0.0, 0.0])
+        spent[0] += now - self.last
+        spent[1] += weight
+        self.last, self.count = now, self.count + 1
+        print(f"cave pattern: {label} done ({self.count} of {len(self.plan)}), {now - self.started:.0f} s, "
+              f"about {self.left():.0f} s left", file=self.stream or sys.stderr, flush=True)  # fmt: skip
+
+
+def step_pixels(wall: Wall) -> int:
+    """Pixels one kind of pattern makes for ``wall``: its eyes, its window at both parities, its outputs."""
+    w, h = wall.resolution
+    eyes = sum(a * b for a, b in stereo.eye_sizes(wall.stereo, (w, h)).values())
+    buffers = {p.draw_buffer for p in stereo.passes(wall.stereo, (w, h), 0, wall.swap_eyes)}
+    return eyes + 2 * w * h * len(buffers) + sum(
+        r[0] * r[1] * len(wall.eyes) for _, _, r in _outputs(wall))
+
+
+def pattern_plan(walls: list[Wall], kinds: list[str]) -> list[tuple[str, str, float]]:
+    """The steps of :func:`write_pngs` for :class:`Progress`: (``"<wall> <kind>"``, kind, pixels)."""
+    return [(f"{w.name} {kind}", kind, float(step_pixels(w))) for w in walls for kind in kinds]
+
+
+def write_pngs(config: Config, walls: list[Wall], kinds: list[str], out: Path,
+               progress: Progress | None = None) -> list[Path]:  # fmt: skip
+    """Every PNG of ``kinds`` for ``walls`` into ``out``; ``progress`` (planned as
+    :func:`pattern_plan`) hears of each wall and kind."""
     from PIL import Image
 
     out.mkdir(parents=True, exist_ok=True)
@@ -180,6 +236,8 @@ def write_pngs(config: Config, walls: list[Wall], kinds: list[str], out: Path) -
                 for name, region, res in _outputs(wall):
                     for e, img in eye_images(wall, kind, res, region).items():
                         save(img, f"{wall.name}.{name}_{kind}_{e}.png")
+            if progress is not None:
+                progress.step()
     return written
 
 
@@ -234,6 +292,10 @@ def main(argv: list[str] | None = None) -> int:
     if not a.out:
         print("error: --out is required (a folder for the PNG files), or use --window", file=sys.stderr)
         return 2
-    for path in write_pngs(config, walls, kinds, Path(a.out)):
+    plan = pattern_plan(walls, kinds)
+    print(f"cave pattern: {len(walls)} wall{'s' if len(walls) != 1 else ''} x {len(kinds)} kind"
+          f"{'s' if len(kinds) != 1 else ''} into {a.out} ({sum(w for _, _, w in plan) / 1e6:.0f} Mpixels; "
+          "a line per wall and kind)", file=sys.stderr, flush=True)  # fmt: skip
+    for path in write_pngs(config, walls, kinds, Path(a.out), Progress(plan)):
         print(path)
     return 0
