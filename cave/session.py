@@ -36,7 +36,6 @@ import binascii
 import datetime
 import hashlib
 import json
-import math
 import os
 import struct
 import time
@@ -47,6 +46,7 @@ from typing import IO, Any
 
 from cave.errors import CaveError
 from cave.jsonlines import BadLineError, first_line, iter_lines, strict_json
+from cave.numbers import brief, finite
 from cave.protocol import HEADER, Message, ProtocolError, decode
 from cave.tracklog import LogProblems
 
@@ -192,11 +192,12 @@ def parse_record(raw: bytes, line: int = 0, after: float = 0.0) -> Record:
     unknown = set(obj) - {"t", "m", "in"}
     if unknown or "t" not in obj or "m" not in obj:
         raise BadRecordError("invalid record", f"unknown keys {sorted(unknown)[:5]}" if unknown else "needs t and m")
-    t, m, incoming = obj["t"], obj["m"], obj.get("in", False)
-    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(float(t)) or t < 0:
-        raise BadRecordError("invalid record", f"t must be a number of seconds >= 0, got {str(t)[:20]}")
-    if float(t) < after:
-        raise BadRecordError("time goes back", f"t {float(t)!r} after {after!r}")
+    raw_t, m, incoming = obj["t"], obj["m"], obj.get("in", False)
+    t = finite(raw_t)  # None for a non-number, NaN, inf or an integer of 400 digits
+    if t is None or t < 0:
+        raise BadRecordError("invalid record", f"t must be a number of seconds >= 0, got {brief(raw_t, 20)}")
+    if t < after:
+        raise BadRecordError("time goes back", f"t {t!r} after {after!r}")
     if not isinstance(m, str) or not m:
         raise BadRecordError("invalid record", "m must be a base64 string")
     if not isinstance(incoming, bool):
@@ -209,7 +210,7 @@ def parse_record(raw: bytes, line: int = 0, after: float = 0.0) -> Record:
         message = decode(data)
     except ProtocolError as exc:
         raise BadRecordError("bad message", str(exc)[:120]) from None
-    return Record(line, float(t), data, message, incoming)
+    return Record(line, t, data, message, incoming)
 
 
 def _header(path: Path, first: bytes) -> dict:

@@ -47,12 +47,14 @@ def read_yaml(path: str | Path, what: str, loader: type = yaml.SafeLoader) -> An
     if loader is yaml.SafeLoader and FAST_LOADER is not None and "\t" not in text:
         try:
             return yaml.load(text, Loader=FAST_LOADER)  # noqa: S506 - libyaml's SafeLoader
-        except (yaml.YAMLError, TypeError, ValueError):
+        except (yaml.YAMLError, TypeError, ValueError, RecursionError):
             pass  # the pure-Python parser below decides, and says what is wrong as it always did
     try:
         return yaml.load(text, Loader=loader)  # noqa: S506 - SafeLoader or a subclass of it
     except CaveError as exc:
         raise YamlFileError(f"{path}: {exc}") from None
+    except RecursionError:  # collections nested deeper than the interpreter's stack
+        raise YamlFileError(f"{path}: invalid YAML: lists or mappings nested too deeply") from None
     except ValueError as exc:  # an integer of more digits than Python converts (int's own limit)
         digits = re.search(r"\d{" + str(MAX_DIGITS + 1) + ",}", text)
         where = f" at line {text.count(chr(10), 0, digits.start()) + 1}" if digits else ""

@@ -59,6 +59,7 @@ from cave.fit import (
 from cave.poses import quat_to_matrix
 from cave.samples import TrackerSample
 from cave.tracklog import read_header, read_log
+from cave.yamlfile import MAX_DIGITS
 from tracking.calibration import Calibration
 
 
@@ -125,6 +126,10 @@ def _yaml_points(path: Path, text: str) -> list[Point]:
         mark = getattr(exc, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
         raise CalibrateError(f"{path}{line}: not YAML: {getattr(exc, 'problem', None) or exc}") from None
+    except RecursionError:  # lists nested deeper than the interpreter's stack
+        raise CalibrateError(f"{path}: not YAML: lists or mappings nested too deeply") from None
+    except ValueError:  # an integer of more digits than Python converts
+        raise CalibrateError(f"{path}: not YAML: a number of more than {MAX_DIGITS} digits") from None
     if isinstance(data, dict) and set(data) == {"points"}:
         data = data["points"]
     if not isinstance(data, list):

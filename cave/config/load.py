@@ -64,6 +64,7 @@ from cave.config.model import (
 )
 from cave.config.reader import MISSING, Reader, show
 from cave.darkening import DarkeningTableError, read_darkening_table
+from cave.numbers import brief, finite
 from cave.screens import ScreenBasis, ScreenGeometryError, find_seams
 from cave.warp import (
     WarpError,
@@ -347,8 +348,8 @@ def _json_value(r: Reader, value: Any, path: str) -> bool:
     if value is None or isinstance(value, bool | str):
         return True
     if isinstance(value, int | float):
-        if not math.isfinite(value):
-            r.error(path, f"expected a finite number, got {value!r}")
+        if finite(value) is None:  # NaN, inf, or an integer no float holds
+            r.error(path, f"expected a finite number, got {brief(value)}")
             return False
         return True
     if isinstance(value, list):
@@ -488,8 +489,7 @@ def _read_warp(r: Reader, o: dict, p: str, base: Path) -> tuple[tuple[float, flo
             r.error(where, str(exc))
         return path
     ok = isinstance(raw, list) and len(raw) == 4 and all(
-        isinstance(c, list) and len(c) == 2 and all(isinstance(v, int | float) and not isinstance(v, bool)
-                                                    and math.isfinite(v) for v in c) for c in raw)  # fmt: skip
+        isinstance(c, list) and len(c) == 2 and all(finite(v) is not None for v in c) for c in raw)
     if not ok:
         r.error(where, f"expected four [u, v] corners or a warp map path, got {show(raw)}")
         return ""

@@ -278,3 +278,76 @@ def test_a_malformed_frame_or_timestamp_line_drops_the_whole_datagram(line):
 def test_a_datagram_with_good_frame_and_timestamp_lines_is_decoded():
     f = parse_dtrack(f"fr 12\nts 39596.024\n6d 1 {HEAD}\n".encode())
     assert f.frame == 12 and f.timestamp == pytest.approx(39596.024) and len(f.records) == 1
+
+
+# ------------------------------------------------------------------------------ found by the fuzz run
+def test_a_session_record_with_a_400_digit_time_is_a_skipped_line(tmp_path):
+    from cave.session import BadRecordError, parse_record
+
+    with pytest.raises(BadRecordError, match="t must be a number of seconds >= 0, got 99999999"):
+        parse_record(json.dumps({"t": BIG, "m": "Q0FWRQ=="}).encode())
+
+
+def test_keystone_corners_and_app_options_with_a_400_digit_integer_are_config_errors(tmp_path):
+    text = (ROOT / "config" / "two_projectors.yaml").read_text(encoding="utf-8")
+    old = "warp: [[0.02, 0.01], [0.99, 0.03]"
+    assert old in text
+    path = tmp_path / "w.yaml"
+    path.write_text(text.replace(old, f"warp: [[0.02, {BIG}], [0.99, 0.03]"), encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"outputs\[0\]\.warp: expected four \[u, v\] corners"):
+        load_config(path)
+    path.write_text(_walls(tmp_path, "version: 1", "version: 1").read_text(encoding="utf-8")
+                    + f"app: {{name: HighlightViewer, options: {{level: {BIG}}}}}\n", encoding="utf-8")  # fmt: skip
+    with pytest.raises(ConfigError, match=r"app\.options\.level: expected a finite number, got 99999999\.\.\."):
+        load_config(path)
+
+
+@pytest.mark.parametrize("reader", ["walls", "study", "points"])
+def test_yaml_nested_too_deeply_or_with_5000_digits_is_one_line(tmp_path, reader):
+    from cave.study import load_study
+    from tools.calibrate import CalibrateError, read_points
+
+    for value, words in (("[" * 5000 + "1" + "]" * 5000, "nested too deeply"), ("1" + "0" * 5000, "4300 digits")):
+        if reader == "walls":
+            path, read, error = _walls(tmp_path, "eye_separation: 0.064", f"eye_separation: {value}"), load_config, ConfigError
+        elif reader == "study":
+            path, read, error = tmp_path / "s.yaml", load_study, StudyError
+            path.write_text(f"kind: cave study\nversion: 1\nseed: {value}\n", encoding="utf-8")
+        else:
+            path, read, error = tmp_path / "p.yaml", read_points, CalibrateError
+            path.write_text(f"- [0, 0, {value}]\n", encoding="utf-8")
+        with pytest.raises(error, match=words) as caught:
+            read(path)
+        assert str(path) in str(caught.value) and "\n" not in str(caught.value)
+
+
+# ------------------------------------------------------------------------------ seeded fuzz, small
+@pytest.fixture(scope="module")
+def fuzz_rows() -> dict:
+    pytest.importorskip("PIL")
+    from tools.fuzz_inputs import run
+
+    logging.getLogger("cave.wall").setLevel(logging.ERROR)  # each ignored payload is logged once
+    try:
+        return {r.target: r for r in run(100, seed=3)}
+    finally:
+        logging.getLogger("cave.wall").setLevel(logging.NOTSET)
+
+
+@pytest.mark.parametrize("target", ["application payload", "FRAME extension", "session files", "study files",
+                                    "study results + report", "walls.yaml", "PFM warp maps", "blend PNG",
+                                    "calibration points (csv)", "calibration points (yaml)", "tracking-log files"])  # fmt: skip
+def test_seeded_fuzz_raises_only_the_documented_error(fuzz_rows, target):
+    row = fuzz_rows[target]
+    assert row.inputs == 100 and row.refused + row.accepted + row.other == row.inputs
+    assert row.other == 0, row.examples
+    assert row.refused > 0 and row.accepted > 0  # both kinds came up: the documents are neither all good nor all bad
+
+
+def test_the_fuzz_documents_are_seeded():
+    import random
+
+    from tools.fuzz_inputs import STUDY_SEED, documents
+
+    a, b = documents([STUDY_SEED], random.Random(5)), documents([STUDY_SEED], random.Random(5))
+    assert [next(a) for _ in range(50)] == [next(b) for _ in range(50)]
