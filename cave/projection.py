@@ -145,6 +145,9 @@ def _fmt(v) -> str:
 
 #: The nearest the near plane comes to the eye (m): an object nearer than this to the eye is clipped.
 MIN_NEAR_M = 1e-3
+#: A fixed-point depth buffer (a GL without glClipControl) keeps far / near at most this where the
+#: visible objects allow (24 bits then resolve about 1e-4 of the distance at the far plane).
+FIXED_POINT_RATIO = 1000.0
 
 
 def reversed_infinite(projection, near: float) -> np.ndarray:
@@ -184,12 +187,16 @@ class DepthRange:
     """The near and far distances (m, along the screen normal from the eye) fitted to an eye's objects.
 
     ``clipped``: indices (into the spheres given) of the objects whose bounding sphere reaches
-    nearer to the eye than ``MIN_NEAR_M`` (their nearest part may be clipped).
+    nearer to the eye than ``MIN_NEAR_M`` (their nearest part may be clipped). ``fixed_near``: the
+    near plane for a fixed-point depth buffer: ``near``, raised toward the farthest visible
+    sphere's back over ``FIXED_POINT_RATIO`` but never beyond the nearest visible sphere's front (what is drawn beside the scene, nearer
+    than all of it, may be clipped there: the price of 24 bits over a wide range).
     """
 
     near: float
     far: float
     clipped: tuple[int, ...] = ()
+    fixed_near: float = 0.0
 
 
 def fit_depth_range(view, eye, spheres, near: float, far: float, min_near: float = MIN_NEAR_M) -> DepthRange:
@@ -199,12 +206,13 @@ def fit_depth_range(view, eye, spheres, near: float, far: float, min_near: float
     beside the scene, an application's own meshes, is clipped no nearer than before); it comes
     nearer, down to ``min_near``, where a sphere reaches nearer. ``far``: the configured far
     distance, the least the far plane may be; it goes out to the farthest sphere's back (times
-    1 + 1e-6). None entries are skipped. Distances are along the view axis (the screen normal),
+    1 + 1e-3, so that a fixed-point buffer does not round the back onto the far plane). None
+    entries are skipped. Distances are along the view axis (the screen normal),
     computed from ``centre - eye`` in float64, so they hold for any finite eye and object.
     """
     axis = np.asarray(view, dtype=np.float64)[2, :3]
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
-    lo, hi, clipped = near, far, []
+    lo, hi, clipped, nearest, farthest = near, far, [], math.inf, 0.0
     for i, sphere in enumerate(spheres):
         if sphere is None:
             continue
@@ -216,9 +224,11 @@ def fit_depth_range(view, eye, spheres, near: float, far: float, min_near: float
         front, back = ahead - radius, ahead + radius
         if front < min_near:
             clipped.append(i)
+        nearest = min(nearest, max(front, min_near))
         lo = min(lo, max(front, min_near))
-        hi = max(hi, back * (1.0 + 1e-6))
-    return DepthRange(lo, hi, tuple(clipped))
+        hi = max(hi, back * (1.0 + 1e-3))
+        farthest = max(farthest, back)
+    return DepthRange(lo, hi, tuple(clipped), max(lo, min(nearest, farthest / FIXED_POINT_RATIO)))
 
 
 def eye_relative_mvp(projection, view, model) -> np.ndarray:

@@ -13,7 +13,7 @@ from pathlib import Path
 from cave.options import parser as options_parser
 
 PARTS = ("core", "tracking", "cluster", "render", "classify", "warp", "crosstalk", "memory", "app", "session", "fuzz", "soak",
-         "startup")
+         "startup", "depth")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -145,6 +145,7 @@ class EyeView:
     pending: dict[int, Callable[[], Classification]] = field(default_factory=dict)  # deferred cpu classes
     near: float = 0.05  # m: the depth range fitted to the visible objects (cave.projection.fit_depth_range)
     far: float = 100.0  # m: (the renderer draws with no far plane where its GL reverses depth)
+    fixed_near: float = 0.05  # m: the near plane where the GL's depth is fixed-point (DepthRange.fixed_near)
 
     def resolve(self, index: int | None = None) -> None:
         """Compute the deferred classification of object ``index`` (None: of every object) into ``classes``."""
@@ -256,7 +257,7 @@ class WallComputer:
                                     self.trackers[eye].far)  # fmt: skip
             clipped.update(depth.clipped)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
-                                on_gpu, base, pending, depth.near, depth.far))  # fmt: skip
+                                on_gpu, base, pending, depth.near, depth.far, depth.fixed_near))  # fmt: skip
         self._note_frusta(number, reasons)
         self._note_clipped(number, clipped)
         return WallFrame(number, frame, eyes)

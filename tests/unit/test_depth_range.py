@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from cave.projection import (
+    FIXED_POINT_RATIO,
     MIN_NEAR_M,
     FrustumError,
     fit_depth_range,
@@ -177,3 +178,14 @@ def test_clipping_at_the_minimum_near_plane_is_logged_once_per_episode(caplog):
     assert len(warnings) == 1 and "'touching'" in warnings[0].getMessage() and "frame 0" in warnings[0].getMessage()
     assert len(infos) == 1 and "after 5 frames" in infos[0].getMessage()
     assert computer.clipped == [5, 0]
+
+
+def test_the_fixed_point_near_plane_keeps_the_range_within_the_ratio_the_objects_allow():
+    _, v = frustum()
+    default = fit_depth_range(v, EYE, [(EYE + [0.0, 0.0, -1.5], 0.3)], 0.05, 100.0)
+    assert default.fixed_near == 0.05  # the bundled scene: the configured range as it was
+    far_one = fit_depth_range(v, EYE, [(EYE + [0.0, 0.0, -1e3], 0.5)], 0.05, 100.0)
+    assert far_one.fixed_near == pytest.approx(1000.5 / FIXED_POINT_RATIO)
+    assert far_one.near == 0.05  # reversed-Z keeps the configured near: its precision does not need more
+    both = fit_depth_range(v, EYE, [(EYE + [0.0, 0.0, -1e3], 0.5), (EYE + [0.0, 0.0, -0.2], 0.05)], 0.05, 100.0)
+    assert both.fixed_near == pytest.approx(0.15)  # never beyond the nearest visible front

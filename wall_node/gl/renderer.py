@@ -137,10 +137,11 @@ class GLRenderer:
     def depth_view(self, ev: EyeView) -> EyeView:
         """The eye with the depth it is drawn with: reversed-Z from its fitted near plane and no far
         plane (:func:`cave.projection.reversed_infinite`) where the context reverses depth, else its
-        fitted near and far (:func:`cave.projection.with_depth_range`)."""
+        fitted range for a fixed-point buffer (``fixed_near``, ``far``:
+        :func:`cave.projection.with_depth_range`)."""
         if self.depth.reversed:
             return replace(ev, projection=reversed_infinite(ev.projection, ev.near))
-        return replace(ev, projection=with_depth_range(ev.projection, ev.near, ev.far))
+        return replace(ev, projection=with_depth_range(ev.projection, ev.fixed_near, ev.far))
 
     def render(self, wf: WallFrame) -> None:
         """Draw the eyes this frame shows into their targets, then hand them to the output."""
