@@ -19,7 +19,7 @@ import json
 import logging
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -277,10 +277,11 @@ def gif_schedule(times: list[float], max_frames: int = GIF_MAX_FRAMES, min_s: fl
 
 
 def write_previews(
-    out: Path, config: Config, frame_times: Mapping[int, float] | None = None, dest: Path | None = None
+    out: Path, config: Config, frame_times: Mapping[int, float] | None = None, dest: Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[list[Path], Path | None]:
     """``preview/frame<N>.png`` (both eyes) for every frame written under ``out/frames``, and
-    ``preview.gif``, into ``dest`` (default ``out``).
+    ``preview.gif``, into ``dest`` (default ``out``); ``progress(done, total)`` after each preview.
 
     ``frame_times``: frame number -> seconds (the run's clock), for a GIF in real time; frames
     without a time are placed at the configured frame rate.
@@ -293,7 +294,9 @@ def write_previews(
     dest = out if dest is None else dest
     folder = dest / "preview"
     folder.mkdir(exist_ok=True)
-    for number in sorted(frames):
+    for done, number in enumerate(sorted(frames), 1):
+        if progress is not None:
+            progress(done - 1, len(frames))
         picture = both_eyes(config, frames[number])
         if picture is None:
             continue
@@ -402,13 +405,14 @@ def app_line(a: Mapping[str, Any]) -> str:
 
 
 def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, Any] | None = None,
-                 dest: Path | None = None) -> str:
+                 dest: Path | None = None, progress: Callable[[int, int], None] | None = None) -> str:
     """Write stats.json, the plots, previews and GIF of the run in ``out`` into ``dest``
     (default ``out``; ``cave run`` gives a folder it then moves into ``out``, so that an
     interrupted report is whole or absent); return the summary table, which names the files as
     they are in ``out``.
 
-    ``used``: wall -> :class:`tools.launch.WallUse`, what each wall drew in this run.
+    ``used``: wall -> :class:`tools.launch.WallUse`, what each wall drew in this run;
+    ``progress(done, total)``: after each preview (the long part).
     """
     dest = out if dest is None else dest
     logs = out / "logs"
@@ -433,7 +437,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
     fps = (len(rows) - 1) / span if span > 0 else 0.0
     plots = [out / p.name for p in write_plots(dest, config, rows, t0)]
     frame_times = {r.frame: (r.sample_t if r.sample_t is not None else r.publish_t) for r in rows}
-    previews, written_gif = write_previews(out, config, frame_times, dest)
+    previews, written_gif = write_previews(out, config, frame_times, dest, progress)
     gif = out / written_gif.name if written_gif is not None else None
     outage_s = sum(o.seconds for o in summary.outages)
     per_frame = []

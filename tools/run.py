@@ -363,7 +363,8 @@ def _nothing_drawn(o: RunOptions, failed: list[str], status: int) -> int:
         print(f"error: no frame was drawn: nothing is kept in {o.out} (the children's logs: {kept})",
               file=sys.stderr)  # fmt: skip
         return status
-    print(f"cave run: interrupted before the first frame; nothing is kept in {o.out}", file=sys.stderr)
+    print(f"cave run: interrupted before the first frame; nothing is kept in {o.out} (the children's logs: "
+          f"{kept})", file=sys.stderr)  # fmt: skip
     return 130
 
 
@@ -387,7 +388,8 @@ def _report(o: RunOptions, config: Config, run: Config, interrupted: bool) -> tu
         print(f"cave run: writing the report into {o.out}: {pictures} previews, the GIF, plots, stats.json "
               f"(Ctrl-C {again}abandons it)", file=sys.stderr, flush=True)  # fmt: skip
         part.mkdir()
-        summary = write_report(o.out, config, run.tracking.log, walls_used(run, o), dest=part)
+        summary = write_report(o.out, config, run.tracking.log, walls_used(run, o), dest=part,
+                               progress=_report_progress())  # fmt: skip
         _publish(part, o.out)
         return summary, None, False
     except KeyboardInterrupt:
@@ -402,6 +404,22 @@ def _report(o: RunOptions, config: Config, run: Config, interrupted: bool) -> tu
         return None, f"could not write the report into {o.out}: {exc}", False
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def _report_progress(every_s: float = 5.0) -> Callable[[int, int], None]:
+    """``progress(done, total)`` for the report's previews: a line every ``every_s`` seconds."""
+    started = last = time.monotonic()
+
+    def progress(done: int, total: int) -> None:
+        nonlocal last
+        now = time.monotonic()
+        if now - last >= every_s and done:
+            last = now
+            left = (now - started) * (total - done) / done
+            print(f"cave run: report: {done} of {total} previews, {now - started:.0f} s, about {left:.0f} s left",
+                  file=sys.stderr, flush=True)  # fmt: skip
+
+    return progress
 
 
 def _publish(part: Path, out: Path) -> None:

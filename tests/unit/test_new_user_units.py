@@ -171,7 +171,7 @@ def test_a_report_interrupted_half_way_leaves_no_report_file(tmp_path, monkeypat
     out = tmp_path / "out"
     (out / "logs").mkdir(parents=True)
 
-    def previews_then_ctrl_c(_out, _config, _times=None, dest=None):
+    def previews_then_ctrl_c(_out, _config, _times=None, dest=None, progress=None):
         (dest / "preview").mkdir()
         (dest / "preview" / "frame000000.png").write_bytes(b"half")
         raise KeyboardInterrupt  # a second Ctrl-C, half-way through the previews
@@ -193,3 +193,25 @@ def test_a_whole_report_is_moved_into_the_run_folder(tmp_path):
     summary, error, abandoned = _report(RunOptions(out=out), config, config, interrupted=False)
     assert error is None and not abandoned and f"{out / 'stats.json'}" in (summary or "")
     assert sorted(p.name for p in out.iterdir()) == ["logs", "preview", "stats.json"]
+
+
+def test_the_report_says_how_far_its_previews_are(tmp_path, capsys):
+    from PIL import Image
+
+    from tools.report import write_previews
+    from tools.run import _report_progress
+
+    config = load_config(default_config_path())
+    for w in config.walls:
+        (tmp_path / "frames" / w.name).mkdir(parents=True)
+        for n in (0, 10, 20):
+            for eye in ("left", "right"):
+                Image.new("RGB", (16, 12)).save(tmp_path / "frames" / w.name / f"frame{n:06d}_{eye}.png")
+    calls: list[tuple[int, int]] = []
+    previews, _ = write_previews(tmp_path, config, progress=lambda done, total: calls.append((done, total)))
+    assert len(previews) == 3 and calls == [(0, 3), (1, 3), (2, 3)]
+    say = _report_progress(every_s=0.0)
+    say(0, 3)  # nothing done yet: no estimate to give
+    say(2, 3)
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cave run: report: 2 of 3 previews, ") and "s left" in lines[0]
