@@ -19,8 +19,13 @@ Parts, so that the plan can be tested without SSH:
   text run on the node's host. The start script runs the node in the background, writes its pid
   to ``<remote-dir>/<node>.pid``, stops the node (SIGTERM) when the session's stdin ends (the
   launcher or its connection is gone: nothing is left behind) and reports with
-  ``cave-launch: EVENT VALUE`` lines (:func:`parse_marker`);
-* :func:`ssh_argv` (pure): the ``ssh`` command line;
+  ``cave-launch: EVENT VALUE`` lines (:func:`parse_marker`). The pid folder and files are the
+  login's own: made with ``umask 077``, and a pid file that is not a plain file of this user, or
+  that lies in a folder another user (or the group) can write, is refused (exit
+  :data:`UNSAFE_PID_FILE`, one ``error:`` line) rather than trusted, so a forged pid file cannot
+  make ``stop`` signal a process;
+* :func:`ssh_argv` (pure): the ``ssh`` command line, the script quoted by :func:`login_quote`
+  so that every login shell (sh, bash, csh, tcsh, fish) hands ``/bin/sh`` the same text;
 * :class:`Session`: the runner. One ``ssh`` per node, its stdin a pipe never written to; each line it prints goes to the
   console as ``NAME | line`` and to ``<out>/NAME.log``; a node that ends is reported with its
   exit status and its last error line (:func:`error_line`) and, with ``--restart``, started
@@ -57,6 +62,8 @@ log = logging.getLogger("cave.launch")
 MARK = "cave-launch:"
 #: exit status of a start script that found its node already running
 ALREADY_RUNNING = 75
+#: exit status of a script that refused the pid folder or file (not the user's own, or writable by others)
+UNSAFE_PID_FILE = 77
 #: the ssh client's own failure status (connection, authentication, host key)
 SSH_FAILED = 255
 STOP_GRACE_S = 10.0
@@ -171,8 +178,13 @@ def _one_line(lines: Sequence[str]) -> str:
     return out
 
 
-def _helpers(pid: str) -> list[str]:
+def _helpers(pid: str, folder: str) -> list[str]:
     """Shell functions shared by the scripts; the pid file holds ``PID BOOT START``.
+
+    ``safe``: the pid folder (when it exists) is owned by this user and neither its group nor
+    others can write to it, and the pid file (when there is one) is a plain file of this user
+    that nobody else can write; else one ``error:`` line and status 1 (the scripts then exit
+    :data:`UNSAFE_PID_FILE` and touch nothing);
 
     ``boot``: this boot's id (``/proc/sys/kernel/random/boot_id``; BSD/macOS: ``kern.boottime``);
     ``since P``: process P's start time (field 22 of ``/proc/P/stat``, counted after the ``comm``
@@ -180,7 +192,16 @@ def _helpers(pid: str) -> list[str]:
     ``live``: the pid file names a process of this boot with that start time and a pid > 1 (sets
     ``p``), else the file is removed as stale; ``sig SIG P``: SIG to P's process group when P leads
     one (setsid), else to P alone."""
+    d = shlex.quote(folder)
     return [
+        f"safe() {{ d={d}; f={pid}; u=$(id -un 2>/dev/null || id -u); [ -d \"$d\" ] || return 0; "
+        "if [ ! -O \"$d\" ]; then printf '%s\\n' \"error: refusing the pid folder $d: it is not owned by $u\"; "
+        "return 1; fi; case \"$(ls -ldL \"$d\")\" in ?????w*|????????w*) printf '%s\\n' \"error: refusing the "
+        "pid folder $d: others can write to it (chmod go-w it)\"; return 1;; esac; "
+        "if [ -h \"$f\" ] || { [ -e \"$f\" ] && { [ ! -f \"$f\" ] || [ ! -O \"$f\" ]; }; }; then printf '%s\\n' "
+        "\"error: refusing the pid file $f: not a plain file owned by $u\"; return 1; fi; "
+        "case \"$(ls -l \"$f\" 2>/dev/null)\" in ?????w*|????????w*) printf '%s\\n' \"error: refusing the pid file "
+        "$f: others can write to it\"; return 1;; esac; return 0; }",
         "boot() { cat /proc/sys/kernel/random/boot_id 2>/dev/null || sysctl -n kern.boottime 2>/dev/null | "
         "tr -d '[:space:]'; }",
         'since() { s=$(cat /proc/$1/stat 2>/dev/null) || s=; if [ -n "$s" ]; then s=${s##*)}; set -- $s; '
@@ -201,8 +222,9 @@ def start_script(node: NodePlan, remote_dir: str) -> str:
     pid, stop = _files(node, remote_dir)
     cmd = " ".join(shlex.quote(a) for a in node.argv)
     return _one_line([
-        f"mkdir -p {shlex.quote(remote_dir)} || exit 70",
-        *_helpers(pid),
+        f"(umask 077; mkdir -p {shlex.quote(remote_dir)}) || exit 70",
+        *_helpers(pid, remote_dir),
+        f"safe || exit {UNSAFE_PID_FILE}",
         f'if live; then echo "{MARK} already-running $p"; exit {ALREADY_RUNNING}; fi',
         f"rm -f {stop}",
         "exec 3<&0",
@@ -220,7 +242,7 @@ def start_script(node: NodePlan, remote_dir: str) -> str:
         "watch=$!",
         "exec 3<&-",
         "trap 'sig TERM $pid 2>/dev/null' HUP TERM INT",
-        f'echo "$pid $(boot) $(since $pid)" > {pid}',
+        f'(umask 077; echo "$pid $(boot) $(since $pid)" > {pid})',
         f'echo "{MARK} started $pid $(hostname)"',
         "wait $pid; rc=$?",
         "while kill -0 $pid 2>/dev/null; do wait $pid; rc=$?; done",
@@ -239,9 +261,10 @@ def stop_script(node: NodePlan, remote_dir: str, grace_s: float = STOP_GRACE_S) 
     pid, stop = _files(node, remote_dir)
     tenths = max(1, round(grace_s * 10))
     return _one_line([
-        *_helpers(pid),
+        *_helpers(pid, remote_dir),
+        f"safe || exit {UNSAFE_PID_FILE}",
         f'if live; then :; else echo "{MARK} not-running"; exit 0; fi',
-        f": > {stop}",
+        f"(umask 077; : > {stop})",
         "sig TERM $p",
         "up() { kill -0 -$p 2>/dev/null || kill -0 $p 2>/dev/null; }",
         "n=0",
@@ -253,7 +276,7 @@ def stop_script(node: NodePlan, remote_dir: str, grace_s: float = STOP_GRACE_S) 
 def status_script(node: NodePlan, remote_dir: str) -> str:
     """The ``sh`` text (one line) that reports ``running PID`` or ``not-running`` for ``node``."""
     pid, _ = _files(node, remote_dir)
-    return _one_line([*_helpers(pid),
+    return _one_line([*_helpers(pid, remote_dir), f"safe || exit {UNSAFE_PID_FILE}",
                       f'if live; then echo "{MARK} running $p"; else echo "{MARK} not-running"; fi'])  # fmt: skip
 
 
@@ -266,8 +289,30 @@ def ssh_argv(host: str, script: str, ssh_config: str | None = None, tty: bool = 
     argv = [ssh] + (["-F", ssh_config] if ssh_config else [])
     for opt in (*options, *SSH_OPTIONS):
         argv += ["-o", opt]
-    argv += ["-tt" if tty else "-T", check_host(host, "ssh host"), "exec /bin/sh -c " + shlex.quote(script)]
+    argv += ["-tt" if tty else "-T", check_host(host, "ssh host"), "exec /bin/sh -c " + login_quote(script)]
     return argv
+
+
+def login_quote(text: str) -> str:
+    """``text`` as one word that sh, bash, dash, csh, tcsh and fish all read back unchanged.
+
+    :func:`shlex.quote` is POSIX only: inside single quotes fish reads ``\\'`` and ``\\\\`` as
+    escapes, so a path holding ``\\'`` broke the script there. Here every ``'`` and ``\\`` stands
+    outside the quotes, backslash-escaped (the same in every one of those shells), and the rest
+    inside single quotes (which none of them expands)."""
+    out: list[str] = []
+    run: list[str] = []
+    for ch in text:
+        if ch in "'\\":
+            if run:
+                out.append("'" + "".join(run) + "'")
+                run = []
+            out.append("\\" + ch)
+        else:
+            run.append(ch)
+    if run or not out:
+        out.append("'" + "".join(run) + "'")
+    return "".join(out)
 
 
 def parse_marker(line: str) -> tuple[str, str] | None:
@@ -323,8 +368,9 @@ class Session:
 
     def __init__(self, nodes: Sequence[NodePlan], out: Path, ssh_config: str | None, remote_dir: str,
                  restart: bool, max_restarts: int, ssh_options: Sequence[str] = (),
-                 console: IO[str] | None = None):  # fmt: skip
-        self.out, self.ssh_config, self.remote_dir = out, ssh_config, remote_dir
+                 console: IO[str] | None = None, ssh: str = "ssh"):  # fmt: skip
+        """``ssh``: the ssh client to run (tests give a fake one)."""
+        self.out, self.ssh_config, self.remote_dir, self.ssh = out, ssh_config, remote_dir, ssh
         self.restart, self.max_restarts, self.ssh_options = restart, max_restarts, tuple(ssh_options)
         self.console = console or sys.stderr
         self.width = max(len(n.name) for n in nodes)
@@ -341,7 +387,7 @@ class Session:
         node.lines.clear()
         node.pid, node.status, node.on_request, node.restart_at = "", None, False, None
         argv = ssh_argv(node.plan.host, start_script(node.plan, self.remote_dir), self.ssh_config,
-                        options=self.ssh_options)  # fmt: skip
+                        options=self.ssh_options, ssh=self.ssh)  # fmt: skip
         stamp = datetime.now().isoformat(timespec="seconds")
         node.log.write(f"== {stamp} on {node.plan.host}: {shlex.join(node.plan.argv)}\n")
         node.log.flush()
@@ -399,6 +445,20 @@ class Session:
         name, host = node.plan.name, node.plan.host
         if node.on_request or (node.stopping and rc in STOPPED_STATUSES):
             log.info("%s: stopped on %s (%s)", name, host, exit_text(rc))
+            if node.plan.kind == "master":
+                self.master_done = True
+            return
+        if rc == 0 and node.status is None:  # a login shell that could not run the script (fish exits 0)
+            last = next((x.strip() for x in reversed(node.lines) if x.strip()), "(no output)")
+            log.error("%s: the start script did not run on %s (the login shell ended with status 0 before it "
+                      "reported): %s", name, host, last)  # fmt: skip
+            node.failed = True
+            if node.plan.kind == "master":
+                self.master_done = True
+            return
+        if rc == UNSAFE_PID_FILE and node.status is None:  # its pid folder or file refused: a restart cannot help
+            log.error("%s: not started on %s: %s", name, host, error_line(node.lines))
+            node.failed = True
             if node.plan.kind == "master":
                 self.master_done = True
             return
@@ -497,7 +557,7 @@ class Session:
         for kind in sorted({n.plan.kind for n in running}, key=order.__getitem__):
             group = [n for n in running if n.plan.kind == kind]
             run_scripts([(n.plan, stop_script(n.plan, self.remote_dir)) for n in group], self.ssh_config,
-                        self.ssh_options, STOP_GRACE_S + 20)  # fmt: skip
+                        self.ssh_options, STOP_GRACE_S + 20, ssh=self.ssh)  # fmt: skip
         deadline = time.monotonic() + STOP_GRACE_S + 5
         while self._active() and time.monotonic() < deadline:
             try:
@@ -521,11 +581,11 @@ class Session:
 
 
 def run_scripts(jobs: Sequence[tuple[NodePlan, str]], ssh_config: str | None, ssh_options: Sequence[str],
-                timeout: float) -> list[tuple[NodePlan, int, list[str]]]:  # fmt: skip
+                timeout: float, ssh: str = "ssh") -> list[tuple[NodePlan, int, list[str]]]:  # fmt: skip
     """Run one short script per node on its host, all at once: (node, status, output lines)."""
     procs = []
     for node, script in jobs:
-        argv = ssh_argv(node.host, script, ssh_config, options=ssh_options)
+        argv = ssh_argv(node.host, script, ssh_config, options=ssh_options, ssh=ssh)
         try:
             procs.append((node, subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                                  stderr=subprocess.STDOUT, text=True, errors="replace")))  # fmt: skip
@@ -550,7 +610,10 @@ def report(results: Sequence[tuple[NodePlan, int, list[str]]], stream: IO[str]) 
     good = failures = 0
     for node, rc, lines in results:
         marks = [m for m in map(parse_marker, lines) if m is not None]
-        if rc != 0 or not marks:
+        if rc == UNSAFE_PID_FILE and not marks:  # the pid folder or file refused
+            failures += 1
+            state = error_line(lines)
+        elif rc != 0 or not marks:
             failures += 1
             state = f"ssh failed ({exit_text(rc)}): {error_line(lines)}"
         else:

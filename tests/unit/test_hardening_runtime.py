@@ -14,6 +14,7 @@ import json
 import logging
 import math
 import os
+import shlex
 import shutil
 import stat
 import subprocess
@@ -199,6 +200,13 @@ def test_a_path_with_a_backslash_and_a_quote_survives_every_login_shell(tmp_path
     lines = done.stdout.splitlines()  # the node's line and the launcher's "started" come in either order
     assert "it's \\' \"q\"" in lines and lines[-1] == "cave-launch: exit 3", done.stdout
     assert folder.is_dir() and not (folder / "wall-front.pid").exists()
+
+
+@pytest.mark.parametrize("text", ["", "'", "\\", "\\'", "''", "a b", "$HOME `x` \"q\" !1 *", "it's\\\\'\\"])
+def test_login_quote_is_one_word_posix_reads_back(text):
+    from tools.remote import login_quote
+
+    assert shlex.split(login_quote(text)) == [text]
 
 
 def test_a_start_whose_script_never_ran_is_a_failure_not_status_0(tmp_path, caplog):
