@@ -138,7 +138,7 @@ def child(mesh_path: str, variant: str) -> None:
     from cave.samples import make_sample
     from wall_node.compute import WallComputer, load_scene
     from wall_node.gl import GLRenderer, standalone_context
-    from wall_node.main import release_free_heap
+    from wall_node.host import release_free_heap
 
     ctx = standalone_context()
     stages.append(("imports + GL context", *_status()))

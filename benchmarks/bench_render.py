@@ -13,7 +13,7 @@ per-vertex / per-fragment shading and MSAA against a 4x4 supersampled reference;
 saved by leaving out what a scene does not need. Times are medians, in ms, measured side by side
 in one process; GL work is synchronised with ``ctx.finish()`` (readback where marked). numpy's
 BLAS is pinned to one thread for the whole process, as a wall process pins it
-(``wall_node.main.pin_blas_threads``): every column runs with it alike.
+(``wall_node.host.pin_blas_threads``): every column runs with it alike.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from cave.config import parse_config  # noqa: E402
 from cave.meshes import load_mesh, torus  # noqa: E402
 from wall_node.compute import WallComputer, load_scene  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
-from wall_node.main import pin_blas_threads  # noqa: E402
+from wall_node.host import pin_blas_threads  # noqa: E402
 
 METAL = {"diffuse": [0.7, 0.7, 0.7], "specular": [1.0, 1.0, 1.0], "shininess": 40}
 
@@ -417,7 +417,7 @@ def main() -> int:
     if not COW.is_file():
         print(f"the cow is not at {COW}")
         return 1
-    blas = pin_blas_threads(1)  # as a wall process does (wall_node.main): for every column alike
+    blas = pin_blas_threads(1)  # as a wall process does (wall_node.host): for every column alike
     ctx = standalone_context()
     print(f"GL: {ctx.info['GL_RENDERER']}")
     print("numpy BLAS threads: " + (", ".join(f"{k} {v}" for k, v in blas.items()) if blas

@@ -89,7 +89,7 @@ highlight:                           # Watanabe & Makino's emphasised highlight 
 render:
   near: 0.05                         # m
   far: 100.0                         # m, beyond near
-  # msaa: 4                          # samples: 0, 1, 2, 4, 8 or 16; unset, cave run uses 0 on a software GL renderer (llvmpipe)
+  # msaa: null                       # samples: 0, 1, 2, 4, 8 or 16; unset: 4, but 0 on a software GL renderer (llvmpipe) under cave run and cave replay --render
 
 scene:
   objects:

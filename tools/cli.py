@@ -36,7 +36,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-#: subcommands whose process runs numpy's BLAS on one thread (``wall_node.main.pin_blas_threads``)
+#: subcommands whose process runs numpy's BLAS on one thread (``wall_node.host.pin_blas_threads``)
 ONE_BLAS_THREAD = ("wall",)
 
 

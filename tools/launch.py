@@ -8,7 +8,7 @@ in it was resolved once, by :func:`cave.config.load_config`.
 
 ``RunOptions.msaa`` is each GL wall's ``--msaa``: ``auto`` (``cave run``'s default when
 walls.yaml does not set ``render.msaa``: fewer samples on a software GL renderer, see
-``wall_node.main``), a number (``cave run --msaa N``), or None (``render.msaa`` as configured).
+``wall_node.host``), a number (``cave run --msaa N``), or None (``render.msaa`` as configured).
 """
 
 from __future__ import annotations

@@ -46,9 +46,9 @@ from cave.errors import CaveError
 from cave.protocol import FRAME, Frame, Ready
 from cave.session import Record, file_sha256, iter_session, read_header
 from cave.tracklog import LogProblems
+from wall_node.host import MSAA_CHOICES
 
 log = logging.getLogger("cave.replay")
-MSAA_CHOICES = ("auto", "0", "1", "2", "4", "8", "16")
 #: a progress line at least every this many seconds (and every 5 % of the frames)
 PROGRESS_S = 10.0
 #: how many differing frames the summary lists in full (all are counted)
@@ -85,9 +85,10 @@ def parse_args(argv):
     images.add_argument("--fps", type=options.positive_float,
                         help="video frames per second (default: the recorded frame rate / --every)")  # fmt: skip
     images.add_argument("--resolution", type=options.size, help="override every wall's resolution, WxH")
-    images.add_argument("--msaa", choices=MSAA_CHOICES, default="auto",
+    images.add_argument("--msaa", choices=MSAA_CHOICES,
                         help="samples per pixel: a number, or auto = render.msaa on a GPU and 0 on a "
-                             "software GL renderer (what cave run's walls use)")  # fmt: skip
+                             "software GL renderer (default: what cave run's walls use: render.msaa "
+                             "where walls.yaml sets it, else auto)")  # fmt: skip
     a = p.parse_args(argv)
     if a.render is None:
         given = [name for name in ("walls", "video", "fps", "resolution") if getattr(a, name) is not None]
@@ -370,7 +371,7 @@ def into_images(a: argparse.Namespace, session: Path, config: Config, total: int
     from wall_node.gl import GLRenderer, standalone_context
     from wall_node.gl.context import largest_image
     from wall_node.gl.outputs import headless_output
-    from wall_node.main import choose_msaa, gl_renderer_name
+    from wall_node.host import choose_msaa, gl_renderer_name, wall_msaa_option
 
     chosen = [w.strip() for w in a.walls.split(",")] if a.walls else [w.name for w in config.walls]
     known = [w.name for w in config.walls]
@@ -387,7 +388,8 @@ def into_images(a: argparse.Namespace, session: Path, config: Config, total: int
     items = load_scene(config)
     ctx = standalone_context()
     limit = largest_image(ctx)
-    msaa, why = choose_msaa(a.msaa, config.render.msaa, gl_renderer_name(ctx))
+    option = wall_msaa_option(a.msaa, config.render.msaa is not None)  # as cave run's walls
+    msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(ctx))
     walls = [config.wall(name) for name in chosen]
     for wall in walls:
         w, h = a.resolution or wall.resolution

@@ -1,13 +1,8 @@
 """``cave wall NAME``: run one wall's node (usually one per render host).
 
-Two things a wall sets for itself at start, both logged:
-
-* numpy's BLAS runs one thread (:func:`pin_blas_threads`): OpenBLAS's worker threads busy-wait
-  after each classification and take the cores a software rasteriser (llvmpipe) draws with.
-* ``--msaa auto`` (what ``cave run`` passes unless told otherwise) keeps ``render.msaa`` on a
-  GPU and uses :data:`SOFTWARE_MSAA` samples on a software GL renderer
-  (:data:`SOFTWARE_RENDERERS`, matched in ``GL_RENDERER``), where the multisampled resolve costs
-  about half the frame. A number, or no ``--msaa``, is used as given on every renderer.
+A wall pins numpy's BLAS to one thread, hands a large mesh's leftover heap back and chooses its
+MSAA samples as :mod:`wall_node.host` says (``--msaa auto``, what ``cave run`` passes unless
+walls.yaml or its command line sets the samples, uses fewer on a software GL renderer).
 
 ``--master-endpoints FILE`` (what ``cave run`` passes): the master's addresses are those it
 writes to FILE (``cave master --endpoints``) once it has bound its sockets, not walls.yaml's. The
@@ -30,6 +25,14 @@ from typing import TYPE_CHECKING
 from cave import options
 from cave.config import Config, ConfigError, Wall, default_config_path, load_config
 from cave.errors import CaveError
+from wall_node.host import (
+    MSAA_CHOICES,
+    SOFTWARE_MSAA,
+    choose_msaa,
+    gl_renderer_name,
+    pin_blas_threads,
+    release_free_heap,
+)
 
 if TYPE_CHECKING:
     import moderngl
@@ -76,77 +79,6 @@ def parse_args(argv):
                    help="samples per pixel: a number, or auto = render.msaa on a GPU and "
                         f"{SOFTWARE_MSAA} on a software GL renderer (default: render.msaa)")  # fmt: skip
     return p.parse_args(argv)
-
-
-#: ``GL_RENDERER`` names (lower case, any part) of software rasterisers
-SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
-#: MSAA samples of ``--msaa auto`` on a software renderer (llvmpipe on 2 cores: 40 fps against 19 at 4)
-SOFTWARE_MSAA = 0
-MSAA_CHOICES = ("auto", "0", "1", "2", "4", "8", "16")
-
-
-def gl_renderer_name(ctx: moderngl.Context | None) -> str:
-    """``GL_RENDERER`` of a context, or ``unknown``."""
-    try:
-        return str(ctx.info["GL_RENDERER"]) if ctx is not None else "unknown"
-    except Exception:  # noqa: BLE001 - a context that cannot say is still a context
-        return "unknown"
-
-
-def is_software(gl_renderer: str) -> bool:
-    """Whether a ``GL_RENDERER`` string names a software rasteriser."""
-    low = gl_renderer.lower()
-    return any(name in low for name in SOFTWARE_RENDERERS)
-
-
-def choose_msaa(option: str | None, configured: int, gl_renderer: str) -> tuple[int, str]:
-    """(samples, why) for ``--msaa`` ``option`` (None, ``auto`` or a number) and ``render.msaa``."""
-    if option is None:
-        return configured, "render.msaa"
-    if option != "auto":
-        return int(option), "--msaa"
-    if is_software(gl_renderer):
-        return SOFTWARE_MSAA, f"software renderer {gl_renderer.split(' (')[0]}; walls.yaml: {configured}"
-    return configured, f"GPU {gl_renderer.split(' (')[0]}: render.msaa"
-
-
-def release_free_heap() -> bool:
-    """Collect garbage cycles, then hand the C heap's free pages back to the system (glibc
-    ``malloc_trim``); False where there is no such call (nothing is trimmed).
-
-    Loading a large mesh leaves hundreds of MB behind: trimesh objects in reference cycles
-    (freed only by the cycle collector) and freed pieces that glibc keeps. A 1M-face wall held
-    850 MiB after loading where its arrays take 350 MiB (``benchmarks/bench_memory.py``).
-    """
-    import ctypes
-    import ctypes.util
-    import gc
-
-    gc.collect()
-
-    name = ctypes.util.find_library("c")
-    try:
-        trim = ctypes.CDLL(name).malloc_trim if name else None
-    except (OSError, AttributeError):
-        return False
-    if trim is None:
-        return False
-    trim(0)
-    return True
-
-
-def pin_blas_threads(threads: int = 1) -> dict[str, int]:
-    """Limit numpy's BLAS to ``threads``; return {library: threads now in use} as it reports.
-
-    Empty when threadpoolctl is missing (then nothing is pinned; the wall logs it).
-    """
-    try:
-        from threadpoolctl import threadpool_info, threadpool_limits
-    except ImportError:
-        return {}
-    threadpool_limits(threads, user_api="blas")
-    return {str(i.get("internal_api", "blas")): int(i["num_threads"]) for i in threadpool_info()
-            if i.get("user_api") == "blas"}  # fmt: skip
 
 
 #: how long a wall waits for ``--master-endpoints`` (s), and how often it looks

@@ -637,11 +637,20 @@ def _corner_text(c: Corners) -> str:
     )
 
 
+@_reads(Render, "msaa")
+def _read_msaa(r: Reader, m: dict, p: str, base: Path) -> int | None:
+    """``render.msaa``: unset (or null): 4, but 0 on a software GL renderer (llvmpipe) under
+    ``cave run`` and ``cave replay --render`` (the policy is ``wall_node.host``'s)."""
+    if m.get("msaa") is None:
+        return None
+    return r.integer(m, "msaa", p, lo=_field(Render, "msaa").metadata.get("lo"))
+
+
 @_checks(Render)
 def _check_render(r: Reader, render: Render, path: str) -> None:
     if math.isfinite(render.near) and math.isfinite(render.far) and render.far <= render.near:
         r.error("render.far", f"must exceed render.near ({render.near:g}), got {render.far:g}")
-    if render.msaa not in (0, 1, 2, 4, 8, 16):
+    if render.msaa is not None and render.msaa not in (0, 1, 2, 4, 8, 16):
         r.error("render.msaa", f"expected 0, 1, 2, 4, 8 or 16 samples, got {render.msaa}")
 
 

@@ -274,7 +274,7 @@ class Wall:
 class Render:
     near: float = field(default=0.05, metadata=_m(positive=True))  # m; near clipping distance from the eye
     far: float = field(default=100.0, metadata=_m(positive=True))  # m; must exceed near
-    msaa: int = field(default=4, metadata=_m(lo=0))  # samples: 0, 1, 2, 4, 8 or 16
+    msaa: int | None = field(default=None, metadata=_m(lo=0))  # samples: 0, 1, 2, 4, 8 or 16
 
 
 @dataclass(frozen=True)

@@ -178,3 +178,18 @@ def test_a_cave_run_session_to_walls_without_their_config_is_one_line(recorded, 
     assert main([str(session), "--wait-walls", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("error:") == 1 and "ports the system chose" in err and "--config" in err
+
+
+def test_replayed_images_equal_the_run_s_when_walls_yaml_sets_msaa(tmp_path):
+    """walls.yaml's render.msaa: cave run's walls use it as given, and so does cave replay
+    --render by default (one MSAA policy: wall_node.host; issue 21.11)."""
+    config = cluster_config(tmp_path, render={"msaa": 2})
+    out, session = tmp_path / "run", tmp_path / "session.jsonl"
+    r = cave("run", "--config", str(config), "--frames", "3", "--every", "1", "--resolution", "48x40",
+             "--out", str(out), "--record-session", str(session), timeout=scaled(300))  # fmt: skip
+    assert r.returncode == 0, r.stderr + r.stdout
+    r = cave("replay", str(session), "--render", str(tmp_path / "replay"), "--resolution", "48x40", timeout=scaled(300))
+    assert r.returncode == 0, r.stderr + r.stdout
+    ran, replayed = pngs(out / "frames"), pngs(tmp_path / "replay" / "frames")
+    assert len(ran) == 3 * 3 * 2 and set(replayed) == set(ran)
+    assert [name for name in ran if ran[name] != replayed[name]] == []

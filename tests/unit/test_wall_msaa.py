@@ -14,7 +14,7 @@ from cave.config import default_config_path, load_config
 from tools.launch import RunOptions, plan
 from tools.report import rendering_line
 from tools.run import msaa_is_set, parse_args, walls_msaa
-from wall_node.main import choose_msaa, is_software
+from wall_node.host import choose_msaa, is_software
 
 LLVMPIPE = "llvmpipe (LLVM 15.0.6, 256 bits)"
 GPU = "NVIDIA H100 80GB HBM3/PCIe/SSE2"
@@ -48,7 +48,7 @@ def test_cave_run_passes_auto_unless_walls_yaml_or_the_command_line_sets_msaa(tm
     assert walls_msaa(parse_args(["--config", bundled])) == "auto"
     assert walls_msaa(parse_args(["--config", bundled, "--msaa", "4"])) == "4"
     own = tmp_path / "walls.yaml"
-    own.write_text(Path(bundled).read_text().replace("  # msaa: 4 ", "  msaa: 2   "))
+    own.write_text(Path(bundled).read_text().replace("  # msaa: null ", "  msaa: 2   "))
     assert load_config(own).render.msaa == 2
     assert msaa_is_set(str(own))
     assert walls_msaa(parse_args(["--config", str(own)])) is None  # render.msaa: 2 as configured
@@ -80,3 +80,41 @@ def test_the_rendering_line_says_samples_reason_and_blas_threads_per_group():
     assert line == ("left: msaa 0 (software renderer llvmpipe; walls.yaml: 4); BLAS 1 thread; "
                     "front: msaa 4 (--msaa); BLAS threads not pinned")  # fmt: skip
     assert rendering_line({}) == "not reported"
+
+
+def test_an_unset_msaa_stays_unset_in_the_config_and_its_dump(tmp_path, capsys):
+    """``cave check --dump`` writes what walls.yaml says: no invented ``msaa: 4`` (issue 21.11)."""
+    import yaml
+
+    from cave.config import dump_config, parse_config
+    from tools.check import main as check
+
+    bundled = default_config_path()
+    config = load_config(bundled)
+    assert config.render.msaa is None  # unset: the wall's choice (wall_node.host)
+    assert check(["--dump", str(bundled)]) == 0
+    dumped = yaml.safe_load(capsys.readouterr().out)
+    assert "msaa" not in dumped["render"]
+    assert parse_config(dumped, tmp_path, "dump").render.msaa is None  # and it reads back unset
+    own = tmp_path / "walls.yaml"
+    own.write_text(bundled.read_text().replace("  # msaa: null ", "  msaa: 4   "))
+    assert yaml.safe_load(dump_config(load_config(own)))["render"]["msaa"] == 4  # set: written
+
+
+def test_replay_render_and_cave_run_walls_take_the_same_msaa(tmp_path):
+    """One policy: what cave run passes its walls is what cave replay --render uses (issue 21.11)."""
+    from tools.replay import parse_args as replay_args
+    from wall_node.host import wall_msaa_option
+
+    session = tmp_path / "session.jsonl"
+    session.write_text("")
+    for text, option in (("  # msaa: null ", None), ("  msaa: 2   ", None), ("  msaa: 2   ", "8")):
+        own = tmp_path / "walls.yaml"
+        own.write_text(Path(default_config_path()).read_text().replace("  # msaa: null ", text))
+        config = load_config(own)
+        run = walls_msaa(parse_args(["--config", str(own)] + (["--msaa", option] if option else [])))
+        a = replay_args([str(session), "--render", str(tmp_path / "r")] + (["--msaa", option] if option else []))
+        replay = wall_msaa_option(a.msaa, config.render.msaa is not None)
+        assert run == replay
+        for gl in (LLVMPIPE, GPU):
+            assert choose_msaa(run, config.render.msaa, gl) == choose_msaa(replay, config.render.msaa, gl)

@@ -29,6 +29,7 @@ from wall_node.gl.outputs import OffscreenOutput, Output, views_of
 from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
 from wall_node.gl.targets import OffscreenTarget
+from wall_node.host import configured_msaa
 
 
 class RendererSetupError(CaveError, ValueError):
@@ -41,7 +42,7 @@ class GLRenderer:
     ``output`` defaults to an :class:`OffscreenOutput` of ``size`` (default: the wall's
     resolution); give one or the other. ``ctx`` defaults to the output's own context (a window)
     or a new headless EGL context. ``msaa`` (samples per pixel of the targets) defaults to
-    ``config.render.msaa``. ``cull`` False draws closed meshes two-sided too (to compare).
+    ``config.render.msaa`` (4 where unset: :mod:`wall_node.host`). ``cull`` False draws closed meshes two-sided too (to compare).
     """
 
     def __init__(
@@ -65,7 +66,7 @@ class GLRenderer:
         if ctx is not None and own is not None and ctx is not own:
             raise RendererSetupError(f"wall {wall.name}: the output draws in its own GL context, not in ctx")
         self.ctx = ctx or own or standalone_context()
-        self.msaa = config.render.msaa if msaa is None else msaa
+        self.msaa = configured_msaa(config.render.msaa) if msaa is None else msaa
         self.depth = depth_mode(self.ctx)  # reversed-Z float depth where the GL allows (wall_node.gl.depth)
         self.scene = GLScene(self.ctx, items)
         self.eye_renderer = EyeRenderer(config, self.scene, items, per_vertex, emphasis, cull)
