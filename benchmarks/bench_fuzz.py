@@ -1,6 +1,6 @@
 """Fuzz benchmark (issue 10): at least 10^6 random and mutated bytes through every input parser.
 
-    python benchmarks/bench_fuzz.py [--bytes N] [--frames N] [--seed S] [--quick]
+    python benchmarks/bench_fuzz.py [--bytes N] [--frames N] [--docs N] [--doc-bytes N] [--seed S] [--quick]
 
 Targets: the serial tracker parsers (FASTRAK binary and ASCII, IS-900 binary, Flock position +
 quaternion), the DTrack datagram parser, the VRPN stream and decoders, the tracking-log line
@@ -9,6 +9,12 @@ says how many bytes (or frames) went in, how many were refused with the parser's
 error, how many records came out, and how many exceptions of any other type escaped (target 0)
 or invalid records were produced (target 0). The tests run the same fuzzers with fixed seeds and
 smaller counts.
+
+Table 2 (issue 21) is every file and payload reader (``tools.fuzz_inputs``): the application
+payload through a wall's application host, the FRAME extension, session files, study files,
+study results with the report, walls.yaml, PFM warp maps, blend PNGs, calibration points (CSV
+and YAML) and tracking-log files; ``--docs`` seeded documents each (fewer where ``--doc-bytes``
+bytes went in first), every one refused with the reader's documented error or accepted.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 from cave.protocol import Frame, Hello, Message, ObjectState, ProtocolError, Ready, Swap, decode, encode  # noqa: E402
 from cave.samples import SampleError, TrackerSample  # noqa: E402
 from cave.tracklog import BadLineError, parse_line  # noqa: E402
+from tools.fuzz_inputs import run as fuzz_inputs  # noqa: E402
 from tracking.dtrack_emulator import fuzz_dtrack  # noqa: E402
 from tracking.fastrak import FastrakFormat, encode_fastrak, parse_fastrak  # noqa: E402
 from tracking.flock import POSITION_QUATERNION, FlockFormat, encode_flock, parse_flock  # noqa: E402
@@ -156,12 +163,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--bytes", type=int, default=1_000_000, help="bytes per byte-level target")
     p.add_argument("--frames", type=int, default=20_000, help="extreme FRAMEs through the walls' compute")
+    p.add_argument("--docs", type=int, default=20_000, help="documents per file / payload reader (Table 2)")
+    p.add_argument("--doc-bytes", type=int, default=50_000_000, help="or fewer, once this many bytes went in")
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--quick", action="store_true", help="10^5 bytes, 2000 frames")
+    p.add_argument("--quick", action="store_true", help="10^5 bytes, 2000 frames, 1000 documents")
     p.add_argument("--json", help="also write the rows here")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)  # the walls log each refused frustum once per episode
-    n, frames = (100_000, 2000) if a.quick else (a.bytes, a.frames)
+    n, frames, docs = (100_000, 2000, 1000) if a.quick else (a.bytes, a.frames, a.docs)
     rows = [
         fuzz_serial("FASTRAK binary", parse_fastrak, encode_fastrak, FastrakFormat(binary=True), n, a.seed),
         fuzz_serial("FASTRAK ASCII", parse_fastrak, encode_fastrak, FastrakFormat(binary=False), n, a.seed),
@@ -192,9 +201,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['target']:<32}{r['in']:>12} {r['unit']:<7}{r['refused']!s:>9}{r['out']:>9}{r['unexpected']:>11}"
               f"{r['invalid']:>8}{r['s']:>7.1f}")  # fmt: skip
     print(f"wall compute outcomes: {dict(c)}")
+    readers = fuzz_inputs(docs, a.seed, a.doc_bytes)
+    print(f"\nTable 2. Fuzzing every file and payload reader (seed {a.seed}, issue 21): "
+          "other exceptions must be 0")  # fmt: skip
+    print(f"{'target':<28}{'documents':>10}{'bytes':>12}{'refused':>9}{'accepted':>9}{'other exc.':>11}{'s':>7}")
+    for d in readers:
+        print(f"{d.target:<28}{d.inputs:>10}{d.bytes:>12}{d.refused:>9}{d.accepted:>9}{d.other:>11}{d.seconds:>7.1f}")
+        for example in d.examples:
+            print(f"    {example}")
     if a.json:
-        Path(a.json).write_text(json.dumps(rows, indent=1))
-    return 0 if all(r["unexpected"] == 0 and r["invalid"] == 0 for r in rows) else 1
+        Path(a.json).write_text(json.dumps({"parsers": rows, "readers": [d.__dict__ for d in readers]}, indent=1))
+    ok = all(r["unexpected"] == 0 and r["invalid"] == 0 for r in rows) and all(d.other == 0 for d in readers)
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

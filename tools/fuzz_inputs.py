@@ -125,7 +125,7 @@ def nested(data: bytes, rng: random.Random) -> bytes:
     if not spans:
         return data
     start, end = rng.choice(spans)
-    depth = rng.choice((50, 500, 2000, 5000))
+    depth = rng.choice((50, 300, 1500))  # beyond the interpreter's recursion limit, and within it
     return data[:start] + b"[" * depth + data[start:end] + b"]" * depth + data[end:]
 
 
@@ -140,10 +140,10 @@ def documents(seeds: list[bytes], rng: random.Random) -> Iterator[bytes]:
             yield mutate(doc, rng, rng.randrange(1, 9))
         elif r < 0.75:
             yield hostile_numbers(doc, rng, rng.randrange(1, 4))
-        elif r < 0.88:
+        elif r < 0.92:
             yield lines_changed(doc, rng)
         elif r < 0.95:
-            yield nested(doc, rng)
+            yield nested(doc, rng)  # few: a pure-Python YAML parser takes 0.1 s for one
         else:
             yield bytes(rng.randrange(256) for _ in range(rng.randrange(0, 400)))
 
@@ -172,11 +172,11 @@ def _hang(signum: int, frame: Any) -> None:
 
 
 def run_surface(target: str, docs: Iterator[bytes], read: Callable[[bytes], Any], documented: tuple[type[Exception], ...],
-                count: int, min_bytes: int = 0) -> Row:  # fmt: skip
-    """``read`` every document until ``count`` documents and ``min_bytes`` bytes went in."""
+                count: int, max_bytes: int | None = None) -> Row:  # fmt: skip
+    """``read`` documents until ``count`` of them, or ``max_bytes`` bytes, went in."""
     row = Row(target)
     start = time.perf_counter()
-    while row.inputs < count or row.bytes < min_bytes:
+    while row.inputs < count and (max_bytes is None or row.bytes < max_bytes):
         doc = next(docs)
         row.inputs += 1
         row.bytes += len(doc)
@@ -398,9 +398,9 @@ def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any
     ]
 
 
-def run(count: int, seed: int, min_bytes: int = 0, only: str | None = None) -> list[Row]:
-    """One :class:`Row` per surface (``only``: the surface whose name starts so), ``count``
-    documents each (and at least ``min_bytes`` bytes), seeded."""
+def run(count: int, seed: int, max_bytes: int | None = None, only: str | None = None) -> list[Row]:
+    """One :class:`Row` per surface (``only``: the surfaces whose name starts so), ``count``
+    documents each (or fewer where ``max_bytes`` bytes went in first), seeded."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="cave-fuzz-") as tmp:
         for k, (target, seeds, read, documented, extra) in enumerate(surfaces(Path(tmp))):
@@ -410,7 +410,7 @@ def run(count: int, seed: int, min_bytes: int = 0, only: str | None = None) -> l
             docs = documents(seeds, rng)
             if extra is not None:
                 docs = _with(docs, extra, rng)
-            rows.append(run_surface(target, docs, read, documented, count, min_bytes))
+            rows.append(run_surface(target, docs, read, documented, count, max_bytes))
     return rows
 
 
