@@ -31,11 +31,15 @@ Paths (the old ones are kept here only, to compare):
   visible bounding spheres per eye and frame (``EyeView.near/far``), 24-bit depth, LESS;
 * ``after``: the renderer as it is: reversed-Z, float32 depth, no far plane, the near plane
   fitted to the visible objects (down to 1 mm).
+
+A second table times a frame of the after path against the fallback (float32 depth and clip
+control against 24-bit depth), interleaved, in one context.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from dataclasses import replace
@@ -227,13 +231,54 @@ def measure(a) -> list[tuple]:
     return rows
 
 
+def timing(a, rounds: int, frames: int) -> dict[str, list[float]]:
+    """Frame time (ms: compute + render + finish) of the after path and the fixed-point fallback,
+    the cow 1.5 m ahead at ``--timing-size``, interleaved round by round in one context."""
+    from wall_node.gl.depth import _ATTR, DepthMode
+
+    size = a.timing_size
+    ctx = standalone_context()
+    cfg = config(a.mesh, size)
+    items = load_scene(cfg)
+    wall = cfg.wall("front")
+    after = GLRenderer(cfg, wall, items, ctx=ctx)
+    mode = getattr(ctx, _ATTR)
+    fixed = DepthMode(ctx)
+    fixed.reversed = False  # as on a GL without glClipControl
+    setattr(ctx, _ATTR, fixed)
+    fallback = GLRenderer(cfg, wall, items, ctx=ctx)
+    setattr(ctx, _ATTR, mode)
+    eye = np.array([0.0, 1.2, 0.3])
+    model = cow_model(items[0], [0.05, 1.1, -1.2], 1.0)
+    frame = Frame(0.0, tuple(eye), (0.0, 0.0, 0.0, 1.0), tuple(eye), tuple(eye),
+                  objects=(ObjectState(tuple(model.ravel()), "none"),))  # fmt: skip
+    computer = WallComputer(cfg, wall, items)
+    out: dict[str, list[float]] = {"after": [], "fallback": []}
+    for r in (after, fallback):  # warm up
+        r.render(computer.compute(0, frame))
+        ctx.finish()
+    for _ in range(rounds):
+        for name, r in (("after", after), ("fallback", fallback)):
+            for _ in range(frames):
+                t0 = time.perf_counter()
+                r.render(computer.compute(0, frame))
+                ctx.finish()
+                out[name].append(1e3 * (time.perf_counter() - t0))
+    after.close()
+    fallback.close()
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="80x64 pixels instead of 240x192")
     p.add_argument("--size", help="WxH (default 240x192; quick 80x64)")
     p.add_argument("--mesh", type=Path, default=COW)
+    p.add_argument("--timing-size", default="640x512", help="WxH of the frame-time table (default 640x512)")
+    p.add_argument("--rounds", type=int, help="frame-time rounds (default 9, quick 3), 5 frames per path each")
     a = p.parse_args()
     a.size = tuple(int(v) for v in a.size.split("x")) if a.size else ((80, 64) if a.quick else (240, 192))
+    a.timing_size = tuple(int(v) for v in a.timing_size.split("x"))
     rows = measure(a)
     paths = ("before", "before, far 2e6", "fallback", "after")
     print(f"Depth precision: {a.mesh.name}, front wall {a.size[0]}x{a.size[1]}, against a float64 ray cast")
@@ -243,6 +288,14 @@ def main() -> int:
     for name, n, scores, near, _ in rows:
         cells = " | ".join(f"{100 * c:.1f} % / {100 * lost:.1f} %" for c, lost in (scores[k] for k in paths))
         print(f"| {name} | {n} | {near:.3g} | {cells} |")
+    times = timing(a, a.rounds or (3 if a.quick else 9), 5)
+    w, h = a.timing_size
+    print(f"\nFrame time (ms; compute + render + finish, mono, MSAA 0), the cow at {w}x{h}, interleaved:\n")
+    print("| path | median | min | max |\n|---|---:|---:|---:|")
+    for name, values in times.items():
+        print(f"| {name} | {statistics.median(values):.2f} | {min(values):.2f} | {max(values):.2f} |")
+    ratio = statistics.median(times["after"]) / statistics.median(times["fallback"])
+    print(f"\nafter / fallback: {ratio:.2f}x")
     return 0
 
 

@@ -10,6 +10,11 @@ vectors: a point ``p`` in the CAVE frame reaches clip space as ``projection @ vi
   :func:`eye_relative_mvp`); that keeps sub-pixel precision after the cast to float32.
 * ``projection`` is the asymmetric ``glFrustum(l, r, b, t, near, far)`` with the extents
   scaled from the screen to the near plane.
+* Depth: the renderer swaps the depth row for reversed-Z with no far plane
+  (:func:`reversed_infinite`, depth = near / distance, for a float32 buffer and
+  ``GL_ZERO_TO_ONE``) or, on a GL without clip control, for a range fitted to the visible
+  objects (:func:`with_depth_range`); :func:`fit_depth_range` fits near (and far) to an eye's
+  visible bounding spheres, the near plane never nearer than ``MIN_NEAR_M`` (1 mm).
 
 The eye must be in front of the screen (on the side its normal points to) by at least
 ``min_distance`` (default 1 mm). On the plane, behind it, or closer than that, the frustum is

@@ -6,6 +6,13 @@ its screen (the last good one is kept when the eye is unusable, see
 its bounding sphere touches the frustum (objects that do not are neither drawn nor classified),
 and, for specular objects only, the highlight classification for that eye.
 
+Culling has no far plane (the sides and a near plane at ``MIN_NEAR_M``, 1 mm), so nothing in
+view is culled for its distance; ``EyeView.near`` / ``far`` / ``fixed_near`` are the depth range
+fitted to the eye's visible bounding spheres (:func:`cave.projection.fit_depth_range`), which the
+GL renderer draws with (``wall_node.gl.depth``). An object whose bounding sphere reaches within
+``MIN_NEAR_M`` of an eye may be clipped there: logged once when that starts and once when it ends
+(``clipped`` counts the frames per object), never per frame.
+
 Every FRAME the decoder accepts is defined here (see :mod:`wall_node.fuzz`); ``compute``
 raises nothing but :class:`SceneMismatchError` (a FRAME for another scene):
 
