@@ -179,11 +179,13 @@ class _AllowedKeys:
         return key in self.keys
 
 
-def check_exposure(addresses: Sequence[str], security: Security, who: str, encrypted: bool, risk: str) -> None:
+def check_exposure(addresses: Sequence[str], security: Security, who: str, encrypted: bool, risk: str,
+                   can_curve: bool = True) -> None:
     """Refuse to bind plaintext sockets beyond loopback unless ``cluster.security.plaintext``.
 
     ``who`` names the process (``"the master"``), ``encrypted`` whether its sockets use CURVE
-    (then any address is fine), ``risk`` what anyone on the network could then do. Raises
+    (then any address is fine), ``risk`` what anyone on the network could then do, ``can_curve``
+    whether CURVE is a remedy for it (the tracking server has none). Raises
     :class:`SecurityError` (one line naming ``cluster.security``) before anything is bound; with
     ``plaintext: true`` it logs one warning instead."""
     exposed = [a for a in addresses if not encrypted and not is_loopback(a)]
@@ -191,8 +193,9 @@ def check_exposure(addresses: Sequence[str], security: Security, who: str, encry
         return
     where = " and ".join(exposed)
     if not security.plaintext:
-        raise SecurityError(f"{who} would bind {where} in plaintext, where {risk}; refusing to start: set "
-                            "cluster.security.curve (keys from `cave keys DIR`), bind a loopback address, or "
+        remedy = "set cluster.security.curve (keys from `cave keys DIR`), bind a loopback address," if can_curve \
+            else "bind a loopback address (it has no CURVE)"
+        raise SecurityError(f"{who} would bind {where} in plaintext, where {risk}; refusing to start: {remedy} or "
                             "accept it with cluster.security: {plaintext: true}")  # fmt: skip
     log.warning("%s is plaintext on %s (cluster.security.plaintext: true): %s", who, where, risk)
 

@@ -195,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:  # the samples are plaintext: beyond loopback only when walls.yaml says so
         check_exposure([args.publish] if args.publish else [], config.cluster.security,
-                       "cave track --publish", False, "anyone on that network can read every head and wand pose")  # fmt: skip
+                       "cave track --publish", False, "anyone on that network can read every head and wand pose",
+                       can_curve=False)  # fmt: skip
     except SecurityError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

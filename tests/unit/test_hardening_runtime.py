@@ -95,7 +95,7 @@ def test_the_tracking_server_refuses_to_publish_beyond_loopback_in_plaintext(tmp
     assert server.main(["--config", str(default_config_path()), *args]) == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("error: cave track") and "tcp://0.0.0.0:*" in line
-    assert "cluster.security: {plaintext: true}" in line
+    assert "cluster.security: {plaintext: true}" in line and "cluster.security.curve" not in line  # it has none
     allowed = tmp_path / "walls.yaml"
     data = _config_data(plaintext=True)
     data["tracking"]["log"] = str(ROOT / "config" / "demo_tracklog.jsonl")
