@@ -281,7 +281,8 @@ def write_previews(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[list[Path], Path | None]:
     """``preview/frame<N>.png`` (both eyes) for every frame written under ``out/frames``, and
-    ``preview.gif``, into ``dest`` (default ``out``); ``progress(done, total)`` after each preview.
+    ``preview.gif``, into ``dest`` (default ``out``); ``progress(done, total)`` before each preview
+    and each picture of the GIF (the two halves of the time it takes).
 
     ``frame_times``: frame number -> seconds (the run's clock), for a GIF in real time; frames
     without a time are placed at the configured frame rate.
@@ -294,9 +295,14 @@ def write_previews(
     dest = out if dest is None else dest
     folder = dest / "preview"
     folder.mkdir(exist_ok=True)
-    for done, number in enumerate(sorted(frames), 1):
+    work = len(frames) + min(len(frames), GIF_MAX_FRAMES)  # previews, then the GIF's pictures
+
+    def did(done: int) -> None:
         if progress is not None:
-            progress(done - 1, len(frames))
+            progress(done, work)
+
+    for done, number in enumerate(sorted(frames)):
+        did(done)
         picture = both_eyes(config, frames[number])
         if picture is None:
             continue
@@ -312,7 +318,9 @@ def write_previews(
         order = sorted(range(len(times)), key=lambda i: times[i])
         chosen, durations = gif_schedule([times[i] for i in order])
         pictures = []
-        for k in chosen:
+        work = len(frames) + len(chosen)
+        for done, k in enumerate(chosen, len(frames)):
+            did(done)
             with Image.open(previews[order[k]]) as im:
                 scale = min(1.0, GIF_WIDTH / im.width)
                 pictures.append(
@@ -412,7 +420,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
     they are in ``out``.
 
     ``used``: wall -> :class:`tools.launch.WallUse`, what each wall drew in this run;
-    ``progress(done, total)``: after each preview (the long part).
+    ``progress(done, total)``: as the previews and the GIF's pictures are made (the long part).
     """
     dest = out if dest is None else dest
     logs = out / "logs"

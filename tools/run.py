@@ -407,7 +407,7 @@ def _report(o: RunOptions, config: Config, run: Config, interrupted: bool) -> tu
 
 
 def _report_progress(every_s: float = 5.0) -> Callable[[int, int], None]:
-    """``progress(done, total)`` for the report's previews: a line every ``every_s`` seconds."""
+    """``progress(done, total)`` for the report's pictures: a line every ``every_s`` seconds."""
     started = last = time.monotonic()
 
     def progress(done: int, total: int) -> None:
@@ -416,8 +416,8 @@ def _report_progress(every_s: float = 5.0) -> Callable[[int, int], None]:
         if now - last >= every_s and done:
             last = now
             left = (now - started) * (total - done) / done
-            print(f"cave run: report: {done} of {total} previews, {now - started:.0f} s, about {left:.0f} s left",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(f"cave run: report: {done} of {total} pictures (the previews, then the GIF), {now - started:.0f} s, "
+                  f"about {left:.0f} s left", file=sys.stderr, flush=True)  # fmt: skip
 
     return progress
 

@@ -209,9 +209,9 @@ def test_the_report_says_how_far_its_previews_are(tmp_path, capsys):
                 Image.new("RGB", (16, 12)).save(tmp_path / "frames" / w.name / f"frame{n:06d}_{eye}.png")
     calls: list[tuple[int, int]] = []
     previews, _ = write_previews(tmp_path, config, progress=lambda done, total: calls.append((done, total)))
-    assert len(previews) == 3 and calls == [(0, 3), (1, 3), (2, 3)]
+    assert len(previews) == 3 and calls == [(k, 6) for k in range(6)]  # 3 previews, a GIF of 3
     say = _report_progress(every_s=0.0)
     say(0, 3)  # nothing done yet: no estimate to give
     say(2, 3)
     lines = capsys.readouterr().err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("cave run: report: 2 of 3 previews, ") and "s left" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("cave run: report: 2 of 3 pictures (the previews, then the GIF), ") and "s left" in lines[0]
