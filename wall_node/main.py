@@ -28,7 +28,6 @@ from cave.errors import CaveError
 from wall_node.host import (
     MSAA_CHOICES,
     SOFTWARE_MSAA,
-    choose_msaa,
     gl_renderer_name,
     pin_blas_threads,
     release_free_heap,
@@ -126,36 +125,16 @@ def parse_position(text: str) -> tuple[int, int]:
 
 def make_renderer(a: argparse.Namespace, config: Config, wall: Wall, items: list[SceneItem],
                   ctx: moderngl.Context | None = None) -> Renderer:  # fmt: skip
-    """The renderer this command line asks for: null, or GL with a window or offscreen output.
+    """The renderer this command line asks for: null, or GL with a window or offscreen output
+    (:func:`wall_node.local.wall_renderer`). ``ctx``: the GL context of an offscreen output."""
+    from wall_node.local import wall_renderer
 
-    ``ctx``: the GL context of an offscreen output (default: a new headless EGL one).
-    """
-    if a.renderer == "null":
-        from wall_node.renderer import NullRenderer
-
-        return NullRenderer()
-    size = parse_size(a.resolution) if a.resolution else None
-    window_mode = a.window or (wall.display == "window" and not a.headless)
-    option = getattr(a, "msaa", None)
-    if window_mode:
-        if a.window_at:
-            x, y = parse_position(a.window_at)
-            wall = replace(wall, window=(x, y, *(size or wall.resolution)))
-        from wall_node.gl import GLRenderer, WindowOutput
-
-        window = WindowOutput(wall, size)
-        msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(window.ctx))
-        r = GLRenderer(config, wall, items, output=window, msaa=msaa)
-    else:
-        from wall_node.gl import GLRenderer, standalone_context
-        from wall_node.gl.outputs import headless_output  # offscreen, PNG, or the wall's projector outputs
-
-        output = headless_output(wall, size, Path(a.out) / wall.name if a.out else None, a.every)
-        ctx = ctx or standalone_context()
-        msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(ctx))
-        r = GLRenderer(config, wall, items, ctx=ctx, output=output, msaa=msaa)
-    r.msaa_why = why  # type: ignore[attr-defined]  # read by describe_output
-    return r
+    return wall_renderer(config, wall, items, null=a.renderer == "null",
+                         window=a.window or (wall.display == "window" and not a.headless),
+                         window_at=parse_position(a.window_at) if a.window_at else None,
+                         size=parse_size(a.resolution) if a.resolution else None,
+                         folder=Path(a.out) / wall.name if a.out else None, every=a.every,
+                         msaa_option=getattr(a, "msaa", None), ctx=ctx)  # fmt: skip
 
 
 def describe_output(renderer: Renderer, wall: Wall) -> str:

@@ -36,7 +36,7 @@ from cave.protocol import (
 )
 from cluster.sockets import WallLink
 from wall_node.app_host import WallAppHost
-from wall_node.compute import WallComputer, load_scene
+from wall_node.local import LocalWall
 from wall_node.renderer import Renderer
 
 log = logging.getLogger("cave.wall")
@@ -69,12 +69,13 @@ class WallNode:
         self.link = connect()
         self.connected_at = clock()
         self.wall = config.wall(name)
-        self.computer = WallComputer(config, self.wall, scene if scene is not None else load_scene(config))
-        # the application's wall side (cave.app): its frame callback here, its drawing in the renderer
-        self.app = app_host if app_host is not None else WallAppHost(config, name)
-        attach = getattr(renderer, "attach_app", None)
-        if attach is not None:
-            attach(self.app)
+        # computer, renderer and the application's wall side (cave.app: its frame callback here,
+        # its drawing in the renderer) over one scene: assembled as for every wall (wall_node.local)
+        self.local = LocalWall(config, self.wall, renderer, scene, app_host)
+        self.computer = self.local.computer
+        app = self.local.app
+        assert app is not None  # LocalWall makes one unless told with_app=False
+        self.app: WallAppHost = app
         self.master_timeout_s, self.exit_on_bye = master_timeout_s, exit_on_bye
         self.drawn: int | None = None
         self.last_frame_at = -1e9
