@@ -603,8 +603,8 @@ class Results:
 
 
 _ANSWER_KEYS: dict[str, type] = {"participant": str, "condition": str, "question": str, "factors": dict}
-#: The largest repetition number and score a results line may carry (a study file's integers
-#: are 32-bit, :data:`cave.config.reader.INT_HI`).
+#: The largest repetition number and score a results line may carry (32-bit: far above any
+#: study's repetitions or scores).
 MAX_RESULT_INT = 2**31 - 1
 #: The most bytes of one results line (an answer line is a few hundred).
 MAX_RESULTS_LINE = 1 << 20

@@ -11,7 +11,7 @@ once, not once per key inside it (see :meth:`Reader.muted`).
 
 Numbers (issue 21): a number must be finite as a float (an integer of 400 digits, valid YAML,
 is "expected a finite number", not an ``OverflowError``); an integer outside the key's own
-bounds, or outside 32 bits where the key names none (:data:`INT_LO` .. :data:`INT_HI`), is an
+bounds, or outside 64 bits where the key names none (:data:`INT_LO` .. :data:`INT_HI`), is an
 error naming the key; values are shown cut short (:func:`cave.numbers.brief`).
 """
 
@@ -25,9 +25,10 @@ from cave.numbers import brief, finite
 
 #: "No default": a missing key is an error.
 MISSING: Any = object()
-#: The integers a key takes where its field names no bounds of its own (32-bit signed): a YAML
-#: integer of any length is valid YAML, but no count, port, index or seed of this project is larger.
-INT_LO, INT_HI = -(2**31), 2**31 - 1
+#: The integers a key takes where its field names no bounds of its own (64-bit signed): a YAML
+#: integer of any length is valid YAML, but nothing this project hands an integer to (numpy,
+#: GL, a serial port, a socket) takes a larger one; a key's own check may say more (swap groups).
+INT_LO, INT_HI = -(2**63), 2**63 - 1
 
 
 class Reader:
