@@ -307,6 +307,10 @@ class Navigator:
         """Back to the initial transform."""
         self._put(self._initial)
 
+    def restore(self, nav: Similarity) -> None:
+        """Put back, exactly, a transform read from :attr:`similarity` (a grab goes on from it)."""
+        self._put(nav)
+
     def _put(self, nav: Similarity) -> None:
         self._nav = nav
         if self._grab is not None and self._wand is not None:

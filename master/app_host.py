@@ -10,7 +10,8 @@ Errors never stop the frame clock: an ``update`` that raises is logged (its exce
 where it was raised in the line, the traceback once, then counted in ``failed_updates``) and
 publishes nothing new: what it changed in ``state`` before the error, and the messages it sent,
 do not reach the walls; the frame carries the last good state with this frame's input events
-(the messages are dropped and counted). A payload that is not strict JSON or exceeds ``app.max_payload_bytes`` is one line
+(the messages are dropped and counted), and the navigation and object poses it set are put
+back as they were before the update (the walls would see those in the FRAME itself). A payload that is not strict JSON or exceeds ``app.max_payload_bytes`` is one line
 (:class:`cave.app.PayloadError`: application, frame, size, limit, largest parts), and the frame
 carries the last state that fitted with this frame's input events; the messages of that frame
 are dropped and counted (``dropped_messages``).
@@ -47,6 +48,7 @@ class MasterAppHost:
     def __init__(self, config: Config, app: Application, composer: Any):
         self.config, self.app = config, app
         self.context = MasterContext(config, composer, app.options)
+        self.composer = composer
         self.inputs = InputEvents()
         self.seq = 0
         self.callbacks = Callbacks(app, log, "")
@@ -110,8 +112,25 @@ class MasterAppHost:
         inputs = self._number(self.inputs.take(), frame)
         self._events = inputs
         newest = {**self.latest, **samples}  # the composer's (normalised) head and wand win
+        before = self._poses()
         self._failed = not self._call("update", Update(frame, t, dt, newest, list(inputs)))
-        self.failed_updates += int(self._failed)
+        if self._failed:
+            self.failed_updates += 1
+            self._put_back(before)
+
+    def _poses(self) -> tuple[Any, list[tuple[Any, Any, Any, float]]]:
+        """What an update may change in the FRAME itself: the navigation and every object's pose."""
+        nav = getattr(self.composer, "navigation", None)
+        objects = getattr(getattr(self.composer, "scene", None), "objects", ())
+        return (None if nav is None else nav.similarity,
+                [(o, o.position.copy(), o.orientation.copy(), o.scale) for o in objects])  # fmt: skip
+
+    def _put_back(self, before: tuple[Any, list[tuple[Any, Any, Any, float]]]) -> None:
+        nav, objects = before
+        if nav is not None and self.composer.navigation.similarity is not nav:
+            self.composer.navigation.restore(nav)
+        for o, position, orientation, scale in objects:
+            o.position, o.orientation, o.scale = position, orientation, scale
 
     def payload(self, frame: int, t: float) -> bytes:
         """This frame's payload bytes (b"" for the built-in viewer: it has nothing to say)."""

@@ -316,6 +316,33 @@ def test_a_failed_update_publishes_nothing_new_and_its_line_names_the_exception_
     assert "flaky.update failed" in line and "KeyError" in line and "\n" not in line
 
 
+def test_a_failed_update_puts_the_navigation_and_the_objects_it_moved_back():
+    import numpy as np
+
+    from cave.app import Application
+    from cave.compose import FrameComposer
+    from master.app_host import MasterAppHost
+
+    class Mover(Application):
+        name = "mover"
+
+        def update(self, master, u):
+            master.navigate(np.diag([2.0, 2.0, 2.0, 1.0]))
+            master.move_object(master.object_names[0], position=(0.0, 9.0, 0.0), scale=3.0)
+            if u.frame == 1:
+                raise RuntimeError("after moving")
+
+    composer = FrameComposer(CONFIG)
+    host = MasterAppHost(CONFIG, Mover(), composer)
+    first = composer.compose(0)
+    host.update(1, {})  # fails: nothing it moved reaches the FRAME
+    failed = composer.compose(1)
+    assert (failed.navigation, failed.objects) == (first.navigation, first.objects)
+    host.update(2, {})  # succeeds: it all does
+    moved = composer.compose(2)
+    assert moved.navigation[0] == pytest.approx(2.0) and moved.objects[0] != first.objects[0]
+
+
 # --- 16. a wall's own long frame is not the master's silence ------------------------------------
 
 
