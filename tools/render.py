@@ -55,13 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    from PIL import Image
-
     from cave.compose import FrameComposer
-    from tools.preview import unfolded
-    from wall_node.compute import WallComputer, load_scene
-    from wall_node.gl import GLRenderer, standalone_context
-    from wall_node.gl.context import largest_image
+    from wall_node.compute import load_scene
+    from wall_node.gl import standalone_context
+    from wall_node.local import too_large
 
     composer = FrameComposer(config)
     try:
@@ -74,39 +71,43 @@ def main(argv: list[str] | None = None) -> int:
                 composer.update(s)  # grab and eye-switch state evolve as in a run
         else:
             composer.update(head_sample(a.head))
-        size = a.resolution  # (w, h) or None
         items = load_scene(config)
         ctx = standalone_context()
-        limit = largest_image(ctx)
-        for wall in config.walls:
-            w, h = size or wall.resolution
-            if w > limit or h > limit:
-                where = "--resolution" if size else f"walls.{wall.name}.resolution"
-                print(f"error: {where}: {w}x{h} is larger than this OpenGL renders ({limit}x{limit} at most)",
-                      file=sys.stderr)  # fmt: skip
-                return 2
+        problem = too_large(ctx, list(config.walls), a.resolution)
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
+            return 2
     except (CaveError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    frame = composer.compose(0)
-    out = Path(a.out)
+    write_images(config, composer.compose(0), items, ctx, a.resolution, a.msaa, Path(a.out))
+    return 0
+
+
+def write_images(config, frame, items, ctx, size, msaa, out: Path) -> None:
+    """Every wall's eyes of ``frame`` as ``out/<wall>_<eye>.png``, then the unfolded previews
+    (``preview.png``: left eyes, ``preview_right.png``); each path printed as it is written."""
+    from PIL import Image
+
+    from tools.preview import unfolded
+    from wall_node.local import LocalWall
+
     out.mkdir(parents=True, exist_ok=True)
     by_eye: dict[str, dict] = {}
     for wall in config.walls:
-        wf = WallComputer(config, wall, items).compute(0, frame)
-        r = GLRenderer(config, wall, items, ctx=ctx, size=size, msaa=a.msaa)
-        r.render(wf)
+        local = LocalWall.build(config, wall, items=items, ctx=ctx, size=size, msaa=msaa, with_app=False)
+        wf = local.compute(0, frame)
+        local.renderer.render(wf)
         for ev in wf.eyes:
-            img = r.image(ev.eye)
+            img = local.image(ev.eye)
             path = out / f"{wall.name}_{ev.eye}.png"
             Image.fromarray(img).save(path)
             print(path)
             by_eye.setdefault("left" if ev.eye == "centre" else ev.eye, {})[wall.name] = img
             if ev.eye == "centre":
                 by_eye.setdefault("right", {})[wall.name] = img
-        r.close()
+        local.close()
     for eye, images in by_eye.items():
         path = out / ("preview.png" if eye == "left" else f"preview_{eye}.png")
         Image.fromarray(unfolded(config, images)).save(path)
         print(path)
-    return 0

@@ -16,8 +16,8 @@ every message the master published, byte for byte, and the READYs it received. T
   with status 1; ``--summary FILE`` writes the counts as JSON.
 * **into images** (``--render DIR``), as fast as this machine draws: every FRAME is computed
   and drawn for each wall (``--walls``) in this process, with one headless GL context
-  (:class:`wall_node.compute.WallComputer` and :class:`wall_node.gl.GLRenderer`, as ``cave
-  wall`` draws, with the application's wall side attached: :mod:`wall_node.app_host`). Every ``--every``-th frame
+  (:class:`wall_node.local.LocalWall`: the computer, renderer and application host ``cave
+  wall`` draws with). Every ``--every``-th frame
   is written as ``DIR/frames/<wall>/frame<N>_<eye>.png`` and ``DIR/preview/frame<N>.png`` (the
   unfolded walls, left eye above right), the names and pixels ``cave run`` writes, and with
   ``--video FILE`` the previews become an H.264 MP4 (imageio-ffmpeg; ``pip install
@@ -363,21 +363,59 @@ def recorded_fps(times: list[float], every: int, fallback: float) -> float:
     return max(0.1, rate / every)
 
 
-def into_images(a: argparse.Namespace, session: Path, config: Config, total: int, times: list[float]) -> int:
-    from PIL import Image
-
-    from tools.report import FRAME_PNG, both_eyes
-    from wall_node.compute import WallComputer, load_scene
-    from wall_node.gl import GLRenderer, standalone_context
-    from wall_node.gl.context import largest_image
-    from wall_node.gl.outputs import headless_output
-    from wall_node.host import choose_msaa, gl_renderer_name, wall_msaa_option
-
+def _chosen_walls(a: argparse.Namespace, config: Config) -> list[str]:
     chosen = [w.strip() for w in a.walls.split(",")] if a.walls else [w.name for w in config.walls]
     known = [w.name for w in config.walls]
     unknown = [w for w in chosen if w not in known]
     if unknown or not chosen:
         raise ReplayError(f"--walls: no wall {', '.join(unknown) or '(none given)'} (walls: {', '.join(known)})")
+    return chosen
+
+
+def _draw_session(a: argparse.Namespace, session: Path, config: Config, walls: dict, out: Path,
+                  video: Video | None, progress: Progress) -> tuple[int, int]:  # fmt: skip
+    """Every FRAME computed for each wall, every ``--every``-th drawn and written; (PNGs, previews)."""
+    from PIL import Image
+
+    from tools.report import FRAME_PNG, both_eyes
+
+    written = previews = 0
+    for k, (record, _) in enumerate(groups(session)):
+        m = record.message
+        frame = m.body
+        assert isinstance(frame, Frame)  # groups() yields FRAME records
+        if k == 0:
+            check_scene(config, frame, f"{session}:{record.line}")
+        number = m.frame
+        draw = number % a.every == 0
+        files: dict[str, dict[str, Path]] = {}
+        for name, wall in walls.items():
+            wall.step(number, frame, draw)  # every frame computed: frusta keep their state
+            if not draw:
+                continue
+            for path in wall.renderer.output.write(number):  # what present writes
+                written += 1
+                match = FRAME_PNG.search(path.name)  # projector outputs' images are not in the preview
+                if match:
+                    files.setdefault(name, {})[match.group(2)] = path
+        if draw and files:
+            picture = both_eyes(config, files)
+            if picture is not None:
+                Image.fromarray(picture).save(out / "preview" / f"frame{number:06d}.png")
+                previews += 1
+                if video is not None:
+                    video.add(picture)
+        progress.tick()
+    return written, previews
+
+
+def into_images(a: argparse.Namespace, session: Path, config: Config, total: int, times: list[float]) -> int:
+    from wall_node.compute import load_scene
+    from wall_node.gl import standalone_context
+    from wall_node.host import choose_msaa, gl_renderer_name, wall_msaa_option
+    from wall_node.local import LocalWall, too_large
+
+    chosen = _chosen_walls(a, config)
     video = None
     if a.video:
         try:
@@ -387,66 +425,26 @@ def into_images(a: argparse.Namespace, session: Path, config: Config, total: int
     out = Path(a.render)
     items = load_scene(config)
     ctx = standalone_context()
-    limit = largest_image(ctx)
     option = wall_msaa_option(a.msaa, config.render.msaa is not None)  # as cave run's walls
     msaa, why = choose_msaa(option, config.render.msaa, gl_renderer_name(ctx))
-    walls = [config.wall(name) for name in chosen]
-    for wall in walls:
-        w, h = a.resolution or wall.resolution
-        if w > limit or h > limit:
-            where = "--resolution" if a.resolution else f"walls.{wall.name}.resolution"
-            raise ReplayError(f"{where}: {w}x{h} is larger than this OpenGL renders ({limit}x{limit} at most)")
-    log.info("replay: %d walls (%s) into %s, msaa %d (%s), every %d frame(s)", len(walls), ", ".join(chosen),
+    problem = too_large(ctx, [config.wall(name) for name in chosen], a.resolution)
+    if problem:
+        raise ReplayError(problem)
+    log.info("replay: %d walls (%s) into %s, msaa %d (%s), every %d frame(s)", len(chosen), ", ".join(chosen),
              out, msaa, why, a.every)  # fmt: skip
     (out / "preview").mkdir(parents=True, exist_ok=True)
-    from wall_node.app_host import WallAppHost
-
-    own = {w.name: list(items) for w in walls}  # per wall: an application may change one wall's darkening
-    computers = {w.name: WallComputer(config, w, own[w.name]) for w in walls}
-    renderers = {w.name: GLRenderer(config, w, own[w.name], ctx=ctx, msaa=msaa,
-                                    output=headless_output(w, a.resolution, out / "frames" / w.name, 1))
-                 for w in walls}  # fmt: skip
-    hosts = {w.name: WallAppHost(config, w.name) for w in walls}  # the application's wall side, as on the walls
-    for name, host in hosts.items():
-        renderers[name].attach_app(host)
+    # per wall its own scene list (an application may change one wall's darkening) and application host
+    walls = {name: LocalWall.build(config, config.wall(name), items=items, ctx=ctx, size=a.resolution, msaa=msaa,
+                                   files=out / "frames" / name, every=1) for name in chosen}  # fmt: skip
     progress = Progress(total, "drawn")
     written = previews = 0
     try:
-        for k, (record, _) in enumerate(groups(session)):
-            m = record.message
-            frame = m.body
-            assert isinstance(frame, Frame)  # groups() yields FRAME records
-            if k == 0:
-                check_scene(config, frame, f"{session}:{record.line}")
-            number = m.frame
-            draw = number % a.every == 0
-            files: dict[str, dict[str, Path]] = {}
-            for wall in walls:
-                wf = computers[wall.name].compute(number, frame, defer=True)  # every frame: frusta keep their state
-                if not draw:
-                    hosts[wall.name].skipped(number, frame)  # its events reach the application with the next drawn
-                    continue
-                hosts[wall.name].receive(number, frame)
-                r = renderers[wall.name]
-                r.render(wf)
-                for path in r.output.write(number):  # type: ignore[attr-defined]  # what present writes
-                    written += 1
-                    match = FRAME_PNG.search(path.name)  # projector outputs' images are not in the preview
-                    if match:
-                        files.setdefault(wall.name, {})[match.group(2)] = path
-            if draw and files:
-                picture = both_eyes(config, files)
-                if picture is not None:
-                    Image.fromarray(picture).save(out / "preview" / f"frame{number:06d}.png")
-                    previews += 1
-                    if video is not None:
-                        video.add(picture)
-            progress.tick()
+        written, previews = _draw_session(a, session, config, walls, out, video, progress)
     except KeyboardInterrupt:
         print("cave replay: interrupted", file=sys.stderr)
     finally:
-        for r in renderers.values():
-            r.close()
+        for wall in walls.values():
+            wall.close()
         if video is not None:
             video.close()
     print(f"cave replay: {progress.done} frames drawn for {len(walls)} walls in {progress.clock() - progress.start:.1f} s "
