@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -117,6 +118,20 @@ def outputs_table(config: Config) -> list[str]:
     return lines
 
 
+def log_warnings(config: Config) -> list[str]:
+    """``tracking.log`` read as a replay reads it: a file that is no cave tracking log is a warning
+    (a missing one is the loader's)."""
+    from cave.tracklog import TrackLogError, read_header
+
+    if not Path(config.tracking.log).is_file():
+        return []
+    try:
+        read_header(config.tracking.log)
+    except TrackLogError as exc:
+        return [f"tracking.log: {exc} (cave run and --source replay refuse it)"]
+    return []
+
+
 def summary(config: Config, meshes: MeshCheck | None = None) -> str:
     """A human-readable table of the walls, the seams between them, the objects and the warnings."""
     lines = [
@@ -160,7 +175,7 @@ def summary(config: Config, meshes: MeshCheck | None = None) -> str:
         f"highlight: threshold {hl.threshold_omega:.4f} rad/s, step {hl.switch_step:g} s, "
         f"darkening {dark}, {hl.neighbour_rings} neighbour ring(s)",
     ]
-    warnings = list(config.warnings) + (meshes.warnings if meshes is not None else [])
+    warnings = list(config.warnings) + log_warnings(config) + (meshes.warnings if meshes is not None else [])
     lines += ["", f"warnings: {len(warnings)}"] + [f"  {w}" for w in warnings]
     return "\n".join(lines)
 

@@ -54,6 +54,16 @@ def test_a_config_whose_log_is_missing_names_the_key_and_the_file_before_anythin
     assert not out.exists()
 
 
+def test_cave_check_warns_of_a_log_that_is_no_tracking_log(tmp_path):
+    (tmp_path / "mine.jsonl").write_text("garbage\n")
+    copy = tmp_path / "walls.yaml"
+    copy.write_text(default_config_path().read_text().replace("log: demo_tracklog.jsonl", "log: mine.jsonl"))
+    check = cave("check", str(copy))
+    assert check.returncode == 0, check.stderr
+    warned = [x.strip() for x in check.stdout.splitlines() if x.strip().startswith("tracking.log:")]
+    assert len(warned) == 1 and "mine.jsonl:1: not a cave tracking log" in warned[0], check.stdout
+
+
 # ------------------------------------------------------------------ 14: a bad log leaves nothing
 @pytest.mark.parametrize("content", ["garbage\n", '{"format": "cave-tracklog", "version": 1}\nnot json\n'],
                          ids=["no header", "no sample"])  # fmt: skip
