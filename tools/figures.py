@@ -145,16 +145,6 @@ def region_image(obj: np.ndarray, face: np.ndarray, highlighted: np.ndarray, nei
     return out
 
 
-def check_resolution(ctx, resolution: tuple[int, int]) -> None:
-    """``--resolution`` within what this GL can render to (else a framebuffer error mid-way)."""
-    from wall_node.gl.context import largest_image
-
-    limit = largest_image(ctx)
-    w, h = resolution
-    if w > limit or h > limit:
-        raise FiguresError(f"--resolution: {w}x{h} is larger than this OpenGL renders ({limit}x{limit} at most)")
-
-
 def render_figures(config: Config, head_text: str | None, resolution, levels_: tuple[float, ...],
                    msaa: int | None, out: Path, progress=print) -> dict:  # fmt: skip
     """Render the object figures into ``out``; returns their summary (``figures.json``'s ``images``).
@@ -163,6 +153,7 @@ def render_figures(config: Config, head_text: str | None, resolution, levels_: t
     from tools.render import head_sample
     from wall_node.compute import load_scene
     from wall_node.gl import standalone_context
+    from wall_node.local import too_large
 
     composer = FrameComposer(config)
     composer.update(head_sample(head_text))
@@ -176,7 +167,9 @@ def render_figures(config: Config, head_text: str | None, resolution, levels_: t
     wall = figure_wall(centre, eye_mid, item.radius * scale, resolution)
     ctx = standalone_context()
     try:
-        check_resolution(ctx, resolution)
+        problem = too_large(ctx, [wall], resolution)  # else a framebuffer error mid-way
+        if problem:
+            raise FiguresError(problem)
         return _render(config, frame, item, wall, ctx, msaa, levels_, out, progress)
     finally:
         ctx.release()
@@ -185,18 +178,17 @@ def render_figures(config: Config, head_text: str | None, resolution, levels_: t
 def _render(config: Config, frame, item, wall: Wall, ctx, msaa, levels_, out: Path, progress) -> dict:
     from PIL import Image
 
-    from wall_node.compute import WallComputer
-    from wall_node.gl import GLRenderer
+    from wall_node.local import LocalWall
 
     written: dict = {"files": [], "resolution": list(wall.resolution), "darkening": {}}
 
     def draw(dark: float, suppressed: str = "none"):
-        its = [replace(item, darkening=dark)]
         fr = replace(frame, objects=(replace(frame.objects[0], suppressed=suppressed),))
-        wf = WallComputer(config, wall, its).compute(0, fr)
-        r = GLRenderer(config, wall, its, ctx=ctx, msaa=msaa)
-        r.render(wf)
-        return r, wf
+        local = LocalWall.build(config, wall, items=[replace(item, darkening=dark)], ctx=ctx, msaa=msaa,
+                                with_app=False)  # fmt: skip
+        wf = local.compute(0, fr)
+        local.renderer.render(wf)
+        return local.renderer, wf
 
     def save(img: np.ndarray, name: str) -> None:
         Image.fromarray(img).save(out / name)
