@@ -160,6 +160,18 @@ def test_a_forged_pid_file_is_refused_and_nothing_is_signalled(tmp_path, forgery
         bystander.wait()
 
 
+def test_stop_and_status_report_a_refused_pid_file_as_its_error_line_not_as_an_ssh_failure():
+    import io
+
+    from tools import remote
+    from tools.remote import NodePlan
+
+    line = "error: refusing the pid folder /tmp/x: others can write to it (chmod go-w it)"
+    stream = io.StringIO()
+    assert remote.report([(NodePlan("front", "wall", "h1", ("cave",)), remote.UNSAFE_PID_FILE, [line])], stream) == (0, 1)
+    assert stream.getvalue().split() == ["front", "h1", *line.split()]
+
+
 @LINUX
 def test_the_start_script_writes_a_private_folder_and_pid_file_whatever_the_umask(tmp_path):
     from tools import remote
