@@ -122,43 +122,34 @@ def view_config(config: Config, a: argparse.Namespace) -> tuple[Config, list[str
 
 
 class Drawer:
-    """One GL renderer, computer and application host per wall drawn, in one GL context."""
+    """One wall stack (:class:`wall_node.local.LocalWall`: computer, renderer, application host)
+    per wall drawn, in one GL context."""
 
     def __init__(self, config: Config, walls: list[str], ctx: Any, msaa: int | None):
-        from wall_node.app_host import WallAppHost
-        from wall_node.compute import WallComputer, load_scene
-        from wall_node.gl import GLRenderer
-        from wall_node.gl.outputs import OffscreenOutput
+        from wall_node.compute import load_scene
+        from wall_node.local import LocalWall
 
         self.config, self.walls = config, walls
-        self.computers, self.renderers, self.hosts = {}, {}, {}
-        for name in walls:
-            wall = config.wall(name)
-            items = load_scene(config)  # each wall its own items: an application may change their darkening
-            self.computers[name] = WallComputer(config, wall, items)
-            r = GLRenderer(config, wall, items, ctx=ctx, msaa=msaa, output=OffscreenOutput(wall.resolution))
-            host = WallAppHost(config, name)
-            r.attach_app(host)
-            self.renderers[name], self.hosts[name] = r, host
+        # each wall its own items (an application may change their darkening), offscreen at its resolution
+        self.locals = {name: LocalWall.build(config, config.wall(name), items=load_scene(config), ctx=ctx, msaa=msaa)
+                       for name in walls}  # fmt: skip
 
     def skipped(self, number: int, frame: Frame) -> None:
-        for host in self.hosts.values():
-            host.skipped(number, frame)
+        for local in self.locals.values():
+            local.skipped(number, frame)
 
     def draw(self, number: int, frame: Frame) -> dict[str, dict[str, Any]]:
         """Every wall's eyes of this frame: wall -> eye -> RGB image (rows top to bottom)."""
         out: dict[str, dict[str, Any]] = {}
         for name in self.walls:
-            wf = self.computers[name].compute(number, frame, defer=True)
-            self.hosts[name].receive(number, frame)
-            r = self.renderers[name]
-            r.render(wf)
-            out[name] = {ev.eye: r.image(ev.eye) for ev in wf.eyes}
+            local = self.locals[name]
+            wf = local.step(number, frame)
+            out[name] = {ev.eye: local.image(ev.eye) for ev in wf.eyes}
         return out
 
     def close(self) -> None:
-        for r in self.renderers.values():
-            r.close()
+        for local in self.locals.values():
+            local.close()
 
 
 class Files:
