@@ -101,17 +101,6 @@ class QueueSource:
         self.finished = True
 
 
-def one_eye_output(size: tuple[int, int], eye: str):
-    """An offscreen output that draws only the eye the window shows (no second eye for nothing)."""
-    from wall_node.gl.outputs import OffscreenOutput
-
-    class OneEye(OffscreenOutput):
-        def eyes_shown(self, eyes: tuple[str, ...], parity: int) -> tuple[str, ...]:
-            return tuple(e for e in eyes if e == eye) or eyes[:1]
-
-    return OneEye(size)
-
-
 def sim_config(config: Config, a: argparse.Namespace) -> Config:
     """The configuration the simulator runs: loopback ports the system picks, every wall offscreen
     at ``--wall-resolution`` (or ``--wall`` alone), a barrier one process can meet."""
@@ -196,22 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -> int:
-    import moderngl
+def _master_link(a: argparse.Namespace, run: Config, zctx):
+    """(the master's sockets on loopback ports the system picks, the config naming them, the
+    session writer of ``--record-session`` or None)."""
+    from cluster.sockets import master_link
 
-    from cluster.sockets import master_link, new_context, wall_link
-    from master.master import Master
-    from tools.preview import unfolded
-    from tracking.simulator import HELP, SimulatorSource
-    from wall_node.app_host import WallAppHost
-    from wall_node.compute import load_scene
-    from wall_node.gl import GLRenderer
-    from wall_node.gl.context import desktop_window
-    from wall_node.node import WallNode
-
-    glfw, window = desktop_window("cave sim", a.size, "cave sim")
-    ctx = moderngl.create_context(require=330)
-    zctx = new_context()
     link = master_link(zctx, run.cluster)
     run = replace(run, cluster=replace(run.cluster, master=link.endpoints[0], ready=link.endpoints[1]))
     writer = None
@@ -224,6 +202,73 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
         if writer.path != writer.asked:
             log.warning("%s already holds a session; recording into %s", writer.asked, writer.path)
         record_link(link, writer)
+    return link, run, writer
+
+
+def _wall_nodes(a: argparse.Namespace, run: Config, ctx, zctx, wall_apps: dict) -> dict:
+    """A wall node per wall, in this process: each drawing only the eye the window shows."""
+    from cluster.sockets import wall_link
+    from wall_node.compute import load_scene
+    from wall_node.local import LocalWall
+    from wall_node.node import WallNode
+
+    items = load_scene(run)
+    nodes = {}
+    for w in run.walls:  # each wall its own list of items: it may change its own darkening
+        local = LocalWall.build(run, w, items=items, ctx=ctx, size=w.resolution, only_eye=_eye(run, w.name, a.eye),
+                                app=wall_apps[w.name])  # fmt: skip
+        nodes[w.name] = WallNode(run, w.name, partial(wall_link, zctx, run.cluster, w.name), local.renderer,
+                                 master_timeout_s=5.0, exit_on_bye=True, local=local)  # fmt: skip
+    return nodes
+
+
+def _show(a: argparse.Namespace, run: Config, glfw, window, sim, source, nodes: dict, composer, stop) -> int:
+    """Until the window closes or the master stops: tracker samples in, walls polled, each set
+    of newly presented images composed into the window; the number of frames shown."""
+    from tools.preview import unfolded
+
+    shown = [w.name for w in run.walls if not a.wall or w.name == a.wall]
+    last_presented = {n: 0 for n in nodes}
+    started, frames_shown = time.monotonic(), 0
+    try:
+        while not stop.is_set():
+            glfw.poll_events()
+            if glfw.window_should_close(window):
+                break
+            batch = sim.read(0.0)
+            if batch:
+                source.put(batch)
+            for node in nodes.values():
+                node.poll(0.002)
+            if all(nodes[n].presented > last_presented[n] for n in shown):
+                for n in shown:
+                    last_presented[n] = nodes[n].presented
+                images = {n: nodes[n].local.image(_eye(run, n, a.eye)) for n in shown}
+                composed = unfolded(run, images) if len(images) > 1 else images[shown[0]]
+                glfw.make_context_current(window)
+                composer.show(composed, glfw.get_framebuffer_size(window))
+                glfw.swap_buffers(window)
+                frames_shown += 1
+                if frames_shown % 300 == 0:
+                    fps = frames_shown / max(1e-9, time.monotonic() - started)
+                    log.info("cave sim: %d frames shown, %.1f fps", frames_shown, fps)
+    except KeyboardInterrupt:
+        pass
+    return frames_shown
+
+
+def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -> int:
+    import moderngl
+
+    from cluster.sockets import new_context
+    from master.master import Master
+    from tracking.simulator import HELP, SimulatorSource
+    from wall_node.gl.context import desktop_window
+
+    glfw, window = desktop_window("cave sim", a.size, "cave sim")
+    ctx = moderngl.create_context(require=330)
+    zctx = new_context()
+    link, run, writer = _master_link(a, run, zctx)
     source = QueueSource()
 
     def on_key(win, key, scancode, action, mods) -> None:  # the simulator's own keys: Esc closes
@@ -233,15 +278,7 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
     glfw.set_key_callback(window, on_key)  # the simulator's handlers chain to it
     sim = SimulatorSource(run, rate=a.rate, window=window, poll=False, record=a.record)
     print(HELP, file=sys.stderr)
-    items = load_scene(run)
-    shown = [w.name for w in run.walls if not a.wall or w.name == a.wall]
-    nodes: dict[str, WallNode] = {}
-    for w in run.walls:
-        eye_items = list(items)  # each wall may change its own darkening (set_darkening replaces list entries)
-        renderer = GLRenderer(run, w, eye_items, ctx=ctx, output=one_eye_output(w.resolution, _eye(run, w.name, a.eye)))
-        nodes[w.name] = WallNode(run, w.name, partial(wall_link, zctx, run.cluster, w.name), renderer,
-                                 master_timeout_s=5.0, exit_on_bye=True, scene=eye_items,
-                                 app_host=WallAppHost(run, w.name, wall_apps[w.name]))  # fmt: skip
+    nodes = _wall_nodes(a, run, ctx, zctx, wall_apps)
     master = Master(run, source, link, app=master_app)
     stop = threading.Event()
     failure: list[BaseException] = []
@@ -262,32 +299,8 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
     thread = threading.Thread(target=master_thread, name="cave-sim-master", daemon=True)
     thread.start()
     composer = Composer(ctx)
-    last_presented = {n: 0 for n in nodes}
-    started, frames_shown = time.monotonic(), 0
     try:
-        while not stop.is_set():
-            glfw.poll_events()
-            if glfw.window_should_close(window):
-                break
-            batch = sim.read(0.0)
-            if batch:
-                source.put(batch)
-            for node in nodes.values():
-                node.poll(0.002)
-            if all(nodes[n].presented > last_presented[n] for n in shown):
-                for n in shown:
-                    last_presented[n] = nodes[n].presented
-                images = {n: nodes[n].renderer.image(_eye(run, n, a.eye)) for n in shown}  # type: ignore[attr-defined]
-                composed = unfolded(run, images) if len(images) > 1 else images[shown[0]]
-                glfw.make_context_current(window)
-                composer.show(composed, glfw.get_framebuffer_size(window))
-                glfw.swap_buffers(window)
-                frames_shown += 1
-                if frames_shown % 300 == 0:
-                    fps = frames_shown / max(1e-9, time.monotonic() - started)
-                    log.info("cave sim: %d frames shown, %.1f fps", frames_shown, fps)
-    except KeyboardInterrupt:
-        pass
+        frames_shown = _show(a, run, glfw, window, sim, source, nodes, composer, stop)
     finally:
         stop.set()
         thread.join(timeout=10.0)
@@ -296,7 +309,7 @@ def _simulate(a: argparse.Namespace, run: Config, master_app, wall_apps: dict) -
 
             Image.fromarray(composer.last).save(a.screenshot)
         for node in nodes.values():
-            node.renderer.close()
+            node.local.close()
             node.link.close()
         composer.release()
         sim.close()

@@ -30,6 +30,7 @@ from wall_node.host import choose_msaa, gl_renderer_name
 if TYPE_CHECKING:
     import moderngl
 
+    from cave.app import Application
     from cave.protocol import Frame
     from wall_node.gl.outputs import Output
     from wall_node.renderer import Renderer
@@ -124,13 +125,14 @@ class LocalWall:
     def build(cls, config: Config, wall: Wall, *, items: list[SceneItem] | None = None,
               ctx: moderngl.Context | None = None, size: tuple[int, int] | None = None, msaa: int | None = None,
               files: str | Path | None = None, every: int = 1, only_eye: str | None = None,
-              app_host: WallAppHost | None = None, with_app: bool = True) -> LocalWall:  # fmt: skip
+              app: Application | None = None, with_app: bool = True) -> LocalWall:  # fmt: skip
         """A wall drawn offscreen in this process (``ctx``: the GL context all such walls share).
 
         The output: ``files``: the wall's headless output writing PNGs there (every ``every``-th
         frame; projector outputs where the wall has them); ``only_eye``: offscreen, that eye
         alone; else offscreen at ``size`` (default the wall's resolution). ``items`` are copied
-        into this wall's own list; ``msaa`` None is ``render.msaa`` (4 where unset).
+        into this wall's own list; ``msaa`` None is ``render.msaa`` (4 where unset). ``app``:
+        the application instance whose wall side is attached (default: walls.yaml's).
         """
         from wall_node.gl import GLRenderer
 
@@ -143,7 +145,8 @@ class LocalWall:
         elif only_eye is not None:
             output, size = one_eye_output(size or wall.resolution, only_eye), None
         renderer = GLRenderer(config, wall, own, ctx=ctx, size=size, msaa=msaa, output=output)
-        return cls(config, wall, renderer, own, app_host, with_app)
+        host = WallAppHost(config, wall.name, app) if with_app else None
+        return cls(config, wall, renderer, own, host, with_app)
 
     def compute(self, number: int, frame: Frame, defer: bool = False) -> WallFrame:
         """What the wall computes from a FRAME (``defer``: classify after each eye's main pass)."""

@@ -58,11 +58,14 @@ class WallNode:
         presented_log: str | None = None,
         presented_header: dict | None = None,
         app_host: WallAppHost | None = None,
+        local: LocalWall | None = None,
     ):
         """``connect()`` returns a new :class:`cluster.sockets.WallLink` connected to the master.
 
         ``presented_header``: written as the first record of ``presented_log`` (it has no
-        ``frame`` key, so readers of presented frames skip it).
+        ``frame`` key, so readers of presented frames skip it). ``local``: the wall's stack
+        already assembled (:meth:`wall_node.local.LocalWall.build`, its renderer ``renderer``);
+        default: assembled here around ``renderer``, ``scene`` and ``app_host``.
         """
         self.config, self.name, self.renderer, self.clock = config, name, renderer, clock
         self.connect, self.reconnect_s = connect, reconnect_s
@@ -71,7 +74,7 @@ class WallNode:
         self.wall = config.wall(name)
         # computer, renderer and the application's wall side (cave.app: its frame callback here,
         # its drawing in the renderer) over one scene: assembled as for every wall (wall_node.local)
-        self.local = LocalWall(config, self.wall, renderer, scene, app_host)
+        self.local = local if local is not None else LocalWall(config, self.wall, renderer, scene, app_host)
         self.computer = self.local.computer
         app = self.local.app
         assert app is not None  # LocalWall makes one unless told with_app=False
