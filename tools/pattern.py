@@ -243,10 +243,10 @@ def write_pngs(config: Config, walls: list[Wall], kinds: list[str], out: Path,
 
 def show_on_window(wall: Wall, kinds: list[str], seconds: float, cycles: int) -> int:
     """Show each kind for ``seconds`` on the wall's window, the parity alternating every frame."""
-    from wall_node.gl import WindowOutput
     from wall_node.gl.targets import OffscreenTarget
+    from wall_node.local import window_output
 
-    window = WindowOutput(wall)
+    window = window_output(wall)
     eyes = tuple(str(e) for e in wall.eyes)
     views = window.views(eyes)  # by view key: the eye, or an output's eye
     plans = {p.name: p for p in getattr(window, "plans", ())}
