@@ -217,23 +217,22 @@ def fit_depth_range(view, eye, spheres, near: float, far: float, min_near: float
     """
     axis = np.asarray(view, dtype=np.float64)[2, :3]
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
-    lo, hi, clipped, nearest, farthest = near, far, [], math.inf, 0.0
-    for i, sphere in enumerate(spheres):
-        if sphere is None:
-            continue
-        centre, radius = sphere
-        with np.errstate(over="ignore", invalid="ignore"):
-            ahead = -float(axis @ (np.asarray(centre, dtype=np.float64) - eye))
-        if not (math.isfinite(ahead) and math.isfinite(radius)) or ahead + radius <= 0.0:
-            continue  # behind the eye (or undefined): not seen
-        front, back = ahead - radius, ahead + radius
-        if front < min_near:
-            clipped.append(i)
-        nearest = min(nearest, max(front, min_near))
-        lo = min(lo, max(front, min_near))
-        hi = max(hi, back * (1.0 + 1e-3))
-        farthest = max(farthest, back)
-    return DepthRange(lo, hi, tuple(clipped), max(lo, min(nearest, farthest / FIXED_POINT_RATIO)))
+    index = [i for i, sphere in enumerate(spheres) if sphere is not None]
+    if not index:
+        return DepthRange(near, far, (), near)
+    centres = np.array([spheres[i][0] for i in index], dtype=np.float64).reshape(-1, 3)
+    radii = np.array([spheres[i][1] for i in index], dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        ahead = -((centres - eye) @ axis)
+        front, back = ahead - radii, ahead + radii
+        seen = np.isfinite(front) & np.isfinite(back) & (back > 0.0)  # not behind the eye, not undefined
+    if not seen.any():
+        return DepthRange(near, far, (), near)
+    front, back = np.maximum(front[seen], min_near), back[seen]
+    clipped = tuple(int(i) for i, f in zip(np.asarray(index)[seen], (ahead - radii)[seen]) if f < min_near)
+    nearest, farthest = float(front.min()), float(back.max())
+    lo, hi = min(near, nearest), max(far, farthest * (1.0 + 1e-3))
+    return DepthRange(lo, hi, clipped, max(lo, min(nearest, farthest / FIXED_POINT_RATIO)))
 
 
 def eye_relative_mvp(projection, view, model) -> np.ndarray:
