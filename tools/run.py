@@ -71,8 +71,10 @@ log = logging.getLogger("cave.run")
 #: what a run writes into --out (and --overwrite removes first)
 #: the folder under --out a report is written into before it is moved into place
 REPORT_PART = ".report.part"
+#: the folder under --out that holds the outputs --overwrite replaces until the run draws a frame
+OVERWRITTEN = ".overwritten"
 RUN_OUTPUTS = ("frames", "preview", "logs", "stats.json", "preview.gif", "latency.png", "omega.png",
-               "run_config.yaml", REPORT_PART)  # fmt: skip
+               "run_config.yaml", REPORT_PART, OVERWRITTEN)  # fmt: skip
 LOCK_NAME = ".lock"
 #: written into every run folder: --overwrite clears only folders that hold one
 MARKER = ".cave-run"
@@ -82,7 +84,8 @@ def claim_out(out: Path, overwrite: bool) -> IO[str] | str:
     """The locked ``OUT/.lock`` of this run, with ``out`` ready for it; or an error text.
 
     ``out`` is created if needed. A folder another run holds is refused; so is a non-empty one
-    unless ``overwrite``, which removes a previous run's outputs (:data:`RUN_OUTPUTS`) first.
+    unless ``overwrite``, which moves a previous run's outputs (:data:`RUN_OUTPUTS`) aside into
+    ``OUT/.overwritten``: removed once this run draws a frame, put back if it draws none.
     """
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -110,12 +113,16 @@ def claim_out(out: Path, overwrite: bool) -> IO[str] | str:
             lock.close()
             return (f"--out {out} is not empty ({shown}); give --overwrite to replace a previous run's "
                     "outputs, or choose another --out")  # fmt: skip
-        for name in RUN_OUTPUTS:
+        previous = out / OVERWRITTEN
+        for name in (OVERWRITTEN, REPORT_PART):  # what a killed run left half-done
+            _remove(out / name)
+        for name in RUN_OUTPUTS:  # moved aside: back if this run draws nothing, else removed
             p = out / name
-            if p.is_dir() and not p.is_symlink():
-                shutil.rmtree(p)
-            elif p.exists() or p.is_symlink():
-                p.unlink()
+            if name == OVERWRITTEN:
+                continue
+            if p.exists() or p.is_symlink():
+                previous.mkdir(exist_ok=True)
+                os.replace(p, previous / name)
         (out / MARKER).write_text("a cave run writes here; cave run --overwrite may replace its outputs\n")
     except OSError as exc:
         lock.close()
@@ -301,6 +308,7 @@ def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
         path.write_text(dump_config(run))
         load_config(path)  # what the children will read must load
     except (CaveError, OSError) as exc:
+        _clear_this_run(o)
         print(f"error: {exc}", file=sys.stderr)
         return 2
     server = None
@@ -326,6 +334,7 @@ def _run(a: argparse.Namespace, o: RunOptions, config: Config) -> int:
 
     if count_frames(o.out / "logs" / "frames.jsonl") == 0 and (status or supervisor.interrupted):
         return _nothing_drawn(o, supervisor.failed, status)
+    _remove(o.out / OVERWRITTEN)  # this run drew: what --overwrite replaces goes now
     if interrupted:
         print("cave run: interrupted; every child stopped", file=sys.stderr, flush=True)
     summary, report_error, abandoned = _report(o, config, run, interrupted)
@@ -351,14 +360,12 @@ def _nothing_drawn(o: RunOptions, failed: list[str], status: int) -> int:
         shutil.move(logs, kept)
     except OSError:
         kept = logs
-    for name in (*RUN_OUTPUTS, MARKER, LOCK_NAME):
-        p = o.out / name
-        if p.is_dir() and not p.is_symlink():
-            shutil.rmtree(p, ignore_errors=True)
-        elif p.exists() or p.is_symlink():
-            p.unlink(missing_ok=True)
+    restored = _clear_this_run(o)
     for line in failed:
         print(f"error: {line.replace(str(logs), str(kept))}", file=sys.stderr)
+    if restored:
+        print(f"cave run: the previous run's outputs are back in {o.out} (--overwrite replaces them only with "
+              "a run that draws)", file=sys.stderr)  # fmt: skip
     if status:
         print(f"error: no frame was drawn: nothing is kept in {o.out} (the children's logs: {kept})",
               file=sys.stderr)  # fmt: skip
@@ -366,6 +373,30 @@ def _nothing_drawn(o: RunOptions, failed: list[str], status: int) -> int:
     print(f"cave run: interrupted before the first frame; nothing is kept in {o.out} (the children's logs: "
           f"{kept})", file=sys.stderr)  # fmt: skip
     return 130
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    elif p.exists() or p.is_symlink():
+        p.unlink(missing_ok=True)
+
+
+def _clear_this_run(o: RunOptions) -> bool:
+    """Remove what this run wrote into ``--out`` and put back what ``--overwrite`` moved aside
+    (then the folder keeps its marker); whether there was something to put back."""
+    previous = o.out / OVERWRITTEN
+    for name in RUN_OUTPUTS:
+        if name != OVERWRITTEN:
+            _remove(o.out / name)
+    if not previous.is_dir():
+        for name in (MARKER, LOCK_NAME):
+            _remove(o.out / name)
+        return False
+    for p in previous.iterdir():
+        os.replace(p, o.out / p.name)
+    previous.rmdir()
+    return True
 
 
 def _report(o: RunOptions, config: Config, run: Config, interrupted: bool) -> tuple[str | None, str | None, bool]:

@@ -105,6 +105,25 @@ def test_a_run_whose_walls_fail_before_any_frame_leaves_nothing(tmp_path):
     shutil.rmtree(kept.parent)
 
 
+def test_an_overwrite_that_draws_nothing_gives_the_previous_run_back(tmp_path):
+    out = tmp_path / "out"
+    first = cave("run", "--frames", "5", "--out", str(out), *FAST, timeout=240)
+    assert first.returncode == 0, first.stderr
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
+    bad_mesh = tmp_path / "bad.obj"
+    bad_mesh.write_text("v x y z\nf 1 2 3\n")
+    config = tmp_path / "walls.yaml"
+    config.write_text(default_config_path().read_text().replace("builtin:beads", str(bad_mesh))
+                      .replace("log: demo_tracklog.jsonl", f"log: {ROOT / 'config' / 'demo_tracklog.jsonl'}"))
+    r = cave("run", "--config", str(config), "--overwrite", "--frames", "5", "--out", str(out), *FAST, timeout=240)
+    assert r.returncode == 1 and "the previous run's outputs are back" in r.stderr, r.stderr
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
+    assert after == before  # the good run is not lost to one that drew nothing
+    again = cave("run", "--frames", "5", "--overwrite", "--out", str(out), *FAST, timeout=240)
+    assert again.returncode == 0 and sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == [
+        ".cave-run", ".lock"], again.stderr
+
+
 # ------------------------------------------------------------------ 15: Ctrl-C while the report is written
 def test_a_second_ctrl_c_during_the_report_leaves_it_whole_or_absent(procs, tmp_path):
     out = tmp_path / "out"

@@ -53,13 +53,17 @@ def test_a_folder_with_an_old_run_is_refused_without_overwrite(tmp_path):
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.name != LOCK_NAME) == before
 
 
-def test_overwrite_removes_every_old_output_and_nothing_else(tmp_path):
+def test_overwrite_moves_every_old_output_aside_and_nothing_else(tmp_path):
+    from tools.run import OVERWRITTEN
+
     old_run(tmp_path)
     (tmp_path / "notes.txt").write_text("mine")
+    old = sorted(p.name for p in tmp_path.iterdir() if p.name != "notes.txt")
     lock = claim_out(tmp_path, overwrite=True)
     assert not isinstance(lock, str), lock
     lock.close()
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([LOCK_NAME, MARKER, "notes.txt"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([LOCK_NAME, MARKER, OVERWRITTEN, "notes.txt"])
+    assert sorted(p.name for p in (tmp_path / OVERWRITTEN).iterdir()) == old  # until the run draws a frame
 
 
 def test_a_file_as_out_is_one_line(tmp_path):
