@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
+from cave.config import Config
 from cave.protocol import HELLO_RECEIVING, ROLE_MONITOR, SESSION_OVER, Bye, Hello, Message, Ready, Swap
 from cluster.inbox import RateLimitedWarning
 from cluster.sockets import MasterLink
@@ -48,6 +49,15 @@ class Conductor:
         self.digests: dict[str, int] = {}
         self._open = -1
         self._impostor = RateLimitedWarning(logger)
+
+    @classmethod
+    def configured(cls, link: MasterLink, config: Config, clock: Callable[[], float],
+                   logger: logging.Logger = log) -> Conductor:  # fmt: skip
+        """The conductor of ``config``'s walls, with its ``cluster`` barrier timeout and readmission."""
+        c = config.cluster
+        barrier = Barrier([w.name for w in config.walls], c.barrier_timeout_ms / 1000.0, c.readmit_frames,
+                          c.readmit_frames_max)  # fmt: skip
+        return cls(link, barrier, clock, logger)
 
     # ------------------------------------------------------------------ incoming
     def speaker_ok(self, name: str, peer: str | None) -> bool:

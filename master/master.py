@@ -35,7 +35,7 @@ from cave.config import Config
 from cave.protocol import FRAME_TRACKING_STALE, Frame, Message
 from cluster.sockets import MasterLink
 from master.app_host import MasterAppHost
-from master.barrier import Barrier, BarrierResult
+from master.barrier import BarrierResult
 from master.conductor import Conductor
 from master.stats import FrameStats, FrameStatsWriter, ObjectStats, Outage, Summary, rounded
 
@@ -68,9 +68,6 @@ class Master:
         if app is None:
             app = load_application(config.app.name, config.app.options)
         self.app = MasterAppHost(config, app, self.composer)
-        c = config.cluster
-        self.barrier = Barrier([w.name for w in config.walls], c.barrier_timeout_ms / 1000.0,
-                               c.readmit_frames, c.readmit_frames_max)  # fmt: skip
         self.frame_number = 0
         self.stats = Summary()
         self.interaction_log: collections.deque[dict] = collections.deque(maxlen=EVENTS_KEPT)
@@ -78,7 +75,8 @@ class Master:
         self.process_us: collections.deque[float] = collections.deque(maxlen=4096)  # bounded
         self._last_head_arrival: float | None = None
         self._outage_start: tuple[int, float] | None = None  # (first frame, when) of a running outage
-        self.conductor = Conductor(link, self.barrier, clock)  # publish, barrier, swap, sender checks
+        self.conductor = Conductor.configured(link, config, clock)  # publish, barrier, swap, sender checks
+        self.barrier = self.conductor.barrier
 
     # ------------------------------------------------------------------ incoming
     def drain(self, timeout: float = 0.0) -> None:

@@ -269,14 +269,10 @@ def _send_session(a: argparse.Namespace, session: Path, config: Config, conducto
 
 def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -> int:
     from cluster.endpoints import write_endpoints
-    from master.barrier import Barrier
     from master.conductor import Conductor
 
-    c = config.cluster
     ctx, link = _bind(a, session, config)
-    barrier = Barrier([w.name for w in config.walls], c.barrier_timeout_ms / 1000.0, c.readmit_frames,
-                      c.readmit_frames_max)  # fmt: skip
-    conductor = Conductor(link, barrier, time.monotonic, log)
+    conductor = Conductor.configured(link, config, time.monotonic, log)
     comparison = Comparison()
     frames, timing_ms = 0, 0.0
     progress = Progress(total, "sent")
@@ -291,7 +287,7 @@ def to_walls(a: argparse.Namespace, session: Path, config: Config, total: int) -
     except KeyboardInterrupt:
         print("cave replay: interrupted", file=sys.stderr)
     finally:
-        conductor.finish(max(0, barrier.frame + 1))
+        conductor.finish(max(0, conductor.barrier.frame + 1))
         link.close()
         ctx.term()
     comparison.divergences = conductor.divergences

@@ -11,9 +11,8 @@ what such a viewer would see on the walls, e.g. for a side monitor or a recordin
   neither waits for it nor knows it; a slow view only skips frames (it draws the newest FRAME
   of each batch);
 * for each FRAME it draws, the FRAME's eyes and each object's suppressed eye are replaced by the
-  viewer's (:func:`viewer_frame`), then :class:`wall_node.compute.WallComputer` and
-  :class:`wall_node.gl.GLRenderer` draw the wall(s) exactly as ``cave wall`` does, with the
-  application's wall side (:class:`wall_node.app_host.WallAppHost`) attached;
+  viewer's (:func:`viewer_frame`), then each wall's stack (:class:`wall_node.local.LocalWall`:
+  computer, renderer and the application's wall side) draws the wall(s) exactly as ``cave wall`` does;
 * ``--viewer main`` draws the head-tracked viewer's view (the walls' own), to compare.
 
 Output: ``--out DIR`` writes ``DIR/frames/<wall>/frame<N>_<eye>.png`` (every ``--every``-th

@@ -2,7 +2,8 @@
 READY (or HELLO) that names a wall other than the one whose key signed it counts for nobody.
 
 The session is written here (a few FRAMEs composed from the bundled scene); the only "wall" is
-this test, holding wall front's key pair and answering every FRAME as front and as left.
+this test: wall left (its own key) says HELLO and nothing more; wall front (its own key) answers
+every FRAME as front and as left.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def test_a_replay_ignores_a_ready_signed_by_another_walls_key(tmp_path):
     keys = tmp_path / "keys"
     assert cave("keys", str(keys)).returncode == 0
     security = {"curve": True, "master_key": str(keys / "master"), "wall_keys": str(keys / "walls")}
-    path = cluster_config(tmp_path, cluster={"security": security, "barrier_timeout_ms": 10000, "readmit_frames": 1,
+    path = cluster_config(tmp_path, cluster={"security": security, "barrier_timeout_ms": 2000,
                                              "master": "tcp://127.0.0.1:*", "ready": "tcp://127.0.0.1:*"})  # fmt: skip
     data = yaml.safe_load(path.read_text())
     data["walls"] = [w for w in data["walls"] if w["name"] in ("front", "left")]
@@ -51,7 +52,7 @@ def test_a_replay_ignores_a_ready_signed_by_another_walls_key(tmp_path):
 
     done: list[int] = []
     replay = threading.Thread(target=lambda: done.append(main(
-        [str(session), "--config", str(path), "--speed", "0", "--wait-walls", f"{scaled(3):.1f}",
+        [str(session), "--config", str(path), "--speed", "0", "--wait-walls", f"{scaled(60):.1f}",
          "--endpoints", str(endpoints), "--summary", str(summary)])), daemon=True)  # fmt: skip
     replay.start()
     ctx = new_context()
@@ -61,18 +62,20 @@ def test_a_replay_ignores_a_ready_signed_by_another_walls_key(tmp_path):
             replay.join(0.01)  # the replay writes the file once its sockets are bound
         master, ready = json.loads(endpoints.read_text()).values()
         config = load_config(path)
-        front = wall_link(ctx, replace(config.cluster, master=master, ready=ready), "front")  # front's own key
-        answered, said_hello = 0, False
+        cluster = replace(config.cluster, master=master, ready=ready)
+        front, left = wall_link(ctx, cluster, "front"), wall_link(ctx, cluster, "left")  # each its own key
+        answered, hello = 0, {"front": False, "left": False}
         while replay.is_alive() and time.monotonic() < deadline:
-            for r in front.inbox.drain(0.05):
-                if not said_hello:  # to the first heartbeat
-                    front.out.send(Message(Hello("front"), flags=HELLO_RECEIVING))
-                    said_hello = front.out.send(Message(Hello("left"), flags=HELLO_RECEIVING))  # speaks for left
-                if r.message.kind == FRAME:
-                    n = r.message.frame
-                    front.out.send(Message(Ready("front", 0, 1.0), frame=n))
-                    answered += front.out.send(Message(Ready("left", 0, 1.0), frame=n))
+            for name, link in (("front", front), ("left", left)):
+                for r in link.inbox.drain(0.02):
+                    if not hello[name]:  # to the first heartbeat: both walls join, the FRAMEs start
+                        hello[name] = link.out.send(Message(Hello(name), flags=HELLO_RECEIVING))
+                    if name == "front" and r.message.kind == FRAME:  # front answers, also for left
+                        n = r.message.frame
+                        front.out.send(Message(Ready("front", 0, 1.0), frame=n))
+                        answered += front.out.send(Message(Ready("left", 0, 1.0), frame=n))
         front.close()
+        left.close()
     finally:
         ctx.term()
     replay.join(scaled(30))
