@@ -253,54 +253,44 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
-def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
-    from cave.protocol import BYE, SESSION_OVER
-    from cluster.sockets import new_context, wall_link
-    from wall_node.gl import standalone_context
-    from wall_node.gl.context import largest_image
-
-    window = Window(a.size, f"cave view: {a.viewer}") if a.window else None
-    ctx = window.ctx if window is not None else standalone_context()
-    limit = largest_image(ctx)
-    for name in walls:
-        w, h = config.wall(name).resolution
-        if w > limit or h > limit:
-            where = "--resolution" if a.resolution else f"walls.{name}.resolution"
-            raise ViewError(f"{where}: {w}x{h} is larger than this OpenGL renders ({limit}x{limit} at most)")
-    drawer = Drawer(config, walls, ctx, a.msaa)
-    files = Files(config, a.out, a.every, a.viewer) if a.out else None
-    zctx = new_context()
+def _subscribe(zctx, config: Config, walls: list[str]):
+    """The master's FRAMEs, subscribed with the monitor key (or, with keys made before `cave
+    keys` wrote one, a wall's: it must be on this host); nothing is ever sent."""
     from cluster.curve import monitor_key_path
-    from cluster.sockets import monitor_link
+    from cluster.sockets import monitor_link, wall_link
 
     if not config.cluster.security.curve or monitor_key_path(config.cluster).is_file():
         link = monitor_link(zctx, config.cluster)  # subscribe only: nothing is ever sent on link.out
-    else:  # keys made before `cave keys` wrote a monitor pair: a wall's (it must be on this host)
+    else:
         log.info("cave view: no %s; subscribing with wall %s's key pair", monitor_key_path(config.cluster), walls[0])
         link = wall_link(zctx, config.cluster, walls[0])
     link.out.close()
-    log.info("cave view: viewer %s, walls %s, from the master at %s (not in the barrier)", a.viewer,
-             ", ".join(walls), config.cluster.master)  # fmt: skip
+    return link
+
+
+def _watch(a: argparse.Namespace, config: Config, link, drawer: Drawer, files: Files | None,
+           window: Window | None) -> tuple[int, int, str]:  # fmt: skip
+    """Draw the newest FRAME of each batch until ``--frames``, the session's end or ``--wait`` s
+    without one; (frames drawn, frames skipped, why it ended or "")."""
+    from cave.protocol import BYE, SESSION_OVER
+
     drawn = skipped = 0
     last_frame_at = time.monotonic()
-    ended = ""
     try:
         while a.frames is None or drawn < a.frames:
             if window is not None and window.closed:
-                ended = "the window was closed"
-                break
+                return drawn, skipped, "the window was closed"
             batch = [r.message for r in link.inbox.drain(0.05)]
             now = time.monotonic()
             frames = [(m, m.body) for m in batch if isinstance(m.body, Frame)]
+            over = any(m.kind == BYE and m.flags & SESSION_OVER for m in batch)
             if not frames:
-                if any(m.kind == BYE and m.flags & SESSION_OVER for m in batch):
-                    ended = "the master ended the session"
-                    break
+                if over:
+                    return drawn, skipped, "the master ended the session"
                 if now - last_frame_at > a.wait:
                     if drawn == 0:
                         raise ViewError(f"no FRAME from the master at {config.cluster.master} in {a.wait:g} s")
-                    ended = f"no FRAME for {a.wait:g} s"
-                    break
+                    return drawn, skipped, f"no FRAME for {a.wait:g} s"
                 continue
             last_frame_at = now
             for m, body in frames[:-1]:  # only the newest is drawn; the application still gets their events
@@ -316,11 +306,31 @@ def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
                 files.add(m.frame, frame, images)
             if window is not None:
                 window.show(config, a.eye, images)
-            if any(b.kind == BYE and b.flags & SESSION_OVER for b in batch):
-                ended = "the master ended the session"
-                break
+            if over:
+                return drawn, skipped, "the master ended the session"
     except KeyboardInterrupt:
-        ended = "interrupted"
+        return drawn, skipped, "interrupted"
+    return drawn, skipped, ""
+
+
+def _view(a: argparse.Namespace, config: Config, walls: list[str]) -> int:
+    from cluster.sockets import new_context
+    from wall_node.gl import standalone_context
+    from wall_node.local import too_large
+
+    window = Window(a.size, f"cave view: {a.viewer}") if a.window else None
+    ctx = window.ctx if window is not None else standalone_context()
+    problem = too_large(ctx, [config.wall(name) for name in walls], a.resolution)
+    if problem:
+        raise ViewError(problem)
+    drawer = Drawer(config, walls, ctx, a.msaa)
+    files = Files(config, a.out, a.every, a.viewer) if a.out else None
+    zctx = new_context()
+    link = _subscribe(zctx, config, walls)
+    log.info("cave view: viewer %s, walls %s, from the master at %s (not in the barrier)", a.viewer,
+             ", ".join(walls), config.cluster.master)  # fmt: skip
+    try:
+        drawn, skipped, ended = _watch(a, config, link, drawer, files, window)
     finally:
         drawer.close()
         link.inbox.close()
