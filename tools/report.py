@@ -447,7 +447,6 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
     frame_times = {r.frame: (r.sample_t if r.sample_t is not None else r.publish_t) for r in rows}
     previews, written_gif = write_previews(out, config, frame_times, dest, progress)
     gif = out / written_gif.name if written_gif is not None else None
-    outage_s = sum(o.seconds for o in summary.outages)
     per_frame = []
     for r in rows:
         d = asdict(r)
@@ -487,6 +486,16 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         "per_frame": per_frame,
     }
     (dest / "stats.json").write_text(json.dumps(stats, indent=1))
+    return _summary_table(out, config, used, rows, summary, fps=fps, same=same, why_not=why_not, rendering=rendering,
+                          latency=latency, blink_count=blink_count, events=events, application=application,
+                          previews=previews, gif=gif, plots=plots)  # fmt: skip
+
+
+def _summary_table(out: Path, config: Config, used: Mapping[str, Any] | None, rows: list, summary: Summary, *,
+                   fps: float, same: bool, why_not: str, rendering: dict, latency: dict, blink_count: dict,
+                   events: list, application: dict, previews: list, gif: Path | None, plots: list) -> str:  # fmt: skip
+    """The table ``cave run`` prints at the end (the files named as they are in ``out``)."""
+    outage_s = sum(o.seconds for o in summary.outages)
     omega_max = max((o.omega for r in rows for o in r.objects), default=0.0)
     images = sum(1 for _ in (out / "frames").rglob("*.png")) if (out / "frames").is_dir() else 0
 
