@@ -263,6 +263,23 @@ def check_meshes(study: Study) -> None:
         raise StudyError(problems)
 
 
+def _run_options(a: argparse.Namespace) -> tuple[str, str]:
+    """(how answers are given: script, keyboard or wand; the first option problem, or "")."""
+    if not a.participant or not set(a.participant) <= set(
+            "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-"):  # fmt: skip
+        return "", f"--participant: expected letters, digits, '_', '.', '-', got {a.participant!r}"
+    mode = a.answer_with or ("script" if a.answers else "keyboard")
+    clash = ("--answer-with script needs --answers FILE" if mode == "script" and not a.answers else
+             f"--answers FILE is a script; it cannot go with --answer-with {mode}" if mode != "script" and a.answers else
+             f"--wand-from goes with --answer-with wand, not {mode}" if a.wand_from and mode != "wand" else "")  # fmt: skip
+    if clash:
+        return mode, clash
+    if a.wand_from and not wand_address_ok(a.wand_from):
+        return mode, (f"--wand-from: expected a ZeroMQ address tcp://HOST:PORT (port 1..65535) or ipc://PATH, "
+                      f"got {a.wand_from!r}")  # fmt: skip
+    return mode, ""
+
+
 def run_main(argv: list[str]) -> int:
     a = _run_parser().parse_args(argv)
     try:
@@ -271,20 +288,9 @@ def run_main(argv: list[str]) -> int:
         for line in exc.errors:
             print(f"error: {line}", file=sys.stderr)
         return 2
-    if not a.participant or not set(a.participant) <= set(
-            "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-"):  # fmt: skip
-        print(f"error: --participant: expected letters, digits, '_', '.', '-', got {a.participant!r}", file=sys.stderr)
-        return 2
-    mode = a.answer_with or ("script" if a.answers else "keyboard")
-    clash = ("--answer-with script needs --answers FILE" if mode == "script" and not a.answers else
-             f"--answers FILE is a script; it cannot go with --answer-with {mode}" if mode != "script" and a.answers else
-             f"--wand-from goes with --answer-with wand, not {mode}" if a.wand_from and mode != "wand" else "")  # fmt: skip
-    if clash:
-        print(f"error: {clash}", file=sys.stderr)
-        return 2
-    if a.wand_from and not wand_address_ok(a.wand_from):
-        print(f"error: --wand-from: expected a ZeroMQ address tcp://HOST:PORT (port 1..65535) or ipc://PATH, "
-              f"got {a.wand_from!r}", file=sys.stderr)  # fmt: skip
+    mode, problem = _run_options(a)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     base = load_config_or_report(a.config)
     if base is None:
