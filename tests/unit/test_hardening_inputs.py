@@ -85,6 +85,42 @@ def test_a_hostile_frame_leaves_the_wall_running_with_its_last_good_state(key, c
     assert "\n" not in warnings[0] and wall.ignored_payloads == 2
 
 
+def test_a_wall_node_polled_with_a_hostile_frame_keeps_running(caplog):
+    """The whole receive path of ``wall_node.node.WallNode.poll`` (was: OverflowError, exit 1)."""
+    from types import SimpleNamespace
+
+    from cluster.inbox import Received
+    from wall_node.node import WallNode
+    from wall_node.renderer import NullRenderer
+
+    class Inbox:
+        def __init__(self) -> None:
+            self.waiting: list = []
+            self.bad = 0
+
+        def drain(self, timeout: float = 0.0) -> list:
+            out, self.waiting = [Received(m) for m in self.waiting], []
+            return out
+
+        def close(self) -> None:
+            pass
+
+    link = SimpleNamespace(inbox=Inbox(), out=SimpleNamespace(send=lambda message: None, close=lambda: None),
+                           close=lambda: None)  # fmt: skip
+    config = load_config(ROOT / "config" / "walls.yaml")
+    app = Keeper()
+    node = WallNode(config, "front", lambda: link, NullRenderer(), clock=lambda: 100.0, scene=[],
+                    app_host=WallAppHost(config, "front", app))  # fmt: skip
+    good = {"app": "Keeper", "v": 1, "state": {"level": 3}, "events": []}
+    hostile = {**good, "state": {"level": 666}, "events": [{"kind": "press", "t": BIG, "seq": 1}]}
+    caplog.set_level(logging.WARNING, logger="cave.wall")
+    for k, payload in enumerate((good, hostile, hostile), 1):
+        link.inbox.waiting.append(Message(_frame(payload), frame=k))
+        assert node.poll(0.0) is True  # the session goes on
+    assert app.states == [{"level": 3}] * 3 and node.drawn == 3
+    assert len([r for r in caplog.records if "application payload ignored" in r.getMessage()]) == 1
+
+
 # ------------------------------------------------------------------------------ point 2
 def _walls(tmp_path: Path, old: str, new: str) -> Path:
     text = (ROOT / "config" / "walls.yaml").read_text(encoding="utf-8")
