@@ -12,6 +12,7 @@ import io
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -53,7 +54,9 @@ class Keeper(Application):
 def _frame(payload: dict) -> Frame:
     raw = json.dumps(payload).encode()  # json writes a 400-digit int as it is: valid JSON
     f = Frame(0.0, (0.0, 1.6, 0.0), (0.0, 0.0, 0.0, 1.0), (-0.03, 1.6, 0.0), (0.03, 1.6, 0.0), app=raw)
-    return decode(encode(Message(f, frame=1))).body  # as the wall receives it
+    body = decode(encode(Message(f, frame=1))).body  # as the wall receives it
+    assert isinstance(body, Frame)
+    return body
 
 
 @pytest.mark.parametrize("key", ["t", "seq", "button", "axis", "value"])
@@ -178,7 +181,7 @@ def _results(tmp_path: Path, *extra: dict) -> Path:
     w.close()
     with (tmp_path / "r.jsonl").open("a", encoding="utf-8") as out:
         for rec in extra:
-            line = {"type": "answer", "participant": "P2", "condition": "A-d10", "repetition": 1, "question": "m",
+            line: dict[str, Any] = {"type": "answer", "participant": "P2", "condition": "A-d10", "repetition": 1, "question": "m",
                     "answer": 6, "scale": [1, 7], "factors": dict(f)}  # fmt: skip
             for key, value in rec.items():
                 if key.startswith("factors."):
