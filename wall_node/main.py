@@ -13,11 +13,9 @@ the walls together with the master, whose ports are only known once it is up.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import signal
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,6 +23,7 @@ from typing import TYPE_CHECKING
 from cave import options
 from cave.config import Config, ConfigError, Wall, default_config_path, load_config
 from cave.errors import CaveError
+from cluster.endpoints import wait_for_endpoints
 from wall_node.host import (
     MSAA_CHOICES,
     SOFTWARE_MSAA,
@@ -78,29 +77,6 @@ def parse_args(argv):
                    help="samples per pixel: a number, or auto = render.msaa on a GPU and "
                         f"{SOFTWARE_MSAA} on a software GL renderer (default: render.msaa)")  # fmt: skip
     return p.parse_args(argv)
-
-
-#: how long a wall waits for ``--master-endpoints`` (s), and how often it looks
-ENDPOINTS_TIMEOUT_S = 120.0
-ENDPOINTS_POLL_S = 0.01
-
-
-def wait_for_master_endpoints(path: str, timeout: float = ENDPOINTS_TIMEOUT_S) -> tuple[str, str]:
-    """The (FRAME, READY) addresses in the master's ``--endpoints`` file, once it is there.
-
-    Raises :class:`WallArgumentError` when it does not appear within ``timeout`` seconds.
-    """
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            d = json.loads(Path(path).read_text(encoding="utf-8"))
-            return str(d["master"]), str(d["ready"])
-        except (OSError, ValueError, KeyError, TypeError):
-            pass  # not written yet (the master writes it whole: a reader never sees half a file)
-        if time.monotonic() >= deadline:
-            raise WallArgumentError(f"--master-endpoints {path}: no master wrote its addresses there "
-                                    f"within {timeout:g} s")  # fmt: skip
-        time.sleep(ENDPOINTS_POLL_S)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -209,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         renderer = make_renderer(a, config, wall, items)
         release_free_heap()
         if a.master_endpoints:
-            master, ready = wait_for_master_endpoints(a.master_endpoints)
+            master, ready = wait_for_endpoints(a.master_endpoints)
             config = replace(config, cluster=replace(config.cluster, master=master, ready=ready))
             try:
                 wall_link(ctx, config.cluster, wall.name).close()  # check the keys once, up front
