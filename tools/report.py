@@ -353,7 +353,7 @@ def _walls_line(config: Config, used: Mapping[str, Any] | None) -> str:
 def rendering_line(headers: Mapping[str, Mapping[str, Any]]) -> str:
     """``msaa 0 (software renderer llvmpipe; walls.yaml: 4); BLAS 1 thread``, per group of walls.
 
-    ``headers``: wall -> the first record of its presented log (see ``wall_node.main.run_header``).
+    ``headers``: wall -> the first record of its presented log (see ``wall_node.local.run_header``).
     """
     groups: dict[str, list[str]] = {}
     for name, h in headers.items():

@@ -178,3 +178,27 @@ class LocalWall:
 
     def close(self) -> None:
         self.renderer.close()
+
+
+def describe_output(renderer: Renderer, wall: Wall) -> str:
+    """What the wall really shows: image size, stereo mode and output, and the GL renderer."""
+    targets = getattr(renderer, "targets", None)
+    if not targets:
+        return f"{wall.stereo}, no GL (null renderer)"
+    sizes = sorted({f"{w}x{h}" for w, h in (t.size for t in targets.values())})
+    output = type(getattr(renderer, "output", None)).__name__
+    where = {"WindowOutput": "window", "PngOutput": "offscreen, PNG files", "OffscreenOutput": "offscreen",
+             "ProjectorOutputs": "offscreen projector outputs"}
+    gl = gl_renderer_name(getattr(renderer, "ctx", None))
+    msaa = getattr(renderer, "msaa", None)
+    samples = f", msaa {msaa} ({getattr(renderer, 'msaa_why', 'render.msaa')})" if msaa is not None else ""
+    return (f"{'/'.join(sizes)} per eye ({', '.join(targets)}), stereo {wall.stereo} "
+            f"({where.get(output, output)}), GL renderer {gl}{samples}")  # fmt: skip
+
+
+def run_header(renderer: Renderer, blas: dict[str, int]) -> dict[str, object]:
+    """The first record of ``--presented``: how this wall renders (read by ``cave run``'s report)."""
+    msaa = getattr(renderer, "msaa", None)
+    return {"gl_renderer": gl_renderer_name(getattr(renderer, "ctx", None)) if msaa is not None else None,
+            "msaa": msaa, "msaa_why": getattr(renderer, "msaa_why", None),
+            "blas_threads": blas}  # fmt: skip

@@ -27,7 +27,6 @@ from cluster.endpoints import wait_for_endpoints
 from wall_node.host import (
     MSAA_CHOICES,
     SOFTWARE_MSAA,
-    gl_renderer_name,
     pin_blas_threads,
     release_free_heap,
 )
@@ -113,30 +112,6 @@ def make_renderer(a: argparse.Namespace, config: Config, wall: Wall, items: list
                          msaa_option=getattr(a, "msaa", None), ctx=ctx)  # fmt: skip
 
 
-def describe_output(renderer: Renderer, wall: Wall) -> str:
-    """What the wall really shows: image size, stereo mode and output, and the GL renderer."""
-    targets = getattr(renderer, "targets", None)
-    if not targets:
-        return f"{wall.stereo}, no GL (null renderer)"
-    sizes = sorted({f"{w}x{h}" for w, h in (t.size for t in targets.values())})
-    output = type(getattr(renderer, "output", None)).__name__
-    where = {"WindowOutput": "window", "PngOutput": "offscreen, PNG files", "OffscreenOutput": "offscreen",
-             "ProjectorOutputs": "offscreen projector outputs"}
-    gl = gl_renderer_name(getattr(renderer, "ctx", None))
-    msaa = getattr(renderer, "msaa", None)
-    samples = f", msaa {msaa} ({getattr(renderer, 'msaa_why', 'render.msaa')})" if msaa is not None else ""
-    return (f"{'/'.join(sizes)} per eye ({', '.join(targets)}), stereo {wall.stereo} "
-            f"({where.get(output, output)}), GL renderer {gl}{samples}")  # fmt: skip
-
-
-def run_header(renderer: Renderer, blas: dict[str, int]) -> dict[str, object]:
-    """The first record of ``--presented``: how this wall renders (read by ``cave run``'s report)."""
-    msaa = getattr(renderer, "msaa", None)
-    return {"gl_renderer": gl_renderer_name(getattr(renderer, "ctx", None)) if msaa is not None else None,
-            "msaa": msaa, "msaa_why": getattr(renderer, "msaa_why", None),
-            "blas_threads": blas}  # fmt: skip
-
-
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     try:
@@ -169,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     trimesh_without_scipy_when_needed()  # 42 MiB less (see there); the built-in beads need no trimesh
     from cluster.sockets import SecurityError, new_context, wall_link
     from wall_node.compute import load_scene
+    from wall_node.local import describe_output, run_header
     from wall_node.node import WallNode
 
     ctx = new_context()

@@ -65,7 +65,7 @@ def test_the_start_up_wait_is_info_and_a_lost_master_a_warning(caplog):
 
 
 def test_the_start_line_names_the_real_size_stereo_output_and_gl_renderer():
-    from wall_node.main import describe_output
+    from wall_node.local import describe_output
 
     config = load_config(default_config_path())
     wall = config.wall("front")
