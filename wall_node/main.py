@@ -112,6 +112,17 @@ def make_renderer(a: argparse.Namespace, config: Config, wall: Wall, items: list
                          msaa_option=getattr(a, "msaa", None), ctx=ctx)  # fmt: skip
 
 
+def _keys_problem(ctx, config: Config, name: str) -> str | None:
+    """The wall's CURVE keys checked once, up front (a link made and closed): the error, or None."""
+    from cluster.sockets import SecurityError, wall_link
+
+    try:
+        wall_link(ctx, config.cluster, name).close()
+    except SecurityError as exc:
+        return str(exc)
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     try:
@@ -142,19 +153,17 @@ def main(argv: list[str] | None = None) -> int:
     from cave.meshes import trimesh_without_scipy_when_needed
 
     trimesh_without_scipy_when_needed()  # 42 MiB less (see there); the built-in beads need no trimesh
-    from cluster.sockets import SecurityError, new_context, wall_link
+    from cluster.sockets import new_context, wall_link
     from wall_node.compute import load_scene
     from wall_node.local import describe_output, run_header
     from wall_node.node import WallNode
 
     ctx = new_context()
-    if not a.master_endpoints:  # (with them: once the master's addresses are known)
-        try:
-            wall_link(ctx, config.cluster, wall.name).close()  # check the keys once, up front
-        except SecurityError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            ctx.term()
-            return 2
+    problem = None if a.master_endpoints else _keys_problem(ctx, config, wall.name)  # (else once they are known)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        ctx.term()
+        return 2
     try:
         items = load_scene(config)
         release_free_heap()
@@ -163,10 +172,9 @@ def main(argv: list[str] | None = None) -> int:
         if a.master_endpoints:
             master, ready = wait_for_endpoints(a.master_endpoints)
             config = replace(config, cluster=replace(config.cluster, master=master, ready=ready))
-            try:
-                wall_link(ctx, config.cluster, wall.name).close()  # check the keys once, up front
-            except SecurityError as exc:
-                print(f"error: {exc}", file=sys.stderr)
+            problem = _keys_problem(ctx, config, wall.name)
+            if problem:
+                print(f"error: {problem}", file=sys.stderr)
                 renderer.close()
                 ctx.destroy(linger=0)
                 return 2
