@@ -248,6 +248,13 @@ class Master:
         s.app, s.app_errors, s.app_payload_errors, s.app_dropped_messages = (
             a.app.name, a.errors, a.payload_errors, a.dropped_messages)  # fmt: skip
         s.app_errors_by_callback = dict(a.callbacks.by_callback)
+        s.app_failed_updates = a.failed_updates
+        source: object = self.source
+        jumps = 0
+        while source is not None:  # a replayed log's own jumps (it goes on at its pace) and the composer's
+            jumps += int(getattr(source, "clock_jumps", 0))
+            source = getattr(source, "inner", None)
+        s.clock_restarts = c.clock_restarts + jumps
         s.switch_events = list(c.switch_events)
         s.interaction_events = list(self.interaction_log)
         problems = self.source.problems

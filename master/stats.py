@@ -90,6 +90,8 @@ class Summary:
     app_errors_by_callback: dict[str, int] = field(default_factory=dict)  # the same, per callback (update, start, stop)
     app_payload_errors: int = 0  # frames whose payload did not fit app.max_payload_bytes (or was not JSON)
     app_dropped_messages: int = 0  # application messages dropped with those payloads
+    app_failed_updates: int = 0  # updates that raised: their frames carried the last good state
+    clock_restarts: int = 0  # tracking times that jumped back by more than CLOCK_RESTART_S (a restarted clock)
 
     def write(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(asdict(self), indent=1))

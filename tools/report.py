@@ -388,7 +388,8 @@ def app_report(summary: Summary, records: Mapping[str, list[dict]]) -> dict[str,
                 + sum(w["errors"] + w["ignored_payloads"] for w in walls.values()))  # fmt: skip
     return {"name": summary.app or "HighlightViewer", "master_errors": summary.app_errors,
             "master_errors_by_callback": summary.app_errors_by_callback, "payload_errors": summary.app_payload_errors,
-            "dropped_messages": summary.app_dropped_messages, "walls": walls, "problems": problems}  # fmt: skip
+            "dropped_messages": summary.app_dropped_messages, "failed_updates": summary.app_failed_updates,
+            "walls": walls, "problems": problems}  # fmt: skip
 
 
 def app_line(a: Mapping[str, Any]) -> str:
@@ -480,6 +481,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         "stale_frames": summary.stale_frames,
         "outages": [asdict(o) for o in summary.outages],
         "skipped_log_lines": summary.skipped_log_lines,
+        "clock_restarts": summary.clock_restarts,
         "outside_episodes": summary.outside_episodes,
         "outside_events": summary.outside_events,
         "tracking_problems": summary.tracking_problems,
@@ -529,7 +531,8 @@ def _summary_table(out: Path, config: Config, used: Mapping[str, Any] | None, ro
           or application["problems"] else []),
         f"  tracking                {summary.stale_frames} stale frames in {len(summary.outages)} outages "
         f"({outage_s:.1f} s); {summary.skipped_log_lines} log lines skipped; head outside the CAVE "
-        f"{summary.outside_episodes}x",
+        f"{summary.outside_episodes}x" + (f"; the clock jumped back {summary.clock_restarts}x (restarted)"
+                                          if summary.clock_restarts else ""),
         *(f"    {line}" for line in summary.tracking_problems[:5]),
         f"  images                  {images} PNG in {out / 'frames'}; {len(previews)} previews (both eyes) in "
         f"{out / 'preview'}" + (f"; {gif}" if gif else ""),

@@ -36,6 +36,7 @@ from cave.config import Config, Tracking
 from cave.errors import CaveError
 from cave.problems import Problems
 from cave.samples import SampleError, TrackerSample
+from cave.switching import CLOCK_RESTART_S
 from cave.tracklog import LogProblems, TrackLogError, iter_log, read_header
 from tracking.calibration import Calibration
 from tracking.filters import PoseFilters
@@ -234,7 +235,10 @@ class ReplaySource:
     has come, and is re-stamped with that host time (``retime``), so downstream ages and
     latencies are real. ``speed = 0``: as fast as possible, log time shifted to the start.
     ``loop`` restarts the log at its end (times keep increasing; bad lines are reported on the
-    first pass only). Bad lines are skipped, counted and logged as they are met (the first
+    first pass only). A log whose time stamps jump back by more than
+    :data:`cave.switching.CLOCK_RESTART_S` (its clock restarted, e.g. two recordings joined) goes
+    on from there at the same pace, with one warning a jump (``clock_jumps``), as a loop does,
+    instead of releasing the rest at once as if it were overdue. Bad lines are skipped, counted and logged as they are met (the first
     few), see :mod:`cave.tracklog`.
     """
 
@@ -259,10 +263,11 @@ class ReplaySource:
         self._iter: Iterator[TrackerSample] = iter_log(path, self.log_problems)
         self._pending: TrackerSample | None = None
         self._first: float | None = None
-        self._last = 0.0
+        self._end = 0.0  # the newest sample's time on the replay's own (shifted) time line
         self._shift = 0.0
         self._t0_host = clock()
         self.count = 0
+        self.clock_jumps = 0
 
     @property
     def problems(self) -> Problems:
@@ -273,16 +278,24 @@ class ReplaySource:
             pending, self._pending = self._pending, None
             return pending
         s = next(self._iter, None)
+        restart = False
         if s is None and self.loop and self.count and self._first is not None:
-            self._shift += self._last - self._first + 1.0 / 120.0
             self._iter = iter_log(self.path, LogProblems())
-            s = next(self._iter, None)
+            s, restart = next(self._iter, None), True
         if s is None:
             return None
         if self._first is None:
-            self._first = s.t
-        self._last = s.t
-        return replace(s, t=s.t + self._shift)
+            self._first, self._end = s.t, s.t
+        elif s.t + self._shift < self._end - CLOCK_RESTART_S and not restart:
+            self.clock_jumps += 1
+            log.warning("%s: the log's time jumps back from %.3f s to %.3f s (its clock restarted); "
+                        "replaying on from there at the same pace", self.path, self._end - self._shift, s.t)
+            restart = True
+        if restart:  # the next sample follows the newest by one 120 Hz step on the replay's time line
+            self._shift = self._end + 1.0 / 120.0 - s.t
+        t = s.t + self._shift
+        self._end = max(self._end, t)
+        return replace(s, t=t)
 
     def read(self, timeout: float) -> list[TrackerSample]:
         out: list[TrackerSample] = []

@@ -297,6 +297,36 @@ def test_navigation_steps_go_on_after_the_clock_jumps_back():
     assert steps == pytest.approx([0.0, 0.05, 0.0, 0.0, 0.05, 0.05])  # 10 ms back: out of order; 1000 s: a restart
 
 
+
+def test_a_replayed_log_whose_clock_jumps_back_goes_on_at_its_pace(tmp_path, caplog):
+    """1000 s -> 0 s in the log: the samples after the jump keep their 60 Hz pace, not all at once."""
+    from cave.tracklog import TrackLogWriter
+    from tracking.sources import ReplaySource
+
+    path = tmp_path / "joined.jsonl"
+    with TrackLogWriter(path) as w:
+        for start in (1000.0, 0.0):
+            for k in range(60):
+                w.write(_head(start + k / 60.0, 0.0))
+    now = [50.0]
+
+    def sleep(dt):
+        now[0] += dt
+
+    replay = ReplaySource(str(path), speed=1.0, clock=lambda: now[0], sleep=sleep)
+    got = []
+    with caplog.at_level(logging.WARNING, logger="cave.tracking"):
+        while not replay.finished:
+            got += [(now[0], s.t) for s in replay.read(0.005)]
+    assert len(got) == 120 and replay.clock_jumps == 1
+    times = [t for _, t in got]
+    assert all(b > a for a, b in zip(times, times[1:]))  # stamped on one increasing time line
+    steps = [b - a for a, b in zip(times, times[1:])]
+    assert max(steps) < 1 / 60.0 + 0.01 and min(steps) > 1 / 120.0 - 1e-9  # no burst, no gap at the jump
+    assert all(abs(host - t) <= 0.006 for host, t in got)  # each released at its time, none overdue
+    (line,) = [r.getMessage() for r in caplog.records]
+    assert "1000.983 s to 0.000 s" in line, line
+
 # --- 12. a failed update publishes nothing new ------------------------------------------------
 
 

@@ -212,3 +212,41 @@ def test_wait_for_tracking_gives_up_at_its_deadline(config):
     assert not m.wait_for_tracking(1.5)
     assert 1.5 <= clock.t - 100.0 < 1.7 and m.stats.first_head_t is None
     m.close()
+
+
+class RestartingSource(GappySource):
+    """A head whose clock restarts 50 s earlier after 1 s (a tracker rebooted, two logs joined)."""
+
+    def read(self, timeout: float) -> list[TrackerSample]:
+        (s,) = super().read(timeout)
+        back = 50.0 if self.clock.t - 100.0 >= 1.0 else 0.0
+        return [TrackerSample(s.t - back, "head", s.pos, s.quat)]
+
+
+class Wrapped:
+    """A source stage around another (as CalibratedSource is), holding a replay's own jump count."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.finished, self.status, self.problems = inner, False, "running", []
+        self.inner.clock_jumps = 2
+
+    def read(self, timeout: float) -> list[TrackerSample]:
+        return self.inner.read(timeout)
+
+    def close(self) -> None:
+        pass
+
+
+def test_the_summary_counts_clock_restarts_and_failed_updates(config, tmp_path):
+    clock = Clock()
+    m = Master(config, RestartingSource(clock, (0.0, 0.0)), FakeLink(clock), clock=clock)
+    m.run(frames=120)
+    s = m.summary()
+    assert s.clock_restarts == 1 and s.app_failed_updates == 0
+    m.app.failed_updates = 3
+    m.write_summary(str(tmp_path / "summary.json"))
+    back = Summary.read(tmp_path / "summary.json")
+    assert back.app_failed_updates == 3 and back.clock_restarts == 1
+    wrapped = Master(config, Wrapped(GappySource(clock, (0.0, 0.0))), FakeLink(clock), clock=clock)
+    wrapped.run(frames=10)
+    assert wrapped.summary().clock_restarts == 2  # the replay's own jumps, through the stage around it
