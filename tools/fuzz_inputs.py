@@ -314,23 +314,17 @@ def _file_reader(folder: Path, name: str, read: Callable[[Path], Any]) -> Callab
     return go
 
 
-def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any], tuple[type[Exception], ...], Callable | None]]:
-    """(target, seeds, read, documented errors, extra mutation or None) per surface."""
+POINTS_CSV = b"name,x,y,z\nfront-ll,-1.5,0,-1.5\nfront-lr,1.5,0,-1.5\nfront-ul,-1.5,2.4,-1.5\nfloor,0,0,0\n"
+POINTS_YAML = (b"points:\n  - {name: front-ll, at: [-1.5, 0, -1.5]}\n  - {name: front-lr, at: [1.5, 0.0, -1.5]}\n"
+               b"  - {name: front-ul, at: [-1.5, 2.4, -1.5]}\n  - [0, 0, 0]\n")  # fmt: skip
+
+
+def _payload_reader() -> Callable[[bytes], None]:
+    """An application payload as a wall takes it: parsed, then received by the front wall's
+    application host; one it ignores (logged once, the state kept) raises ``PayloadError``."""
     from cave.app import Application, PayloadError
-    from cave.config import ConfigError, load_config
-    from cave.protocol import Frame, ProtocolError, decode, encode, parse_payload
-    from cave.session import SessionError, read_session
-    from cave.study import StudyError, darkening_points, format_report, load_study, read_results
-    from cave.tracklog import TrackLogError, read_log
-    from cave.warp import (
-        WarpError,
-        check_blend_mask,
-        mesh_from_homography,
-        read_warp_map,
-        write_pfm,
-        write_warp_map,
-    )
-    from tools.calibrate import CalibrateError, read_points
+    from cave.config import load_config
+    from cave.protocol import Frame, parse_payload
     from wall_node.app_host import WallAppHost
 
     class Keeper(Application):
@@ -350,49 +344,84 @@ def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any
         if host.ignored_payloads > before:
             raise PayloadError("ignored")  # the wall logged it once and kept its state
 
-    def extension(doc: bytes) -> None:
-        encode(decode(doc))  # what decodes is a valid message: it re-encodes
+    return payload
 
-    def results(path: Path) -> None:
-        res = read_results(path)
-        format_report(res)
-        darkening_points(res.answers, "emphasized")
 
+def _extension(doc: bytes) -> None:
+    from cave.protocol import decode, encode
+
+    encode(decode(doc))  # what decodes is a valid message: it re-encodes
+
+
+def _results(path: Path) -> None:
+    from cave.study import darkening_points, format_report, read_results
+
+    res = read_results(path)
+    format_report(res)
+    darkening_points(res.answers, "emphasized")
+
+
+def _blend(path: Path) -> None:
+    from cave.warp import check_blend_mask
+
+    check_blend_mask(path, (64, 48))
+    try:
+        from wall_node.gl.present import read_blend_image
+    except ImportError:  # no GL stack: the header check is what the wall's host has
+        return
+    read_blend_image(path, (64, 48))
+
+
+def _walls_seeds() -> list[bytes]:
+    """The bundled CAVEs, their demo log named by its absolute path."""
     walls = [(ROOT / "config" / n).read_bytes() for n in ("walls.yaml", "five_sided.yaml", "two_projectors.yaml")]
-    walls = [w.replace(b"log: demo_tracklog.jsonl", f"log: {ROOT / 'config' / 'demo_tracklog.jsonl'}".encode())
-             for w in walls]  # fmt: skip
+    return [w.replace(b"log: demo_tracklog.jsonl", f"log: {ROOT / 'config' / 'demo_tracklog.jsonl'}".encode())
+            for w in walls]  # fmt: skip
+
+
+def _pfm_seeds(folder: Path) -> list[bytes]:
+    """A warp map, a plain PFM, and a big-endian header over little-endian data (written in ``folder``)."""
+    from cave.warp import mesh_from_homography, write_pfm, write_warp_map
+
     mesh = mesh_from_homography(__import__("numpy").eye(3), (9, 7))
     write_warp_map(folder / "seed.pfm", mesh)
     write_pfm(folder / "seed1.pfm", __import__("numpy").zeros((4, 5, 3)) + 0.25)
     pfm_seeds = [(folder / "seed.pfm").read_bytes(), (folder / "seed1.pfm").read_bytes()]
     pfm_seeds.append(pfm_seeds[0].replace(b"-1.0", b"1.0"))  # big-endian header over little-endian data
-    png_seeds = [_png((64, 48), "L"), _png((32, 24), "I;16"), _png((64, 48), "RGB"), _png((8, 6), "L")]
+    return pfm_seeds
 
-    def blend(path: Path) -> None:
-        check_blend_mask(path, (64, 48))
-        try:
-            from wall_node.gl.present import read_blend_image
-        except ImportError:  # no GL stack: the header check is what the wall's host has
-            return
-        read_blend_image(path, (64, 48))
 
-    points_csv = b"name,x,y,z\nfront-ll,-1.5,0,-1.5\nfront-lr,1.5,0,-1.5\nfront-ul,-1.5,2.4,-1.5\nfloor,0,0,0\n"
-    points_yaml = (b"points:\n  - {name: front-ll, at: [-1.5, 0, -1.5]}\n  - {name: front-lr, at: [1.5, 0.0, -1.5]}\n"
-                   b"  - {name: front-ul, at: [-1.5, 2.4, -1.5]}\n  - [0, 0, 0]\n")  # fmt: skip
+def _png_seeds() -> list[bytes]:
+    return [_png((64, 48), "L"), _png((32, 24), "I;16"), _png((64, 48), "RGB"), _png((8, 6), "L")]
+
+
+def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any], tuple[type[Exception], ...], Callable | None]]:
+    """(target, seeds, read, documented errors, extra mutation or None) per surface."""
+    from cave.app import PayloadError
+    from cave.config import ConfigError, load_config
+    from cave.protocol import ProtocolError
+    from cave.session import SessionError, read_session
+    from cave.study import StudyError, load_study
+    from cave.tracklog import TrackLogError, read_log
+    from cave.warp import WarpError, read_warp_map
+    from tools.calibrate import CalibrateError, read_points
+
+    payload = _payload_reader()
+    walls, pfm_seeds, png_seeds = _walls_seeds(), _pfm_seeds(folder), _png_seeds()
     tracklog = (ROOT / "config" / "demo_tracklog.jsonl").read_bytes().split(b"\n")
     tracklog_seed = b"\n".join(tracklog[:40]) + b"\n"
 
     return [
         ("application payload", _payload_seeds(), payload, (ProtocolError, PayloadError), None),
-        ("FRAME extension", _extension_seeds(), extension, (ProtocolError,), None),
+        ("FRAME extension", _extension_seeds(), _extension, (ProtocolError,), None),
         ("session files", [_session_seed(folder)], _file_reader(folder, "s.jsonl", read_session), (SessionError,), None),
         ("study files", [STUDY_SEED], _file_reader(folder, "study.yaml", load_study), (StudyError,), None),
-        ("study results + report", [_results_seed(folder)], _file_reader(folder, "r.jsonl", results), (StudyError,), None),
+        ("study results + report", [_results_seed(folder)], _file_reader(folder, "r.jsonl", _results), (StudyError,), None),
         ("walls.yaml", walls, _file_reader(folder, "walls.yaml", load_config), (ConfigError,), None),
         ("PFM warp maps", pfm_seeds, _file_reader(folder, "w.pfm", read_warp_map), (WarpError,), None),
-        ("blend PNG", png_seeds, _file_reader(folder, "m.png", blend), (WarpError,), _png_lies),
-        ("calibration points (csv)", [points_csv], _file_reader(folder, "p.csv", read_points), (CalibrateError,), None),
-        ("calibration points (yaml)", [points_yaml], _file_reader(folder, "p.yaml", read_points), (CalibrateError,),
+        ("blend PNG", png_seeds, _file_reader(folder, "m.png", _blend), (WarpError,), _png_lies),
+        ("calibration points (csv)", [POINTS_CSV], _file_reader(folder, "p.csv", read_points), (CalibrateError,), None),
+        ("calibration points (yaml)", [POINTS_YAML], _file_reader(folder, "p.yaml", read_points), (CalibrateError,),
          None),
         ("tracking-log files", [tracklog_seed], _file_reader(folder, "t.jsonl", read_log), (TrackLogError,), None),
     ]
