@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 
 from cave.errors import CaveError
-from cave.numbers import brief, finite, integer
+from cave.files.numbers import brief, finite, integer
 from cave.samples import TrackerSample
 
 #: Joystick moves smaller than this (per axis, absolute) are not reported as axis events.

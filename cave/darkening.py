@@ -27,7 +27,7 @@ from typing import Any
 import yaml
 
 from cave.errors import CaveError
-from cave.yamlfile import YamlFileError, read_yaml
+from cave.files.yamlfile import YamlFileError, read_yaml
 
 KIND = "cave darkening table"
 VERSION = 1

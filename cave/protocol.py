@@ -60,7 +60,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from cave.errors import CaveError
-from cave.jsonlines import BadLineError, strict_json
+from cave.files.jsonlines import BadLineError, strict_json
 from cave.samples import SampleError, TrackerSample
 
 MAGIC = b"CAVE"

@@ -45,8 +45,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
-from cave.jsonlines import BadLineError, first_line, iter_lines, strict_json
-from cave.numbers import brief, finite
+from cave.files.jsonlines import BadLineError, first_line, iter_lines, strict_json
+from cave.files.numbers import brief, finite
 from cave.protocol import HEADER, Message, ProtocolError, decode
 from cave.tracklog import LogProblems
 

@@ -75,9 +75,9 @@ from cave.config import Config, Material, SceneObject
 from cave.config.model import BUILTIN_MESHES
 from cave.config.reader import Reader, show
 from cave.errors import CaveError
-from cave.jsonlines import strict_json
-from cave.numbers import finite
-from cave.yamlfile import YamlFileError, read_yaml
+from cave.files.jsonlines import strict_json
+from cave.files.numbers import finite
+from cave.files.yamlfile import YamlFileError, read_yaml
 
 KIND = "cave study"
 VERSION = 1

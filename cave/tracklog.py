@@ -35,9 +35,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from cave.errors import CaveError
-from cave.jsonlines import BadLineError, first_line, iter_lines, strict_json
+from cave.files.jsonlines import BadLineError, first_line, iter_lines, strict_json
+from cave.files.problems import Problems
 from cave.poses import UNIT_TOLERANCE
-from cave.problems import Problems
 from cave.samples import SampleError, TrackerSample
 
 FORMAT = "cave-tracklog"

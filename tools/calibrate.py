@@ -44,6 +44,7 @@ from cave import options
 from cave.config import Calibration as CalibrationConfig
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
+from cave.files.yamlfile import MAX_DIGITS
 from cave.fit import (
     OUTLIER_FACTOR,
     FitError,
@@ -59,7 +60,6 @@ from cave.fit import (
 from cave.poses import quat_to_matrix
 from cave.samples import TrackerSample
 from cave.tracklog import read_header, read_log
-from cave.yamlfile import MAX_DIGITS
 from tracking.calibration import Calibration
 
 

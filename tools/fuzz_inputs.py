@@ -260,8 +260,8 @@ answer_timeout_s: 30
 
 
 def _results_seed(folder: Path) -> bytes:
+    from cave.files.yamlfile import read_yaml
     from cave.study import ResultsWriter, factors_of, parse_study
-    from cave.yamlfile import read_yaml
 
     (folder / "seed_study.yaml").write_bytes(STUDY_SEED)
     study = parse_study(read_yaml(folder / "seed_study.yaml", "the study"), "seed_study.yaml", folder)

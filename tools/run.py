@@ -177,7 +177,7 @@ def parse_args(argv):
 
 def msaa_is_set(config_path: str) -> bool:
     """Whether the walls.yaml at ``config_path`` gives ``render.msaa`` itself (not the default)."""
-    from cave.yamlfile import YamlFileError, read_yaml
+    from cave.files.yamlfile import YamlFileError, read_yaml
 
     try:
         data = read_yaml(config_path, "the configuration")

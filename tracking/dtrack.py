@@ -50,7 +50,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from cave.problems import Problems
+from cave.files.problems import Problems
 from tracking.links import Backoff, SilenceWatch, wait_for
 from tracking.records import LinkError, Record, TrackerError
 

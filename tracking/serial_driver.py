@@ -33,7 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from cave.problems import Problems
+from cave.files.problems import Problems
 from cave.samples import TrackerSample
 from tracking.fastrak import FastrakFormat
 from tracking.flock import FlockFormat

@@ -71,7 +71,7 @@ from typing import NamedTuple
 
 from cave.config import Vrpn
 from cave.errors import CaveError
-from cave.problems import Problems
+from cave.files.problems import Problems
 from cave.protocol import MAX_AXES
 from tracking.links import Backoff, SilenceWatch, wait_for
 from tracking.records import LinkError, Record, unit_quat

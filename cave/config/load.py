@@ -64,7 +64,8 @@ from cave.config.model import (
 )
 from cave.config.reader import MISSING, Reader, show
 from cave.darkening import DarkeningTableError, read_darkening_table
-from cave.numbers import brief, finite
+from cave.files.numbers import brief, finite
+from cave.files.yamlfile import YamlFileError, read_yaml
 from cave.screens import ScreenBasis, ScreenGeometryError, find_seams
 from cave.warp import (
     WarpError,
@@ -75,7 +76,6 @@ from cave.warp import (
     region_size,
     uncovered_box,
 )
-from cave.yamlfile import YamlFileError, read_yaml
 
 #: The path of the top-level mapping in messages (``config.version``, ``config.walls``).
 TOP = "config"

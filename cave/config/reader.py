@@ -12,7 +12,7 @@ once, not once per key inside it (see :meth:`Reader.muted`).
 Numbers (issue 21): a number must be finite as a float (an integer of 400 digits, valid YAML,
 is "expected a finite number", not an ``OverflowError``); an integer outside the key's own
 bounds, or outside 64 bits where the key names none (:data:`INT_LO` .. :data:`INT_HI`), is an
-error naming the key; values are shown cut short (:func:`cave.numbers.brief`).
+error naming the key; values are shown cut short (:func:`cave.files.numbers.brief`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import difflib
 import math
 from typing import Any
 
-from cave.numbers import brief, finite
+from cave.files.numbers import brief, finite
 
 #: "No default": a missing key is an error.
 MISSING: Any = object()

@@ -18,7 +18,7 @@ import pytest
 
 from cave.app import Application, Event, PayloadError
 from cave.config import ConfigError, load_config
-from cave.numbers import brief, finite, integer
+from cave.files.numbers import brief, finite, integer
 from cave.protocol import Frame, Message, decode, encode
 from cave.study import ResultsWriter, StudyError, parse_study, read_results
 from tracking.dtrack import DTrackError, parse_dtrack

@@ -141,7 +141,7 @@ def test_in_plaintext_names_are_taken_as_given(config):
 
 
 def test_the_summary_counts_a_replays_skipped_lines_beyond_those_kept(config):
-    from cave.problems import Problems
+    from cave.files.problems import Problems
 
     clock = Clock()
     source = GappySource(clock, (0.0, 0.0))
