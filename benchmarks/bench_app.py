@@ -117,7 +117,7 @@ class OwnBeads(Application):
     """The scene's ten beads, drawn as the application's own mesh (the same work as draw_scene)."""
 
     def gl_setup(self, wall):
-        from cave.meshes import load_mesh
+        from cave.geometry.meshes import load_mesh
 
         o = wall.config.scene.objects[0]
         self.mesh = wall.mesh(load_mesh(o.mesh), material=o.material, name="beads")

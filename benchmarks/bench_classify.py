@@ -38,8 +38,8 @@ sys.path.insert(0, str(ROOT))
 DATA = ROOT.parent / "shared" / "data"
 
 from cave.config import parse_config  # noqa: E402
+from cave.geometry.meshes import Mesh, load_mesh, make_mesh  # noqa: E402
 from cave.highlight import classify, expand_rings, prepare, table2_darkening  # noqa: E402
-from cave.meshes import Mesh, load_mesh, make_mesh  # noqa: E402
 from cave.protocol import Frame, ObjectState  # noqa: E402
 from cave.saturation import _sample_points, _unit_rows, barycentric_grid, saturated_indices  # noqa: E402
 from wall_node.compute import SceneItem, WallComputer  # noqa: E402

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from cave.config import Light, Material
+from cave.geometry.meshes import load_mesh, torus
 from cave.highlight import classify, prepare
-from cave.meshes import load_mesh, torus
 from cave.switching import angle_acos, line_of_sight_angle
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"

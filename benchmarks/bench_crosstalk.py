@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cave.crosstalk import DISPLAY_GAMMA, ghost, levels  # noqa: E402
-from cave.meshes import sphere  # noqa: E402
+from cave.geometry.meshes import sphere  # noqa: E402
 from tests.integration import glscene as gs  # noqa: E402
 
 METAL = {"diffuse": [0.5, 0.5, 0.5], "specular": [1, 1, 1], "shininess": 30}

@@ -29,8 +29,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from cave.geometry.samples import SampleError, TrackerSample  # noqa: E402
 from cave.protocol import Frame, Hello, Message, ObjectState, ProtocolError, Ready, Swap, decode, encode  # noqa: E402
-from cave.samples import SampleError, TrackerSample  # noqa: E402
 from cave.tracklog import BadLineError, parse_line  # noqa: E402
 from tools.fuzz_inputs import run as fuzz_inputs  # noqa: E402
 from tracking.dtrack_emulator import fuzz_dtrack  # noqa: E402

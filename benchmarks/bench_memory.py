@@ -4,7 +4,7 @@
 
 A torus of 1000 x 500 sections (1 000 000 faces, 500 000 vertices; --quick: 300 x 150) is
 saved as binary PLY in a temporary folder and loaded by a fresh process the way a wall loads
-its scene: trimesh imported without scipy (``cave.meshes.import_trimesh_without_scipy``, as
+its scene: trimesh imported without scipy (``cave.geometry.meshes.import_trimesh_without_scipy``, as
 ``cave wall`` does), ``wall_node.compute.load_scene`` (mesh, prepared data, sample points,
 adjacency), then a ``GLRenderer`` (the GL upload; offscreen 480x384, stereo), then two frames
 computed and drawn. Table 1: the process's resident memory after each stage and its peak during
@@ -126,7 +126,7 @@ def child(mesh_path: str, variant: str) -> None:
     """The measured process: prints one JSON object."""
     stages = []
     _reset_peak()
-    from cave.meshes import import_trimesh_without_scipy
+    from cave.geometry.meshes import import_trimesh_without_scipy
 
     import_trimesh_without_scipy()  # as cave wall does
     import time
@@ -135,7 +135,7 @@ def child(mesh_path: str, variant: str) -> None:
 
     from cave.compose import FrameComposer
     from cave.config import parse_config
-    from cave.samples import make_sample
+    from cave.geometry.samples import make_sample
     from wall_node.compute import WallComputer, load_scene
     from wall_node.gl import GLRenderer, standalone_context
     from wall_node.host import release_free_heap
@@ -221,7 +221,7 @@ def main() -> None:
         return
     import trimesh
 
-    from cave.meshes import torus
+    from cave.geometry.meshes import torus
 
     major, minor = (300, 150) if a.quick else (1000, 500)
     m = torus(1.0, 0.4, major, minor)

@@ -35,7 +35,7 @@ COW = ROOT.parent / "shared" / "data" / "cow.obj"
 
 from cave.compose import FrameComposer  # noqa: E402
 from cave.config import parse_config  # noqa: E402
-from cave.meshes import load_mesh, torus  # noqa: E402
+from cave.geometry.meshes import load_mesh, torus  # noqa: E402
 from wall_node.compute import WallComputer, load_scene  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
 from wall_node.host import pin_blas_threads  # noqa: E402
@@ -55,7 +55,7 @@ def scene_config(mesh_path: str, stereo="mono", material=METAL, position=(0.0, 1
 
 
 def one_frame(cfg):
-    from cave.samples import make_sample
+    from cave.geometry.samples import make_sample
 
     fc = FrameComposer(cfg)
     fc.update(make_sample(0.0, "head", (0.05, 1.6, 0.4)))
@@ -133,7 +133,7 @@ class BarePhong:
     """A bare moderngl Phong of our formula: same mesh, matrices, MSAA and readback; no culling."""
 
     def __init__(self, ctx, cfg, item, wf, size, msaa):
-        from cave.projection import eye_relative_mvp
+        from cave.geometry.projection import eye_relative_mvp
 
         self.ctx, self.size = ctx, size
         lights = cfg.scene.lights

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from cave.poses import eye_positions, gaze_direction, quat_angle
+from cave.geometry.poses import eye_positions, gaze_direction, quat_angle
 from cave.switching import EyeSwitch
 from tracking import demo
 from tracking.dtrack import parse_dtrack

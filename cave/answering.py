@@ -1,7 +1,7 @@
 """Answers from the wand: button press edges, joystick steps, the selection of one question.
 
 Pure (no sockets, no clocks): ``tools/study_wand.py`` feeds the wand's tracker samples
-(:class:`cave.samples.TrackerSample`, sensor ``"wand"``) in the order they came, and this
+(:class:`cave.geometry.samples.TrackerSample`, sensor ``"wand"``) in the order they came, and this
 module says what they mean for the question being asked.
 
 Conventions:
@@ -32,7 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cave.errors import CaveError
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 
 WAND = "wand"
 #: joystick thresholds (axis units, -1 .. 1): a step past PUSH, re-armed back inside RELEASE

@@ -63,7 +63,7 @@ import numpy as np
 
 from cave.errors import CaveError
 from cave.files.numbers import brief, finite, integer
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 
 #: Joystick moves smaller than this (per axis, absolute) are not reported as axis events.
 AXIS_STEP = 0.05

@@ -30,7 +30,7 @@ largest float64, a quaternion of length 1e-300 or 1e300, which is normalised): t
 composed from it always encodes and decodes. A sample with a non-finite value or a zero
 quaternion is not used and is counted in ``rejected``.
 
-Head outside the CAVE (:mod:`cave.outside`): a head sample whose head is beyond the walls'
+Head outside the CAVE (:mod:`cave.geometry.outside`): a head sample whose head is beyond the walls'
 extent by more than ``viewer.outside_margin``, or whose head or eyes are on or behind a wall's
 plane, starts an *episode*; its first sample adds one :class:`OutsideEvent` (``kind
 "outside"``: which wall, how far, the position), and the first sample back inside (with 1 cm
@@ -58,12 +58,19 @@ from collections import deque
 from dataclasses import asdict, dataclass, replace
 
 from cave.config import Config, ExtraViewer
+from cave.geometry.outside import Location, constraints, describe, is_outside, locate
+from cave.geometry.poses import (
+    Vec3,
+    eye_positions,
+    head_frame,
+    quat_normalize,
+    rotation_deg_xyz,
+    tool_position,
+)
+from cave.geometry.projection import MIN_EYE_DISTANCE
+from cave.geometry.samples import TrackerSample
 from cave.navigation import Navigator
-from cave.outside import Location, constraints, describe, is_outside, locate
-from cave.poses import Vec3, eye_positions, head_frame, quat_normalize, rotation_deg_xyz, tool_position
-from cave.projection import MIN_EYE_DISTANCE
 from cave.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
-from cave.samples import TrackerSample
 from cave.scene import SceneState
 from cave.switching import CLOCK_RESTART_S, EyeSwitch
 

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cave.meshes import Mesh
+from cave.geometry.meshes import Mesh
 from cave.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, saturated_points: re-exported)
     SamplePoints,
     _light_arrays,

@@ -58,7 +58,7 @@ import numpy as np
 
 from cave.config import Navigation
 from cave.errors import CaveError
-from cave.poses import quat_from_matrix, quat_normalize, rotation_deg_xyz
+from cave.geometry.poses import quat_from_matrix, quat_normalize, rotation_deg_xyz
 from cave.switching import CLOCK_RESTART_S
 
 #: The longest sample interval (s) one step of travel uses: a longer gap travels this long.

@@ -33,7 +33,7 @@ import numpy as np
 
 from cave.crosstalk import compensate
 from cave.errors import CaveError
-from cave.screens import ScreenBasis
+from cave.geometry.screens import ScreenBasis
 
 KINDS = ("grid", "regions", "eyes", "phase", "crosstalk", "ramps")
 MINOR_M, MAJOR_M = 0.25, 1.0

@@ -19,9 +19,9 @@ from __future__ import annotations
 import numpy as np
 
 from cave.config import Config, Wall
-from cave.poses import tool_position
+from cave.geometry.poses import tool_position
+from cave.geometry.screens import ScreenBasis
 from cave.protocol import Frame
-from cave.screens import ScreenBasis
 
 #: Spacing of the protector's grid, metres on the screen.
 GRID_SPACING_M = 0.2

@@ -61,7 +61,7 @@ import numpy as np
 
 from cave.errors import CaveError
 from cave.files.jsonlines import BadLineError, strict_json
-from cave.samples import SampleError, TrackerSample
+from cave.geometry.samples import SampleError, TrackerSample
 
 MAGIC = b"CAVE"
 VERSION = 1

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cave.config import Scene
+from cave.geometry.poses import pose_matrix, quat_multiply, quat_normalize, quat_to_matrix, rotation_deg_xyz
 from cave.navigation import Similarity
-from cave.poses import pose_matrix, quat_multiply, quat_normalize, quat_to_matrix, rotation_deg_xyz
 
 GRAB_BUTTON = 1  # bitmask of wand button 0
 

@@ -37,8 +37,8 @@ from typing import IO, Any
 from cave.errors import CaveError
 from cave.files.jsonlines import BadLineError, first_line, iter_lines, strict_json
 from cave.files.problems import Problems
-from cave.poses import UNIT_TOLERANCE
-from cave.samples import SampleError, TrackerSample
+from cave.geometry.poses import UNIT_TOLERANCE
+from cave.geometry.samples import SampleError, TrackerSample
 
 FORMAT = "cave-tracklog"
 VERSION = 1

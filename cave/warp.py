@@ -54,8 +54,8 @@ from pathlib import Path
 import numpy as np
 
 from cave.errors import CaveError
-from cave.projection import off_axis_basis
-from cave.screens import ScreenBasis, screen_basis
+from cave.geometry.projection import off_axis_basis
+from cave.geometry.screens import ScreenBasis, screen_basis
 
 Region = tuple[float, float, float, float]
 FULL: Region = (0.0, 0.0, 1.0, 1.0)

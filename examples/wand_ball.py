@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from cave.app import HighlightViewer
-from cave.poses import tool_position
+from cave.geometry.poses import tool_position
 
 COLOURS = [[0.7, 0.7, 0.7], [0.75, 0.55, 0.15], [0.55, 0.2, 0.2]]
 

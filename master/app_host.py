@@ -38,8 +38,8 @@ from cave.app import (
     not_json,
 )
 from cave.config import Config
-from cave.poses import head_frame
-from cave.samples import TrackerSample
+from cave.geometry.poses import head_frame
+from cave.geometry.samples import TrackerSample
 
 log = logging.getLogger("cave.master.app")
 

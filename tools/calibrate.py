@@ -1,6 +1,6 @@
 """``cave calibrate``: measure ``tracker_to_cave``, ``wand_to_tip`` and ``head_to_eyes``.
 
-Three jobs (the maths is :mod:`cave.fit`; the procedure is docs/calibration.md)::
+Three jobs (the maths is :mod:`cave.geometry.fit`; the procedure is docs/calibration.md)::
 
     cave calibrate tracker --points POINTS (--log LOG | --live) [--write NEW.yaml]
     cave calibrate pivot   --log LOG [--write NEW.yaml]
@@ -45,7 +45,7 @@ from cave.config import Calibration as CalibrationConfig
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
 from cave.files.yamlfile import MAX_DIGITS
-from cave.fit import (
+from cave.geometry.fit import (
     OUTLIER_FACTOR,
     FitError,
     compose,
@@ -57,8 +57,8 @@ from cave.fit import (
     rotate_deg_from_matrix,
     still_stretches,
 )
-from cave.poses import quat_to_matrix
-from cave.samples import TrackerSample
+from cave.geometry.poses import quat_to_matrix
+from cave.geometry.samples import TrackerSample
 from cave.tracklog import read_header, read_log
 from tracking.calibration import Calibration
 

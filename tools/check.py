@@ -22,8 +22,8 @@ import numpy as np
 from cave import options
 from cave.config import Config, default_config_path, dump_config, load_config_or_report
 from cave.errors import CaveError
-from cave.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
-from cave.screens import find_seams
+from cave.geometry.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
+from cave.geometry.screens import find_seams
 
 
 def _vec(v) -> str:

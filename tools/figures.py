@@ -84,7 +84,7 @@ def parse_args(argv):
 
 def figure_config(config: Config, mesh_path: str, name: str | None, size_m: float) -> tuple[Config, float]:
     """The configuration with one object: the chosen one, its mesh replaced and scaled to ``size_m``."""
-    from cave.meshes import load_mesh
+    from cave.geometry.meshes import load_mesh
 
     objects = config.scene.objects
     if name is not None:

@@ -14,7 +14,7 @@ from pathlib import Path
 from cave import options
 from cave.config import default_config_path, load_config_or_report
 from cave.errors import CaveError
-from cave.samples import SampleError, make_sample
+from cave.geometry.samples import SampleError, make_sample
 from cave.tracklog import iter_log
 
 

@@ -36,7 +36,7 @@ from cave import options as opt
 from cave.app import AppError, load_application, with_app
 from cave.config import Config, default_config_path, load_config_or_report
 from cave.errors import CaveError
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 
 log = logging.getLogger("cave.sim")
 SIM_BARRIER_MS = 2000.0  # one process draws every wall in turn: a generous barrier

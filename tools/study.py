@@ -248,7 +248,7 @@ def wand_address_ok(address: str) -> bool:
 def check_meshes(study: Study) -> None:
     """Read every mesh file of the study once before the first showing: a bad one is one line
     naming the object now, not a wall's exit after the showings before it."""
-    from cave.meshes import load_mesh
+    from cave.geometry.meshes import load_mesh
 
     problems, seen = [], set()
     for label, o in study.objects.items():

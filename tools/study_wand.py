@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import IO, Any, Protocol
 
 from cave.answering import AnswerButtons, WandAnswering
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 from cave.study import Question, StudyError, Trial
 from cluster.sockets import free_port
 from tools.launch import ChildPlan

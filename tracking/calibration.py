@@ -9,8 +9,8 @@ Composition, in this one order (each report is the sensor's pose in the tracker 
   ``q_cave = q_R * q``. :meth:`Calibration.to_cave` applies it; the tracking server does so
   once, so every pose that leaves it is in the CAVE frame.
 * ``T_sensor<-tool`` is a fixed offset in the sensor's own frame: ``viewer.head_to_eyes`` for
-  the head (applied by :func:`cave.poses.eye_positions`) and ``tracking.wand_to_tip`` for the
-  wand (:func:`cave.poses.tool_position`).
+  the head (applied by :func:`cave.geometry.poses.eye_positions`) and ``tracking.wand_to_tip`` for the
+  wand (:func:`cave.geometry.poses.tool_position`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import math
 from dataclasses import dataclass, replace
 
 from cave.config import Tracking
-from cave.poses import quat_to_matrix, rotation_deg_xyz
-from cave.samples import TrackerSample
+from cave.geometry.poses import quat_to_matrix, rotation_deg_xyz
+from cave.geometry.samples import TrackerSample
 
 
 @dataclass(frozen=True)

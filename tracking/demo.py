@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cave.poses import quat_from_axis_angle, quat_multiply, quat_normalize
-from cave.samples import TrackerSample
+from cave.geometry.poses import quat_from_axis_angle, quat_multiply, quat_normalize
+from cave.geometry.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 
 OBJECT = np.array([0.0, 1.3, -0.2])

@@ -154,7 +154,7 @@ def _rotation(block: str) -> tuple[float, float, float, float]:
 
 
 def _quat_from_rows(r0, r1, r2) -> tuple[float, float, float, float]:
-    """Shepperd's method on a rotation matrix given by rows (same as cave.poses.quat_from_matrix)."""
+    """Shepperd's method on a rotation matrix given by rows (same as cave.geometry.poses.quat_from_matrix)."""
     trace = r0[0] + r1[1] + r2[2]
     if trace >= max(r0[0], r1[1], r2[2]):
         s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))

@@ -13,8 +13,8 @@ from dataclasses import replace
 import numpy as np
 
 from cave.config import Tracking
-from cave.poses import quat_align, quat_angle, quat_multiply, quat_normalize, slerp
-from cave.samples import TrackerSample
+from cave.geometry.poses import quat_align, quat_angle, quat_multiply, quat_normalize, slerp
+from cave.geometry.samples import TrackerSample
 
 #: the most sensors one :class:`PoseFilters` keeps a filter state for
 MAX_SENSORS = 64

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cave.files.problems import Problems
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 from tracking.fastrak import FastrakFormat
 from tracking.flock import FlockFormat
 from tracking.links import Backoff, SilenceWatch

@@ -24,11 +24,11 @@ from typing import Any
 from cave import options
 from cave.config import Config, default_config_path, load_config_or_report
 from cave.errors import CaveError
-from cave.fit import rotate_deg_from_matrix
-from cave.outside import constraints, is_outside, locate
-from cave.poses import head_frame, quat_to_matrix, tool_position
+from cave.geometry.fit import rotate_deg_from_matrix
+from cave.geometry.outside import constraints, is_outside, locate
+from cave.geometry.poses import head_frame, quat_to_matrix, tool_position
+from cave.geometry.samples import TrackerSample
 from cave.protocol import Message, ProtocolError
-from cave.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from cluster.sockets import SecurityError, check_exposure, new_context, sample_publisher
 from tracking.sources import CalibratedSource, open_source, report_problems, servable

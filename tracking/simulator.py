@@ -77,8 +77,8 @@ import numpy as np
 from cave.config import Config, Viewer
 from cave.errors import CaveError
 from cave.files.problems import Problems
-from cave.poses import Vec3
-from cave.samples import TrackerSample, make_sample
+from cave.geometry.poses import Vec3
+from cave.geometry.samples import TrackerSample, make_sample
 from cave.tracklog import TrackLogWriter
 
 log = logging.getLogger("cave.tracking")

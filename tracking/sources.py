@@ -35,7 +35,7 @@ from typing import Any, Protocol, runtime_checkable
 from cave.config import Config, Tracking
 from cave.errors import CaveError
 from cave.files.problems import Problems
-from cave.samples import SampleError, TrackerSample
+from cave.geometry.samples import SampleError, TrackerSample
 from cave.switching import CLOCK_RESTART_S
 from cave.tracklog import LogProblems, TrackLogError, iter_log, read_header
 from tracking.calibration import Calibration

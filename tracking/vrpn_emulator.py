@@ -538,7 +538,7 @@ def fuzz_vrpn(n_bytes: int, seed: int = 0, plan: DevicePlan | None = None) -> Fu
 
     A :class:`VrpnError` ends that stream (a client would reconnect); any other exception, and any
     record a TrackerSample would refuse, is counted in the report, which should show none."""
-    from cave.samples import SampleError, TrackerSample
+    from cave.geometry.samples import SampleError, TrackerSample
 
     rng = random.Random(seed)
     plan = plan or DevicePlan({("Tracker0", 0): 1, ("Wand0", 0): 2}, "Tracker0", 2, "Wand0", "Wand0",

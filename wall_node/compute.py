@@ -2,13 +2,13 @@
 
 For each eye the wall renders (two, or the centre eye for a mono wall): the off-axis frustum of
 its screen (the last good one is kept when the eye is unusable, see
-:class:`cave.projection.FrustumTracker`) and its clip planes. For each object and eye: whether
+:class:`cave.geometry.projection.FrustumTracker`) and its clip planes. For each object and eye: whether
 its bounding sphere touches the frustum (objects that do not are neither drawn nor classified),
 and, for specular objects only, the highlight classification for that eye.
 
 Culling has no far plane (the sides and a near plane at ``MIN_NEAR_M``, 1 mm), so nothing in
 view is culled for its distance; ``EyeView.near`` / ``far`` / ``fixed_near`` are the depth range
-fitted to the eye's visible bounding spheres (:func:`cave.projection.fit_depth_range`), which the
+fitted to the eye's visible bounding spheres (:func:`cave.geometry.projection.fit_depth_range`), which the
 GL renderer draws with (``wall_node.gl.depth``). An object whose bounding sphere reaches within
 ``MIN_NEAR_M`` of an eye may be clipped there: logged once when that starts and once when it ends
 (``clipped`` counts the frames per object), never per frame.
@@ -61,9 +61,8 @@ import numpy as np
 
 from cave.config import Config, SceneObject, Wall
 from cave.errors import CaveError
-from cave.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
-from cave.meshes import Mesh, load_mesh
-from cave.projection import (
+from cave.geometry.meshes import Mesh, load_mesh
+from cave.geometry.projection import (
     MIN_NEAR_M,
     EyeBehindScreenError,
     EyeOnScreenError,
@@ -73,6 +72,7 @@ from cave.projection import (
     reversed_infinite,
     sphere_visible,
 )
+from cave.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
 from cave.protocol import EYE_CODES, Frame, ObjectState
 
 log = logging.getLogger(__name__)
@@ -150,7 +150,7 @@ class EyeView:
     gpu: list[bool] = field(default_factory=list)  # per object: the renderer classifies it (classify: gpu)
     base: list[Classification | None] = field(default_factory=list)  # per object: the cpu pass (gpu + all)
     pending: dict[int, Callable[[], Classification]] = field(default_factory=dict)  # deferred cpu classes
-    near: float = 0.05  # m: the depth range fitted to the visible objects (cave.projection.fit_depth_range)
+    near: float = 0.05  # m: the depth range fitted to the visible objects (cave.geometry.projection.fit_depth_range)
     far: float = 100.0  # m: (the renderer draws with no far plane where its GL reverses depth)
     fixed_near: float = 0.05  # m: the near plane where the GL's depth is fixed-point (DepthRange.fixed_near)
 

@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     blas = pin_blas_threads(1)
-    from cave.meshes import trimesh_without_scipy_when_needed
+    from cave.geometry.meshes import trimesh_without_scipy_when_needed
 
     trimesh_without_scipy_when_needed()  # 42 MiB less (see there); the built-in beads need no trimesh
     from cluster.sockets import new_context, wall_link

@@ -8,7 +8,7 @@ usable values (an eye separation outside 0.04-0.08 m) are warnings kept in
 ``Config.warnings``. :func:`dump_config` writes a config back so that it loads equal.
 
 Units: metres, seconds, radians unless a key says otherwise (``rotate_deg``,
-``barrier_timeout_ms``). Coordinates are in the CAVE frame described in :mod:`cave.screens`.
+``barrier_timeout_ms``). Coordinates are in the CAVE frame described in :mod:`cave.geometry.screens`.
 
 The package: :mod:`~cave.config.model` (the schema: dataclasses, bounds, enums),
 :mod:`~cave.config.reader` (typed, error-collecting access to YAML values) and

@@ -66,7 +66,7 @@ from cave.config.reader import MISSING, Reader, show
 from cave.darkening import DarkeningTableError, read_darkening_table
 from cave.files.numbers import brief, finite
 from cave.files.yamlfile import YamlFileError, read_yaml
-from cave.screens import ScreenBasis, ScreenGeometryError, find_seams
+from cave.geometry.screens import ScreenBasis, ScreenGeometryError, find_seams
 from cave.warp import (
     WarpError,
     check_blend_mask,

@@ -12,7 +12,7 @@ a key, its default and its bounds are each written once. Metadata keys:
 * ``default``: the YAML default of a field the constructor requires (``Config.version``).
 
 Units: metres, seconds, radians unless a field says otherwise (``rotate_deg``,
-``barrier_timeout_ms``). Coordinates are in the CAVE frame described in :mod:`cave.screens`.
+``barrier_timeout_ms``). Coordinates are in the CAVE frame described in :mod:`cave.geometry.screens`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from enum import StrEnum
 from typing import Any
 
 from cave.errors import CaveError
-from cave.screens import ScreenBasis, screen_basis
+from cave.geometry.screens import ScreenBasis, screen_basis
 
 Vec3 = tuple[float, float, float]
 

@@ -6,8 +6,8 @@ import numpy as np
 import yaml
 
 from cave.config import parse_config
+from cave.geometry.meshes import make_mesh
 from cave.highlight import prepare, table2_darkening
-from cave.meshes import make_mesh
 from cave.protocol import Frame, ObjectState
 from tests.integration.helpers import ROOT
 from wall_node.compute import SceneItem, WallComputer

@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from cave.meshes import sphere  # noqa: E402
+from cave.geometry.meshes import sphere  # noqa: E402
 from tests.integration import glscene as gs  # noqa: E402
 
 

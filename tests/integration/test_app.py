@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from tests.integration.helpers import cluster_config, jsonl
 from tests.timing import scaled

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cave.app import Application, HighlightViewer
-from cave.meshes import sphere
+from cave.geometry.meshes import sphere
 from tests.integration import glscene as gs
 from wall_node.app_host import WallAppHost
 

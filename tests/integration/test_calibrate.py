@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from cave.config import load_config
-from cave.fit import matrix_from_rotate_deg
-from cave.poses import quat_from_matrix, quat_to_matrix
-from cave.samples import TrackerSample
+from cave.geometry.fit import matrix_from_rotate_deg
+from cave.geometry.poses import quat_from_matrix, quat_to_matrix
+from cave.geometry.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from tests.timing import scaled
 from tools import calibrate
@@ -284,7 +284,7 @@ def test_pivot_about_one_axis_is_refused(tmp_path):
 
 
 def test_head_to_eyes_from_a_still_head_and_a_measured_midpoint(tmp_path):
-    from cave.poses import eye_positions
+    from cave.geometry.poses import eye_positions
 
     q = tuple(quat_from_matrix(matrix_from_rotate_deg((-10.0, 35.0, 5.0))))
     head, eyes = np.array([0.1, 1.75, 0.2]), np.array([0.06, 1.66, 0.16])

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import yaml
 
+from cave.geometry.samples import TrackerSample
 from cave.protocol import FRAME
-from cave.samples import TrackerSample
 from cave.session import read_session
 from cave.tracklog import TrackLogWriter
 from tests.integration.helpers import ROOT, Proc, cave, free_port

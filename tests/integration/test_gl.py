@@ -12,7 +12,7 @@ import pytest
 
 from cave.color import darken, rgb_to_hls
 from cave.config import MAX_LIGHTS, ConfigError, Light
-from cave.meshes import make_mesh, sphere
+from cave.geometry.meshes import make_mesh, sphere
 from tests.integration import glscene as gs
 
 moderngl = pytest.importorskip("moderngl")

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from cave.config import ConfigError
+from cave.geometry.meshes import load_mesh
 from cave.highlight import classify, expand_rings
-from cave.meshes import load_mesh
 from cave.protocol import Ready
 from master.barrier import Barrier
 from tests.integration import glscene as gs

@@ -20,8 +20,8 @@ import yaml
 
 from cave.compose import FrameComposer
 from cave.config import load_config
+from cave.geometry.samples import TrackerSample
 from cave.protocol import FRAME, Frame, Message, decode, encode
-from cave.samples import TrackerSample
 from cave.session import read_session
 from cave.tracklog import TrackLogWriter, read_log
 from tests.integration.helpers import ROOT, Proc

@@ -11,7 +11,7 @@ import yaml
 
 from cave import warp
 from cave.config import parse_config
-from cave.meshes import sphere
+from cave.geometry.meshes import sphere
 from tests.integration import glscene as gs
 from tests.integration.helpers import ROOT
 from tests.timing import scaled

@@ -8,7 +8,7 @@ checks that the fast path was really taken (fewer fragments, fewer uploads, fewe
 import numpy as np
 import pytest
 
-from cave.meshes import load_mesh, make_mesh, sphere
+from cave.geometry.meshes import load_mesh, make_mesh, sphere
 from tests.conftest import shared_mesh
 from tests.integration import glscene as gs
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cave.config import load_config
-from cave.poses import eye_positions, gaze_direction, tool_position
+from cave.geometry.poses import eye_positions, gaze_direction, tool_position
 from cave.scene import SceneState
 from cave.switching import EyeSwitch
 from cave.tracklog import read_log

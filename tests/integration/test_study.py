@@ -17,9 +17,9 @@ import yaml
 import zmq
 
 from cave.config import load_config
+from cave.geometry.samples import TrackerSample, make_sample
 from cave.highlight import object_darkening
 from cave.protocol import Message
-from cave.samples import TrackerSample, make_sample
 from cave.study import LIKERT7, YES_NO, Question, StudyError, Trial, read_results
 from cave.tracklog import TrackLogWriter
 from cluster.sockets import Outbox, bind_random, free_port, new_context

@@ -18,7 +18,7 @@ import pytest
 from PIL import Image
 
 from cave.config import load_config
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 from cave.tracklog import TrackLogWriter
 from tests.integration.helpers import ROOT, cave, cluster_config, jsonl
 from tests.timing import scaled

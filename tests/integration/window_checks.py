@@ -14,7 +14,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from cave.meshes import sphere  # noqa: E402
+from cave.geometry.meshes import sphere  # noqa: E402
 from tests.integration import glscene as gs  # noqa: E402
 
 METAL = {"diffuse": [0.7, 0.7, 0.7], "specular": [1, 1, 1], "shininess": 40}

@@ -13,7 +13,7 @@ from cave.answering import (
     ButtonEdges,
     WandAnswering,
 )
-from cave.samples import make_sample
+from cave.geometry.samples import make_sample
 from cave.study import StudyError, parse_study
 
 

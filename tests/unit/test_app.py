@@ -18,8 +18,8 @@ from cave.app import (
     load_application,
 )
 from cave.config import load_config
+from cave.geometry.samples import TrackerSample
 from cave.protocol import Frame, Message, ProtocolError, decode, encode
-from cave.samples import TrackerSample
 from master.app_host import MasterAppHost
 from wall_node.app_host import WallAppHost
 

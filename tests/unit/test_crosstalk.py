@@ -118,7 +118,7 @@ def rendered(ctx, leak, size=(96, 72)):
     """Raw and displayed eye images of a metal ball whose left eye is suppressed."""
     from dataclasses import replace
 
-    from cave.meshes import sphere
+    from cave.geometry.meshes import sphere
     from tests.integration import glscene as gs
     from wall_node.gl import GLRenderer, OffscreenOutput
 

@@ -12,7 +12,7 @@ import logging
 import numpy as np
 import pytest
 
-from cave.projection import (
+from cave.geometry.projection import (
     FIXED_POINT_RATIO,
     MIN_NEAR_M,
     FrustumError,

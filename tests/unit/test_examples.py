@@ -71,7 +71,7 @@ def test_three_cows_show_emphasised_highlights_on_the_front_wall(tmp_path):
     if not COW.is_file():
         pytest.skip(f"the test cow is not at {COW}")
     from cave.compose import FrameComposer
-    from cave.samples import make_sample
+    from cave.geometry.samples import make_sample
     from wall_node.compute import WallComputer, load_scene
 
     config = load_config(_with_cow(tmp_path))

@@ -8,11 +8,17 @@ import pytest
 
 from cave.color import darken, hls_to_rgb, rgb_to_hls
 from cave.config import Light, Material, default_config_path, load_config
-from cave.highlight import classify, table2_darkening
-from cave.meshes import MeshError, make_mesh, sphere
-from cave.outside import constraints, locate
-from cave.poses import PoseError, eye_positions, quat_from_axis_angle, quat_normalize, quat_to_matrix, slerp
-from cave.projection import (
+from cave.geometry.meshes import MeshError, make_mesh, sphere
+from cave.geometry.outside import constraints, locate
+from cave.geometry.poses import (
+    PoseError,
+    eye_positions,
+    quat_from_axis_angle,
+    quat_normalize,
+    quat_to_matrix,
+    slerp,
+)
+from cave.geometry.projection import (
     EyeBehindScreenError,
     EyeOnScreenError,
     EyeTooFarError,
@@ -22,8 +28,9 @@ from cave.projection import (
     off_axis,
     sphere_visible,
 )
+from cave.geometry.screens import ScreenGeometryError, screen_basis
+from cave.highlight import classify, table2_darkening
 from cave.scene import SceneState
-from cave.screens import ScreenGeometryError, screen_basis
 from cave.switching import MAX_OMEGA, EyeSwitch, line_of_sight_angle
 
 PA, PB, PC = [-1.5, 0, -1.5], [1.5, 0, -1.5], [-1.5, 2.4, -1.5]

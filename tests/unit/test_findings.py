@@ -16,8 +16,8 @@ import yaml
 
 from cave.color import darken, rgb_to_hls
 from cave.config import parse_config
+from cave.geometry.meshes import inspect_mesh, load_mesh, make_mesh
 from cave.highlight import edge_adjacency, expand_rings, prepare, table2_darkening
-from cave.meshes import inspect_mesh, load_mesh, make_mesh
 from cave.switching import NO_EYE, EyeSwitch
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -1,4 +1,4 @@
-"""cave.fit: the tracker calibration, pivot and eye offset recover known values within the noise."""
+"""cave.geometry.fit: the tracker calibration, pivot and eye offset recover known values within the noise."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cave.fit import (
+from cave.geometry.fit import (
     FitError,
     compose,
     eyes_offset,
@@ -18,8 +18,8 @@ from cave.fit import (
     rotate_deg_from_matrix,
     still_stretches,
 )
-from cave.poses import quat_to_matrix
-from cave.samples import TrackerSample
+from cave.geometry.poses import quat_to_matrix
+from cave.geometry.samples import TrackerSample
 from tracking.calibration import Calibration as Applied
 
 # marked points of a 3 m CAVE: floor corners, a wall corner, the centre at head height
@@ -46,7 +46,7 @@ def test_rotate_deg_round_trip_matches_the_calibration_applied_to_samples():
         r = matrix_from_rotate_deg(deg)
         back = rotate_deg_from_matrix(r)
         assert np.allclose(matrix_from_rotate_deg(back), r, atol=1e-9)
-        # the same convention as tracking.calibration (rotate_deg via cave.poses)
+        # the same convention as tracking.calibration (rotate_deg via cave.geometry.poses)
         from cave.config import Calibration as Config
         from cave.config import Tracking
 
@@ -170,7 +170,7 @@ def test_pivot_about_one_axis_or_too_few_poses_is_refused():
 
 
 def test_eyes_offset_puts_the_eyes_back_where_they_were_measured():
-    from cave.poses import eye_positions
+    from cave.geometry.poses import eye_positions
 
     q = np.array([0.1, 0.7, -0.2, 0.6])
     q /= np.linalg.norm(q)

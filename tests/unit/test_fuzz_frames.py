@@ -17,8 +17,8 @@ import cave.compose
 from cave.compose import FrameComposer
 from cave.config import default_config_path, load_config
 from cave.errors import CaveError
+from cave.geometry.samples import TrackerSample
 from cave.protocol import Frame, Message, ObjectState, decode, encode
-from cave.samples import TrackerSample
 from wall_node.compute import SceneMismatchError, WallComputer, load_scene
 from wall_node.fuzz import crashes, fuzz_frames
 
@@ -239,7 +239,7 @@ def test_event_lists_are_bounded(config, monkeypatch):
 
 
 def test_signed_distances_to_the_walls_of_the_bundled_cave(config):
-    from cave.outside import constraints, describe, is_outside, locate
+    from cave.geometry.outside import constraints, describe, is_outside, locate
 
     cave = constraints([(w.name, w.basis) for w in config.walls])
     centre = locate((0.2, 1.6, -0.4), cave)

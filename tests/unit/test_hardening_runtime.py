@@ -27,7 +27,7 @@ import yaml
 
 from cave.config import default_config_path, dump_config, load_config
 from cave.config.load import ConfigError, parse_config
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 from tests.timing import scaled
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from cave.config import Light, Material
+from cave.geometry.meshes import load_mesh, make_mesh, sphere, torus
 from cave.highlight import (
     barycentric_grid,
     classify,
@@ -11,7 +12,6 @@ from cave.highlight import (
     saturated_points,
     table2_darkening,
 )
-from cave.meshes import load_mesh, make_mesh, sphere, torus
 from tests.conftest import shared_mesh
 
 METAL = Material(diffuse=(0.7, 0.7, 0.7), specular=(1, 1, 1), shininess=60)

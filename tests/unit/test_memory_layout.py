@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from cave.config import Light, Material
+from cave.geometry.meshes import inspect_mesh, make_mesh, torus, vertex_components
 from cave.highlight import _narrow, classify, prepare
-from cave.meshes import inspect_mesh, make_mesh, torus, vertex_components
 from cave.saturation import _sample_points, phong_colour, saturated_points
 from tests.timing import scaled
 
@@ -100,7 +100,7 @@ def test_vertex_components_partition_equals_scipy(seed):
 def test_wall_imports_trimesh_without_scipy_and_reads_the_same_meshes():
     code = (
         "import sys, zlib\n"
-        "from cave.meshes import import_trimesh_without_scipy, load_mesh\n"
+        "from cave.geometry.meshes import import_trimesh_without_scipy, load_mesh\n"
         "print(import_trimesh_without_scipy())\n"
         "from wall_node.gl.scene import closed_orientation\n"
         "import wall_node.compute, wall_node.gl\n"
@@ -118,7 +118,7 @@ def test_wall_imports_trimesh_without_scipy_and_reads_the_same_meshes():
     assert lines[0] == "True" and lines[-1] == "False"  # hidden, and nothing imported scipy later
     import zlib
 
-    from cave.meshes import load_mesh
+    from cave.geometry.meshes import load_mesh
     from wall_node.gl.scene import closed_orientation
 
     want = []
@@ -215,7 +215,7 @@ def test_load_mesh_frees_the_readers_objects():
     import gc
     import tracemalloc
 
-    from cave.meshes import load_mesh
+    from cave.geometry.meshes import load_mesh
 
     path = str(DATA / "stanford-bunny.obj")
     load_mesh(path)  # readers and caches imported first

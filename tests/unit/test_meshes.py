@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from cave.meshes import MeshError, cube, inspect_mesh, load_mesh, make_mesh, sphere
+from cave.geometry.meshes import MeshError, cube, inspect_mesh, load_mesh, make_mesh, sphere
 from tools.check import main as check_main
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -1,7 +1,7 @@
 """Navigation maths (cave.navigation) and its place in the scene and the FRAME (cave.scene, cave.compose).
 
 Expected values are computed independently here: from pose matrices built with numpy
-(``cave.poses.pose_matrix``), from the definitions in the module docstring (distance = speed *
+(``cave.geometry.poses.pose_matrix``), from the definitions in the module docstring (distance = speed *
 dt along the pointing direction, rotation about the vertical, the tip's world point fixed).
 """
 
@@ -18,6 +18,14 @@ import yaml
 from cave.compose import FrameComposer
 from cave.config import ConfigError, Navigation, load_config, parse_config
 from cave.errors import CaveError
+from cave.geometry.poses import (
+    pose_matrix,
+    quat_from_axis_angle,
+    quat_from_euler,
+    quat_multiply,
+    quat_to_matrix,
+)
+from cave.geometry.samples import TrackerSample
 from cave.navigation import (
     MAX_DT,
     RIGID_TOLERANCE,
@@ -26,9 +34,7 @@ from cave.navigation import (
     Similarity,
     dead_zone,
 )
-from cave.poses import pose_matrix, quat_from_axis_angle, quat_from_euler, quat_multiply, quat_to_matrix
 from cave.protocol import FRAME_EXTENDED, IDENTITY, Frame, Message, decode, encode
-from cave.samples import TrackerSample
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config" / "walls.yaml"

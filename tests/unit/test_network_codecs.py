@@ -6,7 +6,7 @@ import struct
 import numpy as np
 import pytest
 
-from cave.poses import quat_from_euler, quat_to_matrix
+from cave.geometry.poses import quat_from_euler, quat_to_matrix
 from tracking.dtrack import FLYSTICK_BASE, MARKER_BASE, DTrackError, parse_dtrack
 from tracking.vrpn import (
     POS_QUAT_TYPE,

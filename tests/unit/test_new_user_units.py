@@ -112,7 +112,7 @@ def test_a_tap_between_two_slow_updates_moves_at_most_a_tap():
 
 
 def test_the_simulated_head_stops_at_the_walls():
-    from cave.outside import constraints, locate
+    from cave.geometry.outside import constraints, locate
     from tracking.simulator import WALL_MARGIN, SimulatorInput
 
     config = load_config(default_config_path())

@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import pytest
 
-from cave.poses import quat_from_euler
+from cave.geometry.poses import quat_from_euler
 from tracking.fastrak import CM, INCH, FastrakFormat, encode_fastrak, parse_fastrak
 from tracking.flock import POSITION_ANGLES, POSITION_QUATERNION, FlockFormat, encode_flock, parse_flock
 from tracking.records import Record, quat_from_zyx_deg

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cave.poses import (
+from cave.geometry.poses import (
     eye_positions,
     gaze_direction,
     quat_align,
@@ -88,7 +88,7 @@ def test_eyes_from_head_pose():
 
 
 def test_head_frame_is_eye_positions_and_gaze_in_plain_floats():
-    from cave.poses import eye_positions, gaze_direction, head_frame
+    from cave.geometry.poses import eye_positions, gaze_direction, head_frame
 
     rng = np.random.default_rng(5)
     for scale in (1.0, 1e-200, 1e200, 3.0):  # unit and non-unit quaternions of any size

@@ -4,8 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cave.config import load_config
-from cave.poses import quat_from_euler, quat_to_matrix
-from cave.projection import (
+from cave.geometry.poses import quat_from_euler, quat_to_matrix
+from cave.geometry.projection import (
     MAX_EYE_DISTANCE,
     EyeBehindScreenError,
     EyeOnScreenError,

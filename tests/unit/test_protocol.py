@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cave.geometry.samples import TrackerSample
 from cave.protocol import (
     HEADER,
     Bye,
@@ -20,7 +21,6 @@ from cave.protocol import (
     decode,
     encode,
 )
-from cave.samples import TrackerSample
 
 GOLDEN = {
     # header: "CAVE", version 1, type, flags (u16), frame (u64), send time (f64), all little-endian

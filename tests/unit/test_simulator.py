@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cave.config import Viewer, load_config
-from cave.poses import eye_positions, gaze_direction, quat_to_matrix
+from cave.geometry.poses import eye_positions, gaze_direction, quat_to_matrix
 from tests.conftest import ROOT
 from tests.timing import scaled
 from tracking.simulator import (

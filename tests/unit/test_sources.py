@@ -15,7 +15,7 @@ import pytest
 
 import cave.config
 from cave.config import FilterConfig, default_config_path, load_config
-from cave.samples import TrackerSample
+from cave.geometry.samples import TrackerSample
 from cave.tracklog import TrackLogWriter, read_log
 from tracking import server
 from tracking.filters import PoseFilters

@@ -142,7 +142,7 @@ def test_an_offscreen_output_swaps_nothing_and_logs_nothing(caplog):
 def test_the_renderer_joins_on_its_own_thread_and_takes_the_hardware_parity(ctx, monkeypatch):
     """GLRenderer made on a 'swapping thread' with a window-like output: the lock joins there, and a
     frame-sequential wall shows the eye of the hardware counter's parity, not the FRAME's."""
-    from cave.meshes import sphere
+    from cave.geometry.meshes import sphere
     from tests.integration import glscene as gs
     from wall_node.gl import GLRenderer, OffscreenOutput
 

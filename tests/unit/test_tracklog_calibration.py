@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from cave.poses import quat_from_axis_angle, quat_to_matrix, tool_position
-from cave.samples import TrackerSample, make_sample
+from cave.geometry.poses import quat_from_axis_angle, quat_to_matrix, tool_position
+from cave.geometry.samples import TrackerSample, make_sample
 from cave.tracklog import TrackLogError, TrackLogWriter, read_log
 from tracking.calibration import Calibration
 from tracking.filters import OneEuro

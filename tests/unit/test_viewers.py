@@ -18,8 +18,8 @@ import yaml
 
 from cave.compose import FrameComposer
 from cave.config import ConfigError, ExtraViewer, parse_config
+from cave.geometry.samples import make_sample
 from cave.protocol import FRAME, FRAME_EXTENDED, HEADER, MAX_VIEWERS, Message, decode, encode
-from cave.samples import make_sample
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config" / "walls.yaml"

@@ -8,8 +8,8 @@ import yaml
 
 from cave import warp
 from cave.config import ConfigError, parse_config
-from cave.projection import off_axis_basis
-from cave.screens import screen_basis
+from cave.geometry.projection import off_axis_basis
+from cave.geometry.screens import screen_basis
 from tests.integration.helpers import ROOT
 
 FRONT = screen_basis([-1.5, 0, -1.5], [1.5, 0, -1.5], [-1.5, 2.4, -1.5])

@@ -29,9 +29,9 @@ import numpy as np
 
 from cave.config import Config, Material
 from cave.errors import CaveError
+from cave.geometry.meshes import Mesh, load_mesh, make_mesh
+from cave.geometry.projection import eye_relative_mvp, frustum_planes, sphere_visible
 from cave.highlight import Classification, classify, object_darkening, prepare
-from cave.meshes import Mesh, load_mesh, make_mesh
-from cave.projection import eye_relative_mvp, frustum_planes, sphere_visible
 from cave.protocol import ObjectState
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform

@@ -39,8 +39,8 @@ import moderngl
 import numpy as np
 
 from cave.config import MAX_LIGHTS, Config
+from cave.geometry.projection import eye_relative_mvp, is_reversed
 from cave.highlight import Classification, classify, expand_rings
-from cave.projection import eye_relative_mvp, is_reversed
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform
 from wall_node.gl.depth import depth_funcs, depth_mode, depth_renderbuffer

@@ -6,14 +6,14 @@ Today's GPUs and llvmpipe (GL 4.5, or ``GL_ARB_clip_control``) draw every eye wi
 * ``glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE)`` while an eye is drawn (:meth:`DepthMode.begin`
   / :meth:`DepthMode.end`: set and put back around each eye, so other passes on the same context,
   which draw in GL's default [-1, 1] depth, are untouched),
-* the projection's depth row from :func:`cave.projection.reversed_infinite` (depth =
+* the projection's depth row from :func:`cave.geometry.projection.reversed_infinite` (depth =
   ``near / distance``), cleared to 0 and tested with GREATER (GEQUAL for the equal-depth passes).
 
 Floats are dense near 0, so depth keeps about 2^-24 of the distance at 1 mm and at 1e6 m alike
 (a fixed-point buffer with ``near / far = 0.05 / 100`` keeps 2^-24 of the *range* near the far
 plane, and nothing beyond it). Without clip control (GL < 4.5 without the extension, or no
 ``glClipControl`` to be found) depth stays GL's usual LESS on [-1, 1], with the depth range
-fitted to the visible objects (:func:`cave.projection.fit_depth_range`, ``EyeView.near/far``),
+fitted to the visible objects (:func:`cave.geometry.projection.fit_depth_range`, ``EyeView.near/far``),
 said once in one log line.
 
 ``glClipControl`` is not in moderngl: it is called through ctypes, from glvnd's

@@ -4,7 +4,7 @@ Per object and eye: an object outside the eye's frustum is not drawn; a specular
 the emphasis shader with its per-face classes (uploaded as an integer texture, one byte per
 face); a matte object uses the plain shader and was never classified. Matrices go to GL
 column-major as float32, composed eye-relative in float64 first (see ``wall_node.shaders``).
-An eye whose projection has reversed-Z depth (:func:`cave.projection.is_reversed`, what
+An eye whose projection has reversed-Z depth (:func:`cave.geometry.projection.is_reversed`, what
 :class:`wall_node.gl.renderer.GLRenderer` gives where the GL allows: :mod:`wall_node.gl.depth`)
 is drawn with GREATER / GEQUAL and depth on [0, 1]; any other with LESS / LEQUAL as GL's default.
 
@@ -38,7 +38,7 @@ import moderngl
 import numpy as np
 
 from cave.config import MAX_LIGHTS, Config, ConfigError
-from cave.projection import eye_relative_mvp, is_reversed
+from cave.geometry.projection import eye_relative_mvp, is_reversed
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform
 from wall_node.gl.depth import depth_funcs, depth_mode

@@ -19,7 +19,7 @@ import numpy as np
 
 from cave.config import Config, Wall
 from cave.errors import CaveError
-from cave.projection import reversed_infinite, with_depth_range
+from cave.geometry.projection import reversed_infinite, with_depth_range
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl import swapgroup
 from wall_node.gl.context import standalone_context
@@ -137,9 +137,9 @@ class GLRenderer:
 
     def depth_view(self, ev: EyeView) -> EyeView:
         """The eye with the depth it is drawn with: reversed-Z from its fitted near plane and no far
-        plane (:func:`cave.projection.reversed_infinite`) where the context reverses depth, else its
+        plane (:func:`cave.geometry.projection.reversed_infinite`) where the context reverses depth, else its
         fitted range for a fixed-point buffer (``fixed_near``, ``far``:
-        :func:`cave.projection.with_depth_range`)."""
+        :func:`cave.geometry.projection.with_depth_range`)."""
         if self.depth.reversed:
             return replace(ev, projection=reversed_infinite(ev.projection, ev.near))
         return replace(ev, projection=with_depth_range(ev.projection, ev.fixed_near, ev.far))

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
-from cave.meshes import vertex_components
+from cave.geometry.meshes import vertex_components
 from wall_node.compute import SceneItem
 from wall_node.shaders import FACE_ID, FLAT, FRAGMENT, VERTEX, source
 

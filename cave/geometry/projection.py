@@ -1,7 +1,7 @@
 """Off-axis (generalized perspective) projection for a tracked eye and a fixed screen.
 
 After Robert Kooima, "Generalized Perspective Projection" (2008). Conventions are those of
-:mod:`cave.screens` (CAVE frame, metres, corners ``pa``, ``pb``, ``pc``) and OpenGL's column
+:mod:`cave.geometry.screens` (CAVE frame, metres, corners ``pa``, ``pb``, ``pc``) and OpenGL's column
 vectors: a point ``p`` in the CAVE frame reaches clip space as ``projection @ view @ p``.
 
 * ``view = M^T @ T(-eye)``: translate the eye to the origin, then rotate the screen basis
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cave.errors import CaveError
-from cave.screens import ScreenBasis, screen_basis
+from cave.geometry.screens import ScreenBasis, screen_basis
 
 #: Eyes closer to the screen plane than this (metres) get no new frustum.
 MIN_EYE_DISTANCE = 1e-3

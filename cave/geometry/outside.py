@@ -1,11 +1,11 @@
 """Where a point is relative to the CAVE's walls: inside, on a wall's plane, behind it, or out.
 
-Pure geometry in the CAVE frame (metres; conventions of :mod:`cave.screens`). The CAVE's
+Pure geometry in the CAVE frame (metres; conventions of :mod:`cave.geometry.screens`). The CAVE's
 inside is bounded by two kinds of constraint, each a signed distance that is positive inside:
 
 * ``plane``: for every wall, the distance along its normal, which points into the CAVE (toward
   the viewer). On the plane or behind it (below ``MIN_EYE_DISTANCE``) that wall has no
-  frustum for the point: :func:`cave.projection.off_axis` refuses it.
+  frustum for the point: :func:`cave.geometry.projection.off_axis` refuses it.
 * ``extent``: for every wall's right and up axes, how far the point lies within the span of
   *all* the walls' corners along that axis. For a box CAVE this closes the open side and the
   top; a single wall gets the prism in front of it. The spans contain the convex hull of the
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cave.projection import MIN_EYE_DISTANCE
-from cave.screens import ScreenBasis
+from cave.geometry.projection import MIN_EYE_DISTANCE
+from cave.geometry.screens import ScreenBasis
 
 _BIG = sys.float_info.max
 

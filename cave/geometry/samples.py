@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cave.errors import CaveError
-from cave.poses import UNIT_TOLERANCE
+from cave.geometry.poses import UNIT_TOLERANCE
 
 
 class SampleError(CaveError, ValueError):
