@@ -14,7 +14,7 @@ the visible faces before they are compared (what a viewer can see): *missed* are
 a method leaves out, *added* faces it flags that the reference does not have, as counts summed
 over the heads and as % of the reference's total.
 
-Columns: ``classify ms`` is the classification alone per eye (cpu: ``cave.highlight.classify``
+Columns: ``classify ms`` is the classification alone per eye (cpu: ``cave.model.highlight.classify``
 with its rings; gpu: the depth pre-pass, the shading pass, the read-back and the rings; gpu-all
 adds its cpu pass at ``vertices+centroid``); ``frame ms`` is ``WallComputer.compute`` +
 ``GLRenderer.render`` + ``ctx.finish()`` for the eye with that choice in the config. Medians over
@@ -39,9 +39,9 @@ DATA = ROOT.parent / "shared" / "data"
 
 from cave.config import parse_config  # noqa: E402
 from cave.geometry.meshes import Mesh, load_mesh, make_mesh  # noqa: E402
-from cave.highlight import classify, expand_rings, prepare, table2_darkening  # noqa: E402
+from cave.model.highlight import classify, expand_rings, prepare, table2_darkening  # noqa: E402
+from cave.model.saturation import _sample_points, _unit_rows, barycentric_grid, saturated_indices  # noqa: E402
 from cave.protocol import Frame, ObjectState  # noqa: E402
-from cave.saturation import _sample_points, _unit_rows, barycentric_grid, saturated_indices  # noqa: E402
 from wall_node.compute import SceneItem, WallComputer  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
 from wall_node.gl.classify import EyeClassifier, GPUClassifier  # noqa: E402

@@ -17,8 +17,8 @@ import numpy as np
 
 from cave.config import Light, Material
 from cave.geometry.meshes import load_mesh, torus
-from cave.highlight import classify, prepare
-from cave.switching import angle_acos, line_of_sight_angle
+from cave.model.highlight import classify, prepare
+from cave.model.switching import angle_acos, line_of_sight_angle
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 METAL = Material(diffuse=(0.7, 0.7, 0.7), specular=(1.0, 1.0, 1.0), shininess=60.0)
@@ -156,7 +156,7 @@ def table_angle():
                 got = fn(o, dd).astype(np.longdouble)
                 row.append(f"{float(np.max(np.abs(got - exact))):>10.2e}")
         print(" ".join(row))
-    # cave.switching.line_of_sight_angle is the float64 atan2 column (checked here)
+    # cave.model.switching.line_of_sight_angle is the float64 atan2 column (checked here)
     o = np.array([np.cos(1e-8), np.sin(1e-8), 0.0])
     assert abs(line_of_sight_angle(o, d) - _atan2_angle(o, d)) == 0.0
     assert angle_acos(o, d) == _acos_angle(o, d)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from cave.geometry.poses import eye_positions, gaze_direction, quat_angle
-from cave.switching import EyeSwitch
+from cave.model.switching import EyeSwitch
 from tracking import demo
 from tracking.dtrack import parse_dtrack
 from tracking.fastrak import FastrakFormat, encode_fastrak, parse_fastrak

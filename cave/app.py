@@ -244,13 +244,13 @@ class MasterContext:
         nav.set(np.asarray(matrix, dtype=np.float64))
 
     def eye_switch(self, name: str, position: Iterable[float], world: bool = True) -> Any:
-        """The paper's eye switch (§2.3, :mod:`cave.switching`) for an object of the application's own:
+        """The paper's eye switch (§2.3, :mod:`cave.model.switching`) for an object of the application's own:
         call it every update with the object's centre (world, or CAVE frame with ``world=False``).
         Every head sample advances it, with walls.yaml's ``highlight`` settings, exactly as the
-        walls.yaml objects' switches; returns its :class:`cave.switching.SwitchState` and puts
+        walls.yaml objects' switches; returns its :class:`cave.model.switching.SwitchState` and puts
         the suppressed eye into ``state["eye_switch"][name]``, which ``eye.draw_mesh(...,
         switch=name)`` reads on every wall."""
-        from cave.switching import EyeSwitch
+        from cave.model.switching import EyeSwitch
 
         p = np.asarray(list(position), dtype=np.float64).reshape(3)
         if not np.isfinite(p).all():

@@ -6,7 +6,7 @@ Used by the master every frame and by ``cave render`` for a single frame.
   navigation (``navigation``, a :class:`cave.navigation.Navigator`: world -> CAVE, on the
   sample's time), then applies the grab interaction (wand -> tip via ``tracking.wand_to_tip``)
   under it; a head sample advances omega and the eye-switch state of every object
-  (:mod:`cave.switching`) on the sample's own time, from the objects' CAVE-frame positions (so
+  (:mod:`cave.model.switching`) on the sample's own time, from the objects' CAVE-frame positions (so
   flying past an object changes omega as moving it does). So the switching depends only on the
   sample stream, never on when frames happen to be drawn.
 * :meth:`FrameComposer.compose` reads the newest state: head pose -> eyes (``viewer``), object
@@ -15,7 +15,7 @@ Used by the master every frame and by ``cave render`` for a single frame.
   application moves the world with ``composer.navigation.set(matrix)``.
 
 Extra viewers (``viewers:`` in walls.yaml, docs/viewers.md): each has its own
-:class:`~cave.switching.EyeSwitch` per object. A tracked one (``sensor: viewer2``) is advanced by
+:class:`~cave.model.switching.EyeSwitch` per object. A tracked one (``sensor: viewer2``) is advanced by
 the samples of its sensor, on their own sample time, with its own eyes and line of sight; a
 fixed one (``sensor: ""``, an audience head at ``position`` / ``rotate_deg``) on the head
 sensor's sample time, so its omega comes from the objects' motion (grab, navigation) relative
@@ -39,7 +39,7 @@ The walls meanwhile keep presenting from their last good frusta. The master take
 events with :meth:`FrameComposer.take_outside_events`.
 
 Sample time that jumps back (a log that starts again at 0 s after 1000 s, a tracker restarted):
-a head sample more than :data:`cave.switching.CLOCK_RESTART_S` older than the newest restarts
+a head sample more than :data:`cave.model.switching.CLOCK_RESTART_S` older than the newest restarts
 the head clock and every eye switch (the main viewer's and the fixed viewers'; a tracked
 viewer's on its own sensor's jump) with one warning and counts it in ``clock_restarts``; a
 smaller step back is an out-of-order sample and does not move the switches.
@@ -69,10 +69,10 @@ from cave.geometry.poses import (
 )
 from cave.geometry.projection import MIN_EYE_DISTANCE
 from cave.geometry.samples import TrackerSample
+from cave.model.switching import CLOCK_RESTART_S, EyeSwitch
 from cave.navigation import Navigator
 from cave.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
 from cave.scene import SceneState
-from cave.switching import CLOCK_RESTART_S, EyeSwitch
 
 DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))
 #: The most events of each kind the composer holds (the oldest are dropped first).
@@ -131,7 +131,7 @@ class ViewerTrack:
             switch.update(t, centre, gaze, position)
 
     def restart(self) -> None:
-        """Its switches and its clock start afresh (see :meth:`cave.switching.EyeSwitch.restart`)."""
+        """Its switches and its clock start afresh (see :meth:`cave.model.switching.EyeSwitch.restart`)."""
         self.last_t = -math.inf
         for switch in self.switches:
             switch.restart()

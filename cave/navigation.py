@@ -59,7 +59,7 @@ import numpy as np
 from cave.config import Navigation
 from cave.errors import CaveError
 from cave.geometry.poses import quat_from_matrix, quat_normalize, rotation_deg_xyz
-from cave.switching import CLOCK_RESTART_S
+from cave.model.switching import CLOCK_RESTART_S
 
 #: The longest sample interval (s) one step of travel uses: a longer gap travels this long.
 MAX_DT = 0.1

@@ -53,7 +53,7 @@ darkening level, falls on each level, and the mean of those levels in % (the pap
 of the above result": its counts give 11.33, 13.33 and 16.67 %); Table 3 layout per scale
 question: the histogram from the highest score down, the mean and the count; Pearson
 correlations between scale questions paired by participant, condition and repetition; and a
-darkening table (:mod:`cave.darkening`) from the question ``report.darkening_from`` names.
+darkening table (:mod:`cave.model.darkening`) from the question ``report.darkening_from`` names.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ Run it (the cow is not bundled: see examples/cow_menu.yaml):
 from __future__ import annotations
 
 from cave.app import HighlightViewer
-from cave.highlight import table2_darkening
+from cave.model.highlight import table2_darkening
 
 DEFAULT_LEVELS = ["auto", 0.0, 0.1, 0.2, 0.3, 0.5]
 

@@ -5,7 +5,7 @@ Per frame (DESIGN §1, §4):
 1. wait for the frame's time (``cluster.frame_rate``; a slow barrier paces it instead), reading
    the tracker meanwhile and keeping only the newest sample per sensor (the data lock);
 2. head pose -> eyes (``viewer``), wand -> tip (``tracking.wand_to_tip``) -> grab interaction,
-   omega and the eye-switch state of every object (:mod:`cave.switching`, on head sample time);
+   omega and the eye-switch state of every object (:mod:`cave.model.switching`, on head sample time);
 3. publish FRAME (the full state: a wall that joins late is right from its first FRAME);
 4. collect READY from every live wall, up to ``cluster.barrier_timeout_ms``; walls that miss it
    are reported and left out until they answer again; digests that disagree are reported;

@@ -292,7 +292,7 @@ def plot_table2(diffuse, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cave.highlight import TABLE2_EMPHASIZED_VOTES, TABLE2_LEVELS, table2_darkening
+    from cave.model.highlight import TABLE2_EMPHASIZED_VOTES, TABLE2_LEVELS, table2_darkening
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for refl, votes in TABLE2_EMPHASIZED_VOTES.items():

@@ -42,8 +42,8 @@ from typing import Any
 import yaml
 
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
-from cave.darkening import darkening_table_text
 from cave.errors import CaveError
+from cave.model.darkening import darkening_table_text
 from cave.options import input_file, output_file, output_folder
 from cave.options import parser as options_parser
 from cave.study import (

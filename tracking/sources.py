@@ -36,7 +36,7 @@ from cave.config import Config, Tracking
 from cave.errors import CaveError
 from cave.files.problems import Problems
 from cave.geometry.samples import SampleError, TrackerSample
-from cave.switching import CLOCK_RESTART_S
+from cave.model.switching import CLOCK_RESTART_S
 from cave.tracklog import LogProblems, TrackLogError, iter_log, read_header
 from tracking.calibration import Calibration
 from tracking.filters import PoseFilters
@@ -236,7 +236,7 @@ class ReplaySource:
     latencies are real. ``speed = 0``: as fast as possible, log time shifted to the start.
     ``loop`` restarts the log at its end (times keep increasing; bad lines are reported on the
     first pass only). A log whose time stamps jump back by more than
-    :data:`cave.switching.CLOCK_RESTART_S` (its clock restarted, e.g. two recordings joined) goes
+    :data:`cave.model.switching.CLOCK_RESTART_S` (its clock restarted, e.g. two recordings joined) goes
     on from there at the same pace, with one warning a jump (``clock_jumps``), as a loop does,
     instead of releasing the rest at once as if it were overdue. Bad lines are skipped, counted and logged as they are met (the first
     few), see :mod:`cave.tracklog`.

@@ -72,7 +72,7 @@ from cave.geometry.projection import (
     reversed_infinite,
     sphere_visible,
 )
-from cave.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
+from cave.model.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
 from cave.protocol import EYE_CODES, Frame, ObjectState
 
 log = logging.getLogger(__name__)

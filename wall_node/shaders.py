@@ -3,12 +3,12 @@
 Everything is eye-relative: positions and lights are passed with the eye at the origin
 (``T(-eye) @ model`` composed in float64, then cast), so large CAVE coordinates keep their
 precision. Shading is Phong, per fragment (or per vertex for the ``PER_VERTEX`` variant), the
-same formula as :mod:`cave.highlight`. The emphasis is a second pass over the emphasised faces
+same formula as :mod:`cave.model.highlight`. The emphasis is a second pass over the emphasised faces
 only (highlighted and neighbours, at equal depth: ``invariant gl_Position``), so its cost
 scales with the highlight's area, not the screen's. With ``EMPHASIS`` defined the fragment
 shader reads the face's class (1 highlighted, 2 neighbour) from an integer texture indexed by
 ``gl_PrimitiveID`` of that pass: neighbours are darkened by lowering HLS lightness (the same conversion as
-:mod:`cave.color`, including the near-grey rule), and for the suppressed eye the specular term
+:mod:`cave.model.color`, including the near-grey rule), and for the suppressed eye the specular term
 is removed on highlighted and neighbour faces (and on any fragment that would still saturate)
 and nothing is darkened. Colours are clamped to [0, 1] before
 the darkening, as in the paper.
@@ -70,7 +70,7 @@ uniform vec3 ks;
 uniform vec3 ka;
 uniform float shininess;
 void phong(vec3 p, vec3 n, out vec3 diffuse, out vec3 specular) {
-    // max(): no division by zero for the eye or a light at the point (the 1e-12 m of cave.highlight)
+    // max(): no division by zero for the eye or a light at the point (the 1e-12 m of cave.model.highlight)
     vec3 v = -p * inversesqrt(max(dot(p, p), 1e-24));
     diffuse = ka;
     specular = vec3(0.0);

@@ -63,10 +63,10 @@ from cave.config.model import (
     Wall,
 )
 from cave.config.reader import MISSING, Reader, show
-from cave.darkening import DarkeningTableError, read_darkening_table
 from cave.files.numbers import brief, finite
 from cave.files.yamlfile import YamlFileError, read_yaml
 from cave.geometry.screens import ScreenBasis, ScreenGeometryError, find_seams
+from cave.model.darkening import DarkeningTableError, read_darkening_table
 from cave.warp import (
     WarpError,
     check_blend_mask,

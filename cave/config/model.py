@@ -160,7 +160,7 @@ class Cluster:
 
 @dataclass(frozen=True)
 class DarkeningTable:
-    """``highlight.darkening: {from_study: FILE}``: darkening per reflectivity from a study (cave.darkening)."""
+    """``highlight.darkening: {from_study: FILE}``: darkening per reflectivity from a study (cave.model.darkening)."""
 
     from_study: str = field(default="", metadata=_m(path=True))  # the darkening table file (`cave study report`)
     points: tuple[tuple[float, float], ...] = field(default=(), metadata=_m(yaml=False))  # (reflectivity, fraction) read from it
@@ -177,7 +177,7 @@ class HighlightConfig:
     coverage: str = field(default="visible", metadata=_m(choices=COVERAGES))  # gpu only; visible: faces the eye sees; all: plus a cpu pass at sample_points for every face
     omega_min_dt: float = field(default=0.005, metadata=_m(lo=0.0, hi=1.0))  # s; shorter intervals accumulate
     hysteresis: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.99))  # fraction of the threshold
-    whole_steps: bool = True  # switching lasts whole switch_steps (see cave.switching)
+    whole_steps: bool = True  # switching lasts whole switch_steps (see cave.model.switching)
     omega_tau: float = field(default=0.0, metadata=_m(lo=0.0, hi=5.0))  # s; smoothing of omega, 0 = none
 
 

@@ -1,7 +1,7 @@
 """`cave figures` (issue 13 part 4) and what the suppressed eye shows (part 5b), on rendered pixels.
 
 The suppressed-eye test compares GLRenderer's image with a per-pixel reference from
-``cave.saturation.phong_colour`` on a flat plate, where every pixel's surface point is the ray's
+``cave.model.saturation.phong_colour`` on a flat plate, where every pixel's surface point is the ray's
 intersection with the plate (docs/model.md, "The eye without the highlight").
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cave.highlight import phong_colour
+from cave.model.highlight import phong_colour
 from tests.integration import glscene as gs
 
 pytest.importorskip("moderngl")

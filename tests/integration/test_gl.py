@@ -10,9 +10,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cave.color import darken, rgb_to_hls
 from cave.config import MAX_LIGHTS, ConfigError, Light
 from cave.geometry.meshes import make_mesh, sphere
+from cave.model.color import darken, rgb_to_hls
 from tests.integration import glscene as gs
 
 moderngl = pytest.importorskip("moderngl")
@@ -134,7 +134,7 @@ def test_neighbour_faces_lose_the_configured_lightness_with_hue_and_saturation_h
     dark = r.image(ev.eye)[same] / 255.0
     plain = r0.image(ev.eye)[same] / 255.0
     expected = darken(plain, fraction)
-    assert np.abs(dark - expected).max() <= 2.0 / 255.0  # GLSL HLS matches cave.color
+    assert np.abs(dark - expected).max() <= 2.0 / 255.0  # GLSL HLS matches cave.model.color
     h0, h1 = rgb_to_hls(plain), rgb_to_hls(dark)
     assert np.abs(h1[:, 1] - h0[:, 1] * (1 - fraction)).max() <= 2.0 / 255.0
     coloured = (plain.max(axis=1) - plain.min(axis=1)) > 0.1

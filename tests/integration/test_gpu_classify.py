@@ -1,6 +1,6 @@
 """GPU classification (``highlight.classify: gpu``) against a dense cpu reference, on the cow.
 
-The reference: :func:`cave.highlight.classify` at ``grid:16`` (256 points per face), restricted to
+The reference: :func:`cave.model.highlight.classify` at ``grid:16`` (256 points per face), restricted to
 the faces the face-id image shows. Tolerances (measured on three heads at 320 x 256 on the 3 m
 front wall): at 4x supersampling the GPU misses at most 30 % of the reference faces (faces
 whose saturated spot is hidden or thinner than a sample) and adds at most two (a spot between
@@ -18,7 +18,7 @@ import pytest
 
 from cave.config import ConfigError
 from cave.geometry.meshes import load_mesh
-from cave.highlight import classify, expand_rings
+from cave.model.highlight import classify, expand_rings
 from cave.protocol import Ready
 from master.barrier import Barrier
 from tests.integration import glscene as gs

@@ -12,8 +12,8 @@ import pytest
 
 from cave.config import load_config
 from cave.geometry.poses import eye_positions, gaze_direction, tool_position
+from cave.model.switching import EyeSwitch
 from cave.scene import SceneState
-from cave.switching import EyeSwitch
 from cave.tracklog import read_log
 from tests.integration.helpers import ROOT, Proc, cave
 from tests.timing import scaled
@@ -92,7 +92,7 @@ def test_the_gif_plays_in_real_time(run):
 
 
 def direct_switch_events(config, log, until_rel):
-    """cave.switching over the log's head samples, the object moved by the wand as in the master."""
+    """cave.model.switching over the log's head samples, the object moved by the wand as in the master."""
     samples, _ = read_log(log)
     scene = SceneState(config.scene)
     h, v = config.highlight, config.viewer

@@ -18,7 +18,7 @@ import zmq
 
 from cave.config import load_config
 from cave.geometry.samples import TrackerSample, make_sample
-from cave.highlight import object_darkening
+from cave.model.highlight import object_darkening
 from cave.protocol import Message
 from cave.study import LIKERT7, YES_NO, Question, StudyError, Trial, read_results
 from cave.tracklog import TrackLogWriter

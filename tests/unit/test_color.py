@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cave.color import darken, hls_to_rgb, rgb_to_hls
+from cave.model.color import darken, hls_to_rgb, rgb_to_hls
 
 EDGES = np.array([
     [0, 0, 0], [1, 1, 1], [0.5, 0.5, 0.5], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0],

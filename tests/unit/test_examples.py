@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from cave.config import ConfigError, default_config_path, load_config
-from cave.highlight import table2_darkening
+from cave.model.highlight import table2_darkening
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "three_cows.yaml"

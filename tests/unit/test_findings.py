@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import yaml
 
-from cave.color import darken, rgb_to_hls
 from cave.config import parse_config
 from cave.geometry.meshes import inspect_mesh, load_mesh, make_mesh
-from cave.highlight import edge_adjacency, expand_rings, prepare, table2_darkening
-from cave.switching import NO_EYE, EyeSwitch
+from cave.model.color import darken, rgb_to_hls
+from cave.model.highlight import edge_adjacency, expand_rings, prepare, table2_darkening
+from cave.model.switching import NO_EYE, EyeSwitch
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT.parent / "shared" / "data"

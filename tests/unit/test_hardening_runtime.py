@@ -251,7 +251,7 @@ def _turning(switch, t0: float, n: int, rate: float, dt: float = 0.01) -> None:
 
 
 def test_a_switch_whose_clock_jumps_back_restarts_with_one_warning(caplog):
-    from cave.switching import NO_EYE, EyeSwitch
+    from cave.model.switching import NO_EYE, EyeSwitch
 
     switch = EyeSwitch()
     _turning(switch, 1000.0, 50, rate=10.0)  # fast: switching, one eye without its highlight
@@ -273,7 +273,7 @@ def _head(t: float, yaw: float) -> TrackerSample:
 
 def test_the_composer_restarts_every_switch_on_a_head_clock_that_jumps_back(caplog):
     from cave.compose import FrameComposer
-    from cave.switching import NO_EYE
+    from cave.model.switching import NO_EYE
 
     composer = FrameComposer(CONFIG)
     for k in range(50):

@@ -3,7 +3,7 @@ import pytest
 
 from cave.config import Light, Material
 from cave.geometry.meshes import load_mesh, make_mesh, sphere, torus
-from cave.highlight import (
+from cave.model.highlight import (
     barycentric_grid,
     classify,
     expand_rings,

@@ -10,8 +10,8 @@ import pytest
 
 from cave.config import Light, Material
 from cave.geometry.meshes import inspect_mesh, make_mesh, torus, vertex_components
-from cave.highlight import _narrow, classify, prepare
-from cave.saturation import _sample_points, phong_colour, saturated_points
+from cave.model.highlight import _narrow, classify, prepare
+from cave.model.saturation import _sample_points, phong_colour, saturated_points
 from tests.timing import scaled
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -184,8 +184,8 @@ def test_closed_orientation_equals_the_whole_array_reference(case):
 
 def test_blocked_prepared_arrays_equal_the_whole_array_formulas(monkeypatch):
     """Per-face arrays built in blocks are the unblocked formulas bit for bit (blocks of 1000 here)."""
-    import cave.highlight as highlight
-    import cave.saturation as saturation
+    import cave.model.highlight as highlight
+    import cave.model.saturation as saturation
 
     monkeypatch.setattr(highlight, "BLOCK", 1000)
     monkeypatch.setattr(saturation, "ROW_BLOCK", 1000)

@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from cave.config import config_data, default_config_path, load_config, parse_config
-from cave.darkening import DarkeningTableError, darkening_table_text, read_darkening_table
-from cave.highlight import TABLE2_LEVELS, table2_darkening
+from cave.model.darkening import DarkeningTableError, darkening_table_text, read_darkening_table
+from cave.model.highlight import TABLE2_LEVELS, table2_darkening
 from cave.study import (
     NO_SWITCHING_OMEGA,
     Results,
@@ -244,7 +244,7 @@ def test_darkening_table_file_and_from_study_changes_the_darkening(tmp_path):
     (tmp_path / "walls.yaml").write_text(yaml.safe_dump(d))
     c = load_config(tmp_path / "walls.yaml")
     assert c.highlight.darkening.points == points
-    from cave.highlight import object_darkening
+    from cave.model.highlight import object_darkening
 
     assert object_darkening(c.highlight.darkening, (0.7,) * 3) == pytest.approx(0.25)
     assert object_darkening(c.highlight.darkening, (0.5,) * 3) == pytest.approx(0.275)

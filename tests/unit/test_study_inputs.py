@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from cave.darkening import DarkeningTableError, read_darkening_table
+from cave.model.darkening import DarkeningTableError, read_darkening_table
 from cave.study import ResultsWriter, StudyError, parse_study, read_results
 from tools.study import main as study_main
 

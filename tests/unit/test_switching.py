@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from cave.switching import LEFT, NO_EYE, RIGHT, EyeSwitch, angle_acos, line_of_sight_angle
+from cave.model.switching import LEFT, NO_EYE, RIGHT, EyeSwitch, angle_acos, line_of_sight_angle
 
 TARGET = np.array([0.0, 1.2, -1.0])
 EYE = np.array([0.0, 1.6, 0.0])
@@ -128,7 +128,7 @@ def test_invalid_parameters():
 
 
 def test_angle3_is_line_of_sight_angle_for_one_pair():
-    from cave.switching import AngleError, angle3
+    from cave.model.switching import AngleError, angle3
 
     rng = np.random.default_rng(9)
     for _ in range(2000):

@@ -3,8 +3,8 @@
 * :class:`AppMeshes` makes an application's meshes (``wall.mesh(...)``) and draws them with the
   same programs and passes as the walls.yaml scene (``wall_node.gl.eye``): the object is culled
   against the eye's frustum, a specular material is classified for the eye (the paper's model:
-  :func:`cave.highlight.classify`) and its neighbour faces darkened; ``suppressed`` removes the
-  highlight from that eye (an application that switches eyes runs :class:`cave.switching.EyeSwitch`
+  :func:`cave.model.highlight.classify`) and its neighbour faces darkened; ``suppressed`` removes the
+  highlight from that eye (an application that switches eyes runs :class:`cave.model.switching.EyeSwitch`
   on the master and sends the state).
 * :class:`EyeDraw` is what ``Application.draw`` receives: the eye's name, position (CAVE frame,
   m), projection and view (float64, CAVE -> eye), the navigation (world -> CAVE), the image size,
@@ -31,7 +31,7 @@ from cave.config import Config, Material
 from cave.errors import CaveError
 from cave.geometry.meshes import Mesh, load_mesh, make_mesh
 from cave.geometry.projection import eye_relative_mvp, frustum_planes, sphere_visible
-from cave.highlight import Classification, classify, object_darkening, prepare
+from cave.model.highlight import Classification, classify, object_darkening, prepare
 from cave.protocol import ObjectState
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform

@@ -4,7 +4,7 @@ A face is *highlighted* for an eye when any fragment of it that the eye sees sat
 three channels: ambient + diffuse + specular >= 1 in r, g and b, unclamped, evaluated by the
 display's own Phong code (:data:`wall_node.shaders.SHADING`, the same text, the same uniforms,
 per fragment or per vertex as the display draws). Neighbour rings then come from the cpu
-(:func:`cave.highlight.expand_rings`), and the emphasis pass draws as for the cpu classes.
+(:func:`cave.model.highlight.expand_rings`), and the emphasis pass draws as for the cpu classes.
 
 Per eye, into a depth-only framebuffer of the eye target's size times ``supersample``:
 
@@ -40,7 +40,7 @@ import numpy as np
 
 from cave.config import MAX_LIGHTS, Config
 from cave.geometry.projection import eye_relative_mvp, is_reversed
-from cave.highlight import Classification, classify, expand_rings
+from cave.model.highlight import Classification, classify, expand_rings
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform
 from wall_node.gl.depth import depth_funcs, depth_mode, depth_renderbuffer

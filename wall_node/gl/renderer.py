@@ -107,7 +107,7 @@ class GLRenderer:
         """Change a walls.yaml object's neighbour darkening (None: walls.yaml's own)."""
         from dataclasses import replace
 
-        from cave.highlight import object_darkening
+        from cave.model.highlight import object_darkening
 
         index = next((k for k, item in enumerate(self.items) if item.spec.name == name), None)
         if index is None:

@@ -3,10 +3,10 @@
 A face is *highlighted* for an eye when the unclamped Phong colour (ambient + diffuse +
 specular, summed over the lights) reaches 1 in all three channels at any of its sample points;
 its *neighbours* are the faces within ``rings`` edge-adjacency rings of a highlighted face that
-are not highlighted themselves. The renderer darkens the neighbours (see :mod:`cave.color`)
+are not highlighted themselves. The renderer darkens the neighbours (see :mod:`cave.model.color`)
 by :func:`table2_darkening` unless the configuration gives a fraction.
 
-Shading (the same formula as the renderer's fragment shader; evaluated by :mod:`cave.saturation`), per light with position ``lp``
+Shading (the same formula as the renderer's fragment shader; evaluated by :mod:`cave.model.saturation`), per light with position ``lp``
 and intensity ``I``, at a point ``p`` with unit normal ``N`` and eye ``e``::
 
     L = (lp - p)/|lp - p|,  V = (e - p)/|e - p|,  R = 2 (N.L) N - L
@@ -30,12 +30,12 @@ import weakref
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from cave.geometry.meshes import Mesh
-from cave.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, saturated_points: re-exported)
+from cave.model.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, saturated_points: re-exported)
     SamplePoints,
     _light_arrays,
     _sample_points,
@@ -46,9 +46,6 @@ from cave.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, sa
     saturated_points,
     sorted_unique,
 )
-
-if TYPE_CHECKING:
-    from cave.config.model import DarkeningTable
 
 SAMPLE_MODES = ("centroid", "vertices", "vertices+centroid")
 #: Faces per block when building per-face arrays (bounds the temporaries: ~6 MB a block).
@@ -66,7 +63,7 @@ def table2_darkening(diffuse_rgb, table: Sequence[tuple[float, float]] | None = 
     mean of the "feel highlight emphasized" row: 0.7 -> 11.33 %, 0.5 -> 13.33 %, 0.3 -> 16.67 %.
     Between them it is interpolated linearly in the mean of r, g, b; outside [0.3, 0.7] it is
     held at the end values. ``table`` replaces the paper's rows with (reflectivity, fraction)
-    rows, e.g. a study's (:mod:`cave.darkening`), interpolated the same way.
+    rows, e.g. a study's (:mod:`cave.model.darkening`), interpolated the same way.
     """
     d = np.asarray(diffuse_rgb, dtype=np.float64).reshape(3)
     if not np.isfinite(d).all():
@@ -80,7 +77,15 @@ def table2_darkening(diffuse_rgb, table: Sequence[tuple[float, float]] | None = 
     return float(np.interp(float(d.mean()), xs, ys))
 
 
-def object_darkening(darkening: float | DarkeningTable | None, diffuse_rgb) -> float:
+class StudyTable(Protocol):
+    """What :func:`object_darkening` reads of ``highlight.darkening: {from_study: FILE}``
+    (:class:`cave.config.model.DarkeningTable`; the model does not import the configuration)."""
+
+    @property
+    def points(self) -> tuple[tuple[float, float], ...]: ...
+
+
+def object_darkening(darkening: float | StudyTable | None, diffuse_rgb) -> float:
     """An object's darkening: ``highlight.darkening`` as configured, for the object's diffuse colour."""
     if darkening is None:
         return table2_darkening(diffuse_rgb)
@@ -96,7 +101,7 @@ class PreparedMesh:
     :meth:`warm`, only in the vertex sample set), the vertex -> faces index and the face adjacency (CSR, both int32 where the counts fit) and what
     :meth:`warm` builds; face normals, centroids and centroid normals are computed when asked
     for (the sample sets hold the float32 copies the classification reads, see
-    :class:`cave.saturation.SamplePoints`). Everything is built in blocks of :data:`BLOCK`
+    :class:`cave.model.saturation.SamplePoints`). Everything is built in blocks of :data:`BLOCK`
     faces, so the temporaries stay small (1M faces: tens of MB, not hundreds).
     """
 

@@ -13,7 +13,7 @@ from it instead of from the paper's Table 2. The file is YAML::
 
 Reflectivities and fractions are plain numbers in [0, 1]; at least one row. Between the rows
 the fraction is interpolated linearly in the mean of the object's diffuse r, g, b and held at
-the end values outside them, exactly as :func:`cave.highlight.table2_darkening` does with the
+the end values outside them, exactly as :func:`cave.model.highlight.table2_darkening` does with the
 paper's Table 2 (it is that function, given this table as data).
 """
 

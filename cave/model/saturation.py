@@ -1,4 +1,4 @@
-"""The fast evaluator behind :mod:`cave.highlight`: which sample points saturate under Phong.
+"""The fast evaluator behind :mod:`cave.model.highlight`: which sample points saturate under Phong.
 
 Shading (the same formula as the renderer's fragment shader), per light with position ``lp``
 and intensity ``I``, at a point ``p`` with unit normal ``N`` and eye ``e``::
