@@ -44,8 +44,8 @@ sys.path.insert(0, str(ROOT))
 from cave.app import Application, HighlightViewer  # noqa: E402
 from cave.compose import FrameComposer  # noqa: E402
 from cave.config import parse_config  # noqa: E402
-from cave.protocol import Message, decode, encode  # noqa: E402
-from cave.tracklog import read_log  # noqa: E402
+from cave.wire.protocol import Message, decode, encode  # noqa: E402
+from cave.wire.tracklog import read_log  # noqa: E402
 from master.app_host import MasterAppHost  # noqa: E402
 
 
@@ -134,7 +134,7 @@ class WithOverlay(HighlightViewer):
 
 
 def wall_table(rounds: int, frames: int) -> None:
-    from cave.tracklog import read_log as _read
+    from cave.wire.tracklog import read_log as _read
     from wall_node.app_host import WallAppHost
     from wall_node.compute import WallComputer, load_scene
     from wall_node.gl import GLRenderer, standalone_context

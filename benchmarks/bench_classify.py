@@ -41,7 +41,7 @@ from cave.config import parse_config  # noqa: E402
 from cave.geometry.meshes import Mesh, load_mesh, make_mesh  # noqa: E402
 from cave.model.highlight import classify, expand_rings, prepare, table2_darkening  # noqa: E402
 from cave.model.saturation import _sample_points, _unit_rows, barycentric_grid, saturated_indices  # noqa: E402
-from cave.protocol import Frame, ObjectState  # noqa: E402
+from cave.wire.protocol import Frame, ObjectState  # noqa: E402
 from wall_node.compute import SceneItem, WallComputer  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
 from wall_node.gl.classify import EyeClassifier, GPUClassifier  # noqa: E402

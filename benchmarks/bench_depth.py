@@ -54,7 +54,7 @@ COW = ROOT.parent / "shared" / "data" / "cow.obj"
 
 from cave.config import parse_config  # noqa: E402
 from cave.geometry.projection import frustum_planes, sphere_visible, with_depth_range  # noqa: E402
-from cave.protocol import Frame, ObjectState  # noqa: E402
+from cave.wire.protocol import Frame, ObjectState  # noqa: E402
 from wall_node.compute import WallComputer, load_scene  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
 

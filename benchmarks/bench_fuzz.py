@@ -30,8 +30,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from cave.geometry.samples import SampleError, TrackerSample  # noqa: E402
-from cave.protocol import Frame, Hello, Message, ObjectState, ProtocolError, Ready, Swap, decode, encode  # noqa: E402
-from cave.tracklog import BadLineError, parse_line  # noqa: E402
+from cave.wire.protocol import Frame, Hello, Message, ObjectState, ProtocolError, Ready, Swap, decode, encode  # noqa: E402
+from cave.wire.tracklog import BadLineError, parse_line  # noqa: E402
 from tools.fuzz_inputs import run as fuzz_inputs  # noqa: E402
 from tracking.dtrack_emulator import fuzz_dtrack  # noqa: E402
 from tracking.fastrak import FastrakFormat, encode_fastrak, parse_fastrak  # noqa: E402
@@ -151,7 +151,7 @@ def fuzz_wire(n_bytes: int, seed: int) -> dict:
             refused += 1
         except Exception:  # noqa: BLE001
             unexpected += 1
-    return {"target": "wire decoder (cave.protocol)", "in": fed, "unit": "bytes", "refused": refused,
+    return {"target": "wire decoder (cave.wire.protocol)", "in": fed, "unit": "bytes", "refused": refused,
             "out": made, "unexpected": unexpected, "invalid": 0, "s": time.perf_counter() - start}  # fmt: skip
 
 

@@ -7,7 +7,7 @@ a wall would), the master's :class:`cluster.sockets.Outbox` against
 :class:`cluster.recording.RecordingOutbox` writing a session file on this machine's disk (one
 flushed line per message). Per frame the master sends a FRAME and a SWAP and receives one READY
 per wall (3 here; a recording writes those too), so "per frame" adds those five messages.
-Then the reader: records per second of :func:`cave.session.iter_session` (decoding every
+Then the reader: records per second of :func:`cave.wire.session.iter_session` (decoding every
 message with the protocol's decoder).
 """
 
@@ -27,8 +27,8 @@ sys.path.insert(0, str(ROOT))
 
 import zmq  # noqa: E402
 
-from cave.protocol import Frame, Message, ObjectState, Ready, Swap, encode  # noqa: E402
-from cave.session import SessionWriter, iter_session  # noqa: E402
+from cave.wire.protocol import Frame, Message, ObjectState, Ready, Swap, encode  # noqa: E402
+from cave.wire.session import SessionWriter, iter_session  # noqa: E402
 from cluster.recording import RecordingOutbox, _Recorder  # noqa: E402
 from cluster.sockets import Outbox  # noqa: E402
 

@@ -27,7 +27,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from cave.protocol import SAMPLE  # noqa: E402
+from cave.wire.protocol import SAMPLE  # noqa: E402
 from cluster.sockets import free_port, new_context, sample_subscriber  # noqa: E402
 
 

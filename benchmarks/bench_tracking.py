@@ -90,7 +90,7 @@ def table_parsers(n):
 
 def table_server_latency(count):
     """Arrival (driver time stamp) -> published, through the real driver, codec and PUB socket."""
-    from cave.protocol import Message
+    from cave.wire.protocol import Message
     from cluster.sockets import new_context, sample_publisher
     from tracking.emulator import Emulator
     from tracking.serial_driver import SerialTracker

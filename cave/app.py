@@ -34,7 +34,7 @@ The built-in emphasised-highlight viewer is :class:`HighlightViewer`: its ``draw
 ``eye.draw_scene()``. An application that also wants the walls.yaml scene derives from it and
 calls ``super().draw(wall, eye)``.
 
-The payload (wire: ``cave.protocol`` FRAME extension) is one strict JSON object
+The payload (wire: ``cave.wire.protocol`` FRAME extension) is one strict JSON object
 ``{"app": NAME, "v": payload_version, "state": {...}, "events": [...]}`` of at most
 ``app.max_payload_bytes``; never pickle. A payload that does not fit is a :class:`PayloadError`
 naming the application, the frame, the size, the limit and the largest parts of the state; the

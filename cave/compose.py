@@ -20,7 +20,7 @@ the samples of its sensor, on their own sample time, with its own eyes and line 
 fixed one (``sensor: ""``, an audience head at ``position`` / ``rotate_deg``) on the head
 sensor's sample time, so its omega comes from the objects' motion (grab, navigation) relative
 to its fixed eye midpoint. Both use the objects' CAVE-frame positions, as the main viewer's does.
-:meth:`FrameComposer.compose` fills ``Frame.viewers`` (one :class:`~cave.protocol.ViewerState`
+:meth:`FrameComposer.compose` fills ``Frame.viewers`` (one :class:`~cave.wire.protocol.ViewerState`
 per extra viewer, in the config's order); the FRAME's own eyes and object states stay the
 head-tracked viewer's, so a config without ``viewers:`` composes exactly the FRAMEs it did
 before. Samples of sensors that no viewer names, other than head and wand, are still dropped.
@@ -71,8 +71,8 @@ from cave.geometry.projection import MIN_EYE_DISTANCE
 from cave.geometry.samples import TrackerSample
 from cave.model.switching import CLOCK_RESTART_S, EyeSwitch
 from cave.navigation import Navigator
-from cave.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
 from cave.scene import SceneState
+from cave.wire.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
 
 DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))
 #: The most events of each kind the composer holds (the oldest are dropped first).

@@ -21,7 +21,7 @@ import numpy as np
 from cave.config import Config, Wall
 from cave.geometry.poses import tool_position
 from cave.geometry.screens import ScreenBasis
-from cave.protocol import Frame
+from cave.wire.protocol import Frame
 
 #: Spacing of the protector's grid, metres on the screen.
 GRID_SPACING_M = 0.2

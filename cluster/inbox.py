@@ -2,7 +2,7 @@
 
 ``Inbox(sock, label).drain(timeout)`` waits up to ``timeout`` s for the first message, then
 takes every message already waiting (never blocking again) and returns the decoded ones in
-order. A message that does not decode (:class:`cave.protocol.ProtocolError`) is counted in
+order. A message that does not decode (:class:`cave.wire.protocol.ProtocolError`) is counted in
 ``bad`` and logged at WARNING, rate-limited (the first few in full, then one line with a count
 per interval), and the inbox keeps serving. With ``identify=True`` each :class:`Received` also
 carries the sender's CURVE public key (Z85) as the ZAP handler reported it (``User-Id``), or
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import zmq
 
-from cave.protocol import Message, ProtocolError, decode
+from cave.wire.protocol import Message, ProtocolError, decode
 
 log = logging.getLogger("cave.cluster")
 #: the most messages one :meth:`Inbox.drain` takes; the rest wait for the next call

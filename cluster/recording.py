@@ -2,7 +2,7 @@
 
 ``RecordingOutbox(outbox, writer)`` stands where the master's :class:`cluster.sockets.Outbox`
 stood: each message is encoded once, the same bytes are sent and written to the session file
-(:class:`cave.session.SessionWriter`), so the file holds exactly what the walls were sent:
+(:class:`cave.wire.session.SessionWriter`), so the file holds exactly what the walls were sent:
 FRAMEs (with the extension block: navigation, viewers, application payload), SWAPs, the
 HELLO heartbeat and the closing BYE. :func:`send_bytes` sends bytes already encoded (``cave replay``). ``RecordingInbox(inbox, writer)`` stands for the master's
 :class:`cluster.inbox.Inbox` and writes every message it hands out (HELLO, READY, BYE from the
@@ -21,8 +21,8 @@ from typing import Any
 
 import zmq
 
-from cave.protocol import Message, encode
-from cave.session import SessionWriter
+from cave.wire.protocol import Message, encode
+from cave.wire.session import SessionWriter
 from cluster.inbox import Inbox, Received
 from cluster.sockets import Outbox
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import zmq
 
 from cave.config import Cluster, Security
-from cave.protocol import Message, encode
+from cave.wire.protocol import Message, encode
 from cluster.curve import (
     MONITOR,
     SecurityError,

@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
-from cave.protocol import Ready
+from cave.wire.protocol import Ready
 
 log = logging.getLogger("cave.master.barrier")
 EYE_NAMES = ("left", "right", "centre")

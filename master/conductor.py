@@ -12,7 +12,7 @@ the bound sockets (:class:`cluster.sockets.MasterLink`) and the :class:`~master.
 * one frame (:meth:`conduct`): publish at the send time, collect READY until every live wall
   answered or ``cluster.barrier_timeout_ms`` passed, SWAP; divergences are logged, late walls
   and divergences counted;
-* the session's end (:meth:`finish`: BYE flagged :data:`~cave.protocol.SESSION_OVER`).
+* the session's end (:meth:`finish`: BYE flagged :data:`~cave.wire.protocol.SESSION_OVER`).
 
 Times are the injected clock's seconds.
 """
@@ -23,7 +23,7 @@ import logging
 from collections.abc import Callable
 
 from cave.config import Config
-from cave.protocol import HELLO_RECEIVING, ROLE_MONITOR, SESSION_OVER, Bye, Hello, Message, Ready, Swap
+from cave.wire.protocol import HELLO_RECEIVING, ROLE_MONITOR, SESSION_OVER, Bye, Hello, Message, Ready, Swap
 from cluster.inbox import RateLimitedWarning
 from cluster.sockets import MasterLink
 from master.barrier import Barrier, BarrierResult

@@ -127,7 +127,7 @@ def _session_writer(a: argparse.Namespace, config):
     if not a.record_session:
         return None
     from cave.config import dump_config
-    from cave.session import SessionWriter
+    from cave.wire.session import SessionWriter
 
     writer = SessionWriter(a.record_session, a.config, config_yaml=dump_config(config))
     if writer.path != writer.asked:

@@ -32,7 +32,7 @@ from dataclasses import replace
 from cave.app import Application, load_application
 from cave.compose import FrameComposer
 from cave.config import Config
-from cave.protocol import FRAME_TRACKING_STALE, Frame, Message
+from cave.wire.protocol import FRAME_TRACKING_STALE, Frame, Message
 from cluster.sockets import MasterLink
 from master.app_host import MasterAppHost
 from master.barrier import BarrierResult

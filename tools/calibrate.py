@@ -59,7 +59,7 @@ from cave.geometry.fit import (
 )
 from cave.geometry.poses import quat_to_matrix
 from cave.geometry.samples import TrackerSample
-from cave.tracklog import read_header, read_log
+from cave.wire.tracklog import read_header, read_log
 from tracking.calibration import Calibration
 
 

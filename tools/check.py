@@ -121,7 +121,7 @@ def outputs_table(config: Config) -> list[str]:
 def log_warnings(config: Config) -> list[str]:
     """``tracking.log`` read as a replay reads it: a file that is no cave tracking log is a warning
     (a missing one is the loader's)."""
-    from cave.tracklog import TrackLogError, read_header
+    from cave.wire.tracklog import TrackLogError, read_header
 
     if not Path(config.tracking.log).is_file():
         return []

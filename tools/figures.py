@@ -237,7 +237,7 @@ def _render(config: Config, frame, item, wall: Wall, ctx, msaa, levels_, out: Pa
 def omega_trace(config: Config, log_path: str) -> dict:
     """omega, threshold and suppressed eye of the (one) object at every head sample of a log."""
     from cave.compose import FrameComposer
-    from cave.tracklog import iter_log
+    from cave.wire.tracklog import iter_log
 
     composer = FrameComposer(config)
     t, omega, eye = [], [], []

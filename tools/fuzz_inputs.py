@@ -5,11 +5,11 @@ Each *surface* is a reader and the documented error it raises for a bad input:
 =============================  ===========================================  ======================
 surface                        reader                                       documented error
 =============================  ===========================================  ======================
-application payload            ``cave.protocol.parse_payload`` then a       ``ProtocolError``,
+application payload            ``cave.wire.protocol.parse_payload`` then a       ``ProtocolError``,
                                wall's ``WallAppHost.receive``               ``PayloadError`` (kept
                                                                             as "payload ignored")
-FRAME extension                ``cave.protocol.decode`` (+ ``encode``)      ``ProtocolError``
-session files                  ``cave.session.read_session``                ``SessionError``
+FRAME extension                ``cave.wire.protocol.decode`` (+ ``encode``)      ``ProtocolError``
+session files                  ``cave.wire.session.read_session``                ``SessionError``
 study files                    ``cave.study.load_study``                    ``StudyError``
 study results + report         ``read_results`` then ``format_report`` and  ``StudyError``
                                ``darkening_points``
@@ -17,7 +17,7 @@ walls.yaml                     ``cave.config.load_config``                  ``Co
 PFM warp maps                  ``cave.warp.read_warp_map``                  ``WarpError``
 blend PNG                      ``check_blend_mask`` then ``read_blend_image``  ``WarpError``
 calibration points (csv/yaml)  ``tools.calibrate.read_points``               ``CalibrateError``
-tracking-log files             ``cave.tracklog.read_log``                   ``TrackLogError``
+tracking-log files             ``cave.wire.tracklog.read_log``                   ``TrackLogError``
 =============================  ===========================================  ======================
 
 A document is a seed (a real file of that kind) changed by one of: nothing (10 %: the reader
@@ -205,7 +205,7 @@ def _payload_seeds() -> list[bytes]:
 
 
 def _extension_seeds() -> list[bytes]:
-    from cave.protocol import IDENTITY, Frame, Message, ObjectState, ViewerObject, ViewerState, encode
+    from cave.wire.protocol import IDENTITY, Frame, Message, ObjectState, ViewerObject, ViewerState, encode
 
     model = tuple(float(v) for v in (1, 0, 0, 0, 0, 1, 0, 1.2, 0, 0, 1, -0.5, 0, 0, 0, 1))
     nav = tuple(float(v) for v in (1, 0, 0, 0.5, 0, 1, 0, 0, 0, 0, 1, -1, 0, 0, 0, 1))
@@ -220,8 +220,8 @@ def _extension_seeds() -> list[bytes]:
 
 
 def _session_seed(folder: Path) -> bytes:
-    from cave.protocol import Frame, Message, Swap, encode
-    from cave.session import SessionWriter
+    from cave.wire.protocol import Frame, Message, Swap, encode
+    from cave.wire.session import SessionWriter
 
     path = folder / "seed_session.jsonl"
     clock = iter(k * 0.016 for k in range(1000))
@@ -324,7 +324,7 @@ def _payload_reader() -> Callable[[bytes], None]:
     application host; one it ignores (logged once, the state kept) raises ``PayloadError``."""
     from cave.app import Application, PayloadError
     from cave.config import load_config
-    from cave.protocol import Frame, parse_payload
+    from cave.wire.protocol import Frame, parse_payload
     from wall_node.app_host import WallAppHost
 
     class Keeper(Application):
@@ -348,7 +348,7 @@ def _payload_reader() -> Callable[[bytes], None]:
 
 
 def _extension(doc: bytes) -> None:
-    from cave.protocol import decode, encode
+    from cave.wire.protocol import decode, encode
 
     encode(decode(doc))  # what decodes is a valid message: it re-encodes
 
@@ -399,11 +399,11 @@ def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any
     """(target, seeds, read, documented errors, extra mutation or None) per surface."""
     from cave.app import PayloadError
     from cave.config import ConfigError, load_config
-    from cave.protocol import ProtocolError
-    from cave.session import SessionError, read_session
     from cave.study import StudyError, load_study
-    from cave.tracklog import TrackLogError, read_log
     from cave.warp import WarpError, read_warp_map
+    from cave.wire.protocol import ProtocolError
+    from cave.wire.session import SessionError, read_session
+    from cave.wire.tracklog import TrackLogError, read_log
     from tools.calibrate import CalibrateError, read_points
 
     payload = _payload_reader()

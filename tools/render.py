@@ -15,7 +15,7 @@ from cave import options
 from cave.config import default_config_path, load_config_or_report
 from cave.errors import CaveError
 from cave.geometry.samples import SampleError, make_sample
-from cave.tracklog import iter_log
+from cave.wire.tracklog import iter_log
 
 
 def parse_args(argv):

@@ -1,6 +1,6 @@
 """``cave replay SESSION``: show a recorded session again, on the walls or into images and a video.
 
-A session file (:mod:`cave.session`, written by ``cave master/run --record-session``) holds
+A session file (:mod:`cave.wire.session`, written by ``cave master/run --record-session``) holds
 every message the master published, byte for byte, and the READYs it received. Two ways back:
 
 * **to the walls** (the default): this process acts as the master. It binds the configured
@@ -10,7 +10,7 @@ every message the master published, byte for byte, and the READYs it received. T
   with the master's own frame loop (:class:`master.conductor.Conductor`: with CURVE, a message
   naming another wall than its key's is ignored), so ``cave wall`` processes show the
   session exactly. The FRAMEs go out as recorded (frame number, flags, body and extension
-  block); only the header's send time is this process's clock (:func:`cave.session.restamp`).
+  block); only the header's send time is this process's clock (:func:`cave.wire.session.restamp`).
   Each wall's READY digest is compared with the recorded one of the same wall and frame, and
   walls are compared with each other (as the master does). Digests that differ end the replay
   with status 1; ``--summary FILE`` writes the counts as JSON.
@@ -43,9 +43,9 @@ from typing import Any
 from cave import options
 from cave.config import Config, ConfigError, load_config, parse_config
 from cave.errors import CaveError
-from cave.protocol import FRAME, Frame, Ready
-from cave.session import Record, file_sha256, iter_session, read_header
-from cave.tracklog import LogProblems
+from cave.wire.protocol import FRAME, Frame, Ready
+from cave.wire.session import Record, file_sha256, iter_session, read_header
+from cave.wire.tracklog import LogProblems
 from wall_node.host import MSAA_CHOICES
 
 log = logging.getLogger("cave.replay")
@@ -239,7 +239,7 @@ def _send_session(a: argparse.Namespace, session: Path, config: Config, conducto
                   progress: Progress) -> tuple[int, float]:  # fmt: skip
     """Each recorded FRAME at its time, through the master's barrier; (frames sent, the largest
     |sent - due| in ms of a FRAME sent on time: the schedule is rebased after a slow barrier)."""
-    from cave.session import restamp
+    from cave.wire.session import restamp
     from cluster.recording import send_bytes
 
     clock, out = conductor.clock, conductor.link.out

@@ -63,7 +63,7 @@ from cave.options import (
     size,
 )
 from cave.options import parser as options_parser
-from cave.tracklog import read_header
+from cave.wire.tracklog import read_header
 from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config, walls_used
 from tools.supervise import Supervisor, exit_line
 
@@ -251,7 +251,7 @@ def wait_for_endpoints(master, where: Path, timeout: float = 60.0) -> tuple[str,
 def check_log(path: str, where: str) -> str | None:
     """None when the log at ``path`` can be replayed (a cave tracking log with at least one good
     sample), else the error text, after ``where`` (``--log``, or the config's ``tracking.log``)."""
-    from cave.tracklog import LogProblems, TrackLogError, iter_log
+    from cave.wire.tracklog import LogProblems, TrackLogError, iter_log
 
     problems = LogProblems(keep=1)
     try:

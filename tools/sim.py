@@ -195,7 +195,7 @@ def _master_link(a: argparse.Namespace, run: Config, zctx):
     writer = None
     if a.record_session:
         from cave.config import dump_config
-        from cave.session import SessionWriter
+        from cave.wire.session import SessionWriter
         from cluster.recording import record_link
 
         writer = SessionWriter(a.record_session, a.config, config_yaml=dump_config(run))

@@ -62,7 +62,7 @@ from cave.study import (
     read_results,
     remaining,
 )
-from cave.tracklog import TrackLogError, iter_log
+from cave.wire.tracklog import TrackLogError, iter_log
 from cluster.sockets import free_port
 from master.stats import read_frame_stats
 from tools.launch import RunOptions, plan, run_config

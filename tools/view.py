@@ -43,7 +43,7 @@ from typing import Any
 from cave import options as opt
 from cave.config import Config, default_config_path, load_config_or_report
 from cave.errors import CaveError
-from cave.protocol import Frame
+from cave.wire.protocol import Frame
 
 log = logging.getLogger("cave.view")
 #: names that mean the head-tracked viewer (the FRAME's own eyes)
@@ -272,7 +272,7 @@ def _watch(a: argparse.Namespace, config: Config, link, drawer: Drawer, files: F
            window: Window | None) -> tuple[int, int, str]:  # fmt: skip
     """Draw the newest FRAME of each batch until ``--frames``, the session's end or ``--wait`` s
     without one; (frames drawn, frames skipped, why it ended or "")."""
-    from cave.protocol import BYE, SESSION_OVER
+    from cave.wire.protocol import BYE, SESSION_OVER
 
     drawn = skipped = 0
     last_frame_at = time.monotonic()

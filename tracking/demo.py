@@ -28,7 +28,7 @@ import numpy as np
 
 from cave.geometry.poses import quat_from_axis_angle, quat_multiply, quat_normalize
 from cave.geometry.samples import TrackerSample
-from cave.tracklog import TrackLogWriter
+from cave.wire.tracklog import TrackLogWriter
 
 OBJECT = np.array([0.0, 1.3, -0.2])
 FAST_TURNS = (5.0, 8.5, 15.0, 22.5, 26.5)  # start times, s

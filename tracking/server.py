@@ -1,7 +1,7 @@
 """``cave track``: the tracking server. It owns the device, publishes, records.
 
 Every sample (calibrated into the CAVE frame) is published as one SAMPLE message
-(:mod:`cave.protocol`) on a ZeroMQ PUB socket, so the master can run on another host with
+(:mod:`cave.wire.protocol`) on a ZeroMQ PUB socket, so the master can run on another host with
 ``tracking.source: server``; ``--record`` writes the same samples to a tracking log, whose
 header says which stages (calibration, filter, prediction) they went through. The samples are
 not encrypted: ``--publish`` beyond loopback is refused unless walls.yaml says
@@ -28,8 +28,8 @@ from cave.geometry.fit import rotate_deg_from_matrix
 from cave.geometry.outside import constraints, is_outside, locate
 from cave.geometry.poses import head_frame, quat_to_matrix, tool_position
 from cave.geometry.samples import TrackerSample
-from cave.protocol import Message, ProtocolError
-from cave.tracklog import TrackLogWriter
+from cave.wire.protocol import Message, ProtocolError
+from cave.wire.tracklog import TrackLogWriter
 from cluster.sockets import SecurityError, check_exposure, new_context, sample_publisher
 from tracking.sources import CalibratedSource, open_source, report_problems, servable
 

@@ -79,7 +79,7 @@ from cave.errors import CaveError
 from cave.files.problems import Problems
 from cave.geometry.poses import Vec3
 from cave.geometry.samples import TrackerSample, make_sample
-from cave.tracklog import TrackLogWriter
+from cave.wire.tracklog import TrackLogWriter
 
 log = logging.getLogger("cave.tracking")
 

@@ -37,7 +37,7 @@ from cave.errors import CaveError
 from cave.files.problems import Problems
 from cave.geometry.samples import SampleError, TrackerSample
 from cave.model.switching import CLOCK_RESTART_S
-from cave.tracklog import LogProblems, TrackLogError, iter_log, read_header
+from cave.wire.tracklog import LogProblems, TrackLogError, iter_log, read_header
 from tracking.calibration import Calibration
 from tracking.filters import PoseFilters
 from tracking.links import Backoff, SilenceWatch
@@ -239,7 +239,7 @@ class ReplaySource:
     :data:`cave.model.switching.CLOCK_RESTART_S` (its clock restarted, e.g. two recordings joined) goes
     on from there at the same pace, with one warning a jump (``clock_jumps``), as a loop does,
     instead of releasing the rest at once as if it were overdue. Bad lines are skipped, counted and logged as they are met (the first
-    few), see :mod:`cave.tracklog`.
+    few), see :mod:`cave.wire.tracklog`.
     """
 
     status = "running"  # a log is always there

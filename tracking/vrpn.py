@@ -72,7 +72,7 @@ from typing import NamedTuple
 from cave.config import Vrpn
 from cave.errors import CaveError
 from cave.files.problems import Problems
-from cave.protocol import MAX_AXES
+from cave.wire.protocol import MAX_AXES
 from tracking.links import Backoff, SilenceWatch, wait_for
 from tracking.records import LinkError, Record, unit_quat
 

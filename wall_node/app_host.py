@@ -33,7 +33,7 @@ from cave.app import (
     load_application,
 )
 from cave.config import Config
-from cave.protocol import Frame
+from cave.wire.protocol import Frame
 
 log = logging.getLogger("cave.wall.app")
 

@@ -73,7 +73,7 @@ from cave.geometry.projection import (
     sphere_visible,
 )
 from cave.model.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
-from cave.protocol import EYE_CODES, Frame, ObjectState
+from cave.wire.protocol import EYE_CODES, Frame, ObjectState
 
 log = logging.getLogger(__name__)
 

@@ -3,8 +3,8 @@
 :func:`fuzz_frames` builds ``n`` FRAMEs from a fixed seed, each with extreme but finite values
 (positions and eyes up to the largest float64, eyes on and behind the screens, model matrices
 with zero, tiny, huge, mirrored, sheared or rank-deficient 3x3 blocks and far translations,
-huge omegas and times), sends each through :func:`cave.protocol.encode` and
-:func:`cave.protocol.decode` so that only what a wall can really receive is used, and runs it
+huge omegas and times), sends each through :func:`cave.wire.protocol.encode` and
+:func:`cave.wire.protocol.decode` so that only what a wall can really receive is used, and runs it
 through :meth:`wall_node.compute.WallComputer.compute` of every wall of the config. Numpy's
 ``RuntimeWarning`` (overflow, invalid value, division by zero) counts as a crash here.
 
@@ -28,7 +28,7 @@ import numpy as np
 
 from cave.config import Config, default_config_path, load_config
 from cave.errors import CaveError
-from cave.protocol import Frame, Message, ObjectState, ProtocolError, decode, encode
+from cave.wire.protocol import Frame, Message, ObjectState, ProtocolError, decode, encode
 
 BIG = sys.float_info.max
 MAGNITUDES = (0.0, 5e-324, 1e-300, 1e-9, 1e-3, 0.3, 1.0, 3.0, 1e3, 1e6, 1e9, 1e17, 1e150, 1e300, BIG)

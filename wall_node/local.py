@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     import moderngl
 
     from cave.app import Application
-    from cave.protocol import Frame
+    from cave.wire.protocol import Frame
     from wall_node.gl.outputs import Output
     from wall_node.renderer import Renderer
 

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 
 from cave.config import Config
-from cave.protocol import (
+from cave.wire.protocol import (
     BYE,
     FRAME,
     HELLO_RECEIVING,
@@ -205,8 +205,8 @@ class WallNode:
         Shader compilation and the first upload happen here (on software GL they take longer than
         a barrier timeout), not in the first frame the master waits for.
         """
-        from cave.protocol import ObjectState
         from cave.scene import SceneState
+        from cave.wire.protocol import ObjectState
 
         v = self.config.viewer
         objects = tuple(

@@ -683,7 +683,7 @@ def _check_extra_viewer(r: Reader, viewer: ExtraViewer, p: str) -> None:
 @_reads(Config, "viewers")
 def _read_viewers(r: Reader, root: dict, p: str, base: Path) -> tuple[ExtraViewer, ...]:
     """A list of extra viewers (docs/viewers.md); each ``sensor`` must be a role of ``tracking.sensors``."""
-    from cave.protocol import MAX_VIEWERS
+    from cave.wire.protocol import MAX_VIEWERS
 
     viewers = _read_list(r, r.items(root, "viewers", p), "viewers", ExtraViewer, base)
     _check_names(r, [v.name for v in viewers], "viewers", "viewer", "(cave view --viewer names it)")

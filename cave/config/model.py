@@ -312,7 +312,7 @@ class ExtraViewer:
     Its views are drawn on request (``cave view --viewer NAME``), never on the walls, which follow
     the head; the master runs the eye switch of every object for it too (``Frame.viewers``).
     Names are unique, usable as file names and neither ``head`` nor ``main``; ``sensor`` is a
-    role of ``tracking.sensors`` other than ``head``; at most ``cave.protocol.MAX_VIEWERS`` of them.
+    role of ``tracking.sensors`` other than ``head``; at most ``cave.wire.protocol.MAX_VIEWERS`` of them.
     """
 
     name: str  # unique; `cave view --viewer NAME` and the FRAME name the viewer by it

@@ -7,7 +7,7 @@
   end without being held in memory) and says whether it ended with a newline.
 * :func:`iter_lines` is the reading loop both files share: the header line checked by the
   caller's function, then every line parsed by the caller's function; a bad line is skipped,
-  counted by kind and named with its line number in a :class:`cave.tracklog.LogProblems`-like
+  counted by kind and named with its line number in a :class:`cave.wire.tracklog.LogProblems`-like
   ``problems``; an unterminated last line (a writer that stopped mid-line) is a "torn last line";
   a file that goes away mid-read ends the iteration with one problem. Nothing after the header
   ends it early.

@@ -8,7 +8,7 @@ import yaml
 from cave.config import parse_config
 from cave.geometry.meshes import make_mesh
 from cave.model.highlight import prepare, table2_darkening
-from cave.protocol import Frame, ObjectState
+from cave.wire.protocol import Frame, ObjectState
 from tests.integration.helpers import ROOT
 from wall_node.compute import SceneItem, WallComputer
 

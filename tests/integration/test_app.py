@@ -11,7 +11,7 @@ import json
 import math
 
 from cave.geometry.samples import TrackerSample
-from cave.tracklog import TrackLogWriter
+from cave.wire.tracklog import TrackLogWriter
 from tests.integration.helpers import cluster_config, jsonl
 from tests.timing import scaled
 

@@ -154,7 +154,7 @@ def test_draw_mesh_takes_the_highlight_from_the_eye_the_masters_switch_names(ctx
     r.attach_app(host)
     fr = gs.frame(cfg, *EYES, [AT])
     payload = b'{"app":"Switched","v":1,"state":{"eye_switch":{"ball":"left"}},"events":[]}'
-    from cave.protocol import Message, decode, encode
+    from cave.wire.protocol import Message, decode, encode
 
     fr = decode(encode(Message(_replace(fr, app=payload)))).body
     host.receive(0, fr)

@@ -19,7 +19,7 @@ from cave.config import load_config
 from cave.geometry.fit import matrix_from_rotate_deg
 from cave.geometry.poses import quat_from_matrix, quat_to_matrix
 from cave.geometry.samples import TrackerSample
-from cave.tracklog import TrackLogWriter
+from cave.wire.tracklog import TrackLogWriter
 from tests.timing import scaled
 from tools import calibrate
 

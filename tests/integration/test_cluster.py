@@ -5,7 +5,7 @@ import json
 import pytest
 import zmq
 
-from cave.protocol import Frame, Message, ObjectState, Swap, encode
+from cave.wire.protocol import Frame, Message, ObjectState, Swap, encode
 from tests.integration.helpers import BARRIER_MS, Proc, cave, cluster_config, jsonl
 from tests.timing import scaled
 

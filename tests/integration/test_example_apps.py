@@ -16,9 +16,9 @@ import pytest
 import yaml
 
 from cave.geometry.samples import TrackerSample
-from cave.protocol import FRAME
-from cave.session import read_session
-from cave.tracklog import TrackLogWriter
+from cave.wire.protocol import FRAME
+from cave.wire.session import read_session
+from cave.wire.tracklog import TrackLogWriter
 from tests.integration.helpers import ROOT, Proc, cave, free_port
 from tests.timing import scaled
 
@@ -129,7 +129,7 @@ def test_cow_menu_steps_the_darkening_on_the_walls(ctx, tmp_path):
 
     from cave.compose import FrameComposer
     from cave.config import load_config
-    from cave.protocol import Message, decode, encode
+    from cave.wire.protocol import Message, decode, encode
     from master.app_host import MasterAppHost
     from wall_node.app_host import WallAppHost
     from wall_node.compute import WallComputer, load_scene

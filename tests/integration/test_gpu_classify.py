@@ -19,7 +19,7 @@ import pytest
 from cave.config import ConfigError
 from cave.geometry.meshes import load_mesh
 from cave.model.highlight import classify, expand_rings
-from cave.protocol import Ready
+from cave.wire.protocol import Ready
 from master.barrier import Barrier
 from tests.integration import glscene as gs
 

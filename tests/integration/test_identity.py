@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from cave.protocol import HELLO_RECEIVING, Hello, Message, Ready
+from cave.wire.protocol import HELLO_RECEIVING, Hello, Message, Ready
 from cluster.curve import generate
 from cluster.sockets import is_loopback, master_link, new_context, wall_link
 from tests.timing import scaled
@@ -104,7 +104,7 @@ def test_an_impostor_with_its_own_key_counts_for_nobody(tmp_path):
     from dataclasses import replace
 
     from cave.config import load_config
-    from cave.protocol import FRAME
+    from cave.wire.protocol import FRAME
     from tests.integration.helpers import Proc, cave, cluster_config, jsonl
 
     keys = tmp_path / "keys"

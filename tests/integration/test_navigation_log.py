@@ -1,6 +1,6 @@
 """Navigation end to end from a tracking log: the wand flies forward with its joystick.
 
-The log (written with :class:`cave.tracklog.TrackLogWriter`) holds a still head and a wand
+The log (written with :class:`cave.wire.tracklog.TrackLogWriter`) holds a still head and a wand
 pointing at the front wall (-z) with the joystick pushed fully forward, sampled every 10 ms;
 the wand's x position counts its samples (``x = STEP_X * k``), so every FRAME says which wand
 sample was the newest when it was composed, and with it how far the world must have come:
@@ -21,9 +21,9 @@ import yaml
 from cave.compose import FrameComposer
 from cave.config import load_config
 from cave.geometry.samples import TrackerSample
-from cave.protocol import FRAME, Frame, Message, decode, encode
-from cave.session import read_session
-from cave.tracklog import TrackLogWriter, read_log
+from cave.wire.protocol import FRAME, Frame, Message, decode, encode
+from cave.wire.session import read_session
+from cave.wire.tracklog import TrackLogWriter, read_log
 from tests.integration.helpers import ROOT, Proc
 from tests.timing import scaled
 

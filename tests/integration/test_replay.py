@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from cave.protocol import BYE, FRAME, READY, SESSION_OVER, SWAP, encode
-from cave.session import read_session
+from cave.wire.protocol import BYE, FRAME, READY, SESSION_OVER, SWAP, encode
+from cave.wire.session import read_session
 from tests.integration.helpers import Proc, cave, cluster_config
 from tests.timing import scaled
 from tools.cli import main as cave_main

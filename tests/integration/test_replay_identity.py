@@ -17,8 +17,8 @@ from pathlib import Path
 import yaml
 
 from cave.config import load_config
-from cave.protocol import FRAME, HELLO_RECEIVING, Hello, Message, Ready, encode
-from cave.session import SessionWriter
+from cave.wire.protocol import FRAME, HELLO_RECEIVING, Hello, Message, Ready, encode
+from cave.wire.session import SessionWriter
 from tests.integration.helpers import cave, cluster_config
 from tests.timing import scaled
 

@@ -14,7 +14,7 @@ from cave.config import load_config
 from cave.geometry.poses import eye_positions, gaze_direction, tool_position
 from cave.model.switching import EyeSwitch
 from cave.scene import SceneState
-from cave.tracklog import read_log
+from cave.wire.tracklog import read_log
 from tests.integration.helpers import ROOT, Proc, cave
 from tests.timing import scaled
 

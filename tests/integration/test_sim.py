@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from cave.tracklog import read_log
+from cave.wire.tracklog import read_log
 from tests.integration.helpers import ROOT, cluster_config, jsonl
 
 pytest.importorskip("Xlib.ext.xtest", reason="python-xlib (the test extra) drives the window")

@@ -16,7 +16,7 @@ import sys
 
 import pytest
 
-from cave.tracklog import read_header, read_log
+from cave.wire.tracklog import read_header, read_log
 from tests.integration.helpers import ROOT
 
 pytest.importorskip("Xlib.ext.xtest", reason="python-xlib (the test extra) drives the window")

@@ -19,9 +19,9 @@ import zmq
 from cave.config import load_config
 from cave.geometry.samples import TrackerSample, make_sample
 from cave.model.highlight import object_darkening
-from cave.protocol import Message
 from cave.study import LIKERT7, YES_NO, Question, StudyError, Trial, read_results
-from cave.tracklog import TrackLogWriter
+from cave.wire.protocol import Message
+from cave.wire.tracklog import TrackLogWriter
 from cluster.sockets import Outbox, bind_random, free_port, new_context
 from tests.integration.helpers import ROOT
 from tools.study import main as study_main
@@ -130,7 +130,7 @@ SCRIPT = [wand(0), wand(0b10, sensor="head"), wand(0b10), wand(0b10), wand(0),
 
 class WandPublisher:
     """A tracking server stand-in: SAMPLE messages encoded as the server does (an Outbox of
-    :class:`cave.protocol.Message`), on an XPUB that hears every subscription; each new
+    :class:`cave.wire.protocol.Message`), on an XPUB that hears every subscription; each new
     subscriber (one per asking phase) gets the next script, sent once it has subscribed."""
 
     def __init__(self, ctx: zmq.Context, scripts: Sequence[Sequence[TrackerSample]]):

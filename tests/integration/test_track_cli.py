@@ -8,8 +8,8 @@ from pathlib import Path
 import zmq
 
 from cave.geometry.samples import TrackerSample
-from cave.protocol import decode
-from cave.tracklog import read_log
+from cave.wire.protocol import decode
+from cave.wire.tracklog import read_log
 from tests.integration.helpers import ROOT, cave, free_port
 from tests.timing import scaled
 from tracking.emulator import Emulator

@@ -19,7 +19,7 @@ from PIL import Image
 
 from cave.config import load_config
 from cave.geometry.samples import TrackerSample
-from cave.tracklog import TrackLogWriter
+from cave.wire.tracklog import TrackLogWriter
 from tests.integration.helpers import ROOT, cave, cluster_config, jsonl
 from tests.timing import scaled
 

@@ -19,7 +19,7 @@ from cave.app import (
 )
 from cave.config import load_config
 from cave.geometry.samples import TrackerSample
-from cave.protocol import Frame, Message, ProtocolError, decode, encode
+from cave.wire.protocol import Frame, Message, ProtocolError, decode, encode
 from master.app_host import MasterAppHost
 from wall_node.app_host import WallAppHost
 

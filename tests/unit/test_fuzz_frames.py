@@ -18,7 +18,7 @@ from cave.compose import FrameComposer
 from cave.config import default_config_path, load_config
 from cave.errors import CaveError
 from cave.geometry.samples import TrackerSample
-from cave.protocol import Frame, Message, ObjectState, decode, encode
+from cave.wire.protocol import Frame, Message, ObjectState, decode, encode
 from wall_node.compute import SceneMismatchError, WallComputer, load_scene
 from wall_node.fuzz import crashes, fuzz_frames
 

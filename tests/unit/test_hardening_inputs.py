@@ -19,8 +19,8 @@ import pytest
 from cave.app import Application, Event, PayloadError
 from cave.config import ConfigError, load_config
 from cave.files.numbers import brief, finite, integer
-from cave.protocol import Frame, Message, decode, encode
 from cave.study import ResultsWriter, StudyError, parse_study, read_results
+from cave.wire.protocol import Frame, Message, decode, encode
 from tracking.dtrack import DTrackError, parse_dtrack
 from wall_node.app_host import WallAppHost
 
@@ -321,7 +321,7 @@ def test_a_datagram_with_good_frame_and_timestamp_lines_is_decoded():
 
 # ------------------------------------------------------------------------------ found by the fuzz run
 def test_a_session_record_with_a_400_digit_time_is_a_skipped_line(tmp_path):
-    from cave.session import BadRecordError, parse_record
+    from cave.wire.session import BadRecordError, parse_record
 
     with pytest.raises(BadRecordError, match="t must be a number of seconds >= 0, got 99999999"):
         parse_record(json.dumps({"t": BIG, "m": "Q0FWRQ=="}).encode())

@@ -300,7 +300,7 @@ def test_navigation_steps_go_on_after_the_clock_jumps_back():
 
 def test_a_replayed_log_whose_clock_jumps_back_goes_on_at_its_pace(tmp_path, caplog):
     """1000 s -> 0 s in the log: the samples after the jump keep their 60 Hz pace, not all at once."""
-    from cave.tracklog import TrackLogWriter
+    from cave.wire.tracklog import TrackLogWriter
     from tracking.sources import ReplaySource
 
     path = tmp_path / "joined.jsonl"
@@ -429,7 +429,7 @@ class _SlowRenderer:
 
 
 def test_a_wall_whose_own_frame_took_long_is_not_waiting_for_the_master(caplog):
-    from cave.protocol import Frame, Message, Swap
+    from cave.wire.protocol import Frame, Message, Swap
     from wall_node.node import WallNode
 
     clock = _Clock()

@@ -6,7 +6,7 @@ import logging
 
 import zmq
 
-from cave.protocol import Hello, Message, encode
+from cave.wire.protocol import Hello, Message, encode
 from cluster.inbox import Inbox, RateLimitedWarning
 from cluster.sockets import bind_random, new_context
 

@@ -5,8 +5,8 @@ import pytest
 
 from cave.config import load_config
 from cave.geometry.poses import quat_from_axis_angle
-from cave.protocol import Ready
 from cave.scene import SceneState
+from cave.wire.protocol import Ready
 from master.barrier import Barrier
 
 ROOT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "walls.yaml"

@@ -8,7 +8,7 @@ import pytest
 
 from cave.config import load_config
 from cave.geometry.samples import TrackerSample
-from cave.protocol import FRAME, FRAME_TRACKING_STALE, HELLO_RECEIVING, Hello, Message, Ready
+from cave.wire.protocol import FRAME, FRAME_TRACKING_STALE, HELLO_RECEIVING, Hello, Message, Ready
 from cluster.inbox import Received
 from master.master import Master
 from master.stats import Summary, read_frame_stats

@@ -34,7 +34,7 @@ from cave.navigation import (
     Similarity,
     dead_zone,
 )
-from cave.protocol import FRAME_EXTENDED, IDENTITY, Frame, Message, decode, encode
+from cave.wire.protocol import FRAME_EXTENDED, IDENTITY, Frame, Message, decode, encode
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config" / "walls.yaml"

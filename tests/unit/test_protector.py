@@ -10,7 +10,7 @@ import pytest
 
 from cave import protector
 from cave.config import load_config
-from cave.protocol import Frame
+from cave.wire.protocol import Frame
 from tests.integration.helpers import ROOT
 
 CFG = load_config(ROOT / "config" / "walls.yaml")

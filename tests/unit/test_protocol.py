@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cave.geometry.samples import TrackerSample
-from cave.protocol import (
+from cave.wire.protocol import (
     HEADER,
     Bye,
     Frame,

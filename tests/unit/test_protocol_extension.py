@@ -9,7 +9,7 @@ import struct
 
 import pytest
 
-from cave.protocol import (
+from cave.wire.protocol import (
     FRAME_EXTENDED,
     HEADER,
     MAX_PAYLOAD,

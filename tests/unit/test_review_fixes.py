@@ -7,7 +7,7 @@ import math
 from cave.compose import FrameComposer
 from cave.config import load_config
 from cave.geometry.samples import TrackerSample
-from cave.protocol import Ready
+from cave.wire.protocol import Ready
 from master.barrier import Barrier
 from tracking.filters import OneEuro
 from tracking.sources import CalibratedSource

@@ -1,4 +1,4 @@
-"""The session file codec (cave.session) and the recording outbox (cluster.recording)."""
+"""The session file codec (cave.wire.session) and the recording outbox (cluster.recording)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from cave.protocol import (
+from cave.wire.protocol import (
     BYE,
     FRAME,
     READY,
@@ -21,7 +21,7 @@ from cave.protocol import (
     decode,
     encode,
 )
-from cave.session import (
+from cave.wire.session import (
     FORMAT,
     MAX_LINE_BYTES,
     SessionError,
@@ -31,7 +31,7 @@ from cave.session import (
     read_session,
     restamp,
 )
-from cave.tracklog import LogProblems
+from cave.wire.tracklog import LogProblems
 
 NAV = (1.0, 0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, -2.0, 0.0, 0.0, 0.0, 1.0)
 

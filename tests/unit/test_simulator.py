@@ -533,7 +533,7 @@ def test_without_polling_the_source_sleeps_and_leaves_the_events_to_the_windows_
 
 
 def test_the_source_records_what_it_produced_as_a_readable_tracking_log(fake_glfw, tmp_path):
-    from cave.tracklog import read_header, read_log
+    from cave.wire.tracklog import read_header, read_log
     from tracking.simulator import SimulatorSource
     from tracking.sources import Stages
 

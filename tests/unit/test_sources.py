@@ -16,7 +16,7 @@ import pytest
 import cave.config
 from cave.config import FilterConfig, default_config_path, load_config
 from cave.geometry.samples import TrackerSample
-from cave.tracklog import TrackLogWriter, read_log
+from cave.wire.tracklog import TrackLogWriter, read_log
 from tracking import server
 from tracking.filters import PoseFilters
 from tracking.records import LinkError, Record
@@ -138,7 +138,7 @@ def test_a_filtered_recording_is_not_filtered_again_on_replay(tmp_path: Path) ->
 
 
 def test_old_logs_count_as_calibrated_only_and_bad_stage_headers_are_refused(tmp_path: Path) -> None:
-    from cave.tracklog import TrackLogError
+    from cave.wire.tracklog import TrackLogError
 
     assert Stages.from_header({"frame": "cave"}) == Stages(True, "none", 0.0)
     assert Stages.from_header({"frame": "tracker"}) == Stages(False, "none", 0.0)
@@ -263,7 +263,7 @@ def test_the_server_loop_does_not_grow_per_sample(tmp_path: Path) -> None:
 
 
 def test_server_source_status_waiting_running_lost(tmp_path: Path) -> None:
-    from cave.protocol import Message
+    from cave.wire.protocol import Message
     from cluster.sockets import new_context, sample_publisher
 
     ctx = new_context()

@@ -6,7 +6,7 @@ import pytest
 
 from cave.geometry.poses import quat_from_axis_angle, quat_to_matrix, tool_position
 from cave.geometry.samples import TrackerSample, make_sample
-from cave.tracklog import TrackLogError, TrackLogWriter, read_log
+from cave.wire.tracklog import TrackLogError, TrackLogWriter, read_log
 from tracking.calibration import Calibration
 from tracking.filters import OneEuro
 from tracking.sources import ReplaySource

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cave.tracklog import KINDS, BadLineError, TrackLogError, parse_line, read_header, read_log
+from cave.wire.tracklog import KINDS, BadLineError, TrackLogError, parse_line, read_header, read_log
 from tracking.sources import ReplaySource
 
 DEMO = Path(__file__).resolve().parents[2] / "config" / "demo_tracklog.jsonl"

@@ -19,7 +19,7 @@ import yaml
 from cave.compose import FrameComposer
 from cave.config import ConfigError, ExtraViewer, parse_config
 from cave.geometry.samples import make_sample
-from cave.protocol import FRAME, FRAME_EXTENDED, HEADER, MAX_VIEWERS, Message, decode, encode
+from cave.wire.protocol import FRAME, FRAME_EXTENDED, HEADER, MAX_VIEWERS, Message, decode, encode
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config" / "walls.yaml"

@@ -7,7 +7,7 @@ import logging
 from types import SimpleNamespace
 
 from cave.config import default_config_path, load_config
-from cave.protocol import Message, Swap
+from cave.wire.protocol import Message, Swap
 from cluster.inbox import Received
 from wall_node.node import WallNode
 from wall_node.renderer import NullRenderer

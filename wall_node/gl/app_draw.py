@@ -32,7 +32,7 @@ from cave.errors import CaveError
 from cave.geometry.meshes import Mesh, load_mesh, make_mesh
 from cave.geometry.projection import eye_relative_mvp, frustum_planes, sphere_visible
 from cave.model.highlight import Classification, classify, object_darkening, prepare
-from cave.protocol import ObjectState
+from cave.wire.protocol import ObjectState
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform
 from wall_node.gl.eye import EyeRenderer

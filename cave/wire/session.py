@@ -16,13 +16,13 @@ come in the order they were written, so ``t`` never decreases. A line without ``
 message the master published (FRAME with its extension block, SWAP, BYE, the HELLO heartbeat);
 ``"in": true`` marks one it received from a wall (HELLO, READY, BYE), so a replay can compare the
 walls' READY digests with the recorded ones. ``m`` is the wire encoding of
-:mod:`cave.protocol` (its header holds the frame number and the master's send time); every
+:mod:`cave.wire.protocol` (its header holds the frame number and the master's send time); every
 message is decoded on reading, so a file can never inject what the protocol refuses.
 
 The writer flushes every line and ``fsync``s on close. The reader keeps every good line: a bad
 line anywhere (invalid JSON, bytes that are not UTF-8, a line over :data:`MAX_LINE_BYTES`, a
 record with missing or wrong fields, ``t`` not a finite number or going back, base64 that does
-not decode, a message that :func:`cave.protocol.decode` refuses) is skipped, counted by kind and
+not decode, a message that :func:`cave.wire.protocol.decode` refuses) is skipped, counted by kind and
 reported with its line number; a torn last line (a crash mid-write) is reported and skipped.
 :func:`iter_session` raises only :class:`SessionError`, and only before the first record (no
 file, no header, wrong format or version). Only json, base64 and the protocol's decoder read the
@@ -47,8 +47,8 @@ from typing import IO, Any
 from cave.errors import CaveError
 from cave.files.jsonlines import BadLineError, first_line, iter_lines, strict_json
 from cave.files.numbers import brief, finite
-from cave.protocol import HEADER, Message, ProtocolError, decode
-from cave.tracklog import LogProblems
+from cave.wire.protocol import HEADER, Message, ProtocolError, decode
+from cave.wire.tracklog import LogProblems
 
 FORMAT = "cave-session"
 VERSION = 1
@@ -58,7 +58,7 @@ MAX_LINE_BYTES = 1 << 22
 #: every kind of bad line the reader reports (and counts in ``LogProblems.kinds``)
 KINDS = ("invalid JSON", "not UTF-8 text", "line too long", "non-finite value", "too deeply nested",
          "number out of range", "invalid record", "time goes back", "bad base64", "bad message", "torn last line")  # fmt: skip
-_SEND_TIME_AT = 16  # byte offset of the f64 send time in the protocol header (cave.protocol)
+_SEND_TIME_AT = 16  # byte offset of the f64 send time in the protocol header (cave.wire.protocol)
 
 
 class SessionError(CaveError, ValueError):
