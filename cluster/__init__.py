@@ -1,7 +1,7 @@
 """cluster: the ZeroMQ layer that the master, the walls and the tracking server share.
 
 The only package that imports ``zmq``. It knows sockets, CURVE keys and the wire codec
-(:mod:`cave.protocol`), never master, wall or tracker logic:
+(:mod:`cave.wire.protocol`), never master, wall or tracker logic:
 
 * :mod:`cluster.sockets`: the master's, a wall's and the SAMPLE sockets, with high-water
   marks, message-size limits and ``IMMEDIATE`` set in one place; contexts are passed in
