@@ -30,8 +30,8 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from cave.app import Application, load_application
-from cave.compose import FrameComposer
 from cave.config import Config
+from cave.frame.compose import FrameComposer
 from cave.wire.protocol import FRAME_TRACKING_STALE, Frame, Message
 from cluster.sockets import MasterLink
 from master.app_host import MasterAppHost
@@ -249,12 +249,8 @@ class Master:
             a.app.name, a.errors, a.payload_errors, a.dropped_messages)  # fmt: skip
         s.app_errors_by_callback = dict(a.callbacks.by_callback)
         s.app_failed_updates = a.failed_updates
-        source: object = self.source
-        jumps = 0
-        while source is not None:  # a replayed log's own jumps (it goes on at its pace) and the composer's
-            jumps += int(getattr(source, "clock_jumps", 0))
-            source = getattr(source, "inner", None)
-        s.clock_restarts = c.clock_restarts + jumps
+        # the composer's restarts and a replayed log's own jumps (it goes on at its pace)
+        s.clock_restarts = c.clock_restarts + int(getattr(self.source, "clock_jumps", 0))
         s.switch_events = list(c.switch_events)
         s.interaction_events = list(self.interaction_log)
         problems = self.source.problems

@@ -59,6 +59,13 @@ OUTLIERS_BEFORE_RESET = 20
 class ClockMap:
     """Device clock -> host clock by a running minimum of ``arrival - device`` (seconds).
 
+    Mapped times never go back while the device clock goes forward: the offset only falls to a
+    record's own ``arrival - device``, so a record maps to at least the previous one's time plus
+    the device's step, or to its arrival, whichever is less, and the previous one was mapped to
+    no later than its own arrival. They can be equal: records read in one chunk (one arrival
+    time) while the minimum is still falling map to that arrival (a sample pair with dt = 0,
+    which the eye switch skips). A window's old minimum expiring moves the times forward.
+
     The window minimum is kept with a monotonic deque (O(1) per record, at most one entry per
     record of the window, and never more than ``max_pairs``)."""
 

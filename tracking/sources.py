@@ -143,6 +143,11 @@ class CalibratedSource:
     def problems(self) -> Sequence[str]:
         return self.inner.problems
 
+    @property
+    def clock_jumps(self) -> int:
+        """Times the inner source's clock jumped back and it went on from there (a replayed log's)."""
+        return int(getattr(self.inner, "clock_jumps", 0))
+
     def restart_clock(self) -> None:
         self.inner.restart_clock()
 

@@ -57,7 +57,9 @@ def test_driver_initialises_and_streams_over_a_pty(emulators, protocol, binary):
     if protocol == "isense":  # device clock mapped to the host clock
         assert b"MT\rMZ\r" in emu.commands and d.clock_map.offset is not None
         times = [s.t for s in got if s.sensor == "head"]
-        assert np.all(np.diff(times) > 0)
+        # never back in time; two records read in one chunk while the map settles may share one
+        # (on a loaded machine the first arrives late and sets the offset): ClockMap's docstring
+        assert np.all(np.diff(times) >= 0) and times[-1] > times[0]
 
 
 def test_watchdog_resets_a_silent_device_and_recovers(emulators):

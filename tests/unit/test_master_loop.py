@@ -223,20 +223,6 @@ class RestartingSource(GappySource):
         return [TrackerSample(s.t - back, "head", s.pos, s.quat)]
 
 
-class Wrapped:
-    """A source stage around another (as CalibratedSource is), holding a replay's own jump count."""
-
-    def __init__(self, inner) -> None:
-        self.inner, self.finished, self.status, self.problems = inner, False, "running", []
-        self.inner.clock_jumps = 2
-
-    def read(self, timeout: float) -> list[TrackerSample]:
-        return self.inner.read(timeout)
-
-    def close(self) -> None:
-        pass
-
-
 def test_the_summary_counts_clock_restarts_and_failed_updates(config, tmp_path):
     clock = Clock()
     m = Master(config, RestartingSource(clock, (0.0, 0.0)), FakeLink(clock), clock=clock)
@@ -247,6 +233,10 @@ def test_the_summary_counts_clock_restarts_and_failed_updates(config, tmp_path):
     m.write_summary(str(tmp_path / "summary.json"))
     back = Summary.read(tmp_path / "summary.json")
     assert back.app_failed_updates == 3 and back.clock_restarts == 1
-    wrapped = Master(config, Wrapped(GappySource(clock, (0.0, 0.0))), FakeLink(clock), clock=clock)
+    from tracking.sources import CalibratedSource
+
+    inner = GappySource(clock, (0.0, 0.0))
+    inner.clock_jumps = 2  # a replayed log that went on after two jumps back
+    wrapped = Master(config, CalibratedSource(inner), FakeLink(clock), clock=clock)
     wrapped.run(frames=10)
-    assert wrapped.summary().clock_restarts == 2  # the replay's own jumps, through the stage around it
+    assert wrapped.summary().clock_restarts == 2  # through the calibration stage around it
