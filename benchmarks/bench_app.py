@@ -42,8 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cave.app import Application, HighlightViewer  # noqa: E402
-from cave.compose import FrameComposer  # noqa: E402
 from cave.config import parse_config  # noqa: E402
+from cave.frame.compose import FrameComposer  # noqa: E402
 from cave.wire.protocol import Message, decode, encode  # noqa: E402
 from cave.wire.tracklog import read_log  # noqa: E402
 from master.app_host import MasterAppHost  # noqa: E402

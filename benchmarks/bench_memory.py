@@ -133,8 +133,8 @@ def child(mesh_path: str, variant: str) -> None:
 
     import yaml
 
-    from cave.compose import FrameComposer
     from cave.config import parse_config
+    from cave.frame.compose import FrameComposer
     from cave.geometry.samples import make_sample
     from wall_node.compute import WallComputer, load_scene
     from wall_node.gl import GLRenderer, standalone_context

@@ -33,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 COW = ROOT.parent / "shared" / "data" / "cow.obj"
 
-from cave.compose import FrameComposer  # noqa: E402
 from cave.config import parse_config  # noqa: E402
+from cave.frame.compose import FrameComposer  # noqa: E402
 from cave.geometry.meshes import load_mesh, torus  # noqa: E402
 from wall_node.compute import WallComputer, load_scene  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402

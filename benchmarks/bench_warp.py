@@ -40,8 +40,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cave import warp  # noqa: E402
-from cave.compose import FrameComposer  # noqa: E402
 from cave.config import parse_config  # noqa: E402
+from cave.frame.compose import FrameComposer  # noqa: E402
 from cave.geometry.samples import make_sample  # noqa: E402
 from wall_node.compute import WallComputer, load_scene  # noqa: E402
 from wall_node.gl import GLRenderer, standalone_context  # noqa: E402

@@ -19,7 +19,7 @@ it (off-axis stereo of both eyes, the same headless GL renderer as the walls). W
 * ``regions_left.png``: the left eye's highlighted faces (red) and neighbour faces (green), the
   paper's Fig. 3 for this mesh;
 * ``omega_trace.png``: omega, the threshold and the suppressed eye over a recorded session.
-  Computed offline by the master's own logic (:class:`cave.compose.FrameComposer`: every head
+  Computed offline by the master's own logic (:class:`cave.frame.compose.FrameComposer`: every head
   sample of the log, in sample time, with this object where the configuration puts it), so it
   needs no run and equals what the master would broadcast (a run's ``stats.json`` holds the
   same per frame, sampled at the frame rate). The log: ``--log``, else ``tracking.log``, else
@@ -149,7 +149,7 @@ def render_figures(config: Config, head_text: str | None, resolution, levels_: t
                    msaa: int | None, out: Path, progress=print) -> dict:  # fmt: skip
     """Render the object figures into ``out``; returns their summary (``figures.json``'s ``images``).
     ``progress`` gets each file's path as it is written."""
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from tools.render import head_sample
     from wall_node.compute import load_scene
     from wall_node.gl import standalone_context
@@ -236,7 +236,7 @@ def _render(config: Config, frame, item, wall: Wall, ctx, msaa, levels_, out: Pa
 
 def omega_trace(config: Config, log_path: str) -> dict:
     """omega, threshold and suppressed eye of the (one) object at every head sample of a log."""
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from cave.wire.tracklog import iter_log
 
     composer = FrameComposer(config)

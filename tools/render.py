@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from wall_node.compute import load_scene
     from wall_node.gl import standalone_context
     from wall_node.local import too_large

@@ -205,7 +205,7 @@ class WallNode:
         Shader compilation and the first upload happen here (on software GL they take longer than
         a barrier timeout), not in the first frame the master waits for.
         """
-        from cave.scene import SceneState
+        from cave.frame.scene import SceneState
         from cave.wire.protocol import ObjectState
 
         v = self.config.viewer

@@ -660,7 +660,7 @@ def _check_navigation(r: Reader, nav: Navigation, p: str) -> None:
     for key in ("grab_world_button", "scale_button", "reset_button"):
         button = getattr(nav, key)
         if button == 0:
-            r.error(f"{p}.{key}", "button 0 is the object grab (cave.scene); expected 1..31 or -1 (off)")
+            r.error(f"{p}.{key}", "button 0 is the object grab (cave.frame.scene); expected 1..31 or -1 (off)")
         elif button > 31:
             r.error(f"{p}.{key}", f"expected a wand button 1..31 or -1 (off), got {button}")
         elif button > 0 and button in seen:

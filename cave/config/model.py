@@ -288,7 +288,7 @@ class App:
 
 @dataclass(frozen=True)
 class Navigation:
-    """Where the world (the scene's coordinates) sits in the CAVE, and the wand tools that move it (cave.navigation, docs/navigation.md)."""
+    """Where the world (the scene's coordinates) sits in the CAVE, and the wand tools that move it (cave.frame.navigation, docs/navigation.md)."""
 
     mode: str = field(default="none", metadata=_m(choices=NAV_MODES))  # joystick travel: none, fly (axis 1 along the wand's pointing direction) or walk (axis 1 on the floor plane, axis 0 turns)
     speed: float = field(default=1.0, metadata=_m(lo=0.0, hi=1000.0, unit="m/s"))  # travel speed at full joystick deflection (CAVE metres, whatever the scale)

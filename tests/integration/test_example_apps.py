@@ -127,8 +127,8 @@ def test_cow_menu_steps_the_darkening_on_the_walls(ctx, tmp_path):
         pytest.skip(f"the test cow {COW} is not here")
     from dataclasses import replace
 
-    from cave.compose import FrameComposer
     from cave.config import load_config
+    from cave.frame.compose import FrameComposer
     from cave.wire.protocol import Message, decode, encode
     from master.app_host import MasterAppHost
     from wall_node.app_host import WallAppHost

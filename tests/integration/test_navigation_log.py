@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 import yaml
 
-from cave.compose import FrameComposer
 from cave.config import load_config
+from cave.frame.compose import FrameComposer
 from cave.geometry.samples import TrackerSample
 from cave.wire.protocol import FRAME, Frame, Message, decode, encode
 from cave.wire.session import read_session

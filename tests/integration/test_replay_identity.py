@@ -26,7 +26,7 @@ FRAMES = 5
 
 
 def _session(config_path: Path, path: Path) -> None:
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
 
     composer = FrameComposer(load_config(config_path))
     with SessionWriter(path, config_path) as w:

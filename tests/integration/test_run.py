@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from cave.config import load_config
+from cave.frame.scene import SceneState
 from cave.geometry.poses import eye_positions, gaze_direction, tool_position
 from cave.model.switching import EyeSwitch
-from cave.scene import SceneState
 from cave.wire.tracklog import read_log
 from tests.integration.helpers import ROOT, Proc, cave
 from tests.timing import scaled

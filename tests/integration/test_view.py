@@ -88,7 +88,7 @@ def test_view_draws_the_second_viewers_eyes_from_a_real_master(procs, tmp_path, 
         np.testing.assert_allclose(r["eye_left"], centre - half, atol=1e-9)
         np.testing.assert_allclose(r["eye_right"], centre + half, atol=1e-9)
     # the same frame in this process: the master's state from the same samples
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from tools.view import viewer_frame
 
     composer = FrameComposer(config)
@@ -145,7 +145,7 @@ def test_view_window_shows_a_fixed_audience_view_on_a_desktop(procs, tmp_path, c
             view.communicate()
     assert view.returncode == 0, out + "\n--- master:\n" + master.text
     assert "5 frames drawn" in out
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from tools.view import viewer_frame
 
     config = load_config(path)

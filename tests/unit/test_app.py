@@ -106,7 +106,7 @@ def test_the_protocol_rejects_payloads_that_are_not_strict_json_objects():
 
 
 def host_pair(app_cls=Counter):
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
 
     composer = FrameComposer(CONFIG)
     master = MasterAppHost(CONFIG, app_cls(), composer)

@@ -70,7 +70,7 @@ def test_three_cows_show_emphasised_highlights_on_the_front_wall(tmp_path):
     highlighted faces and darkened neighbours, each cow with its own Table 2 darkening."""
     if not COW.is_file():
         pytest.skip(f"the test cow is not at {COW}")
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from cave.geometry.samples import make_sample
     from wall_node.compute import WallComputer, load_scene
 

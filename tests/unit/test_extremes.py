@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cave.config import Light, Material, default_config_path, load_config
+from cave.frame.scene import SceneState
 from cave.geometry.meshes import MeshError, make_mesh, sphere
 from cave.geometry.outside import constraints, locate
 from cave.geometry.poses import (
@@ -31,7 +32,6 @@ from cave.geometry.screens import ScreenGeometryError, screen_basis
 from cave.model.color import darken, hls_to_rgb, rgb_to_hls
 from cave.model.highlight import classify, table2_darkening
 from cave.model.switching import MAX_OMEGA, EyeSwitch, line_of_sight_angle
-from cave.scene import SceneState
 
 PA, PB, PC = [-1.5, 0, -1.5], [1.5, 0, -1.5], [-1.5, 2.4, -1.5]
 BIG = sys.float_info.max

@@ -13,10 +13,10 @@ import warnings
 import numpy as np
 import pytest
 
-import cave.compose
-from cave.compose import FrameComposer
+import cave.frame.compose
 from cave.config import default_config_path, load_config
 from cave.errors import CaveError
+from cave.frame.compose import FrameComposer
 from cave.geometry.samples import TrackerSample
 from cave.wire.protocol import Frame, Message, ObjectState, decode, encode
 from wall_node.compute import SceneMismatchError, WallComputer, load_scene
@@ -215,7 +215,7 @@ def test_eyes_on_a_wall_plane_are_reported_though_the_head_is_inside(config):
 
 
 def test_event_lists_are_bounded(config, monkeypatch):
-    monkeypatch.setattr(cave.compose, "EVENTS_KEPT", 5)
+    monkeypatch.setattr(cave.frame.compose, "EVENTS_KEPT", 5)
     composer = FrameComposer(config)
     obj = composer.scene.objects[0]
     tip_offset = np.asarray(config.tracking.wand_to_tip)

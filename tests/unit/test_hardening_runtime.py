@@ -272,7 +272,7 @@ def _head(t: float, yaw: float) -> TrackerSample:
 
 
 def test_the_composer_restarts_every_switch_on_a_head_clock_that_jumps_back(caplog):
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from cave.model.switching import NO_EYE
 
     composer = FrameComposer(CONFIG)
@@ -290,7 +290,7 @@ def test_the_composer_restarts_every_switch_on_a_head_clock_that_jumps_back(capl
 
 
 def test_navigation_steps_go_on_after_the_clock_jumps_back():
-    from cave.navigation import Navigator
+    from cave.frame.navigation import Navigator
 
     nav = Navigator(CONFIG.navigation, CONFIG.tracking.wand_to_tip)
     steps = [nav._advance(t) for t in (1000.0, 1000.05, 1000.04, 0.0, 0.05, 0.1)]
@@ -332,7 +332,7 @@ def test_a_replayed_log_whose_clock_jumps_back_goes_on_at_its_pace(tmp_path, cap
 
 def test_a_failed_update_publishes_nothing_new_and_its_line_names_the_exception_type(caplog):
     from cave.app import Application, decode_payload
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from master.app_host import MasterAppHost
 
     class Flaky(Application):
@@ -362,7 +362,7 @@ def test_a_failed_update_puts_the_navigation_and_the_objects_it_moved_back():
     import numpy as np
 
     from cave.app import Application
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from master.app_host import MasterAppHost
 
     class Mover(Application):

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from cave.config import load_config
+from cave.frame.scene import SceneState
 from cave.geometry.poses import quat_from_axis_angle
-from cave.scene import SceneState
 from cave.wire.protocol import Ready
 from master.barrier import Barrier
 
@@ -156,7 +156,7 @@ def test_readmission_needs_consecutive_met_barriers_and_doubles_per_drop():
 
 
 def test_an_idle_wand_changes_nothing_and_a_press_still_grabs():
-    from cave.compose import FrameComposer
+    from cave.frame.compose import FrameComposer
     from cave.geometry.samples import TrackerSample
 
     c = load_config(ROOT_CONFIG)

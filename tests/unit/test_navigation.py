@@ -1,4 +1,4 @@
-"""Navigation maths (cave.navigation) and its place in the scene and the FRAME (cave.scene, cave.compose).
+"""Navigation maths (cave.frame.navigation) and its place in the scene and the FRAME (cave.frame.scene, cave.frame.compose).
 
 Expected values are computed independently here: from pose matrices built with numpy
 (``cave.geometry.poses.pose_matrix``), from the definitions in the module docstring (distance = speed *
@@ -15,9 +15,17 @@ import numpy as np
 import pytest
 import yaml
 
-from cave.compose import FrameComposer
 from cave.config import ConfigError, Navigation, load_config, parse_config
 from cave.errors import CaveError
+from cave.frame.compose import FrameComposer
+from cave.frame.navigation import (
+    MAX_DT,
+    RIGID_TOLERANCE,
+    NavigationError,
+    Navigator,
+    Similarity,
+    dead_zone,
+)
 from cave.geometry.poses import (
     pose_matrix,
     quat_from_axis_angle,
@@ -26,14 +34,6 @@ from cave.geometry.poses import (
     quat_to_matrix,
 )
 from cave.geometry.samples import TrackerSample
-from cave.navigation import (
-    MAX_DT,
-    RIGID_TOLERANCE,
-    NavigationError,
-    Navigator,
-    Similarity,
-    dead_zone,
-)
 from cave.wire.protocol import FRAME_EXTENDED, IDENTITY, Frame, Message, decode, encode
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -343,7 +343,7 @@ def test_navigation_buttons_and_scale_bounds_are_checked_by_the_loader():
     with pytest.raises(ConfigError) as info:
         parse_config(data, base=ROOT / "config", path="t.yaml")
     assert info.value.errors == [
-        "t.yaml: navigation.grab_world_button: button 0 is the object grab (cave.scene); expected 1..31 or -1 (off)",
+        "t.yaml: navigation.grab_world_button: button 0 is the object grab (cave.frame.scene); expected 1..31 or -1 (off)",
         "t.yaml: navigation.reset_button: button 2 is already navigation.scale_button",
         "t.yaml: navigation.scale_max: must be at least scale_min (5), got 1",
     ]

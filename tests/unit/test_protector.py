@@ -1,4 +1,4 @@
-"""The screen protector: the walls' decision from the FRAME (cave.protector), and the grid the
+"""The screen protector: the walls' decision from the FRAME (cave.frame.protector), and the grid the
 renderer draws (wall_node.gl.post) where the pattern's grid is."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cave import protector
 from cave.config import load_config
+from cave.frame import protector
 from cave.wire.protocol import Frame
 from tests.integration.helpers import ROOT
 

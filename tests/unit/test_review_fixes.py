@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from cave.compose import FrameComposer
 from cave.config import load_config
+from cave.frame.compose import FrameComposer
 from cave.geometry.samples import TrackerSample
 from cave.wire.protocol import Ready
 from master.barrier import Barrier

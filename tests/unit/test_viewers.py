@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import yaml
 
-from cave.compose import FrameComposer
 from cave.config import ConfigError, ExtraViewer, parse_config
+from cave.frame.compose import FrameComposer
 from cave.geometry.samples import make_sample
 from cave.wire.protocol import FRAME, FRAME_EXTENDED, HEADER, MAX_VIEWERS, Message, decode, encode
 

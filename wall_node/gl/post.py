@@ -2,7 +2,7 @@
 
 :class:`EyePost` runs after the eyes are drawn and before the output shows them:
 
-1. the **screen protector** (``cave.protector``): while the head or the wand is within
+1. the **screen protector** (``cave.frame.protector``): while the head or the wand is within
    ``viewer.protect_distance`` of this wall's screen, a grid in CAVE metres (the same grid as
    ``cave pattern --kind grid``, ``cave.patterns.grid_mask``) is drawn over each eye's image,
    in place. Each pixel's screen point comes from ray-casting the corners of the eye's frustum
@@ -23,8 +23,8 @@ from collections.abc import Mapping
 import moderngl
 import numpy as np
 
-from cave import protector
 from cave.config import Config, StereoMode, Wall
+from cave.frame import protector
 from cave.patterns import MAJOR_PX
 from cave.warp import homography
 from wall_node.compute import WallFrame

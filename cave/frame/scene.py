@@ -2,7 +2,7 @@
 
 An object's model matrix maps its (centred) mesh into the **world**:
 ``M = T(position) @ R(orientation) @ S(scale)`` (walls.yaml's ``position`` is the world
-position). The navigation transform ``N`` (:mod:`cave.navigation`, world -> CAVE) puts the world
+position). The navigation transform ``N`` (:mod:`cave.frame.navigation`, world -> CAVE) puts the world
 in the CAVE frame: the object's CAVE pose is ``N @ M``; with no navigation (the identity) the
 world is the CAVE frame. A press of wand button 0 while the wand tip is within an object's
 ``grab_radius`` (CAVE metres) of its centre in the CAVE frame grabs the nearest such object: from
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cave.config import Scene
+from cave.frame.navigation import Similarity
 from cave.geometry.poses import pose_matrix, quat_multiply, quat_normalize, quat_to_matrix, rotation_deg_xyz
-from cave.navigation import Similarity
 
 GRAB_BUTTON = 1  # bitmask of wand button 0
 

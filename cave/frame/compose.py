@@ -3,7 +3,7 @@
 Used by the master every frame and by ``cave render`` for a single frame.
 
 * :meth:`FrameComposer.update` takes *every* sample, in order: a wand sample first moves the
-  navigation (``navigation``, a :class:`cave.navigation.Navigator`: world -> CAVE, on the
+  navigation (``navigation``, a :class:`cave.frame.navigation.Navigator`: world -> CAVE, on the
   sample's time), then applies the grab interaction (wand -> tip via ``tracking.wand_to_tip``)
   under it; a head sample advances omega and the eye-switch state of every object
   (:mod:`cave.model.switching`) on the sample's own time, from the objects' CAVE-frame positions (so
@@ -58,6 +58,8 @@ from collections import deque
 from dataclasses import asdict, dataclass, replace
 
 from cave.config import Config, ExtraViewer
+from cave.frame.navigation import Navigator
+from cave.frame.scene import SceneState
 from cave.geometry.outside import Location, constraints, describe, is_outside, locate
 from cave.geometry.poses import (
     Vec3,
@@ -70,8 +72,6 @@ from cave.geometry.poses import (
 from cave.geometry.projection import MIN_EYE_DISTANCE
 from cave.geometry.samples import TrackerSample
 from cave.model.switching import CLOCK_RESTART_S, EyeSwitch
-from cave.navigation import Navigator
-from cave.scene import SceneState
 from cave.wire.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
 
 DEFAULT_HEAD = TrackerSample(0.0, "head", (0.0, 1.65, 0.5), (0.0, 0.0, 0.0, 1.0))

@@ -34,7 +34,7 @@ The wand tools (:class:`Navigator`, configured by walls.yaml's ``navigation`` se
   from there.
 
 Buttons are bits of the samples' bitmask (bit i = button i; -1 = off); button 0 stays the object
-grab (:mod:`cave.scene`). The joystick travels only while neither grab nor scale is held.
+grab (:mod:`cave.frame.scene`). The joystick travels only while neither grab nor scale is held.
 
 Time: ``dt`` is the difference of consecutive wand sample times, clamped to ``0 .. MAX_DT`` s:
 the first sample, a repeated or an older time (which never moves the clock back) give 0, a gap

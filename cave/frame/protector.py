@@ -10,7 +10,7 @@ decides from the same data with the same function: the walls always agree.
 Distances are Euclidean, metres, from the point to the nearest point of the (finite) screen
 rectangle, on either side of it. The head counts only when the FRAME's head is valid. The FRAME
 has no flag for the wand; a wand at exactly the origin with the identity orientation is what the
-composer sends before any wand sample arrived (``cave.compose``) and is left out. 0 turns the
+composer sends before any wand sample arrived (``cave.frame.compose``) and is left out. 0 turns the
 protector off.
 """
 
