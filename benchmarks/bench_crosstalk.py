@@ -3,9 +3,9 @@
 A metal ball with its highlight suppressed in the left eye is rendered headless (GLRenderer,
 EGL) for a leak of 2, 5 and 10 % each way; the displayed images are either the rendered ones
 or the wall's crosstalk-compensated ones (the GL pass, ``walls[].crosstalk``). The leak is then
-simulated (``cave.crosstalk.perceived``, display gamma 2.2) and the ghost measured over the
+simulated (``cave.projectors.crosstalk.perceived``, display gamma 2.2) and the ghost measured over the
 highlight's pixels (saturated in the right eye): the light the left eye sees there beyond its
-own image, as a fraction of the highlight's contrast (``cave.crosstalk.ghost``). Also printed:
+own image, as a fraction of the highlight's contrast (``cave.projectors.crosstalk.ghost``). Also printed:
 the black level the compensation raises (display value 0..255) and the times, interleaved
 A/B/C per repeat: the two eyes' render without the pass (the wall's pass switched off), the
 former per-eye ``pow`` shader on both eyes (kept here only to compare), and the pass as it is
@@ -27,8 +27,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cave.crosstalk import DISPLAY_GAMMA, ghost, levels  # noqa: E402
 from cave.geometry.meshes import sphere  # noqa: E402
+from cave.projectors.crosstalk import DISPLAY_GAMMA, ghost, levels  # noqa: E402
 from tests.integration import glscene as gs  # noqa: E402
 
 METAL = {"diffuse": [0.5, 0.5, 0.5], "specular": [1, 1, 1], "shininess": 30}

@@ -39,7 +39,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cave import warp  # noqa: E402
+from cave import projectors as warp  # noqa: E402
 from cave.config import parse_config  # noqa: E402
 from cave.frame.compose import FrameComposer  # noqa: E402
 from cave.geometry.samples import make_sample  # noqa: E402

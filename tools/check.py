@@ -56,7 +56,7 @@ def check_meshes(config: Config) -> MeshCheck:
 
 def check_blend_masks(config: Config) -> list[str]:
     """Decode every output's blend mask image as its wall will (the load read only its header)."""
-    from cave.warp import WarpError, plan_outputs
+    from cave.projectors import WarpError, plan_outputs
 
     masks = [(i, j, o) for i, w in enumerate(config.walls) for j, o in enumerate(w.outputs)
              if o.blend not in ("auto", "none")]  # fmt: skip
@@ -92,7 +92,7 @@ def gl_renderer() -> str:
 
 def outputs_table(config: Config) -> list[str]:
     """The projector outputs of the walls that have them: regions, sizes, warps, overlaps."""
-    from cave.warp import coverage, plan_outputs
+    from cave.projectors import coverage, plan_outputs
 
     walls = [w for w in config.walls if w.outputs]
     if not walls:

@@ -14,7 +14,7 @@ study files                    ``cave.study.load_study``                    ``St
 study results + report         ``read_results`` then ``format_report`` and  ``StudyError``
                                ``darkening_points``
 walls.yaml                     ``cave.config.load_config``                  ``ConfigError``
-PFM warp maps                  ``cave.warp.read_warp_map``                  ``WarpError``
+PFM warp maps                  ``cave.projectors.read_warp_map``                  ``WarpError``
 blend PNG                      ``check_blend_mask`` then ``read_blend_image``  ``WarpError``
 calibration points (csv/yaml)  ``tools.calibrate.read_points``               ``CalibrateError``
 tracking-log files             ``cave.wire.tracklog.read_log``                   ``TrackLogError``
@@ -362,7 +362,7 @@ def _results(path: Path) -> None:
 
 
 def _blend(path: Path) -> None:
-    from cave.warp import check_blend_mask
+    from cave.projectors import check_blend_mask
 
     check_blend_mask(path, (64, 48))
     try:
@@ -381,7 +381,7 @@ def _walls_seeds() -> list[bytes]:
 
 def _pfm_seeds(folder: Path) -> list[bytes]:
     """A warp map, a plain PFM, and a big-endian header over little-endian data (written in ``folder``)."""
-    from cave.warp import mesh_from_homography, write_pfm, write_warp_map
+    from cave.projectors import mesh_from_homography, write_pfm, write_warp_map
 
     mesh = mesh_from_homography(__import__("numpy").eye(3), (9, 7))
     write_warp_map(folder / "seed.pfm", mesh)
@@ -399,8 +399,8 @@ def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any
     """(target, seeds, read, documented errors, extra mutation or None) per surface."""
     from cave.app import PayloadError
     from cave.config import ConfigError, load_config
+    from cave.projectors import WarpError, read_warp_map
     from cave.study import StudyError, load_study
-    from cave.warp import WarpError, read_warp_map
     from cave.wire.protocol import ProtocolError
     from cave.wire.session import SessionError, read_session
     from cave.wire.tracklog import TrackLogError, read_log

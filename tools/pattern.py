@@ -1,6 +1,6 @@
 """``cave pattern``: test patterns per wall and output, as PNG files or on the real windows.
 
-Kinds (``cave.patterns``): ``grid`` (alignment grid in CAVE metres, continuous across seams and
+Kinds (``cave.projectors.patterns``): ``grid`` (alignment grid in CAVE metres, continuous across seams and
 overlaps), ``regions`` (the outputs' regions and overlaps), ``eyes`` (L in the left eye, R in the
 right), ``phase`` (frame-sequential phase), ``crosstalk`` (compensated by the wall's
 coefficients), ``ramps`` (grey and colour), or ``all``.
@@ -29,9 +29,9 @@ from typing import IO
 import numpy as np
 
 from cave import options
-from cave import patterns as pt
 from cave.config import Config, Wall, default_config_path, load_config_or_report
 from cave.errors import CaveError
+from cave.projectors import patterns as pt
 from wall_node.gl import stereo
 
 KIND_CHOICES = (*pt.KINDS, "all")
@@ -116,7 +116,7 @@ def _regions_image(wall: Wall, size: tuple[int, int], region) -> np.ndarray:
 def prewarp(img: np.ndarray, to_image: np.ndarray) -> np.ndarray:
     """``img`` (rows top down) as a folded output shows it: each output pixel takes the image pixel
     at ``to_image`` of it (nearest; black outside the image), like a render in output pixels."""
-    from cave.warp import apply_homography
+    from cave.projectors import apply_homography
 
     h, w = img.shape[:2]
     u, v = np.meshgrid((np.arange(w) + 0.5) / w, 1.0 - (np.arange(h) + 0.5) / h)

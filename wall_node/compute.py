@@ -66,6 +66,7 @@ from cave.geometry.projection import (
     MIN_NEAR_M,
     EyeBehindScreenError,
     EyeOnScreenError,
+    FrustumResult,
     FrustumTracker,
     fit_depth_range,
     frustum_planes,
@@ -259,8 +260,9 @@ class WallComputer:
                         c = make()
                 classes.append(c)
                 base.append(c if gpu else None)
-            seen_bounds = [(b[1], b[2]) if b is not None and v else None for b, v in zip(bounds, visible)]
-            depth = fit_depth_range(result.view, result.eye, seen_bounds, self.trackers[eye].near,
+            seen_bounds = [b if v else None for b, v in zip(bounds, visible)]
+            near = self.trackers[eye].near
+            depth = fit_depth_range(result.view, result.eye, self._depth_spheres(seen_bounds, result, near), near,
                                     self.trackers[eye].far)  # fmt: skip
             clipped.update(depth.clipped)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
@@ -268,6 +270,30 @@ class WallComputer:
         self._note_frusta(number, reasons)
         self._note_clipped(number, clipped)
         return WallFrame(number, frame, eyes)
+
+    def _depth_spheres(self, bounds: list, result: FrustumResult, near: float) -> list:
+        """Each seen object's bounding sphere for the depth range, or, where that one sphere reaches
+        nearer than ``near`` (beads on a circle around the viewer), the spheres of its vertex
+        patches (:class:`cave.model.saturation.SamplePoints`, built once a mesh): they bound
+        every vertex, so the nearest depth they give is no farther than the mesh's (which is at a
+        vertex: depth along the view axis is linear over a face) and rarely much nearer."""
+        axis = np.asarray(result.view, dtype=np.float64)[2, :3]
+        eye = np.asarray(result.eye, dtype=np.float64).reshape(3)
+        out: list = []
+        for item, bound in zip(self.scene, bounds):
+            if bound is None:
+                out.append(None)
+                continue
+            model, centre, radius = bound
+            with np.errstate(over="ignore", invalid="ignore"):
+                front = -float((centre - eye) @ axis) - radius
+            if not front < near or item.radius <= 0.0:
+                out.append((centre, radius))
+                continue
+            patches = item.prepared.sample_set("vertices")
+            centres = (patches.centre + patches.origin) @ model[:3, :3].T + model[:3, 3]
+            out.append((centres, patches.radius * (radius / item.radius)))
+        return out
 
     def _note_frusta(self, number: int, reasons: list[str]) -> None:
         """Log a kept-frustum episode once when it starts and once when it ends."""

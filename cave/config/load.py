@@ -67,7 +67,7 @@ from cave.files.numbers import brief, finite
 from cave.files.yamlfile import YamlFileError, read_yaml
 from cave.geometry.screens import ScreenBasis, ScreenGeometryError, find_seams
 from cave.model.darkening import DarkeningTableError, read_darkening_table
-from cave.warp import (
+from cave.projectors import (
     WarpError,
     check_blend_mask,
     coverage,
@@ -558,7 +558,7 @@ def _read_outputs(r: Reader, w: dict, p: str, base: Path) -> tuple[Output, ...]:
 
 def _check_output_sizes(r: Reader, w: dict, p: str, outputs: list[Output]) -> None:
     """Each blend mask a grey PNG of its output's shape (the output's pixels as
-    :func:`cave.warp.plan_outputs` sizes it)."""
+    :func:`cave.projectors.plan_outputs` sizes it)."""
     res = w.get("resolution")
     wall_res = tuple(res) if isinstance(res, list) and len(res) == 2 and all(
         isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in res) else None  # fmt: skip

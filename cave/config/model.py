@@ -228,7 +228,7 @@ class Corners:
 
 @dataclass(frozen=True)
 class Output:
-    """One projector output of a wall: the region of the wall it shows, its warp, blend and colour (cave.warp)."""
+    """One projector output of a wall: the region of the wall it shows, its warp, blend and colour (cave.projectors)."""
 
     name: str  # unique within the wall; names the output's images (frame<N>_<output>_<eye>.png) and logs
     region: tuple[float, float, float, float] = field(default=(0.0, 0.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=1.0))  # x0, y0, x1, y1 as fractions of the wall's width and height from its lower-left corner; overlaps allowed
@@ -256,7 +256,7 @@ class Wall:
     monitor: int = field(default=0, metadata=_m(lo=0))  # the monitor (glfw index) of the full-screen window
     window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels); None = full screen
     swap_eyes: bool = False  # show each eye's image where the other eye's goes (glasses or emitter with the eyes swapped)
-    crosstalk: tuple[float, float] = field(default=(0.0, 0.0), metadata=_m(lo=0.0, hi=0.5))  # fractions of luminance leaking left into right and right into left, compensated (cave.crosstalk); [0, 0] = off
+    crosstalk: tuple[float, float] = field(default=(0.0, 0.0), metadata=_m(lo=0.0, hi=0.5))  # fractions of luminance leaking left into right and right into left, compensated (cave.projectors.crosstalk); [0, 0] = off
     outputs: tuple[Output, ...] = ()  # the projector outputs that show the wall; () = one output covering the whole wall
 
     @property

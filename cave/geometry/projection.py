@@ -205,32 +205,40 @@ class DepthRange:
 
 
 def fit_depth_range(view, eye, spheres, near: float, far: float, min_near: float = MIN_NEAR_M) -> DepthRange:
-    """The depth range for what ``eye`` sees: bounding spheres ``(centre, radius)`` (CAVE frame, m).
+    """The depth range for what ``eye`` sees: per object, bounding spheres ``(centre, radius)``
+    (CAVE frame, m): one sphere, or a group (``(K, 3)`` centres, ``(K,)`` radii) that together
+    bound it more tightly (its patches: :meth:`wall_node.compute.WallComputer` gives those for an
+    object whose one sphere reaches nearer than the near plane, e.g. beads around the viewer).
 
     ``near``: the configured near distance, the most the near plane may be (so what is drawn
     beside the scene, an application's own meshes, is clipped no nearer than before); it comes
     nearer, down to ``min_near``, where a sphere reaches nearer. ``far``: the configured far
     distance, the least the far plane may be; it goes out to the farthest sphere's back (times
     1 + 1e-3, so that a fixed-point buffer does not round the back onto the far plane). None
-    entries are skipped. Distances are along the view axis (the screen normal),
-    computed from ``centre - eye`` in float64, so they hold for any finite eye and object.
+    entries are skipped; spheres wholly behind the eye do not count. Distances are along the
+    view axis (the screen normal), computed from ``centre - eye`` in float64, so they hold for
+    any finite eye and object.
     """
     axis = np.asarray(view, dtype=np.float64)[2, :3]
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
-    index = [i for i, sphere in enumerate(spheres) if sphere is not None]
-    if not index:
+    fronts, backs, seen_index = [], [], []
+    for i, sphere in enumerate(spheres):
+        if sphere is None:
+            continue
+        centres = np.asarray(sphere[0], dtype=np.float64).reshape(-1, 3)
+        radii = np.asarray(sphere[1], dtype=np.float64).reshape(-1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            ahead = -((centres - eye) @ axis)
+            front, back = ahead - radii, ahead + radii
+            seen = np.isfinite(front) & np.isfinite(back) & (back > 0.0)  # not behind the eye, not undefined
+        if seen.any():
+            fronts.append(float(front[seen].min()))
+            backs.append(float(back[seen].max()))
+            seen_index.append(i)
+    if not seen_index:
         return DepthRange(near, far, (), near)
-    centres = np.array([spheres[i][0] for i in index], dtype=np.float64).reshape(-1, 3)
-    radii = np.array([spheres[i][1] for i in index], dtype=np.float64)
-    with np.errstate(over="ignore", invalid="ignore"):
-        ahead = -((centres - eye) @ axis)
-        front, back = ahead - radii, ahead + radii
-        seen = np.isfinite(front) & np.isfinite(back) & (back > 0.0)  # not behind the eye, not undefined
-    if not seen.any():
-        return DepthRange(near, far, (), near)
-    front, back = np.maximum(front[seen], min_near), back[seen]
-    clipped = tuple(int(i) for i, f in zip(np.asarray(index)[seen], (ahead - radii)[seen]) if f < min_near)
-    nearest, farthest = float(front.min()), float(back.max())
+    clipped = tuple(i for i, f in zip(seen_index, fronts) if f < min_near)
+    nearest, farthest = max(min(fronts), min_near), max(backs)
     lo, hi = min(near, nearest), max(far, farthest * (1.0 + 1e-3))
     return DepthRange(lo, hi, clipped, max(lo, min(nearest, farthest / FIXED_POINT_RATIO)))
 

@@ -1,4 +1,4 @@
-"""Projector outputs on headless EGL: regions, warp, blend and colour against the maths of cave.warp.
+"""Projector outputs on headless EGL: regions, warp, blend and colour against the maths of cave.projectors.
 
 The ``ctx`` fixture (one EGL context per module) is in ``tests/conftest.py``.
 """
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from cave import warp
+from cave import projectors as warp
 from cave.config import parse_config
 from cave.geometry.meshes import sphere
 from tests.integration import glscene as gs

@@ -85,7 +85,7 @@ def test_the_phase_block_is_on_the_eyes_side(tmp_path):
 
 
 def test_the_crosstalk_pattern_is_compensated_with_the_walls_coefficients(tmp_path):
-    from cave.crosstalk import levels, perceived
+    from cave.projectors.crosstalk import levels, perceived
 
     plain = run(tmp_path, "--kind", "crosstalk", "--wall", "front")
     comp = run(tmp_path, "--kind", "crosstalk", "--wall", "front", crosstalk=[0.1, 0.05])

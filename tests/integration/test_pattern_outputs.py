@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-from cave import warp
+from cave import projectors as warp
 from cave.config import parse_config
 from tests.integration.helpers import ROOT
 from tests.timing import scaled

@@ -1,4 +1,4 @@
-"""Crosstalk compensation (cave.crosstalk): the reference maths, then the GL pass against it.
+"""Crosstalk compensation (cave.projectors.crosstalk): the reference maths, then the GL pass against it.
 
 The leak is simulated with ``perceived`` (what each eye sees through leaky glasses); after
 compensation each eye must see its own image on the raised black level, and nothing of the
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cave.crosstalk import CrosstalkError, Levels, compensate, levels, perceived, to_linear
+from cave.projectors.crosstalk import CrosstalkError, Levels, compensate, levels, perceived, to_linear
 
 RNG = np.random.default_rng(11)
 PAIRS = [(0.0, 0.0), (0.02, 0.02), (0.05, 0.1), (0.1, 0.03), (0.3, 0.3), (0.5, 0.5), (0.0, 0.2)]
@@ -158,7 +158,7 @@ def test_no_leak_leaves_the_rendered_images_as_they_are(ctx):
 @pytest.mark.gl
 @pytest.mark.parametrize("leak", [0.02, 0.05, 0.10])
 def test_the_suppressed_eye_sees_the_highlight_through_the_leak_and_not_after_compensation(ctx, leak):
-    from cave.crosstalk import ghost
+    from cave.projectors.crosstalk import ghost
 
     raw, shown = rendered(ctx, (leak, leak))
     highlight = raw["right"].min(axis=2) >= 250  # saturated in the eye that has the highlight

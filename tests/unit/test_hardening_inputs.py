@@ -283,7 +283,7 @@ def _bomb_png() -> bytes:
                                          (_bomb_png, "20000x20000")])  # fmt: skip
 def test_a_damaged_blend_png_is_a_warp_error(tmp_path, make, words):
     pytest.importorskip("PIL")
-    from cave.warp import WarpError
+    from cave.projectors import WarpError
     from wall_node.gl.present import read_blend_image
 
     path = tmp_path / "mask.png"

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from cave import warp
+from cave import projectors as warp
 from cave.config import ConfigError, parse_config
 from tests.integration.helpers import ROOT
 from tools.check import main as check_main

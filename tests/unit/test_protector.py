@@ -74,7 +74,7 @@ def test_the_wand_tip_counts(monkeypatch):
 @pytest.mark.gl
 def test_the_renderer_draws_the_protector_grid_where_the_pattern_grid_is(ctx):
     from cave.geometry.meshes import sphere
-    from cave.patterns import MAJOR_PX, frame_of, grid_mask
+    from cave.projectors.patterns import MAJOR_PX, frame_of, grid_mask
     from tests.integration import glscene as gs
     from wall_node.gl import GLRenderer
     from wall_node.gl.post import GRID_COLOUR

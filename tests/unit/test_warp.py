@@ -1,4 +1,4 @@
-"""cave.warp without GL: regions and their frusta, the DLT homography, warp maps, blend and colour."""
+"""cave.projectors without GL: regions and their frusta, the DLT homography, warp maps, blend and colour."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from cave import warp
+from cave import projectors as warp
 from cave.config import ConfigError, parse_config
 from cave.geometry.projection import off_axis_basis
 from cave.geometry.screens import screen_basis

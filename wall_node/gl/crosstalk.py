@@ -1,6 +1,6 @@
 """The crosstalk-compensation pass: the eye images a wall displays, corrected for the leak.
 
-The GL form of :func:`cave.crosstalk.compensate` with the worst-case levels (fixed by the
+The GL form of :func:`cave.projectors.crosstalk.compensate` with the worst-case levels (fixed by the
 wall's coefficients, so the brightness never changes between frames): per pixel and channel,
 display values -> luminance (display gamma) -> ``black + gain * X`` -> the 2x2 solve -> clamp ->
 display values. It reads the eyes' resolved targets and writes into targets of its own (the
@@ -28,7 +28,7 @@ from collections.abc import Callable, Mapping
 import moderngl
 import numpy as np
 
-from cave.crosstalk import DISPLAY_GAMMA, compensate, levels
+from cave.projectors.crosstalk import DISPLAY_GAMMA, compensate, levels
 from wall_node.gl.context import uniform
 from wall_node.gl.targets import OffscreenTarget
 

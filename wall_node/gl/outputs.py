@@ -7,7 +7,7 @@ output says how big each target is and which eyes a frame needs, then presents t
 * :class:`PngOutput`: also writes every K-th presented frame as ``frame<N>_<eye>.png``;
 * :class:`ProjectorOutputs`: a wall shown by several projector outputs (``walls[].outputs``),
   headless: each output renders its own region of the wall (its own off-axis frustum, the wall's
-  projection cropped: :func:`cave.warp.crop_matrix`) and draws it through its warp, blend and
+  projection cropped: :func:`cave.projectors.crop_matrix`) and draws it through its warp, blend and
   colour (:mod:`wall_node.gl.present`) into its own framebuffer, read back per output and eye or
   written as ``frame<N>_<output>_<eye>.png``;
 * :class:`wall_node.gl.window.WindowOutput`: draws them by the stereo table into the wall's
@@ -29,7 +29,7 @@ import moderngl
 import numpy as np
 
 from cave.errors import CaveError
-from cave.warp import OutputPlan, crop_matrix, plan_outputs
+from cave.projectors import OutputPlan, crop_matrix, plan_outputs
 from wall_node.gl.context import park
 from wall_node.gl.present import OutputPass, fold_matrix, foldable_keystone
 from wall_node.gl.targets import OffscreenTarget
@@ -64,7 +64,7 @@ class View:
 
     eye: str
     size: tuple[int, int]
-    crop: np.ndarray | None = None  # 4x4 clip-space crop (cave.warp.crop_matrix); None = the whole wall
+    crop: np.ndarray | None = None  # 4x4 clip-space crop (cave.projectors.crop_matrix); None = the whole wall
     output: str = ""  # the projector output it is for ("" = the wall's one output)
     folded: bool = False  # the crop holds the output's keystone (wall_node.gl.present.fold_matrix)
 

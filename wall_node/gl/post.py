@@ -4,7 +4,7 @@
 
 1. the **screen protector** (``cave.frame.protector``): while the head or the wand is within
    ``viewer.protect_distance`` of this wall's screen, a grid in CAVE metres (the same grid as
-   ``cave pattern --kind grid``, ``cave.patterns.grid_mask``) is drawn over each eye's image,
+   ``cave pattern --kind grid``, ``cave.projectors.patterns.grid_mask``) is drawn over each eye's image,
    in place. Each pixel's screen point comes from ray-casting the corners of the eye's frustum
    onto the wall's plane, so the grid is right for any frustum whose image lies on the screen
    (a whole wall, or one output's region of it), and lines continue across seams;
@@ -25,8 +25,8 @@ import numpy as np
 
 from cave.config import Config, StereoMode, Wall
 from cave.frame import protector
-from cave.patterns import MAJOR_PX
-from cave.warp import homography
+from cave.projectors import homography
+from cave.projectors.patterns import MAJOR_PX
 from wall_node.compute import WallFrame
 from wall_node.gl.context import uniform
 from wall_node.gl.crosstalk import VERTEX, CrosstalkPass

@@ -1,7 +1,7 @@
 """An output's final pass: the eye image through the warp, times the blend mask, in the output's colour.
 
 :class:`OutputPass` draws one eye image of one output into the viewport of the framebuffer in
-use, following the formulas of :mod:`cave.warp` (its conventions: output ``(u, v)`` and image
+use, following the formulas of :mod:`cave.projectors` (its conventions: output ``(u, v)`` and image
 ``(s, t)`` fractions, lower-left origin). Pixels are (x, y) window pixels with the origin at the
 lower left (GL's convention).
 
@@ -12,7 +12,7 @@ lower left (GL's convention).
   A keystone without mirror may be **folded** into the output's projection
   (:func:`fold_matrix`): the eye is then rendered straight in output pixels and the pass is
   plain geometry, plus black over the part of the output outside the image's quad;
-* blend: the weights of :meth:`cave.warp.OutputPlan.weights` (in light, over the eye image;
+* blend: the weights of :meth:`cave.projectors.OutputPlan.weights` (in light, over the eye image;
   over the output for a folded keystone, warped on the CPU);
 * colour: ``L = c^2.2``, ``L' = b + (1 - b) gain w L`` (``b`` only where ``w >= NO_OVERLAP``),
   value ``L'^(1/gamma)``. With black level 0 (the common case) it is separable and computed as
@@ -43,7 +43,7 @@ from typing import Literal
 import moderngl
 import numpy as np
 
-from cave.warp import NO_OVERLAP, REFERENCE_GAMMA, OutputPlan, WarpError, apply_homography, png_header
+from cave.projectors import NO_OVERLAP, REFERENCE_GAMMA, OutputPlan, WarpError, apply_homography, png_header
 
 PRESENT_VERTEX = """
 #version 330

@@ -37,7 +37,7 @@ import moderngl
 import numpy as np
 
 from cave.config import Eye, Wall
-from cave.warp import WHOLE_WALL, OutputPlan, plan_outputs
+from cave.projectors import WHOLE_WALL, OutputPlan, plan_outputs
 from wall_node.gl import stereo
 from wall_node.gl.context import DisplayError
 from wall_node.gl.outputs import View, output_views, view_key

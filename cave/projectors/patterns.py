@@ -31,9 +31,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from cave.crosstalk import compensate
 from cave.errors import CaveError
 from cave.geometry.screens import ScreenBasis
+from cave.projectors.crosstalk import compensate
 
 KINDS = ("grid", "regions", "eyes", "phase", "crosstalk", "ramps")
 MINOR_M, MAJOR_M = 0.25, 1.0
