@@ -61,7 +61,7 @@ import numpy as np
 
 from cave.config import Config, SceneObject, Wall
 from cave.errors import CaveError
-from cave.geometry.meshes import Mesh, load_mesh
+from cave.geometry.meshes import Mesh, load_mesh, part_spheres
 from cave.geometry.projection import (
     MIN_NEAR_M,
     EyeBehindScreenError,
@@ -207,6 +207,7 @@ class WallComputer:
         self._undrawn_run = [0] * len(scene)
         self.clipped = [0] * len(scene)  # per object: frames in which it reached nearer than MIN_NEAR_M to an eye
         self._clipped_run = [0] * len(scene)
+        self._parts: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per object: its parts' spheres, once needed
 
     def compute(self, number: int, frame: Frame, defer: bool = False) -> WallFrame:
         """Frusta, visibility and classes for one FRAME (see the module docstring).
@@ -262,7 +263,7 @@ class WallComputer:
                 base.append(c if gpu else None)
             seen_bounds = [b if v else None for b, v in zip(bounds, visible)]
             near = self.trackers[eye].near
-            depth = fit_depth_range(result.view, result.eye, self._depth_spheres(seen_bounds, result, near), near,
+            depth = fit_depth_range(result.view, result.eye, self._depth_spheres(seen_bounds, result, planes, near), near,
                                     self.trackers[eye].far)  # fmt: skip
             clipped.update(depth.clipped)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
@@ -271,12 +272,11 @@ class WallComputer:
         self._note_clipped(number, clipped)
         return WallFrame(number, frame, eyes)
 
-    def _depth_spheres(self, bounds: list, result: FrustumResult, near: float) -> list:
+    def _depth_spheres(self, bounds: list, result: FrustumResult, planes: np.ndarray, near: float) -> list:
         """Each seen object's bounding sphere for the depth range, or, where that one sphere reaches
-        nearer than ``near`` (beads on a circle around the viewer), the spheres of its vertex
-        patches (:class:`cave.model.saturation.SamplePoints`, built once a mesh): they bound
-        every vertex, so the nearest depth they give is no farther than the mesh's (which is at a
-        vertex: depth along the view axis is linear over a face) and rarely much nearer."""
+        nearer than ``near`` (ten beads on a circle around the viewer), the spheres of those
+        connected parts of its mesh that are in view (:func:`cave.geometry.meshes.part_spheres`,
+        found once a mesh; ``planes``: the eye's frustum, :func:`frustum_planes`)."""
         axis = np.asarray(result.view, dtype=np.float64)[2, :3]
         eye = np.asarray(result.eye, dtype=np.float64).reshape(3)
         out: list = []
@@ -290,9 +290,13 @@ class WallComputer:
             if not front < near or item.radius <= 0.0:
                 out.append((centre, radius))
                 continue
-            patches = item.prepared.sample_set("vertices")
-            centres = (patches.centre + patches.origin) @ model[:3, :3].T + model[:3, 3]
-            out.append((centres, patches.radius * (radius / item.radius)))
+            if item.index not in self._parts:
+                self._parts[item.index] = part_spheres(item.mesh.vertices, item.mesh.faces)
+            centres, radii = self._parts[item.index]
+            centres, radii = centres @ model[:3, :3].T + model[:3, 3], radii * (radius / item.radius)
+            with np.errstate(over="ignore", invalid="ignore"):
+                inside = ((centres @ planes[:, :3].T + planes[:, 3]) >= -radii[:, None]).all(axis=1)
+            out.append((centres[inside], radii[inside]) if inside.any() else None)
         return out
 
     def _note_frusta(self, number: int, reasons: list[str]) -> None:

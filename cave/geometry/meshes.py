@@ -93,6 +93,25 @@ def vertex_components(n_vertices: int, a: np.ndarray, b: np.ndarray) -> np.ndarr
             parent = up
 
 
+def part_spheres(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A bounding sphere ``(centres (K, 3), radii (K,))`` per connected part of a mesh (its
+    vertices joined by its faces' edges; a vertex no face uses is a part of its own): the centre
+    of the part's bounding box and the largest distance of its vertices from it (float64).
+    Ten beads on a circle are ten small spheres where the mesh's one sphere holds the circle."""
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(faces).reshape(-1, 3)
+    label = vertex_components(len(v), f[:, [0, 1, 2]].ravel(), f[:, [1, 2, 0]].ravel())
+    _, part = np.unique(label, return_inverse=True)
+    k = int(part.max()) + 1 if len(part) else 0
+    lo, hi = np.full((k, 3), np.inf), np.full((k, 3), -np.inf)
+    np.minimum.at(lo, part, v)
+    np.maximum.at(hi, part, v)
+    centres = 0.5 * (lo + hi)
+    radii = np.zeros(k)
+    np.maximum.at(radii, part, np.linalg.norm(v - centres[part], axis=1))
+    return centres, radii
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     vertices: np.ndarray

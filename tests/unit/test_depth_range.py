@@ -189,3 +189,34 @@ def test_the_fixed_point_near_plane_keeps_the_range_within_the_ratio_the_objects
     assert far_one.near == 0.05  # reversed-Z keeps the configured near: its precision does not need more
     both = fit_depth_range(v, EYE, [(EYE + [0.0, 0.0, -1e3], 0.5), (EYE + [0.0, 0.0, -0.2], 0.05)], 0.05, 100.0)
     assert both.fixed_near == pytest.approx(0.15)  # never beyond the nearest visible front
+
+
+def test_part_spheres_bound_each_connected_part():
+    from cave.geometry.meshes import load_mesh, part_spheres
+
+    beads = load_mesh("builtin:beads")
+    centres, radii = part_spheres(beads.vertices, beads.faces)
+    assert len(centres) == 10 and np.allclose(radii, 0.15, rtol=1e-6)  # ten beads of 0.15 m
+    assert np.allclose(np.linalg.norm(centres[:, [0, 2]], axis=1), 1.0) and np.allclose(centres[:, 1], 0.0)
+    label = np.argmin(np.linalg.norm(beads.vertices[:, None] - centres[None], axis=2), axis=1)
+    assert (np.linalg.norm(beads.vertices - centres[label], axis=1) <= radii[label] + 1e-12).all()
+
+
+def test_beads_around_the_viewer_are_not_clipped_and_a_bead_at_the_eye_is(caplog):
+    """The bundled scene: the beads' one sphere holds the eye, but no bead comes near it."""
+    cfg = gs.config(objects=[{"name": "beads", "mesh": "builtin:beads"}])
+    computer = WallComputer(cfg, cfg.wall("front"), load_scene(cfg))
+    eye = np.array([0.0, 1.65, 0.3])
+    around = gs.translate(0.0, 1.3, -0.2)  # the bundled position: the circle's centre 0.5 m ahead
+    with caplog.at_level(logging.WARNING, logger="wall_node.compute"):
+        wf = step(cfg, computer, [around], 0, eye)
+    assert caplog.records == [] and computer.clipped == [0]
+    for ev in wf.eyes:  # the nearest bead in view: the one at x = 1, z = -0.2, 0.5 m ahead, 0.15 m radius
+        assert ev.visible == [True] and ev.near == pytest.approx(cfg.render.near)
+    bead = np.array([np.sin(np.pi / 10), 0.0, -np.cos(np.pi / 10)])  # the first bead, object frame
+    at_eye = gs.translate(*(eye - bead))  # the circle moved so that the first bead holds the eye
+    with caplog.at_level(logging.WARNING, logger="wall_node.compute"):
+        wf = step(cfg, computer, [at_eye], 1, eye)
+    assert all(ev.near == MIN_NEAR_M for ev in wf.eyes) and computer.clipped == [1]
+    (line,) = [r.getMessage() for r in caplog.records]
+    assert "'beads'" in line and "frame 1" in line
