@@ -9,7 +9,7 @@ tracker with ``--live``, else the replayed log; it stops at :meth:`WandAnswers.e
 showing's own tracking server is gone by then (the cluster ends with its showing), and the
 tracker can have one reader at a time (a serial port, DTrack's UDP port).
 
-:meth:`WandAnswers.ask` turns the wand samples into one answer (:mod:`cave.answering`: press
+:meth:`WandAnswers.ask` turns the wand samples into one answer (:mod:`cave.study.answering`: press
 edges, joystick steps with a dead zone), printing the question, how to answer it and every
 change of the selection to the terminal and to ``logs/answering.log`` of the showing. With
 ``answer_timeout_s`` a question not answered in time gives None: nothing is recorded and the
@@ -30,9 +30,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any, Protocol
 
-from cave.answering import AnswerButtons, WandAnswering
 from cave.geometry.samples import TrackerSample
 from cave.study import Question, StudyError, Trial
+from cave.study.answering import AnswerButtons, WandAnswering
 from cluster.sockets import free_port
 from tools.launch import ChildPlan
 from tools.supervise import Child, exit_line

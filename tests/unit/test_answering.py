@@ -1,10 +1,12 @@
-"""cave.answering: press edges, joystick steps with a dead zone, yes/no and score selection."""
+"""cave.study.answering: press edges, joystick steps with a dead zone, yes/no and score selection."""
 
 from __future__ import annotations
 
 import pytest
 
-from cave.answering import (
+from cave.geometry.samples import make_sample
+from cave.study import StudyError, parse_study
+from cave.study.answering import (
     PUSH,
     RELEASE,
     AnswerButtons,
@@ -13,8 +15,6 @@ from cave.answering import (
     ButtonEdges,
     WandAnswering,
 )
-from cave.geometry.samples import make_sample
-from cave.study import StudyError, parse_study
 
 
 def wand(buttons: int = 0, x: float = 0.0, sensor: str = "wand"):
