@@ -2,8 +2,8 @@
 
 Every key of ``walls.yaml`` is read from :mod:`cave.config.model` (the schema, written once):
 its dotted path (``tracking.vrpn.buttons``; list items as ``walls[].stereo``), its type from
-the dataclass field's annotation, its YAML default (:func:`cave.config.load.default_of`, and
-the field writers of :mod:`cave.config.load` where the YAML form differs, ``darkening: auto``),
+the dataclass field's annotation, its YAML default (:func:`cave.config.sections.default_of`, and
+the field writers of :mod:`cave.config.sections` where the YAML form differs, ``darkening: auto``),
 its bounds and choices from the field's ``metadata`` (``lo``, ``hi``, ``positive``, ``choices``,
 ``path``; an enum's values), and its unit and meaning:
 
@@ -16,7 +16,7 @@ its bounds and choices from the field's ``metadata`` (``lo``, ``hi``, ``positive
 
 A section's description is its class docstring's first paragraph (the dataclass-generated
 signature is never used); a key with a special YAML form adds the docstring of its reader in
-:mod:`cave.config.load` (``tracking.vrpn``: an address string or a mapping).
+:mod:`cave.config.keys` or :mod:`cave.config.walls` (``tracking.vrpn``: an address string or a mapping).
 
 ``python -m tools.reference > docs/config-reference.md`` regenerates the committed reference;
 ``python -m tools.reference --check docs/config-reference.md`` exits 1 when it is out of date.
@@ -40,7 +40,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any, Union, get_args, get_origin, get_type_hints
 
-from cave.config import load, model
+from cave.config import model, sections
 from cave.config.reader import MISSING
 
 #: Units a comment may start with (longest first, so "rad/s" wins over "s").
@@ -64,7 +64,7 @@ are resolved against the folder of the config file. An unknown key, a wrong type
 of bounds is an error naming the key's path (`walls[1].corners.upper_left`), and every error of
 a file is reported at once.
 
-Rules across keys (checked by `cave/config/load.py`): `render.far` > `render.near`;
+Rules across keys (checked by `cave/config/keys.py` and `cave/config/walls.py`): `render.far` > `render.near`;
 `render.msaa` is 0, 1, 2, 4, 8 or 16; `cluster.security.curve: true` needs `master_key` and
 `wall_keys`; `cluster.readmit_frames_max` ≥ `cluster.readmit_frames`; `cluster.master` and
 `cluster.ready` are ZeroMQ addresses (`tcp://`, `ipc://`, `inproc://`); `tracking.sensors` names
@@ -255,13 +255,13 @@ def _yaml_value(value: Any) -> str:
 
 
 def default_text(cls: type, f: dataclasses.Field) -> str:
-    value = load.default_of(f)
+    value = sections.default_of(f)
     hint = get_type_hints(cls)[f.name]
     if _is_dataclass_type(hint):  # an absent section takes its keys' defaults unless one is required
-        return "*required*" if load._required(hint) else "its keys' defaults"
+        return "*required*" if sections._required(hint) else "its keys' defaults"
     if value is MISSING:
         return "*required*"
-    writer = load._FIELD_WRITERS.get((cls, f.name))
+    writer = sections._FIELD_WRITERS.get((cls, f.name))
     if writer is not None:
         value = writer(value)
     return f"`{_yaml_value(value)}`"
@@ -306,7 +306,7 @@ def _enum_meanings(hint: Any) -> str:
 
 
 def _reader_doc(cls: type, name: str) -> str:
-    fn = load._FIELD_READERS.get((cls, name))
+    fn = sections._FIELD_READERS.get((cls, name))
     doc = inspect.getdoc(fn) if fn is not None else None
     if not doc:
         return ""
@@ -331,7 +331,7 @@ def rows(root: type = model.Config) -> list[tuple[str, str, list[Row]]]:
         hints = get_type_hints(cls)
         table: list[Row] = []
         below: list[tuple[type, str]] = []
-        for f in load.yaml_fields(cls):
+        for f in sections.yaml_fields(cls):
             hint = hints[f.name]
             path = _child_path(prefix, f.name)
             item = _list_item(hint)

@@ -10,19 +10,26 @@ usable values (an eye separation outside 0.04-0.08 m) are warnings kept in
 Units: metres, seconds, radians unless a key says otherwise (``rotate_deg``,
 ``barrier_timeout_ms``). Coordinates are in the CAVE frame described in :mod:`cave.geometry.screens`.
 
-The package: :mod:`~cave.config.model` (the schema: dataclasses, bounds, enums),
-:mod:`~cave.config.reader` (typed, error-collecting access to YAML values) and
-:mod:`~cave.config.load` (section readers derived from the schema, cross-field rules,
-:func:`dump_config`, the bundled files).
+The package:
+
+* :mod:`~cave.config.model` -- the schema: dataclasses, bounds, enums;
+* :mod:`~cave.config.reader` -- typed, error-collecting access to YAML values;
+* :mod:`~cave.config.sections` -- section reading derived from the schema, and the registries
+  of field readers, rules and field writers;
+* :mod:`~cave.config.keys` -- the keys with a special form and the rules across keys;
+* :mod:`~cave.config.walls` -- the walls' keys and rules: resolution, window, outputs, shape, seams;
+* :mod:`~cave.config.load` -- :func:`load_config`, :func:`parse_config`, :func:`dump_config`;
+* :mod:`~cave.config.bundled` -- the bundled CAVE and demo log (package data in a wheel).
+
+May import: :mod:`cave.errors`, :mod:`cave.files`, :mod:`cave.geometry`, :mod:`cave.model`
+(darkening tables), :mod:`cave.projectors` (outputs are checked as they will be drawn) and
+:mod:`cave.wire` (the FRAME's limits).
 """
 
+from cave.config.bundled import BUNDLED_PACKAGE, bundled_path, default_config_path, demo_log_path
 from cave.config.load import (
-    BUNDLED_PACKAGE,
     TOP_KEYS,
-    bundled_path,
     config_data,
-    default_config_path,
-    demo_log_path,
     dump_config,
     load_config,
     load_config_or_report,

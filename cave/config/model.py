@@ -1,7 +1,7 @@
 """The configuration schema: one frozen dataclass per section of ``walls.yaml``.
 
 This module is the schema, written once. Each field's default is the YAML default. The
-field's ``metadata`` holds its bounds and choices, and :mod:`cave.config.load` reads them, so
+field's ``metadata`` holds its bounds and choices, and :mod:`cave.config.sections` reads them, so
 a key, its default and its bounds are each written once. Metadata keys:
 
 * ``lo`` / ``hi``: inclusive bounds of a number, an integer (``lo`` only) or each vector entry;

@@ -1,4 +1,4 @@
-"""A typed, error-collecting reader of nested YAML values (used by :mod:`cave.config.load`).
+"""A typed, error-collecting reader of nested YAML values (used by :mod:`cave.config.sections`).
 
 Each method reads one key of a mapping and returns a usable placeholder (``nan``, ``0``,
 ``""``) after recording ``"<path>.<key>: <problem>"``, so one pass reports every problem.

@@ -35,7 +35,7 @@ from cave.config import (
     load_config,
     parse_config,
 )
-from cave.config.load import default_of, keys_of, yaml_fields
+from cave.config.sections import default_of, keys_of, yaml_fields
 from tools.check import main as check_main
 
 ROOT = Path(__file__).resolve().parents[2]

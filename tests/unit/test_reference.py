@@ -17,7 +17,8 @@ from typing import get_type_hints
 import yaml
 
 from cave.config import Config, load_config, model
-from cave.config.load import default_config_path, keys_of
+from cave.config.bundled import default_config_path
+from cave.config.sections import keys_of
 from tools import reference
 
 ROOT = Path(__file__).resolve().parents[2]
