@@ -6,6 +6,10 @@ argparse prints one line that names the option (``argument --duration: must be a
 (read a file, write a file, fill a folder) before anything starts, so a bad path never becomes
 a traceback half-way through a run. :func:`parser` makes an ``ArgumentParser`` whose ``--help``
 shows every option's default. Units are those of the option (seconds for ``--duration``).
+
+It is in the core, not in ``tools/``, because the entry modules of ``master``, ``wall_node`` and
+``tracking`` parse their own command lines with it and may not import ``tools`` (DESIGN §1).
+It imports nothing of the core.
 """
 
 from __future__ import annotations
