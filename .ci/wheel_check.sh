@@ -33,7 +33,9 @@ step "building the wheel"
 "$python" -m pip wheel --quiet --no-deps -w "$work/dist" "$work/src"
 wheels=("$work"/dist/cave_cluster-*.whl)
 [ -f "${wheels[0]}" ] || { echo "wheel check: no cave_cluster wheel was built" >&2; exit 1; }
-for member in cave/_bundled/walls.yaml cave/_bundled/demo_tracklog.jsonl cave/config/load.py tools/cli.py; do
+for member in cave/_bundled/walls.yaml cave/_bundled/demo_tracklog.jsonl cave/config/load.py cave/app/__init__.py \
+    cave/files/jsonlines.py cave/geometry/poses.py cave/model/highlight.py cave/wire/protocol.py \
+    cave/projectors/warpmap.py cave/frame/compose.py cave/study/tables.py tools/cli.py; do
   "$python" -c "import sys, zipfile; sys.exit('$member' not in zipfile.ZipFile(sys.argv[1]).namelist())" \
     "${wheels[0]}" || { echo "wheel check: the wheel lacks $member" >&2; exit 1; }
 done

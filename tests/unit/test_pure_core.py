@@ -20,8 +20,8 @@ def test_core_imports_without_heavy_packages():
                     raise ImportError('blocked ' + name)
         sys.meta_path.insert(0, Block())
         import pkgutil, importlib, cave
-        for m in pkgutil.iter_modules(cave.__path__):
-            importlib.import_module('cave.' + m.name)
+        for m in pkgutil.walk_packages(cave.__path__, 'cave.'):  # every module of every subpackage
+            importlib.import_module(m.name)
         from tools.check import main
         assert main([]) == 0
         print('PURE-OK')
