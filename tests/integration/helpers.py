@@ -42,6 +42,19 @@ def read_until(source, want: int, timeout: float = 5.0) -> list:
     return out
 
 
+def read_until_true(source, condition, timeout: float = 5.0) -> bool:
+    """Read from a source (each read blocks at most 50 ms) until ``condition()`` holds or the
+    deadline (``timeout`` scaled, tests/timing.py); whether it held. For states a driver reaches
+    after what it had buffered is read (a lost port, a watchdog reset), which a count of records
+    cannot wait for."""
+    deadline = time.monotonic() + scaled(timeout)
+    while not condition():
+        if time.monotonic() >= deadline:
+            return False
+        source.read(0.05)
+    return True
+
+
 def cave(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:
     """``cave ARGS`` to its end; ``timeout`` (scaled, tests/timing.py) only catches a hang."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")

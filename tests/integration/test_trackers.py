@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 
-from tests.integration.helpers import read_until
+from tests.integration.helpers import read_until, read_until_true
 from tests.timing import scaled
 from tracking.dtrack import DTrackReceiver
 from tracking.emulator import Emulator
@@ -69,8 +69,7 @@ def test_watchdog_resets_a_silent_device_and_recovers(emulators):
     assert len(read_until(d, 10)) >= 10
     emu.silent = True
     before = emu.commands.count(b"O1,")
-    read_until(d, 1, timeout=scaled(1.0))
-    assert d.stats.resets >= 1
+    assert read_until_true(d, lambda: d.stats.resets >= 1)  # after what the line still held
     emu.silent = False
     assert len(read_until(d, 10, timeout=scaled(3.0))) >= 10
     assert emu.commands.count(b"O1,") > before  # the initialisation was sent again
@@ -86,8 +85,7 @@ def test_port_disappears_mid_stream_and_driver_reconnects(emulators, tmp_path):
     d.open()
     assert len(read_until(d, 10)) >= 10
     first.close()  # unplugged
-    read_until(d, 1, timeout=0.5)
-    assert d.status == "lost"
+    assert read_until_true(d, lambda: d.status == "lost"), d.status  # once what the pty held is read
     second = emulators("fastrak")  # plugged in again (a new pty behind the same name)
     os.unlink(link)
     os.symlink(second.path, link)
