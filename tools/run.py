@@ -415,16 +415,18 @@ def _report(o: RunOptions, config: Config, run: Config, interrupted: bool) -> tu
     pictures = len({p.name.split("_")[0] for p in front.rglob("frame*.png")}) if front.is_dir() else 0
     again = "again " if interrupted else ""
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM too: whole or absent
+    started = False  # the part folder made: from then on, no part folder means the report was moved in
     try:
         print(f"cave run: writing the report into {o.out}: {pictures} previews, the GIF, plots, stats.json "
               f"(Ctrl-C {again}abandons it)", file=sys.stderr, flush=True)  # fmt: skip
         part.mkdir()
+        started = True
         summary = write_report(o.out, config, run.tracking.log, walls_used(run, o), dest=part,
                                progress=_report_progress())  # fmt: skip
         _publish(part, o.out)
         return summary, None, False
     except KeyboardInterrupt:
-        if not part.exists():  # the signal came as the report was moved in: it is whole
+        if started and not part.exists():  # the signal came as the report was moved in: it is whole
             return None, None, True
         shutil.rmtree(part, ignore_errors=True)
         print(f"cave run: report abandoned (Ctrl-C): no stats.json, plots or previews written; the frames "

@@ -183,6 +183,29 @@ def test_a_report_interrupted_half_way_leaves_no_report_file(tmp_path, monkeypat
     assert "Ctrl-C again abandons it" in err and "report abandoned" in err
 
 
+def test_a_ctrl_c_before_the_report_folder_is_made_is_said_to_abandon_it(tmp_path, monkeypatch, capsys):
+    """The second Ctrl-C can land between the 'writing the report' line and the part folder."""
+    from pathlib import Path
+
+    from tools.launch import RunOptions
+    from tools.run import _report
+
+    config = load_config(default_config_path())
+    out = tmp_path / "out"
+    (out / "logs").mkdir(parents=True)
+    made = Path.mkdir
+
+    def ctrl_c_first(self, *args, **kw):
+        if self.name == ".report.part":
+            raise KeyboardInterrupt
+        return made(self, *args, **kw)
+
+    monkeypatch.setattr(Path, "mkdir", ctrl_c_first)
+    assert _report(RunOptions(out=out), config, config, interrupted=True) == (None, None, True)
+    assert sorted(p.name for p in out.iterdir()) == ["logs"]
+    assert "report abandoned" in capsys.readouterr().err
+
+
 def test_a_whole_report_is_moved_into_the_run_folder(tmp_path):
     from tools.launch import RunOptions
     from tools.run import _report
