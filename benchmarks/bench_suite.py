@@ -1,6 +1,6 @@
 """The test suite's own benchmark (issue 20): its time per folder, and its verdict under load.
 
-    python benchmarks/bench_suite.py times [--baseline DIR] [--rounds 1] [--folders tests/unit,tests/integration]
+    python benchmarks/bench_suite.py times [--baseline DIR] [--rounds 1] [--folders tests/unit,tests/integration] [--keep DIR]
     python benchmarks/bench_suite.py load [--hogs 2] [--runs 3] [PYTEST ARGS after --]
 
 ``times``: the wall-clock time of ``python -m pytest FOLDER`` for each folder, for this tree and
@@ -71,7 +71,8 @@ def times(a: argparse.Namespace) -> int:
     for r in range(a.rounds):
         for folder in folders:
             for name, tree in trees.items():
-                seconds, rc, last = run_pytest(tree, [folder])
+                keep = Path(a.keep) / f"{name.replace(' ', '-')}-{folder.replace('/', '-')}-{r + 1}.txt" if a.keep else None
+                seconds, rc, last = run_pytest(tree, ["-rf", folder], keep=keep)
                 got.setdefault((name, folder), []).append(seconds)
                 if rc != 0:
                     failed.add((name, folder))
@@ -146,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--baseline", help="another checkout to compare with (git worktree add DIR COMMIT)")
     t.add_argument("--rounds", type=int, default=1, help="interleaved rounds per folder and tree")
     t.add_argument("--folders", default="tests/unit,tests/integration")
+    t.add_argument("--keep", metavar="DIR", help="write each run's whole pytest output into DIR")
     ld = sub.add_parser("load", help="the whole suite several times with CPU hogs beside it")
     ld.add_argument("--hogs", type=int, default=2)
     ld.add_argument("--runs", type=int, default=3)
