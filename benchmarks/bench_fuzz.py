@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 from cave.geometry.samples import SampleError, TrackerSample  # noqa: E402
 from cave.wire.protocol import Frame, Hello, Message, ObjectState, ProtocolError, Ready, Swap, decode, encode  # noqa: E402
 from cave.wire.tracklog import BadLineError, parse_line  # noqa: E402
+from tools.fuzz_inputs import mutate  # noqa: E402
 from tools.fuzz_inputs import run as fuzz_inputs  # noqa: E402
 from tracking.dtrack_emulator import fuzz_dtrack  # noqa: E402
 from tracking.fastrak import FastrakFormat, encode_fastrak, parse_fastrak  # noqa: E402
@@ -39,22 +40,6 @@ from tracking.flock import POSITION_QUATERNION, FlockFormat, encode_flock, parse
 from tracking.records import Record  # noqa: E402
 from tracking.vrpn_emulator import fuzz_vrpn  # noqa: E402
 from wall_node.fuzz import crashes, fuzz_frames  # noqa: E402
-
-
-def mutate(data: bytes, rng: random.Random, edits: int) -> bytes:
-    b = bytearray(data)
-    for _ in range(edits):
-        if not b:
-            break
-        k = rng.randrange(len(b))
-        op = rng.random()
-        if op < 0.4:
-            b[k] = rng.randrange(256)
-        elif op < 0.7:
-            del b[k]
-        else:
-            b.insert(k, rng.randrange(256))
-    return bytes(b)
 
 
 def records(n: int, rng: random.Random) -> list[Record]:

@@ -75,7 +75,14 @@ class Row:
 
 
 # ------------------------------------------------------------------------------ documents
-def mutate(data: bytes, rng: random.Random, edits: int) -> bytes:
+#: Bytes a mutation inserts half the time in text documents (JSON and YAML punctuation, digits).
+TEXT_BYTES = b"0123456789-.e[]{}:,\" \n\t"
+
+
+def mutate(data: bytes, rng: random.Random, edits: int, alphabet: bytes = b"") -> bytes:
+    """``edits`` random byte edits (replace 40 %, delete 30 %, insert 30 %); an insert takes a
+    byte of ``alphabet`` half the time when one is given, else any byte (benchmarks/bench_fuzz.py
+    mutates binary streams with none)."""
     b = bytearray(data)
     for _ in range(edits):
         if not b:
@@ -87,7 +94,7 @@ def mutate(data: bytes, rng: random.Random, edits: int) -> bytes:
         elif op < 0.7:
             del b[k]
         else:
-            b.insert(k, rng.choice(b"0123456789-.e[]{}:,\" \n\t") if rng.random() < 0.5 else rng.randrange(256))
+            b.insert(k, rng.choice(alphabet) if alphabet and rng.random() < 0.5 else rng.randrange(256))
     return bytes(b)
 
 
@@ -137,7 +144,7 @@ def documents(seeds: list[bytes], rng: random.Random) -> Iterator[bytes]:
         if r < 0.10:
             yield doc
         elif r < 0.35:
-            yield mutate(doc, rng, rng.randrange(1, 9))
+            yield mutate(doc, rng, rng.randrange(1, 9), TEXT_BYTES)
         elif r < 0.75:
             yield hostile_numbers(doc, rng, rng.randrange(1, 4))
         elif r < 0.92:
