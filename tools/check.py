@@ -24,6 +24,7 @@ from cave.config import Config, default_config_path, dump_config, load_config_or
 from cave.errors import CaveError
 from cave.geometry.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
 from cave.geometry.screens import find_seams
+from cave.projectors import Keystone, WarpMap
 
 
 def _vec(v) -> str:
@@ -103,7 +104,7 @@ def outputs_table(config: Config) -> list[str]:
         b = wall.basis
         for o, plan in zip(wall.outputs, plan_outputs(wall)):
             x0, y0, x1, y1 = o.region
-            warp = "mesh" if isinstance(o.warp, str) and o.warp else ("keystone" if o.warp else "none")
+            warp = "mesh" if isinstance(o.warp, WarpMap) else ("keystone" if isinstance(o.warp, Keystone) else "none")
             warp += "" if o.mirror == "none" else f"+mirror-{o.mirror}"
             blend = o.blend if o.blend in ("auto", "none") else "image"
             lines.append(f"{wall.name + '.' + o.name:<16} {f'[{x0:.3g}, {y0:.3g}, {x1:.3g}, {y1:.3g}]':>26} "

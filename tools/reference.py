@@ -210,6 +210,9 @@ def type_text(hint: Any) -> str:
         return f"{type_text(inner)} or null"
     if get_origin(hint) in (Union, types.UnionType):  # e.g. number, mapping or null
         return " or ".join("null" if a is type(None) else type_text(a) for a in get_args(hint))
+    form = getattr(hint, "YAML_FORM", None)
+    if _is_dataclass_type(hint) and form:  # a variant written in its own form, not as a mapping
+        return str(form)
     if hint is bool:
         return "boolean"
     if hint is int:

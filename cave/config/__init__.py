@@ -53,9 +53,11 @@ from cave.config.model import (
     Eye,
     FilterConfig,
     HighlightConfig,
+    Keystone,
     Light,
     Material,
     Navigation,
+    Output,
     Render,
     Scene,
     SceneObject,
@@ -66,12 +68,14 @@ from cave.config.model import (
     Viewer,
     Vrpn,
     Wall,
+    Warp,
+    WarpMap,
 )
 
 __all__ = [
     "BUILTIN_MESHES", "BUNDLED_PACKAGE", "DISPLAYS", "FILTER_KINDS", "MAX_LIGHTS", "SAMPLE_POINTS", "SOURCES",
     "STEREO_MODES", "TOP_KEYS", "App", "Calibration", "Cluster", "Config", "ConfigError", "Corners", "ExtraViewer", "Eye",
-    "FilterConfig", "HighlightConfig", "Light", "Material", "Navigation", "Render", "Scene", "SceneObject", "Security",
-    "StereoMode", "Tracking", "Vec3", "Viewer", "Vrpn", "Wall", "bundled_path", "config_data",
+    "FilterConfig", "HighlightConfig", "Keystone", "Light", "Material", "Navigation", "Output", "Render", "Scene", "SceneObject", "Security",
+    "StereoMode", "Tracking", "Vec3", "Viewer", "Vrpn", "Wall", "Warp", "WarpMap", "bundled_path", "config_data",
     "default_config_path", "demo_log_path", "dump_config", "load_config", "load_config_or_report", "parse_config",
 ]  # fmt: skip

@@ -24,6 +24,8 @@ from typing import Any
 
 from cave.errors import CaveError
 from cave.geometry.screens import ScreenBasis, screen_basis
+from cave.projectors.keystone import Keystone
+from cave.projectors.warpmap import WarpMap
 
 Vec3 = tuple[float, float, float]
 
@@ -226,6 +228,10 @@ class Corners:
     upper_left: Vec3  # m; corner pc
 
 
+#: ``outputs[].warp``: keystone corners, a warp map file, or none (None; ``""`` or absent in YAML)
+Warp = Keystone | WarpMap | None
+
+
 @dataclass(frozen=True)
 class Output:
     """One projector output of a wall: the region of the wall it shows, its warp, blend and colour (cave.projectors)."""
@@ -236,7 +242,7 @@ class Output:
     host: str = ""  # the render node that drives this output ("" = the wall's host; another host is refused: not supported yet)
     monitor: int = field(default=-1, metadata=_m(lo=-1))  # the monitor (glfw index) of a full-screen window of its own (-1 = none: a part of the wall's window unless window is set)
     window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels) of a window of its own, on the desktop from its top-left; None = full screen on monitor, or the region's part of the wall's window
-    warp: tuple[tuple[float, float], ...] | str = ""  # keystone: four [u, v] output positions (fractions, lower-left origin) of the image's lower-left, lower-right, upper-right, upper-left corners; or an MPCDI warp map (PFM) path; "" = none
+    warp: Keystone | WarpMap | None = None  # keystone: four [u, v] output positions (fractions, lower-left origin) of the image's lower-left, lower-right, upper-right, upper-left corners; or an MPCDI warp map (PFM) path; "" or absent = none
     mirror: str = field(default="none", metadata=_m(choices=MIRRORS))  # flip the output for rear projection: none, x, y or xy
     blend: str = "auto"  # auto: ramps made from the overlaps with the other outputs; none; or a grey PNG of weights in light
     blend_exponent: float = field(default=1.0, metadata=_m(positive=True))  # shape of the auto ramps (1 = linear in light)

@@ -19,11 +19,14 @@ import numpy as np
 from cave.config.model import (
     Config,
     Corners,
+    Keystone,
     Output,
     Wall,
+    Warp,
+    WarpMap,
 )
 from cave.config.reader import Reader, show
-from cave.config.sections import _check_names, _checks, _read_list, _reads, _resolve
+from cave.config.sections import _FIELD_WRITERS, _check_names, _checks, _read_list, _reads, _resolve
 from cave.files.numbers import finite
 from cave.geometry.screens import ScreenBasis, ScreenGeometryError, find_seams
 from cave.projectors import (
@@ -78,30 +81,42 @@ def _read_output_resolution(r: Reader, o: dict, p: str, base: Path) -> tuple[int
 
 
 @_reads(Output, "warp")
-def _read_warp(r: Reader, o: dict, p: str, base: Path) -> tuple[tuple[float, float], ...] | str:
+def _read_warp(r: Reader, o: dict, p: str, base: Path) -> Warp:
     """A warp map's path resolves against the config file's folder; the file is read once at load."""
     raw = o.get("warp", "")
     where = f"{p}.warp"
     if raw is None or raw == "":
-        return ""
+        return None
     if isinstance(raw, str):
         path = _resolve(base, raw)
         try:
             read_warp_map(path)
         except WarpError as exc:
             r.error(where, str(exc))
-        return path
+        return WarpMap(path)
     ok = isinstance(raw, list) and len(raw) == 4 and all(
         isinstance(c, list) and len(c) == 2 and all(finite(v) is not None for v in c) for c in raw)
     if not ok:
         r.error(where, f"expected four [u, v] corners or a warp map path, got {show(raw)}")
-        return ""
+        return None
     corners = tuple((float(u), float(v)) for u, v in raw)
     try:
         keystone(corners)
     except WarpError as exc:
         r.error(where, str(exc))
-    return corners
+    return Keystone(corners)
+
+
+def _write_warp(value: Warp) -> Any:
+    """The YAML form of a warp: the corners, the path, or ``""`` for none."""
+    if isinstance(value, Keystone):
+        return [list(c) for c in value.corners]
+    if isinstance(value, WarpMap):
+        return value.path
+    return ""
+
+
+_FIELD_WRITERS[(Output, "warp")] = _write_warp
 
 
 @_reads(Output, "blend")

@@ -43,6 +43,7 @@ from cave.projectors.blend import (
 from cave.projectors.keystone import (
     UNIT_CORNERS,
     WARP_REACH,
+    Keystone,
     apply_homography,
     homography,
     keystone,
@@ -74,6 +75,7 @@ from cave.projectors.regions import (
 )
 from cave.projectors.warpmap import (
     MAX_PFM_SIDE,
+    WarpMap,
     WarpMesh,
     check_mesh,
     mesh_from_homography,
@@ -88,6 +90,7 @@ __all__ = [
     "EDGE_TOLERANCE",
     "FULL",
     "IDENTITY_TOLERANCE",
+    "Keystone",
     "MAX_PFM_SIDE",
     "NO_OVERLAP",
     "OutputPlan",
@@ -98,6 +101,7 @@ __all__ = [
     "UNIT_CORNERS",
     "WARP_REACH",
     "WHOLE_WALL",
+    "WarpMap",
     "WarpError",
     "WarpMesh",
     "apply_homography",

@@ -11,10 +11,22 @@ projection) flips the framebuffer before the warp: mirror-x maps ``u`` to ``1 - 
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from cave.projectors.regions import WarpError
+
+
+@dataclass(frozen=True)
+class Keystone:
+    """``outputs[].warp: [[u, v], [u, v], [u, v], [u, v]]``: a keystone warp, the four measured
+    corners :func:`keystone` turns into a homography (a variant of the schema's ``Warp``)."""
+
+    #: how the walls.yaml reference (docs/config-reference.md) names this variant's YAML form
+    YAML_FORM: ClassVar[str] = "keystone: list of 4 [u, v]"
+    corners: tuple[tuple[float, float], ...]  # output positions (fractions, lower-left origin) of the image's lower-left, lower-right, upper-right, upper-left corners
 
 #: The image corners the four measured output corners belong to, in order.
 UNIT_CORNERS = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cave.projectors.blend import REFERENCE_GAMMA, blend_weights
-from cave.projectors.keystone import keystone, output_to_image
+from cave.projectors.keystone import Keystone, keystone, output_to_image
 from cave.projectors.regions import FULL, Region, WarpError, check_region, region_size
-from cave.projectors.warpmap import WarpMesh, read_warp_map
+from cave.projectors.warpmap import WarpMap, WarpMesh, read_warp_map
 
 #: The name of the one output a wall without ``outputs`` has.
 WHOLE_WALL = "main"
@@ -91,10 +91,10 @@ def plan_outputs(wall, scale: tuple[float, float] = (1.0, 1.0)) -> tuple[OutputP
             size = scaled(region_size(o.region, tuple(wall.resolution)))
         mirror = ("x" in o.mirror, "y" in o.mirror)
         mesh, h = None, None
-        if isinstance(o.warp, str) and o.warp:
-            mesh = read_warp_map(o.warp)
-        elif o.warp:
-            h = keystone(o.warp)
+        if isinstance(o.warp, WarpMap):
+            mesh = read_warp_map(o.warp.path)
+        elif isinstance(o.warp, Keystone):
+            h = keystone(o.warp.corners)
         to_image = None
         if mesh is None and (h is not None or any(mirror)):
             to_image = output_to_image(h, *mirror)

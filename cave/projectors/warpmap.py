@@ -14,11 +14,21 @@ origin at the *top*-left, y down, so ``s = x`` and ``t = 1 - y`` (:func:`read_wa
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
 from cave.projectors.keystone import WARP_REACH, apply_homography
 from cave.projectors.regions import WarpError
+
+
+@dataclass(frozen=True)
+class WarpMap:
+    """``outputs[].warp: FILE``: a VESA MPCDI geometry warp map (PFM) file, read once at load by
+    :func:`read_warp_map` (a variant of the schema's ``Warp``)."""
+
+    YAML_FORM: ClassVar[str] = "warp map: text (PFM path)"
+    path: str  # the file, resolved against the config file's folder
 
 
 @dataclass(frozen=True)

@@ -170,6 +170,41 @@ def test_outputs_are_read_and_planned():
     assert warp.plan_outputs(cfg.wall("left"))[0].name == warp.WHOLE_WALL
 
 
+def test_a_warp_is_one_of_three_variants_and_is_written_back_in_its_yaml_form(tmp_path):
+    """``outputs[].warp``: keystone corners -> Keystone, a path -> WarpMap (resolved against the
+    config's folder), "" / null / absent -> None; dump_config writes each back as it was read."""
+    from cave.config import Keystone, WarpMap, config_data, dump_config
+
+    mesh = warp.mesh_from_homography(np.eye(3), (5, 4))
+    warp.write_warp_map(tmp_path / "m.pfm", mesh)
+    corners = [[0.01, 0.0], [1.0, 0.02], [0.98, 1.0], [0.0, 0.97]]
+    cfg = _config([{"name": "k", "region": [0, 0, 0.4, 1], "warp": corners},
+                   {"name": "m", "region": [0.3, 0, 0.7, 1], "warp": "m.pfm"},
+                   {"name": "e", "region": [0.6, 0, 0.8, 1], "warp": ""},
+                   {"name": "n", "region": [0.7, 0, 0.9, 1], "warp": None},
+                   {"name": "a", "region": [0.8, 0, 1, 1]}], tmp_path)  # fmt: skip
+    k, m, *none = cfg.wall("front").outputs
+    assert k.warp == Keystone(tuple(tuple(c) for c in corners))
+    assert m.warp == WarpMap(str(tmp_path / "m.pfm"))
+    assert [o.warp for o in none] == [None, None, None]
+    written = config_data(cfg)["walls"][1]["outputs"]
+    assert [o["warp"] for o in written] == [corners, str(tmp_path / "m.pfm"), "", "", ""]
+    again = parse_config(yaml.safe_load(dump_config(cfg)), base=tmp_path)
+    assert again.wall("front").outputs == cfg.wall("front").outputs
+    plans = warp.plan_outputs(cfg.wall("front"))
+    assert plans[0].to_image is not None and plans[0].mesh is None
+    assert plans[1].mesh is not None and plans[1].to_image is None
+    assert all(p.mesh is None and p.to_image is None for p in plans[2:])
+
+
+def test_the_reference_names_the_warp_variants():
+    from tools.reference import rows
+
+    row = next(r for _, _, table in rows() for r in table if r.path == "walls[].outputs[].warp")
+    assert row.type == "keystone: list of 4 [u, v] or warp map: text (PFM path) or null"
+    assert row.default == '`""`'
+
+
 @pytest.mark.parametrize("outputs, message", [
     ([{"name": "a", "region": [0, 0, 0.5, 1]}], "uncovered"),
     ([{"name": "a", "region": [0, 0, 1.2, 1]}], "outputs[0].region: values must be within [0.0, 1.0]"),
