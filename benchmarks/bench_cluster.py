@@ -199,6 +199,137 @@ def floor_barrier(n_walls: int, frames: int, frame_rate: float = 60.0, size: int
     return waits
 
 
+#: Table 0's worker, run as ``python -c PATH_WORKER ROOT MATTE FRAMES PACED`` in the tree ROOT
+#: (this one, or another checkout given with ``--against``): it builds one WallNode per wall of
+#: that tree's bundled walls.yaml (null renderer, READY captured instead of sent), composes the
+#: bundled session's FRAMEs, and times the wall's path per FRAME, decode -> READY encoded.
+PATH_WORKER = r"""
+import json, sys, tempfile, time, zlib
+from pathlib import Path
+root, matte, count, paced = Path(sys.argv[1]), sys.argv[2] == "1", int(sys.argv[3]), sys.argv[4] == "1"
+sys.path.insert(0, str(root))
+import yaml
+import cave
+assert Path(cave.__file__).resolve().is_relative_to(root.resolve()), cave.__file__
+from cave.config import load_config
+from cave.frame.compose import FrameComposer
+from cave.wire.protocol import Message, decode, encode
+from cave.wire.tracklog import iter_log
+from wall_node.node import WallNode
+from wall_node.renderer import NullRenderer
+
+data = yaml.safe_load((root / "config" / "walls.yaml").read_text())
+data["tracking"]["log"] = str(root / "config" / data["tracking"]["log"])
+if matte:
+    data["scene"]["objects"][0]["material"]["specular"] = [0.0, 0.0, 0.0]
+path = Path(tempfile.mkdtemp()) / "walls.yaml"
+path.write_text(yaml.safe_dump(data))
+config = load_config(path)
+composer, frames, last = FrameComposer(config), [], None
+for s in iter_log(config.tracking.log):
+    composer.update(s)
+    if last is None or s.t - last >= 1 / 60:
+        last = s.t
+        frames.append(encode(Message(composer.compose(len(frames)), frame=len(frames), send_time=1.0)))
+frames = frames[:count]
+
+class Out:
+    def __init__(self):
+        self.sent = []
+    def send(self, m):
+        self.sent.append(encode(m))
+        return True
+
+class Link:
+    def __init__(self):
+        self.out = Out()
+    def close(self):
+        pass
+
+nodes = [WallNode(config, w.name, Link, NullRenderer()) for w in config.walls]
+stage = {"compute": 0, "app": 0, "encode": 0}
+def timed(name, fn):
+    def run(*a, **k):
+        t = time.perf_counter_ns()
+        try:
+            return fn(*a, **k)
+        finally:
+            stage[name] += time.perf_counter_ns() - t
+    return run
+for n in nodes:
+    n.computer.compute = timed("compute", n.computer.compute)
+    n.app.receive = timed("app", n.app.receive)
+    n.link.out.send = timed("encode", n.link.out.send)
+for data in frames[:60]:  # warm: first frames, lazily built caches
+    for n in nodes:
+        n._frame(decode(data), 0.0)
+for n in nodes:
+    n.link.out.sent.clear()
+for k in stage:
+    stage[k] = 0
+times, decode_ns = [], 0
+for data in frames:
+    if paced:
+        time.sleep(1 / 60)  # benchmark only: the walls idle between frames as in a run
+    for n in nodes:
+        t0 = time.perf_counter_ns()
+        m = decode(data)
+        t1 = time.perf_counter_ns()
+        n._frame(m, 0.0)
+        t2 = time.perf_counter_ns()
+        times.append(t2 - t0)
+        decode_ns += t1 - t0
+crc = 0
+for n in nodes:
+    for raw in n.link.out.sent:
+        r = decode(raw)
+        crc = zlib.crc32(repr((r.frame, r.flags, r.body.name, r.body.digest, r.body.entries)).encode(), crc)
+total = sum(times)
+shares = {"decode": decode_ns / total, **{k: v / total for k, v in stage.items()}}
+shares["digest+rest"] = 1.0 - sum(shares.values())
+print(json.dumps({"us": [t / 1e3 for t in times], "shares": shares, "ready_crc": crc, "walls": len(nodes)}))
+"""
+
+
+def wall_path(root: Path, matte: bool, frames: int, paced: bool) -> dict:
+    """One worker's run of :data:`PATH_WORKER` in the tree ``root``."""
+    out = subprocess.run([sys.executable, "-c", PATH_WORKER, str(root), "1" if matte else "0", str(frames),
+                          "1" if paced else "0"], cwd=root, capture_output=True, text=True, check=False,
+                         timeout=600)  # fmt: skip
+    if out.returncode:
+        raise RuntimeError(f"the wall-path worker in {root} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.splitlines()[-1])
+
+
+def path_table(against: Path | None, rounds: int, frames: int) -> None:
+    """Table 0: the wall's Python path FRAME -> READY per wall, in process, interleaved rounds."""
+    trees = [("this tree", ROOT)] + ([(f"{against}", against)] if against else [])
+    print(f"\nTable 0. FRAME -> READY Python path per wall (decode, WallComputer.compute, the application's "
+          f"frame, null draw, digest, READY encoded), in process, bundled walls.yaml and session, 3 walls, "
+          f"{rounds} interleaved rounds per row")  # fmt: skip
+    print(f"{'scene':<22} {'pacing':<13} {'tree':<26} {'us p50':>7} {'p10':>6} {'p90':>6} {'round p50s':>22} "
+          f"{'READY crc':>10}  shares (decode compute app encode digest+rest)")  # fmt: skip
+    for matte in (True, False):
+        for paced in (False, True):
+            n = frames if not paced else min(frames, 240)
+            got: dict[str, list[dict]] = {name: [] for name, _ in trees}
+            for _ in range(rounds):
+                for name, root in trees:
+                    got[name].append(wall_path(root, matte, n, paced))
+            for name, _ in trees:
+                runs = got[name]
+                us = [v for r in runs for v in r["us"]]
+                crcs = {r["ready_crc"] for r in runs}
+                sh = runs[-1]["shares"]
+                scene = "matte (as Tables 2)" if matte else "bundled (specular)"
+                medians = " ".join(f"{pct(r['us'], 0.5):.0f}" for r in runs)
+                crc = f"{crcs.pop():08x}" if len(crcs) == 1 else "differ"
+                parts = " ".join(f"{sh[k]:.2f}" for k in ("decode", "compute", "app", "encode", "digest+rest"))
+                pacing = "60 Hz" if paced else "back to back"
+                print(f"{scene:<22} {pacing:<13} {name[-26:]:<26} {pct(us, 0.5):>7.1f} {pct(us, 0.1):>6.1f} "
+                      f"{pct(us, 0.9):>6.1f} {medians:>22} {crc:>10}  {parts}")  # fmt: skip
+
+
 def master_memory(tmp: Path, seconds: float):
     """Master RSS while one of three walls is stopped (SIGSTOP: it never reads again)."""
     config = config_for(tmp, 3, 60.0)
@@ -235,7 +366,13 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="fewer frames and shorter runs (default: off)")
     p.add_argument("--only-2b", action="store_true", help="run only Tables 2 and 2b (default: all tables)")
+    p.add_argument("--only-path", action="store_true", help="run only Table 0, the wall's path (default: all)")
+    p.add_argument("--against", type=Path, default=None,
+                   help="Table 0 also times this checkout (another commit's tree), interleaved (default: none)")
     a = p.parse_args()
+    path_table(a.against, 2 if a.quick else ROUNDS, 300 if a.quick else 1200)
+    if a.only_path:
+        return 0
     frames = 300 if a.quick else 1200
     tmp = Path(tempfile.mkdtemp(prefix="cave-bench-"))
     paced = loopback_rtt(150 if a.quick else 600, gap_s=1 / 60)
