@@ -35,6 +35,8 @@ from typing import Protocol
 import numpy as np
 
 from cave.geometry.meshes import Mesh
+from cave.model.exact import FaceChunks, saturated_faces
+from cave.model.exact import build as build_exact
 from cave.model.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, saturated_points: re-exported)
     SamplePoints,
     _light_arrays,
@@ -126,6 +128,7 @@ class PreparedMesh:
         )
         del by_vertex
         self._sets: dict[str, SamplePoints] = {}
+        self._exact: FaceChunks | None = None
         self._csr: tuple[np.ndarray, np.ndarray] | None = None
 
     def _area_normals(self) -> np.ndarray:
@@ -195,6 +198,9 @@ class PreparedMesh:
     def warm(self, samples: str = "vertices+centroid") -> PreparedMesh:
         """Build the adjacency and the sample set now, so no frame pays for them."""
         _ = self.adjacency
+        if samples == "exact":
+            _ = self.exact
+            return self
         self.sample_set(samples)
         self._release_normals()  # 1M faces: 6 MB the sample set holds already
         return self
@@ -230,6 +236,13 @@ class PreparedMesh:
     @property
     def samples(self) -> SamplePoints:
         return self.sample_set("vertices+centroid")
+
+    @property
+    def exact(self) -> FaceChunks:
+        """The face chunks of the exact classifier (:mod:`cave.model.exact`), built once."""
+        if self._exact is None:
+            self._exact = build_exact(self.mesh.vertices, self.vertex_normals, self.mesh.faces)
+        return self._exact
 
 
 def edge_adjacency(faces: np.ndarray, n_vertices: int) -> np.ndarray:
@@ -362,6 +375,8 @@ def classify(
         raise ValueError("model matrix must be a finite 4x4 array")
     lpos, lint = _light_arrays(lights)
     eye = np.asarray(eye, dtype=np.float64).reshape(3)
+    if samples == "exact":
+        return _with_rings(prepared, _exact_faces(prepared, model, material, lpos, lint, eye), rings)
     pts = prepared.sample_set(samples)
     if _similarity(model) is not None:
         inverse = np.linalg.inv(model)
@@ -387,8 +402,22 @@ def classify(
         vertex_ids = ids[ids < nv]
         highlighted[prepared.faces_of_vertices(vertex_ids)] = True
         highlighted[ids[ids >= nv] - nv] = True
+    return _with_rings(prepared, highlighted, rings)
+
+
+def _with_rings(prepared: PreparedMesh, highlighted: np.ndarray, rings: int) -> Classification:
     if rings > 0 and highlighted.any():
         neighbour = expand_rings(prepared.adjacency, highlighted, rings)
     else:
-        neighbour = np.zeros(nf, dtype=bool)
+        neighbour = np.zeros(prepared.n_faces, dtype=bool)
     return Classification(highlighted, neighbour)
+
+
+def _exact_faces(prepared: PreparedMesh, model: np.ndarray, material, lpos, lint, eye) -> np.ndarray:
+    """Faces with any saturated point (:mod:`cave.model.exact`), the eye and lights in the CAVE frame."""
+    if _similarity(model) is not None:
+        inverse = np.linalg.inv(model)
+        eye_o = inverse[:3, :3] @ eye + inverse[:3, 3]
+        light_o = lpos @ inverse[:3, :3].T + inverse[:3, 3]
+        return saturated_faces(prepared.exact, eye_o, material, (light_o, lint))
+    return saturated_faces(prepared.exact, eye, material, (lpos, lint), transform=(model[:3, :3], model[:3, 3]))

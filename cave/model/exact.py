@@ -1,0 +1,445 @@
+"""The exact classifier (``highlight.sample_points: exact``): a face is highlighted when *any*
+point of the triangle saturates, with the normal the display interpolates.
+
+The display shades every fragment at barycentric ``b`` of a face with vertices ``p_i`` and
+vertex normals ``n_i`` at ``p(b) = sum b_i p_i`` and ``N(b) = normalize(sum b_i n_i)``; a
+point saturates when the unclamped Phong colour (:mod:`cave.model.saturation`) reaches 1 in r,
+g and b. Writing ``f(b) = min_c colour_c(b) - 1``, a face is saturated when ``max_b f >= 0``.
+This module decides that *bound before you sample*:
+
+1. **Chunks.** Faces are sorted along a Morton curve of their centroids into chunks of
+   :data:`CHUNK` faces, each with a bounding sphere (of all its vertices) and a normal cone (of
+   all its vertex normals). A chunk whose upper bound of ``f`` (below) is negative is skipped.
+2. **Faces.** In the surviving chunks each face gets the same bound from its own sphere and
+   cone; faces that cannot reach 0 are dropped. The rest are sampled at their vertices and
+   centroid: a sample with ``f >= 0`` proves the face saturated.
+3. **Branch and bound.** Each undecided face is split into 4 sub-triangles (edge midpoints),
+   recursively; each sub-triangle is bounded and sampled at its centroid. A sub-triangle whose
+   bound is negative is dropped; a face is saturated once a sample reaches 0, or once a
+   sub-triangle's bound is within :data:`TIE` of its own sample while the bound is >= 0 (the
+   true maximum there is then within ``TIE`` of saturating: a float32 tie, counted saturated);
+   it is not saturated once no sub-triangle is left. A face still undecided after
+   :data:`MAX_DEPTH` levels (only where a light or the eye lies on the face itself, where the
+   directions have no limit) is counted saturated: the classifier never misses.
+
+**The bound** of ``f`` over a region (a chunk, a face, a sub-triangle) with bounding sphere
+(centre ``c``, radius ``rho``) and normal cone (unit axis ``a``, half-angle ``alpha``),
+derived per light (position ``l``) and eye ``e``:
+
+* *Normals.* ``N(b)`` is a positive combination of the region's vertex normals (of a
+  sub-triangle: ``m_k = sum_i B_ki n_i`` at its barycentric corners ``B_k``, which span the same
+  interpolated normals), so it lies in their convex cone, and so in any circular cone of
+  half-angle < pi/2 containing them (such a cone is convex). ``a`` is the normalised sum of the
+  unit vertex normals, ``alpha`` the largest angle from ``a`` to one of them; ``alpha >= pi/2``
+  (or no usable axis) is replaced by pi: every direction.
+* *Directions.* For every point ``p`` of the sphere the light direction ``L = (l - p)/|l - p|``
+  is within ``sigma_L = asin(rho/|l - c|)`` of ``L_c = (l - c)/|l - c|`` (pi when the light is
+  inside the sphere); the same for ``V`` with ``sigma_V``.
+* *Diffuse.* ``angle(N, L) >= angle(a, L_c) - alpha - sigma_L =: t`` (triangle inequality on
+  the sphere), so ``N.L <= cos(max(t, 0))``; if ``t >= pi/2``, ``N.L <= 0``: the light adds
+  nothing (neither diffuse nor, through ``[N.L > 0]``, specular).
+* *Specular, by reflection.* ``R = (2 N N^T - I) L``. For unit ``N, N'`` at angle ``delta``,
+  ``|2NN^T - 2N'N'^T| = 2 sin(delta)`` (operator norm of two line projectors), so
+  ``angle(R(N, L), R(N', L)) <= 2 delta`` (delta <= pi/2), and reflection is an isometry in
+  ``L``. Hence ``angle(R, R_c) <= 2 alpha + sigma_L`` with ``R_c`` the reflection of ``L_c``
+  about ``a``, and ``angle(R, V) >= angle(R_c, V_c) - 2 alpha - sigma_L - sigma_V =: u``:
+  ``R.V <= cos(max(u, 0))``. This bound tends to the value at a point as the region shrinks,
+  which is what lets the branch and bound converge.
+* *Specular, by the half vector* (tighter on large regions; the culling bound of
+  :mod:`cave.model.saturation`): with ``gamma = angle(L, V)`` and ``psi = angle(N, H)``,
+  ``H = (L + V)/|L + V|``, ``R.V = 1 - 2 cos^2(gamma/2) sin^2(psi) - 2 sin^2(gamma/2) (N.T)^2
+  <= 1 - 2 cos^2(gamma/2) sin^2(psi)`` (``T`` the unit vector of ``L - V``); over the region
+  ``gamma <= angle(L_c, V_c) + sigma_L + sigma_V`` and ``psi`` lies in ``angle(a, H_c) +- (alpha +
+  asin(eps/|L_c + V_c|))``, ``eps = 2 sin(sigma_L/2) + 2 sin(sigma_V/2)``, where ``sin^2`` is
+  smallest at an end. The smaller of the two specular bounds is used, clipped to [0, 1],
+  raised to ``n`` (``0^0 = 1`` as the shader: with ``n = 0`` a lit point has specular 1).
+
+Then ``colour_c <= ka_c + sum_lights I_c (kd_c max(N.L)^+ + ks_c max(R.V)^n)`` per channel and
+``f <= min_c(that) - 1``. Every angle is computed as ``atan2(|u x v|, u.v)`` (accurate near 0
+and pi) and every cone and spread is widened by :data:`ANGLE_SLACK`, so rounding only loosens
+the bound. Degenerate cases: a zero-area face has a zero-radius sphere (its points are one
+segment or point); a zero vertex normal adds nothing to the blend (the cone of the others); a
+face whose three normals are all zero has no normal anywhere (colour = ambient, as the
+reference's zero normal); a light or the eye on a point of the region gives a spread of pi.
+
+Exactness is against the float64 formula of :func:`cave.model.saturation.phong_colour` on the
+mesh's float64 positions and stored float32 vertex normals; the display computes in float32,
+which moves the colour by ~1e-6 (the issue's allowance for ties is 1e-4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cave.model.saturation import _light_arrays, _material_arrays, _morton_order
+
+#: Faces per chunk of the first bound.
+CHUNK = 64
+#: A sub-triangle whose bound is within this of its own sample (bound >= 0) counts as saturated.
+TIE = 1e-4
+#: Levels of SPLIT-way splitting (a size of 4^-12) before an undecided face is counted saturated (never reached but
+#: where a light or the eye lies on the face).
+MAX_DEPTH = 12
+#: Radians added to every cone and spread (rounding of the angles: ~1e-15).
+ANGLE_SLACK = 1e-9
+#: Radians added to a face's stored (float32) cone: the rounding of its axis (~1e-7 rad).
+FACE_SLACK = 1e-6
+#: Sub-triangles per split (each level divides a triangle's size by this).
+SPLIT = 4
+#: Squared length below which a direction is undefined (as :mod:`cave.model.saturation`).
+_TINY = 1e-24
+#: Faces per block when building the chunks / bounding faces (bounds the temporaries).
+_BLOCK = 1 << 16
+
+
+@dataclass(frozen=True, eq=False)
+class FaceChunks:
+    """Per-mesh data of the exact classifier: faces in Morton chunks with their bounds.
+
+    ``order`` lists face ids chunk by chunk (chunk k is ``order[k*CHUNK:(k+1)*CHUNK]``, the last
+    one shorter); ``centre``/``radius``/``axis``/``cone`` bound each chunk (object frame).
+    ``vertices`` (float64) and ``normals`` (the stored float32 vertex normals) are the arrays
+    the classification reads; ``faces`` the mesh's index array.
+    """
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    faces: np.ndarray
+    order: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    axis: np.ndarray
+    cone: np.ndarray
+    dead: np.ndarray  # (F,) bool: all three vertex normals zero (no normal anywhere)
+    face_centre: np.ndarray  # (F, 3) float32, each face's bounding sphere and normal cone
+    face_radius: np.ndarray  # (F,) float32
+    face_axis: np.ndarray  # (F, 3) float32
+    face_cone: np.ndarray  # (F,) float32
+
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(_dot(v, v))
+
+
+def _cross_norm(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    x = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
+    y = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
+    z = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    return np.sqrt(x * x + y * y + z * z)
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle between rows (any lengths > 0), accurate near 0 and pi."""
+    return np.arctan2(_cross_norm(u, v), _dot(u, v))
+
+
+def _cone(dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(axis, half-angle) of a circular cone containing the convex cone of ``dirs`` ``(R, K, 3)``
+    (raw vectors; zero ones ignored); half-angle pi where no cone below pi/2 is found."""
+    length = _norm(dirs)
+    unit = np.divide(dirs, length[..., None], out=np.zeros_like(dirs), where=length[..., None] > 1e-300)
+    s = unit.sum(axis=1)
+    s_len = _norm(s)
+    axis = np.divide(s, s_len[:, None], out=np.zeros_like(s), where=s_len[:, None] > 1e-12)
+    ang = _angle(unit, axis[:, None, :])
+    ang = np.where(length > 1e-300, ang, 0.0).max(axis=1) + ANGLE_SLACK
+    half = np.where((s_len > 1e-12) & (ang < 0.5 * np.pi), ang, np.pi)
+    return axis, half
+
+
+def _sphere(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centre, radius) of a ball containing the points ``(R, K, 3)`` (and so their hull)."""
+    c = 0.5 * (points.min(axis=1) + points.max(axis=1))
+    r = _norm(points - c[:, None, :]).max(axis=1)
+    return c, r * (1 + 1e-9) + 1e-12 * (1.0 + _norm(c))
+
+
+def _max3(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    return np.maximum(np.maximum(a, b), c)
+
+
+def _face_bounds(p: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(centre, radius, axis, cone) of triangles with corners ``p`` and raw corner normals ``m``
+    ``(K, 3, 3)``: the ball about the centroid through the farthest corner (it holds the
+    triangle, their convex hull) and the cone of :func:`_cone` (written out for 3 rows)."""
+    p0, p1, p2 = p[:, 0], p[:, 1], p[:, 2]
+    c = (p0 + p1 + p2) / 3.0
+    r = _max3(_norm(p0 - c), _norm(p1 - c), _norm(p2 - c)) * (1 + 1e-9) + 1e-12 * (1.0 + _norm(c))
+    units, lengths = [], []
+    for k in range(3):
+        nk = m[:, k]
+        ln = _norm(nk)
+        units.append(np.divide(nk, ln[:, None], out=np.zeros_like(nk), where=ln[:, None] > 1e-300))
+        lengths.append(ln)
+    s = units[0] + units[1] + units[2]
+    s_len = _norm(s)
+    axis = np.divide(s, s_len[:, None], out=np.zeros_like(s), where=s_len[:, None] > 1e-12)
+    ang = _max3(*(np.where(ln > 1e-300, _angle(u, axis), 0.0) for u, ln in zip(units, lengths))) + ANGLE_SLACK
+    cone = np.where((s_len > 1e-12) & (ang < 0.5 * np.pi), ang, np.pi)
+    return c, r, axis, cone
+
+
+def build(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray) -> FaceChunks:
+    """The chunks of a mesh (vertex normals as stored: float32 unit or zero rows).
+
+    Per-face bounds are kept in float32, widened for the rounding: the centre moves by at most
+    ``2^-23 |c|`` per coordinate (added to the radius, itself rounded up), the unit axis by at
+    most ~1e-7 rad (``FACE_SLACK`` added to the cone).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    nf = len(f)
+    fc, fr = np.empty((nf, 3), np.float32), np.empty(nf, np.float32)
+    fa, fk = np.empty((nf, 3), np.float32), np.empty(nf, np.float32)
+    for s in range(0, nf, _BLOCK):
+        g = f[s : s + _BLOCK]
+        c, r, a, k = _face_bounds(v[g], normals[g].astype(np.float64))
+        fc[s : s + _BLOCK] = c
+        moved = _norm(fc[s : s + _BLOCK].astype(np.float64) - c)
+        fr[s : s + _BLOCK] = (r + moved) * (1 + 1e-6) + 1e-30
+        fa[s : s + _BLOCK] = a
+        fk[s : s + _BLOCK] = np.where(k < np.pi, k + FACE_SLACK, np.pi)  # pi rounds up: still every direction
+    order = _morton_order(fc.astype(np.float64)) if nf > 1 else np.arange(nf)
+    order = order.astype(np.int32 if nf < 2**31 else np.int64)
+    n_chunks = -(-nf // CHUNK)
+    centre, radius = np.empty((n_chunks, 3)), np.empty(n_chunks)
+    axis, cone = np.empty((n_chunks, 3)), np.empty(n_chunks)
+    pad = np.concatenate([order, np.repeat(order[-1:], n_chunks * CHUNK - nf)]) if nf else order
+    step = max(1, _BLOCK // CHUNK)
+    for lo in range(0, n_chunks, step):
+        hi = min(lo + step, n_chunks)
+        ids = f[pad[lo * CHUNK : hi * CHUNK]]  # (K*CHUNK, 3)
+        pts = v[ids].reshape(hi - lo, CHUNK * 3, 3)
+        nrm = normals[ids].astype(np.float64).reshape(hi - lo, CHUNK * 3, 3)
+        centre[lo:hi], radius[lo:hi] = _sphere(pts)
+        axis[lo:hi], cone[lo:hi] = _cone(nrm)
+    zero = (normals == 0).all(axis=1)
+    dead = zero[f].all(axis=1) if nf else np.zeros(0, dtype=bool)
+    return FaceChunks(v, normals, f, order, centre, radius, axis, cone, dead, fc, fr, fa, fk)
+
+
+def _spread(d: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """Half-angle of the directions from a ball (radius rho) to a point at distance d from its centre."""
+    inside = d <= rho
+    return np.where(inside, np.pi, np.arcsin(np.minimum(rho / np.where(inside, 1.0, d), 1.0))) + ANGLE_SLACK
+
+
+def upper_margin(centre, rho, axis, cone, eye, lpos, lint, kd, ks, ka, n) -> np.ndarray:
+    """Upper bound of ``min_c colour_c - 1`` over each region (sphere, normal cone): see the module."""
+    count = len(rho)
+    total = np.empty((count, 3))
+    total[:] = ka
+    v = eye - centre
+    dv = _norm(v)
+    sig_v = _spread(dv, rho)
+    specular = bool((ks > 0).any())
+    for lp, intensity in zip(lpos, lint):
+        lv = lp - centre
+        dl = _norm(lv)
+        sig_l = _spread(dl, rho)
+        t = _angle(axis, lv) - cone - sig_l
+        lit = t < 0.5 * np.pi
+        diffuse = np.where(lit, np.cos(np.clip(t, 0.0, np.pi)), 0.0)
+        total += diffuse[:, None] * (intensity * kd)
+        if not specular:
+            continue
+        lc = lv / np.maximum(dl, 1e-300)[:, None]
+        vc = v / np.maximum(dv, 1e-300)[:, None]
+        r0 = 2.0 * _dot(axis, lc)[:, None] * axis - lc
+        u = _angle(r0, vc) - 2.0 * cone - sig_l - sig_v
+        rv = np.cos(np.clip(u, 0.0, np.pi))
+        # half-vector bound (AM-GM), on the same spreads
+        gamma = np.minimum(np.pi, _angle(lc, vc) + sig_l + sig_v)
+        h = lc + vc
+        h_len = _norm(h)
+        eps = 2.0 * np.sin(0.5 * np.minimum(sig_l, np.pi)) + 2.0 * np.sin(0.5 * np.minimum(sig_v, np.pi))
+        ok = eps < h_len
+        sig_h = np.where(ok, np.arcsin(np.minimum(eps / np.maximum(h_len, 1e-300), 1.0)), np.pi)
+        psi = np.where(h_len > 1e-12, _angle(axis, h), 0.0)
+        psi_lo = np.maximum(0.0, psi - cone - sig_h)
+        psi_hi = np.minimum(np.pi, psi + cone + sig_h)
+        sin2 = np.where(ok & (h_len > 1e-12), np.minimum(np.sin(psi_lo) ** 2, np.sin(psi_hi) ** 2), 0.0)
+        rv = np.minimum(rv, 1.0 - 2.0 * np.cos(0.5 * gamma) ** 2 * sin2)
+        rv = np.clip(rv, 0.0, 1.0)
+        spec = np.where(lit, np.power(rv, n) if n > 0 else 1.0, 0.0)
+        total += spec[:, None] * (intensity * ks)
+    return np.minimum(np.minimum(total[:, 0], total[:, 1]), total[:, 2]) - 1.0
+
+
+def margin(points, normals, eye, lpos, lint, kd, ks, ka, n) -> np.ndarray:
+    """``min_c colour_c - 1`` at points ``(R, 3)`` with raw (interpolated) normals: the reference
+    formula (normalised normal; a light or the eye at the point adds no direction)."""
+    length = _norm(normals)
+    nrm = np.divide(normals, length[:, None], out=np.zeros_like(normals), where=length[:, None] > 1e-300)
+    v = eye - points
+    vv = _dot(v, v)
+    vlen = np.sqrt(vv)
+    nv = _dot(nrm, v)
+    colour = np.empty(points.shape)
+    colour[:] = ka
+    for lp, intensity in zip(lpos, lint):
+        lv = lp - points
+        ll = _dot(lv, lv)
+        llen = np.sqrt(ll)
+        on = ll > _TINY
+        ndl = np.divide(_dot(nrm, lv), llen, out=np.zeros(len(ll)), where=on)
+        lit = on & (ndl > 0.0)
+        x = 2.0 * ndl * nv - np.divide(_dot(lv, v), llen, out=np.zeros(len(ll)), where=on)
+        rv = np.divide(x, vlen, out=np.zeros(len(ll)), where=lit & (vlen > 1e-12))
+        spec = np.where(lit, np.power(np.clip(rv, 0.0, 1.0), n), 0.0)
+        colour += np.where(lit, ndl, 0.0)[:, None] * (intensity * kd) + spec[:, None] * (intensity * ks)
+    return np.minimum(np.minimum(colour[:, 0], colour[:, 1]), colour[:, 2]) - 1.0
+
+
+@dataclass
+class Stats:
+    """What one classification did (for the benchmark and the tests)."""
+
+    chunks: int = 0
+    chunks_kept: int = 0
+    faces_bounded: int = 0
+    faces_sampled: int = 0
+    proven_by_samples: int = 0
+    refined: int = 0
+    nodes: int = 0
+    depth: int = 0
+    at_limit: int = 0
+
+
+def _lattice(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The regular subdivision of a triangle into k^2: barycentric weights ``(points, 3)`` of its
+    lattice points and the 3 lattice points of each sub-triangle ``(k*k, 3)``."""
+    points = [(i, j) for i in range(k + 1) for j in range(k + 1 - i)]
+    at = {q: n for n, q in enumerate(points)}
+    tris = []
+    for i in range(k):
+        for j in range(k - i):
+            tris.append((at[i, j], at[i + 1, j], at[i, j + 1]))
+            if j < k - i - 1:
+                tris.append((at[i + 1, j], at[i + 1, j + 1], at[i, j + 1]))
+    uv = np.array(points, dtype=np.float64) / k
+    return np.column_stack([1.0 - uv.sum(axis=1), uv]), np.array(tris)
+
+
+def saturated_faces(
+    chunks: FaceChunks,
+    eye,
+    material,
+    lights,
+    transform: tuple[np.ndarray, np.ndarray] | None = None,
+    stats: Stats | None = None,
+) -> np.ndarray:
+    """Boolean ``(F,)``: faces with a point whose unclamped Phong colour reaches 1 in r, g and b.
+
+    ``eye`` and the lights in the chunks' (object) frame; ``transform`` = (3x3 ``A``, ``t``)
+    places the object by a non-similarity affine map instead (``eye``, lights in the world):
+    points ``A p + t`` and normals ``A^-T n`` (unnormalised, as the vertex shader passes them),
+    bounded per face without the chunks.
+    """
+    st = stats if stats is not None else Stats()
+    kd, ks, ka, n = _material_arrays(material)
+    lpos, lint = _light_arrays(lights)
+    nf = len(chunks.faces)
+    out = np.zeros(nf, dtype=bool)
+    if nf == 0:
+        return out
+    if (ka >= 1.0).all():
+        out[:] = True
+        return out
+    eye = np.asarray(eye, dtype=np.float64).reshape(3)
+    if not np.isfinite(eye).all() or not np.isfinite(lpos).all() or not np.isfinite(lint).all():
+        raise ValueError("eye and light positions must be finite")
+    if len(lpos) == 0:
+        return out
+    args = (eye, lpos, lint, kd, ks, ka, n)
+    # a channel that cannot reach 1 even with every light at full diffuse and specular
+    best = ka + lint.sum(axis=0) * (np.maximum(kd, 0.0) + np.maximum(ks, 0.0))
+    if (best < 1.0).any():
+        return out
+    if transform is None:
+        st.chunks = len(chunks.radius)
+        keep = upper_margin(chunks.centre, chunks.radius, chunks.axis, chunks.cone, *args) >= 0.0
+        st.chunks_kept = int(keep.sum())
+        starts = np.flatnonzero(keep) * CHUNK
+        if len(starts) == 0:
+            return out
+        rows = (starts[:, None] + np.arange(CHUNK)).ravel()
+        faces = chunks.order[rows[rows < nf]]
+    else:
+        faces = np.arange(nf)
+    faces = faces[~chunks.dead[faces]]
+    found: list[np.ndarray] = []
+    for s in range(0, len(faces), _BLOCK):
+        found.append(_faces_block(chunks, faces[s : s + _BLOCK], transform, args, st))
+    if found:
+        out[np.concatenate(found)] = True
+    return out
+
+
+def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Stats) -> np.ndarray:
+    """Saturated ones among ``faces`` (ids), by the per-face bound, samples and refinement."""
+    st.faces_bounded += len(faces)
+    if transform is None:
+        ub = upper_margin(chunks.face_centre[faces].astype(np.float64), chunks.face_radius[faces].astype(np.float64),
+                          chunks.face_axis[faces].astype(np.float64), chunks.face_cone[faces].astype(np.float64),
+                          *args)  # fmt: skip
+        faces, ub = faces[ub >= 0.0], ub[ub >= 0.0]
+        if len(faces) == 0:
+            return faces
+    idx = chunks.faces[faces]
+    p = chunks.vertices[idx]  # (K, 3, 3)
+    m = chunks.normals[idx].astype(np.float64)
+    if transform is not None:
+        a, t = transform
+        p = p @ a.T + t
+        m = m @ np.linalg.inv(a)  # rows: (A^-T n)^T = n^T A^-1
+        ub = upper_margin(*_face_bounds(p, m), *args)
+        live = ub >= 0.0
+        faces, p, m, ub = faces[live], p[live], m[live], ub[live]
+        if len(faces) == 0:
+            return faces
+    st.faces_sampled += len(faces)
+    # lower test: the vertices and the centroid
+    pts = np.concatenate([p, p.mean(axis=1, keepdims=True)], axis=1).reshape(-1, 3)
+    nrm = np.concatenate([m, m.sum(axis=1, keepdims=True)], axis=1).reshape(-1, 3)
+    s = margin(pts, nrm, *args).reshape(-1, 4).max(axis=1)
+    sat = (s >= 0.0) | (ub - s < TIE)
+    st.proven_by_samples += int((s >= 0.0).sum())
+    done = [faces[sat]]
+    todo = np.flatnonzero(~sat)
+    st.refined += len(todo)
+    if len(todo) == 0:
+        return done[0]
+    # branch and bound: nodes (owner face row, corner positions, raw corner normals, bound)
+    owner = todo
+    cp, cm, parent = p[todo], m[todo], ub[todo]
+    decided = np.zeros(len(faces), dtype=bool)
+    lattice, tris = _lattice(SPLIT)
+    kids = len(tris)
+    depth = 0
+    while len(owner) and depth < MAX_DEPTH:
+        depth += 1
+        cp = (lattice @ cp)[:, tris].reshape(-1, 3, 3)  # (R, points, 3) -> (R * kids, 3, 3)
+        cm = (lattice @ cm)[:, tris].reshape(-1, 3, 3)
+        owner = np.repeat(owner, kids)
+        parent = np.repeat(parent, kids)
+        st.nodes += len(owner)
+        bound = np.minimum(upper_margin(*_face_bounds(cp, cm), *args), parent)
+        sample = margin((cp[:, 0] + cp[:, 1] + cp[:, 2]) / 3.0, cm[:, 0] + cm[:, 1] + cm[:, 2], *args)
+        hit = (sample >= 0.0) | ((bound >= 0.0) & (bound - sample < TIE))
+        decided[owner[hit]] = True
+        keep = (bound >= 0.0) & ~decided[owner]
+        owner, cp, cm, parent = owner[keep], cp[keep], cm[keep], bound[keep]
+    st.depth = max(st.depth, depth)
+    if len(owner):  # undecided at the depth limit: counted saturated (never a miss)
+        left = np.unique(owner)
+        st.at_limit += len(left)
+        decided[left] = True
+    done.append(faces[decided])
+    return np.concatenate(done)
