@@ -17,14 +17,13 @@ it (``tests/unit/test_layering.py`` checks it on every import)::
        |
     files/                               reading what someone else wrote (JSON Lines, YAML, numbers)
        |
-    errors.py    options.py              the one error root | command-line value types
+    errors.py                            the one error root
 
 The arrows, exactly: ``files`` -> errors; ``geometry`` -> files; ``wire``, ``projectors`` and
 ``model`` -> geometry, files (never each other); ``config`` -> wire, projectors, model;
 ``frame`` -> config and everything below it; ``app`` -> model, geometry, files (not wire,
-config or frame); ``study`` -> config, model, geometry, files. ``options`` (argparse types) imports
-nothing of the core: every process's entry module (``master``, ``wall_node``, ``tracking``,
-``tools``) parses its own command line with it, so it lives on the floor they all stand on.
+config or frame); ``study`` -> config, model, geometry, files. Command lines are not the core's: their option
+types are :mod:`tools.options`, and ``cave master|wall|track`` are parsed in :mod:`tools.roles`.
 
 Where the paper is: §2.2 (highlighted and neighbour faces, Table 2's darkening) in
 :mod:`cave.model.highlight`, :mod:`cave.model.saturation` and :mod:`cave.model.color`; §2.3 (ω

@@ -5,7 +5,7 @@ frame's state (eyes, object poses, ω and the eye switch, navigation, the applic
 payload), publishes FRAME to every wall, waits on the swap barrier for their READY and releases
 the frame with SWAP; it writes the per-frame statistics and the run's summary.
 
-* :mod:`master.main`: ``cave master`` (``main(argv) -> int``), its options and start-up.
+* :mod:`master.main`: ``cave master``'s start-up (``run(args) -> int``; its command line is :mod:`tools.roles`).
 * :mod:`master.master`: :class:`~master.master.Master`: read, compose, stale tracking, stats.
 * :mod:`master.conductor`: :class:`~master.conductor.Conductor`, the frame loop: wall messages
   and the CURVE sender check, publish -> barrier -> SWAP (also ``cave replay``'s loop).

@@ -7,47 +7,15 @@ import logging
 import signal
 import sys
 
-from cave import options
-from cave.config import default_config_path, load_config_or_report
+from cave.config import load_config_or_report
 from cave.errors import CaveError
 from cluster.endpoints import write_endpoints
 
 log = logging.getLogger("cave.master")
 
 
-def parse_args(argv):
-    p = options.parser("cave master", "The CAVE master: tracking in, FRAME and SWAP out.")
-    p.add_argument(
-        "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
-    )
-    p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
-    p.add_argument("--app-option", dest="app_option", metavar="KEY=VALUE", action="append", default=[],
-                   type=options.app_option, help=options.APP_OPTION_HELP)  # fmt: skip
-    p.add_argument("--source", help="override tracking.source (replay, server, fastrak, ...)")
-    p.add_argument("--port", help="override the tracker port / address")
-    p.add_argument("--log", type=options.input_file, help="tracking log to replay (source replay)")
-    p.add_argument("--speed", type=options.nonnegative_float, default=1.0,
-                   help="replay speed factor (0 = as fast as possible)")  # fmt: skip
-    p.add_argument("--loop", action="store_true", help="replay the log in a loop")
-    p.add_argument("--frames", type=options.positive_int, help="stop after this many frames")
-    p.add_argument("--duration", type=options.positive_float, help="stop after this many seconds")
-    p.add_argument("--stats", type=options.output_file, help="write per-frame statistics (JSON Lines) here")
-    p.add_argument("--summary", type=options.output_file,
-                   help="write a JSON summary (eye-switch events, late walls, ...) here at the end")  # fmt: skip
-    p.add_argument("--endpoints", metavar="FILE", type=options.output_file,
-                   help="write the bound FRAME and READY addresses here as JSON (for ports given as *)")  # fmt: skip
-    p.add_argument("--wait-walls", type=options.nonnegative_float, default=0.0, metavar="S",
-                   help="wait up to S s for every wall's HELLO")  # fmt: skip
-    p.add_argument("--wait-tracking", type=options.nonnegative_float, default=0.0, metavar="S",
-                   help="wait up to S s for the first head sample before the first frame (a tracking "
-                        "server that starts beside the master: --duration then counts tracked time)")  # fmt: skip
-    p.add_argument("--record-session", metavar="FILE", type=options.output_file,
-                   help="record every message published (and every wall's READY) here (docs/sessions.md)")  # fmt: skip
-    return p.parse_args(argv)
-
-
-def main(argv: list[str] | None = None) -> int:
-    a = parse_args(argv)
+def run(a: argparse.Namespace) -> int:
+    """``cave master`` with its options parsed (:func:`tools.roles.master_args`)."""
     config = load_config_or_report(a.config)
     if config is None:
         return 2

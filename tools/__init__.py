@@ -1,8 +1,10 @@
 """tools: the ``cave`` command and the jobs above the processes.
 
 :func:`tools.cli.main` is the ``cave`` entry point (``[project.scripts]``); it dispatches each
-subcommand to the ``main(argv) -> int`` of the module that owns it (here, or
-:mod:`master.main`, :mod:`wall_node.main`, :mod:`tracking.server`), imported only when used.
+subcommand to the ``main(argv) -> int`` of the module that owns it, imported only when used.
+Every command line is here: :mod:`tools.options` holds the option value types, and
+:mod:`tools.roles` the command lines of ``cave master``, ``cave wall`` and ``cave track``, which
+call ``run(args)`` of :mod:`master.main`, :mod:`wall_node.main` and :mod:`tracking.server`.
 
 * ``cave run``: :mod:`tools.run`, with :mod:`tools.launch` (the pure launch plan) and
   :mod:`tools.supervise` (the child processes); :mod:`tools.report` and :mod:`tools.preview`

@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cave.options import parser as options_parser
+from tools.options import parser as options_parser
 
 PARTS = ("core", "tracking", "cluster", "render", "classify", "warp", "crosstalk", "memory", "app", "session", "fuzz", "soak",
          "startup", "depth")

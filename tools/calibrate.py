@@ -40,7 +40,6 @@ from typing import IO, Any
 import numpy as np
 import yaml
 
-from cave import options
 from cave.config import Calibration as CalibrationConfig
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
@@ -60,6 +59,7 @@ from cave.geometry.fit import (
 from cave.geometry.poses import quat_to_matrix
 from cave.geometry.samples import TrackerSample
 from cave.wire.tracklog import read_header, read_log
+from tools import options
 from tracking.calibration import Calibration
 
 

@@ -19,12 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from cave import options
 from cave.config import Config, default_config_path, dump_config, load_config_or_report
 from cave.errors import CaveError
 from cave.geometry.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
 from cave.geometry.screens import find_seams
 from cave.projectors import Keystone, WarpMap
+from tools import options
 
 
 def _vec(v) -> str:

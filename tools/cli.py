@@ -11,13 +11,13 @@ import logging
 import os
 import sys
 
-#: subcommand -> (module with ``main(argv) -> int``, one-line help)
+#: subcommand -> (``module`` with ``main(argv) -> int``, or ``module:function`` of that signature; one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("tools.run", "the whole CAVE on this machine from a recorded tracking log (the main job)"),
     "check": ("tools.check", "validate a walls.yaml and print its walls, seams and warnings"),
-    "track": ("tracking.server", "tracking server: read a tracker, publish (ZeroMQ) and record its samples"),
-    "master": ("master.main", "the master: tracking in, FRAME and SWAP out to every wall"),
-    "wall": ("wall_node.main", "one wall node: frustum, highlight classification, stereo output"),
+    "track": ("tools.roles:track", "tracking server: read a tracker, publish (ZeroMQ) and record its samples"),
+    "master": ("tools.roles:master", "the master: tracking in, FRAME and SWAP out to every wall"),
+    "wall": ("tools.roles:wall", "one wall node: frustum, highlight classification, stereo output"),
     "launch": ("tools.remote", "start, stop, restart or show the master, tracking server and walls on their hosts (SSH)"),
     "keys": ("tools.keys", "generate CURVE key pairs for the master and every wall"),
     "reference": ("tools.reference", "print the walls.yaml reference (every key) as Markdown; --check FILE"),
@@ -75,11 +75,12 @@ def main(argv: list[str] | None = None) -> int:
         # said before numpy loads, OpenBLAS starts no worker threads to stop again: their start-up
         # spin costs 130 ms of CPU, which the other processes of a cave run are waiting for
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    module = importlib.import_module(COMMANDS[name][0])
+    where, _, function = COMMANDS[name][0].partition(":")
+    command = getattr(importlib.import_module(where), function or "main")
     from cave.errors import CaveError
 
     try:
-        return int(module.main(rest) or 0)
+        return int(command(rest) or 0)
     except (CaveError, OSError) as exc:  # the last net under every command: one line, no traceback
         print(f"error: cave {name}: {exc}", file=sys.stderr)
         return 2

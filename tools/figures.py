@@ -40,9 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cave import options
 from cave.config import Config, Corners, Wall, default_config_path, demo_log_path, load_config_or_report
 from cave.errors import CaveError
+from tools import options
 
 DEFAULT_LEVELS = (0.10, 0.20, 0.25)
 #: Screen margin around the object's bounding sphere (fraction of its radius).

@@ -12,8 +12,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from cave import options
 from cave.config import default_config_path, load_config_or_report
+from tools import options
 
 
 def main(argv: list[str] | None = None) -> int:

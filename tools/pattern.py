@@ -28,10 +28,10 @@ from typing import IO
 
 import numpy as np
 
-from cave import options
 from cave.config import Config, Wall, default_config_path, load_config_or_report
 from cave.errors import CaveError
 from cave.projectors import patterns as pt
+from tools import options
 from wall_node.gl import stereo
 
 KIND_CHOICES = (*pt.KINDS, "all")

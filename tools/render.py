@@ -11,11 +11,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from cave import options
 from cave.config import default_config_path, load_config_or_report
 from cave.errors import CaveError
 from cave.geometry.samples import SampleError, make_sample
 from cave.wire.tracklog import iter_log
+from tools import options
 
 
 def parse_args(argv):

@@ -40,12 +40,12 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from cave import options
 from cave.config import Config, ConfigError, load_config, parse_config
 from cave.errors import CaveError
 from cave.wire.protocol import FRAME, Frame, Ready
 from cave.wire.session import Record, file_sha256, iter_session, read_header
 from cave.wire.tracklog import LogProblems
+from tools import options
 from wall_node.host import MSAA_CHOICES
 
 log = logging.getLogger("cave.replay")

@@ -53,7 +53,9 @@ from typing import IO, Any
 
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
-from cave.options import (
+from cave.wire.tracklog import read_header
+from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config, walls_used
+from tools.options import (
     APP_OPTION_HELP,
     app_option,
     input_file,
@@ -62,9 +64,7 @@ from cave.options import (
     positive_int,
     size,
 )
-from cave.options import parser as options_parser
-from cave.wire.tracklog import read_header
-from tools.launch import HEADLESS_RESOLUTION, RunOptions, endpoints_path, plan, run_config, walls_used
+from tools.options import parser as options_parser
 from tools.supervise import Supervisor, exit_line
 
 log = logging.getLogger("cave.run")

@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from cave import options as opt
 from cave.app import AppError, load_application, with_app
 from cave.config import Config, default_config_path, load_config_or_report
 from cave.errors import CaveError
 from cave.geometry.samples import TrackerSample
+from tools import options as opt
 
 log = logging.getLogger("cave.sim")
 SIM_BARRIER_MS = 2000.0  # one process draws every wall in turn: a generous barrier

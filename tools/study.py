@@ -44,8 +44,6 @@ import yaml
 from cave.config import Config, default_config_path, dump_config, load_config, load_config_or_report
 from cave.errors import CaveError
 from cave.model.darkening import darkening_table_text
-from cave.options import input_file, output_file, output_folder
-from cave.options import parser as options_parser
 from cave.study import (
     Condition,
     Question,
@@ -66,6 +64,8 @@ from cave.wire.tracklog import TrackLogError, iter_log
 from cluster.sockets import free_port
 from master.stats import read_frame_stats
 from tools.launch import RunOptions, plan, run_config
+from tools.options import input_file, output_file, output_folder
+from tools.options import parser as options_parser
 from tools.run import endpoints_into, resolution_text
 from tools.supervise import Supervisor
 

@@ -40,10 +40,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from cave import options as opt
 from cave.config import Config, default_config_path, load_config_or_report
 from cave.errors import CaveError
 from cave.wire.protocol import Frame
+from tools import options as opt
 
 log = logging.getLogger("cave.view")
 #: names that mean the head-tracked viewer (the FRAME's own eyes)

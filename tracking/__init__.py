@@ -12,7 +12,7 @@ protocol, :class:`tracking.sources.TrackerSource` (``read(timeout)``, ``status``
   :mod:`tracking.serial_driver` (the port, watchdog, reconnection), :mod:`tracking.links`
   (back-off, silence).
 * :mod:`tracking.calibration`, :mod:`tracking.filters`: tracker -> CAVE, one-euro filtering.
-* :mod:`tracking.server`: ``cave track`` (``main(argv) -> int``), the tracking server and recorder.
+* :mod:`tracking.server`: ``cave track`` (``run(args) -> int``; its command line is :mod:`tools.roles`), the tracking server and recorder.
 * Fakes for tests and desks: :mod:`tracking.emulator`, :mod:`tracking.dtrack_emulator`,
   :mod:`tracking.vrpn_emulator`; :mod:`tracking.demo` writes the bundled demo log;
   :mod:`tracking.simulator` is the desktop simulator's input and its source.

@@ -14,6 +14,7 @@ sample: it keeps counts, never samples.
 
 from __future__ import annotations
 
+import argparse
 import logging
 import shutil
 import signal
@@ -21,8 +22,7 @@ import sys
 import time
 from typing import Any
 
-from cave import options
-from cave.config import Config, default_config_path, load_config_or_report
+from cave.config import Config, load_config_or_report
 from cave.errors import CaveError
 from cave.geometry.fit import rotate_deg_from_matrix
 from cave.geometry.outside import constraints, is_outside, locate
@@ -31,7 +31,7 @@ from cave.geometry.samples import TrackerSample
 from cave.wire.protocol import Message, ProtocolError
 from cave.wire.tracklog import TrackLogWriter
 from cluster.sockets import SecurityError, check_exposure, new_context, sample_publisher
-from tracking.sources import CalibratedSource, open_source, report_problems, servable
+from tracking.sources import CalibratedSource, open_source, report_problems
 
 log = logging.getLogger("cave.track")
 
@@ -162,34 +162,8 @@ class Monitor:
             self.stream.flush()
 
 
-def parse_args(argv):
-    p = options.parser("cave track", "Tracking server: read a tracker, publish and record its samples.")
-    p.add_argument(
-        "--config", default=str(default_config_path()), help="walls.yaml (sensors, calibration, filter)"
-    )
-    p.add_argument("--source", choices=servable(), help="tracker kind (default: tracking.source of the config)")
-    p.add_argument(
-        "--port",
-        help="pyserial URL (/dev/ttyUSB0, loop://, socket://h:p), UDP port for dtrack, Tracker0@host for vrpn",
-    )
-    p.add_argument("--baudrate", type=options.positive_int, help="serial speed (default: tracking.baudrate)")
-    p.add_argument("--format", choices=("ascii", "binary"), help="FASTRAK / IS-900 output format")
-    p.add_argument("--log", type=options.input_file, help="tracking log to replay (source replay)")
-    p.add_argument("--speed", type=options.nonnegative_float, default=1.0, help="replay speed factor (0 = as fast as possible)")
-    p.add_argument("--record", type=options.output_file, help="write the samples to this tracking log")
-    p.add_argument(
-        "--publish", help="ZeroMQ address to publish SAMPLE messages on, e.g. tcp://127.0.0.1:5560 (beyond "
-        "loopback only with cluster.security: {plaintext: true}: the samples are not encrypted)"
-    )
-    p.add_argument("--count", type=options.positive_int, help="stop after this many samples")
-    p.add_argument("--duration", type=options.positive_float, help="stop after this many seconds")
-    p.add_argument("--show", action="store_true",
-                   help="live view: head and wand poses (CAVE frame), nearest wall and distance, rates")  # fmt: skip
-    return p.parse_args(argv)
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+def run(args: argparse.Namespace) -> int:
+    """``cave track`` with its options parsed (:func:`tools.roles.track_args`)."""
     config = load_config_or_report(args.config)
     if config is None:
         return 2

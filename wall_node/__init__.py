@@ -5,7 +5,7 @@ highlight classification (the paper's §2.2), renders both eyes with the emphasi
 with its digests and presents on SWAP. A wall may start, stop or restart at any time: each FRAME
 carries everything it needs.
 
-* :mod:`wall_node.main`: ``cave wall`` (``main(argv) -> int``) and its options.
+* :mod:`wall_node.main`: ``cave wall``'s start-up (``run(args) -> int``; its command line is :mod:`tools.roles`).
 * :mod:`wall_node.node`: :class:`~wall_node.node.WallNode`, FRAME -> compute -> READY -> present.
 * :mod:`wall_node.compute`: :class:`~wall_node.compute.WallComputer` and ``load_scene``
   (frusta, visibility, classification; no GL).

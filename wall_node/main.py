@@ -20,13 +20,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cave import options
-from cave.config import Config, ConfigError, Wall, default_config_path, load_config
+from cave.config import Config, ConfigError, Wall, load_config
 from cave.errors import CaveError
 from cluster.endpoints import wait_for_endpoints
 from wall_node.host import (
-    MSAA_CHOICES,
-    SOFTWARE_MSAA,
     pin_blas_threads,
     release_free_heap,
 )
@@ -42,40 +39,6 @@ log = logging.getLogger("cave.wall")
 
 class WallArgumentError(CaveError, ValueError):
     """A ``cave wall`` option that does not parse."""
-
-
-def parse_args(argv):
-    p = options.parser("cave wall", "One wall of the CAVE: frustum, highlight, stereo output.")
-    p.add_argument("name", help="the wall's name in walls.yaml")
-    p.add_argument(
-        "--config", default=str(default_config_path()), help="walls.yaml (same file on every host)"
-    )
-    p.add_argument("--app", help="the application, MODULE:CLASS or FILE.py:CLASS (default: walls.yaml's app)")
-    p.add_argument("--app-option", dest="app_option", metavar="KEY=VALUE", action="append", default=[],
-                   type=options.app_option, help=options.APP_OPTION_HELP)  # fmt: skip
-    p.add_argument(
-        "--renderer", choices=("gl", "null"), default="gl", help="gl (moderngl) or null (cluster tests)"
-    )
-    p.add_argument(
-        "--headless", action="store_true", help="render offscreen (EGL) whatever the wall's display says"
-    )
-    p.add_argument("--window", action="store_true", help="open a window whatever the wall's display says")
-    p.add_argument("--resolution", help="override the wall's resolution, WxH (previews, tests)")
-    p.add_argument(
-        "--window-at", metavar="X,Y", help="with --window: a desktop window at X,Y instead of full screen"
-    )
-    p.add_argument("--out", type=options.output_folder, help="folder for PNG images of presented frames (headless)")
-    p.add_argument("--every", type=options.positive_int, default=1, help="write every K-th presented frame")
-    p.add_argument("--presented", type=options.output_file, help="log each presented frame number here (JSON Lines)")
-    p.add_argument("--max-frames", type=options.positive_int, help="exit after presenting this many frames")
-    p.add_argument("--exit-on-bye", action="store_true", help="exit when the master ends its session")
-    p.add_argument("--master-endpoints", metavar="FILE", type=options.output_file,
-                   help="connect to the addresses the master writes here (cave master --endpoints), "
-                        "waiting for it after the scene is loaded, instead of walls.yaml's")  # fmt: skip
-    p.add_argument("--msaa", choices=MSAA_CHOICES, default=None,
-                   help="samples per pixel: a number, or auto = render.msaa on a GPU and "
-                        f"{SOFTWARE_MSAA} on a software GL renderer (default: render.msaa)")  # fmt: skip
-    return p.parse_args(argv)
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -123,8 +86,8 @@ def _keys_problem(ctx, config: Config, name: str) -> str | None:
     return None
 
 
-def main(argv: list[str] | None = None) -> int:
-    a = parse_args(argv)
+def run(a: argparse.Namespace) -> int:
+    """``cave wall`` with its options parsed (:func:`tools.roles.wall_args`)."""
     try:
         if a.resolution:
             parse_size(a.resolution)

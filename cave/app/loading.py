@@ -119,7 +119,7 @@ def configured(config: Any, spec: str | None, options: Iterable[tuple[str, Any]]
 def with_app(config: Any, spec: str | None, options: Iterable[tuple[str, Any]] = ()) -> Any:
     """``config`` running the application ``spec`` (a command line's ``--app``; a ``FILE.py``
     path is read relative to the current folder), checked as walls.yaml's ``app.name`` is, with
-    ``options`` (``--app-option KEY=VALUE`` pairs, :func:`cave.options.app_option`) set over
+    ``options`` (``--app-option KEY=VALUE`` pairs, :func:`tools.options.app_option`) set over
     ``app.options``: the application gets them as it gets walls.yaml's, in ``self.options``
     (every process: ``cave run`` writes them into the run's config)."""
     from dataclasses import replace

@@ -310,8 +310,9 @@ def renderer_target(ctx):
 def test_the_wall_command_line_picks_a_png_output_of_its_size_and_pace(ctx, tmp_path):
     from PIL import Image
 
+    from tools.roles import wall_args as parse_args
     from wall_node.gl import PngOutput
-    from wall_node.main import make_renderer, parse_args
+    from wall_node.main import make_renderer
 
     cfg, items, model = sphere_scene()
     a = parse_args(["front", "--headless", "--out", str(tmp_path), "--resolution", "32x24", "--every", "2"])

@@ -2,7 +2,9 @@
 
 * A wall's stack — computer, renderer, outputs, application host — is built in
   ``wall_node/local.py`` only: no module under ``tools/`` names those classes or imports the
-  modules that define them for that; none imports an entry module (``*/main.py``).
+  modules that define them for that; none imports an entry module (``*/main.py``,
+  ``tracking/server.py``) but ``tools/roles.py``, the roles' command lines, and that one takes
+  their ``run`` only.
 * The master's frame loop (open, wait while the barrier is not complete, close) is written once,
   in ``master/conductor.py``: no other module calls a barrier's ``open``/``complete``/``close``.
 """
@@ -17,7 +19,9 @@ ROOT = Path(__file__).resolve().parents[2]
 #: the classes and factories of a wall's stack that only the assembler builds
 STACK = {"GLRenderer", "NullRenderer", "WallComputer", "WallAppHost", "OffscreenOutput", "PngOutput",
          "WindowOutput", "ProjectorOutputs", "headless_output", "EyeRenderer", "Barrier"}  # fmt: skip
-ENTRY_MODULES = {"wall_node.main", "master.main", "tracking.main"}
+ENTRY_MODULES = {"wall_node.main", "master.main", "tracking.server"}
+#: the one tool that calls into the entry modules: the roles' command lines, which call ``run`` only
+ROLES = "tools/roles.py"
 #: tools that run the application's wall side without drawing (the input fuzzer feeds payloads)
 EXCUSED = {"tools/fuzz_inputs.py": {"WallAppHost"}}
 BARRIER_CALLS = {"open", "complete", "close", "remaining"}
@@ -56,7 +60,11 @@ def stack_violations(root: Path = ROOT) -> list[str]:
             if name in STACK and name not in EXCUSED.get(rel, ()):
                 bad.append(f"{rel}:{line} builds {name} (ask wall_node.local)")
         for line, module in _imports(tree):
-            if module in ENTRY_MODULES:
+            if rel == ROLES and (module in ENTRY_MODULES or module.rpartition(".")[0] in ENTRY_MODULES):
+                if module in ENTRY_MODULES or module.endswith(".run"):
+                    continue
+                bad.append(f"{rel}:{line} takes {module} from an entry module (only run)")
+            elif module in ENTRY_MODULES:
                 bad.append(f"{rel}:{line} imports the entry module {module}")
     return bad
 
@@ -99,8 +107,15 @@ def test_the_checks_see_a_planted_copy(tmp_path, monkeypatch):
         "    while not self.barrier.complete(0.0):\n"
         "        pass\n"
     )
+    (tmp_path / "tools" / "roles.py").write_text(
+        "def wall(argv):\n"
+        "    from wall_node.main import run\n"
+        "    from tracking.server import Relay, run as track\n"
+        "    return run(argv)\n"
+    )
     monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
     assert stack_violations(tmp_path) == [
+        "tools/roles.py:3 takes tracking.server.Relay from an entry module (only run)",
         "tools/x.py:2 builds GLRenderer (ask wall_node.local)",
         "tools/x.py:4 builds GLRenderer (ask wall_node.local)",
         "tools/x.py:3 imports the entry module wall_node.main",

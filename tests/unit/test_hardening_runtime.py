@@ -89,10 +89,10 @@ def test_the_plaintext_key_loads_dumps_and_reads_back():
 
 
 def test_the_tracking_server_refuses_to_publish_beyond_loopback_in_plaintext(tmp_path, capsys):
-    from tracking import server
+    from tools import roles
 
     args = ["--source", "replay", "--speed", "0", "--count", "1", "--publish", "tcp://0.0.0.0:*"]
-    assert server.main(["--config", str(default_config_path()), *args]) == 2
+    assert roles.track(["--config", str(default_config_path()), *args]) == 2
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("error: cave track") and "tcp://0.0.0.0:*" in line
     assert "cluster.security: {plaintext: true}" in line and "cluster.security.curve" not in line  # it has none
@@ -100,7 +100,7 @@ def test_the_tracking_server_refuses_to_publish_beyond_loopback_in_plaintext(tmp
     data = _config_data(plaintext=True)
     data["tracking"]["log"] = str(ROOT / "config" / "demo_tracklog.jsonl")
     allowed.write_text(yaml.safe_dump(data))
-    assert server.main(["--config", str(allowed), *args]) == 0
+    assert roles.track(["--config", str(allowed), *args]) == 0
     assert "error" not in capsys.readouterr().err
 
 

@@ -5,7 +5,7 @@ Floors: ``cave`` (pure core) < ``cluster`` (the one ZeroMQ layer) < ``tracking``
 each other; only ``cluster`` imports zmq; the core imports no GL, sockets, serial or processes.
 
 Inside the core the same holds between its subpackages (``cave/__init__.py`` draws them):
-``errors``, ``options`` < ``files`` < ``geometry`` < ``wire``, ``projectors``, ``model`` <
+``errors`` < ``files`` < ``geometry`` < ``wire``, ``projectors``, ``model`` <
 ``config`` < ``frame``; ``app`` and ``study`` beside ``frame``. :data:`CORE` says which unit of
 the core may import which; every module of ``cave/`` belongs to one of them.
 """
@@ -42,7 +42,6 @@ FORBIDDEN = {
 CORE = {
     "__init__": set(),
     "errors": set(),
-    "options": set(),
     "files": {"errors"},
     "geometry": {"errors", "files"},
     "wire": {"errors", "files", "geometry"},

@@ -47,7 +47,7 @@ def test_a_missing_log_is_a_warning_naming_the_key(tmp_path):
 
 # ------------------------------------------------------------------ 18: --app-option
 def test_app_option_values_are_yaml_scalars_or_strings():
-    from cave.options import app_option
+    from tools.options import app_option
 
     assert app_option("count=3") == ("count", 3)
     assert app_option("speed=0.5") == ("speed", 0.5)
@@ -63,7 +63,7 @@ def test_app_option_values_are_yaml_scalars_or_strings():
 
 @pytest.mark.parametrize("text", ["noequals", "=3", " =3", "a b=1", "x=.nan", "x=.inf"])
 def test_a_malformed_app_option_is_one_line_naming_it(text):
-    from cave.options import app_option
+    from tools.options import app_option
 
     with pytest.raises(argparse.ArgumentTypeError) as info:
         app_option(text)

@@ -17,6 +17,7 @@ import cave.config
 from cave.config import FilterConfig, default_config_path, load_config
 from cave.geometry.samples import TrackerSample
 from cave.wire.tracklog import TrackLogWriter, read_log
+from tools import roles
 from tracking import server
 from tracking.filters import PoseFilters
 from tracking.records import LinkError, Record
@@ -48,9 +49,9 @@ def test_the_registry_is_the_core_list_of_names() -> None:
     assert tuple(SOURCES) == cave.config.SOURCES
     assert "server" not in servable() and set(servable()) | {"server"} == set(cave.config.SOURCES)
     for name in servable():
-        assert server.parse_args(["--source", name]).source == name
+        assert roles.track_args(["--source", name]).source == name
     with pytest.raises(SystemExit):
-        server.parse_args(["--source", "server"])  # a tracking server cannot serve a tracking server
+        roles.track_args(["--source", "server"])  # a tracking server cannot serve a tracking server
     assert not hasattr(server, "SOURCES")  # no second hand-written list
     with pytest.raises(ValueError, match="unknown tracking source 'polaris'"):
         open_source(config_with(), "polaris")

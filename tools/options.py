@@ -7,9 +7,8 @@ argparse prints one line that names the option (``argument --duration: must be a
 a traceback half-way through a run. :func:`parser` makes an ``ArgumentParser`` whose ``--help``
 shows every option's default. Units are those of the option (seconds for ``--duration``).
 
-It is in the core, not in ``tools/``, because the entry modules of ``master``, ``wall_node`` and
-``tracking`` parse their own command lines with it and may not import ``tools`` (DESIGN §1).
-It imports nothing of the core.
+Every command line is in ``tools/``: the roles' (``cave master``, ``cave wall``, ``cave track``)
+in :mod:`tools.roles`, which calls their ``run(args)``. It imports nothing of the project.
 """
 
 from __future__ import annotations
