@@ -1,7 +1,9 @@
 """The README and the manual hold together: every relative link points to a file that exists,
 the README stays a ten-minute read (at most 200 lines), every page of docs/ is in the manual's
 index (docs/manual.md), and every section of the benchmark tables (benchmarks/README.md) names
-a script that exists.
+a script that exists. A table pasted as a script printed it (a code block) is checked against
+the script: every word of its header line must be in the script's source, so a column that a
+script renamed or dropped leaves a README that fails here, not one that is silently stale.
 
 Links are Markdown's ``[text](target)`` and ``![alt](target)``, outside fenced code blocks and
 inline code; ``http(s)://`` and ``mailto:`` targets and pure ``#anchors`` are not checked, and a
@@ -87,6 +89,35 @@ def test_every_benchmark_section_names_a_script_that_exists():
     scripts = {p.name for p in (ROOT / "benchmarks").glob("bench_*.py")}
     assert {s for n in named for s in n} - scripts == set()
     assert scripts - {s for n in named for s in n} == set(), "a benchmark script with no section"
+
+
+def stale_tables(text: str, folder: Path) -> list[str]:
+    """Code blocks of a benchmark page whose header line has a word that is not in the source of
+    the scripts its section names (``## Title (`python benchmarks/bench_x.py`)``)."""
+    bad = []
+    for section in re.split(r"^## ", text, flags=re.M)[1:]:
+        head = section.splitlines()[0]
+        names = re.findall(r"benchmarks/(bench_\w+\.py)", head)
+        source = "".join((folder / n).read_text(encoding="utf-8") for n in names if (folder / n).is_file())
+        for block in re.findall(r"^```[^\n]*\n(.*?)^```", section, flags=re.M | re.S):
+            first = next((line for line in block.splitlines() if line.strip()), "")
+            missing = sorted({w for w in re.findall(r"[A-Za-z][A-Za-z_]+", first) if w not in source})
+            if missing:
+                bad.append(f"{head.split(' (')[0]}: {first.strip()[:60]!r} has {missing}, not in {names}")
+    return bad
+
+
+def test_every_pasted_table_has_the_columns_its_script_prints():
+    folder = ROOT / "benchmarks"
+    text = (folder / "README.md").read_text(encoding="utf-8")
+    assert text.count("\n```") >= 10  # the page has its tables
+    assert stale_tables(text, folder) == []
+
+
+def test_a_column_the_script_does_not_print_is_found(tmp_path):
+    (tmp_path / "bench_x.py").write_text('print(f"{\'mesh\':<8} {\'faces\':>6}  ms/eye")\n')
+    page = "## X (`python benchmarks/bench_x.py`)\n\n```\nmesh   faces  ms/eye\n```\n\n```\nmesh  faces  us/eye\n```\n"
+    assert stale_tables(page, tmp_path) == ["X: 'mesh  faces  us/eye' has ['us'], not in ['bench_x.py']"]
 
 
 def test_the_checker_finds_a_broken_link(tmp_path):
