@@ -52,6 +52,8 @@ walls may differ on a face they both show near the threshold and must not be rep
 from __future__ import annotations
 
 import logging
+import math
+import struct
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -63,15 +65,14 @@ from cave.config import Config, SceneObject, Wall
 from cave.errors import CaveError
 from cave.geometry.meshes import Mesh, load_mesh, part_spheres
 from cave.geometry.projection import (
+    FIXED_POINT_RATIO,
     MIN_NEAR_M,
+    DepthRange,
     EyeBehindScreenError,
     EyeOnScreenError,
     FrustumResult,
     FrustumTracker,
-    fit_depth_range,
-    frustum_planes,
-    reversed_infinite,
-    sphere_visible,
+    update_frusta,
 )
 from cave.model.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
 from cave.wire.protocol import EYE_CODES, Frame, ObjectState
@@ -137,6 +138,51 @@ def load_scene(config: Config) -> list[SceneItem]:
         dark = object_darkening(config.highlight.darkening, o.material.diffuse)
         items.append(SceneItem(i, o, mesh, prepared, radius, dark))
     return items
+
+
+_MODEL = struct.Struct("<16d")
+
+
+class Placement:
+    """What follows from one object's model matrix alone, kept while the matrix stays the same
+    (``key``: its 16 float64 bytes): the model check (:func:`model_problem`, with its SVD), the
+    bounding sphere in the CAVE frame (centre, radius) and, once asked for, its parts' spheres."""
+
+    def __init__(self, key: bytes | None, model: np.ndarray | None, why: str, item: SceneItem, stretch: float):
+        self.key, self.model, self.why, self.item = key, model, why, item
+        self.centre = np.zeros(3)
+        self.centre_floats = (0.0, 0.0, 0.0)
+        self.radius = 0.0
+        self.finite = False  # the sphere is finite (sphere_visible: else never visible)
+        self._parts: tuple[np.ndarray, np.ndarray] | None = None
+        if model is not None:
+            self.centre = model[:3, :3] @ np.asarray(item.centre) + model[:3, 3]
+            self.centre_floats = tuple(self.centre.tolist())
+            self.radius = item.radius * stretch
+            self.finite = bool(np.isfinite(self.centre).all()) and math.isfinite(self.radius)
+
+    def parts(self, found: dict[int, tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+        """The spheres (centres (K, 3), radii (K,)) of the mesh's connected parts, placed by the model
+        (``found``: per object index, the mesh's own, found once)."""
+        if self._parts is None:
+            item, model = self.item, self.model
+            assert model is not None
+            if item.index not in found:
+                found[item.index] = part_spheres(item.mesh.vertices, item.mesh.faces)
+            centres, radii = found[item.index]
+            self._parts = centres @ model[:3, :3].T + model[:3, 3], radii * (self.radius / item.radius)
+        return self._parts
+
+
+def _depth_range(fronts: list[float], backs: list[float], seen_index: list[int], near: float, far: float,
+                 min_near: float = MIN_NEAR_M) -> DepthRange:  # fmt: skip
+    """The end of :func:`cave.geometry.projection.fit_depth_range`: from the seen spheres' fronts and backs."""
+    if not seen_index:
+        return DepthRange(near, far, (), near)
+    clipped = tuple(i for i, f in zip(seen_index, fronts) if f < min_near)
+    nearest, farthest = max(min(fronts), min_near), max(backs)
+    lo, hi = min(near, nearest), max(far, farthest * (1.0 + 1e-3))
+    return DepthRange(lo, hi, clipped, max(lo, min(nearest, farthest / FIXED_POINT_RATIO)))
 
 
 @dataclass
@@ -208,11 +254,20 @@ class WallComputer:
         self.clipped = [0] * len(scene)  # per object: frames in which it reached nearer than MIN_NEAR_M to an eye
         self._clipped_run = [0] * len(scene)
         self._parts: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per object: its parts' spheres, once needed
+        self._placements: list[Placement | None] = [None] * len(scene)  # per object: while its model is unchanged
 
     def compute(self, number: int, frame: Frame, defer: bool = False) -> WallFrame:
         """Frusta, visibility and classes for one FRAME (see the module docstring).
 
-        ``defer``: the cpu classifications (``classify: cpu``) wait in ``EyeView.pending``."""
+        ``defer``: the cpu classifications (``classify: cpu``) wait in ``EyeView.pending``.
+
+        Per object, what follows from its model matrix alone (the model check with its SVD, the
+        bounding sphere in the CAVE frame, its parts' spheres) is kept while the matrix stays
+        the same, bit for bit (:class:`Placement`); both eyes' frusta and clip planes come from
+        one pass (:func:`cave.geometry.projection.update_frusta`), visibility and depth ranges
+        in plain floats where numpy would round alike (a 3-vector dot product), numpy where
+        its BLAS rounds otherwise (products with more than one row). The results are those of
+        the per-eye numpy path (``tests/unit/wall_reference.py``), bit for bit."""
         h = self.config.highlight
         lights = self.config.scene.lights
         gpu = h.classify == "gpu"
@@ -220,40 +275,40 @@ class WallComputer:
             raise SceneMismatchError(
                 f"FRAME has {len(frame.objects)} objects, this wall's scene has {len(self.scene)}"
             )
-        # (model, bounding-sphere centre, radius) in the CAVE frame, or None
-        bounds: list[tuple[np.ndarray, np.ndarray, float] | None] = []
-        for item, state in zip(self.scene, frame.objects):
-            model, stretch, why = model_problem(state)
-            self._note_object(item, number, why)
-            if model is None:
-                bounds.append(None)
+        bounds = [self._place(item, state, number) for item, state in zip(self.scene, frame.objects)]
+        names = self.wall.eyes
+        trackers = [self.trackers[eye] for eye in names]
+        wanted = [_eye(frame, eye) for eye in names]
+        results, planes = update_frusta(trackers, wanted)
+        # per object, per eye: its bounding sphere touches the frustum (sphere_visible, all eyes at once)
+        seen_by: list[list[bool]] = []
+        for bound in bounds:
+            if bound is None or not bound.finite:
+                seen_by.append([False] * len(names))
                 continue
-            centre = model[:3, :3] @ np.asarray(item.centre) + model[:3, 3]
-            bounds.append((model, centre, item.radius * stretch))
+            d = planes[:, :, :3] @ bound.centre + planes[:, :, 3]
+            seen_by.append(((d >= -bound.radius).all(axis=1) & ~np.isnan(d).any(axis=1)).tolist())
         eyes, reasons = [], []
         clipped: set[int] = set()
-        for eye in self.wall.eyes:
-            wanted = _eye(frame, eye)
-            result = self.trackers[eye].update(wanted)
+        for k, eye in enumerate(names):
+            result, tracker = results[k], trackers[k]
             classify_ok = result.fresh or isinstance(result.error, EyeOnScreenError | EyeBehindScreenError)
-            position = wanted if classify_ok else result.eye
+            position = wanted[k] if classify_ok else result.eye
             assert position is not None  # FrustumTracker.update always gives the eye it kept
             if not result.fresh:
                 reasons.append(f"{eye} eye: {result.reason}")
-            # the sides and the nearest near plane, no far plane: nothing in view is culled for its distance
-            planes = frustum_planes(reversed_infinite(result.projection, MIN_NEAR_M), result.view)
             classes: list[Classification | None] = []
             pending: dict[int, Callable[[], Classification]] = {}
             visible, on_gpu, base = [], [], []
-            for item, bound in zip(self.scene, bounds):
-                seen = bound is not None and sphere_visible(planes, bound[1], bound[2])
+            for item, bound, seen_k in zip(self.scene, bounds, seen_by):
+                seen = seen_k[k]
                 visible.append(seen)
                 wanted_class = seen and item.specular and classify_ok
                 on_gpu.append(wanted_class and gpu)
                 c = None
                 if wanted_class and not (gpu and h.coverage == "visible"):
                     assert bound is not None  # wanted_class implies seen
-                    make = partial(classify, item.prepared, bound[0], item.spec.material, lights, position,
+                    make = partial(classify, item.prepared, bound.model, item.spec.material, lights, position,
                                    h.neighbour_rings, h.sample_points)  # fmt: skip
                     if defer and not gpu:
                         pending[len(classes)] = make
@@ -261,10 +316,8 @@ class WallComputer:
                         c = make()
                 classes.append(c)
                 base.append(c if gpu else None)
-            seen_bounds = [b if v else None for b, v in zip(bounds, visible)]
-            near = self.trackers[eye].near
-            depth = fit_depth_range(result.view, result.eye, self._depth_spheres(seen_bounds, result, planes, near), near,
-                                    self.trackers[eye].far)  # fmt: skip
+            depth = self._depth(result, planes[k], [b if v else None for b, v in zip(bounds, visible)], tracker.near,
+                                tracker.far)  # fmt: skip
             clipped.update(depth.clipped)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
                                 on_gpu, base, pending, depth.near, depth.far, depth.fixed_near))  # fmt: skip
@@ -272,32 +325,62 @@ class WallComputer:
         self._note_clipped(number, clipped)
         return WallFrame(number, frame, eyes)
 
-    def _depth_spheres(self, bounds: list, result: FrustumResult, planes: np.ndarray, near: float) -> list:
-        """Each seen object's bounding sphere for the depth range, or, where that one sphere reaches
-        nearer than ``near`` (ten beads on a circle around the viewer), the spheres of those
-        connected parts of its mesh that are in view (:func:`cave.geometry.meshes.part_spheres`,
-        found once a mesh; ``planes``: the eye's frustum, :func:`frustum_planes`)."""
-        axis = np.asarray(result.view, dtype=np.float64)[2, :3]
-        eye = np.asarray(result.eye, dtype=np.float64).reshape(3)
-        out: list = []
-        for item, bound in zip(self.scene, bounds):
+    def _place(self, item: SceneItem, state: ObjectState, number: int) -> Placement | None:
+        """The object's :class:`Placement` in this FRAME (the cached one while its model matrix is
+        unchanged, bit for bit), or None where the model is not drawable (logged per episode)."""
+        try:
+            key = _MODEL.pack(*state.model)
+        except (struct.error, TypeError):
+            key = None  # not 16 numbers: model_problem says why
+        cached = self._placements[item.index]
+        if key is None or cached is None or cached.key != key:
+            model, stretch, why = model_problem(state)
+            cached = Placement(key, model, why, item, stretch)
+            if key is not None:
+                self._placements[item.index] = cached
+        self._note_object(item, number, cached.why)
+        return cached if cached.model is not None else None
+
+    def _depth(self, result: FrustumResult, planes: np.ndarray, bounds: list[Placement | None], near: float,
+               far: float) -> DepthRange:  # fmt: skip
+        """``fit_depth_range`` of the seen objects' spheres for one eye (``planes``: its clip planes):
+        each object's bounding sphere, or where it reaches nearer than ``near`` (ten beads on a
+        circle around the viewer), the spheres of its connected parts that are in view
+        (:func:`cave.geometry.meshes.part_spheres`, found once a mesh, placed once a model)."""
+        view, eye = result.view, result.eye
+        assert eye is not None  # FrustumTracker.update always gives the eye
+        a0, a1, a2 = view[2, :3].tolist()
+        e0, e1, e2 = eye.tolist()
+        fronts, backs, seen_index = [], [], []
+        for i, bound in enumerate(bounds):
             if bound is None:
-                out.append(None)
                 continue
-            model, centre, radius = bound
-            with np.errstate(over="ignore", invalid="ignore"):
-                front = -float((centre - eye) @ axis) - radius
-            if not front < near or item.radius <= 0.0:
-                out.append((centre, radius))
-                continue
-            if item.index not in self._parts:
-                self._parts[item.index] = part_spheres(item.mesh.vertices, item.mesh.faces)
-            centres, radii = self._parts[item.index]
-            centres, radii = centres @ model[:3, :3].T + model[:3, 3], radii * (radius / item.radius)
-            with np.errstate(over="ignore", invalid="ignore"):
+            c0, c1, c2 = bound.centre_floats
+            radius = bound.radius
+            ahead = -((c0 - e0) * a0 + (c1 - e1) * a1 + (c2 - e2) * a2)  # numpy's 3-vector dot: left to right
+            if ahead - radius < near and bound.item.radius > 0.0:
+                centres, radii = bound.parts(self._parts)
                 inside = ((centres @ planes[:, :3].T + planes[:, 3]) >= -radii[:, None]).all(axis=1)
-            out.append((centres[inside], radii[inside]) if inside.any() else None)
-        return out
+                if not inside.any():
+                    continue
+                centres, radii = centres[inside], radii[inside]
+                if len(radii) > 1:  # numpy's product for several rows (fit_depth_range's)
+                    ahead_k = -((centres - eye) @ view[2, :3])
+                    front_k, back_k = ahead_k - radii, ahead_k + radii
+                    ok = np.isfinite(front_k) & np.isfinite(back_k) & (back_k > 0.0)
+                    if ok.any():
+                        fronts.append(float(front_k[ok].min()))
+                        backs.append(float(back_k[ok].max()))
+                        seen_index.append(i)
+                    continue
+                (c0, c1, c2), radius = centres[0].tolist(), float(radii[0])
+                ahead = -((c0 - e0) * a0 + (c1 - e1) * a1 + (c2 - e2) * a2)
+            front, back = ahead - radius, ahead + radius
+            if math.isfinite(front) and math.isfinite(back) and back > 0.0:
+                fronts.append(front)
+                backs.append(back)
+                seen_index.append(i)
+        return _depth_range(fronts, backs, seen_index, near, far)
 
     def _note_frusta(self, number: int, reasons: list[str]) -> None:
         """Log a kept-frustum episode once when it starts and once when it ends."""

@@ -273,6 +273,14 @@ class FrustumTracker:
         self._last = off_axis_basis(self.basis, default_eye, near, far)
         self._last_eye = default_eye
         self.rejected = 0
+        b = self.basis
+        # for update_frusta: the basis as plain floats, the rotation (view without the eye), and
+        # the clip planes of the last good frustum once computed (None: not yet)
+        self._floats = (tuple(b.pa.tolist()), tuple(b.right.tolist()), tuple(b.up.tolist()),
+                        tuple(b.normal.tolist()), b.width, b.height)  # fmt: skip
+        self._rotation = np.eye(4)
+        self._rotation[0, :3], self._rotation[1, :3], self._rotation[2, :3] = b.right, b.up, b.normal
+        self._planes: list[list[float]] | None = None
 
     @property
     def last_eye(self) -> np.ndarray:
@@ -280,13 +288,135 @@ class FrustumTracker:
         return self._last_eye.copy()
 
     def update(self, eye) -> FrustumResult:
+        """The frustum for ``eye``, or the last good one (``fresh`` False) when the eye is unusable.
+
+        The reference (numpy) path; a wall's frames go through :func:`update_frusta`, which gives
+        the same results and also the clip planes."""
         try:
             self._last = off_axis_basis(self.basis, eye, self.near, self.far)
         except FrustumError as exc:
             self.rejected += 1
             return FrustumResult(self._last[0], self._last[1], False, str(exc), self.last_eye, exc)
+        self._planes = None
         self._last_eye = np.asarray(eye, dtype=np.float64).reshape(3).copy()
         return FrustumResult(self._last[0], self._last[1], True, "", self.last_eye)
+
+    def _extents(self, eye) -> tuple[np.ndarray, tuple[float, ...]]:
+        """(eye as float64 (3,), (left, right, bottom, top)) as :func:`off_axis_basis` computes them, in
+        plain floats; raises the FrustumError it raises, with the same text."""
+        try:
+            eye = np.asarray(eye, dtype=np.float64).reshape(3)
+        except (TypeError, ValueError):
+            raise FrustumError(f"eye position is not three numbers: {eye!r}") from None
+        e0, e1, e2 = e = eye.tolist()
+        if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(e2)):
+            raise FrustumError(f"eye position is not finite: {e}")
+        near, far = self.near, self.far
+        if not (math.isfinite(near) and math.isfinite(far) and 0.0 < near < far):
+            raise FrustumError(f"need 0 < near < far, got near={near}, far={far}")
+        far_off = max(abs(e0), abs(e1), abs(e2))
+        if far_off > MAX_EYE_DISTANCE:
+            raise EyeTooFarError(
+                f"eye at {_fmt(eye)} m is {far_off:.3g} m from the CAVE origin (at most {MAX_EYE_DISTANCE:g} m)"
+            )
+        (a0, a1, a2), (r0, r1, r2), (u0, u1, u2), (n0, n1, n2), width, height = self._floats
+        v0, v1, v2 = a0 - e0, a1 - e1, a2 - e2  # the lower-left corner relative to the eye
+        d = -(v0 * n0 + v1 * n1 + v2 * n2)  # numpy's 3-vector dot sums left to right, as here
+        if d < MIN_EYE_DISTANCE:
+            if d <= -MIN_EYE_DISTANCE:
+                raise EyeBehindScreenError(f"eye at {_fmt(eye)} m is {-d:.6g} m behind the screen")
+            raise EyeOnScreenError(
+                f"eye at {_fmt(eye)} m is {d:.3g} m from the screen plane (minimum {MIN_EYE_DISTANCE:g} m)"
+            )
+        scale = near / d
+        x_a, y_a = v0 * r0 + v1 * r1 + v2 * r2, v0 * u0 + v1 * u1 + v2 * u2
+        left, right = x_a * scale, (x_a + width) * scale
+        bottom, top = y_a * scale, (y_a + height) * scale
+        values = (left, right, bottom, top, near, far)
+        if not all(map(math.isfinite, values)) or not (left < right and bottom < top):
+            raise FrustumError(f"no frustum for left/right/bottom/top/near/far {values}")
+        return eye, (left, right, bottom, top)
+
+
+def update_frusta(trackers: list[FrustumTracker], eyes: list) -> tuple[list[FrustumResult], np.ndarray]:
+    """``trackers[k].update(eyes[k])`` for every k, and each result's clip planes: the same
+    results, bit for bit, as :meth:`FrustumTracker.update` and ``frustum_planes(reversed_infinite(
+    result.projection, MIN_NEAR_M), result.view)`` (the sides and the nearest near plane, no far
+    plane), as a ``(len(trackers), 6, 4)`` array.
+
+    One pass for all the eyes of a wall: the checks and the extents in plain floats (the same
+    operations in the same order as :func:`off_axis_basis`), the two 4x4 products of every eye
+    (view = rotation @ translation, clip = projection @ view) as one stacked numpy product each
+    (numpy gives each slice of a stacked product the bits of the 2-D product: BLAS rounds a
+    4x4 product with fused multiply-adds, which plain floats cannot reproduce), and the planes
+    of a kept frustum from the tracker's cache.
+    """
+    n = len(trackers)
+    results: list[FrustumResult | None] = [None] * n
+    fresh: list[tuple[int, np.ndarray, list[float]]] = []  # (k, eye, projection row-major)
+    for k, (t, eye) in enumerate(zip(trackers, eyes)):
+        try:
+            e, (left, right, bottom, top) = t._extents(eye)
+        except FrustumError as exc:
+            t.rejected += 1
+            results[k] = FrustumResult(t._last[0], t._last[1], False, str(exc), t.last_eye, exc)
+            continue
+        near, far = t.near, t.far
+        p = [0.0] * 16  # _frustum's matrix, row-major
+        p[0] = 2.0 * near / (right - left)
+        p[5] = 2.0 * near / (top - bottom)
+        p[2] = (right + left) / (right - left)
+        p[6] = (top + bottom) / (top - bottom)
+        p[10] = -(far + near) / (far - near)
+        p[11] = -2.0 * far * near / (far - near)
+        p[14] = -1.0
+        if not all(map(math.isfinite, p)):
+            t.rejected += 1
+            error = FrustumError(f"frustum for {(left, right, bottom, top, near, far)} overflows")
+            results[k] = FrustumResult(t._last[0], t._last[1], False, str(error), t.last_eye, error)
+            continue
+        fresh.append((k, e, p))
+    if fresh:
+        translation: list[float] = []
+        for _, e, _ in fresh:
+            e0, e1, e2 = e.tolist()
+            translation += (1.0, 0.0, 0.0, -e0, 0.0, 1.0, 0.0, -e1, 0.0, 0.0, 1.0, -e2, 0.0, 0.0, 0.0, 1.0)
+        rotation = np.array([trackers[k]._rotation for k, _, _ in fresh])
+        views = rotation @ np.array(translation).reshape(-1, 4, 4)
+        for (k, e, p), view in zip(fresh, views):
+            t = trackers[k]
+            t._last, t._planes, t._last_eye = (np.array(p).reshape(4, 4), view), None, e.copy()
+            results[k] = FrustumResult(t._last[0], view, True, "", t.last_eye)
+    need = [t for t in trackers if t._planes is None]
+    if need:
+        clip = np.array([t._last[0] for t in need])
+        clip[:, 2] = (0.0, 0.0, 0.0, MIN_NEAR_M)  # reversed_infinite(projection, MIN_NEAR_M)
+        for t, m in zip(need, (clip @ np.array([t._last[1] for t in need])).tolist()):
+            t._planes = _planes(m)
+    out = np.array([t._planes for t in trackers])
+    done = [r for r in results if r is not None]
+    assert len(done) == n
+    return done, out
+
+
+def _planes(m: list[list[float]]) -> list[list[float]]:
+    """:func:`frustum_planes` of the clip matrix ``m`` (rows as lists), in plain floats: the same
+    sums, norms (numpy's sum of the three squares runs left to right) and quotients."""
+    (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (w0, w1, w2, w3) = m
+    raw = ((w0 + a0, w1 + a1, w2 + a2, w3 + a3), (w0 - a0, w1 - a1, w2 - a2, w3 - a3),
+           (w0 + b0, w1 + b1, w2 + b2, w3 + b3), (w0 - b0, w1 - b1, w2 - b2, w3 - b3),
+           (w0 + c0, w1 + c1, w2 + c2, w3 + c3), (w0 - c0, w1 - c1, w2 - c2, w3 - c3))  # fmt: skip
+    if not all(map(math.isfinite, (v for plane in raw for v in plane))):
+        raise FrustumError("the frustum has degenerate clip planes")
+    out = []
+    for x, y, z, d in raw:
+        norm = math.sqrt(x * x + y * y + z * z)  # may be inf (then the plane is 0), as numpy's
+        if not norm > 0.0:
+            raise FrustumError("the frustum has degenerate clip planes")
+        out.append([x / norm, y / norm, z / norm, d / norm])
+    return out
+
+
 
 
 def frustum_planes(projection, view) -> np.ndarray:
