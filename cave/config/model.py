@@ -35,8 +35,9 @@ SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server", "
 DISPLAYS = ("window", "headless")
 MIRRORS = ("none", "x", "y", "xy")
 FILTER_KINDS = ("none", "one_euro")
-#: cpu sample points: the three of the paper and ``grid:K`` (K*K barycentric points per face, K 1..16).
-SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid", *(f"grid:{k}" for k in range(1, 17)))
+#: cpu sample points: the three of the paper, ``grid:K`` (K*K barycentric points per face, K 1..16) and
+#: ``exact`` (any point of the triangle, with the display's interpolated normal: cave.model.exact).
+SAMPLE_POINTS = ("centroid", "vertices", "vertices+centroid", *(f"grid:{k}" for k in range(1, 17)), "exact")
 CLASSIFY_MODES = ("cpu", "gpu")
 COVERAGES = ("visible", "all")
 NAV_MODES = ("none", "fly", "walk")  # navigation.mode

@@ -20,7 +20,8 @@ This module decides that *bound before you sample*:
    true maximum there is then within ``TIE`` of saturating: a float32 tie, counted saturated);
    it is not saturated once no sub-triangle is left. A face still undecided after
    :data:`MAX_DEPTH` levels (only where a light or the eye lies on the face itself, where the
-   directions have no limit) is counted saturated: the classifier never misses.
+   directions have no limit), or with more than :data:`FACE_NODES` live sub-triangles (only
+   where its vertex normals cancel along a line), is counted saturated: it never misses.
 
 **The bound** of ``f`` over a region (a chunk, a face, a sub-triangle) with bounding sphere
 (centre ``c``, radius ``rho``) and normal cone (unit axis ``a``, half-angle ``alpha``),
@@ -82,6 +83,9 @@ TIE = 1e-4
 #: Levels of SPLIT-way splitting (a size of 4^-12) before an undecided face is counted saturated (never reached but
 #: where a light or the eye lies on the face).
 MAX_DEPTH = 12
+#: Sub-triangles one face may keep at a level; a face with more (only where its vertex normals
+#: cancel along a line, so the normal flips there and no cone bounds it) is counted saturated.
+FACE_NODES = 4096
 #: Radians added to every cone and spread (rounding of the angles: ~1e-15).
 ANGLE_SLACK = 1e-9
 #: Radians added to a face's stored (float32) cone: the rounding of its axis (~1e-7 rad).
@@ -436,6 +440,12 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
         decided[owner[hit]] = True
         keep = (bound >= 0.0) & ~decided[owner]
         owner, cp, cm, parent = owner[keep], cp[keep], cm[keep], bound[keep]
+        crowded = np.bincount(owner, minlength=len(faces)) > FACE_NODES
+        if crowded.any():  # a face whose normals nearly cancel along a line: counted saturated
+            st.at_limit += int(crowded.sum())
+            decided |= crowded
+            keep = ~crowded[owner]
+            owner, cp, cm, parent = owner[keep], cp[keep], cm[keep], parent[keep]
     st.depth = max(st.depth, depth)
     if len(owner):  # undecided at the depth limit: counted saturated (never a miss)
         left = np.unique(owner)
