@@ -209,6 +209,11 @@ class EyeView:
                 self.classes[i] = make()
 
 
+def entries_digest(entries: tuple[tuple[int, int, int], ...]) -> int:
+    """The READY digest of :attr:`WallFrame.entries` (the CRC-32 of their repr)."""
+    return zlib.crc32(repr(entries).encode())
+
+
 @dataclass
 class WallFrame:
     number: int
@@ -232,7 +237,7 @@ class WallFrame:
 
     @property
     def digest(self) -> int:
-        return zlib.crc32(repr(self.entries).encode())
+        return entries_digest(self.entries)
 
     @property
     def kept_frustum(self) -> bool:

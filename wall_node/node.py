@@ -36,6 +36,7 @@ from cave.wire.protocol import (
 )
 from cluster.sockets import WallLink
 from wall_node.app_host import WallAppHost
+from wall_node.compute import entries_digest
 from wall_node.local import LocalWall
 from wall_node.renderer import Renderer
 
@@ -130,7 +131,8 @@ class WallNode:
         ms = (self.clock() - started) * 1e3
         self.drawn = m.frame
         flags = READY_KEPT_FRUSTUM if wf.kept_frustum else 0
-        self._send(Ready(self.name, wf.digest, ms, wf.entries), frame=m.frame, flags=flags)
+        entries = wf.entries  # (each classification's digest computed once)
+        self._send(Ready(self.name, entries_digest(entries), ms, entries), frame=m.frame, flags=flags)
 
     def poll(self, timeout: float) -> bool:
         """Handle what arrives within ``timeout`` s; False when the session is over."""

@@ -239,7 +239,7 @@ def _str(text: str) -> bytes:
 
 
 def _finite(values, what: str) -> None:
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         raise ProtocolError(f"{what}: non-finite value")
 
 
@@ -446,21 +446,25 @@ def _decode_frame(data: bytes, at: int, extended: bool = False) -> tuple[Frame, 
     _finite(v[:21], "FRAME")
     buttons, parity, head_valid, count = v[21:25]
     _check(parity in (0, 1) and head_valid in (0, 1), "FRAME: parity and head_valid must be 0 or 1")
-    _check(count <= MAX_OBJECTS, f"FRAME: {count} objects, at most {MAX_OBJECTS}")
+    if count > MAX_OBJECTS:  # (the checks of every FRAME format their text only when they fail)
+        raise ProtocolError(f"FRAME: {count} objects, at most {MAX_OBJECTS}")
     if extended:
         _check(len(data) >= at + count * _OBJECT.size, f"FRAME: too short for {count} objects")
-    else:
-        _check(len(data) == at + count * _OBJECT.size, f"FRAME: length does not match {count} objects")
+    elif len(data) != at + count * _OBJECT.size:
+        raise ProtocolError(f"FRAME: length does not match {count} objects")
     _unit(v[4:8], "FRAME head")
     _unit(v[17:21], "FRAME wand")
     objects = []
-    for i in range(count):
-        o = _OBJECT.unpack_from(data, at)
-        at += _OBJECT.size
-        _finite((*o[:16], o[19]), f"FRAME object {i}")
-        _check(o[16] < 3 and o[17] < 4 and o[18] == 0, f"FRAME object {i}: bad eye or flags")
-        _check(o[12:16] == (0.0, 0.0, 0.0, 1.0), f"FRAME object {i}: model matrix is not affine")
-        objects.append(ObjectState(tuple(o[:16]), SUPPRESSED[o[16]], bool(o[17] & 1), bool(o[17] & 2), o[19]))
+    for i, o in enumerate(_OBJECT.iter_unpack(data[at : at + count * _OBJECT.size])):
+        model = o[:16]
+        if not (all(map(math.isfinite, model)) and math.isfinite(o[19])):
+            raise ProtocolError(f"FRAME object {i}: non-finite value")
+        if not (o[16] < 3 and o[17] < 4 and o[18] == 0):
+            raise ProtocolError(f"FRAME object {i}: bad eye or flags")
+        if model[12:16] != (0.0, 0.0, 0.0, 1.0):
+            raise ProtocolError(f"FRAME object {i}: model matrix is not affine")
+        objects.append(ObjectState(model, SUPPRESSED[o[16]], bool(o[17] & 1), bool(o[17] & 2), o[19]))
+    at += count * _OBJECT.size
     frame = Frame(
         v[0], v[1:4], v[4:8], v[8:11], v[11:14], v[14:17], v[17:21],
         buttons, parity, bool(head_valid), tuple(objects),
