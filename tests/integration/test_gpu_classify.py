@@ -182,3 +182,72 @@ def test_the_config_takes_grid_k_and_the_classify_keys_and_refuses_the_rest(cow)
                      ("coverage", "everything")):  # fmt: skip
         with pytest.raises(ConfigError, match=f"highlight.{key}: expected one of"):
             gs.config(highlight={key: bad})
+
+
+def test_with_msaa_a_face_that_covers_samples_but_no_pixel_centre_is_classified(ctx):
+    """A sliver 0.3 px high lying between the pixel centres of one row, on the front wall's
+    plane, in a material that saturates everywhere (ambient 1): without MSAA no fragment of it
+    exists; with the display's 4 samples (render.msaa: 4) it covers samples, the display shows it,
+    and the classifier must flag both its faces (issue 23: 0 displayed saturated samples missed)."""
+    needs_ssbo(ctx)
+    from wall_node.gl.classify import GPUClassifier
+
+    w, h = RES
+    px, py = 3.0 / w, 2.4 / h  # the 3 m x 2.4 m front wall at z = -1.5, pixel size in metres
+    row = 20
+    sliver = gs.quads([((-1.5 + 10 * px, (row + 0.1) * py, -1.5), (40 * px, 0, 0), (0, 0.3 * py, 0))])
+    glowing = {"diffuse": [0.2, 0.2, 0.2], "specular": [1, 1, 1], "ambient": [1, 1, 1], "shininess": 10}
+    head = (0.0, 1.2, 0.0)
+    for msaa, flagged in ((0, 0), (4, 2)):
+        cfg = gs.config(resolution=RES, stereo="mono", msaa=msaa, highlight={"classify": "gpu"},
+                        objects=[{"name": "s", "mesh": "builtin:sphere", "material": glowing}])  # fmt: skip
+        items = gs.items_for(cfg, [sliver])
+        wf = gs.compute(cfg, "front", items, gs.frame(cfg, head, head, [np.eye(4)]))
+        ev = wf.eyes[0]
+        assert ev.visible == [True] and ev.gpu == [True]
+        gpu = GPUClassifier(ctx, cfg, items, samples=msaa)
+        got = gpu.highlighted(wf, ev, RES)[0]
+        gpu.release()
+        assert int(got.sum()) == flagged, (msaa, got)
+        r = renderer(ctx, cfg, "front", items)  # the wall's own renderer passes its samples on
+        r.render(wf)
+        assert int(ev.classes[0].highlighted.sum()) == flagged, msaa
+        r.close()
+    assert ctx.error == "GL_NO_ERROR"
+
+
+#: where a 4x pattern may put its samples in a pixel (fractions from the lower-left corner): the
+#: standard rotated grid, read with y up or with y down
+FOUR_X = [(0.375, 0.125), (0.875, 0.375), (0.125, 0.625), (0.625, 0.875),
+          (0.375, 0.875), (0.875, 0.625), (0.125, 0.375), (0.625, 0.125)]  # fmt: skip
+
+
+def test_with_msaa_a_spot_that_saturates_at_a_sample_but_not_at_the_pixel_centre_is_classified(ctx):
+    """A headlit plane on the front wall's plane, shininess 500: only a disk of about 0.15 px
+    around the foot of the eye's perpendicular saturates. With the foot on a candidate sample
+    position no pixel centre saturates (the nearest is 0.39 px away), so without MSAA nothing is
+    flagged; with 4 samples the sample at the foot saturates (``interpolateAtSample``) for the
+    candidates that are the GL's own sample positions."""
+    needs_ssbo(ctx)
+    from wall_node.gl.classify import GPUClassifier
+
+    res = (16, 12)
+    px, py = 3.0 / res[0], 2.4 / res[1]  # 0.1875 m x 0.2 m pixels
+    plane = gs.quads([((-1.5 + 6 * px, 4 * py, -1.5), (4 * px, 0, 0), (0, 4 * py, 0))])
+    metal = {"diffuse": [0.3, 0.3, 0.3], "specular": [1, 1, 1], "shininess": 500}
+    flagged = {0: 0, 4: 0}
+    for fx, fy in FOUR_X:
+        foot = (-1.5 + (8 + fx) * px, (6 + fy) * py)
+        head = (*foot, 0.0)
+        for msaa in (0, 4):
+            cfg = gs.config(resolution=res, stereo="mono", msaa=msaa, highlight={"classify": "gpu"},
+                            lights=[{"position": list(head)}],
+                            objects=[{"name": "p", "mesh": "builtin:sphere", "material": metal}])  # fmt: skip
+            items = gs.items_for(cfg, [plane])
+            wf = gs.compute(cfg, "front", items, gs.frame(cfg, head, head, [np.eye(4)]))
+            gpu = GPUClassifier(ctx, cfg, items, samples=msaa)
+            flagged[msaa] += int(gpu.highlighted(wf, wf.eyes[0], res)[0].any())
+            gpu.release()
+    assert flagged[0] == 0  # no pixel centre saturates
+    assert flagged[4] >= 4, flagged  # the GL's four sample positions are among the candidates
+    assert ctx.error == "GL_NO_ERROR"

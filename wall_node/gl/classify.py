@@ -19,7 +19,11 @@ Coverage (``highlight.coverage``):
 
 * ``visible``: exactly the faces with a saturated fragment on this eye's pixels (at the pixel
   centres of the classification framebuffer; a face thinner than a pixel may be missed, as the
-  display misses it). Faces outside the frustum, behind other objects or facing away from a
+  display misses it). With MSAA (``render.msaa``) the framebuffer has the display's samples: a
+  face is seen on every pixel where it covers a sample, and tested at the pixel centre (the
+  colour the display puts on the samples it covers) and at each covered sample position
+  (``interpolateAtSample``). Where another face hides some of those samples they are tested
+  too (``gl_SampleMaskIn`` is the coverage before the depth test): that errs toward flagging. Faces outside the frustum, behind other objects or facing away from a
   closed surface's outside are never highlighted: the viewer cannot see them.
 * ``all``: those faces *or* the cpu pass at ``highlight.sample_points`` over every face (made by
   :class:`wall_node.compute.WallComputer`), so faces the GPU did not see (off-screen, occluded,
@@ -42,7 +46,7 @@ from cave.config import MAX_LIGHTS, Config
 from cave.geometry.projection import eye_relative_mvp, is_reversed
 from cave.model.highlight import Classification, classify, expand_rings
 from wall_node.compute import EyeView, SceneItem, WallFrame
-from wall_node.gl.context import uniform
+from wall_node.gl.context import park, uniform
 from wall_node.gl.depth import depth_funcs, depth_mode, depth_renderbuffer
 from wall_node.shaders import FLAT, SHADING, VERTEX
 
@@ -66,15 +70,30 @@ in vec3 v_specular;
 layout(std430, binding = 0) buffer Flags { uint flags[]; };
 uniform uint flag_base;            // this object's first word in flags
 SHADING
+bool saturated(vec3 diffuse, vec3 specular) {
+    return all(greaterThanEqual(diffuse + specular, vec3(1.0)));
+}
 void main() {
     vec3 diffuse, specular;
 #ifdef PER_VERTEX
-    diffuse = v_diffuse;
-    specular = v_specular;
+    bool hit = saturated(v_diffuse, v_specular);
 #else
     phong(v_pos, normalize(v_normal), diffuse, specular);
+    bool hit = saturated(diffuse, specular);   // at the pixel centre: what an MSAA display shows
 #endif
-    if (all(greaterThanEqual(diffuse + specular, vec3(1.0)))) {
+#ifdef SAMPLES
+    // and at each sample of the pixel the face covers (the display's samples)
+    for (int s = 0; s < SAMPLES && !hit; ++s) {
+        if ((gl_SampleMaskIn[0] & (1 << s)) == 0) continue;
+#ifdef PER_VERTEX
+        hit = saturated(interpolateAtSample(v_diffuse, s), interpolateAtSample(v_specular, s));
+#else
+        phong(interpolateAtSample(v_pos, s), normalize(interpolateAtSample(v_normal, s)), diffuse, specular);
+        hit = saturated(diffuse, specular);
+#endif
+    }
+#endif
+    if (hit) {
         uint id = uint(gl_PrimitiveID);
         atomicOr(flags[flag_base + (id >> 5)], 1u << (id & 31u));
     }
@@ -89,9 +108,10 @@ void main() {}
 """
 
 
-def _source(template: str, per_vertex: bool) -> str:
+def _source(template: str, per_vertex: bool, samples: int = 0) -> str:
     head, rest = template.strip().split("\n", 1)
     defines = f"#define MAX_LIGHTS {MAX_LIGHTS}\n" + ("#define PER_VERTEX\n" if per_vertex else "")
+    defines += f"#define SAMPLES {samples}\n" if samples > 1 else ""
     return head + "\n" + defines + rest.replace("SHADING", SHADING)
 
 
@@ -109,15 +129,19 @@ class GPUClassifier:
 
     Holds its own copies of the meshes (face order as in the mesh file, so ``gl_PrimitiveID``
     is the face index). ``supersample`` multiplies the eye target's size for the classification
-    framebuffer (1: the display's pixel centres).
+    framebuffer (1: the display's pixel centres). ``samples``: the display's MSAA samples per
+    pixel (``render.msaa``; 0 or 1: none); the classification framebuffer has as many, so a
+    face is seen wherever it covers a sample, and a fragment saturates if the colour at the
+    pixel centre (what the display shows on the samples it covers) or at any covered sample does.
     """
 
     def __init__(self, ctx: moderngl.Context, config: Config, items: list[SceneItem], per_vertex: bool = False,
-                 supersample: int = 1):  # fmt: skip
+                 supersample: int = 1, samples: int = 0):  # fmt: skip
         self.ctx, self.config, self.items = ctx, config, items
         self.supersample = max(1, int(supersample))
+        self.samples = int(samples) if int(samples) > 1 else 0
         self.program = ctx.program(vertex_shader=_source(_VERTEX, per_vertex),
-                                   fragment_shader=_source(_FRAGMENT, per_vertex))  # fmt: skip
+                                   fragment_shader=_source(_FRAGMENT, per_vertex, self.samples))  # fmt: skip
         self.depth_program = ctx.program(vertex_shader=_DEPTH_VERTEX, fragment_shader=_DEPTH_FRAGMENT)
         self._buffers: list[moderngl.Buffer] = []
         self._vaos: list[tuple[moderngl.VertexArray, moderngl.VertexArray]] = []
@@ -147,7 +171,7 @@ class GPUClassifier:
     def _fbo(self, size: tuple[int, int]) -> moderngl.Framebuffer:
         key = (int(size[0]) * self.supersample, int(size[1]) * self.supersample)
         if key not in self._fbos:
-            depth = depth_renderbuffer(self.ctx, key)
+            depth = depth_renderbuffer(self.ctx, key, self.samples)
             self._fbos[key] = (self.ctx.framebuffer(depth_attachment=depth), depth)
         return self._fbos[key][0]
 
@@ -225,6 +249,7 @@ class GPUClassifier:
         uniform(prog, "n_lights").value = self._n_lights
 
     def release(self) -> None:
+        park(self.ctx)  # a released framebuffer left bound makes the next framebuffer made here an error
         for shade, depth in self._vaos:
             shade.release()
             depth.release()
@@ -243,11 +268,11 @@ class EyeClassifier:
     lacks what the GPU classifier needs (said once, in one log line)."""
 
     def __init__(self, ctx: moderngl.Context, config: Config, items: list[SceneItem], wall_name: str = "",
-                 per_vertex: bool = False, supersample: int = 1):  # fmt: skip
+                 per_vertex: bool = False, supersample: int = 1, samples: int = 0):  # fmt: skip
         self.config, self.items = config, items
         self.gpu: GPUClassifier | None = None
         if gpu_classify_supported(ctx):
-            self.gpu = GPUClassifier(ctx, config, items, per_vertex, supersample)
+            self.gpu = GPUClassifier(ctx, config, items, per_vertex, supersample, samples)
         else:
             major, minor = divmod(ctx.version_code // 10, 10)
             log.warning("wall %s: highlight.classify is gpu, but this GL is %d.%d (shader storage buffers need "

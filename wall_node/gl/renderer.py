@@ -87,7 +87,7 @@ class GLRenderer:
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
 
-            self.classifier = EyeClassifier(self.ctx, config, items, wall.name, per_vertex)
+            self.classifier = EyeClassifier(self.ctx, config, items, wall.name, per_vertex, samples=self.msaa)
 
     def attach_app(self, host: Any) -> None:
         """Run an application's wall side here (:class:`wall_node.app_host.WallAppHost`): its
