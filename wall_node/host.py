@@ -14,6 +14,9 @@ The MSAA policy, in one place:
 * ``render.msaa`` set is used as given, on every renderer, unless a command line gives a number;
 * :func:`choose_msaa` turns an option (None, ``auto`` or a number) into (samples, why).
 
+The size of the flushed parts an eye's main pass is drawn in follows the renderer too
+(:func:`draw_part_faces`: parts on a software rasteriser, one draw on a GPU).
+
 Two more things a wall sets for itself at start, both logged: numpy's BLAS runs one thread
 (:func:`pin_blas_threads`: OpenBLAS's worker threads busy-wait after each classification and take
 the cores a software rasteriser draws with), and the heap a large mesh left behind goes back to
@@ -48,6 +51,22 @@ def is_software(gl_renderer: str) -> bool:
     """Whether a ``GL_RENDERER`` string names a software rasteriser."""
     low = gl_renderer.lower()
     return any(name in low for name in SOFTWARE_RENDERERS)
+
+
+#: faces per flushed part of a main pass on a software rasteriser (:func:`draw_part_faces`)
+SOFTWARE_PART_FACES = 8192
+
+
+def draw_part_faces(gl_renderer: str) -> int:
+    """Faces per flushed part of an eye's main pass (:class:`wall_node.gl.eye.EyeRenderer`), for a
+    ``GL_RENDERER``; 0 = one draw per object.
+
+    On llvmpipe the drawing thread bins triangles while the worker threads rasterise what was
+    flushed, so parts of :data:`SOFTWARE_PART_FACES` overlap the two (measured, eye.py). A GPU
+    driver queues a draw and returns; parts would only add driver calls and flushes (123 per eye
+    for a 1M-face mesh), so a hardware renderer draws each object at once.
+    """
+    return SOFTWARE_PART_FACES if is_software(gl_renderer) else 0
 
 
 def configured_msaa(configured: int | None) -> int:

@@ -216,6 +216,9 @@ def test_a_main_pass_drawn_in_flushed_parts_looks_the_same(ctx, monkeypatch):
     images = []
     for chunk in (0, 1000):
         r = GLRenderer(cfg, cfg.wall("front"), items, ctx=ctx)
+        from wall_node.host import draw_part_faces, gl_renderer_name
+
+        assert r.eye_renderer.chunk_faces == draw_part_faces(gl_renderer_name(ctx))  # parts as the renderer wants
         r.eye_renderer.chunk_faces = chunk
         flushes.clear()
         r.render(wf)

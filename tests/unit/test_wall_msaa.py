@@ -118,3 +118,13 @@ def test_replay_render_and_cave_run_walls_take_the_same_msaa(tmp_path):
         assert run == replay
         for gl in (LLVMPIPE, GPU):
             assert choose_msaa(run, config.render.msaa, gl) == choose_msaa(replay, config.render.msaa, gl)
+
+
+def test_the_main_pass_is_drawn_in_parts_on_a_software_rasteriser_and_at_once_on_a_gpu():
+    from wall_node.host import SOFTWARE_PART_FACES, draw_part_faces
+
+    assert draw_part_faces("llvmpipe (LLVM 15.0.6, 256 bits)") == SOFTWARE_PART_FACES == 8192
+    assert draw_part_faces("softpipe") == SOFTWARE_PART_FACES
+    assert draw_part_faces("NVIDIA H100 80GB HBM3/PCIe/SSE2") == 0
+    assert draw_part_faces("AMD Radeon RX 7900 XTX (radeonsi, navi31, LLVM 15.0.7, DRM 3.54)") == 0
+    assert draw_part_faces("unknown") == 0

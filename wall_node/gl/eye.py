@@ -44,10 +44,11 @@ from wall_node.gl.context import uniform
 from wall_node.gl.depth import depth_funcs, depth_mode
 from wall_node.gl.flush import flush
 from wall_node.gl.scene import CLASS_WIDTH, GLScene
+from wall_node.host import SOFTWARE_PART_FACES, draw_part_faces, gl_renderer_name
 from wall_node.shaders import defines
 
-#: Faces per flushed part of a main pass (:meth:`EyeRenderer._main_pass`).
-CHUNK_FACES = 8192
+#: Faces per flushed part of a main pass on a software rasteriser (:meth:`EyeRenderer._main_pass`).
+CHUNK_FACES = SOFTWARE_PART_FACES
 
 
 def _mat4(m: np.ndarray) -> bytes:
@@ -100,7 +101,9 @@ class EyeRenderer:
             for key in k.values():  # compile now, not in the first frame
                 scene.program(key)
         self.front_to_back = True  # draw the nearest object first (fewer hidden fragments shaded)
-        self.chunk_faces = CHUNK_FACES  # main pass in flushed parts of at most this many faces (0: one draw)
+        # main pass in flushed parts of at most this many faces (0: one draw): parts on a software
+        # rasteriser, one draw on a GPU (wall_node.host.draw_part_faces)
+        self.chunk_faces = draw_part_faces(gl_renderer_name(scene.ctx))
         self.uploads = 0  # emphasis buffer rewrites (a changed classification), for tests
         self._less, self._equal = "<", "<="  # the depth tests of the eye being drawn (reversed: ">", ">=")
 
