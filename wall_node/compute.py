@@ -174,6 +174,15 @@ class Placement:
         return self._parts
 
 
+def _sphere(found: tuple[list[float], list[float], list[int]], index: int, front: float, back: float) -> None:
+    """Add object ``index``'s sphere (its front and back along the view axis) unless it is behind
+    the eye or undefined (fit_depth_range's rule)."""
+    if math.isfinite(front) and math.isfinite(back) and back > 0.0:
+        found[0].append(front)
+        found[1].append(back)
+        found[2].append(index)
+
+
 def _depth_range(fronts: list[float], backs: list[float], seen_index: list[int], near: float, far: float,
                  min_near: float = MIN_NEAR_M) -> DepthRange:  # fmt: skip
     """The end of :func:`cave.geometry.projection.fit_depth_range`: from the seen spheres' fronts and backs."""
@@ -293,10 +302,11 @@ class WallComputer:
                 continue
             d = planes[:, :, :3] @ bound.centre + planes[:, :, 3]
             seen_by.append(((d >= -bound.radius).all(axis=1) & ~np.isnan(d).any(axis=1)).tolist())
+        depths = self._depths(results, planes, bounds, seen_by, trackers)
         eyes, reasons = [], []
         clipped: set[int] = set()
         for k, eye in enumerate(names):
-            result, tracker = results[k], trackers[k]
+            result = results[k]
             classify_ok = result.fresh or isinstance(result.error, EyeOnScreenError | EyeBehindScreenError)
             position = wanted[k] if classify_ok else result.eye
             assert position is not None  # FrustumTracker.update always gives the eye it kept
@@ -321,8 +331,7 @@ class WallComputer:
                         c = make()
                 classes.append(c)
                 base.append(c if gpu else None)
-            depth = self._depth(result, planes[k], [b if v else None for b, v in zip(bounds, visible)], tracker.near,
-                                tracker.far)  # fmt: skip
+            depth = depths[k]
             clipped.update(depth.clipped)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
                                 on_gpu, base, pending, depth.near, depth.far, depth.fixed_near))  # fmt: skip
@@ -346,46 +355,62 @@ class WallComputer:
         self._note_object(item, number, cached.why)
         return cached if cached.model is not None else None
 
-    def _depth(self, result: FrustumResult, planes: np.ndarray, bounds: list[Placement | None], near: float,
-               far: float) -> DepthRange:  # fmt: skip
-        """``fit_depth_range`` of the seen objects' spheres for one eye (``planes``: its clip planes):
-        each object's bounding sphere, or where it reaches nearer than ``near`` (ten beads on a
-        circle around the viewer), the spheres of its connected parts that are in view
-        (:func:`cave.geometry.meshes.part_spheres`, found once a mesh, placed once a model)."""
-        view, eye = result.view, result.eye
-        assert eye is not None  # FrustumTracker.update always gives the eye
-        a0, a1, a2 = view[2, :3].tolist()
-        e0, e1, e2 = eye.tolist()
-        fronts, backs, seen_index = [], [], []
-        for i, bound in enumerate(bounds):
-            if bound is None:
+    def _depths(self, results: list[FrustumResult], planes: np.ndarray, bounds: list[Placement | None],
+                seen_by: list[list[bool]], trackers: list[FrustumTracker]) -> list[DepthRange]:  # fmt: skip
+        """Per eye, ``fit_depth_range`` of the spheres of the objects it sees (``planes``: the eyes'
+        clip planes): each object's bounding sphere, or where that reaches nearer than ``near``
+        (ten beads on a circle around the viewer), the spheres of its connected parts in view
+        (:func:`cave.geometry.meshes.part_spheres`, found once a mesh, placed once a model), for
+        all the eyes that need them in one product. A 3-vector dot product in plain floats
+        (numpy sums it left to right), several rows in numpy (its BLAS rounds them otherwise)."""
+        n = len(results)
+        axes = [r.view[2, :3].tolist() for r in results]
+        eyes = [r.eye.tolist() for r in results if r.eye is not None]
+        assert len(eyes) == n  # FrustumTracker.update always gives the eye
+        found: list[tuple[list[float], list[float], list[int]]] = [([], [], []) for _ in range(n)]
+        for i, (bound, seen) in enumerate(zip(bounds, seen_by)):
+            if bound is None or not any(seen):
                 continue
             c0, c1, c2 = bound.centre_floats
             radius = bound.radius
-            ahead = -((c0 - e0) * a0 + (c1 - e1) * a1 + (c2 - e2) * a2)  # numpy's 3-vector dot: left to right
-            if ahead - radius < near and bound.item.radius > 0.0:
-                centres, radii = bound.parts(self._parts)
-                inside = ((centres @ planes[:, :3].T + planes[:, 3]) >= -radii[:, None]).all(axis=1)
-                if not inside.any():
+            need: list[int] = []  # the eyes that take the parts' spheres
+            for k in range(n):
+                if seen[k]:
+                    (a0, a1, a2), (e0, e1, e2) = axes[k], eyes[k]
+                    ahead = -((c0 - e0) * a0 + (c1 - e1) * a1 + (c2 - e2) * a2)
+                    if ahead - radius < trackers[k].near and bound.item.radius > 0.0:
+                        need.append(k)
+                    else:
+                        _sphere(found[k], i, ahead - radius, ahead + radius)
+            if not need:
+                continue
+            centres, radii = bound.parts(self._parts)
+            sel = planes[need]
+            inside = ((centres @ sel[:, :, :3].transpose(0, 2, 1) + sel[:, None, :, 3]) >= -radii[:, None]).all(axis=2)
+            diffs = centres[None, :, :] - np.array([eyes[k] for k in need])[:, None, :]
+            if all(axes[k] == axes[need[0]] for k in need):
+                aheads = (-(diffs @ np.array(axes[need[0]]))).tolist()
+            else:
+                aheads = [(-(diffs[j] @ np.array(axes[k]))).tolist() for j, k in enumerate(need)]
+            rows, radii_l = centres.tolist(), radii.tolist()
+            for j, (k, ins) in enumerate(zip(need, inside.tolist())):
+                picked = [q for q, v in enumerate(ins) if v]
+                if len(picked) == 1:  # one row: numpy's product is the plain dot product
+                    (r0, r1, r2), (a0, a1, a2), (e0, e1, e2) = rows[picked[0]], axes[k], eyes[k]
+                    ahead = -((r0 - e0) * a0 + (r1 - e1) * a1 + (r2 - e2) * a2)
+                    _sphere(found[k], i, ahead - radii_l[picked[0]], ahead + radii_l[picked[0]])
                     continue
-                centres, radii = centres[inside], radii[inside]
-                if len(radii) > 1:  # numpy's product for several rows (fit_depth_range's)
-                    ahead_k = -((centres - eye) @ view[2, :3])
-                    front_k, back_k = ahead_k - radii, ahead_k + radii
-                    ok = np.isfinite(front_k) & np.isfinite(back_k) & (back_k > 0.0)
-                    if ok.any():
-                        fronts.append(float(front_k[ok].min()))
-                        backs.append(float(back_k[ok].max()))
-                        seen_index.append(i)
-                    continue
-                (c0, c1, c2), radius = centres[0].tolist(), float(radii[0])
-                ahead = -((c0 - e0) * a0 + (c1 - e1) * a1 + (c2 - e2) * a2)
-            front, back = ahead - radius, ahead + radius
-            if math.isfinite(front) and math.isfinite(back) and back > 0.0:
-                fronts.append(front)
-                backs.append(back)
-                seen_index.append(i)
-        return _depth_range(fronts, backs, seen_index, near, far)
+                fronts, backs = [], []
+                for q in picked:
+                    front, back = aheads[j][q] - radii_l[q], aheads[j][q] + radii_l[q]
+                    if math.isfinite(front) and math.isfinite(back) and back > 0.0:
+                        fronts.append(front)
+                        backs.append(back)
+                if fronts:
+                    found[k][0].append(min(fronts))
+                    found[k][1].append(max(backs))
+                    found[k][2].append(i)
+        return [_depth_range(*f, t.near, t.far) for f, t in zip(found, trackers)]
 
     def _note_frusta(self, number: int, reasons: list[str]) -> None:
         """Log a kept-frustum episode once when it starts and once when it ends."""

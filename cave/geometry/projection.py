@@ -406,7 +406,7 @@ def _planes(m: list[list[float]]) -> list[list[float]]:
     raw = ((w0 + a0, w1 + a1, w2 + a2, w3 + a3), (w0 - a0, w1 - a1, w2 - a2, w3 - a3),
            (w0 + b0, w1 + b1, w2 + b2, w3 + b3), (w0 - b0, w1 - b1, w2 - b2, w3 - b3),
            (w0 + c0, w1 + c1, w2 + c2, w3 + c3), (w0 - c0, w1 - c1, w2 - c2, w3 - c3))  # fmt: skip
-    if not all(map(math.isfinite, (v for plane in raw for v in plane))):
+    if not all(map(math.isfinite, (*raw[0], *raw[1], *raw[2], *raw[3], *raw[4], *raw[5]))):
         raise FrustumError("the frustum has degenerate clip planes")
     out = []
     for x, y, z, d in raw:
