@@ -23,15 +23,20 @@ Missed ties are counted apart.
 
 Modes: ``highlight.sample_points`` centroid, vertices, vertices+centroid (the default), grid:2,
 grid:4, grid:8 (``cave.model.highlight.classify`` with one neighbour ring); ``classify: gpu`` with
-``coverage`` visible and all (``wall_node.gl.classify.EyeClassifier``); and, when
-``cave.config.model.SAMPLE_POINTS`` holds it, ``exact`` (through the wall's own pipeline,
-``WallComputer.compute`` plus the GPU fill where it marks one, configured with that MSAA).
+``coverage`` visible and all (``wall_node.gl.classify.EyeClassifier``); and any ``exact*`` value
+``cave.config.model.SAMPLE_POINTS`` holds when the benchmark runs: through ``classify`` like the
+other sample points where it takes the value, else through the wall's own pipeline
+(``WallComputer.compute`` plus the GPU fill where it marks one, configured with each MSAA).
+*missed*: saturated displayed samples (summed over the heads) whose face the mode leaves out,
+ties apart (*ties missed*); *added faces*: faces the mode highlights that show at some displayed
+sample but saturate at none (summed over the heads; over-emphasis a viewer may see).
 *classify ms*: the classification alone per eye (gpu: the fill, gpu-all with its cpu pass;
-exact: compute + fill), median over heads x rounds with the modes interleaved per round (order
-reversed every other round), the 25th-75th percentiles beside it. Modes that do not depend on
-the MSAA are classified once per head and scored at both sample sets (the same times in both
-tables). ``GL agrees``: at MSAA 0, the share of object pixels where llvmpipe's face-id image and
-the caster name the same face (the rest is mostly edge ties).
+pipeline: compute + fill), median over heads x rounds with the modes interleaved per round
+(order reversed every other round, after one untimed warm-up round), the 25th-75th percentiles
+beside it. Modes that do not depend on the MSAA are classified once per head and scored at both
+sample sets (the same times in both tables). *GL agrees*: at MSAA 0, the share of object pixels
+where llvmpipe's face-id image and the caster name the same face (the rest: edge ties, and
+"elsewhere").
 """
 
 from __future__ import annotations
@@ -57,6 +62,8 @@ MARGIN_PX = 1.0 / 64.0
 COLOUR_TIE = 1e-4
 #: Sample offsets (pixels, from the pixel's lower-left corner) per MSAA setting.
 OFFSETS = {0: ((0.5, 0.5),), 4: ((0.375, 0.125), (0.875, 0.375), (0.125, 0.625), (0.625, 0.875))}
+#: The sample-point modes measured always; ``exact*`` ones join when the configuration has them.
+CPU_CHOICES = ("centroid", "vertices", "vertices+centroid", "grid:2", "grid:4", "grid:8")
 
 
 # ---------------------------------------------------------------- the instrument (numpy, float64)
@@ -85,9 +92,31 @@ class Hits:
         return x0 + p % cols, y0 + p // cols, s
 
 
-def ray_cast(basis, size, eye, tri: np.ndarray, offsets, margin: float = MARGIN_PX, budget: int = 1 << 20) -> Hits:
+def closed_sign(tri: np.ndarray, faces: np.ndarray) -> int:
+    """+1 where the mesh is closed and consistently wound outward (every edge once each way, the
+    signed volume of ``tri`` positive), -1 wound inward, 0 open (the renderer draws it two-sided)."""
+    f = np.asarray(faces, dtype=np.int64)
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    n = int(f.max()) + 1 if len(f) else 0
+    directed = np.unique(a * n + b, return_counts=True)
+    if len(f) == 0 or (directed[1] != 1).any() or (a == b).any():
+        return 0
+    reverse = np.sort(b * n + a)
+    if not np.array_equal(np.sort(directed[0]), reverse):
+        return 0
+    centre = tri.reshape(-1, 3).mean(axis=0)
+    p = tri - centre
+    volume = float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum())
+    return 1 if volume > 0 else -1 if volume < 0 else 0
+
+
+def ray_cast(basis, size, eye, tri: np.ndarray, offsets, margin: float = MARGIN_PX, budget: int = 1 << 20,
+             cull: int = 0) -> Hits:  # fmt: skip
     """Cast one float64 ray per displayed sample of the wall ``basis`` at ``size`` (columns, rows)
-    from ``eye`` against the triangles ``tri`` ((F, 3, 3), CAVE frame); see :class:`Hits`."""
+    from ``eye`` against the triangles ``tri`` ((F, 3, 3), CAVE frame); see :class:`Hits`.
+
+    ``cull`` +1 / -1 (:func:`closed_sign`): faces turned away from the eye are not cast, as the
+    renderer culls the back faces of a closed mesh it sees from outside."""
     w, h = size
     eye = np.asarray(eye, dtype=np.float64)
     tri = np.asarray(tri, dtype=np.float64)
@@ -109,6 +138,9 @@ def ray_cast(basis, size, eye, tri: np.ndarray, offsets, margin: float = MARGIN_
     orient = np.sign(area)
     length = np.hypot(ex, ey)
     ok = front & (orient != 0) & np.isfinite(px).all(axis=1) & np.isfinite(py).all(axis=1) & (length > 0).all(axis=1)
+    if cull:
+        facing = np.einsum("ij,ij->i", eye - tri[:, 0], np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+        ok &= cull * facing > 0
     with np.errstate(divide="ignore", invalid="ignore"):
         ea = -orient[:, None] * ey / length
         eb = orient[:, None] * ex / length
@@ -194,7 +226,7 @@ def ray_cast(basis, size, eye, tri: np.ndarray, offsets, margin: float = MARGIN_
             best_face[ids] = f[pick]
             best_u[ids], best_v[ids] = u[pick], v[pick]
             best_edge[ids] = dmin[cand][pick] < margin
-    edge = (best_face >= 0) & (best_edge | (near_t < best_t))
+    edge = ((best_face >= 0) & best_edge) | (near_t < best_t)  # (no face hit, a face within the margin: a tie too)
     return Hits(best_face, best_u, best_v, best_t, edge, (rx0, ry0, cols, rows), tuple(map(tuple, off)), skipped)
 
 
@@ -297,12 +329,14 @@ def exact_modes() -> list[str]:
 
 
 def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds: int, out: list[str]) -> None:
-    from bench_classify import CPU_CHOICES, config, frame_for, heads, item, model_of
+    from bench_classify import config, frame_for, heads, item, model_of
 
+    from cave.geometry.projection import with_depth_range
     from cave.model.highlight import classify
     from wall_node.compute import WallComputer
     from wall_node.gl import GLRenderer
     from wall_node.gl.classify import EyeClassifier
+    from wall_node.gl.eye import near_reach
 
     base_cfg = config(resolution, "vertices+centroid", 0)
     it = item(base_cfg, mesh)
@@ -314,6 +348,10 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
     material, lights = it.spec.material, base_cfg.scene.lights
     normals = vertex_normals(mesh.vertices, mesh.faces)
     tri, corner_n = world(mesh.vertices, mesh.faces, normals, model)
+    sign = closed_sign(tri, mesh.faces)
+    centre_o, radius_o = mesh.bounding_sphere
+    centre_w = model[:3, :3] @ np.asarray(centre_o) + model[:3, 3]
+    radius_w = float(radius_o) * float(np.sqrt((model[:3, :3] ** 2).sum()))  # the renderer's stretch bound
     offsets = tuple(o for m in msaas for o in OFFSETS[m])  # one cast for every sample set
     slices, k = {}, 0
     for m in msaas:
@@ -321,7 +359,12 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         k += len(OFFSETS[m])
     # modes: (label, msaa it depends on or None, how it classifies)
     runners: list[tuple[str, int | None]] = [(c, None) for c in CPU_CHOICES] + [("gpu-visible", None), ("gpu-all", None)]
-    runners += [(e, m) for e in exact_modes() for m in msaas]
+    for e in exact_modes():  # a sample_points value: classify's own path where it takes it, else the pipeline's
+        try:
+            classify(it.prepared, model, material, lights, (0.0, 1.6, 0.5), 1, e)
+            runners.append((e, None))
+        except Exception:  # noqa: BLE001  (whatever the new mode needs that classify lacks)
+            runners += [(e, m) for m in msaas]
     gpu = {cov: (config(resolution, f"gpu-{cov}", 0)) for cov in ("visible", "all")}
     computers = {cov: WallComputer(cfg, cfg.walls[0], [it]) for cov, cfg in gpu.items()}
     classifiers = {cov: EyeClassifier(ctx, cfg, [it]) for cov, cfg in gpu.items()}
@@ -355,10 +398,11 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             return ev_c.classes[0].highlighted
         return classify(it.prepared, model, material, lights, ev0.position, 1, label).highlighted
 
-    stats = {r: {"times": [], "missed": {m: 0 for m in msaas}, "ties": {m: 0 for m in msaas}} for r in runners}
+    stats = {r: {"times": [], "missed": {m: 0 for m in msaas}, "ties": {m: 0 for m in msaas},
+                 "added": {m: 0 for m in msaas}} for r in runners}  # fmt: skip
     totals = {m: {"sat": 0, "tie": 0, "near": 0} for m in msaas}
     agree = [0, 0, 0]  # same face, differing (edge ties), differing (other), at MSAA 0 pixel centres
-    seen, cast_s, skipped = 0, 0.0, 0
+    seen, cast_s, skipped, culled = 0, 0.0, 0, 0
     for head in heads(n_heads):
         fr = frame_for(head, model)
         probe = probe_computer.compute(0, fr)
@@ -369,16 +413,26 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         eye = np.asarray(ev0.position, dtype=np.float64)
         assert np.allclose(eye, head), "the mono eye is the head"
         t0 = time.perf_counter()
-        hits = ray_cast(wall.basis, wall.resolution, eye, tri, offsets)
+        # cull back faces where the renderer does: closed, the eye and near plane outside the sphere
+        reach = near_reach(with_depth_range(ev0.projection, ev0.near, ev0.far))
+        cull = sign if float(np.linalg.norm(centre_w - eye)) > radius_w + reach else 0
+        culled += cull != 0
+        hits = ray_cast(wall.basis, wall.resolution, eye, tri, offsets, cull=cull)
         sat = saturated(hits, tri, corner_n, eye, material, lights)
         cast_s += time.perf_counter() - t0
         skipped += hits.skipped
         s_of = sat.index % len(offsets)
-        per = {}
+        per, shown_faces, lit_faces = {}, {}, {}
         for m in msaas:
             lo, hi = slices[m]
             keep = (s_of >= lo) & (s_of < hi)
             per[m] = Saturated(sat.index[keep], sat.face[keep], sat.tie[keep], 0)
+            shown_faces[m] = np.zeros(len(mesh.faces), dtype=bool)
+            for j in range(lo, hi):
+                f_j = hits.face[j :: len(offsets)]
+                shown_faces[m][f_j[f_j >= 0]] = True
+            lit_faces[m] = np.zeros(len(mesh.faces), dtype=bool)
+            lit_faces[m][sat.face[keep]] = True
             totals[m]["sat"] += int(keep.sum())
             totals[m]["tie"] += int(sat.tie[keep].sum())
         if face_id is not None:
@@ -396,6 +450,9 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             agree[1] += int((differ & edge).sum())
             agree[2] += int((differ & ~edge).sum()) + outside
         got: dict[tuple[str, int | None], np.ndarray] = {}
+        if seen == 1:  # an untimed warm-up of every mode (first calls build what later calls reuse)
+            for label, m in runners:
+                classify_with(label, m, fr, ev0)
         for r in range(rounds):
             order = runners if r % 2 == 0 else runners[::-1]
             for label, m in order:
@@ -410,6 +467,7 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
                 firm, tie = missed(per[m], h)
                 stats[key]["missed"][m] += firm
                 stats[key]["ties"][m] += tie
+                stats[key]["added"][m] += int((h & shown_faces[m] & ~lit_faces[m]).sum())
     for cls in classifiers.values():
         cls.release()
     for _, cls in exact.values():
@@ -418,7 +476,8 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         face_id.close()
     shown = sum(agree)
     out.append(f"\n{name}: {len(mesh.faces)} faces, {seen} heads, {resolution[0]}x{resolution[1]}; "
-               f"ray cast + shading {cast_s / max(seen, 1):.1f} s a head ({len(offsets)} samples a pixel)"
+               f"ray cast + shading {cast_s / max(seen, 1):.1f} s a head ({len(offsets)} samples a pixel); "
+               f"{'closed' if sign else 'open'}, back faces culled for {culled} heads"
                + (f"; {skipped} faces behind an eye not cast" if skipped else ""))  # fmt: skip
     if shown:
         out.append(f"GL agrees (msaa 0, face per object pixel): {100.0 * agree[0] / shown:.3f} % of {shown}; "
@@ -426,7 +485,8 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
     for m in msaas:
         tot = totals[m]
         out.append(f"msaa {m}: {tot['sat']} saturated displayed samples, {tot['tie']} of them ties")
-        out.append(f"{'mode':<18} {'missed':>8} {'%':>7} {'ties missed':>12} {'classify ms':>12} {'p25-p75':>15}")
+        out.append(f"{'mode':<18} {'missed':>8} {'%':>7} {'ties missed':>12} {'added faces':>12} "
+                   f"{'classify ms':>12} {'p25-p75':>15}")  # fmt: skip
         for key in runners:
             if key[1] is not None and key[1] != m:
                 continue
@@ -434,8 +494,9 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             q = np.percentile(1e3 * np.array(s["times"]), [25, 75]) if s["times"] else [np.nan, np.nan]
             pct = 100.0 * s["missed"][m] / tot["sat"] if tot["sat"] else float("nan")
             med = 1e3 * statistics.median(s["times"]) if s["times"] else float("nan")
-            out.append(f"{key[0]:<18} {s['missed'][m]:>8} {pct:>7.2f} {s['ties'][m]:>12} {med:>12.2f} "
-                       f"{q[0]:>7.2f}-{q[1]:<7.2f}")  # fmt: skip
+            label = key[0] if key[1] is None else f"{key[0]} (msaa {key[1]})"
+            out.append(f"{label:<18} {s['missed'][m]:>8} {pct:>7.2f} {s['ties'][m]:>12} {s['added'][m]:>12} "
+                       f"{med:>12.2f} {q[0]:>7.2f}-{q[1]:<7.2f}")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

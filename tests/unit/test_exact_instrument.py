@@ -171,3 +171,20 @@ def test_the_nearer_face_hides_the_farther(bench, budget):
     assert under.sum() > 10
     assert (hits.face[under] != 0).all() and (hits.face[under] >= 0).all() and hits.edge[under].all()
     assert not hits.edge[(y == row - 2) & (np.abs(px - EYE[0]) < 0.04)].any()
+
+
+def test_back_faces_of_a_closed_mesh_are_culled_as_the_renderer_culls(bench):
+    tetra = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    outward = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    assert bench.closed_sign(tetra[outward], outward) == 1
+    assert bench.closed_sign(tetra[outward[:, ::-1]], outward[:, ::-1]) == -1
+    assert bench.closed_sign(tetra[outward[:3]], outward[:3]) == 0  # open: drawn two-sided
+    # a face turned away from the eye, nearer than the lit plane: culled it hides nothing
+    vertices = np.array([[-5.0, -5.0, PLANE_Z], [5.0, -5.0, PLANE_Z], [0.0, 5.0, PLANE_Z],
+                         [-0.2, -0.2, -0.5], [0.0, 0.2, -0.5], [0.2, -0.2, -0.5]])  # fmt: skip
+    faces = np.array([[0, 1, 2], [3, 4, 5]])  # the second wound clockwise seen from the eye
+    tri = vertices[faces]
+    both = bench.ray_cast(BASIS, SIZE, EYE, tri, bench.OFFSETS[0])
+    culled = bench.ray_cast(BASIS, SIZE, EYE, tri, bench.OFFSETS[0], cull=1)
+    assert (both.face == 1).sum() > 100
+    assert (culled.face == 0).all()
