@@ -21,6 +21,13 @@ saturated sample is *missed* by a mode when its face is not among the mode's hig
 the sample within 1/64 px of an edge of its face or of a nearer face's edge (:data:`MARGIN_PX`).
 Missed ties are counted apart.
 
+GL without sample shading runs the fragment shader once per pixel and primitive, at the pixel
+centre (extrapolated where the centre lies outside the face), and writes that colour to every
+sample the face covers; llvmpipe does so (checked: ``gl_FragCoord`` and the interpolants read
+back per sample are the pixel centre's). So at MSAA 4 a second count is kept, *as GL shades
+them*: a sample saturates when its face's colour at its pixel's centre does
+(:func:`centre_barycentrics`); *GL-shaded missed* are those a mode leaves out (ties apart).
+
 Modes: ``highlight.sample_points`` centroid, vertices, vertices+centroid (the default), grid:2,
 grid:4, grid:8 (``cave.model.highlight.classify`` with one neighbour ring); ``classify: gpu`` with
 ``coverage`` visible and all (``wall_node.gl.classify.EyeClassifier``); and any ``exact*`` value
@@ -251,10 +258,31 @@ def world(vertices, faces, normals, model) -> tuple[np.ndarray, np.ndarray]:
     return v[f], n[f]
 
 
-def shade(hits: Hits, tri, corner_normals, eye, material, lights) -> tuple[np.ndarray, np.ndarray]:
-    """The unclamped Phong colour (K, 3) at every sample that hit a face, and those samples' indices."""
+def centre_barycentrics(hits: Hits, idx: np.ndarray, tri, basis, size, eye) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric coordinates (u, v) of each sample's face where the ray through the sample's
+    *pixel centre* meets the face's plane (outside the face too): where GL evaluates a pixel's
+    fragment shader under MSAA without sample shading, extrapolating the attributes."""
+    x, y, _ = hits.pixel_of(idx)
+    w, h = size
+    eye = np.asarray(eye, dtype=np.float64)
+    d = (basis.pa - eye) + ((x + 0.5) * (basis.width / w))[:, None] * basis.right
+    d += ((y + 0.5) * (basis.height / h))[:, None] * basis.up
+    f = hits.face[idx]
+    v0 = tri[f, 0]
+    e1, e2 = tri[f, 1] - v0, tri[f, 2] - v0
+    pvec = np.cross(d, e2)
+    inv = 1.0 / np.einsum("ij,ij->i", e1, pvec)  # the sample's ray meets the face: its plane is not edge-on
+    tvec = eye - v0
+    return np.einsum("ij,ij->i", tvec, pvec) * inv, np.einsum("ij,ij->i", d, np.cross(tvec, e1)) * inv
+
+
+def shade(hits: Hits, tri, corner_normals, eye, material, lights, uv=None) -> tuple[np.ndarray, np.ndarray]:
+    """The unclamped Phong colour (K, 3) at every sample that hit a face, and those samples' indices
+    (at the samples' own hit points, or at barycentric ``uv`` given per such sample)."""
     idx = np.flatnonzero(hits.face >= 0)
     f, u, v = hits.face[idx], hits.u[idx], hits.v[idx]
+    if uv is not None:
+        u, v = uv
     w0 = 1.0 - u - v
     p = w0[:, None] * tri[f, 0] + u[:, None] * tri[f, 1] + v[:, None] * tri[f, 2]
     n = w0[:, None] * corner_normals[f, 0] + u[:, None] * corner_normals[f, 1] + v[:, None] * corner_normals[f, 2]
@@ -283,8 +311,13 @@ class Saturated:
     near: int  # samples within COLOUR_TIE below 1 (saturated in float32 perhaps; not counted)
 
 
-def saturated(hits: Hits, tri, corner_normals, eye, material, lights) -> Saturated:
-    colour, idx = shade(hits, tri, corner_normals, eye, material, lights)
+def saturated(hits: Hits, tri, corner_normals, eye, material, lights, per_pixel=None) -> Saturated:
+    """The saturated samples, shaded at their own hit points, or with ``per_pixel`` (the wall's
+    basis and size) as GL shades under MSAA: each sample's face at its pixel's centre."""
+    uv = None
+    if per_pixel is not None:
+        uv = centre_barycentrics(hits, np.flatnonzero(hits.face >= 0), tri, *per_pixel, eye)
+    colour, idx = shade(hits, tri, corner_normals, eye, material, lights, uv)
     low = colour.min(axis=1)
     sat = low >= 1.0
     tie = (np.abs(low - 1.0) < COLOUR_TIE) | hits.edge[idx]
@@ -399,8 +432,8 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         return classify(it.prepared, model, material, lights, ev0.position, 1, label).highlighted
 
     stats = {r: {"times": [], "missed": {m: 0 for m in msaas}, "ties": {m: 0 for m in msaas},
-                 "added": {m: 0 for m in msaas}} for r in runners}  # fmt: skip
-    totals = {m: {"sat": 0, "tie": 0, "near": 0} for m in msaas}
+                 "added": {m: 0 for m in msaas}, "px": {m: 0 for m in msaas}} for r in runners}  # fmt: skip
+    totals = {m: {"sat": 0, "tie": 0, "px": 0} for m in msaas}
     agree = [0, 0, 0]  # same face, differing (edge ties), differing (other), at MSAA 0 pixel centres
     seen, cast_s, skipped, culled = 0, 0.0, 0, 0
     for head in heads(n_heads):
@@ -419,14 +452,18 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         culled += cull != 0
         hits = ray_cast(wall.basis, wall.resolution, eye, tri, offsets, cull=cull)
         sat = saturated(hits, tri, corner_n, eye, material, lights)
+        sat_px = saturated(hits, tri, corner_n, eye, material, lights, per_pixel=(wall.basis, wall.resolution))
         cast_s += time.perf_counter() - t0
         skipped += hits.skipped
         s_of = sat.index % len(offsets)
-        per, shown_faces, lit_faces = {}, {}, {}
+        per, per_px, shown_faces, lit_faces = {}, {}, {}, {}
         for m in msaas:
             lo, hi = slices[m]
             keep = (s_of >= lo) & (s_of < hi)
             per[m] = Saturated(sat.index[keep], sat.face[keep], sat.tie[keep], 0)
+            keep_px = (sat_px.index % len(offsets) >= lo) & (sat_px.index % len(offsets) < hi)
+            per_px[m] = Saturated(sat_px.index[keep_px], sat_px.face[keep_px], sat_px.tie[keep_px], 0)
+            totals[m]["px"] += int(keep_px.sum())
             shown_faces[m] = np.zeros(len(mesh.faces), dtype=bool)
             for j in range(lo, hi):
                 f_j = hits.face[j :: len(offsets)]
@@ -468,6 +505,7 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
                 stats[key]["missed"][m] += firm
                 stats[key]["ties"][m] += tie
                 stats[key]["added"][m] += int((h & shown_faces[m] & ~lit_faces[m]).sum())
+                stats[key]["px"][m] += missed(per_px[m], h)[0]
     for cls in classifiers.values():
         cls.release()
     for _, cls in exact.values():
@@ -484,9 +522,10 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
                    f"differ at edge ties {agree[1]}, elsewhere {agree[2]}")  # fmt: skip
     for m in msaas:
         tot = totals[m]
-        out.append(f"msaa {m}: {tot['sat']} saturated displayed samples, {tot['tie']} of them ties")
+        out.append(f"msaa {m}: {tot['sat']} saturated displayed samples, {tot['tie']} of them ties"
+                   + (f"; {tot['px']} as GL shades them (each sample's face at the pixel centre)" if m else ""))
         out.append(f"{'mode':<18} {'missed':>8} {'%':>7} {'ties missed':>12} {'added faces':>12} "
-                   f"{'classify ms':>12} {'p25-p75':>15}")  # fmt: skip
+                   f"{'classify ms':>12} {'p25-p75':>15}" + (f" {'GL-shaded missed':>17} {'%':>6}" if m else ""))
         for key in runners:
             if key[1] is not None and key[1] != m:
                 continue
@@ -495,8 +534,10 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             pct = 100.0 * s["missed"][m] / tot["sat"] if tot["sat"] else float("nan")
             med = 1e3 * statistics.median(s["times"]) if s["times"] else float("nan")
             label = key[0] if key[1] is None else f"{key[0]} (msaa {key[1]})"
+            px = 100.0 * s["px"][m] / tot["px"] if tot["px"] else float("nan")
             out.append(f"{label:<18} {s['missed'][m]:>8} {pct:>7.2f} {s['ties'][m]:>12} {s['added'][m]:>12} "
-                       f"{med:>12.2f} {q[0]:>7.2f}-{q[1]:<7.2f}")  # fmt: skip
+                       f"{med:>12.2f} {q[0]:>7.2f}-{q[1]:<7.2f}"
+                       + (f" {s['px'][m]:>17} {px:>6.2f}" if m else ""))  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -188,3 +188,18 @@ def test_back_faces_of_a_closed_mesh_are_culled_as_the_renderer_culls(bench):
     culled = bench.ray_cast(BASIS, SIZE, EYE, tri, bench.OFFSETS[0], cull=1)
     assert (both.face == 1).sum() > 100
     assert (culled.face == 0).all()
+
+
+def test_as_gl_shades_under_msaa_every_sample_takes_its_pixel_centre_colour(bench):
+    vertices = np.array([[-5.0, -5.0, PLANE_Z], [5.0, -5.0, PLANE_Z], [0.0, 5.0, PLANE_Z]])
+    faces = np.array([[0, 1, 2]])
+    normals = bench.vertex_normals(vertices, faces)
+    tri, corner_n = bench.world(vertices, faces, normals, np.eye(4))
+    centres = bench.ray_cast(BASIS, SIZE, EYE, tri, bench.OFFSETS[0])
+    samples = bench.ray_cast(BASIS, SIZE, EYE, tri, bench.OFFSETS[4])
+    at_centre = bench.saturated(centres, tri, corner_n, EYE, MATERIAL, LIGHTS)
+    own = bench.saturated(samples, tri, corner_n, EYE, MATERIAL, LIGHTS)
+    shaded = bench.saturated(samples, tri, corner_n, EYE, MATERIAL, LIGHTS, per_pixel=(BASIS, SIZE))
+    assert np.array_equal(np.unique(shaded.index // 4), at_centre.index)  # whole pixels: their centres'
+    assert len(shaded.index) == 4 * len(at_centre.index)
+    assert not np.array_equal(np.sort(own.index), np.sort(shaded.index))  # the samples' own points differ
