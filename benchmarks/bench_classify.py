@@ -47,7 +47,7 @@ from wall_node.gl import GLRenderer, standalone_context  # noqa: E402
 from wall_node.gl.classify import EyeClassifier, GPUClassifier  # noqa: E402
 
 DARK_METAL = {"diffuse": [0.3, 0.3, 0.3], "specular": [1.0, 1.0, 1.0], "shininess": 60}
-CPU_CHOICES = ("centroid", "vertices", "vertices+centroid", "grid:2", "grid:4", "grid:8")
+CPU_CHOICES = ("centroid", "vertices", "vertices+centroid", "grid:2", "grid:4", "grid:8", "exact")
 CHOICES = (*CPU_CHOICES, "gpu-visible", "gpu-all")
 POSITION = np.array([0.0, 1.3, -0.5])
 SIZE_M = 1.0  # the object's bounding-sphere diameter
@@ -124,7 +124,7 @@ def run_mesh(ctx, name: str, mesh: Mesh, resolution, n_heads: int, msaa: int) ->
     base_cfg = cfgs["vertices+centroid"]
     it = item(base_cfg, mesh)
     for c in CPU_CHOICES:
-        it.prepared.sample_set(c)
+        it.prepared.warm(c)
     _ = it.prepared.adjacency
     model = model_of(mesh)
     wall = base_cfg.walls[0]

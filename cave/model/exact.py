@@ -77,12 +77,12 @@ import numpy as np
 from cave.model.saturation import _light_arrays, _material_arrays, _morton_order
 
 #: Faces per chunk of the first bound.
-CHUNK = 64
+CHUNK = 16
 #: A sub-triangle whose bound is within this of its own sample (bound >= 0) counts as saturated.
 TIE = 1e-4
-#: Levels of SPLIT-way splitting (a size of 4^-12) before an undecided face is counted saturated (never reached but
+#: Levels of SPLIT-way splitting (a size of 2^-24) before an undecided face is counted saturated (never reached but
 #: where a light or the eye lies on the face).
-MAX_DEPTH = 12
+MAX_DEPTH = 24
 #: Sub-triangles one face may keep at a level; a face with more (only where its vertex normals
 #: cancel along a line, so the normal flips there and no cone bounds it) is counted saturated.
 FACE_NODES = 4096
@@ -91,7 +91,9 @@ ANGLE_SLACK = 1e-9
 #: Radians added to a face's stored (float32) cone: the rounding of its axis (~1e-7 rad).
 FACE_SLACK = 1e-6
 #: Sub-triangles per split (each level divides a triangle's size by this).
-SPLIT = 4
+SPLIT = 2
+#: Bound sub-triangles by their spherical triangles of normals too (not only their cones).
+TRIANGLES = True
 #: Squared length below which a direction is undefined (as :mod:`cave.model.saturation`).
 _TINY = 1e-24
 #: Faces per block when building the chunks / bounding faces (bounds the temporaries).
@@ -131,11 +133,17 @@ def _norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(_dot(v, v))
 
 
+def _cross3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise cross products over the last axis."""
+    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    out[..., 0] = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
+    out[..., 1] = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
+    out[..., 2] = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    return out
+
+
 def _cross_norm(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    x = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
-    y = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
-    z = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-    return np.sqrt(x * x + y * y + z * z)
+    return _norm(_cross3(u, v))
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -168,24 +176,60 @@ def _max3(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a, b), c)
 
 
-def _face_bounds(p: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(centre, radius, axis, cone) of triangles with corners ``p`` and raw corner normals ``m``
-    ``(K, 3, 3)``: the ball about the centroid through the farthest corner (it holds the
-    triangle, their convex hull) and the cone of :func:`_cone` (written out for 3 rows)."""
+class _Triangle:
+    """The spherical triangle of a region's corner normals (unit ``u`` ``(R, 3, 3)``, zero rows
+    where a corner normal is zero), for :meth:`distance`: a lower bound of the angle from a
+    direction to their convex cone (the set the interpolated normal lies in)."""
+
+    def __init__(self, u: np.ndarray, nonzero: np.ndarray):
+        self.a, self.b = u, u[:, [1, 2, 0]]  # edge k: corner k to corner k + 1
+        cr = _cross3(self.a, self.b)
+        wl = _norm(cr)
+        self.w = np.divide(cr, wl[..., None], out=np.zeros_like(cr), where=wl[..., None] > 1e-300)
+        self.proper = wl > 1e-9
+        self.det = _dot(u[:, 0], cr[:, 1])  # u0 . (u1 x u2)
+        self.dual = cr[:, [1, 2, 0]]  # row k: u_{k+1} x u_{k+2}
+        self.ok = nonzero.all(axis=1) & (np.abs(self.det) > 1e-9)  # a proper (not flat) triangle
+
+    def distance(self, d: np.ndarray) -> np.ndarray:
+        """Lower bound of ``angle(d, N)`` over ``N`` in the cone (unit ``d`` ``(R, 3)``); 0 where unknown.
+
+        ``d = sum c_k u_k`` with ``c_k = d.(u_{k+1} x u_{k+2}) / det``; inside the cone iff every
+        ``c_k >= 0``. Outside, the nearest point of the (simplicial, so pointed and convex) cone
+        lies on an edge: the angle to the great-circle arc ``u_a u_b`` is ``atan2(|d.w|, |q|)``
+        (``w`` its unit pole, ``q`` the projection of ``d`` on its plane) where ``q`` falls
+        between ``u_a`` and ``u_b``, else the angle to the nearer end.
+        """
+        dd = d[:, None, :]
+        outside = ((np.sign(self.det)[:, None] * _dot(dd, self.dual)) < -1e-12).any(axis=1)
+        dw = _dot(dd, self.w)
+        q = dd - dw[..., None] * self.w
+        between = self.proper & (_dot(_cross3(self.a, q), self.w) >= 0.0) & (_dot(_cross3(q, self.b), self.w) >= 0.0)
+        arc = np.arctan2(np.abs(dw), _norm(q))
+        to_a = _angle(dd, self.a)
+        ends = np.minimum(to_a, to_a[:, [1, 2, 0]])
+        best = np.where(between, np.minimum(arc, ends), ends).min(axis=1)
+        return np.where(self.ok & outside, np.maximum(best - ANGLE_SLACK, 0.0), 0.0)
+
+
+def _face_bounds(p: np.ndarray, m: np.ndarray, triangle: bool = False) -> tuple:
+    """(centre, radius, axis, cone[, triangle]) of triangles with corners ``p`` and raw corner
+    normals ``m`` ``(K, 3, 3)``: the ball about the centroid through the farthest corner (it
+    holds the triangle, their convex hull), the cone of :func:`_cone` (written out for 3 rows)
+    and, if asked, the :class:`_Triangle` of the normals."""
     p0, p1, p2 = p[:, 0], p[:, 1], p[:, 2]
     c = (p0 + p1 + p2) / 3.0
     r = _max3(_norm(p0 - c), _norm(p1 - c), _norm(p2 - c)) * (1 + 1e-9) + 1e-12 * (1.0 + _norm(c))
-    units, lengths = [], []
-    for k in range(3):
-        nk = m[:, k]
-        ln = _norm(nk)
-        units.append(np.divide(nk, ln[:, None], out=np.zeros_like(nk), where=ln[:, None] > 1e-300))
-        lengths.append(ln)
-    s = units[0] + units[1] + units[2]
+    ln = _norm(m)
+    nonzero = ln > 1e-300
+    u = np.divide(m, ln[..., None], out=np.zeros_like(m), where=nonzero[..., None])
+    s = u[:, 0] + u[:, 1] + u[:, 2]
     s_len = _norm(s)
     axis = np.divide(s, s_len[:, None], out=np.zeros_like(s), where=s_len[:, None] > 1e-12)
-    ang = _max3(*(np.where(ln > 1e-300, _angle(u, axis), 0.0) for u, ln in zip(units, lengths))) + ANGLE_SLACK
+    ang = np.where(nonzero, _angle(u, axis[:, None, :]), 0.0).max(axis=1) + ANGLE_SLACK
     cone = np.where((s_len > 1e-12) & (ang < 0.5 * np.pi), ang, np.pi)
+    if triangle:
+        return c, r, axis, cone, _Triangle(u, nonzero)
     return c, r, axis, cone
 
 
@@ -209,8 +253,8 @@ def build(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray) -> FaceC
         fr[s : s + _BLOCK] = (r + moved) * (1 + 1e-6) + 1e-30
         fa[s : s + _BLOCK] = a
         fk[s : s + _BLOCK] = np.where(k < np.pi, k + FACE_SLACK, np.pi)  # pi rounds up: still every direction
-    order = _morton_order(fc.astype(np.float64)) if nf > 1 else np.arange(nf)
-    order = order.astype(np.int32 if nf < 2**31 else np.int64)
+    order: np.ndarray = (_morton_order(fc.astype(np.float64)) if nf > 1 else np.arange(nf)).astype(
+        np.int32 if nf < 2**31 else np.int64)
     n_chunks = -(-nf // CHUNK)
     centre, radius = np.empty((n_chunks, 3)), np.empty(n_chunks)
     axis, cone = np.empty((n_chunks, 3)), np.empty(n_chunks)
@@ -234,8 +278,17 @@ def _spread(d: np.ndarray, rho: np.ndarray) -> np.ndarray:
     return np.where(inside, np.pi, np.arcsin(np.minimum(rho / np.where(inside, 1.0, d), 1.0))) + ANGLE_SLACK
 
 
-def upper_margin(centre, rho, axis, cone, eye, lpos, lint, kd, ks, ka, n) -> np.ndarray:
-    """Upper bound of ``min_c colour_c - 1`` over each region (sphere, normal cone): see the module."""
+def _unit(v: np.ndarray) -> np.ndarray:
+    ln = _norm(v)
+    return np.divide(v, ln[:, None], out=np.zeros_like(v), where=ln[:, None] > 1e-300)
+
+
+def upper_margin(centre, rho, axis, cone, eye, lpos, lint, kd, ks, ka, n, *, tri: _Triangle | None = None) -> np.ndarray:
+    """Upper bound of ``min_c colour_c - 1`` over each region (sphere, normal cone): see the module.
+
+    ``tri`` (of the region's corner normals) tightens the normal's angles to ``L`` and ``H``
+    with the exact angle to their spherical triangle (:class:`_Triangle`).
+    """
     count = len(rho)
     total = np.empty((count, 3))
     total[:] = ka
@@ -248,12 +301,14 @@ def upper_margin(centre, rho, axis, cone, eye, lpos, lint, kd, ks, ka, n) -> np.
         dl = _norm(lv)
         sig_l = _spread(dl, rho)
         t = _angle(axis, lv) - cone - sig_l
+        lc = lv / np.maximum(dl, 1e-300)[:, None]
+        if tri is not None:
+            t = np.maximum(t, tri.distance(lc) - sig_l)
         lit = t < 0.5 * np.pi
         diffuse = np.where(lit, np.cos(np.clip(t, 0.0, np.pi)), 0.0)
         total += diffuse[:, None] * (intensity * kd)
         if not specular:
             continue
-        lc = lv / np.maximum(dl, 1e-300)[:, None]
         vc = v / np.maximum(dv, 1e-300)[:, None]
         r0 = 2.0 * _dot(axis, lc)[:, None] * axis - lc
         u = _angle(r0, vc) - 2.0 * cone - sig_l - sig_v
@@ -267,6 +322,8 @@ def upper_margin(centre, rho, axis, cone, eye, lpos, lint, kd, ks, ka, n) -> np.
         sig_h = np.where(ok, np.arcsin(np.minimum(eps / np.maximum(h_len, 1e-300), 1.0)), np.pi)
         psi = np.where(h_len > 1e-12, _angle(axis, h), 0.0)
         psi_lo = np.maximum(0.0, psi - cone - sig_h)
+        if tri is not None:
+            psi_lo = np.maximum(psi_lo, np.where(h_len > 1e-12, tri.distance(_unit(h)), 0.0) - sig_h)
         psi_hi = np.minimum(np.pi, psi + cone + sig_h)
         sin2 = np.where(ok & (h_len > 1e-12), np.minimum(np.sin(psi_lo) ** 2, np.sin(psi_hi) ** 2), 0.0)
         rv = np.minimum(rv, 1.0 - 2.0 * np.cos(0.5 * gamma) ** 2 * sin2)
@@ -274,6 +331,24 @@ def upper_margin(centre, rho, axis, cone, eye, lpos, lint, kd, ks, ka, n) -> np.
         spec = np.where(lit, np.power(rv, n) if n > 0 else 1.0, 0.0)
         total += spec[:, None] * (intensity * ks)
     return np.minimum(np.minimum(total[:, 0], total[:, 1]), total[:, 2]) - 1.0
+
+
+def _aim(m: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Barycentric ``(K, 3)`` where the blend of raw normals ``m`` ``(K, 3, 3)`` points along ``d``
+    (Cramer's rule), clipped into the triangle; the centroid where the normals are flat."""
+    cr = _cross3(m[:, [1, 2, 0]], m[:, [2, 0, 1]])  # row k: m_{k+1} x m_{k+2}
+    det = _dot(m[:, 0], cr[:, 0])
+    b = _dot(d[:, None, :], cr) * np.sign(det)[:, None]
+    b = np.maximum(b, 0.0)
+    total = b.sum(axis=1)
+    good = (np.abs(det) > 1e-12) & (total > 1e-300)
+    return np.where(good[:, None], b / np.where(good, total, 1.0)[:, None], 1.0 / 3.0)
+
+
+def _region_margin(p: np.ndarray, m: np.ndarray, args: tuple, triangle: bool) -> np.ndarray:
+    """:func:`upper_margin` of triangles with corners ``p`` and raw corner normals ``m``."""
+    bounds = _face_bounds(p, m, triangle)
+    return upper_margin(*bounds[:4], *args, tri=bounds[4] if triangle else None)
 
 
 def margin(points, normals, eye, lpos, lint, kd, ks, ka, n) -> np.ndarray:
@@ -408,11 +483,28 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
         faces, p, m, ub = faces[live], p[live], m[live], ub[live]
         if len(faces) == 0:
             return faces
+    # the faces' own spherical triangles of normals (tighter than their cones)
+    tight = _region_margin(p, m, args, True)
+    ub = np.minimum(ub, tight)
+    live = ub >= 0.0
+    faces, p, m, ub = faces[live], p[live], m[live], ub[live]
+    if len(faces) == 0:
+        return faces
     st.faces_sampled += len(faces)
-    # lower test: the vertices and the centroid
-    pts = np.concatenate([p, p.mean(axis=1, keepdims=True)], axis=1).reshape(-1, 3)
-    nrm = np.concatenate([m, m.sum(axis=1, keepdims=True)], axis=1).reshape(-1, 3)
-    s = margin(pts, nrm, *args).reshape(-1, 4).max(axis=1)
+    # lower test: the vertices, the centroid and, per light, the points whose normal points
+    # along the half vector and along the light (their estimates from the centroid)
+    w = [np.eye(3), np.full((1, 3), 1.0 / 3.0)]
+    centroid = p.mean(axis=1)
+    eye, lpos = args[0], args[1]
+    to_eye = _unit(eye - centroid)
+    for lp in lpos:
+        to_light = _unit(lp - centroid)
+        for d in (_unit(to_light + to_eye), to_light):
+            w.append(_aim(m, d)[:, None, :])
+    bary = np.concatenate([np.broadcast_to(x, (len(faces), len(x), 3)) for x in w], axis=1)  # (K, S, 3)
+    pts = np.einsum("ksj,kjc->ksc", bary, p).reshape(-1, 3)
+    nrm = np.einsum("ksj,kjc->ksc", bary, m).reshape(-1, 3)
+    s = margin(pts, nrm, *args).reshape(len(faces), -1).max(axis=1)
     sat = (s >= 0.0) | (ub - s < TIE)
     st.proven_by_samples += int((s >= 0.0).sum())
     done = [faces[sat]]
@@ -434,7 +526,7 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
         owner = np.repeat(owner, kids)
         parent = np.repeat(parent, kids)
         st.nodes += len(owner)
-        bound = np.minimum(upper_margin(*_face_bounds(cp, cm), *args), parent)
+        bound = np.minimum(_region_margin(cp, cm, args, TRIANGLES), parent)
         sample = margin((cp[:, 0] + cp[:, 1] + cp[:, 2]) / 3.0, cm[:, 0] + cm[:, 1] + cm[:, 2], *args)
         hit = (sample >= 0.0) | ((bound >= 0.0) & (bound - sample < TIE))
         decided[owner[hit]] = True

@@ -2,7 +2,7 @@
 float64 sampling of every triangle: it never misses a face a dense sample finds saturated, and
 it flags no face whose true maximum (dense samples + local optimisation) is below 1 - 1e-3."""
 
-from types import SimpleNamespace as NS
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -87,7 +87,7 @@ def random_case(rng):
         f = rng.integers(0, 60, size=(40, 3))
         n = rng.normal(size=(60, 3))
     n = (n / np.linalg.norm(n, axis=1, keepdims=True)).astype(np.float32)
-    material = NS(diffuse=tuple(rng.uniform(0, 1, 3)), specular=tuple(rng.uniform(0, 1.5, 3)),
+    material = SimpleNamespace(diffuse=tuple(rng.uniform(0, 1, 3)), specular=tuple(rng.uniform(0, 1.5, 3)),
                   ambient=tuple(rng.uniform(0, 0.3, 3)), shininess=float(rng.choice([0, 1, 5, 60, 500])))  # fmt: skip
     count = int(rng.integers(1, 4))
     lights = (rng.normal(size=(count, 3)) * rng.uniform(0.8, 4.0), rng.uniform(0.3, 1.5, (count, 3)))
@@ -174,7 +174,7 @@ def test_eye_or_light_on_the_face_plane_and_on_the_face():
     f = np.array([[0, 1, 2], [1, 3, 2]])
     n = np.tile(np.float32([0, 0, 1]), (4, 1))
     n[3] = np.float32([0.6, 0.0, 0.8])
-    mat = NS(diffuse=(0.5, 0.5, 0.5), specular=(1, 1, 1), ambient=(0, 0, 0), shininess=20.0)
+    mat = SimpleNamespace(diffuse=(0.5, 0.5, 0.5), specular=(1, 1, 1), ambient=(0, 0, 0), shininess=20.0)
     cases = [
         (np.array([3.0, 0.5, 0.0]), np.array([[0.4, 0.4, 2.0]])),  # eye in the plane
         (np.array([0.4, 0.4, 2.0]), np.array([[3.0, 0.5, 0.0]])),  # light in the plane
@@ -194,7 +194,7 @@ def test_degenerate_faces_and_normals():
     v = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0], [0, 0, 0]])
     f = np.array([[0, 1, 2], [0, 0, 0], [0, 1, 3], [0, 4, 3], [1, 2, 3]])  # a segment, a point, real ones
     n = np.array([[0, 0, 1], [0, 0, 1], [0, 0, 0], [0, 0, -1], [0, 0, 0]], dtype=np.float32)  # zero and opposite
-    mat = NS(diffuse=(0.8, 0.8, 0.8), specular=(1, 1, 1), ambient=(0.1, 0.1, 0.1), shininess=30.0)
+    mat = SimpleNamespace(diffuse=(0.8, 0.8, 0.8), specular=(1, 1, 1), ambient=(0.1, 0.1, 0.1), shininess=30.0)
     for _ in range(20):
         eye = rng.normal(size=3) * 2
         lights = (rng.normal(size=(2, 3)) * 2, np.ones((2, 3)))
@@ -208,15 +208,15 @@ def test_materials_that_cannot_saturate_and_ambient_that_does():
     n = v.astype(np.float32)
     chunks = exact.build(v, n, f)
     eye, lights = np.array([0, 0, 3.0]), (np.array([[0, 0, 3.0]]), np.ones((1, 3)))
-    grey = NS(diffuse=(0.3, 0.3, 0.3), specular=(0.5, 0.5, 0.5), ambient=(0, 0, 0), shininess=10.0)
+    grey = SimpleNamespace(diffuse=(0.3, 0.3, 0.3), specular=(0.5, 0.5, 0.5), ambient=(0, 0, 0), shininess=10.0)
     assert not exact.saturated_faces(chunks, eye, grey, lights).any()  # 0.3 + 0.5 < 1 everywhere
-    black = NS(diffuse=(0, 0, 0), specular=(1, 1, 1), ambient=(0, 0, 0), shininess=10.0)
+    black = SimpleNamespace(diffuse=(0, 0, 0), specular=(1, 1, 1), ambient=(0, 0, 0), shininess=10.0)
     assert exact.saturated_faces(chunks, eye, black, lights).any()  # the specular alone reaches 1
-    red = NS(diffuse=(1, 0, 0), specular=(0, 0, 0), ambient=(0, 0, 0), shininess=10.0)
+    red = SimpleNamespace(diffuse=(1, 0, 0), specular=(0, 0, 0), ambient=(0, 0, 0), shininess=10.0)
     assert not exact.saturated_faces(chunks, eye, red, lights).any()  # ks = 0 and g, b never reach 1
-    bright = NS(diffuse=(0, 0, 0), specular=(0, 0, 0), ambient=(1, 1, 1), shininess=10.0)
+    bright = SimpleNamespace(diffuse=(0, 0, 0), specular=(0, 0, 0), ambient=(1, 1, 1), shininess=10.0)
     assert exact.saturated_faces(chunks, eye, bright, lights).all()
-    diffuse = NS(diffuse=(1.2, 1.2, 1.2), specular=(0, 0, 0), ambient=(0, 0, 0), shininess=10.0)
+    diffuse = SimpleNamespace(diffuse=(1.2, 1.2, 1.2), specular=(0, 0, 0), ambient=(0, 0, 0), shininess=10.0)
     got = exact.saturated_faces(chunks, eye, diffuse, lights)
     assert got.any() and not got.all()  # ks = 0: only diffuse saturates, the faces facing the light
     check(v, n, f, diffuse, lights, eye, np.random.default_rng(0))
@@ -255,8 +255,9 @@ def test_non_similarity_model_matches_the_world_frame():
 
 
 def test_config_accepts_exact():
-    import yaml
     from pathlib import Path
+
+    import yaml
 
     root = Path(__file__).resolve().parents[2]
     data = yaml.safe_load((root / "config" / "walls.yaml").read_text())
