@@ -162,7 +162,8 @@ def _read_darkening(r: Reader, m: dict, p: str, base: Path) -> float | Darkening
 
 @_reads(HighlightConfig, "sample_points")
 def _read_sample_points(r: Reader, m: dict, p: str, base: Path) -> str:
-    """grid:K tests K*K barycentric points per face (K 1..16)."""
+    """grid:K tests K*K barycentric points per face (K 1..16); exact: every point of the triangle, with the
+    display's interpolated normal (cave.model.exact)."""
     f = _field(HighlightConfig, "sample_points")
     text = r.string(m, "sample_points", p, default_of(f))
     if text and text not in f.metadata["choices"]:
