@@ -392,11 +392,13 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         k += len(OFFSETS[m])
     # modes: (label, msaa it depends on or None, how it classifies)
     runners: list[tuple[str, int | None]] = [(c, None) for c in CPU_CHOICES] + [("gpu-visible", None), ("gpu-all", None)]
+    notes: list[str] = []
     for e in exact_modes():  # a sample_points value: classify's own path where it takes it, else the pipeline's
         try:
             classify(it.prepared, model, material, lights, (0.0, 1.6, 0.5), 1, e)
             runners.append((e, None))
-        except Exception:  # noqa: BLE001  (whatever the new mode needs that classify lacks)
+        except Exception as exc:  # noqa: BLE001  (whatever the new mode needs that classify lacks)
+            notes.append(f"{e}: classify({e!r}) failed ({type(exc).__name__}: {exc}); through the pipeline")
             runners += [(e, m) for m in msaas]
     gpu = {cov: (config(resolution, f"gpu-{cov}", 0)) for cov in ("visible", "all")}
     computers = {cov: WallComputer(cfg, cfg.walls[0], [it]) for cov, cfg in gpu.items()}
@@ -488,8 +490,13 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             agree[2] += int((differ & ~edge).sum()) + outside
         got: dict[tuple[str, int | None], np.ndarray] = {}
         if seen == 1:  # an untimed warm-up of every mode (first calls build what later calls reuse)
-            for label, m in runners:
-                classify_with(label, m, fr, ev0)
+            for label, m in list(runners):
+                try:
+                    classify_with(label, m, fr, ev0)
+                except Exception as exc:  # noqa: BLE001  (a mode under construction elsewhere: left out, said)
+                    notes.append(f"{label}{'' if m is None else f' (msaa {m})'} left out: "
+                                 f"{type(exc).__name__}: {exc}")  # fmt: skip
+                    runners.remove((label, m))
         for r in range(rounds):
             order = runners if r % 2 == 0 else runners[::-1]
             for label, m in order:
@@ -513,6 +520,7 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
     if face_id is not None:
         face_id.close()
     shown = sum(agree)
+    out.extend(f"note: {n}" for n in notes)
     out.append(f"\n{name}: {len(mesh.faces)} faces, {seen} heads, {resolution[0]}x{resolution[1]}; "
                f"ray cast + shading {cast_s / max(seen, 1):.1f} s a head ({len(offsets)} samples a pixel); "
                f"{'closed' if sign else 'open'}, back faces culled for {culled} heads"
