@@ -23,7 +23,7 @@ from cave.config import Config, default_config_path, dump_config, load_config_or
 from cave.errors import CaveError
 from cave.geometry.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
 from cave.geometry.screens import find_seams
-from cave.projectors import Keystone, WarpMap
+from cave.projectors import Keystone, MpcdiRegion, WarpMap
 from tools import options
 
 
@@ -104,9 +104,10 @@ def outputs_table(config: Config) -> list[str]:
         b = wall.basis
         for o, plan in zip(wall.outputs, plan_outputs(wall)):
             x0, y0, x1, y1 = o.region
-            warp = "mesh" if isinstance(o.warp, WarpMap) else ("keystone" if isinstance(o.warp, Keystone) else "none")
+            warp = ("mesh" if isinstance(o.warp, WarpMap) else "keystone" if isinstance(o.warp, Keystone)
+                    else f"mpcdi:{o.warp.region}" if isinstance(o.warp, MpcdiRegion) else "none")  # fmt: skip
             warp += "" if o.mirror == "none" else f"+mirror-{o.mirror}"
-            blend = o.blend if o.blend in ("auto", "none") else "image"
+            blend = "mpcdi" if plan.alpha is not None else (o.blend if o.blend in ("auto", "none") else "image")
             lines.append(f"{wall.name + '.' + o.name:<16} {f'[{x0:.3g}, {y0:.3g}, {x1:.3g}, {y1:.3g}]':>26} "
                          f"{(x1 - x0) * b.width:>5.2f}x{(y1 - y0) * b.height:<5.2f} "
                          f"{f'{plan.size[0]}x{plan.size[1]}':>10} {warp:<17} {blend:<6} {o.host or wall.host}")  # fmt: skip

@@ -7,6 +7,8 @@ each showing a region of the wall's eye image:
 * :mod:`~cave.projectors.regions` -- regions of a wall's screen, their frusta and crops, coverage;
 * :mod:`~cave.projectors.keystone` -- a keystone homography from four measured corners, mirroring;
 * :mod:`~cave.projectors.warpmap` -- warp meshes, read and written as MPCDI warp maps (PFM);
+* :mod:`~cave.projectors.mpcdi` -- VESA MPCDI packages (``.mpcdi``): read a region's warp,
+  alpha and beta maps, write a wall's outputs as a package;
 * :mod:`~cave.projectors.blend` -- blend weights where outputs overlap, blend-mask PNG checks,
   the colour an output sends (gain, black level, gamma);
 * :mod:`~cave.projectors.outputs` -- :class:`OutputPlan`: a wall's outputs resolved into numbers;
@@ -14,7 +16,7 @@ each showing a region of the wall's eye image:
   reference);
 * :mod:`~cave.projectors.patterns` -- test patterns for aligning and checking the walls.
 
-This package re-exports the names of the first five (what was ``cave/warp.py``).
+This package re-exports the names of the first six (what was ``cave/warp.py``).
 
 Conventions
 -----------
@@ -50,6 +52,13 @@ from cave.projectors.keystone import (
     mirror_matrix,
     output_to_image,
 )
+from cave.projectors.mpcdi import (
+    MpcdiRegion,
+    PackageMap,
+    PackageRegion,
+    read_package,
+    write_package,
+)
 from cave.projectors.outputs import (
     IDENTITY_TOLERANCE,
     WHOLE_WALL,
@@ -74,10 +83,12 @@ from cave.projectors.regions import (
     uncovered_box,
 )
 from cave.projectors.warpmap import (
+    LAYOUTS,
     MAX_PFM_SIDE,
     WarpMap,
     WarpMesh,
     check_mesh,
+    corners_from_cell_centres,
     mesh_from_homography,
     read_pfm,
     read_warp_map,
@@ -91,24 +102,29 @@ __all__ = [
     "FULL",
     "IDENTITY_TOLERANCE",
     "Keystone",
+    "LAYOUTS",
     "MAX_PFM_SIDE",
+    "MpcdiRegion",
     "NO_OVERLAP",
     "OutputPlan",
     "PNG_COLOUR_TYPES",
     "PNG_SIGNATURE",
+    "PackageMap",
+    "PackageRegion",
     "REFERENCE_GAMMA",
     "Region",
     "UNIT_CORNERS",
     "WARP_REACH",
     "WHOLE_WALL",
-    "WarpMap",
     "WarpError",
+    "WarpMap",
     "WarpMesh",
     "apply_homography",
     "blend_weights",
     "check_blend_mask",
     "check_mesh",
     "check_region",
+    "corners_from_cell_centres",
     "coverage",
     "crop_matrix",
     "from_light",
@@ -121,6 +137,7 @@ __all__ = [
     "plan_outputs",
     "png_header",
     "present_colour",
+    "read_package",
     "read_pfm",
     "read_warp_map",
     "region_basis",
@@ -130,6 +147,7 @@ __all__ = [
     "region_size",
     "to_light",
     "uncovered_box",
+    "write_package",
     "write_pfm",
     "write_warp_map",
 ]

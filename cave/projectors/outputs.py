@@ -8,6 +8,7 @@ import numpy as np
 
 from cave.projectors.blend import REFERENCE_GAMMA, blend_weights
 from cave.projectors.keystone import Keystone, keystone, output_to_image
+from cave.projectors.mpcdi import MpcdiRegion, PackageMap, read_package
 from cave.projectors.regions import FULL, Region, WarpError, check_region, region_size
 from cave.projectors.warpmap import WarpMap, WarpMesh, read_warp_map
 
@@ -36,6 +37,8 @@ class OutputPlan:
     gain: tuple[float, float, float] = (1.0, 1.0, 1.0)
     gamma: float = REFERENCE_GAMMA
     black: float = 0.0
+    alpha: PackageMap | None = None  # an MPCDI alpha map: weights over the output's pixels, replacing blend
+    beta: PackageMap | None = None  # an MPCDI beta map: black level per output pixel, replacing black
 
     @property
     def plain_geometry(self) -> bool:
@@ -48,7 +51,7 @@ class OutputPlan:
         A mask image is read by ``read_image(path, size)`` (the core reads no images:
         :func:`wall_node.gl.present.read_blend_image`).
         """
-        if self.blend == "none":
+        if self.blend == "none" or self.alpha is not None:
             return None
         if self.blend == "auto":
             w = blend_weights(self.regions, self.index, image_size, self.wall_size_m, self.exponent)
@@ -58,9 +61,18 @@ class OutputPlan:
             w = np.asarray(read_image(self.blend, image_size), dtype=np.float64)
         return None if bool((w >= 1.0).all()) else w
 
+    def output_maps(self, read_png) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """An MPCDI package's alpha (weights in light) and beta (black level, light) over the output's
+        pixels (h, w; rows bottom up), each None where absent (or all 1, all 0). ``read_png(bytes,
+        name, size)`` decodes a grey PNG to values in [0, 1] (:func:`wall_node.gl.present.read_png_map`)."""
+        alpha = None if self.alpha is None else self.alpha.light(read_png, self.size)
+        beta = None if self.beta is None else self.beta.light(read_png, self.size)
+        return (None if alpha is None or bool((alpha >= 1.0).all()) else alpha,
+                None if beta is None or not bool((beta > 0.0).any()) else beta)  # fmt: skip
+
     def plain_colour(self, weights: np.ndarray | None) -> bool:
         """Gain 1, black 0, no blend and gamma 2.2: the values pass unchanged."""
-        return (weights is None and self.black == 0.0 and tuple(self.gain) == (1.0, 1.0, 1.0)
+        return (weights is None and self.black == 0.0 and self.alpha is None and self.beta is None and tuple(self.gain) == (1.0, 1.0, 1.0)
                 and self.gamma == REFERENCE_GAMMA)  # fmt: skip
 
 
@@ -68,7 +80,9 @@ def plan_outputs(wall, scale: tuple[float, float] = (1.0, 1.0)) -> tuple[OutputP
     """Every output of ``wall`` (a :class:`cave.config.Wall`), sizes scaled by ``scale``.
 
     A wall without ``outputs`` has one, :data:`WHOLE_WALL`, of the wall's resolution, covering it.
-    Raises :class:`WarpError` for a warp map that cannot be read.
+    An output whose warp is an MPCDI package region (:class:`~cave.projectors.mpcdi.MpcdiRegion`)
+    gets its mesh, alpha and beta maps, and (without ``resolution`` or ``window``) its pixels.
+    Raises :class:`WarpError` for a warp map or package that cannot be read.
     """
     basis = wall.basis
     size_m = (basis.width, basis.height)
@@ -83,8 +97,11 @@ def plan_outputs(wall, scale: tuple[float, float] = (1.0, 1.0)) -> tuple[OutputP
     regions = tuple(check_region(o.region) for o in wall.outputs)
     plans = []
     for i, o in enumerate(wall.outputs):
+        package = read_package(o.warp.path, o.warp.region, o.warp.layout) if isinstance(o.warp, MpcdiRegion) else None
         if o.resolution is not None:
             size = scaled(tuple(o.resolution))
+        elif package is not None:
+            size = scaled(package.size)
         elif o.window is not None:
             size = scaled(tuple(o.window[2:]))
         else:
@@ -92,7 +109,9 @@ def plan_outputs(wall, scale: tuple[float, float] = (1.0, 1.0)) -> tuple[OutputP
         mirror = ("x" in o.mirror, "y" in o.mirror)
         mesh, h = None, None
         if isinstance(o.warp, WarpMap):
-            mesh = read_warp_map(o.warp.path)
+            mesh = read_warp_map(o.warp.path, o.warp.layout)
+        elif package is not None:
+            mesh = package.mesh
         elif isinstance(o.warp, Keystone):
             h = keystone(o.warp.corners)
         to_image = None
@@ -101,5 +120,6 @@ def plan_outputs(wall, scale: tuple[float, float] = (1.0, 1.0)) -> tuple[OutputP
             if np.abs(to_image - np.eye(3)).max() <= IDENTITY_TOLERANCE:
                 to_image = None
         plans.append(OutputPlan(o.name, i, regions[i], size, o.window, to_image, mesh, mirror, o.blend, regions,
-                                size_m, o.blend_exponent, tuple(o.gain), o.gamma, o.black_level))  # fmt: skip
+                                size_m, o.blend_exponent, tuple(o.gain), o.gamma, o.black_level,
+                                package.alpha if package else None, package.beta if package else None))  # fmt: skip
     return tuple(plans)

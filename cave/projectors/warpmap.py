@@ -8,6 +8,13 @@ the image (drawn black). Files are VESA MPCDI geometry warp maps: PFM (Portable 
 (negative: little-endian). Each pixel is ``(x, y, 0)`` in MPCDI's 2D normalised coordinates,
 origin at the *top*-left, y down, so ``s = x`` and ``t = 1 - y`` (:func:`read_warp_map`,
 :func:`write_warp_map`).
+
+Two **layouts** of the nodes in a PFM file (:data:`LAYOUTS`): ``cave``, this project's own (as
+above: the first stored row at the bottom, node ``i`` of ``n`` at ``i / (n - 1)``), and
+``mpcdi``, VESA's (the first stored row at the *top* of the framebuffer, node ``i`` of ``n`` at
+the cell centre ``(i + 0.5) / n``, values held beyond the outer centres). A cell-centred grid
+is turned into the exactly equal corner grid of ``2n + 1`` nodes (:func:`corners_from_cell_centres`),
+so the renderer draws both layouts one way.
 """
 
 
@@ -27,8 +34,13 @@ class WarpMap:
     """``outputs[].warp: FILE``: a VESA MPCDI geometry warp map (PFM) file, read once at load by
     :func:`read_warp_map` (a variant of the schema's ``Warp``)."""
 
-    YAML_FORM: ClassVar[str] = "warp map: text (PFM path)"
+    YAML_FORM: ClassVar[str] = "warp map: text (PFM path) or {map: PFM path, layout: cave | mpcdi}"
     path: str  # the file, resolved against the config file's folder
+    layout: str = "cave"  # how the file's nodes lie: cave (first row at the bottom, corner nodes) or mpcdi
+
+
+#: The node layouts of a PFM warp map (see the module's docstring).
+LAYOUTS = ("cave", "mpcdi")
 
 
 @dataclass(frozen=True)
@@ -75,13 +87,16 @@ def mesh_from_homography(h: np.ndarray, nodes: tuple[int, int] = (33, 33)) -> Wa
 
 def write_pfm(path: str | Path, data: np.ndarray) -> None:
     """A 3-channel float32 PFM (``PF``), rows bottom to top, little-endian (scale -1)."""
+    Path(path).write_bytes(pfm_bytes(data))
+
+
+def pfm_bytes(data: np.ndarray) -> bytes:
+    """The bytes of :func:`write_pfm`: row 0 of ``data`` stored first."""
     data = np.asarray(data, dtype="<f4")
     if data.ndim != 3 or data.shape[2] != 3:
         raise WarpError(f"a colour PFM holds (rows, columns, 3) floats, got shape {data.shape}")
     h, w, _ = data.shape
-    with open(path, "wb") as f:
-        f.write(f"PF\n{w} {h}\n-1.0\n".encode("ascii"))
-        f.write(np.ascontiguousarray(data).tobytes())  # row 0 of data is the bottom row, as stored
+    return f"PF\n{w} {h}\n-1.0\n".encode("ascii") + np.ascontiguousarray(data).tobytes()
 
 
 #: Largest PFM side read (a warp map is a grid of nodes, not a photograph).
@@ -89,7 +104,7 @@ MAX_PFM_SIDE = 16384
 
 
 def read_pfm(path: str | Path) -> np.ndarray:
-    """A PFM file as float32 (rows, columns, channels), row 0 the bottom row as stored.
+    """A PFM file as float32 (rows, columns, channels), row 0 the first row stored.
 
     Reads ``PF`` (3 channels) and ``Pf`` (1 channel), either byte order; raises
     :class:`WarpError` naming the file for anything else (wrong magic, bad header, short data).
@@ -99,6 +114,11 @@ def read_pfm(path: str | Path) -> np.ndarray:
         raw = path.read_bytes()
     except OSError as exc:
         raise WarpError(f"{path}: cannot read the warp map: {exc.strerror}") from None
+    return parse_pfm(raw, str(path))
+
+
+def parse_pfm(raw: bytes, path: str) -> np.ndarray:
+    """:func:`read_pfm` of the bytes ``raw``; errors name ``path``."""
     fields: list[bytes] = []
     pos = 0
     while len(fields) < 4:  # magic, width, height, scale: separated by white space
@@ -140,17 +160,58 @@ def write_warp_map(path: str | Path, mesh: WarpMesh) -> None:
     write_pfm(path, out)
 
 
-def read_warp_map(path: str | Path) -> WarpMesh:
-    """An MPCDI geometry warp map (PFM) as a :class:`WarpMesh` (NaN nodes kept: outside)."""
-    data = read_pfm(path)
+def read_warp_map(path: str | Path, layout: str = "cave") -> WarpMesh:
+    """An MPCDI geometry warp map (PFM) as a :class:`WarpMesh` (NaN nodes kept: outside);
+    ``layout``: how its nodes lie (:data:`LAYOUTS`)."""
+    return mesh_from_pfm(read_pfm(path), str(path), layout)
+
+
+def mesh_from_pfm(data: np.ndarray, path: str, layout: str = "cave") -> WarpMesh:
+    """The mesh of a PFM's data (rows as stored) in ``layout``; errors name ``path``."""
+    if layout not in LAYOUTS:
+        raise WarpError(f"{path}: unknown warp map layout {layout!r} (expected one of {', '.join(LAYOUTS)})")
     if data.shape[2] != 3:
         raise WarpError(f"{path}: a warp map is a 3-channel PFM ('PF'), this one has 1 channel")
-    if data.shape[0] < 2 or data.shape[1] < 2:
-        raise WarpError(f"{path}: a warp map needs at least 2x2 nodes, got {data.shape[1]}x{data.shape[0]}")
+    least = 2 if layout == "cave" else 1
+    if data.shape[0] < least or data.shape[1] < least:
+        raise WarpError(f"{path}: a warp map needs at least {least}x{least} nodes, got {data.shape[1]}x{data.shape[0]}")
     st = np.empty((*data.shape[:2], 2), np.float32)
     st[..., 0], st[..., 1] = data[..., 0], 1.0 - data[..., 1]
     check_mesh(st, str(path))
+    if layout == "mpcdi":  # the first stored row is the top: make row 0 the bottom, then corner nodes
+        st = corners_from_cell_centres(st[::-1])
     return WarpMesh(st)
+
+
+def corners_from_cell_centres(st: np.ndarray) -> np.ndarray:
+    """The corner grid (node ``k`` of ``2n + 1`` at ``k / (2n)``) equal to a cell-centred grid.
+
+    ``st`` (ny, nx, 2): node ``(i, j)`` at ``((i + 0.5) / nx, (j + 0.5) / ny)``, bilinear between
+    centres and held constant beyond the outer ones. That function is bilinear on every cell
+    whose corners are cell centres or edges, so its values at the ``2n + 1`` points ``k / (2n)``
+    (odd ``k``: the nodes themselves; even ``k``: the midpoints between two nodes, and copies
+    of the outer nodes at the edges) hold it exactly, bilinear between them. Built by copies
+    and means only, so a NaN node spreads to exactly the points its weight is not zero at.
+    """
+    st = np.asarray(st, dtype=np.float32)
+
+    def refine(a: np.ndarray, axis: int) -> np.ndarray:
+        a = np.moveaxis(a, axis, 0)
+        n = a.shape[0]
+        out = np.empty((2 * n + 1, *a.shape[1:]), np.float32)
+        out[1::2] = a
+        out[0], out[-1] = a[0], a[-1]
+        out[2:-1:2] = 0.5 * a[:-1] + 0.5 * a[1:]
+        return np.moveaxis(out, 0, axis)
+
+    return refine(refine(st, 0), 1)
+
+
+def cell_centre_grid(size: tuple[int, int]) -> np.ndarray:
+    """Output points ``(u, v)`` (ny, nx, 2) of a cell-centred grid of ``size`` nodes, row 0 at the bottom."""
+    nx, ny = size
+    u, v = np.meshgrid((np.arange(nx) + 0.5) / nx, (np.arange(ny) + 0.5) / ny)
+    return np.stack([u, v], axis=-1)
 
 
 def check_mesh(st: np.ndarray, where: str) -> None:

@@ -13,7 +13,9 @@ lower left (GL's convention).
   (:func:`fold_matrix`): the eye is then rendered straight in output pixels and the pass is
   plain geometry, plus black over the part of the output outside the image's quad;
 * blend: the weights of :meth:`cave.projectors.OutputPlan.weights` (in light, over the eye image;
-  over the output for a folded keystone, warped on the CPU);
+  over the output for a folded keystone, warped on the CPU), or an MPCDI package's alpha map
+  (:meth:`~cave.projectors.OutputPlan.output_maps`: over the output's pixels, ``MASK_OUT``);
+  a package's beta map is the black level per output pixel (``BETA``);
 * colour: ``L = c^2.2``, ``L' = b + (1 - b) gain w L`` (``b`` only where ``w >= NO_OVERLAP``),
   value ``L'^(1/gamma)``. With black level 0 (the common case) it is separable and computed as
   ``min(1, w^(1/gamma) * gain^(1/gamma) * c^(2.2/gamma))`` (the same number, up to float
@@ -53,11 +55,13 @@ void main() { gl_Position = vec4(in_pos, 0.0, 1.0); }
 
 #: The fragment shader's body; :func:`fragment_source` prepends ``#define``s:
 #: ``GEOMETRY`` 0 plain / 1 homography / 2 mesh, ``MASK`` 0/1, ``COLOUR`` 0 none / 1 separable
-#: (black 0) / 2 the full formula, ``POW`` 0/1 (separable colour: gamma is not 2.2).
+#: (black 0) / 2 the full formula, ``POW`` 0/1 (separable colour: gamma is not 2.2), ``MASK_OUT``
+#: 0/1 (the mask is over the output's pixels, not the image), ``BETA`` 0/1 (black per output pixel).
 PRESENT_BODY = f"""
 uniform sampler2D image;      // the eye image (its region of the wall, rendered)
 uniform sampler2D mask;       // R32F: COLOUR 1: w^(1/gamma); else the weight w in light
 uniform sampler2D mesh;       // warp map nodes: image (s, t) per node (RG32F)
+uniform sampler2D beta;       // BETA: the black level (light) per output pixel (R32F)
 uniform ivec2 origin;         // the viewport's lower-left corner, window pixels
 uniform vec2 out_size;        // the viewport's size, pixels
 uniform vec2 mesh_nodes;      // nodes across and up
@@ -78,6 +82,7 @@ void main() {{
 #endif
 #else
     vec2 uv = (vec2(px) + 0.5) / out_size;
+    vec2 fb = uv;  // the output pixel, before any mirror
 #if GEOMETRY == 1
     vec3 h = to_image * vec3(uv, 1.0);
     vec2 st = h.xy / h.z;
@@ -91,7 +96,9 @@ void main() {{
 #endif
     if (!inside) {{ frag_color = vec4(0.0, 0.0, 0.0, 1.0); return; }}
     vec3 c = texture(image, st).rgb;
-#if MASK
+#if MASK && MASK_OUT
+    float w = texture(mask, fb).r;
+#elif MASK
     float w = texture(mask, st).r;
 #endif
 #endif
@@ -109,7 +116,11 @@ void main() {{
     float w = 1.0;
 #endif
     vec3 light = pow(clamp(c, 0.0, 1.0), vec3({REFERENCE_GAMMA!r}));
+#if BETA
+    float b = texture(beta, fb).r;
+#else
     float b = w >= {NO_OVERLAP!r} ? black : 0.0;
+#endif
     vec3 o = b + (1.0 - b) * gain * w * light;
     c = pow(clamp(o, 0.0, 1.0), vec3(inv_gamma));
 #elif MASK
@@ -126,10 +137,12 @@ void main() { frag_color = vec4(0.0, 0.0, 0.0, 1.0); }
 """
 
 
-def fragment_source(geometry: int, mask: bool, colour: int, use_pow: bool) -> str:
+def fragment_source(geometry: int, mask: bool, colour: int, use_pow: bool, mask_out: bool = False,
+                    beta: bool = False) -> str:  # fmt: skip
     """The fragment shader of one output's pass, specialised by ``#define`` (see :data:`PRESENT_BODY`)."""
     head = (f"#version 330\n#define GEOMETRY {geometry}\n#define MASK {int(mask)}\n"
-            f"#define COLOUR {colour}\n#define POW {int(use_pow)}\n")  # fmt: skip
+            f"#define COLOUR {colour}\n#define POW {int(use_pow)}\n#define MASK_OUT {int(mask_out)}\n"
+            f"#define BETA {int(beta)}\n")  # fmt: skip
     return head + PRESENT_BODY
 
 
@@ -145,15 +158,31 @@ def read_blend_image(path: str | Path, size: tuple[int, int]) -> np.ndarray:
     ``OSError`` and ``ValueError``, its ``SyntaxError`` for a broken chunk, its
     ``DecompressionBombError`` and a header of more than :data:`MAX_BLEND_PIXELS` pixels.
     """
+    w, h, _, _ = png_header(path)  # WarpError unless a PNG; its size before Pillow opens it
+    return _decode_grey(path, str(path), (w, h), size)
+
+
+def read_png_map(data: bytes, name: str, size: tuple[int, int]) -> np.ndarray:
+    """An MPCDI package's grey PNG map (its bytes) as values in [0, 1] (h, w), rows bottom to top,
+    resized to ``size``; :class:`WarpError` naming ``name`` as :func:`read_blend_image` does."""
+    import io
+
+    from cave.projectors.mpcdi import png_bytes_header
+
+    w, h, _, _ = png_bytes_header(data, name, "map")
+    return _decode_grey(io.BytesIO(data), name, (w, h), size)
+
+
+def _decode_grey(source, path: str, header_size: tuple[int, int], size: tuple[int, int]) -> np.ndarray:
     from PIL import Image  # Pillow: a dependency of the renderer's PNG output already
 
     width, height = size
-    w, h, _, _ = png_header(path)  # WarpError unless a PNG; its size before Pillow opens it
+    w, h = header_size
     if w * h > MAX_BLEND_PIXELS:
         raise WarpError(f"{path}: the blend mask is {w}x{h} pixels, more than {MAX_BLEND_PIXELS} "
                         "(it is stretched over its output: make it the output's size)")  # fmt: skip
     try:
-        with Image.open(path) as img:
+        with Image.open(source) as img:
             img.load()
             grey = img if img.mode in ("I;16", "I", "F", "L") else img.convert("L")
             if grey.size != (width, height):
@@ -361,23 +390,34 @@ class OutputPass:
         self._objects: list = []
         self._triangle = self._keep(ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], dtype="f4").tobytes()))
         weights = plan.weights(self.image_size, read_blend_image)
-        if self.folded and weights is not None:
+        out_alpha, out_beta = plan.output_maps(read_png_map)  # an MPCDI package's maps, over the output
+        mask_out = out_alpha is not None
+        if mask_out:
+            weights = out_alpha
+        if self.folded and weights is not None and not mask_out:
             assert plan.to_image is not None  # a foldable plan has a keystone
             weights = warp_weights(weights, plan.to_image, self.image_size)
             weights[weights >= 1.0 - 1e-12] = 1.0
         self.geometry = 0 if (plan.plain_geometry or self.folded) else (2 if plan.mesh is not None else 1)
+        if (mask_out or out_beta is not None) and self.geometry == 0:
+            raise WarpError(f"output {plan.name}: MPCDI alpha and beta maps need a warp mesh")
         gamma, gain, black = float(plan.gamma), np.asarray(plan.gain, dtype=np.float64), float(plan.black)
         values_change = black != 0.0 or gamma != REFERENCE_GAMMA or tuple(gain) != (1.0, 1.0, 1.0)
         # colour: 0 none (values unchanged but for the mask), 1 separable (black 0), 2 the full formula
-        self.colour_kind = 2 if black != 0.0 else (1 if values_change else 0)
+        self.colour_kind = 2 if (black != 0.0 or out_beta is not None) else (1 if values_change else 0)
         self.colour = not plan.plain_colour(weights)
-        self._mask = self._mesh = None
+        self._mask = self._mesh = self._beta = None
         if weights is not None:
             stored = weights if self.colour_kind == 2 else weights ** (1.0 / gamma)
-            self._mask = self._keep(ctx.texture(self.image_size, 1, np.ascontiguousarray(stored, "f4").tobytes(),
+            self._mask = self._keep(ctx.texture(stored.shape[::-1], 1, np.ascontiguousarray(stored, "f4").tobytes(),
                                                 dtype="f4"))  # fmt: skip
             self._mask.filter = (moderngl.LINEAR, moderngl.LINEAR)
             self._mask.repeat_x = self._mask.repeat_y = False
+        if out_beta is not None:
+            self._beta = self._keep(ctx.texture(out_beta.shape[::-1], 1, np.ascontiguousarray(out_beta, "f4").tobytes(),
+                                                dtype="f4"))  # fmt: skip
+            self._beta.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self._beta.repeat_x = self._beta.repeat_y = False
         if plan.mesh is not None:
             nx, ny = plan.mesh.size
             self._mesh = self._keep(ctx.texture((nx, ny), 2, np.ascontiguousarray(plan.mesh.st, "f4").tobytes(),
@@ -387,14 +427,15 @@ class OutputPass:
         self._linear = self._keep(ctx.sampler(filter=(moderngl.LINEAR, moderngl.LINEAR), repeat_x=False,
                                               repeat_y=False))  # fmt: skip
         gain_uniform = gain if self.colour_kind == 2 else gain ** (1.0 / gamma)
-        uniforms = {"image": 0, "mask": 1, "mesh": 2, "gain": tuple(float(g) for g in gain_uniform),
+        uniforms = {"image": 0, "mask": 1, "mesh": 2, "beta": 3, "gain": tuple(float(g) for g in gain_uniform),
                     "exponent": REFERENCE_GAMMA / gamma, "inv_gamma": 1.0 / gamma, "black": black,
                     "mirror": plan.mirror, "mesh_nodes": plan.mesh.size if plan.mesh is not None else (2, 2)}  # fmt: skip
         use_pow = self.colour_kind == 1 and gamma != REFERENCE_GAMMA
 
         def program(mask: bool, colour: int) -> tuple[moderngl.Program, moderngl.VertexArray]:
             p = self._keep(ctx.program(vertex_shader=PRESENT_VERTEX,
-                                       fragment_shader=fragment_source(self.geometry, mask, colour, use_pow)))  # fmt: skip
+                                       fragment_shader=fragment_source(self.geometry, mask, colour, use_pow,
+                                                                       mask and mask_out, self._beta is not None)))  # fmt: skip
             for key, value in uniforms.items():
                 if key in p:
                     p[key].value = value
@@ -479,6 +520,8 @@ class OutputPass:
             self._mask.use(1)
         if self._mesh is not None:
             self._mesh.use(2)
+        if self._beta is not None:
+            self._beta.use(3)
         vao.render(moderngl.TRIANGLES, vertices=3)
         if warped:
             self._linear.clear(0)
