@@ -9,7 +9,9 @@ This module decides that *bound before you sample*:
 
 1. **Chunks.** Faces are sorted along a Morton curve of their centroids into chunks of
    :data:`CHUNK` faces, each with a bounding sphere (of all its vertices) and a normal cone (of
-   all its vertex normals). A chunk whose upper bound of ``f`` (below) is negative is skipped.
+   all its vertex normals), and the chunks into groups of :data:`GROUP` (a sphere and a cone
+   holding theirs). A group, then a chunk, whose upper bound of ``f`` (below) is negative is
+   skipped.
 2. **Faces.** In the surviving chunks each face gets the same bound from its own sphere and
    cone; faces that cannot reach 0 are dropped. The rest are sampled at their vertices and
    centroid: a sample with ``f >= 0`` proves the face saturated.
@@ -78,6 +80,8 @@ from cave.model.saturation import _light_arrays, _material_arrays, _morton_order
 
 #: Faces per chunk of the first bound.
 CHUNK = 16
+#: Chunks per group (the bound before the chunks' own).
+GROUP = 16
 #: A sub-triangle whose bound is within this of its own sample (bound >= 0) counts as saturated.
 TIE = 1e-4
 #: Levels of SPLIT-way splitting (a size of 2^-24) before an undecided face is counted saturated (never reached but
@@ -119,6 +123,7 @@ class FaceChunks:
     axis: np.ndarray
     cone: np.ndarray
     dead: np.ndarray  # (F,) bool: all three vertex normals zero (no normal anywhere)
+    groups: tuple[np.ndarray, ...]  # (centre, radius, axis, cone) of each GROUP consecutive chunks
     face_centre: np.ndarray  # (F, 3) float32, each face's bounding sphere and normal cone
     face_radius: np.ndarray  # (F,) float32
     face_axis: np.ndarray  # (F, 3) float32
@@ -269,7 +274,28 @@ def build(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray) -> FaceC
         axis[lo:hi], cone[lo:hi] = _cone(nrm)
     zero = (normals == 0).all(axis=1)
     dead = zero[f].all(axis=1) if nf else np.zeros(0, dtype=bool)
-    return FaceChunks(v, normals, f, order, centre, radius, axis, cone, dead, fc, fr, fa, fk)
+    return FaceChunks(v, normals, f, order, centre, radius, axis, cone, dead, _groups(centre, radius, axis, cone),
+                      fc, fr, fa, fk)  # fmt: skip
+
+
+def _groups(centre, radius, axis, cone) -> tuple[np.ndarray, ...]:
+    """Bounds of runs of :data:`GROUP` chunks: a ball holding their balls (``|c_i - C| + r_i``)
+    and a cone holding their cones (``angle(A, a_i) + alpha_i``; pi from pi/2 on)."""
+    count = len(radius)
+    n = -(-count // GROUP)
+    pad = n * GROUP - count
+    c = np.concatenate([centre, np.repeat(centre[-1:], pad, axis=0)]).reshape(n, GROUP, 3)
+    r = np.concatenate([radius, np.repeat(radius[-1:], pad)]).reshape(n, GROUP)
+    a = np.concatenate([axis, np.repeat(axis[-1:], pad, axis=0)]).reshape(n, GROUP, 3)
+    k = np.concatenate([cone, np.repeat(cone[-1:], pad)]).reshape(n, GROUP)
+    gc = 0.5 * (c.min(axis=1) + c.max(axis=1))
+    gr = (_norm(c - gc[:, None, :]) + r).max(axis=1) * (1 + 1e-9) + 1e-12 * (1.0 + _norm(gc))
+    s = a.sum(axis=1)
+    s_len = _norm(s)
+    ga = np.divide(s, s_len[:, None], out=np.zeros_like(s), where=s_len[:, None] > 1e-12)
+    ang = (_angle(a, ga[:, None, :]) + k).max(axis=1) + ANGLE_SLACK
+    gk = np.where((s_len > 1e-12) & (ang < 0.5 * np.pi) & (k < np.pi).all(axis=1), ang, np.pi)
+    return gc, gr, ga, gk
 
 
 def _spread(d: np.ndarray, rho: np.ndarray) -> np.ndarray:
@@ -442,10 +468,13 @@ def saturated_faces(
     if (best < 1.0).any():
         return out
     if transform is None:
-        st.chunks = len(chunks.radius)
-        keep = upper_margin(chunks.centre, chunks.radius, chunks.axis, chunks.cone, *args) >= 0.0
-        st.chunks_kept = int(keep.sum())
-        starts = np.flatnonzero(keep) * CHUNK
+        g = np.flatnonzero(upper_margin(*chunks.groups, *args) >= 0.0)
+        ids = (g[:, None] * GROUP + np.arange(GROUP)).ravel()
+        ids = ids[ids < len(chunks.radius)]
+        st.chunks = len(ids)
+        keep = ids[upper_margin(chunks.centre[ids], chunks.radius[ids], chunks.axis[ids], chunks.cone[ids], *args) >= 0.0]
+        st.chunks_kept = len(keep)
+        starts = keep * CHUNK
         if len(starts) == 0:
             return out
         rows = (starts[:, None] + np.arange(CHUNK)).ravel()
@@ -493,7 +522,7 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
     st.faces_sampled += len(faces)
     # lower test: the vertices, the centroid and, per light, the points whose normal points
     # along the half vector and along the light (their estimates from the centroid)
-    w = [np.eye(3), np.full((1, 3), 1.0 / 3.0)]
+    w: list[np.ndarray] = [np.eye(3), np.full((1, 3), 1.0 / 3.0)]
     centroid = p.mean(axis=1)
     eye, lpos = args[0], args[1]
     to_eye = _unit(eye - centroid)
@@ -501,7 +530,7 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
         to_light = _unit(lp - centroid)
         for d in (_unit(to_light + to_eye), to_light):
             w.append(_aim(m, d)[:, None, :])
-    bary = np.concatenate([np.broadcast_to(x, (len(faces), len(x), 3)) for x in w], axis=1)  # (K, S, 3)
+    bary = np.concatenate([np.broadcast_to(x, (len(faces), x.shape[-2], 3)) for x in w], axis=1)  # (K, S, 3)
     pts = np.einsum("ksj,kjc->ksc", bary, p).reshape(-1, 3)
     nrm = np.einsum("ksj,kjc->ksc", bary, m).reshape(-1, 3)
     s = margin(pts, nrm, *args).reshape(len(faces), -1).max(axis=1)
