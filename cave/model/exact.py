@@ -468,7 +468,8 @@ def saturated_faces(
     if (best < 1.0).any():
         return out
     if transform is None:
-        g = np.flatnonzero(upper_margin(*chunks.groups, *args) >= 0.0)
+        gc, gr, ga, gk = chunks.groups
+        g = np.flatnonzero(upper_margin(gc, gr, ga, gk, *args) >= 0.0)
         ids = (g[:, None] * GROUP + np.arange(GROUP)).ravel()
         ids = ids[ids < len(chunks.radius)]
         st.chunks = len(ids)
