@@ -48,6 +48,9 @@ def parse_args(argv):
                    help="with --window: seconds per pattern kind (default 5)")  # fmt: skip
     p.add_argument("--cycles", type=options.positive_int, default=1,
                    help="with --window: how many times to show every kind (default 1)")  # fmt: skip
+    p.add_argument("--export-mpcdi", type=options.output_folder, metavar="FOLDER",
+                   help="write each wall's outputs (keystones, warp maps, blend, black level) as FOLDER/<wall>.mpcdi, "
+                   "a VESA MPCDI package (2D profile) other software reads, and draw no patterns")  # fmt: skip
     return p.parse_args(argv)
 
 
@@ -273,6 +276,27 @@ def show_on_window(wall: Wall, kinds: list[str], seconds: float, cycles: int) ->
     return 0
 
 
+def export_mpcdi(walls: list[Wall], folder: Path) -> int:
+    """Each wall with outputs as ``folder/<wall>.mpcdi`` (:func:`cave.projectors.write_package`)."""
+    from cave.projectors import WarpError, write_package
+    from wall_node.gl.present import read_blend_image
+
+    walls = [w for w in walls if w.outputs]
+    if not walls:
+        print("error: --export-mpcdi: no wall has outputs (a package holds a wall's projector outputs)", file=sys.stderr)
+        return 2
+    folder.mkdir(parents=True, exist_ok=True)
+    for wall in walls:
+        path = folder / f"{wall.name}.mpcdi"
+        try:
+            ids = write_package(path, wall, read_image=read_blend_image)
+        except WarpError as exc:
+            print(f"error: --export-mpcdi: wall {wall.name}: {exc}", file=sys.stderr)
+            return 2
+        print(f"{path}  (regions {', '.join(ids)})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     config = load_config_or_report(a.config)
@@ -283,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     except CaveError as exc:
         print(f"error: --wall: {exc}", file=sys.stderr)
         return 2
+    if a.export_mpcdi:
+        return export_mpcdi(walls, Path(a.export_mpcdi))
     kinds = list(pt.KINDS) if a.kind == "all" else [a.kind]
     if a.window:
         if len(walls) != 1:

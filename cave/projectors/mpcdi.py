@@ -447,6 +447,9 @@ def write_package(path: str | Path, wall, nodes: tuple[int, int] | None = None, 
     members: dict[str, bytes] = {}
     regions: list[dict] = []
     for plan in plans:
+        if plan.alpha is not None or plan.beta is not None:
+            raise WarpError(f"output {plan.name}: its warp is a region of an MPCDI package already; "
+                            "use that package")  # fmt: skip
         ow, oh = plan.size
         n = nodes or (ow, oh)
         st = image_points(plan, cell_centre_grid(n))
