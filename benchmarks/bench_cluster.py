@@ -215,6 +215,7 @@ from cave.config import load_config
 from cave.frame.compose import FrameComposer
 from cave.wire.protocol import Message, decode, encode
 from cave.wire.tracklog import iter_log
+import wall_node.compute
 from wall_node.node import WallNode
 from wall_node.renderer import NullRenderer
 
@@ -247,7 +248,7 @@ class Link:
         pass
 
 nodes = [WallNode(config, w.name, Link, NullRenderer()) for w in config.walls]
-stage = {"compute": 0, "app": 0, "encode": 0}
+stage = {"compute": 0, "classify": 0, "app": 0, "encode": 0}
 def timed(name, fn):
     def run(*a, **k):
         t = time.perf_counter_ns()
@@ -256,6 +257,7 @@ def timed(name, fn):
         finally:
             stage[name] += time.perf_counter_ns() - t
     return run
+wall_node.compute.classify = timed("classify", wall_node.compute.classify)  # the deferred ones run in the digest
 for n in nodes:
     n.computer.compute = timed("compute", n.computer.compute)
     n.app.receive = timed("app", n.app.receive)
@@ -286,7 +288,7 @@ for n in nodes:
         crc = zlib.crc32(repr((r.frame, r.flags, r.body.name, r.body.digest, r.body.entries)).encode(), crc)
 total = sum(times)
 shares = {"decode": decode_ns / total, **{k: v / total for k, v in stage.items()}}
-shares["digest+rest"] = 1.0 - sum(shares.values())
+shares["rest"] = 1.0 - sum(shares.values())  # the digests, the null draw, the node's own steps
 print(json.dumps({"us": [t / 1e3 for t in times], "shares": shares, "ready_crc": crc, "walls": len(nodes)}))
 """
 
@@ -308,7 +310,7 @@ def path_table(against: Path | None, rounds: int, frames: int) -> None:
           f"frame, null draw, digest, READY encoded), in process, bundled walls.yaml and session, 3 walls, "
           f"{rounds} interleaved rounds per row")  # fmt: skip
     print(f"{'scene':<22} {'pacing':<13} {'tree':<26} {'us p50':>7} {'p10':>6} {'p90':>6} {'round p50s':>22} "
-          f"{'READY crc':>10}  shares (decode compute app encode digest+rest)")  # fmt: skip
+          f"{'READY crc':>10}  shares (decode compute classify app encode rest)")  # fmt: skip
     for matte in (True, False):
         for paced in (False, True):
             n = frames if not paced else min(frames, 240)
@@ -324,7 +326,7 @@ def path_table(against: Path | None, rounds: int, frames: int) -> None:
                 scene = "matte (as Tables 2)" if matte else "bundled (specular)"
                 medians = " ".join(f"{pct(r['us'], 0.5):.0f}" for r in runs)
                 crc = f"{crcs.pop():08x}" if len(crcs) == 1 else "differ"
-                parts = " ".join(f"{sh[k]:.2f}" for k in ("decode", "compute", "app", "encode", "digest+rest"))
+                parts = " ".join(f"{sh[k]:.2f}" for k in ("decode", "compute", "classify", "app", "encode", "rest"))
                 pacing = "60 Hz" if paced else "back to back"
                 print(f"{scene:<22} {pacing:<13} {name[-26:]:<26} {pct(us, 0.5):>7.1f} {pct(us, 0.1):>6.1f} "
                       f"{pct(us, 0.9):>6.1f} {medians:>22} {crc:>10}  {parts}")  # fmt: skip
@@ -370,7 +372,8 @@ def main() -> int:
     p.add_argument("--against", type=Path, default=None,
                    help="Table 0 also times this checkout (another commit's tree), interleaved (default: none)")
     a = p.parse_args()
-    path_table(a.against, 2 if a.quick else ROUNDS, 300 if a.quick else 1200)
+    if not a.only_2b:
+        path_table(a.against, 2 if a.quick else ROUNDS, 300 if a.quick else 1200)
     if a.only_path:
         return 0
     frames = 300 if a.quick else 1200
@@ -402,13 +405,21 @@ def main() -> int:
               f"{pct(waits, 0.99) / pct(paced, 0.99):>24.1f}x {late:>5}")  # fmt: skip
     print(f"\nTable 2b. The barrier against its floor: N do-nothing pyzmq subscribers answering each FRAME-sized "
           f"message at once, measured in the same run, {ROUNDS} interleaved rounds")  # fmt: skip
+    # issue 23's target: barrier p50 - floor p50 <= ceil(walls / cores) x the wall's FRAME -> READY
+    # path (Table 0's matte row at 60 Hz, measured here again) + 0.5 ms
+    path_us = pct(wall_path(ROOT, True, 240, True)["us"], 0.5)
+    cores = os.cpu_count() or 1
     print(f"{'walls':>5} {'barrier us p50':>15} {'p99':>7} {'floor us p50':>13} {'p99':>7} {'p50 ratio':>10} "
-          f"{'p99 ratio':>10} {'target':>7} {'wall work us p50':>17}")  # fmt: skip
+          f"{'p99 ratio':>10} {'target':>7} {'wall work us p50':>17} {'excess us p50':>14} "
+          f"{'ceil(N/cores) x path + 500':>27}")  # fmt: skip
     for n, (waits, floor, work) in floors.items():
         target = 1.5 if n <= 3 else 2.0
+        excess, allowed = pct(waits, 0.5) - pct(floor, 0.5), math.ceil(n / cores) * path_us + 500.0
         print(f"{n:>5} {pct(waits, 0.5):>15.0f} {pct(waits, 0.99):>7.0f} {pct(floor, 0.5):>13.0f} "
               f"{pct(floor, 0.99):>7.0f} {pct(waits, 0.5) / pct(floor, 0.5):>9.2f}x "
-              f"{pct(waits, 0.99) / pct(floor, 0.99):>9.2f}x {target:>6.1f}x {pct(work, 0.5):>17.0f}")  # fmt: skip
+              f"{pct(waits, 0.99) / pct(floor, 0.99):>9.2f}x {target:>6.1f}x {pct(work, 0.5):>17.0f} "
+              f"{excess:>14.0f} {allowed:>27.0f}")  # fmt: skip
+    print(f"(path: {path_us:.0f} us per wall-frame, Table 0 matte at 60 Hz; cores: {cores})")
     if a.only_2b:
         return 0
     rows, _, fps, _ = run_cluster(tmp, 3, frames, 1000.0)
