@@ -20,7 +20,8 @@ unless the config says ``layout: cave``. Sources: docs/projectors.md, "MPCDI pac
 Reading is pure (zipfile, ElementTree, numpy; nothing evaluated or unpickled) and bounded: at
 most :data:`MAX_MEMBERS` members, :data:`MAX_TOTAL_BYTES` uncompressed in all (as the zip's
 directory declares them; zipfile stops each member at its declared size and checks its CRC),
-:data:`MAX_XML_BYTES` of XML with no DTD (so no entity can be declared, let alone expanded),
+:data:`MAX_XML_BYTES` of ASCII-compatible XML with no DTD (so no entity can be declared, let
+alone expanded, whatever the Expat version),
 PFM sides up to :data:`~cave.projectors.warpmap.MAX_PFM_SIDE`. Every problem is one
 :class:`WarpError` line naming the package and the element. The PNG maps' pixels are decoded by
 the wall (the core decodes no images): the core checks their headers and keeps their bytes.
@@ -201,6 +202,8 @@ def _parse_xml(pkg: _Package) -> tuple[str, ElementTree.Element]:
         some = ", ".join(sorted(pkg.members)[:6]) or "none"
         raise pkg.fail(f"no mpcdi.xml in the MPCDI package (members: {some})")
     raw = pkg.read(name, MAX_XML_BYTES, name)
+    if b"\0" in raw:  # UTF-16 or -32: the DTD check below reads ASCII-compatible bytes only
+        raise pkg.fail(f"{name} is not UTF-8 (or another ASCII-compatible encoding)")
     if re.search(rb"<!\s*(DOCTYPE|ENTITY)", raw, re.IGNORECASE):
         raise pkg.fail(f"{name} declares a DTD or entities (MPCDI has none): refused")
     try:
