@@ -18,6 +18,10 @@ from tracking.dtrack import parse_dtrack
 from tracking.fastrak import FastrakFormat, encode_fastrak, parse_fastrak
 from tracking.filters import OneEuro
 from tracking.flock import POSITION_QUATERNION, FlockFormat, encode_flock, parse_flock
+from tracking.natnet import decode as natnet_decode
+from tracking.natnet import layout_for
+from tracking.natnet_emulator import demo_frame as natnet_frame
+from tracking.natnet_emulator import encode_frame
 from tracking.records import Record
 from tracking.vrpn import (
     POS_QUAT_TYPE,
@@ -86,6 +90,12 @@ def table_parsers(n):
         return [x for x in (t.handle(m) for m in msgs) if x is not None]
 
     throughput("VRPN Pos_Quat over TCP", vr, vrpn, len)
+    for version in ((3, 1), (4, 1)):  # a whole Motive frame: head and wand, every other section too
+        layout = layout_for(version)
+        frames = [encode_frame(natnet_frame(k, k / 120.0, layout), version) for k in range(n // 2)]
+        throughput(f"NatNet {version[0]}.{version[1]} frames (2 bodies)", b"", lambda _b, v=version, f=frames:
+                   [natnet_decode(d, v) for d in f], lambda r: sum(len(d.frame.rigid_bodies) for d in r),
+                   sum(map(len, frames)))  # fmt: skip
 
 
 def table_server_latency(count):

@@ -107,6 +107,7 @@ SENDER_SIZE = 264
 
 _HEADER = struct.Struct("<HH")
 _I32 = struct.Struct("<i")
+_unpack_i32 = _I32.unpack_from
 _BODY = struct.Struct("<i3f4ffh")  # 38 bytes
 _ASSET_MARKER = struct.Struct("<i3ffhf")  # 26 bytes
 _LABELED = _ASSET_MARKER
@@ -261,7 +262,11 @@ class _Reader:
         return s.unpack_from(self.buf, p)
 
     def i32(self, what: str) -> int:
-        return self.take(_I32, what)[0]
+        p = self.pos
+        if p + 4 > self.end:
+            raise _LayoutError(f"cut off in {what} (needs 4 bytes at byte {p}, {self.end - p} left)")
+        self.pos = p + 4
+        return _unpack_i32(self.buf, p)[0]
 
     def count(self, what: str, each: int) -> int:
         """A count of items of at least ``each`` bytes that must fit in the bytes left."""
