@@ -95,7 +95,8 @@ def track_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--source", choices=servable(), help="tracker kind (default: tracking.source of the config)")
     p.add_argument(
         "--port",
-        help="pyserial URL (/dev/ttyUSB0, loop://, socket://h:p), UDP port for dtrack, Tracker0@host for vrpn",
+        help="pyserial URL (/dev/ttyUSB0, loop://, socket://h:p), UDP port for dtrack, Tracker0@host for vrpn, "
+        "HOST[:COMMAND_PORT] of Motive for natnet",
     )
     p.add_argument("--baudrate", type=options.positive_int, help="serial speed (default: tracking.baudrate)")
     p.add_argument("--format", choices=("ascii", "binary"), help="FASTRAK / IS-900 output format")
