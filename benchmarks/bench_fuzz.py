@@ -37,6 +37,7 @@ from tools.fuzz_inputs import run as fuzz_inputs  # noqa: E402
 from tracking.dtrack_emulator import fuzz_dtrack  # noqa: E402
 from tracking.fastrak import FastrakFormat, encode_fastrak, parse_fastrak  # noqa: E402
 from tracking.flock import POSITION_QUATERNION, FlockFormat, encode_flock, parse_flock  # noqa: E402
+from tracking.natnet_emulator import fuzz_natnet  # noqa: E402
 from tracking.records import Record  # noqa: E402
 from tracking.vrpn_emulator import fuzz_vrpn  # noqa: E402
 from wall_node.fuzz import crashes, fuzz_frames  # noqa: E402
@@ -171,6 +172,11 @@ def main(argv: list[str] | None = None) -> int:
     v = fuzz_vrpn(n, a.seed)
     rows.append({"target": "VRPN streams", "in": v.bytes, "unit": "bytes", "refused": v.vrpn_errors,
                  "out": v.records, "unexpected": len(v.unexpected), "invalid": v.invalid_records,
+                 "s": time.perf_counter() - t})  # fmt: skip
+    t = time.perf_counter()
+    nn = fuzz_natnet(max(100, n // 1000), a.seed)  # each random or mutated message read as 3 versions
+    rows.append({"target": "NatNet messages", "in": nn.messages, "unit": "msgs", "refused": nn.messages - nn.frames,
+                 "out": nn.bodies, "unexpected": len(nn.unexpected), "invalid": len(nn.bad_bodies),
                  "s": time.perf_counter() - t})  # fmt: skip
     rows.append(fuzz_lines(n, a.seed))
     rows.append(fuzz_wire(n, a.seed))
