@@ -501,14 +501,31 @@ def decode_model_def(payload: bytes, version: Version | None) -> Decoded:
     return out
 
 
+def _rigid_body_description(r: _Reader, version: Version) -> RigidBodyDescription:
+    name = r.name("rigid body name")
+    ident, parent, ox, oy, oz = r.take(_RB_DESC, "a rigid body description")
+    if version >= (3, 0):  # the markers: offsets, active labels, (4.0+) names
+        n = r.count("rigid body marker", 16)
+        r.pos += 16 * n
+        if version >= (4, 0):
+            for _ in range(n):
+                r.name("marker name")
+    return RigidBodyDescription(name, ident, parent, (ox, oy, oz))
+
+
 def _models(buf: bytes, start: int, end: int, version: Version | None, out: Decoded) -> None:
+    """Rigid body descriptions (top level and skeleton bones); before 4.1 the datasets carry no
+    size, so the reading stops quietly at the first kind it does not read (force plate, device,
+    camera, asset)."""
     r = _Reader(buf, start, end)
-    sized = version is not None and version >= (4, 1)
+    v = version if version is not None else (4, 0)
+    sized = v >= (4, 1)
     out.models = []
     try:
         n = r.count("dataset", 8 if sized else 4)
         for k in range(n):
             kind = r.i32("a dataset type")
+            next_at = None
             if sized:
                 size = r.i32("a dataset byte size")
                 if not 0 <= size <= r.end - r.pos:
@@ -516,18 +533,23 @@ def _models(buf: bytes, start: int, end: int, version: Version | None, out: Deco
                         f"dataset {k} byte size {size} does not fit the {r.end - r.pos} bytes left"
                     )
                 next_at = r.pos + size
-            if kind == 1:
-                name = r.name("rigid body name")
-                ident, parent, ox, oy, oz = r.take(_RB_DESC, "a rigid body description")
-                out.models.append(RigidBodyDescription(name, ident, parent, (ox, oy, oz)))
-            if not sized:
-                if kind != 1 or k + 1 < n:
-                    out.problems.append(
-                        f"NatNet model definitions: datasets after the first "
-                        f"{_DESC_TYPES.get(kind, f'of type {kind}')} cannot be skipped before NatNet 4.1; ignored"
-                    )
+            if kind == 0:  # marker set: name, marker names
+                r.name("marker set name")
+                for _ in range(r.count("marker set marker", 1)):
+                    r.name("marker name")
+            elif kind == 1:
+                out.models.append(_rigid_body_description(r, v))
+            elif kind == 2:  # skeleton: name, id, its bones
+                r.name("skeleton name")
+                r.i32("a skeleton id")
+                for _ in range(r.count("skeleton bone", 21)):
+                    out.models.append(_rigid_body_description(r, v))
+            elif next_at is None:
                 return
-            r.pos = next_at
+            if next_at is not None:
+                if r.pos > next_at:
+                    raise _LayoutError(f"dataset {k} ({_DESC_TYPES.get(kind, kind)}) overruns its byte size")
+                r.pos = next_at
     except _LayoutError as exc:
         out.problems.append(f"NatNet model definitions: {exc}; the rest ignored")
 
@@ -757,7 +779,7 @@ class NatNetReceiver:
     def feed(self, datagram: bytes, arrival: float) -> list[tuple[float, Record]]:
         """Handle one datagram that arrived at ``arrival`` (host clock); never raises."""
         self.datagrams += 1
-        out = decode(datagram, self.configured_version, self._layout)
+        out = decode(datagram, self.configured_version or self.version, self._layout)
         if out.message_id == NAT_FRAMEOFDATA and self.configured_version is None:
             if out.broken and self._layout is not None:  # another layout now (a restarted Motive)?
                 again = decode(datagram)
@@ -776,8 +798,10 @@ class NatNetReceiver:
                 self._note(f"{self.name}: {len(out.problems) - 3} more problems in the same message")
         if out.server is not None:
             self._server_info(out.server)
-        if out.models:
+        if out.models and {d.id: d.name for d in out.models} != self.bodies:
             self.bodies = {d.id: d.name for d in out.models}
+            self.log.info("%s: rigid bodies defined: %s", self.name,
+                          ", ".join(f"{i} {n!r}" for i, n in sorted(self.bodies.items())))  # fmt: skip
         if out.frame is None:
             return []
         return self._take(out.frame, arrival)
@@ -794,6 +818,7 @@ class NatNetReceiver:
             self.version = info.version
             self._layout = layout_for(info.version)
         if new:
+            self._send(_HEADER.pack(NAT_REQUEST_MODELDEF, 0))  # the rigid bodies' names, for the log
             a, v = info.app_version, info.natnet_version
             self.log.info("%s: server %r %d.%d.%d.%d, NatNet %d.%d.%d.%d, clock %s Hz", self.name, info.name,
                           *a, *v, info.clock_hz)  # fmt: skip
@@ -836,7 +861,8 @@ class NatNetReceiver:
         self.frame = frame
         if not self._heard:
             self._heard = True
-            self.log.info("%s: first frame (%d, layout %s)", self.name, frame.frame, frame.layout)
+            self.log.info("%s: first frame (%d, layout %s), rigid body ids %s", self.name, frame.frame,
+                          frame.layout, [b.id for b in frame.rigid_bodies])  # fmt: skip
         self.watch.heard(arrival)
         self.backoff.succeeded()
         hz = self.server.clock_hz if self.server is not None else None

@@ -169,8 +169,16 @@ def test_server_info_and_model_definitions():
         RigidBodyDescription("wand", 2, -1, (0.5, 0, 0)),
     ]
     assert decode(encode_model_def(bodies, (4, 1)), (4, 1)).models == bodies
-    three = decode(encode_model_def(bodies, (3, 1)), (3, 1))  # 3.x descriptions have no sizes to skip by
-    assert three.models == bodies[:1] and len(three.problems) == 1
+    assert decode(encode_model_def(bodies, (3, 1)), (3, 1)).models == bodies
+    # 4.1: a dataset this decoder does not read (a force plate) is skipped by its byte size
+    one = encode_model_def(bodies[1:], (4, 1))[8:]  # the wand's dataset, after the header and the count
+    plate = struct.pack("<ii", 3, 10) + b"\x01" * 10
+    d = decode(message(5, struct.pack("<i", 2) + plate + one), (4, 1))
+    assert d.models == bodies[1:] and d.problems == []
+    before = decode(message(5, struct.pack("<i", 2) + plate[:4] + plate[8:] + one[4:]), (3, 1))
+    assert before.models == [] and before.problems == []  # 3.x: no size to skip by, the reading stops
+    overrun = decode(message(5, struct.pack("<i", 1) + struct.pack("<ii", 1, 3) + one[8:]), (4, 1))
+    assert "overruns its byte size" in overrun.problems[0] or "does not fit" in overrun.problems[0]
     assert len(connect_request()) == 4 + 273 and connect_request()[4:8] == b"Ping"
 
 
