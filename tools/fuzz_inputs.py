@@ -18,6 +18,8 @@ PFM warp maps                  ``cave.projectors.read_warp_map``                
 blend PNG                      ``check_blend_mask`` then ``read_blend_image``  ``WarpError``
 calibration points (csv/yaml)  ``tools.calibrate.read_points``               ``CalibrateError``
 tracking-log files             ``cave.wire.tracklog.read_log``                   ``TrackLogError``
+MPCDI packages                 ``cave.projectors.read_package`` then its    ``WarpError``
+                               maps' ``read_png_map``
 =============================  ===========================================  ======================
 
 A document is a seed (a real file of that kind) changed by one of: nothing (10 %: the reader
@@ -402,6 +404,62 @@ def _png_seeds() -> list[bytes]:
     return [_png((64, 48), "L"), _png((32, 24), "I;16"), _png((64, 48), "RGB"), _png((8, 6), "L")]
 
 
+def _mpcdi_seeds() -> list[bytes]:
+    """A package of one region (warp, alpha and beta maps), deflated and stored."""
+    import zipfile
+
+    import numpy as np
+
+    from cave.projectors.mpcdi import package_xml, png_grey16
+    from cave.projectors.warpmap import cell_centre_grid, pfm_bytes
+
+    uv = cell_centre_grid((8, 6))[::-1]
+    nodes = np.stack([uv[..., 0], 1.0 - uv[..., 1], np.zeros(uv.shape[:2])], axis=-1)
+    region = {"id": "r", "size": (16, 12), "rect": (0.0, 0.0, 1.0, 1.0), "warp": "r/warp.pfm", "alpha": "r/a.png",
+              "alpha_gamma": 2.2, "beta": "r/b.png"}  # fmt: skip
+    members = {"mpcdi.xml": package_xml("b", (16, 12), [region]), "r/warp.pfm": pfm_bytes(nodes),
+               "r/a.png": png_grey16(np.full((12, 16), 0.5)), "r/b.png": png_grey16(np.full((12, 16), 0.01))}  # fmt: skip
+    seeds = []
+    for method in (zipfile.ZIP_DEFLATED, zipfile.ZIP_STORED):
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", method) as z:
+            for name, body in members.items():
+                z.writestr(name, body)
+        seeds.append(buf.getvalue())
+    return seeds
+
+
+def _mpcdi_members(data: bytes, rng: random.Random) -> bytes:
+    """One member of a package edited as text (the XML) or bytes, and the package zipped again."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            members = {n: z.read(n) for n in z.namelist()}
+    except Exception:  # noqa: BLE001 - a document the byte edits broke already: keep it
+        return data
+    name = rng.choice(sorted(members))
+    members[name] = mutate(members[name], rng, rng.randrange(1, 6), TEXT_BYTES if name.endswith(".xml") else b"")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for n, body in members.items():
+            z.writestr(n, body)
+    return buf.getvalue()
+
+
+def _mpcdi(path: Path) -> None:
+    from cave.projectors import read_package
+
+    region = read_package(path, "r")
+    try:
+        from wall_node.gl.present import read_png_map
+    except ImportError:  # no GL stack: the package's checks are what the wall's host has
+        return
+    for m in (region.alpha, region.beta):
+        if m is not None:
+            m.light(read_png_map, region.size)
+
+
 def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any], tuple[type[Exception], ...], Callable | None]]:
     """(target, seeds, read, documented errors, extra mutation or None) per surface."""
     from cave.app import PayloadError
@@ -431,6 +489,7 @@ def surfaces(folder: Path) -> list[tuple[str, list[bytes], Callable[[bytes], Any
         ("calibration points (yaml)", [POINTS_YAML], _file_reader(folder, "p.yaml", read_points), (CalibrateError,),
          None),
         ("tracking-log files", [tracklog_seed], _file_reader(folder, "t.jsonl", read_log), (TrackLogError,), None),
+        ("MPCDI packages", _mpcdi_seeds(), _file_reader(folder, "p.mpcdi", _mpcdi), (WarpError,), _mpcdi_members),
     ]
 
 

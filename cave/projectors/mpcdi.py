@@ -159,6 +159,8 @@ class _Package:
             raise WarpError(f"{path}: cannot read the MPCDI package: {exc.strerror or exc}") from None
         except (zipfile.BadZipFile, ValueError, EOFError):
             raise WarpError(f"{path}: not an MPCDI package (not a zip file)") from None
+        except NotImplementedError as exc:  # a damaged or unknown zip version
+            raise WarpError(f"{path}: the MPCDI package cannot be read as a zip: {exc}") from None
         infos = self.zip.infolist()
         if len(infos) > MAX_MEMBERS:
             raise WarpError(f"{path}: the MPCDI package has {len(infos)} members, more than {MAX_MEMBERS}")
@@ -166,7 +168,7 @@ class _Package:
         if total > MAX_TOTAL_BYTES:
             raise WarpError(f"{path}: the MPCDI package holds {total} bytes uncompressed, more than "
                             f"{MAX_TOTAL_BYTES}")  # fmt: skip
-        self.members = {i.filename: i for i in infos if not i.is_dir()}
+        self.members = {i.filename: i for i in infos if i.filename and not i.filename.endswith("/")}
 
     def fail(self, what: str) -> WarpError:
         return WarpError(f"{self.path}: {what}")
@@ -187,7 +189,7 @@ class _Package:
             raise self.fail(f"{where}: {member} is {info.file_size} bytes uncompressed, more than {limit}")
         try:
             return self.zip.read(info)
-        except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as exc:  # OSError: a bad offset
             raise self.fail(f"{where}: {member} is damaged in the zip: {exc}") from None
         except (NotImplementedError, RuntimeError) as exc:  # unknown compression, encrypted
             raise self.fail(f"{where}: {member} cannot be unpacked: {exc}") from None
@@ -208,7 +210,7 @@ def _parse_xml(pkg: _Package) -> tuple[str, ElementTree.Element]:
         raise pkg.fail(f"{name} declares a DTD or entities (MPCDI has none): refused")
     try:
         root = ElementTree.fromstring(raw)
-    except ElementTree.ParseError as exc:
+    except (ElementTree.ParseError, LookupError, ValueError) as exc:  # LookupError: an unknown encoding
         raise pkg.fail(f"{name} is not well-formed XML: {exc}") from None
     if _local(root.tag) != "mpcdi":
         raise pkg.fail(f"{name}: the root element is <{_local(root.tag)}>, not <MPCDI>")

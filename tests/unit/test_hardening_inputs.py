@@ -375,7 +375,8 @@ def fuzz_rows() -> dict:
 
 @pytest.mark.parametrize("target", ["application payload", "FRAME extension", "session files", "study files",
                                     "study results + report", "walls.yaml", "PFM warp maps", "blend PNG",
-                                    "calibration points (csv)", "calibration points (yaml)", "tracking-log files"])  # fmt: skip
+                                    "calibration points (csv)", "calibration points (yaml)", "tracking-log files",
+                                    "MPCDI packages"])  # fmt: skip
 def test_seeded_fuzz_raises_only_the_documented_error(fuzz_rows, target):
     row = fuzz_rows[target]
     assert row.inputs == 100 and row.refused + row.accepted + row.other == row.inputs
