@@ -837,7 +837,7 @@ class NatNetReceiver:
                 self.missed += f - last - 1
             self._behind = 0
             return True
-        if f == last and arrival - self._last_arrival < RESTART_SILENCE_S:
+        if f == last:  # a duplicate (or a paused Motive in Edit mode sending one frame over and over)
             self.duplicates += 1
             return False
         self._behind += 1
