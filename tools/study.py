@@ -47,6 +47,7 @@ from cave.model.darkening import darkening_table_text
 from cave.study import (
     Condition,
     Question,
+    Results,
     ResultsWriter,
     Study,
     StudyError,
@@ -60,6 +61,7 @@ from cave.study import (
     read_results,
     remaining,
 )
+from cave.study.psychometric import Observer
 from cave.wire.tracklog import TrackLogError, iter_log
 from cluster.sockets import free_port
 from master.stats import read_frame_stats
@@ -67,10 +69,17 @@ from tools.launch import RunOptions, plan, run_config
 from tools.options import input_file, output_file, output_folder
 from tools.options import parser as options_parser
 from tools.run import endpoints_into, resolution_text
+from tools.study_adaptive import (
+    ObserverAnswers,
+    run_adaptive,
+    threshold_rows,
+    threshold_text,
+    write_threshold_report,
+)
 from tools.supervise import Supervisor
 
 log = logging.getLogger("cave.study")
-ANSWER_WITH = ("keyboard", "script", "wand")
+ANSWER_WITH = ("keyboard", "script", "wand", "observer")
 #: images of a showing are written this rarely (a study needs none; the logs are kept)
 EVERY = 1_000_000
 
@@ -223,6 +232,11 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--wand-from", metavar="ADDR",
                    help="--answer-with wand: subscribe to this running tracking server (tcp://HOST:PORT) "
                         "(default: a cave track of the showing's tracker, started for the questions)")  # fmt: skip
+    p.add_argument("--observer", metavar="SPEC",
+                   help="--answer-with observer: a simulated participant, e.g. threshold=0.12,slope=3,lapse=0.02,seed=7 "
+                        "(a study with a procedure: docs/study.md)")  # fmt: skip
+    p.add_argument("--show", choices=("walls", "none"), default="walls",
+                   help="none: show nothing, start no walls (a simulated observer's session, in seconds)")
     p.add_argument("--results", type=output_file, help="the results file (JSON Lines; default: OUT/results.jsonl)")
     p.add_argument("--out", type=output_folder, default="study_out", help="folder for each showing's run config and logs")
     p.add_argument("--log", type=input_file, help="tracking log replayed in every condition (default: tracking.log)")
@@ -271,7 +285,9 @@ def _run_options(a: argparse.Namespace) -> tuple[str, str]:
     mode = a.answer_with or ("script" if a.answers else "keyboard")
     clash = ("--answer-with script needs --answers FILE" if mode == "script" and not a.answers else
              f"--answers FILE is a script; it cannot go with --answer-with {mode}" if mode != "script" and a.answers else
-             f"--wand-from goes with --answer-with wand, not {mode}" if a.wand_from and mode != "wand" else "")  # fmt: skip
+             f"--wand-from goes with --answer-with wand, not {mode}" if a.wand_from and mode != "wand" else
+             "--answer-with observer needs --observer SPEC" if mode == "observer" and not a.observer else
+             f"--observer goes with --answer-with observer, not {mode}" if a.observer and mode != "observer" else "")  # fmt: skip
     if clash:
         return mode, clash
     if a.wand_from and not wand_address_ok(a.wand_from):
@@ -289,6 +305,16 @@ def run_main(argv: list[str]) -> int:
             print(f"error: {line}", file=sys.stderr)
         return 2
     mode, problem = _run_options(a)
+    if not problem and mode == "observer" and study.procedure is None:
+        problem = f"--answer-with observer answers a procedure's question; {a.study} has no procedure: section"
+    if not problem and a.show == "none" and mode != "observer":
+        problem = f"--show none shows nothing to answer about: it goes with --answer-with observer, not {mode}"
+    observer = None
+    if not problem and mode == "observer":
+        try:
+            observer = Observer.parse(a.observer)
+        except ValueError as exc:
+            problem = f"--observer: {exc}"
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -306,6 +332,8 @@ def run_main(argv: list[str]) -> int:
         context = new_context()
         answers: Any = WandAnswers(AskingServer(a.wand_from, a.live, context), study.answer_buttons,
                                    study.answer_timeout_s)  # fmt: skip
+    elif observer is not None:
+        answers = ObserverAnswers(observer, study.procedure, a.participant)
     else:
         answers = ScriptedAnswers(a.answers) if mode == "script" else KeyboardAnswers()
         if isinstance(answers, ScriptedAnswers):
@@ -318,6 +346,18 @@ def run_main(argv: list[str]) -> int:
             context.term()
         raise
     missed = 0
+    if study.procedure is not None:
+        stop = [False]
+
+        def show(condition: Condition, folder: Path) -> dict[str, Any] | None:
+            return None if a.show == "none" else show_condition(base, study, condition, folder, a, stop)
+
+        try:
+            return run_adaptive(study, a, answers, writer, show)
+        finally:
+            writer.close()
+            if context is not None:
+                context.term()
     try:
         todo = remaining(study, a.participant, writer.results)
         total = len(todo)
@@ -392,6 +432,8 @@ def report_main(argv: list[str]) -> int:
         if question is None:
             question = res.header.get("darkening_from") or None
     assert merged is not None
+    if merged.header.get("procedure") is not None:
+        return _report_thresholds(merged, a)
     if a.darkening_from:
         kinds = {rec["question"]: isinstance(rec["answer"], bool) for rec in merged.answers}
         if a.darkening_from not in kinds:
@@ -414,6 +456,16 @@ def report_main(argv: list[str]) -> int:
         if points:
             (out / "darkening.yaml").write_text(table, encoding="utf-8")
             print(f"wrote {out / 'darkening.yaml'}: use it with highlight.darkening: {{from_study: FILE}}")
+    return 0
+
+
+def _report_thresholds(results: Results, a: argparse.Namespace) -> int:
+    """The report of a study with a procedure: a fit per participant × condition (tools.study_adaptive)."""
+    procedure, rows = threshold_rows(results, ", ".join(str(r) for r in a.results))
+    print(threshold_text(procedure, rows), end="")
+    if a.out:
+        written = write_threshold_report(procedure, rows, Path(a.out), ", ".join(str(Path(r).resolve()) for r in a.results))
+        print(f"wrote {written[0]} ({len(rows)} fits) and {len(written) - 1} more file(s) in {a.out}")
     return 0
 
 

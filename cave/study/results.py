@@ -194,6 +194,8 @@ class ResultsWriter:
         self.path = Path(path)
         header = {"format": RESULTS_FORMAT, "version": VERSION, "study": study.name, "design": study.digest,
                   "darkening_from": study.darkening_from, "study_file": str(Path(study.path).resolve()) if study.path != "<memory>" else study.path}  # fmt: skip
+        if study.procedure is not None:  # what cave study report fits (tools/study_adaptive.py)
+            header["procedure"] = study.procedure.describe()
         if self.path.exists() and self.path.stat().st_size > 0:
             old = read_results(self.path)
             if old.header.get("study") != study.name or old.header.get("design") != study.digest:

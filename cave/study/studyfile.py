@@ -42,6 +42,7 @@ from cave.errors import CaveError
 from cave.files.numbers import finite
 from cave.files.yamlfile import YamlFileError, read_yaml
 from cave.study.answering import AnswerButtons
+from cave.study.procedures import read_procedure
 
 KIND = "cave study"
 VERSION = 1
@@ -152,6 +153,7 @@ class Study:
     digest: str = ""  # sha256 of the design (conditions, questions, repetitions): results name it
     answer_buttons: AnswerButtons = AnswerButtons()  # wand buttons that answer (cave.study.answering)
     answer_timeout_s: float | None = None  # s a wand question waits for its answer; None = no limit
+    procedure: Any = None  # cave.study.procedures.Procedure: an adaptive procedure varies a factor; None: fixed levels
 
     def condition(self, cid: str) -> Condition:
         return next(c for c in self.conditions if c.id == cid)
@@ -161,7 +163,8 @@ class Study:
 
 
 _TOP_KEYS = ("kind", "version", "name", "duration_s", "repetitions", "order", "seed", "participants",
-             "objects", "conditions", "questions", "report", "answer_buttons", "answer_timeout_s")  # fmt: skip
+             "objects", "conditions", "questions", "report", "answer_buttons", "answer_timeout_s",
+             "procedure")  # fmt: skip
 _OBJECT_KEYS = tuple(f.name for f in dataclasses.fields(StudyObject) if f.name != "label")
 _CONDITION_KEYS = ("label", *FACTORS)
 _QUESTION_KEYS = ("id", "text", "scale", "when")
@@ -399,15 +402,28 @@ def parse_study(data: Any, path: str = "<memory>", base: Path | str = ".") -> St
     for q in questions:
         if conditions and not any(q.asked_for(c) for c in conditions):
             r.error(f"questions.{q.id}.when", "matches no condition")
+    procedure = read_procedure(r, top.get("procedure"), {q.id: q for q in questions})
+    if procedure is not None and _lists_factor(top.get("conditions"), procedure.factor):
+        r.error("conditions", f"{procedure.factor} is varied by the procedure: leave it out of conditions")
     buttons = _read_buttons(r, top.get("answer_buttons"))
     timeout = None if top.get("answer_timeout_s") is None else r.number(top, "answer_timeout_s", "study", positive=True)
     if r.errors:
         raise StudyError([f"{path}: {e}" for e in r.errors])
-    digest_src = json.dumps([repetitions, [dataclasses.astuple(c) for c in conditions],
-                             [(q.id, q.scale.kind, q.scale.lo, q.scale.hi) for q in questions]])  # fmt: skip
+    design_parts: list[Any] = [repetitions, [dataclasses.astuple(c) for c in conditions],
+                               [(q.id, q.scale.kind, q.scale.lo, q.scale.hi) for q in questions]]  # fmt: skip
+    if procedure is not None:  # a study without one keeps the digest its results files name
+        design_parts.append(dataclasses.astuple(procedure))
+    digest_src = json.dumps(design_parts)
     return Study(name, path, duration, repetitions, order, seed, participants, objects, tuple(conditions),
                  tuple(questions), darkening_from, hashlib.sha256(digest_src.encode()).hexdigest()[:16],
-                 buttons, timeout)  # fmt: skip
+                 buttons, timeout, procedure)  # fmt: skip
+
+
+def _lists_factor(raw: Any, factor: str) -> bool:
+    """Whether the ``conditions`` section names ``factor`` (as a factor or in a listed condition)."""
+    if isinstance(raw, dict):
+        return factor in raw
+    return isinstance(raw, list) and any(isinstance(c, dict) and factor in c for c in raw)
 
 
 _BUTTON_KEYS = ("yes", "no", "confirm", "up", "down", "axis")
