@@ -14,6 +14,10 @@ per concept, their names re-exported here:
 * :mod:`~cave.study.tables` -- the report: Table 2 and Table 3 layouts, correlations, a darkening
   table for ``highlight.darkening: {from_study: FILE}``;
 * :mod:`~cave.study.answering` -- answers from the wand: button edges, joystick steps.
+* :mod:`~cave.study.procedures` -- adaptive procedures (``procedure:``): staircases and QUEST+,
+  one track per condition, their state replayed from the answers;
+* :mod:`~cave.study.psychometric` -- psychometric functions, the simulated observer, the
+  maximum-likelihood fit and its bootstrap interval.
 
 May import: :mod:`cave.errors`, :mod:`cave.files`, :mod:`cave.geometry`, :mod:`cave.model` and
 :mod:`cave.config`. Used only by ``tools/study.py`` and ``tools/study_wand.py``.
