@@ -68,7 +68,8 @@ def config_for(tmp: Path, n_walls: int, frame_rate: float) -> Path:
     return path
 
 
-def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float):
+def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float, root: Path = ROOT):
+    """A master and ``n_walls`` null walls of the tree ``root`` (this one unless told)."""
     config = config_for(tmp, n_walls, frame_rate)
     names = [w["name"] for w in yaml.safe_load(config.read_text())["walls"]]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -88,7 +89,7 @@ def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float):
                 "--presented",
                 str(tmp / f"p_{n}.jsonl"),
             ],
-            cwd=ROOT,
+            cwd=root,
             env=env,
             stderr=subprocess.DEVNULL,
         )  # fmt: skip
@@ -97,7 +98,7 @@ def run_cluster(tmp: Path, n_walls: int, frames: int, frame_rate: float):
     stats = tmp / f"stats{n_walls}.jsonl"
     t0 = time.monotonic()
     subprocess.run([sys.executable, "-m", "tools.cli", "master", "--config", str(config), "--frames", str(frames),
-                    "--wait-walls", "30", "--stats", str(stats)], cwd=ROOT, env=env, stderr=subprocess.DEVNULL,
+                    "--wait-walls", "30", "--stats", str(stats)], cwd=root, env=env, stderr=subprocess.DEVNULL,
                    check=True, timeout=600)  # fmt: skip
     for w in walls:
         w.wait(30)
@@ -332,6 +333,37 @@ def path_table(against: Path | None, rounds: int, frames: int) -> None:
                       f"{pct(us, 0.9):>6.1f} {medians:>22} {crc:>10}  {parts}")  # fmt: skip
 
 
+def barrier_against(tmp: Path, against: Path, frames: int, rounds: int) -> None:
+    """Table 2c: Table 2b's barrier for this tree and ``against`` (another checkout), cluster runs
+    of the two and the floor interleaved round by round, so that both see the machine's same load."""
+    cores = os.cpu_count() or 1
+    print(f"\nTable 2c. The barrier, this tree against {against}, {frames} frames at 60 Hz per wall count, "
+          f"{rounds} rounds interleaved: this tree, the other, the floor")  # fmt: skip
+    print(f"{'walls':>5} {'tree':<26} {'barrier us p50':>15} {'p99':>7} {'floor us p50':>13} {'excess us p50':>14} "
+          f"{'round excesses':>28} {'ceil(N/cores) x path + 500':>27} {'wall work us p50':>17}")  # fmt: skip
+    trees = [("this tree", ROOT), (str(against), against)]
+    for n in (3, 8):
+        got: dict[str, list[tuple[list[float], list[float]]]] = {name: [] for name, _ in trees}
+        paths: dict[str, list[float]] = {name: [] for name, _ in trees}
+        floors = []
+        for _ in range(rounds):
+            for name, root in trees:
+                rows, _, _, _ = run_cluster(tmp, n, frames // rounds, 60.0, root)
+                got[name].append(([x["barrier_wait_ms"] * 1e3 for x in rows],
+                                  [v * 1e3 for x in rows for v in x["render_ms"].values()]))  # fmt: skip
+                paths[name].append(pct(wall_path(root, True, 120, True)["us"], 0.5))
+            floors.append(floor_barrier(n, frames // rounds))
+        floor_all = [v for f in floors for v in f]
+        for name, _ in trees:
+            waits = [v for w, _ in got[name] for v in w]
+            work = [v for _, k in got[name] for v in k]
+            each = " ".join(f"{pct(w, 0.5) - pct(f, 0.5):.0f}" for (w, _), f in zip(got[name], floors))
+            allowed = math.ceil(n / cores) * pct(paths[name], 0.5) + 500.0
+            print(f"{n:>5} {name[-26:]:<26} {pct(waits, 0.5):>15.0f} {pct(waits, 0.99):>7.0f} "
+                  f"{pct(floor_all, 0.5):>13.0f} {pct(waits, 0.5) - pct(floor_all, 0.5):>14.0f} {each:>28} "
+                  f"{allowed:>27.0f} {pct(work, 0.5):>17.0f}")  # fmt: skip
+
+
 def master_memory(tmp: Path, seconds: float):
     """Master RSS while one of three walls is stopped (SIGSTOP: it never reads again)."""
     config = config_for(tmp, 3, 60.0)
@@ -371,7 +403,13 @@ def main() -> int:
     p.add_argument("--only-path", action="store_true", help="run only Table 0, the wall's path (default: all)")
     p.add_argument("--against", type=Path, default=None,
                    help="Table 0 also times this checkout (another commit's tree), interleaved (default: none)")
+    p.add_argument("--barrier-against", type=Path, default=None,
+                   help="run only Table 2c: the barrier of this tree and of this checkout, interleaved (default: off)")
     a = p.parse_args()
+    if a.barrier_against:
+        barrier_against(Path(tempfile.mkdtemp(prefix="cave-bench-")), a.barrier_against, 300 if a.quick else 1200,
+                        2 if a.quick else ROUNDS)  # fmt: skip
+        return 0
     if not a.only_2b:
         path_table(a.against, 2 if a.quick else ROUNDS, 300 if a.quick else 1200)
     if a.only_path:

@@ -341,13 +341,14 @@ class WallComputer:
 
     def _place(self, item: SceneItem, state: ObjectState, number: int) -> Placement | None:
         """The object's :class:`Placement` in this FRAME (the cached one while its model matrix is
-        unchanged, bit for bit), or None where the model is not drawable (logged per episode)."""
+        unchanged, bit for bit, and the scene item the same: an application may replace it), or
+        None where the model is not drawable (logged per episode)."""
         try:
             key = _MODEL.pack(*state.model)
         except (struct.error, TypeError):
             key = None  # not 16 numbers: model_problem says why
         cached = self._placements[item.index]
-        if key is None or cached is None or cached.key != key:
+        if key is None or cached is None or cached.key != key or cached.item is not item:  # moved, or replaced
             model, stretch, why = model_problem(state)
             cached = Placement(key, model, why, item, stretch)
             if key is not None:

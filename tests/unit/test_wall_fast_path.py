@@ -246,6 +246,22 @@ def test_an_object_that_moves_is_placed_anew_and_one_that_stays_is_not(config, s
     assert a.eyes[0].visible == [True] and np.array_equal(fast._placements[0].centre, placed.centre)
 
 
+def test_a_replaced_scene_item_is_placed_anew(config, scene, caplog):
+    """An application may replace a wall's scene item (its list is shared with the renderer): the
+    placement follows the new item even where the model matrix stays the same."""
+    caplog.set_level(logging.CRITICAL)
+    items = list(scene)
+    fast = WallComputer(config, config.wall("front"), items)
+    good = _session(config)[0]
+    fast.compute(0, good)
+    placed = fast._placements[0]
+    items[0] = replace(items[0], radius=items[0].radius * 3.0, centre=(0.0, 0.5, 0.0))
+    ref = ReferenceComputer(config, config.wall("front"), items)
+    ref.compute(0, good)
+    _same(fast.compute(1, good), ref.compute(1, good))
+    assert fast._placements[0] is not placed and fast._placements[0].radius == placed.radius * 3.0
+
+
 def test_update_frusta_is_update_and_frustum_planes_bit_for_bit(config, oblique):
     rng = np.random.default_rng(7)
     for wall in (*config.walls, *oblique[0].walls):
