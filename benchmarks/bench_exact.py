@@ -55,6 +55,7 @@ import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -311,12 +312,13 @@ class Saturated:
     near: int  # samples within COLOUR_TIE below 1 (saturated in float32 perhaps; not counted)
 
 
-def saturated(hits: Hits, tri, corner_normals, eye, material, lights, per_pixel=None) -> Saturated:
+def saturated(hits: Hits, tri, corner_normals, eye, material, lights, per_pixel: tuple | None = None) -> Saturated:
     """The saturated samples, shaded at their own hit points, or with ``per_pixel`` (the wall's
     basis and size) as GL shades under MSAA: each sample's face at its pixel's centre."""
     uv = None
     if per_pixel is not None:
-        uv = centre_barycentrics(hits, np.flatnonzero(hits.face >= 0), tri, *per_pixel, eye)
+        basis, size = per_pixel
+        uv = centre_barycentrics(hits, np.flatnonzero(hits.face >= 0), tri, basis, size, eye)
     colour, idx = shade(hits, tri, corner_normals, eye, material, lights, uv)
     low = colour.min(axis=1)
     sat = low >= 1.0
@@ -391,7 +393,7 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         slices[m] = (k, k + len(OFFSETS[m]))
         k += len(OFFSETS[m])
     # modes: (label, msaa it depends on or None, how it classifies)
-    runners: list[tuple[str, int | None]] = [(c, None) for c in CPU_CHOICES] + [("gpu-visible", None), ("gpu-all", None)]
+    runners: list[tuple[str, int | None]] = [(c, None) for c in (*CPU_CHOICES, "gpu-visible", "gpu-all")]
     notes: list[str] = []
     for e in exact_modes():  # a sample_points value: classify's own path where it takes it, else the pipeline's
         try:
@@ -404,10 +406,10 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
     computers = {cov: WallComputer(cfg, cfg.walls[0], [it]) for cov, cfg in gpu.items()}
     classifiers = {cov: EyeClassifier(ctx, cfg, [it]) for cov, cfg in gpu.items()}
     exact = {}
-    for e, m in runners:
-        if m is not None:
-            cfg = config(resolution, e, m)
-            exact[(e, m)] = (WallComputer(cfg, cfg.walls[0], [it]), EyeClassifier(ctx, cfg, [it]))
+    for e, dep in runners:
+        if dep is not None:
+            cfg = config(resolution, e, dep)
+            exact[(e, dep)] = (WallComputer(cfg, cfg.walls[0], [it]), EyeClassifier(ctx, cfg, [it]))
     probe_computer = WallComputer(base_cfg, wall, [it])
     face_id = GLRenderer(base_cfg, wall, [it], ctx=ctx) if 0 in msaas else None
 
@@ -430,10 +432,12 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
                 ev_c.base = [classify(it.prepared, model, material, lights, ev.position, 1, "vertices+centroid")]
             classifiers[cov].fill(wf, ev_c, wall.resolution)
             ctx.finish()
-            return ev_c.classes[0].highlighted
+            done = ev_c.classes[0]
+            assert done is not None
+            return done.highlighted
         return classify(it.prepared, model, material, lights, ev0.position, 1, label).highlighted
 
-    stats = {r: {"times": [], "missed": {m: 0 for m in msaas}, "ties": {m: 0 for m in msaas},
+    stats: dict[tuple[str, int | None], dict[str, Any]] = {r: {"times": [], "missed": {m: 0 for m in msaas}, "ties": {m: 0 for m in msaas},
                  "added": {m: 0 for m in msaas}, "px": {m: 0 for m in msaas}} for r in runners}  # fmt: skip
     totals = {m: {"sat": 0, "tie": 0, "px": 0} for m in msaas}
     agree = [0, 0, 0]  # same face, differing (edge ties), differing (other), at MSAA 0 pixel centres
@@ -490,20 +494,20 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             agree[2] += int((differ & ~edge).sum()) + outside
         got: dict[tuple[str, int | None], np.ndarray] = {}
         if seen == 1:  # an untimed warm-up of every mode (first calls build what later calls reuse)
-            for label, m in list(runners):
+            for label, dep in list(runners):
                 try:
-                    classify_with(label, m, fr, ev0)
+                    classify_with(label, dep, fr, ev0)
                 except Exception as exc:  # noqa: BLE001  (a mode under construction elsewhere: left out, said)
-                    notes.append(f"{label}{'' if m is None else f' (msaa {m})'} left out: "
+                    notes.append(f"{label}{'' if dep is None else f' (msaa {dep})'} left out: "
                                  f"{type(exc).__name__}: {exc}")  # fmt: skip
-                    runners.remove((label, m))
+                    runners.remove((label, dep))
         for r in range(rounds):
             order = runners if r % 2 == 0 else runners[::-1]
-            for label, m in order:
+            for label, dep in order:
                 t = time.perf_counter()
-                h = classify_with(label, m, fr, ev0)
-                stats[(label, m)]["times"].append(time.perf_counter() - t)
-                got.setdefault((label, m), h)
+                h = classify_with(label, dep, fr, ev0)
+                stats[(label, dep)]["times"].append(time.perf_counter() - t)
+                got.setdefault((label, dep), h)
         for key, h in got.items():
             for m in msaas:
                 if key[1] is not None and key[1] != m:
@@ -519,14 +523,14 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         cls.release()
     if face_id is not None:
         face_id.close()
-    shown = sum(agree)
-    out.extend(f"note: {n}" for n in notes)
+    object_px = sum(agree)
     out.append(f"\n{name}: {len(mesh.faces)} faces, {seen} heads, {resolution[0]}x{resolution[1]}; "
                f"ray cast + shading {cast_s / max(seen, 1):.1f} s a head ({len(offsets)} samples a pixel); "
                f"{'closed' if sign else 'open'}, back faces culled for {culled} heads"
                + (f"; {skipped} faces behind an eye not cast" if skipped else ""))  # fmt: skip
-    if shown:
-        out.append(f"GL agrees (msaa 0, face per object pixel): {100.0 * agree[0] / shown:.3f} % of {shown}; "
+    out.extend(f"note: {n}" for n in notes)
+    if object_px:
+        out.append(f"GL agrees (msaa 0, face per object pixel): {100.0 * agree[0] / object_px:.3f} % of {object_px}; "
                    f"differ at edge ties {agree[1]}, elsewhere {agree[2]}")  # fmt: skip
     for m in msaas:
         tot = totals[m]
