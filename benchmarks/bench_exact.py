@@ -35,7 +35,8 @@ grid:4, grid:8 (``cave.model.highlight.classify`` with one neighbour ring); ``cl
 other sample points where it takes the value, else through the wall's own pipeline
 (``WallComputer.compute`` plus the GPU fill where it marks one, configured with each MSAA).
 *missed*: saturated displayed samples (summed over the heads) whose face the mode leaves out,
-ties apart (*ties missed*); *added faces*: faces the mode highlights that show at some displayed
+ties apart (*ties missed*), *heads*: on how many heads it missed any (the share varies much from
+head to head); *added faces*: faces the mode highlights that show at some displayed
 sample but saturate at none (summed over the heads; over-emphasis a viewer may see).
 *classify ms*: the classification alone per eye (gpu: the fill, gpu-all with its cpu pass;
 pipeline: compute + fill), median over heads x rounds with the modes interleaved per round
@@ -438,8 +439,9 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         return classify(it.prepared, model, material, lights, ev0.position, 1, label).highlighted
 
     stats: dict[tuple[str, int | None], dict[str, Any]] = {r: {"times": [], "missed": {m: 0 for m in msaas}, "ties": {m: 0 for m in msaas},
-                 "added": {m: 0 for m in msaas}, "px": {m: 0 for m in msaas}} for r in runners}  # fmt: skip
-    totals = {m: {"sat": 0, "tie": 0, "px": 0} for m in msaas}
+                 "added": {m: 0 for m in msaas}, "px": {m: 0 for m in msaas},
+                 "heads": {m: 0 for m in msaas}} for r in runners}  # fmt: skip
+    totals = {m: {"sat": 0, "tie": 0, "px": 0, "heads": 0} for m in msaas}
     agree = [0, 0, 0]  # same face, differing (edge ties), differing (other), at MSAA 0 pixel centres
     seen, cast_s, skipped, culled = 0, 0.0, 0, 0
     for head in heads(n_heads):
@@ -478,6 +480,7 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             lit_faces[m][sat.face[keep]] = True
             totals[m]["sat"] += int(keep.sum())
             totals[m]["tie"] += int(sat.tie[keep].sum())
+            totals[m]["heads"] += bool(keep.any())
         if face_id is not None:
             obj, face = face_id.face_ids(probe, "centre")
             gl_face = np.where(obj[::-1] == 0, face[::-1], -1)  # rows from the bottom
@@ -515,6 +518,7 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
                 firm, tie = missed(per[m], h)
                 stats[key]["missed"][m] += firm
                 stats[key]["ties"][m] += tie
+                stats[key]["heads"][m] += firm > 0
                 stats[key]["added"][m] += int((h & shown_faces[m] & ~lit_faces[m]).sum())
                 stats[key]["px"][m] += missed(per_px[m], h)[0]
     for cls in classifiers.values():
@@ -534,9 +538,10 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
                    f"differ at edge ties {agree[1]}, elsewhere {agree[2]}")  # fmt: skip
     for m in msaas:
         tot = totals[m]
-        out.append(f"msaa {m}: {tot['sat']} saturated displayed samples, {tot['tie']} of them ties"
+        out.append(f"msaa {m}: {tot['sat']} saturated displayed samples ({tot['heads']} heads with any), "
+                   f"{tot['tie']} of them ties"
                    + (f"; {tot['px']} as GL shades them (each sample's face at the pixel centre)" if m else ""))
-        out.append(f"{'mode':<18} {'missed':>8} {'%':>7} {'ties missed':>12} {'added faces':>12} "
+        out.append(f"{'mode':<18} {'missed':>8} {'%':>7} {'heads':>5} {'ties missed':>12} {'added faces':>12} "
                    f"{'classify ms':>12} {'p25-p75':>15}" + (f" {'GL-shaded missed':>17} {'%':>6}" if m else ""))
         for key in runners:
             if key[1] is not None and key[1] != m:
@@ -547,7 +552,8 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             med = 1e3 * statistics.median(s["times"]) if s["times"] else float("nan")
             label = key[0] if key[1] is None else f"{key[0]} (msaa {key[1]})"
             px = 100.0 * s["px"][m] / tot["px"] if tot["px"] else float("nan")
-            out.append(f"{label:<18} {s['missed'][m]:>8} {pct:>7.2f} {s['ties'][m]:>12} {s['added'][m]:>12} "
+            out.append(f"{label:<18} {s['missed'][m]:>8} {pct:>7.2f} {s['heads'][m]:>5} {s['ties'][m]:>12} "
+                       f"{s['added'][m]:>12} "
                        f"{med:>12.2f} {q[0]:>7.2f}-{q[1]:<7.2f}"
                        + (f" {s['px'][m]:>17} {px:>6.2f}" if m else ""))  # fmt: skip
 
