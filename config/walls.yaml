@@ -131,6 +131,7 @@ walls:
     # swap_eyes: false               # true: each eye's image goes where the other eye's would
     # crosstalk: [0.0, 0.0]          # leakage left into right, right into left (0..0.5), compensated
     # outputs: []                    # projector outputs; [] = one output covering the whole wall
+    # surface: null                  # a curved screen: {cylinder: ...}, {sphere: ...} or {mesh: FILE} (docs/curved-screens.md)
   - name: front
     corners: {lower_left: [-1.5, 0.0, -1.5], lower_right: [1.5, 0.0, -1.5], upper_left: [-1.5, 2.4, -1.5]}
     resolution: [1400, 1120]

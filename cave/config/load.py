@@ -23,7 +23,7 @@ from typing import IO, Any
 
 import yaml
 
-from cave.config import keys, walls  # noqa: F401  (importing them registers their field readers and rules)
+from cave.config import keys, surfaces, walls  # noqa: F401  (importing them registers their field readers and rules)
 from cave.config.model import (
     Config,
     ConfigError,

@@ -23,6 +23,7 @@ from enum import StrEnum
 from typing import Any
 
 from cave.errors import CaveError
+from cave.geometry.curved import CylinderSurface, MeshSurface, SphereSurface
 from cave.geometry.screens import ScreenBasis, screen_basis
 from cave.projectors.keystone import Keystone
 from cave.projectors.warpmap import WarpMap
@@ -265,6 +266,7 @@ class Wall:
     swap_eyes: bool = False  # show each eye's image where the other eye's goes (glasses or emitter with the eyes swapped)
     crosstalk: tuple[float, float] = field(default=(0.0, 0.0), metadata=_m(lo=0.0, hi=0.5))  # fractions of luminance leaking left into right and right into left, compensated (cave.projectors.crosstalk); [0, 0] = off
     outputs: tuple[Output, ...] = ()  # the projector outputs that show the wall; () = one output covering the whole wall
+    surface: CylinderSurface | SphereSurface | MeshSurface | None = None  # a curved screen (docs/curved-screens.md); output (u, v) runs along a cylinder's angle and height, a sphere's azimuth and elevation, or a mesh's texture coordinates; absent = planar (corners)
 
     @property
     def basis(self) -> ScreenBasis:

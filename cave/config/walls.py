@@ -205,6 +205,8 @@ def _check_walls(r: Reader, walls: list[Wall]) -> None:
     """Each wall a rectangle facing the CAVE's centre; shared edges meet without gap or overlap."""
     bases: list[tuple[int, str, ScreenBasis]] = []
     for i, wall in enumerate(walls):
+        if wall.surface is not None:
+            continue  # a curved wall: its own rules (cave.config.surfaces)
         corners = wall.corners
         if not all(math.isfinite(v) for c in dataclasses.astuple(corners) for v in c):
             continue  # already reported

@@ -302,6 +302,8 @@ def not_defaults(tmp_path: Path) -> dict:
     for wall, stereo in zip(walls, ("frame_sequential", "side_by_side", "mono"), strict=True):
         wall.update(display="window", stereo=stereo, monitor=1, window=[10, 20, 640, 480])
         wall.update(swap_eyes=True, crosstalk=[0.03, 0.04])
+        wall["surface"] = {"cylinder": {"radius": 2.5, "angle_range_deg": [-30, 30], "height_range": [0.1, 2.3],
+                                        "axis_point": [0.1, 0.0, 0.2], "axis_dir": [0.0, 2.0, 0.1]}}  # a curved wall
         wall["outputs"] = [{"name": f"p{k}", "region": region, "resolution": [320, 240], "host": wall["host"], "monitor": 2,
                             "window": [0, 0, 320, 240], "warp": [[0.01, 0], [1, 0.02], [0.98, 1], [0, 0.97]],
                             "mirror": "x", "blend": "none", "blend_exponent": 2.0, "black_level": 0.01,
