@@ -120,6 +120,43 @@ def outputs_table(config: Config) -> list[str]:
     return lines
 
 
+def curved_table(config: Config) -> list[str]:
+    """The curved walls (``walls[].surface``, docs/curved-screens.md): type, extent, pixel size at
+    the centre, the planar facets they are drawn through, and their outputs' coverage and overlaps
+    on the surface (the walls table's size and normal are those of the plane standing for each)."""
+    from cave.geometry.curved import CylinderSurface, SphereSurface, describe, facets, read_screen_mesh
+    from cave.projectors import coverage
+
+    walls = [w for w in config.walls if w.surface is not None]
+    if not walls:
+        return []
+    lines = ["", f"curved walls: {len(walls)} (the table above: the plane standing for each)"]
+    for wall in walls:
+        s = wall.surface
+        assert s is not None
+        mesh = read_screen_mesh(s.path) if not isinstance(s, CylinderSurface | SphereSurface) else None
+        kind, extent, (mu, mv) = describe(s, wall.resolution, mesh)
+        fs = facets(s, wall.resolution, mesh)
+        lines.append(f"  {wall.name}: {kind}, {extent}; pixel at the centre {mu:.2f}x{mv:.2f} mm; "
+                     f"{len(fs)} facets ({', '.join(f'{f.size[0]}x{f.size[1]}' for f in fs)} pixels)")  # fmt: skip
+        if not wall.outputs:
+            continue
+        if isinstance(s, CylinderSurface):
+            span = (s.angle_range_deg[1] - s.angle_range_deg[0], s.height_range[1] - s.height_range[0])
+            units = ("deg", "m")
+        elif isinstance(s, SphereSurface):
+            span = (s.azimuth_range_deg[1] - s.azimuth_range_deg[0], s.elevation_range_deg[1] - s.elevation_range_deg[0])
+            units = ("deg", "deg")
+        else:
+            span, units = (1.0, 1.0), ("of u", "of v")
+        cov = coverage([o.region for o in wall.outputs])
+        lines.append(f"    outputs cover {100 * (1 - cov.uncovered):.1f} % of the surface, {len(cov.overlaps)} overlap(s)")
+        for i, j, (ox0, oy0, ox1, oy1) in cov.overlaps:
+            lines.append(f"    overlap {wall.outputs[i].name} / {wall.outputs[j].name}: {(ox1 - ox0) * span[0]:.3g} "
+                         f"{units[0]} x {(oy1 - oy0) * span[1]:.3g} {units[1]} of the surface")  # fmt: skip
+    return lines
+
+
 def log_warnings(config: Config) -> list[str]:
     """``tracking.log`` read as a replay reads it: a file that is no cave tracking log is a warning
     (a missing one is the loader's)."""
@@ -153,7 +190,8 @@ def summary(config: Config, meshes: MeshCheck | None = None) -> str:
             f"{f'{w}x{h}':>11} {pixel:>11} {wall.stereo:<17} {wall.host}"
         )
     lines += outputs_table(config)
-    seams, _ = find_seams(bases)
+    lines += curved_table(config)
+    seams, _ = find_seams([(name, b) for (name, b), w in zip(bases, config.walls) if w.surface is None])
     lines += ["", f"seams: {len(seams)}"]
     for s in seams:
         lines.append(

@@ -82,7 +82,7 @@ def eye_images(wall: Wall, kind: str, size: tuple[int, int], region=(0.0, 0.0, 1
     eyes = [str(e) for e in wall.eyes]
     frame = region_frame(wall, region)
     if kind == "grid":
-        img = pt.grid(*frame, size)
+        img = _curved_grid(wall, size, region) if wall.surface is not None else pt.grid(*frame, size)
         return {e: img for e in eyes}
     if kind == "ramps":
         img = pt.ramps(size)
@@ -99,6 +99,14 @@ def eye_images(wall: Wall, kind: str, size: tuple[int, int], region=(0.0, 0.0, 1
             return {eyes[0]: pt.crosstalk(size)["left"]}
         return pt.crosstalk(size, wall.crosstalk)
     raise PatternUsageError(f"--kind must be one of {', '.join(KIND_CHOICES)}, got {kind!r}")
+
+
+def _curved_grid(wall: Wall, size: tuple[int, int], region) -> np.ndarray:
+    """A curved wall's grid in its surface's coordinates (:func:`cave.geometry.curved.surface_grid`)."""
+    from cave.geometry.curved import surface_grid
+
+    assert wall.surface is not None
+    return surface_grid(wall.surface, size, region)
 
 
 def _regions_image(wall: Wall, size: tuple[int, int], region) -> np.ndarray:
