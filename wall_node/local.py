@@ -24,7 +24,8 @@ from typing import TYPE_CHECKING, Any
 
 from cave.config import Config, Wall
 from wall_node.app_host import WallAppHost
-from wall_node.compute import SceneItem, WallComputer, WallFrame, load_scene
+from wall_node.compute import SceneItem, WallFrame, load_scene
+from wall_node.curved import wall_computer
 from wall_node.host import choose_msaa, gl_renderer_name
 
 if TYPE_CHECKING:
@@ -68,6 +69,18 @@ def window_output(wall: Wall, size: tuple[int, int] | None = None) -> Any:
     return WindowOutput(wall, size)
 
 
+def gl_renderer_class(wall: Wall) -> Any:
+    """The GL renderer of a wall: planar (:class:`wall_node.gl.GLRenderer`), or curved
+    (``walls[].surface``: :class:`wall_node.gl.curved.CurvedRenderer`, the same arguments)."""
+    if wall.surface is not None:
+        from wall_node.gl.curved import CurvedRenderer
+
+        return CurvedRenderer
+    from wall_node.gl import GLRenderer
+
+    return GLRenderer
+
+
 def wall_renderer(config: Config, wall: Wall, items: list[SceneItem], *, null: bool = False, window: bool = False,
                   window_at: tuple[int, int] | None = None, size: tuple[int, int] | None = None,
                   folder: str | Path | None = None, every: int = 1, msaa_option: str | None = None,
@@ -83,14 +96,14 @@ def wall_renderer(config: Config, wall: Wall, items: list[SceneItem], *, null: b
         from wall_node.renderer import NullRenderer
 
         return NullRenderer()
-    from wall_node.gl import GLRenderer
+    GLRenderer = gl_renderer_class(wall)
 
     if window:
         if window_at:
             wall = replace(wall, window=(*window_at, *(size or wall.resolution)))
         out = window_output(wall, size)
         msaa, why = choose_msaa(msaa_option, config.render.msaa, gl_renderer_name(out.ctx))
-        r = GLRenderer(config, wall, items, output=out, msaa=msaa)
+        r: Renderer = GLRenderer(config, wall, items, output=out, msaa=msaa)
     else:
         from wall_node.gl import standalone_context
         from wall_node.gl.outputs import headless_output  # offscreen, PNG, or the wall's projector outputs
@@ -115,7 +128,7 @@ class LocalWall:
                  app_host: WallAppHost | None = None, with_app: bool = True):  # fmt: skip
         self.config, self.wall, self.renderer = config, wall, renderer
         self.items = items if items is not None else load_scene(config)
-        self.computer = WallComputer(config, wall, self.items)
+        self.computer = wall_computer(config, wall, self.items)  # one per facet on a curved wall
         self.app = app_host if app_host is not None or not with_app else WallAppHost(config, wall.name)
         attach = getattr(renderer, "attach_app", None)
         if attach is not None and self.app is not None:
@@ -134,8 +147,7 @@ class LocalWall:
         into this wall's own list; ``msaa`` None is ``render.msaa`` (4 where unset). ``app``:
         the application instance whose wall side is attached (default: walls.yaml's).
         """
-        from wall_node.gl import GLRenderer
-
+        GLRenderer = gl_renderer_class(wall)
         own = list(items) if items is not None else load_scene(config)
         output: Output | None = None
         if files is not None:

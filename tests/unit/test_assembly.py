@@ -18,7 +18,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 #: the classes and factories of a wall's stack that only the assembler builds
 STACK = {"GLRenderer", "NullRenderer", "WallComputer", "WallAppHost", "OffscreenOutput", "PngOutput",
-         "WindowOutput", "ProjectorOutputs", "headless_output", "EyeRenderer", "Barrier"}  # fmt: skip
+         "WindowOutput", "ProjectorOutputs", "headless_output", "EyeRenderer", "Barrier", "CurvedRenderer",
+         "CurvedComputer"}  # fmt: skip
 ENTRY_MODULES = {"wall_node.main", "master.main", "tracking.server"}
 #: the one tool that calls into the entry modules: the roles' command lines, which call ``run`` only
 ROLES = "tools/roles.py"

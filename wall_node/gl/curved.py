@@ -1,0 +1,344 @@
+"""CurvedRenderer: a curved wall (``walls[].surface``) drawn through planar facets, then resampled.
+
+Per frame and eye (docs/curved-screens.md):
+
+1. each facet of the wall (:func:`cave.geometry.curved.facets`; computed as a planar wall by
+   :class:`wall_node.curved.CurvedComputer`: its own off-axis frustum, visibility and highlight
+   classification) is drawn by the planar wall's :class:`~wall_node.gl.eye.EyeRenderer` into
+   its place in the eye's *atlas* (one target, MSAA resolved there, the facets side by side in
+   their own viewports), with the same depth and emphasis passes;
+2. each output image of the eye is then one pass over its pixels: a pixel's point on the surface
+   and its *home facet* (an RGBA32F texture made once: :func:`cave.geometry.curved.point_map`
+   through the output's region, and keystone where one is folded into its view;
+   :func:`cave.geometry.curved.home_facets`, the facet that sees it best from where the wall is
+   meant to be seen) is projected by that facet's projection and view of this eye and sampled
+   bilinearly there (clamped to the facet's own texels). A screen mesh's pixels that their home
+   facet does not see from this eye take the facet that sees them nearest its centre. Pixels
+   on no surface (a mesh's holes) are the background.
+
+The output images go to the wall's output as a planar wall's do (offscreen, PNG files, the
+projector outputs with their warp, blend and colour, a window). Not on a curved wall (yet): the
+screen protector grid and crosstalk (``wall_node.gl.post``), an application's wall side, the
+GPU swap group.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import moderngl
+import numpy as np
+
+from cave.config import Config, Wall
+from cave.errors import CaveError
+from cave.geometry.curved import (
+    MAX_FACETS,
+    MeshSurface,
+    facets,
+    home_facets,
+    mesh_point_map,
+    surface_points,
+    viewpoint,
+)
+from cave.geometry.projection import reversed_infinite, with_depth_range
+from wall_node.compute import EyeView, SceneItem, WallFrame
+from wall_node.curved import CurvedFrame, screen_mesh
+from wall_node.gl.context import largest_image, standalone_context, uniform
+from wall_node.gl.depth import depth_mode
+from wall_node.gl.eye import EyeRenderer
+from wall_node.gl.outputs import OffscreenOutput, Output, View, views_of
+from wall_node.gl.scene import GLScene
+from wall_node.gl.targets import OffscreenTarget
+from wall_node.host import configured_msaa
+
+
+class CurvedSetupError(CaveError, ValueError):
+    """A curved wall cannot be drawn as configured."""
+
+
+VERTEX = """
+#version 330
+in vec2 in_pos;
+void main() { gl_Position = vec4(in_pos, 0.0, 1.0); }
+"""
+
+
+def fragment_source(n: int, fallback: bool) -> str:
+    """The resampling pass over ``n`` facets, all in one atlas texture (one sample per pixel).
+
+    Each pixel's home facet (the one that sees it best from where the wall is meant to be seen:
+    :func:`cave.geometry.curved.home_facets`) sees it from every eye inside the facets' polygon
+    (the module docstring of :mod:`cave.geometry.curved`); with ``fallback`` (a mesh's box
+    faces) a pixel its home facet does not see from this eye takes the facet that sees it
+    nearest its centre (a loop that costs about 40 % of the pass on llvmpipe even when no pixel
+    takes it, so the parametric surfaces go without it).
+    """
+    return f"""
+#version 330
+#define FALLBACK {int(fallback)}
+uniform sampler2D points;     // RGBA32F: the pixel's surface point (CAVE m), a = 1 + its home facet (0: none)
+uniform sampler2D atlas;      // this eye's facets side by side
+uniform mat4 vp[{n}];          // each facet's projection @ view, this eye
+uniform vec4 rect[{n}];        // each facet's place in the atlas: x0, y0, width, height (texture coordinates)
+uniform vec2 texel[{n}];       // half a texel of each facet, in its own (s, t)
+uniform vec4 empty;           // a pixel on no surface
+out vec4 frag_color;
+
+void main() {{
+    vec4 p = texelFetch(points, ivec2(gl_FragCoord.xy), 0);
+    if (p.a < 0.5) {{
+        frag_color = empty;
+        return;
+    }}
+    int best = int(p.a + 0.5) - 1;  // the facet that sees it best from where the wall is meant to be seen
+    vec4 c = vp[best] * vec4(p.xyz, 1.0);
+    vec2 ndc = c.xy / max(c.w, 1e-30);
+    vec2 st = 0.5 * ndc + 0.5;
+#if FALLBACK
+    if (c.w <= 0.0 || max(abs(ndc.x), abs(ndc.y)) > 0.999) {{  // not in it from this eye: the most central
+        float score = 3.0e38;
+        for (int k = 0; k < {n}; ++k) {{
+            c = vp[k] * vec4(p.xyz, 1.0);
+            if (c.w <= 0.0) continue;
+            ndc = c.xy / c.w;
+            float s = max(abs(ndc.x), abs(ndc.y));
+            if (s < score) {{
+                score = s;
+                best = k;
+                st = 0.5 * ndc + 0.5;
+            }}
+        }}
+    }}
+#endif
+    st = clamp(st, texel[best], 1.0 - texel[best]);  // bilinear taps stay on the facet's own texels
+    frag_color = texture(atlas, rect[best].xy + st * rect[best].zw);
+}}
+"""
+
+
+def pack(sizes: list[tuple[int, int]], limit: int, gutter: int = 2) -> tuple[tuple[int, int], list[tuple[int, int, int, int]]]:
+    """Rectangles of ``sizes`` in rows no wider than ``limit``: (atlas size, (x, y, w, h) each), pixels."""
+    x = y = row_h = width = 0
+    rects = []
+    for w, h in sizes:
+        if x and x + w > limit:
+            x, y, row_h = 0, y + row_h + gutter, 0
+        rects.append((x, y, w, h))
+        x, row_h = x + w + gutter, max(row_h, h)
+        width = max(width, x - gutter)
+    return (max(1, width), max(1, y + row_h)), rects
+
+
+def view_uv(view: View) -> tuple[np.ndarray, np.ndarray]:
+    """The wall's (u, v) at each pixel centre (rows from the bottom) of a view: its crop (the
+    output's region, and a keystone folded into it) inverted in the plane."""
+    w, h = view.size
+    x, y = np.meshgrid((np.arange(w) + 0.5) / w * 2.0 - 1.0, (np.arange(h) + 0.5) / h * 2.0 - 1.0)
+    if view.crop is None:
+        return 0.5 * (x + 1.0), 0.5 * (y + 1.0)
+    c = np.asarray(view.crop, dtype=np.float64)
+    rows = [0, 1, 3]
+    if np.abs(c[np.ix_(rows, [2])]).max() > 1e-12:
+        raise CurvedSetupError("a view's crop mixes depth into x, y or w; cannot map its pixels to the surface")
+    inv = np.linalg.inv(c[np.ix_(rows, rows)])
+    q = np.einsum("ij,jhw->ihw", inv, np.stack([x, y, np.ones_like(x)]))
+    return 0.5 * (q[0] / q[2] + 1.0), 0.5 * (q[1] / q[2] + 1.0)
+
+
+class CurvedRenderer:
+    """Draws a curved wall's eyes: its facets, then each output image resampled from them.
+
+    Arguments as :class:`wall_node.gl.renderer.GLRenderer`'s (``output`` or ``size``, ``ctx``,
+    ``msaa`` of the facet targets); ``oversample`` scales the facets' pixels (1: about the
+    output's density at the surface).
+    """
+
+    def __init__(self, config: Config, wall: Wall, items: list[SceneItem], ctx: moderngl.Context | None = None,
+                 size: tuple[int, int] | None = None, msaa: int | None = None, output: Output | None = None,
+                 oversample: float = 1.0):  # fmt: skip
+        if wall.surface is None:
+            raise CurvedSetupError(f"wall {wall.name}: not a curved wall (no surface)")
+        if output is not None and size is not None:
+            raise CurvedSetupError(f"wall {wall.name}: give the image size to the output, not to the renderer")
+        self.config, self.wall, self.items = config, wall, items
+        self.output: Output = output if output is not None else OffscreenOutput(size or wall.resolution)
+        own = self.output.ctx
+        if ctx is not None and own is not None and ctx is not own:
+            raise CurvedSetupError(f"wall {wall.name}: the output draws in its own GL context, not in ctx")
+        self.ctx = ctx or own or standalone_context()
+        self.msaa = configured_msaa(config.render.msaa) if msaa is None else msaa
+        self.depth = depth_mode(self.ctx)
+        self.scene = GLScene(self.ctx, items)
+        self.eye_renderer = EyeRenderer(config, self.scene, items)
+        self.eyes: tuple[str, ...] = tuple(wall.eyes)
+        self.views = views_of(self.output, self.eyes)
+        self.targets = {key: OffscreenTarget(self.ctx, v.size, 0) for key, v in self.views.items()}
+        self.mesh = screen_mesh(wall)
+        self.facets = facets(wall.surface, self._density_size(), self.mesh, oversample)
+        if len(self.facets) > MAX_FACETS:
+            raise CurvedSetupError(f"wall {wall.name}: {len(self.facets)} facets, more than {MAX_FACETS}")
+        self.atlas_size, self.rects = pack([f.size for f in self.facets], min(8192, largest_image(self.ctx)))
+        if max(self.atlas_size) > largest_image(self.ctx):
+            raise CurvedSetupError(f"wall {wall.name}: its facets need a {self.atlas_size[0]}x{self.atlas_size[1]} "
+                                   f"image, more than this OpenGL renders")  # fmt: skip
+        self.atlases = {eye: self._atlas(self.msaa) for eye in self.eyes}  # each eye's facets, side by side
+        self.program = self.ctx.program(vertex_shader=VERTEX, fragment_shader=fragment_source(len(self.facets), self.mesh is not None))
+        for name, unit in (("points", 0), ("atlas", 1)):
+            if name in self.program:
+                self.program[name] = unit
+        aw, ah = self.atlas_size
+        rect = np.array([(x / aw, y / ah, w / aw, h / ah) for x, y, w, h in self.rects], dtype="f4")
+        texel = np.array([(0.5 / w, 0.5 / h) for _x, _y, w, h in self.rects], dtype="f4")
+        for name, value in (("rect", rect), ("texel", texel)):
+            if name in self.program:
+                uniform(self.program, name).write(value.tobytes())
+        quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4")
+        self.vbo = self.ctx.buffer(quad.tobytes())
+        self.vao = self.ctx.vertex_array(self.program, [(self.vbo, "2f", "in_pos")])
+        self.points = {key: self._points_texture(v) for key, v in self.views.items()}
+        self.last: CurvedFrame | None = None
+        self.eye_passes = 0
+        self.classifier = None
+        if config.highlight.classify == "gpu":
+            from wall_node.gl.classify import EyeClassifier
+
+            self.classifier = EyeClassifier(self.ctx, config, items, wall.name, False, samples=self.msaa)
+
+    # ------------------------------------------------------------------ set-up
+    def _atlas(self, samples: int, linear: bool = True) -> OffscreenTarget:
+        t = OffscreenTarget(self.ctx, self.atlas_size, samples)
+        t.texture.filter = (moderngl.LINEAR, moderngl.LINEAR) if linear else (moderngl.NEAREST, moderngl.NEAREST)
+        t.texture.repeat_x = t.texture.repeat_y = False
+        return t
+
+    def _density_size(self) -> tuple[int, int]:
+        """The wall's pixels at the finest of its output images (an output's size over its region's share)."""
+        w, h = 1, 1
+        for v in self.views.values():
+            u, t = view_uv(v)
+            du, dv = max(float(u.max() - u.min()), 1e-6), max(float(t.max() - t.min()), 1e-6)
+            w, h = max(w, round(v.size[0] / du)), max(h, round(v.size[1] / dv))
+        return w, h
+
+    def _points_texture(self, view: View) -> moderngl.Texture:
+        u, v = view_uv(view)
+        surface = self.wall.surface
+        if isinstance(surface, MeshSurface):
+            assert self.mesh is not None
+            w, h = self._density_size()
+            grid = mesh_point_map(self.mesh, (2 * w, 2 * h))  # nearest of a map at twice the density
+            cols = np.clip((u * 2 * w).astype(np.int64), 0, 2 * w - 1)
+            rows = np.clip((v * 2 * h).astype(np.int64), 0, 2 * h - 1)
+            pts = grid[rows, cols]
+            pts[(u < 0) | (u > 1) | (v < 0) | (v > 1)] = np.nan
+        else:
+            assert surface is not None
+            pts = surface_points(surface, u, v)
+        valid = np.isfinite(pts).all(axis=-1)
+        home = home_facets(pts, self.facets, viewpoint(surface))
+        valid &= home >= 0
+        data = np.zeros((*pts.shape[:2], 4), dtype="f4")
+        data[valid, :3] = pts[valid]
+        data[valid, 3] = 1.0 + home[valid]
+        tex = self.ctx.texture(view.size, 4, data.tobytes(), dtype="f4")
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        return tex
+
+    # ------------------------------------------------------------------ per frame
+    def depth_view(self, ev: EyeView) -> EyeView:
+        """As :meth:`wall_node.gl.renderer.GLRenderer.depth_view`."""
+        if self.depth.reversed:
+            return replace(ev, projection=reversed_infinite(ev.projection, ev.near))
+        return replace(ev, projection=with_depth_range(ev.projection, ev.fixed_near, ev.far))
+
+    def _facets(self, wf: CurvedFrame, eye: str, into: OffscreenTarget, face_ids: bool = False) -> list[np.ndarray]:
+        """Draw every facet of ``eye`` into its place in the atlas ``into``; projection @ view per facet."""
+        views = [self.depth_view(next(e for e in fwf.eyes if e.eye == eye)) for fwf in wf.facets]
+        if self.classifier is not None and not face_ids:
+            for k, (fwf, ev) in enumerate(zip(wf.facets, views)):
+                self.classifier.fill(fwf, ev, self.facets[k].size)
+        into.begin((0.0, 0.0, 0.0) if face_ids else self.config.scene.background, self.depth.clear_depth)
+        for k, (fwf, ev) in enumerate(zip(wf.facets, views)):
+            self.ctx.viewport = self.rects[k]
+            self.eye_renderer.draw(fwf, ev, face_ids=face_ids)
+            self.eye_passes += 0 if face_ids else 1
+        into.finish()
+        return [np.asarray(ev.projection, dtype=np.float64) @ np.asarray(ev.view, dtype=np.float64) for ev in views]
+
+    def _resample(self, key: str, vps: list[np.ndarray], atlas: OffscreenTarget, empty: tuple[float, ...],
+                  into: OffscreenTarget) -> None:  # fmt: skip
+        into.resolved.use()
+        self.ctx.viewport = (0, 0, *into.size)
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND | moderngl.CULL_FACE)
+        self.points[key].use(0)
+        atlas.texture.use(1)
+        uniform(self.program, "vp").write(np.concatenate([m.T.ravel() for m in vps]).astype("f4").tobytes())
+        self.program["empty"] = empty
+        self.vao.render(moderngl.TRIANGLE_STRIP)
+
+    def render(self, wf: WallFrame) -> None:
+        """Draw the eyes this frame shows: their facets, then each output image; hand them to the output."""
+        if not isinstance(wf, CurvedFrame):
+            raise CurvedSetupError(f"wall {self.wall.name}: a curved wall draws a CurvedFrame (wall_node.curved)")
+        bg = self.config.scene.background
+        parity = wf.frame.parity
+        shown = self.output.eyes_shown(self.eyes, parity)
+        for eye in self.eyes:
+            if eye not in shown:
+                continue
+            vps = self._facets(wf, eye, self.atlases[eye])
+            for key, v in self.views.items():
+                if v.eye == eye:
+                    self._resample(key, vps, self.atlases[eye], (*bg, 1.0), self.targets[key])
+        self.output.show({k: t for k, t in self.targets.items() if self.views[k].eye in shown}, parity)
+        self.last = wf
+
+    def present(self, number: int) -> None:
+        self.output.present(number)
+
+    def waiting(self, text: str) -> None:
+        self.output.waiting(text)
+
+    def image(self, eye: str) -> np.ndarray:
+        """The last image of an eye (the wall's one output), rows top to bottom, RGB uint8."""
+        return self.targets[eye].read()
+
+    def view_image(self, key: str) -> np.ndarray:
+        """The last image of one view (``<output>/<eye>`` for projector outputs), before its output pass."""
+        return self.targets[key].read()
+
+    def facet_image(self, eye: str, k: int) -> np.ndarray:
+        """The last image of facet ``k`` of ``eye``, rows top to bottom."""
+        x, y, w, h = self.rects[k]
+        img = self.atlases[eye].read()
+        top = self.atlas_size[1] - y - h
+        return img[top:top + h, x:x + w].copy()
+
+    def face_ids(self, wf: WallFrame, eye: str, key: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(object, face) index images of an eye in output pixels (nearest facet texel): -1 where no object."""
+        assert isinstance(wf, CurvedFrame)
+        key = key or eye
+        atlas = self._atlas(0, linear=False)
+        vps = self._facets(wf, eye, atlas, face_ids=True)
+        into = OffscreenTarget(self.ctx, self.views[key].size, 0)
+        self._resample(key, vps, atlas, (0.0, 0.0, 0.0, 0.0), into)
+        rgba = into.read(4).astype(np.int64)
+        for t in (atlas, into):
+            t.release()
+        face = rgba[..., 0] | (rgba[..., 1] << 8) | (rgba[..., 2] << 16)
+        obj = rgba[..., 3] - 1
+        return np.where(face > 0, obj, -1), face - 1
+
+    def close(self) -> None:
+        for t in (*self.targets.values(), *self.atlases.values()):
+            t.release()
+        for tex in self.points.values():
+            tex.release()
+        self.vao.release()
+        self.vbo.release()
+        self.program.release()
+        if self.classifier is not None:
+            self.classifier.release()
+        self.scene.release()
+        self.output.close()
+
