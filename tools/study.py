@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import shutil
 import sys
 import time
@@ -211,7 +212,15 @@ def show_condition(base: Config, study: Study, condition: Condition, folder: Pat
     except TrackLogError as exc:
         log.warning("condition %s: no head samples recorded (%s)", condition.id, exc)
     return {"shown_from": round(started, 3), "shown_to": round(ended, 3), "frames": len(frames),
-            "shown_s": round(frames[-1].publish_t - frames[0].publish_t, 3), "head": head_summary(heads)}
+            "shown_s": round(frames[-1].publish_t - frames[0].publish_t, 3), "head": head_summary(heads),
+            "distance_m": viewing_distance(heads, study.objects[condition.object].position)}
+
+
+def viewing_distance(heads: list[tuple[float, float, float]], position) -> dict[str, float] | None:
+    """The head sensor's distance to the object's position (m, CAVE frame) over a showing: mean,
+    min, max; None without head samples."""
+    d = [math.dist(h, position) for h in heads]
+    return {"mean": round(sum(d) / len(d), 4), "min": round(min(d), 4), "max": round(max(d), 4)} if d else None
 
 
 # ------------------------------------------------------------------------------------------
@@ -235,6 +244,11 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--observer", metavar="SPEC",
                    help="--answer-with observer: a simulated participant, e.g. threshold=0.12,slope=3,lapse=0.02,seed=7 "
                         "(a study with a procedure: docs/study.md)")  # fmt: skip
+    p.add_argument("--ipd", type=ipd_metres, metavar="M",
+                   help="the participant's interpupillary distance, m (0.045..0.08): the run's viewer.eye_separation, "
+                        "recorded with every answer (default: walls.yaml's eye_separation)")  # fmt: skip
+    p.add_argument("--eye-height", type=eye_height_metres, metavar="M",
+                   help="the participant's eye height standing, m (1.0..2.2), recorded with every answer")
     p.add_argument("--show", choices=("walls", "none"), default="walls",
                    help="none: show nothing, start no walls (a simulated observer's session, in seconds)")
     p.add_argument("--results", type=output_file, help="the results file (JSON Lines; default: OUT/results.jsonl)")
@@ -245,6 +259,32 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", action="store_true", help="open a window per wall (needs a display)")
     p.add_argument("--renderer", choices=("gl", "null"), default="gl", help=argparse.SUPPRESS)
     return p
+
+
+def _metres(text: str, lo: float, hi: float, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what} in metres, got {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"expected {what} of {lo:g}..{hi:g} m, got {text} (metres, not millimetres?)")
+    return value
+
+
+def ipd_metres(text: str) -> float:
+    """``--ipd``: an interpupillary distance in metres (0.045 .. 0.08)."""
+    return _metres(text, 0.045, 0.08, "an interpupillary distance")
+
+
+def eye_height_metres(text: str) -> float:
+    """``--eye-height``: an eye height in metres (1.0 .. 2.2)."""
+    return _metres(text, 1.0, 2.2, "an eye height")
+
+
+def viewer_of(base: Config, a: argparse.Namespace) -> dict[str, Any]:
+    """What every line of the participant records of the viewer: the IPD the run uses, the eye height."""
+    return {"ipd": a.ipd if a.ipd is not None else base.viewer.eye_separation, "ipd_entered": a.ipd is not None,
+            "eye_height": a.eye_height}  # fmt: skip
 
 
 def wand_address_ok(address: str) -> bool:
@@ -321,6 +361,9 @@ def run_main(argv: list[str]) -> int:
     base = load_config_or_report(a.config)
     if base is None:
         return 2
+    if a.ipd is not None:  # the participant's own eyes (recorded with every answer: viewer_of)
+        base = replace(base, viewer=replace(base.viewer, eye_separation=a.ipd))
+    a.viewer = viewer_of(base, a)
     check_meshes(study)
     out = Path(a.out)
     results_path = Path(a.results) if a.results else out / "results.jsonl"
@@ -370,7 +413,7 @@ def run_main(argv: list[str]) -> int:
             folder = out / a.participant / f"{trial.condition}_r{trial.repetition}"
             shown = show_condition(base, study, condition, folder, a, stop)
             common = {"participant": a.participant, "condition": trial.condition, "repetition": trial.repetition,
-                      "factors": factors_of(study, condition), **shown}  # fmt: skip
+                      "factors": factors_of(study, condition), "viewer": a.viewer, **shown}  # fmt: skip
             writer.showing(common)
             if not questions:
                 continue

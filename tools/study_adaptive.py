@@ -108,7 +108,8 @@ def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: Resu
         if target is not None:
             proc["target"] = target
         common = {"participant": a.participant, "condition": track, "repetition": k,
-                  "factors": factors_of(study, replace(condition, darkening=st.level)), "procedure": proc}  # fmt: skip
+                  "factors": factors_of(study, replace(condition, darkening=st.level)), "procedure": proc,
+                  "viewer": getattr(a, "viewer", None)}  # fmt: skip
         folder = Path(a.out) / a.participant / f"{track}_t{k}"
         for i, level in enumerate(levels, 1):
             shown = show(replace(condition, darkening=level), folder / f"interval{i}" if target else folder)

@@ -204,4 +204,25 @@ def format_report(results: Results) -> str:
         lines += ["", "## Correlations (Pearson, paired by participant, condition, repetition)", "",
                   "| a | b | r | pairs |", "|---|---|---|---|"]  # fmt: skip
         lines += [f"| {a} | {b} | {'n/a' if math.isnan(r) else f'{r:.3f}'} | {n} |" for a, b, r, n in cs]
+    lines += _distance_lines(results)
     return "\n".join(lines) + "\n"
+
+
+def _distance_lines(results: Results) -> list[str]:
+    """Viewing distance per showing (head sensor to the object, m) and the viewer each showing had."""
+    rows = []
+    seen = set()
+    for a in results.answers:
+        key = (a["participant"], a["condition"], a["repetition"])
+        d = a.get("distance_m")
+        if key in seen or not isinstance(d, dict) or not all(isinstance(d.get(k), int | float) for k in ("mean", "min", "max")):
+            continue
+        seen.add(key)
+        raw = a.get("viewer")
+        ipd = raw.get("ipd") if isinstance(raw, dict) else None
+        rows.append(f"| {key[0]} | {key[1]} | {key[2]} | {d['mean']:.3f} | {d['min']:.3f} … {d['max']:.3f} | "
+                    f"{f'{ipd * 1000:.1f}' if isinstance(ipd, int | float) else '–'} |")  # fmt: skip
+    if not rows:
+        return []
+    return ["", "## Viewing distance per trial (head sensor to the object)", "",
+            "| participant | condition | repetition | mean m | range m | IPD mm |", "|---|---|---:|---:|---:|---:|", *rows]

@@ -299,3 +299,26 @@ def test_study_run_live_with_a_fake_dtrack_whose_flystick_answers(setup):
     assert head["samples"] > 0 and 1.0 < head["mean"][1] < 2.0  # the emulator's demo head, m
     logs = d / "out" / "P1" / "only_r1" / "logs"
     assert "tracking from dtrack" in (logs / "track_answers.log").read_text()
+
+
+def test_the_participants_eyes_and_the_viewing_distance_are_recorded(setup, capsys):
+    """``--ipd`` is the run's eye separation and goes with every answer, with ``--eye-height``;
+    each showing's viewing distance (head sensor to the object) is recorded and reported."""
+    d = setup
+    assert _run(d, "--ipd", "0.061", "--eye-height", "1.62") == 0
+    cfg = load_config(d / "out" / "P1" / "A-d10_r1" / "run_config.yaml")
+    assert cfg.viewer.eye_separation == 0.061
+    res = read_results(d / "out" / "results.jsonl")
+    assert res.answers and all(a["viewer"] == {"ipd": 0.061, "ipd_entered": True, "eye_height": 1.62} for a in res.answers)
+    for a in res.answers:
+        dist, mean = a["distance_m"], a["head"]["mean"]
+        position = (0.0, 1.2, -0.5)  # the study objects' default position
+        assert dist["min"] <= dist["mean"] <= dist["max"] and 0.2 < dist["mean"] < 3.0
+        assert abs(dist["mean"] - sum((m - p) ** 2 for m, p in zip(mean, position, strict=True)) ** 0.5) < 0.2
+    capsys.readouterr()
+    assert study_main(["report", str(d / "out" / "results.jsonl")]) == 0
+    out = capsys.readouterr().out
+    assert "## Viewing distance per trial" in out and "| P1 | A-d10 | 1 |" in out and "| 61.0 |" in out
+    with pytest.raises(SystemExit) as exit_:
+        study_main(["run", str(d / "study.yaml"), "--participant", "P2", "--ipd", "63"])
+    assert exit_.value.code == 2 and "metres, not millimetres?" in capsys.readouterr().err
