@@ -557,3 +557,38 @@ def surface_grid(s: Surface, size: tuple[int, int], region: tuple[float, float, 
             m |= _line_mask(pts[..., k], np.where(per_px > 1e-9, per_px, np.nan), spacing, width)
         img[m[::-1]] = value
     return img
+
+
+def viewpoint(s: Surface) -> np.ndarray:
+    """Where a curved wall is expected to be seen from (m): a cylinder's axis at mid height, a
+    sphere's centre raised to 1.6 m above the floor where it is lower, else the room's centre."""
+    if isinstance(s, CylinderSurface):
+        a, _f, _s = cylinder_frame(s)
+        return np.asarray(s.axis_point, dtype=np.float64) + 0.5 * (s.height_range[0] + s.height_range[1]) * a
+    room = 0.5 * (np.asarray(VIEW_BOX[0]) + np.asarray(VIEW_BOX[1]))
+    if isinstance(s, SphereSurface):
+        c = np.asarray(s.centre, dtype=np.float64)
+        return np.array([c[0], max(c[1], 1.6), c[2]]) if np.linalg.norm(c - room) < s.radius else room
+    return room
+
+
+def home_facets(points: np.ndarray, fs: list[Facet], eye: np.ndarray) -> np.ndarray:
+    """Per point (..., 3): the index of the facet that sees it nearest its centre from ``eye``
+    (-1 for a NaN point): the resampling pass tries it first (``wall_node.gl.curved``)."""
+    p = np.asarray(points, dtype=np.float64)
+    best = np.full(p.shape[:-1], -1, dtype=np.int64)
+    score = np.full(p.shape[:-1], np.inf)
+    d = p - eye
+    for k, f in enumerate(fs):
+        right, up = f.pb - f.pa, f.pc - f.pa
+        n = np.cross(right, up)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = ((f.pa - eye) @ n) / (d @ n)
+            hit = eye + t[..., None] * d - f.pa
+            a = 2.0 * (hit @ right) / (right @ right) - 1.0
+            b = 2.0 * (hit @ up) / (up @ up) - 1.0
+            s = np.where(t > 0, np.maximum(np.abs(a), np.abs(b)), np.inf)
+        s = np.nan_to_num(s, nan=np.inf)
+        better = s < score
+        best[better], score[better] = k, s[better]
+    return best
