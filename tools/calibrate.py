@@ -1,10 +1,12 @@
-"""``cave calibrate``: measure ``tracker_to_cave``, ``wand_to_tip`` and ``head_to_eyes``.
+"""``cave calibrate``: measure ``tracker_to_cave``, ``wand_to_tip``, ``head_to_eyes`` and the outputs' gamma.
 
-Three jobs (the maths is :mod:`cave.geometry.fit`; the procedure is docs/calibration.md)::
+Four jobs (the maths is :mod:`cave.geometry.fit` and :mod:`cave.projectors.photometric`; the
+procedure is docs/calibration.md)::
 
     cave calibrate tracker --points POINTS (--log LOG | --live) [--write NEW.yaml]
     cave calibrate pivot   --log LOG [--write NEW.yaml]
     cave calibrate eyes    --log LOG --eyes X,Y,Z [--write NEW.yaml]
+    cave calibrate photometric --readings FILE [--write NEW.yaml]   (tools/photometric.py)
 
 ``tracker``: a sensor held still at each known CAVE point in turn (at least 4, listed in a
 YAML or CSV points file, metres in the CAVE frame). From a recorded log (``cave track
@@ -258,7 +260,7 @@ def write_copy(config: Config, path: str, changed: Config) -> None:
     except OSError as exc:
         raise CalibrateError(f"cannot write {path}: {exc.strerror or exc}") from None
     again = load_config(target)  # what was written must read back to the same calibration
-    if again.tracking != changed.tracking or again.viewer != changed.viewer:
+    if again.tracking != changed.tracking or again.viewer != changed.viewer or again.walls != changed.walls:
         raise CalibrateError(f"{path}: the written file does not read back to the same calibration")
 
 
@@ -404,7 +406,8 @@ def _common(p: argparse.ArgumentParser, sensor: str) -> None:
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
-    p = options.parser("cave calibrate", "Measure tracker_to_cave, wand_to_tip and head_to_eyes (docs/calibration.md).")
+    p = options.parser("cave calibrate", "Measure tracker_to_cave, wand_to_tip, head_to_eyes and the outputs' gamma "
+                       "(docs/calibration.md).")  # fmt: skip
     sub = p.add_subparsers(dest="job", required=True, metavar="JOB")
     t = sub.add_parser("tracker", help="tracker_to_cave from a sensor held at known CAVE points",
                        formatter_class=options.DefaultsFormatter)  # fmt: skip
@@ -435,6 +438,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     e.add_argument("--log", required=True, type=options.input_file, help="log with the head held still")
     e.add_argument("--eyes", required=True, type=_xyz_option, metavar="X,Y,Z", help="eye midpoint, m, CAVE frame")
     _common(e, "head")
+    from tools.photometric import add_parser
+
+    add_parser(sub)
     return p.parse_args(argv)
 
 
@@ -443,7 +449,9 @@ def main(argv: list[str] | None = None) -> int:
     config = load_config_or_report(a.config)
     if config is None:
         return 2
-    job = {"tracker": run_tracker, "pivot": run_pivot, "eyes": run_eyes}[a.job]
+    from tools.photometric import run_photometric
+
+    job = {"tracker": run_tracker, "pivot": run_pivot, "eyes": run_eyes, "photometric": run_photometric}[a.job]
     try:
         result = job(a, config, sys.stdout)
         if result is None:

@@ -1,0 +1,70 @@
+"""Photometric calibration (issue 25, item 4): transfer curves from photometer readings, and
+``cave calibrate photometric`` writing each measured output's gamma."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from cave.config import load_config
+from cave.projectors import WarpError
+from cave.projectors.photometric import RAMP_LEVELS, fit_transfer
+from tests.integration.helpers import ROOT
+from tools.calibrate import main as calibrate_main
+
+
+def readings(gamma: float, peak: float = 180.0, black: float = 0.3, noise: float = 0.0, seed: int = 0) -> list[float]:
+    v = np.asarray(RAMP_LEVELS)
+    lum = black + (peak - black) * v**gamma
+    return (lum * (1.0 + noise * np.random.default_rng(seed).standard_normal(len(v)))).tolist()
+
+
+@pytest.mark.parametrize("gamma", [2.2, 2.6])
+def test_a_known_gamma_is_recovered_from_synthetic_readings(gamma):
+    exact = fit_transfer(RAMP_LEVELS, readings(gamma))
+    assert exact.gamma == pytest.approx(gamma, abs=1e-4)
+    assert exact.peak == pytest.approx(180.0, rel=1e-4) and exact.black == pytest.approx(0.3, rel=1e-3)
+    assert exact.contrast == pytest.approx(600.0, rel=2e-3) and exact.rms_relative < 1e-6
+    worst = max(abs(fit_transfer(RAMP_LEVELS, readings(gamma, noise=0.01, seed=s)).gamma - gamma) for s in range(20))
+    assert worst <= 0.02, worst  # 1 % photometer noise on every reading, 20 sets
+
+
+@pytest.mark.parametrize("levels, values, message", [
+    (RAMP_LEVELS[:3], readings(2.2)[:3], "at least 4 readings"),
+    (RAMP_LEVELS, readings(2.2)[:15], "as many readings as levels"),
+    (RAMP_LEVELS, [0.0] + readings(2.2)[1:], "readings must be positive"),
+    (RAMP_LEVELS, readings(2.2)[::-1], "the readings fall"),
+    (RAMP_LEVELS, [float("nan")] + readings(2.2)[1:], "not a finite number"),
+    ([v * 255 for v in RAMP_LEVELS], readings(2.2), "levels are signals in [0, 1]"),
+])  # fmt: skip
+def test_readings_that_make_no_curve_are_one_line(levels, values, message):
+    with pytest.raises(WarpError, match=message.replace("[", r"\[").replace("]", r"\]")) as err:
+        fit_transfer(levels, values, "r.yaml: outputs.front")
+    assert str(err.value).startswith("r.yaml: outputs.front: ") and "\n" not in str(err.value)
+
+
+def test_calibrate_photometric_writes_each_measured_outputs_gamma(tmp_path, capsys):
+    config = ROOT / "config" / "two_projectors.yaml"
+    names = [o.name for o in load_config(config).wall("front").outputs]
+    data = {"levels": "ramp", "outputs": {f"front/{names[0]}": readings(2.4), f"front/{names[1]}": readings(2.6, 150.0, 0.5),
+                                           "left": readings(2.2)}}  # fmt: skip
+    (tmp_path / "r.yaml").write_text(yaml.safe_dump(data))
+    new = tmp_path / "new.yaml"
+    assert calibrate_main(["photometric", "--readings", str(tmp_path / "r.yaml"), "--config", str(config),
+                           "--write", str(new)]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert f"front/{names[1]}" in out and "2.600" in out and "left/main" in out
+    cfg = load_config(new)
+    assert [o.gamma for o in cfg.wall("front").outputs] == [2.4, 2.6]
+    assert [(o.name, o.gamma) for o in cfg.wall("left").outputs] == [("main", 2.2)]
+    assert cfg.wall("right").outputs == ()  # not measured: unchanged
+    old = load_config(config)
+    assert [o.region for o in cfg.wall("front").outputs] == [o.region for o in old.wall("front").outputs]
+    for bad, message in (({"outputs": {"floor": readings(2.2)}}, "outputs.floor: no wall 'floor'"),
+                         ({"outputs": {"front": readings(2.2)}}, "name one as front/OUTPUT"),
+                         ({"outputs": {"left/side": readings(2.2)}}, "wall 'left' has no output 'side'"),
+                         ({"outputs": {"left": readings(2.2)[:4]}}, "4 readings for 16 levels")):  # fmt: skip
+        (tmp_path / "bad.yaml").write_text(yaml.safe_dump(bad))
+        assert calibrate_main(["photometric", "--readings", str(tmp_path / "bad.yaml"), "--config", str(config)]) == 1
+        assert message in capsys.readouterr().out
