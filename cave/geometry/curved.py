@@ -378,6 +378,25 @@ def _rect(name: str, corners: np.ndarray, right: np.ndarray, n: np.ndarray, dens
     return Facet(name, pa, o + x1 * right + y0 * up, o + x0 * right + y1 * up, (size[0], size[1]))
 
 
+def facet_splits(s: CylinderSurface | SphereSurface) -> tuple[int, int]:
+    """How many facets a parametric surface has along u and along v: a cylinder's chords of at
+    most MAX_FACET_DEG (1 along v); a sphere's patches of at most MAX_FACET_DEG, wider where that
+    would be more than MAX_FACETS. Facet (i, j) is the one of u in [i/nu, (i+1)/nu] and v in
+    [j/nv, (j+1)/nv], in :func:`facets`' order (row by row, v first)."""
+    if isinstance(s, CylinderSurface):
+        t0, t1 = s.angle_range_deg
+        return max(1, math.ceil((t1 - t0) / MAX_FACET_DEG - 1e-9)), 1
+    a0, a1 = s.azimuth_range_deg
+    e0, e1 = s.elevation_range_deg
+    step = MAX_FACET_DEG
+    while True:
+        ka = max(1, math.ceil((a1 - a0) / step - 1e-9))
+        ke = max(1, math.ceil((e1 - e0) / step - 1e-9))
+        if ka * ke <= MAX_FACETS:
+            return ka, ke
+        step += 5.0
+
+
 def facets(s: Surface, size: tuple[int, int], mesh: ScreenMesh | None = None, oversample: float = 1.0) -> list[Facet]:
     """The planar views a curved wall of output ``size`` is rendered through (module docstring),
     with about the output's pixel density times ``oversample``; their corners do not depend on
@@ -385,7 +404,7 @@ def facets(s: Surface, size: tuple[int, int], mesh: ScreenMesh | None = None, ov
     w, h = size
     if isinstance(s, CylinderSurface):
         t0, t1 = s.angle_range_deg
-        k = max(1, math.ceil((t1 - t0) / MAX_FACET_DEG - 1e-9))
+        k = facet_splits(s)[0]
         half = math.radians(0.5 * (t1 - t0) / k)
         a, _f, _s = cylinder_frame(s)
         # pixels per metre on a chord at its centre, from the axis: the output's angular density
@@ -405,13 +424,7 @@ def facets(s: Surface, size: tuple[int, int], mesh: ScreenMesh | None = None, ov
     if isinstance(s, SphereSurface):
         a0, a1 = s.azimuth_range_deg
         e0, e1 = s.elevation_range_deg
-        step = MAX_FACET_DEG
-        while True:  # at most MAX_FACETS: wider patches on a large sphere section
-            ka = max(1, math.ceil((a1 - a0) / step - 1e-9))
-            ke = max(1, math.ceil((e1 - e0) / step - 1e-9))
-            if ka * ke <= MAX_FACETS:
-                break
-            step += 5.0
+        ka, ke = facet_splits(s)
         density = oversample * max(w / math.radians(a1 - a0), h / math.radians(e1 - e0)) / s.radius
         out = []
         centre = np.asarray(s.centre, dtype=np.float64)

@@ -255,3 +255,26 @@ def test_a_mesh_screen_shows_its_points_where_its_texture_coordinates_say(ctx, t
             want = pixel_of(s, p, (160, 100))
             assert abs(got[0] - want[0]) <= 1.5, (head, i, j, got, want)  # the marker half off the top/bottom edge
     lw.close()
+
+
+def test_the_grid_of_cells_resamples_as_the_per_pixel_pass(ctx):
+    """A parametric surface's cells (facet coordinates linear across 8 px) against the per-pixel
+    pass a mesh takes, on the same facet images: the same pixels within 2/255 but on a few
+    silhouette pixels (a few hundredths of a pixel of shift on a 200-level edge)."""
+    from wall_node.curved import CurvedComputer
+    from wall_node.gl.curved import CurvedRenderer
+
+    objects = [{"name": "ball", "mesh": "builtin:sphere", "material": METAL}]
+    cfg = curved_config([("c", (-60.0, 30.0), (180, 120))], objects, lights=LIGHT)
+    items = gs.items_for(cfg, [sphere(3)])
+    fr = gs.frame(cfg, (0.3, 1.5, 0.4), (0.36, 1.5, 0.4), [gs.translate(-0.3, 1.3, -1.3, 0.4)])
+    wf = CurvedComputer(cfg, cfg.wall("c"), items).compute(0, fr)
+    cells, pixels = (CurvedRenderer(cfg, cfg.wall("c"), items, ctx=ctx, msaa=0, grid=g) for g in (True, False))
+    assert cells.grid and not pixels.grid
+    for r in (cells, pixels):
+        r.render(wf)
+    for eye in ("left", "right"):
+        d = np.abs(cells.image(eye).astype(int) - pixels.image(eye).astype(int)).max(axis=-1)
+        assert d.max() <= 8 and (d > 2).mean() < 0.002
+    cells.close()
+    pixels.close()

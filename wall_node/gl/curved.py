@@ -33,7 +33,10 @@ from cave.config import Config, Wall
 from cave.errors import CaveError
 from cave.geometry.curved import (
     MAX_FACETS,
+    CylinderSurface,
     MeshSurface,
+    SphereSurface,
+    facet_splits,
     facets,
     home_facets,
     mesh_point_map,
@@ -116,6 +119,48 @@ void main() {{
 """
 
 
+def grid_vertex_source(n: int) -> str:
+    """The grid path's vertex shader: each vertex's facet coordinates from its surface point."""
+    return f"""
+#version 330
+in vec3 in_pos;      // the vertex in the view's clip space: x, y, w (its crop applied)
+in vec3 in_point;    // its surface point (CAVE m)
+in float in_facet;   // its cell's home facet
+uniform mat4 vp[{n}];
+noperspective out vec2 st;
+flat out int facet;
+void main() {{
+    int k = int(in_facet + 0.5);
+    vec4 c = vp[k] * vec4(in_point, 1.0);
+    st = 0.5 * c.xy / c.w + 0.5;
+    facet = k;
+    gl_Position = vec4(in_pos.xy, 0.0, in_pos.z);
+}}
+"""
+
+
+def grid_fragment_source(n: int) -> str:
+    """The grid path's fragment shader: one bilinear sample of the cell's facet, clamped to it."""
+    return f"""
+#version 330
+noperspective in vec2 st;
+flat in int facet;
+uniform sampler2D atlas;
+uniform vec4 rect[{n}];
+uniform vec2 texel[{n}];
+out vec4 frag_color;
+void main() {{
+    vec2 s = clamp(st, texel[facet], 1.0 - texel[facet]);
+    frag_color = texture(atlas, rect[facet].xy + s * rect[facet].zw);
+}}
+"""
+
+
+#: The grid path's cells, output pixels on a side (the facet coordinates are linear across a cell
+#: within 0.01 px: tests/integration/test_curved_gl.py holds 1 px).
+GRID_CELL_PX = 8
+
+
 def pack(sizes: list[tuple[int, int]], limit: int, gutter: int = 2) -> tuple[tuple[int, int], list[tuple[int, int, int, int]]]:
     """Rectangles of ``sizes`` in rows no wider than ``limit``: (atlas size, (x, y, w, h) each), pixels."""
     x = y = row_h = width = 0
@@ -150,12 +195,13 @@ class CurvedRenderer:
 
     Arguments as :class:`wall_node.gl.renderer.GLRenderer`'s (``output`` or ``size``, ``ctx``,
     ``msaa`` of the facet targets); ``oversample`` scales the facets' pixels (1: about the
-    output's density at the surface).
+    output's density at the surface); ``grid`` False resamples a parametric surface per pixel as
+    a mesh's (to compare; the grid of cells is the default).
     """
 
     def __init__(self, config: Config, wall: Wall, items: list[SceneItem], ctx: moderngl.Context | None = None,
                  size: tuple[int, int] | None = None, msaa: int | None = None, output: Output | None = None,
-                 oversample: float = 1.0):  # fmt: skip
+                 oversample: float = 1.0, grid: bool | None = None):  # fmt: skip
         if wall.surface is None:
             raise CurvedSetupError(f"wall {wall.name}: not a curved wall (no surface)")
         if output is not None and size is not None:
@@ -182,7 +228,12 @@ class CurvedRenderer:
             raise CurvedSetupError(f"wall {wall.name}: its facets need a {self.atlas_size[0]}x{self.atlas_size[1]} "
                                    f"image, more than this OpenGL renders")  # fmt: skip
         self.atlases = {eye: self._atlas(self.msaa) for eye in self.eyes}  # each eye's facets, side by side
-        self.program = self.ctx.program(vertex_shader=VERTEX, fragment_shader=fragment_source(len(self.facets), self.mesh is not None))
+        n = len(self.facets)
+        self.grid = self.mesh is None if grid is None else grid and self.mesh is None  # parametric: cells in (u, v)
+        if self.grid:
+            self.program = self.ctx.program(vertex_shader=grid_vertex_source(n), fragment_shader=grid_fragment_source(n))
+        else:
+            self.program = self.ctx.program(vertex_shader=VERTEX, fragment_shader=fragment_source(n, True))
         for name, unit in (("points", 0), ("atlas", 1)):
             if name in self.program:
                 self.program[name] = unit
@@ -194,8 +245,14 @@ class CurvedRenderer:
                 uniform(self.program, name).write(value.tobytes())
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4")
         self.vbo = self.ctx.buffer(quad.tobytes())
-        self.vao = self.ctx.vertex_array(self.program, [(self.vbo, "2f", "in_pos")])
-        self.points = {key: self._points_texture(v) for key, v in self.views.items()}
+        self.points: dict[str, moderngl.Texture] = {}
+        self.vaos: dict[str, tuple[moderngl.VertexArray, moderngl.Buffer, moderngl.Buffer]] = {}
+        for key, v in self.views.items():
+            if self.grid:
+                self.vaos[key] = self._grid_vao(v)
+            else:
+                self.points[key] = self._points_texture(v)
+        self.vao = None if self.grid else self.ctx.vertex_array(self.program, [(self.vbo, "2f", "in_pos")])
         self.last: CurvedFrame | None = None
         self.eye_passes = 0
         self.classifier = None
@@ -219,6 +276,44 @@ class CurvedRenderer:
             du, dv = max(float(u.max() - u.min()), 1e-6), max(float(t.max() - t.min()), 1e-6)
             w, h = max(w, round(v.size[0] / du)), max(h, round(v.size[1] / dv))
         return w, h
+
+    def _grid_vao(self, view: View) -> tuple[moderngl.VertexArray, moderngl.Buffer, moderngl.Buffer]:
+        """The view's cells: a grid of (u, v) over its part of the wall, broken at the facets'
+        boundaries (each cell in one home facet), every cell's four vertices its own."""
+        s = self.wall.surface
+        assert isinstance(s, CylinderSurface | SphereSurface)
+        nu, nv = facet_splits(s)
+        w, h = self._density_size()
+        u, v = view_uv(view)
+        ranges = []
+        for a, count, px in ((u, nu, w), (v, nv, h)):
+            lo, hi = max(0.0, float(a.min()) - 1.0 / px), min(1.0, float(a.max()) + 1.0 / px)
+            steps = np.arange(lo, hi, GRID_CELL_PX / px)
+            breaks = np.arange(count + 1) / count
+            ranges.append(np.unique(np.concatenate([steps, [hi], breaks[(breaks > lo) & (breaks < hi)]])))
+        us, vs = ranges
+        uu, vv = np.meshgrid(us, vs)
+        pts = surface_points(s, uu, vv)
+        clip = np.stack([2.0 * uu - 1.0, 2.0 * vv - 1.0, np.ones_like(uu)], axis=-1)  # x, y, w
+        if view.crop is not None:
+            c = np.asarray(view.crop, dtype=np.float64)[np.ix_([0, 1, 3], [0, 1, 3])]
+            clip = clip @ c.T
+        uc, vc = 0.5 * (us[1:] + us[:-1]), 0.5 * (vs[1:] + vs[:-1])
+        home = (np.minimum((vc * nv).astype(np.int64), nv - 1)[:, None] * nu
+                + np.minimum((uc * nu).astype(np.int64), nu - 1)[None, :])  # fmt: skip
+        corners = [(0, 0), (0, 1), (1, 1), (1, 0)]  # (dj, di) around each cell
+        rows, cols = len(vs) - 1, len(us) - 1
+        verts = np.empty((rows, cols, 4, 7), dtype="f4")
+        for q, (dj, di) in enumerate(corners):
+            verts[:, :, q, 0:3] = clip[dj:dj + rows, di:di + cols]
+            verts[:, :, q, 3:6] = pts[dj:dj + rows, di:di + cols]
+            verts[:, :, q, 6] = home
+        base = (np.arange(rows * cols, dtype="i4") * 4)[:, None]
+        index = (base + np.array([0, 1, 2, 0, 2, 3], dtype="i4")).ravel()
+        vbo, ibo = self.ctx.buffer(verts.tobytes()), self.ctx.buffer(index.tobytes())
+        vao = self.ctx.vertex_array(self.program, [(vbo, "3f 3f 1f", "in_pos", "in_point", "in_facet")],
+                                    index_buffer=ibo, index_element_size=4)  # fmt: skip
+        return vao, vbo, ibo
 
     def _points_texture(self, view: View) -> moderngl.Texture:
         u, v = view_uv(view)
@@ -270,9 +365,15 @@ class CurvedRenderer:
         into.resolved.use()
         self.ctx.viewport = (0, 0, *into.size)
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND | moderngl.CULL_FACE)
-        self.points[key].use(0)
         atlas.texture.use(1)
         uniform(self.program, "vp").write(np.concatenate([m.T.ravel() for m in vps]).astype("f4").tobytes())
+        if self.grid:
+            r, g, b, a = empty
+            into.resolved.clear(r, g, b, a)  # outside the wall's (u, v) square: a keystone's corners
+            self.vaos[key][0].render(moderngl.TRIANGLES)
+            return
+        assert self.vao is not None
+        self.points[key].use(0)
         self.program["empty"] = empty
         self.vao.render(moderngl.TRIANGLE_STRIP)
 
@@ -334,7 +435,12 @@ class CurvedRenderer:
             t.release()
         for tex in self.points.values():
             tex.release()
-        self.vao.release()
+        for vao, vbo, ibo in self.vaos.values():
+            vao.release()
+            vbo.release()
+            ibo.release()
+        if self.vao is not None:
+            self.vao.release()
         self.vbo.release()
         self.program.release()
         if self.classifier is not None:
