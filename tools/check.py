@@ -21,6 +21,7 @@ import numpy as np
 
 from cave.config import Config, default_config_path, dump_config, load_config_or_report
 from cave.errors import CaveError
+from cave.geometry.curved import surface_seams
 from cave.geometry.meshes import MeshError, MeshReport, inspect_mesh, load_mesh
 from cave.geometry.screens import find_seams
 from cave.projectors import Keystone, MpcdiRegion, WarpMap
@@ -192,7 +193,8 @@ def summary(config: Config, meshes: MeshCheck | None = None) -> str:
     lines += outputs_table(config)
     lines += curved_table(config)
     seams, _ = find_seams([(name, b) for (name, b), w in zip(bases, config.walls) if w.surface is None])
-    lines += ["", f"seams: {len(seams)}"]
+    curved_seams = surface_seams([(w.name, w.surface) for w in config.walls if w.surface is not None])
+    lines += ["", f"seams: {len(seams) + len(curved_seams)}"] + [f"  {line}" for line in curved_seams]
     for s in seams:
         lines.append(
             f"  {s.wall_a}.{s.edge_a} = {s.wall_b}.{s.edge_b}: {s.length:.2f} m, "

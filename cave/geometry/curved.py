@@ -605,3 +605,35 @@ def home_facets(points: np.ndarray, fs: list[Facet], eye: np.ndarray) -> np.ndar
         better = s < score
         best[better], score[better] = k, s[better]
     return best
+
+
+def surface_seams(walls: list[tuple[str, Surface]], tol_deg: float = 1e-6) -> list[str]:
+    """How the curved walls on one cylinder or sphere meet, one line per pair along u: a seam
+    (one's end angle is the other's start), an overlap or a gap (degrees of arc), for walls of
+    the same axis (or centre), radius and height (or elevation) range."""
+    lines = []
+    for i, (na, a) in enumerate(walls):
+        for nb, b in walls[i + 1:]:
+            if type(a) is not type(b) or isinstance(a, MeshSurface) or isinstance(b, MeshSurface):
+                continue
+            if isinstance(a, CylinderSurface) and isinstance(b, CylinderSurface):
+                same = (np.allclose(a.axis_point, b.axis_point) and np.allclose(cylinder_frame(a)[0], cylinder_frame(b)[0])
+                        and math.isclose(a.radius, b.radius) and np.allclose(a.height_range, b.height_range))  # fmt: skip
+                ra, rb = a.angle_range_deg, b.angle_range_deg
+            elif isinstance(a, SphereSurface) and isinstance(b, SphereSurface):
+                same = (np.allclose(a.centre, b.centre) and math.isclose(a.radius, b.radius)
+                        and np.allclose(a.elevation_range_deg, b.elevation_range_deg))  # fmt: skip
+                ra, rb = a.azimuth_range_deg, b.azimuth_range_deg
+            else:
+                continue
+            if not same:
+                continue
+            for (n0, r0), (n1, r1) in (((na, ra), (nb, rb)), ((nb, rb), (na, ra))):
+                d = (r1[0] - r0[1] + 180.0) % 360.0 - 180.0  # the next one's start after this one's end
+                if abs(d) <= tol_deg:
+                    lines.append(f"{n0}.right = {n1}.left at {r0[1]:g} deg")
+                elif -0.5 * (r0[1] - r0[0]) < d < 0:
+                    lines.append(f"{n0}.right overlaps {n1}.left by {-d:.3g} deg (from {r1[0]:g} to {r0[1]:g} deg)")
+                elif 0 < d < 5.0:
+                    lines.append(f"{n0}.right and {n1}.left leave a gap of {d:.3g} deg (from {r0[1]:g} to {r1[0]:g} deg)")
+    return lines

@@ -236,3 +236,23 @@ def test_the_grid_is_continuous_across_overlapping_outputs_and_walls():
     rows_a, rows_b = np.nonzero(a[:, -4, 0] == 110)[0], np.nonzero(b[:, 3, 0] == 110)[0]  # beside the seam's major line
     assert len(rows_a) and (rows_a == rows_b).all()  # the horizontal lines meet at the seam
     assert a[:, -1, 0].max() == 255 and b[:, 0, 0].max() == 255  # the major line of arc 0 on both sides
+
+
+def test_seams_of_walls_on_one_cylinder():
+    from cave.geometry.curved import surface_seams
+
+    c = load_config(ROOT / "config" / "cylinder_270.yaml")
+    assert surface_seams([(w.name, w.surface) for w in c.walls]) == [
+        "cyl_left.right = cyl_front_left.left at -67.5 deg",
+        "cyl_front_left.right = cyl_front_right.left at 0 deg",
+        "cyl_front_right.right = cyl_right.left at 67.5 deg",
+    ]
+    ring = [(f"w{k}", CylinderSurface(3.0, (90.0 * k - 180.0, 90.0 * k - 90.0), (0.0, 2.5))) for k in range(4)]
+    assert len(surface_seams(ring)) == 4  # closed: the last meets the first across +-180
+    a, b = CylinderSurface(3.0, (-60.0, 2.0), (0.0, 2.5)), CylinderSurface(3.0, (0.0, 60.0), (0.0, 2.5))
+    assert surface_seams([("a", a), ("b", b)]) == ["a.right overlaps b.left by 2 deg (from 0 to 2 deg)"]
+    g = CylinderSurface(3.0, (1.0, 60.0), (0.0, 2.5))
+    assert surface_seams([("a", CylinderSurface(3.0, (-60.0, 0.0), (0.0, 2.5))), ("g", g)]) == [
+        "a.right and g.left leave a gap of 1 deg (from 0 to 1 deg)"]
+    other = CylinderSurface(2.0, (0.0, 60.0), (0.0, 2.5))  # another radius: not on the same cylinder
+    assert surface_seams([("a", a), ("o", other)]) == []
