@@ -568,6 +568,15 @@ def decode(datagram: bytes, version: Version | None = None, layout: Layout | Non
         out.problems.append(f"NatNet message of {len(buf)} bytes: shorter than its 4-byte header")
         return out
     out.message_id, size = _HEADER.unpack_from(buf, 0)
+    if out.message_id not in QUIET_MESSAGES and out.message_id not in (
+        NAT_FRAMEOFDATA,
+        NAT_SERVERINFO,
+        NAT_MODELDEF,
+    ):
+        out.problems.append(
+            f"NatNet message id {out.message_id} ({len(buf)} bytes) is not one NatNet defines; ignored"
+        )
+        return out
     end = 4 + size
     if end > len(buf):
         out.problems.append(f"NatNet message {out.message_id}: header says {size} bytes, {len(buf) - 4} came "
@@ -602,8 +611,6 @@ def decode(datagram: bytes, version: Version | None = None, layout: Layout | Non
             out.problems.append(f"NatNet server info: {exc}; ignored")
     elif mid == NAT_MODELDEF:
         _models(buf, 4, end, version, out)
-    elif mid not in QUIET_MESSAGES:
-        out.problems.append(f"NatNet message id {mid} ({size} bytes) is not one NatNet defines; ignored")
     return out
 
 
