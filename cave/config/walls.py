@@ -30,10 +30,13 @@ from cave.config.sections import _FIELD_WRITERS, _check_names, _checks, _read_li
 from cave.files.numbers import finite
 from cave.geometry.screens import ScreenBasis, ScreenGeometryError, find_seams
 from cave.projectors import (
+    LAYOUTS,
+    MpcdiRegion,
     WarpError,
     check_blend_mask,
     coverage,
     keystone,
+    read_package,
     read_warp_map,
     region_size,
     uncovered_box,
@@ -82,22 +85,20 @@ def _read_output_resolution(r: Reader, o: dict, p: str, base: Path) -> tuple[int
 
 @_reads(Output, "warp")
 def _read_warp(r: Reader, o: dict, p: str, base: Path) -> Warp:
-    """A warp map's path resolves against the config file's folder; the file is read once at load."""
+    """A warp map's or package's path resolves against the config file's folder; the file is read once at load."""
     raw = o.get("warp", "")
     where = f"{p}.warp"
     if raw is None or raw == "":
         return None
     if isinstance(raw, str):
-        path = _resolve(base, raw)
-        try:
-            read_warp_map(path)
-        except WarpError as exc:
-            r.error(where, str(exc))
-        return WarpMap(path)
+        return _read_map(r, where, _resolve(base, raw), "cave")
+    if isinstance(raw, dict):
+        return _read_warp_mapping(r, raw, where, base)
     ok = isinstance(raw, list) and len(raw) == 4 and all(
         isinstance(c, list) and len(c) == 2 and all(finite(v) is not None for v in c) for c in raw)
     if not ok:
-        r.error(where, f"expected four [u, v] corners or a warp map path, got {show(raw)}")
+        r.error(where, f"expected four [u, v] corners, a warp map path, {{map: PFM, layout: ...}} or "
+                f"{{mpcdi: PACKAGE, region: ID}}, got {show(raw)}")  # fmt: skip
         return None
     corners = tuple((float(u), float(v)) for u, v in raw)
     try:
@@ -107,12 +108,62 @@ def _read_warp(r: Reader, o: dict, p: str, base: Path) -> Warp:
     return Keystone(corners)
 
 
+def _read_map(r: Reader, where: str, path: str, layout: str) -> WarpMap:
+    try:
+        read_warp_map(path, layout)
+    except WarpError as exc:
+        r.error(where, str(exc))
+    return WarpMap(path, layout)
+
+
+#: The keys of each mapping form of ``warp``.
+_WARP_KEYS = {"map": ("map", "layout"), "mpcdi": ("mpcdi", "region", "layout")}
+
+
+def _read_warp_mapping(r: Reader, raw: dict, where: str, base: Path) -> Warp:
+    """``{map: PFM, layout: L}`` or ``{mpcdi: PACKAGE, region: ID, layout: L}``."""
+    kind = next((k for k in _WARP_KEYS if k in raw), None)
+    if kind is None:
+        r.error(where, f"a warp mapping is {{map: PFM, layout: cave | mpcdi}} or {{mpcdi: PACKAGE, region: ID, "
+                f"layout: mpcdi | cave}}, got keys {sorted(map(str, raw))}")  # fmt: skip
+        return None
+    extra = sorted(str(k) for k in raw if k not in _WARP_KEYS[kind])
+    if extra:
+        r.error(where, f"unknown key(s) {', '.join(extra)} in a {kind} warp (its keys: {', '.join(_WARP_KEYS[kind])})")
+        return None
+    default = "cave" if kind == "map" else "mpcdi"
+    layout, path = raw.get("layout", default), raw.get(kind)
+    if layout not in LAYOUTS:
+        r.error(f"{where}.layout", f"expected one of {', '.join(LAYOUTS)}, got {show(layout)}")
+        return None
+    if not isinstance(path, str) or not path:
+        r.error(f"{where}.{kind}", f"expected a file path, got {show(path)}")
+        return None
+    resolved = _resolve(base, path)
+    if kind == "map":
+        return _read_map(r, where, resolved, layout)
+    region = raw.get("region")
+    if isinstance(region, int) and not isinstance(region, bool):
+        region = str(region)
+    if not isinstance(region, str) or not region:
+        r.error(f"{where}.region", f"expected the id of a region of the package, got {show(region)}")
+        return None
+    try:
+        read_package(resolved, region, layout)
+    except WarpError as exc:
+        r.error(where, str(exc))
+    return MpcdiRegion(resolved, region, layout)
+
+
 def _write_warp(value: Warp) -> Any:
-    """The YAML form of a warp: the corners, the path, or ``""`` for none."""
+    """The YAML form of a warp: the corners, the path (a mapping where not the default layout),
+    the package mapping, or ``""`` for none."""
     if isinstance(value, Keystone):
         return [list(c) for c in value.corners]
     if isinstance(value, WarpMap):
-        return value.path
+        return value.path if value.layout == "cave" else {"map": value.path, "layout": value.layout}
+    if isinstance(value, MpcdiRegion):
+        return {"mpcdi": value.path, "region": value.region, "layout": value.layout}
     return ""
 
 
