@@ -1,6 +1,6 @@
 """Benchmark of the cluster (issue 4): master time, FRAME latency, barrier round trip, max rate, memory.
 
-    python benchmarks/bench_cluster.py [--quick] [--only-2b]
+    python benchmarks/bench_cluster.py [--quick] [--only-2b] [--only-path] [--against DIR] [--barrier-against DIR]
 
 Real processes on this machine (2 cores): one master and N wall nodes with the null renderer,
 over ZeroMQ on 127.0.0.1. The scene's object is made matte so that walls do no highlight
@@ -8,6 +8,12 @@ classification: what is measured is the synchronisation. The bare ZeroMQ loopbac
 measured in the same run for comparison, and so is the barrier's floor: N do-nothing pyzmq
 subscriber processes that answer each FRAME-sized message at once (Table 2b, interleaved with
 the cluster runs). ``--only-2b`` runs Tables 2 and 2b only.
+
+Table 0 (issue 23) times the wall's own Python path from FRAME to READY in process, per wall,
+on the bundled walls.yaml and session (``--only-path``; ``--against DIR`` times another
+checkout, such as ``git archive`` of an older commit, in interleaved rounds and compares the
+READYs). Table 2c (``--barrier-against DIR``) runs the barrier of this tree and DIR's round by
+round with the floor.
 
 Both sides of Table 2b measure the same interval: publish -> the last READY (answer) received by
 the master. The barrier's figure starts just before the master encodes FRAME (a few us) and
@@ -337,8 +343,8 @@ def barrier_against(tmp: Path, against: Path, frames: int, rounds: int) -> None:
     """Table 2c: Table 2b's barrier for this tree and ``against`` (another checkout), cluster runs
     of the two and the floor interleaved round by round, so that both see the machine's same load."""
     cores = os.cpu_count() or 1
-    print(f"\nTable 2c. The barrier, this tree against {against}, {frames} frames at 60 Hz per wall count, "
-          f"{rounds} rounds interleaved: this tree, the other, the floor")  # fmt: skip
+    print(f"\nTable 2c. The barrier, this tree against the other checkout (--barrier-against), {frames} frames at "
+          f"60 Hz per wall count, {rounds} rounds interleaved: this tree, the other, the floor")  # fmt: skip
     print(f"{'walls':>5} {'tree':<26} {'barrier us p50':>15} {'p99':>7} {'floor us p50':>13} {'excess us p50':>14} "
           f"{'round excesses':>28} {'ceil(N/cores) x path + 500':>27} {'wall work us p50':>17}")  # fmt: skip
     trees = [("this tree", ROOT), (str(against), against)]
