@@ -278,3 +278,36 @@ def test_the_grid_of_cells_resamples_as_the_per_pixel_pass(ctx):
         assert d.max() <= 8 and (d > 2).mean() < 0.002
     cells.close()
     pixels.close()
+
+
+def test_an_application_draws_once_per_facet_and_its_mesh_shows_as_the_scene_object(ctx):
+    from cave.app import HighlightViewer
+    from tests.integration.test_app_gl import OwnSphere
+    from wall_node.app_host import WallAppHost
+    from wall_node.curved import CurvedComputer
+    from wall_node.gl.curved import CurvedRenderer
+
+    model = gs.translate(0.1, 1.3, -1.4, 0.3)
+    objects = [{"name": "o", "mesh": "builtin:sphere", "material": METAL}]
+    cfg = curved_config([("c", (-40.0, 40.0), (160, 110))], objects, lights=LIGHT)
+    fr = gs.frame(cfg, (-0.032, 1.5, 0.3), (0.032, 1.5, 0.3), [model])
+    images, calls = {}, {}
+
+    class Counting(OwnSphere):
+        def draw(self, wall, eye):
+            calls[eye.size] = calls.get(eye.size, 0) + 1
+            super().draw(wall, eye)
+
+    for name, app in (("builtin", HighlightViewer()), ("own", Counting({"model": model.tolist()}))):
+        items = gs.items_for(cfg, [sphere()])
+        host = WallAppHost(cfg, "c", app)
+        r = CurvedRenderer(cfg, cfg.wall("c"), items, ctx=ctx, msaa=0)
+        r.attach_app(host)
+        host.receive(0, fr)
+        r.render(CurvedComputer(cfg, cfg.wall("c"), items).compute(0, fr))
+        images[name] = r.image("left"), r.image("right")
+        r.close()
+    assert sum(calls.values()) == 4 and len(calls) == 1  # two facets (of one size) x two eyes
+    assert np.abs(images["own"][0].astype(int) - images["builtin"][0].astype(int)).max() <= 1
+    assert (images["own"][0] != images["own"][0][0, 0]).any(axis=-1).sum() > 200  # the ball is there
+    assert ctx.error == "GL_NO_ERROR"

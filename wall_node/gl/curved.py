@@ -17,14 +17,15 @@ Per frame and eye (docs/curved-screens.md):
    on no surface (a mesh's holes) are the background.
 
 The output images go to the wall's output as a planar wall's do (offscreen, PNG files, the
-projector outputs with their warp, blend and colour, a window). Not on a curved wall (yet): the
-screen protector grid and crosstalk (``wall_node.gl.post``), an application's wall side, the
-GPU swap group.
+projector outputs with their warp, blend and colour, a window). An application's wall side draws
+once per facet (:meth:`CurvedRenderer.attach_app`). Not on a curved wall (yet): the screen
+protector grid and crosstalk (``wall_node.gl.post``), an application's overlay, the GPU swap group.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import moderngl
 import numpy as np
@@ -255,11 +256,55 @@ class CurvedRenderer:
         self.vao = None if self.grid else self.ctx.vertex_array(self.program, [(self.vbo, "2f", "in_pos")])
         self.last: CurvedFrame | None = None
         self.eye_passes = 0
+        self.app_host: Any = None  # the application's wall side (attach_app); None: the built-in scene only
+        self.app_meshes: Any = None
+        self._scene_drawn = False
         self.classifier = None
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
 
             self.classifier = EyeClassifier(self.ctx, config, items, wall.name, False, samples=self.msaa)
+
+    # ------------------------------------------------------------------ the application
+    def attach_app(self, host: Any) -> None:
+        """Run an application's wall side here (as :meth:`wall_node.gl.renderer.GLRenderer.attach_app`):
+        its ``gl_setup`` now, its ``draw`` once per facet of each eye (each with the facet's
+        projection, view and size), its ``gl_cleanup`` at close. Its ``overlay`` is not drawn on a
+        curved wall (its pixels would be a facet's, not the output's)."""
+        from wall_node.gl.app_draw import AppMeshes
+
+        self.app_host = host
+        self.app_meshes = AppMeshes(self.config, self.ctx, False, True, True)
+        c = host.context
+        c.ctx, c._mesh_factory, c._darkening = self.ctx, self.app_meshes.make, self.set_darkening
+        host.call("gl_setup")
+
+    def set_darkening(self, name: str, fraction: float | None) -> None:
+        """Change a walls.yaml object's neighbour darkening (None: walls.yaml's own)."""
+        from cave.model.highlight import object_darkening
+
+        index = next((k for k, item in enumerate(self.items) if item.spec.name == name), None)
+        if index is None:
+            raise CurvedSetupError(f"wall {self.wall.name}: no scene object named {name!r}")
+        item = self.items[index]
+        if fraction is None:
+            fraction = object_darkening(self.config.highlight.darkening, item.spec.material.diffuse)
+        elif not 0.0 <= float(fraction) <= 1.0:
+            raise CurvedSetupError(f"wall {self.wall.name}: darkening of {name!r} must be in 0..1, got {fraction}")
+        self.items[index] = replace(item, darkening=float(fraction))
+
+    def _draw_facet(self, fwf: WallFrame, ev: EyeView, size: tuple[int, int], face_ids: bool) -> None:
+        host = self.app_host
+        if host is None or face_ids:
+            self.eye_renderer.draw(fwf, ev, face_ids=face_ids)
+            return
+        from wall_node.gl.app_draw import EyeDraw
+
+        eye = EyeDraw(fwf, ev, size, lambda: self.eye_renderer.draw(fwf, ev), self.app_meshes, host.context.state)
+        if not host.call("draw", eye) and not eye.scene_drawn:
+            self.eye_renderer.draw(fwf, ev)  # the application's draw failed: the scene is still shown
+            eye.scene_drawn = True
+        self._scene_drawn = self._scene_drawn or eye.scene_drawn
 
     # ------------------------------------------------------------------ set-up
     def _atlas(self, samples: int, linear: bool = True) -> OffscreenTarget:
@@ -355,7 +400,8 @@ class CurvedRenderer:
         into.begin((0.0, 0.0, 0.0) if face_ids else self.config.scene.background, self.depth.clear_depth)
         for k, (fwf, ev) in enumerate(zip(wf.facets, views)):
             self.ctx.viewport = self.rects[k]
-            self.eye_renderer.draw(fwf, ev, face_ids=face_ids)
+            self._draw_facet(fwf, ev, self.facets[k].size, face_ids)
+            self.ctx.viewport = self.rects[k]  # (an application's draw may have moved it)
             self.eye_passes += 0 if face_ids else 1
         into.finish()
         return [np.asarray(ev.projection, dtype=np.float64) @ np.asarray(ev.view, dtype=np.float64) for ev in views]
@@ -384,6 +430,7 @@ class CurvedRenderer:
         bg = self.config.scene.background
         parity = wf.frame.parity
         shown = self.output.eyes_shown(self.eyes, parity)
+        self._scene_drawn = False
         for eye in self.eyes:
             if eye not in shown:
                 continue
@@ -391,6 +438,10 @@ class CurvedRenderer:
             for key, v in self.views.items():
                 if v.eye == eye:
                     self._resample(key, vps, self.atlases[eye], (*bg, 1.0), self.targets[key])
+        if self.app_host is not None and not self._scene_drawn:
+            for fwf in wf.facets:  # an application that draws no walls.yaml scene: its classification is not needed
+                for ev in fwf.eyes:
+                    ev.pending.clear()
         self.output.show({k: t for k, t in self.targets.items() if self.views[k].eye in shown}, parity)
         self.last = wf
 
@@ -431,6 +482,9 @@ class CurvedRenderer:
         return np.where(face > 0, obj, -1), face - 1
 
     def close(self) -> None:
+        if self.app_host is not None:
+            self.app_host.call("gl_cleanup")
+            self.app_meshes.release()
         for t in (*self.targets.values(), *self.atlases.values()):
             t.release()
         for tex in self.points.values():
