@@ -14,6 +14,9 @@ it (off-axis stereo of both eyes, the same headless GL renderer as the walls). W
 * ``fig6_left_suppressed.png``, ``fig7_right_suppressed.png``: the eye that switching leaves
   without the highlight in a step (docs/model.md: the specular term removed on the emphasised
   region and wherever it would saturate);
+* ``mode_<mode>_left.png``, ``mode_<mode>_right.png``: both eyes under each ``highlight.mode``
+  (switch, binocular, microdisparity, zero_disparity: docs/model.md), the configuration's
+  darkening, no eye suppressed (the highlight's disparity in each model);
 * ``dark10_left.png`` … one per ``--levels`` fraction (default 10, 20, 25 %: Figs. 9-11; the
   paper's Fig. 8 has the same 10 % caption as Fig. 9), left eye, neighbours darkened;
 * ``regions_left.png``: the left eye's highlighted faces (red) and neighbour faces (green), the
@@ -42,6 +45,7 @@ import numpy as np
 
 from cave.config import Config, Corners, Wall, default_config_path, demo_log_path, load_config_or_report
 from cave.errors import CaveError
+from cave.model.disparity import MODES
 from tools import options
 
 DEFAULT_LEVELS = (0.10, 0.20, 0.25)
@@ -182,9 +186,10 @@ def _render(config: Config, frame, item, wall: Wall, ctx, msaa, levels_, out: Pa
 
     written: dict = {"files": [], "resolution": list(wall.resolution), "darkening": {}}
 
-    def draw(dark: float, suppressed: str = "none"):
+    def draw(dark: float, suppressed: str = "none", mode: str | None = None):
         fr = replace(frame, objects=(replace(frame.objects[0], suppressed=suppressed),))
-        local = LocalWall.build(config, wall, items=[replace(item, darkening=dark)], ctx=ctx, msaa=msaa,
+        cfg = config if mode is None else replace(config, highlight=replace(config.highlight, mode=mode))
+        local = LocalWall.build(cfg, wall, items=[replace(item, darkening=dark)], ctx=ctx, msaa=msaa,
                                 with_app=False)  # fmt: skip
         wf = local.compute(0, fr)
         local.renderer.render(wf)
@@ -214,6 +219,11 @@ def _render(config: Config, frame, item, wall: Wall, ctx, msaa, levels_, out: Pa
     for eye, name in (("left", "fig6_left_suppressed.png"), ("right", "fig7_right_suppressed.png")):
         r, _ = draw(0.0, eye)
         save(r.image(eye), name)
+        r.close()
+    for mode in MODES:  # where each eye's specular term is seen from (cave.model.disparity), emphasis at auto
+        r, _ = draw(item.darkening, mode=mode)
+        for eye in ("left", "right"):
+            save(r.image(eye), f"mode_{mode}_{eye}.png")
         r.close()
     mask = (obj == 0) & neighbour[np.clip(face, 0, None)]
     for level in levels_:

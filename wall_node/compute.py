@@ -74,6 +74,7 @@ from cave.geometry.projection import (
     FrustumTracker,
     update_frusta,
 )
+from cave.model.disparity import MOVED, specular_viewpoint
 from cave.model.highlight import Classification, PreparedMesh, classify, object_darkening, prepare
 from cave.wire.protocol import EYE_CODES, Frame, ObjectState
 
@@ -209,6 +210,7 @@ class EyeView:
     near: float = 0.05  # m: the depth range fitted to the visible objects (cave.geometry.projection.fit_depth_range)
     far: float = 100.0  # m: (the renderer draws with no far plane where its GL reverses depth)
     fixed_near: float = 0.05  # m: the near plane where the GL's depth is fixed-point (DepthRange.fixed_near)
+    specular: np.ndarray | None = None  # where the specular term is seen from, when not the eye (highlight.mode)
 
     def resolve(self, index: int | None = None) -> None:
         """Compute the deferred classification of object ``index`` (None: of every object) into ``classes``."""
@@ -310,6 +312,8 @@ class WallComputer:
             classify_ok = result.fresh or isinstance(result.error, EyeOnScreenError | EyeBehindScreenError)
             position = wanted[k] if classify_ok else result.eye
             assert position is not None  # FrustumTracker.update always gives the eye it kept
+            spec = (specular_viewpoint(h.mode, position, _eye(frame, "left"), _eye(frame, "right"), h.microdisparity)
+                    if h.mode in MOVED else None)  # fmt: skip
             if not result.fresh:
                 reasons.append(f"{eye} eye: {result.reason}")
             classes: list[Classification | None] = []
@@ -323,8 +327,8 @@ class WallComputer:
                 c = None
                 if wanted_class and not (gpu and h.coverage == "visible"):
                     assert bound is not None  # wanted_class implies seen
-                    make = partial(classify, item.prepared, bound.model, item.spec.material, lights, position,
-                                   h.neighbour_rings, h.sample_points)  # fmt: skip
+                    make = partial(classify, item.prepared, bound.model, item.spec.material, lights,
+                                   position if spec is None else spec, h.neighbour_rings, h.sample_points)  # fmt: skip
                     if defer and not gpu:
                         pending[len(classes)] = make
                     else:
@@ -334,7 +338,7 @@ class WallComputer:
             depth = depths[k]
             clipped.update(depth.clipped)
             eyes.append(EyeView(eye, position, result.projection, result.view, result.fresh, visible, classes,
-                                on_gpu, base, pending, depth.near, depth.far, depth.fixed_near))  # fmt: skip
+                                on_gpu, base, pending, depth.near, depth.far, depth.fixed_near, spec))  # fmt: skip
         self._note_frusta(number, reasons)
         self._note_clipped(number, clipped)
         return WallFrame(number, frame, eyes)

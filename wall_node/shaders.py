@@ -69,9 +69,17 @@ uniform vec3 kd;
 uniform vec3 ks;
 uniform vec3 ka;
 uniform float shininess;
+#ifdef SPECULAR_EYE
+uniform vec3 spec_eye;                 // eye-relative: the point the specular term is seen from (highlight.mode)
+#endif
 void phong(vec3 p, vec3 n, out vec3 diffuse, out vec3 specular) {
     // max(): no division by zero for the eye or a light at the point (the 1e-12 m of cave.model.highlight)
+#ifdef SPECULAR_EYE
+    vec3 v = spec_eye - p;
+    v *= inversesqrt(max(dot(v, v), 1e-24));
+#else
     vec3 v = -p * inversesqrt(max(dot(p, p), 1e-24));
+#endif
     diffuse = ka;
     specular = vec3(0.0);
 #if LIGHT_SLOTS > 0
@@ -201,13 +209,16 @@ void main() {  // face index + 1 in r, g, b (24 bits); alpha 1 marks the object
 
 
 def defines(n_lights: int | None, shininess: float | None = None, *, per_vertex: bool = False,
-            emphasis: bool = False, suppress: bool = False) -> tuple[str, ...]:
+            emphasis: bool = False, suppress: bool = False, specular_eye: bool = False) -> tuple[str, ...]:
     """The ``#define`` set of one variant: ``n_lights`` None for the generic light loop, ``shininess``
-    None for the material test at run time. Equal arguments give an equal tuple (the program cache key)."""
+    None for the material test at run time, ``specular_eye`` for a specular term seen from
+    ``spec_eye`` instead of the eye (:mod:`cave.model.disparity`). Equal arguments give an equal
+    tuple (the program cache key)."""
     out = [] if n_lights is None else [f"N_LIGHTS {int(n_lights)}"]
     if shininess is not None:
         out.append("SHININESS_ZERO" if shininess == 0 else "SHININESS_POSITIVE")
-    out += [name for name, on in (("PER_VERTEX", per_vertex), ("EMPHASIS", emphasis), ("SUPPRESS", suppress)) if on]
+    out += [name for name, on in (("PER_VERTEX", per_vertex), ("EMPHASIS", emphasis), ("SUPPRESS", suppress),
+                                  ("SPECULAR_EYE", specular_eye)) if on]  # fmt: skip
     return tuple(out)
 
 

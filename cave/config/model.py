@@ -25,6 +25,7 @@ from typing import Any
 from cave.errors import CaveError
 from cave.geometry.curved import CylinderSurface, MeshSurface, SphereSurface
 from cave.geometry.screens import ScreenBasis, screen_basis
+from cave.model.disparity import MODES as HIGHLIGHT_MODES
 from cave.projectors.keystone import Keystone
 from cave.projectors.warpmap import WarpMap
 
@@ -199,6 +200,8 @@ class Material:
 
 @dataclass(frozen=True)
 class SceneObject:
+    mode: str = field(default="switch", metadata=_m(choices=HIGHLIGHT_MODES))  # where each eye's specular term comes from: switch (the paper: one eye loses the highlight above threshold_omega), binocular (each eye's own, never suppressed), microdisparity (a viewpoint toward the eyes' midpoint), zero_disparity (the midpoint for both) (cave.model.disparity)
+    microdisparity: float = field(default=0.5, metadata=_m(lo=0.0, hi=1.0))  # mode microdisparity: the fraction of the eyes' highlight disparity kept (0 = zero_disparity, 1 = binocular)
     name: str  # unique; names the object in logs, stats and the FRAME
     mesh: str  # "builtin:torus" / "builtin:sphere" or a path resolved against the config file
     position: Vec3 = (0.0, 1.2, -0.5)  # m, CAVE frame

@@ -71,6 +71,7 @@ from cave.geometry.poses import (
 )
 from cave.geometry.projection import MIN_EYE_DISTANCE
 from cave.geometry.samples import TrackerSample
+from cave.model.disparity import suppresses
 from cave.model.switching import CLOCK_RESTART_S, EyeSwitch
 from cave.wire.protocol import IDENTITY, Frame, ObjectState, ViewerObject, ViewerState
 
@@ -155,16 +156,17 @@ class FrameComposer:
         h = config.highlight
         self.scene = SceneState(config.scene)
         self.navigation = Navigator(config.navigation, config.tracking.wand_to_tip)  # world -> CAVE
+        suppress = suppresses(h.mode)  # only the paper's mode draws an eye without the highlight
         self.switches = [
             EyeSwitch(
-                h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis, h.whole_steps, h.omega_tau
+                h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis, h.whole_steps, h.omega_tau, suppress
             )
             for _ in config.scene.objects
         ]
         # extra viewers (walls.yaml viewers:), each with its own switch per object
         self.viewers = [
             ViewerTrack(spec, [EyeSwitch(h.threshold_omega, h.switch_step, h.omega_min_dt, h.hysteresis,
-                                         h.whole_steps, h.omega_tau) for _ in config.scene.objects])
+                                         h.whole_steps, h.omega_tau, suppress) for _ in config.scene.objects])
             for spec in config.viewers
         ]  # fmt: skip
         self._viewer_sensors = {v.spec.sensor for v in self.viewers if v.spec.sensor}

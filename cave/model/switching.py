@@ -141,6 +141,7 @@ class EyeSwitch:
         hysteresis: float = 0.0,
         whole_steps: bool = True,
         omega_tau: float = 0.0,
+        suppress: bool = True,
     ):
         if not (threshold > 0 and step > 0 and min_dt >= 0 and 0 <= hysteresis < 1 and omega_tau >= 0):
             raise ValueError(
@@ -149,6 +150,7 @@ class EyeSwitch:
             )
         self.threshold, self.step, self.min_dt, self.hysteresis = threshold, step, min_dt, hysteresis
         self.whole_steps, self.omega_tau = whole_steps, omega_tau
+        self.suppress = suppress  # False: omega and switching are followed, no eye is ever drawn without (highlight.mode)
         self._last_above = math.nan
         self.state = SwitchState()
         self._ref: tuple[float, float] | None = None  # (t, theta) of the differencing reference
@@ -217,6 +219,6 @@ class EyeSwitch:
                 stop_at = t if k is None else since + (k + 1) * self.step
             if t >= stop_at - 1e-9 or not math.isfinite(t - since):
                 switching, since = False, math.nan
-        suppressed = self._suppressed(t, since) if switching else NO_EYE
+        suppressed = self._suppressed(t, since) if switching and self.suppress else NO_EYE
         self.state = SwitchState(t, omega, theta, switching, suppressed, since)
         return self.state

@@ -90,7 +90,7 @@ def condition_config(base: Config, study: Study, condition: Condition) -> Config
     h = base.highlight
     dark = h.darkening if condition.darkening is None else condition.darkening
     omega = condition.threshold_omega if condition.switching else NO_SWITCHING_OMEGA
-    highlight = dataclasses.replace(h, darkening=dark, threshold_omega=omega)
+    highlight = dataclasses.replace(h, darkening=dark, threshold_omega=omega, mode=condition.mode)
     return dataclasses.replace(base, scene=dataclasses.replace(base.scene, objects=(obj,)), highlight=highlight)
 
 
@@ -98,4 +98,4 @@ def factors_of(study: Study, condition: Condition) -> dict[str, Any]:
     """What an answer line records about its condition (enough for the report alone)."""
     return {"object": condition.object, "reflectivity": study.objects[condition.object].reflectivity,
             "darkening": condition.darkening, "switching": condition.switching,
-            "threshold_omega": condition.threshold_omega}  # fmt: skip
+            "threshold_omega": condition.threshold_omega, "mode": condition.mode}  # fmt: skip

@@ -41,13 +41,14 @@ from cave.config.reader import Reader, show
 from cave.errors import CaveError
 from cave.files.numbers import finite
 from cave.files.yamlfile import YamlFileError, read_yaml
+from cave.model.disparity import MODES as HIGHLIGHT_MODES
 from cave.study.answering import AnswerButtons
 from cave.study.procedures import read_procedure
 
 KIND = "cave study"
 VERSION = 1
 ORDERS = ("fixed", "random", "latin_square")
-FACTORS = ("object", "darkening", "switching", "threshold_omega")
+FACTORS = ("object", "darkening", "switching", "threshold_omega", "mode")
 #: threshold_omega (rad/s) of a condition without switching: far above any head or object motion
 NO_SWITCHING_OMEGA = 1.0e9
 PAPER_OMEGA = 2.0 * math.pi
@@ -132,6 +133,7 @@ class Condition:
     darkening: float | None  # None = auto (Table 2, or the base config's table)
     switching: bool
     threshold_omega: float  # rad/s; used where switching is on
+    mode: str = "switch"  # highlight.mode: the paper's switching or a rival model (cave.model.disparity)
 
     def factor(self, name: str) -> Any:
         return getattr(self, name)
@@ -226,6 +228,11 @@ def _factor_value(r: Reader, name: str, value: Any, where: str, objects: Mapping
             r.error(where, f"expected true or false, got {show(value)}")
             return None
         return value
+    if name == "mode":
+        if value not in HIGHLIGHT_MODES:
+            r.error(where, f"expected one of {', '.join(HIGHLIGHT_MODES)}, got {show(value)}")
+            return None
+        return value
     f = finite(value)
     if f is None or f <= 0:
         r.error(where, f"expected a positive number (rad/s), got {show(value)}")
@@ -240,13 +247,13 @@ def _text(name: str, value: Any) -> str:
         return "switch" if value else "noswitch"
     if name == "threshold_omega":
         return f"w{value:g}"
-    return str(value)
+    return str(value)  # object labels and highlight modes as they are
 
 
 def _read_conditions(r: Reader, raw: Any, where: str, objects: Mapping[str, StudyObject]) -> list[Condition]:
     default_obj = next(iter(objects), "")
     defaults: dict[str, Any] = {"object": default_obj, "darkening": "auto", "switching": True,
-                                "threshold_omega": PAPER_OMEGA}  # fmt: skip
+                                "threshold_omega": PAPER_OMEGA, "mode": "switch"}  # fmt: skip
     rows: list[tuple[str, dict[str, Any]]] = []  # (label, factors)
     if isinstance(raw, dict) and not raw:
         r.error(where, f"expected at least one factor ({', '.join(FACTORS)}) with its values, got an empty mapping")
@@ -292,7 +299,7 @@ def _read_conditions(r: Reader, raw: Any, where: str, objects: Mapping[str, Stud
             continue
         seen[label] = i
         dark = None if c["darkening"] == "auto" else c["darkening"]
-        out.append(Condition(label, c["object"], dark, c["switching"], c["threshold_omega"]))
+        out.append(Condition(label, c["object"], dark, c["switching"], c["threshold_omega"], c["mode"]))
     return out
 
 
@@ -409,7 +416,8 @@ def parse_study(data: Any, path: str = "<memory>", base: Path | str = ".") -> St
     timeout = None if top.get("answer_timeout_s") is None else r.number(top, "answer_timeout_s", "study", positive=True)
     if r.errors:
         raise StudyError([f"{path}: {e}" for e in r.errors])
-    design_parts: list[Any] = [repetitions, [dataclasses.astuple(c) for c in conditions],
+    # a condition of the paper's mode is hashed as before the mode existed: its results files resume
+    design_parts: list[Any] = [repetitions, [dataclasses.astuple(c)[: None if c.mode != "switch" else -1] for c in conditions],
                                [(q.id, q.scale.kind, q.scale.lo, q.scale.hi) for q in questions]]  # fmt: skip
     if procedure is not None:  # a study without one keeps the digest its results files name
         design_parts.append(dataclasses.astuple(procedure))

@@ -166,3 +166,20 @@ def test_the_darkening_levels_lower_the_neighbour_regions_lightness_in_order(fig
     outside = ~neighbour & (regions[..., 0] < 50)  # neither neighbour nor highlighted: untouched
     a, b = _png(figures / "fig6_left.png"), _png(figures / "dark25_left.png")
     assert np.abs(a.astype(int) - b.astype(int))[outside].max() <= 2
+
+
+def test_the_highlight_modes_each_have_both_eyes(figures):
+    """mode_<mode>_<eye>.png: switch and binocular draw each eye's own highlight (as fig6/fig7 but
+    with the configuration's darkening); zero_disparity draws both from the eyes' midpoint, so its
+    two saturated spots are nearer each other than binocular's; microdisparity lies between."""
+    white = lambda img: (img >= 254).all(axis=-1)  # noqa: E731
+
+    def centroid(name):
+        rows, cols = np.nonzero(white(_png(figures / name)))
+        assert len(rows) > 3, name
+        return np.array([cols.mean(), rows.mean()])
+
+    gap = {m: np.linalg.norm(centroid(f"mode_{m}_left.png") - centroid(f"mode_{m}_right.png"))
+           for m in ("switch", "binocular", "microdisparity", "zero_disparity")}  # fmt: skip
+    assert gap["switch"] == pytest.approx(gap["binocular"], abs=1e-9)  # nothing suppressed in these images
+    assert gap["zero_disparity"] < gap["microdisparity"] < gap["binocular"], gap

@@ -333,7 +333,7 @@ def not_defaults(tmp_path: Path) -> dict:
         "highlight": {
             "threshold_omega": 3.0, "switch_step": 0.1, "darkening": 0.3, "neighbour_rings": 2,
             "sample_points": "centroid", "omega_min_dt": 0.01, "hysteresis": 0.2, "whole_steps": False,
-            "omega_tau": 0.05, "classify": "gpu", "coverage": "all",
+            "omega_tau": 0.05, "classify": "gpu", "coverage": "all", "mode": "zero_disparity", "microdisparity": 0.3,
         },
         "scene": {
             "objects": [{

@@ -44,6 +44,7 @@ import numpy as np
 
 from cave.config import MAX_LIGHTS, Config
 from cave.geometry.projection import eye_relative_mvp, is_reversed
+from cave.model.disparity import MOVED
 from cave.model.highlight import Classification, classify, expand_rings
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import park, uniform
@@ -108,9 +109,10 @@ void main() {}
 """
 
 
-def _source(template: str, per_vertex: bool, samples: int = 0) -> str:
+def _source(template: str, per_vertex: bool, samples: int = 0, specular_eye: bool = False) -> str:
     head, rest = template.strip().split("\n", 1)
     defines = f"#define MAX_LIGHTS {MAX_LIGHTS}\n" + ("#define PER_VERTEX\n" if per_vertex else "")
+    defines += "#define SPECULAR_EYE\n" if specular_eye else ""
     defines += f"#define SAMPLES {samples}\n" if samples > 1 else ""
     return head + "\n" + defines + rest.replace("SHADING", SHADING)
 
@@ -140,8 +142,9 @@ class GPUClassifier:
         self.ctx, self.config, self.items = ctx, config, items
         self.supersample = max(1, int(supersample))
         self.samples = int(samples) if int(samples) > 1 else 0
-        self.program = ctx.program(vertex_shader=_source(_VERTEX, per_vertex),
-                                   fragment_shader=_source(_FRAGMENT, per_vertex, self.samples))  # fmt: skip
+        moved = config.highlight.mode in MOVED  # the specular term seen from ev.specular (cave.model.disparity)
+        self.program = ctx.program(vertex_shader=_source(_VERTEX, per_vertex, specular_eye=moved),
+                                   fragment_shader=_source(_FRAGMENT, per_vertex, self.samples, moved))  # fmt: skip
         self.depth_program = ctx.program(vertex_shader=_DEPTH_VERTEX, fragment_shader=_DEPTH_FRAGMENT)
         self._buffers: list[moderngl.Buffer] = []
         self._vaos: list[tuple[moderngl.VertexArray, moderngl.VertexArray]] = []
@@ -215,6 +218,8 @@ class GPUClassifier:
         try:
             prog = self.program
             self._shared_uniforms(eye)
+            if ev.specular is not None and "spec_eye" in prog:
+                uniform(prog, "spec_eye").value = tuple(float(v) for v in np.asarray(ev.specular, np.float64) - eye)
             for i in wanted:
                 model = wf.frame.objects[i].matrix
                 rel = model.copy()
@@ -289,8 +294,9 @@ class EyeClassifier:
                 if g and ev.classes[i] is None:  # coverage all: compute made the cpu pass already
                     item = self.items[i]
                     ev.classes[i] = classify(item.prepared, wf.frame.objects[i].matrix, item.spec.material,
-                                             self.config.scene.lights, ev.position, h.neighbour_rings,
-                                             h.sample_points)  # fmt: skip
+                                             self.config.scene.lights,
+                                             ev.position if ev.specular is None else ev.specular,
+                                             h.neighbour_rings, h.sample_points)  # fmt: skip
             return
         for i, flags in self.gpu.highlighted(wf, ev, size).items():
             base = ev.base[i] if ev.base else None

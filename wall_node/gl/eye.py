@@ -39,6 +39,7 @@ import numpy as np
 
 from cave.config import MAX_LIGHTS, Config, ConfigError
 from cave.geometry.projection import eye_relative_mvp, is_reversed
+from cave.model.disparity import MOVED
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl.context import uniform
 from wall_node.gl.depth import depth_funcs, depth_mode
@@ -84,7 +85,7 @@ class EyeRenderer:
         self._fixed: list[dict] = []
         for item in items:
             m = item.spec.material
-            base = dict(per_vertex=per_vertex)
+            base = dict(per_vertex=per_vertex, specular_eye=config.highlight.mode in MOVED)
             k = {
                 "plain": defines(self.n_lights, m.shininess, **base),
                 "suppress": defines(self.n_lights, m.shininess, suppress=True, **base),
@@ -147,6 +148,8 @@ class EyeRenderer:
                 continue
             suppressed = state.suppressed == ev.eye
             values = self._object_uniforms(i, model, mvp, eye, light_pos)
+            if ev.specular is not None:  # highlight.mode: the specular term seen from elsewhere
+                values["spec_eye"] = tuple(float(v) for v in np.asarray(ev.specular, dtype=np.float64) - eye)
             key = self._keys[i]["suppress" if suppressed else "plain"]
             self._apply(scene.program(key), values)
             ctx.depth_func = self._less
