@@ -311,3 +311,22 @@ def test_an_application_draws_once_per_facet_and_its_mesh_shows_as_the_scene_obj
     assert np.abs(images["own"][0].astype(int) - images["builtin"][0].astype(int)).max() <= 1
     assert (images["own"][0] != images["own"][0][0, 0]).any(axis=-1).sum() > 200  # the ball is there
     assert ctx.error == "GL_NO_ERROR"
+
+
+def test_crosstalk_is_compensated_on_the_output_images(ctx):
+    from dataclasses import replace
+
+    from cave.projectors.crosstalk import compensate
+
+    objects = [{"name": "ball", "mesh": "builtin:sphere", "material": METAL}]
+    cfg = curved_config([("c", (-40.0, 40.0), (120, 80))], objects, lights=LIGHT)
+    cfg = replace(cfg, walls=(replace(cfg.walls[0], crosstalk=(0.05, 0.04)),))
+    lw = local(ctx, cfg, "c", gs.items_for(cfg, [sphere(3)]))
+    draw(lw, cfg, (-0.032, 1.5, 0.3), (0.032, 1.5, 0.3), [gs.translate(0.0, 1.3, -1.2, 0.4)])
+    left, right = lw.image("left"), lw.image("right")  # as drawn
+    shown = lw.renderer.output.shown
+    want_l, want_r = compensate(left, right, 0.05, 0.04)
+    assert np.abs(shown["left"].read() / 255.0 - want_l).max() <= 2.5 / 255.0
+    assert np.abs(shown["right"].read() / 255.0 - want_r).max() <= 2.5 / 255.0
+    assert np.abs(shown["left"].read().astype(int) - left.astype(int)).max() > 5  # it did change them
+    lw.close()

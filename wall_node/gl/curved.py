@@ -18,8 +18,9 @@ Per frame and eye (docs/curved-screens.md):
 
 The output images go to the wall's output as a planar wall's do (offscreen, PNG files, the
 projector outputs with their warp, blend and colour, a window). An application's wall side draws
-once per facet (:meth:`CurvedRenderer.attach_app`). Not on a curved wall (yet): the screen
-protector grid and crosstalk (``wall_node.gl.post``), an application's overlay, the GPU swap group.
+once per facet (:meth:`CurvedRenderer.attach_app`); crosstalk compensation (``wall_node.gl.post``)
+works on the output images. Not on a curved wall (yet): the screen protector's grid (planar),
+an application's overlay, the GPU swap group.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ from wall_node.gl.context import largest_image, standalone_context, uniform
 from wall_node.gl.depth import depth_mode
 from wall_node.gl.eye import EyeRenderer
 from wall_node.gl.outputs import OffscreenOutput, Output, View, views_of
+from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
 from wall_node.gl.targets import OffscreenTarget
 from wall_node.host import configured_msaa
@@ -259,6 +261,8 @@ class CurvedRenderer:
         self.app_host: Any = None  # the application's wall side (attach_app); None: the built-in scene only
         self.app_meshes: Any = None
         self._scene_drawn = False
+        # crosstalk compensation of the output images; the screen protector's grid is planar: off here
+        self.post = EyePost(self.ctx, replace(config, viewer=replace(config.viewer, protect_distance=0.0)), wall)
         self.classifier = None
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
@@ -442,7 +446,8 @@ class CurvedRenderer:
             for fwf in wf.facets:  # an application that draws no walls.yaml scene: its classification is not needed
                 for ev in fwf.eyes:
                     ev.pending.clear()
-        self.output.show({k: t for k, t in self.targets.items() if self.views[k].eye in shown}, parity)
+        shown_targets = {k: t for k, t in self.targets.items() if self.views[k].eye in shown}
+        self.output.show(self.post.apply(wf, shown_targets, self.targets, self.views), parity)
         self.last = wf
 
     def present(self, number: int) -> None:
@@ -499,6 +504,7 @@ class CurvedRenderer:
         self.program.release()
         if self.classifier is not None:
             self.classifier.release()
+        self.post.release()
         self.scene.release()
         self.output.close()
 
