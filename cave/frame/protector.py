@@ -8,7 +8,7 @@ wand sensor and the wand tip (``tracking.wand_to_tip``), all taken from the FRAM
 decides from the same data with the same function: the walls always agree.
 
 Distances are Euclidean, metres, from the point to the nearest point of the (finite) screen
-rectangle, on either side of it. The head counts only when the FRAME's head is valid. The FRAME
+rectangle, on either side of it (of a curved wall's surface section). The head counts only when the FRAME's head is valid. The FRAME
 has no flag for the wand; a wand at exactly the origin with the identity orientation is what the
 composer sends before any wand sample arrived (``cave.frame.compose``) and is left out. 0 turns the
 protector off.
@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from cave.config import Config, Wall
+from cave.geometry.curved import MeshSurface, cached_screen_mesh, distance_to_surface
 from cave.geometry.poses import tool_position
 from cave.geometry.screens import ScreenBasis
 from cave.wire.protocol import Frame
@@ -53,9 +54,16 @@ def distance_to_screen(basis: ScreenBasis, point: np.ndarray) -> float:
 
 
 def closest(config: Config, wall: Wall, frame: Frame) -> tuple[str, float] | None:
-    """The watched point nearest to the wall's screen and its distance, or None (no points)."""
+    """The watched point nearest to the wall's screen and its distance, or None (no points).
+    A curved wall's screen is its surface (:func:`cave.geometry.curved.distance_to_surface`)."""
+    points = tracked_points(config, frame)
+    if wall.surface is not None:
+        s = wall.surface
+        mesh = cached_screen_mesh(s.path) if isinstance(s, MeshSurface) else None
+        found = [(name, distance_to_surface(s, p, mesh)) for name, p in points.items()]
+        return min(found, key=lambda nd: nd[1]) if found else None
     basis = wall.basis
-    found = [(name, distance_to_screen(basis, p)) for name, p in tracked_points(config, frame).items()]
+    found = [(name, distance_to_screen(basis, p)) for name, p in points.items()]
     if not found:
         return None
     return min(found, key=lambda nd: nd[1])

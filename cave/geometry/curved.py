@@ -39,6 +39,7 @@ Everything here is float64 numpy and pure: no GL.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -533,43 +534,72 @@ def _line_mask(coord: np.ndarray, per_px: np.ndarray, spacing: float, width_px: 
     return np.nan_to_num(dist, nan=np.inf) < width_px / 2
 
 
+def surface_coordinates(s: CylinderSurface | SphereSurface, u: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The grid's coordinates of parameters (u, v): a cylinder's arc length from angle 0 and
+    height (metres), a sphere's azimuth and elevation (degrees)."""
+    u, v = np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64)
+    if isinstance(s, CylinderSurface):
+        (a0, a1), (b0, b1) = s.angle_range_deg, s.height_range
+        return np.radians(a0 + u * (a1 - a0)) * s.radius, b0 + v * (b1 - b0)
+    (a0, a1), (b0, b1) = s.azimuth_range_deg, s.elevation_range_deg
+    return a0 + u * (a1 - a0), b0 + v * (b1 - b0)
+
+
+def coordinate_lines(coords: list[np.ndarray], spacing: float, width_px: float) -> np.ndarray:
+    """Pixels (an image of each coordinate) within ``width_px / 2`` of a multiple of ``spacing``
+    of any of the coordinates; a coordinate's change per pixel from its neighbours (GLSL's fwidth)."""
+    mask = np.zeros(coords[0].shape, bool)
+    for c in coords:
+        if min(c.shape) < 2:
+            continue
+        per_px = np.abs(np.gradient(c, axis=1)) + np.abs(np.gradient(c, axis=0))
+        mask |= _line_mask(c, np.where(per_px > 1e-12, per_px, np.nan), spacing, width_px)
+    return mask
+
+
+def surface_line_mask(s: Surface, size: tuple[int, int], region: tuple[float, float, float, float], spacing: float,
+                      width_px: float, mesh: ScreenMesh | None = None) -> np.ndarray:  # fmt: skip
+    """Pixels (H, W, rows top to bottom) within ``width_px / 2`` of a grid line every ``spacing``
+    of the surface's coordinates (:func:`surface_coordinates`; a mesh's CAVE axes, metres)."""
+    if isinstance(s, CylinderSurface | SphereSurface):
+        coords = list(surface_coordinates(s, *pixel_uv(size, region)))
+    else:
+        pts = mesh_point_map(mesh or read_screen_mesh(s.path), size, region)
+        coords = [pts[..., k] for k in range(3)]
+    return coordinate_lines(coords, spacing, width_px)[::-1]
+
+
 def surface_grid(s: Surface, size: tuple[int, int], region: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0),
                  mesh: ScreenMesh | None = None) -> np.ndarray:  # fmt: skip
     """The alignment grid of a curved wall's ``region`` at ``size``: RGB uint8, rows top to bottom;
     grey minor lines, white major lines, in surface coordinates (see the constants), so the
     grid is continuous across outputs and walls on one surface."""
-    w, h = size
-    u, v = pixel_uv(size, region)
-    x0, y0, x1, y1 = region
-    du, dv = (x1 - x0) / w, (y1 - y0) / h
-    img = np.zeros((h, w, 3), np.uint8)
-    if isinstance(s, CylinderSurface | SphereSurface):
-        if isinstance(s, CylinderSurface):
-            (a0, a1), (b0, b1) = s.angle_range_deg, s.height_range
-            ca = np.radians(a0 + u * (a1 - a0)) * s.radius  # arc length from angle 0
-            cb = b0 + v * (b1 - b0)
-            pa, pb = math.radians(a1 - a0) * s.radius * du, (b1 - b0) * dv
-            minor, major = MINOR_M, MAJOR_M
-        else:
-            (a0, a1), (b0, b1) = s.azimuth_range_deg, s.elevation_range_deg
-            ca, cb = a0 + u * (a1 - a0), b0 + v * (b1 - b0)
-            pa, pb = (a1 - a0) * du, (b1 - b0) * dv
-            minor, major = MINOR_DEG, MAJOR_DEG
-        pa_arr, pb_arr = np.full_like(ca, pa), np.full_like(cb, pb)
-        for spacing, width, value in ((minor, MINOR_PX, 110), (major, MAJOR_PX, 255)):
-            m = _line_mask(ca, pa_arr, spacing, width) | _line_mask(cb, pb_arr, spacing, width)
-            img[m[::-1]] = value
-        return img
-    pts = mesh_point_map(mesh or read_screen_mesh(s.path), size, region)
-    for spacing, width, value in ((MINOR_M, MINOR_PX, 110), (MAJOR_M, MAJOR_PX, 255)):
-        m = np.zeros((h, w), bool)
-        for k in range(3):
-            gx = np.abs(np.gradient(pts[..., k], axis=1))
-            gy = np.abs(np.gradient(pts[..., k], axis=0))
-            per_px = gx + gy
-            m |= _line_mask(pts[..., k], np.where(per_px > 1e-9, per_px, np.nan), spacing, width)
-        img[m[::-1]] = value
+    sphere = isinstance(s, SphereSurface)
+    minor, major = (MINOR_DEG, MAJOR_DEG) if sphere else (MINOR_M, MAJOR_M)
+    img = np.zeros((size[1], size[0], 3), np.uint8)
+    img[surface_line_mask(s, size, region, minor, MINOR_PX, mesh)] = 110
+    img[surface_line_mask(s, size, region, major, MAJOR_PX, mesh)] = 255
     return img
+
+
+def distance_to_surface(s: Surface, point: Any, mesh: ScreenMesh | None = None) -> float:
+    """Metres from ``point`` to the surface section: to the nearest point of a cylinder's or
+    sphere's section with the angles and height (elevation) clamped to its ranges (exact inside
+    the ranges, the nearest edge point outside them); to the nearest vertex of a mesh."""
+    p = np.asarray(point, dtype=np.float64)
+    if isinstance(s, MeshSurface):
+        m = mesh or read_screen_mesh(s.path)
+        return float(np.linalg.norm(m.vertices - p, axis=1).min())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u, v = surface_uv(s, p)
+    d = float(np.linalg.norm(surface_points(s, np.clip(u, 0.0, 1.0), np.clip(v, 0.0, 1.0)) - p))
+    return d if math.isfinite(d) else float(s.radius)  # a sphere's centre: every direction alike
+
+
+@functools.lru_cache(maxsize=16)
+def cached_screen_mesh(path: str) -> ScreenMesh:
+    """:func:`read_screen_mesh`, read once per path (the protector asks every frame)."""
+    return read_screen_mesh(path)
 
 
 def viewpoint(s: Surface) -> np.ndarray:

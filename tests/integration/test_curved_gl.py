@@ -330,3 +330,30 @@ def test_crosstalk_is_compensated_on_the_output_images(ctx):
     assert np.abs(shown["right"].read() / 255.0 - want_r).max() <= 2.5 / 255.0
     assert np.abs(shown["left"].read().astype(int) - left.astype(int)).max() > 5  # it did change them
     lw.close()
+
+
+def test_the_screen_protector_draws_its_grid_on_the_surface_when_the_head_comes_near(ctx):
+    from dataclasses import replace
+
+    from cave.frame.protector import GRID_SPACING_M
+    from wall_node.gl.post import GRID_COLOUR
+
+    cfg = curved_config([("c", (-30.0, 30.0), (180, 120))], [{"name": "m", "mesh": "builtin:sphere", "material": EMISSIVE}])
+    cfg = replace(cfg, viewer=replace(cfg.viewer, protect_distance=0.4))
+    lw = local(ctx, cfg, "c", gs.items_for(cfg, [sphere(1)]))
+    far = gs.translate(0.0, -50.0, 0.0)  # the object out of sight
+    orange = np.array(GRID_COLOUR) * 255
+    for head, on in ((np.array([0.0, 1.5, 0.0]), False), (np.array([0.1, 1.5, -2.75]), True)):
+        draw(lw, cfg, head - [0.032, 0, 0], head + [0.032, 0, 0], [far])
+        img = lw.renderer.output.shown["left"].read().astype(float)
+        lines = np.abs(img - orange).max(axis=-1) < 3
+        assert lw.renderer.protecting == on and lines.any() == on
+    # the vertical lines at arc lengths k * 0.2 m from angle 0: columns (arc / arc per pixel) from the left
+    s = cfg.wall("c").surface
+    arc_px = np.radians(60.0) * 3.0 / 180
+    cols = np.nonzero(lines[60])[0]
+    for k in range(-3, 4):
+        want = (np.radians(30.0) * 3.0 + k * GRID_SPACING_M) / arc_px  # pixel-edge coordinate of the line
+        assert np.abs(cols + 0.5 - want).min() <= 1.0, k
+    assert s.radius == 3.0
+    lw.close()

@@ -256,3 +256,25 @@ def test_seams_of_walls_on_one_cylinder():
         "a.right and g.left leave a gap of 1 deg (from 0 to 1 deg)"]
     other = CylinderSurface(2.0, (0.0, 60.0), (0.0, 2.5))  # another radius: not on the same cylinder
     assert surface_seams([("a", a), ("o", other)]) == []
+
+
+def test_distance_to_the_surface_and_the_protector():
+    from cave.frame import protector
+    from cave.geometry.curved import distance_to_surface
+    from cave.wire.protocol import Frame
+
+    assert distance_to_surface(CYL, [0.0, 1.0, 0.0]) == pytest.approx(3.0)
+    p = surface_points(CYL, np.array(0.5), np.array(0.4))
+    assert distance_to_surface(CYL, 0.9 * p) == pytest.approx(0.1 * np.linalg.norm(p[[0, 2]]), rel=1e-6)
+    top = surface_points(CYL, np.array(0.5), np.array(1.0))
+    assert distance_to_surface(CYL, top + [0.0, 0.5, 0.0]) == pytest.approx(0.5)  # above: to the top edge
+    assert distance_to_surface(DOME, [0.0, 0.0, 0.0]) == pytest.approx(3.0)
+    c = load_config(ROOT / "config" / "cylinder_270.yaml")
+    from dataclasses import replace
+
+    c = replace(c, viewer=replace(c.viewer, protect_distance=0.3))
+    near = surface_points(c.walls[1].surface, np.array(0.5), np.array(0.6)) * 0.95  # 15 cm inside the screen
+    fr = Frame(0.0, tuple(near), (0.0, 0.0, 0.0, 1.0), tuple(near), tuple(near))
+    assert protector.protecting(c, c.walls[1], fr) and not protector.protecting(c, c.walls[3], fr)
+    name, d = protector.closest(c, c.walls[1], fr)
+    assert d == pytest.approx(0.15, rel=1e-6)

@@ -19,12 +19,14 @@ Per frame and eye (docs/curved-screens.md):
 The output images go to the wall's output as a planar wall's do (offscreen, PNG files, the
 projector outputs with their warp, blend and colour, a window). An application's wall side draws
 once per facet (:meth:`CurvedRenderer.attach_app`); crosstalk compensation (``wall_node.gl.post``)
-works on the output images. Not on a curved wall (yet): the screen protector's grid (planar),
-an application's overlay, the GPU swap group.
+works on the output images; the screen protector draws its grid in the surface's coordinates.
+Not on a curved wall (yet): an application's overlay, the GPU swap group.
 """
 
 from __future__ import annotations
 
+import logging
+import math
 from dataclasses import replace
 from typing import Any
 
@@ -38,10 +40,12 @@ from cave.geometry.curved import (
     CylinderSurface,
     MeshSurface,
     SphereSurface,
+    coordinate_lines,
     facet_splits,
     facets,
     home_facets,
     mesh_point_map,
+    surface_coordinates,
     surface_points,
     viewpoint,
 )
@@ -56,6 +60,8 @@ from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
 from wall_node.gl.targets import OffscreenTarget
 from wall_node.host import configured_msaa
+
+log = logging.getLogger("cave.wall")
 
 
 class CurvedSetupError(CaveError, ValueError):
@@ -156,6 +162,18 @@ void main() {{
     vec2 s = clamp(st, texel[facet], 1.0 - texel[facet]);
     frag_color = texture(atlas, rect[facet].xy + s * rect[facet].zw);
 }}
+"""
+
+
+PROTECT_FRAGMENT = """
+#version 330
+uniform sampler2D mask;    // R8: 1 on the protector's lines (the view's pixels)
+uniform vec3 line_colour;
+out vec4 colour;
+void main() {
+    if (texelFetch(mask, ivec2(gl_FragCoord.xy), 0).r < 0.5) discard;
+    colour = vec4(line_colour, 1.0);
+}
 """
 
 
@@ -261,8 +279,11 @@ class CurvedRenderer:
         self.app_host: Any = None  # the application's wall side (attach_app); None: the built-in scene only
         self.app_meshes: Any = None
         self._scene_drawn = False
-        # crosstalk compensation of the output images; the screen protector's grid is planar: off here
+        # crosstalk compensation of the output images; the screen protector's grid is drawn here, on the surface
         self.post = EyePost(self.ctx, replace(config, viewer=replace(config.viewer, protect_distance=0.0)), wall)
+        self.protecting = False  # the screen protector's state of the last frame
+        self._protect: tuple[moderngl.Program, moderngl.VertexArray] | None = None
+        self._protect_masks: dict[str, moderngl.Texture] = {}
         self.classifier = None
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
@@ -364,7 +385,8 @@ class CurvedRenderer:
                                     index_buffer=ibo, index_element_size=4)  # fmt: skip
         return vao, vbo, ibo
 
-    def _points_texture(self, view: View) -> moderngl.Texture:
+    def _view_points(self, view: View) -> np.ndarray:
+        """The surface point (H, W, 3; rows from the bottom; NaN on none) of each pixel of a view."""
         u, v = view_uv(view)
         surface = self.wall.surface
         if isinstance(surface, MeshSurface):
@@ -378,6 +400,12 @@ class CurvedRenderer:
         else:
             assert surface is not None
             pts = surface_points(surface, u, v)
+        return pts
+
+    def _points_texture(self, view: View) -> moderngl.Texture:
+        surface = self.wall.surface
+        assert surface is not None
+        pts = self._view_points(view)
         valid = np.isfinite(pts).all(axis=-1)
         home = home_facets(pts, self.facets, viewpoint(surface))
         valid &= home >= 0
@@ -387,6 +415,55 @@ class CurvedRenderer:
         tex = self.ctx.texture(view.size, 4, data.tobytes(), dtype="f4")
         tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         return tex
+
+    # ------------------------------------------------------------------ the screen protector
+    def _protect_mask(self, key: str) -> moderngl.Texture:
+        """The protector's lines in a view's pixels: every GRID_SPACING_M metres of the surface
+        (a sphere's degrees of that much arc), as ``cave.geometry.curved.surface_line_mask``."""
+        from cave.frame.protector import GRID_SPACING_M
+        from cave.projectors.patterns import MAJOR_PX
+
+        view, s = self.views[key], self.wall.surface
+        if isinstance(s, CylinderSurface | SphereSurface):
+            spacing = math.degrees(GRID_SPACING_M / s.radius) if isinstance(s, SphereSurface) else GRID_SPACING_M
+            coords = list(surface_coordinates(s, *view_uv(view)))
+        else:
+            pts = self._view_points(view)
+            coords, spacing = [pts[..., k] for k in range(3)], GRID_SPACING_M
+        mask = coordinate_lines(coords, spacing, MAJOR_PX).astype("u1") * 255
+        tex = self.ctx.texture(view.size, 1, np.ascontiguousarray(mask).tobytes())
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        return tex
+
+    def _protector(self, wf: WallFrame, shown: dict[str, OffscreenTarget]) -> None:
+        """While a tracked point is within ``viewer.protect_distance`` of the surface, its grid
+        over the output images (``cave.frame.protector``; the planar walls' ``wall_node.gl.post``)."""
+        from cave.frame import protector
+        from wall_node.gl.post import GRID_COLOUR
+
+        on = protector.protecting(self.config, self.wall, wf.frame)
+        if on != self.protecting:
+            near = protector.closest(self.config, self.wall, wf.frame)
+            what = f"{near[0]} {near[1]:.2f} m from the screen" if near else "nothing tracked"
+            log.info("wall %s: screen protector %s (%s; limit %.2f m)", self.wall.name, "on" if on else "off",
+                     what, self.config.viewer.protect_distance)  # fmt: skip
+            self.protecting = on
+        if not on:
+            return
+        if self._protect is None:
+            prog = self.ctx.program(vertex_shader=VERTEX, fragment_shader=PROTECT_FRAGMENT)
+            self._protect = prog, self.ctx.vertex_array(prog, [(self.vbo, "2f", "in_pos")])
+        prog, vao = self._protect
+        prog["mask"] = 0
+        prog["line_colour"] = GRID_COLOUR
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        for key, target in shown.items():
+            if key not in self._protect_masks:
+                self._protect_masks[key] = self._protect_mask(key)
+            target.resolved.use()
+            self.ctx.viewport = (0, 0, *target.size)
+            self._protect_masks[key].use(0)
+            vao.render(moderngl.TRIANGLE_STRIP)
 
     # ------------------------------------------------------------------ per frame
     def depth_view(self, ev: EyeView) -> EyeView:
@@ -447,6 +524,8 @@ class CurvedRenderer:
                 for ev in fwf.eyes:
                     ev.pending.clear()
         shown_targets = {k: t for k, t in self.targets.items() if self.views[k].eye in shown}
+        if self.config.viewer.protect_distance > 0.0:
+            self._protector(wf, shown_targets)
         self.output.show(self.post.apply(wf, shown_targets, self.targets, self.views), parity)
         self.last = wf
 
@@ -505,6 +584,11 @@ class CurvedRenderer:
         if self.classifier is not None:
             self.classifier.release()
         self.post.release()
+        for tex in self._protect_masks.values():
+            tex.release()
+        if self._protect is not None:
+            self._protect[1].release()
+            self._protect[0].release()
         self.scene.release()
         self.output.close()
 
