@@ -19,8 +19,9 @@ Per frame and eye (docs/curved-screens.md):
 The output images go to the wall's output as a planar wall's do (offscreen, PNG files, the
 projector outputs with their warp, blend and colour, a window). An application's wall side draws
 once per facet (:meth:`CurvedRenderer.attach_app`); crosstalk compensation (``wall_node.gl.post``)
-works on the output images; the screen protector draws its grid in the surface's coordinates.
-Not on a curved wall (yet): an application's overlay, the GPU swap group.
+works on the output images; the screen protector draws its grid in the surface's coordinates;
+a window joins the swap group as a planar wall's does. Not on a curved wall (yet): an
+application's overlay.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ from cave.geometry.curved import (
 from cave.geometry.projection import reversed_infinite, with_depth_range
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.curved import CurvedFrame, screen_mesh
+from wall_node.gl import swapgroup
 from wall_node.gl.context import largest_image, standalone_context, uniform
 from wall_node.gl.depth import depth_mode
 from wall_node.gl.eye import EyeRenderer
@@ -281,6 +283,7 @@ class CurvedRenderer:
         self._scene_drawn = False
         # crosstalk compensation of the output images; the screen protector's grid is drawn here, on the surface
         self.post = EyePost(self.ctx, replace(config, viewer=replace(config.viewer, protect_distance=0.0)), wall)
+        self.swap_lock = swapgroup.attach(self.output, wall.name, config.cluster.swap_group, config.cluster.swap_barrier)
         self.protecting = False  # the screen protector's state of the last frame
         self._protect: tuple[moderngl.Program, moderngl.VertexArray] | None = None
         self._protect_masks: dict[str, moderngl.Texture] = {}
@@ -509,7 +512,7 @@ class CurvedRenderer:
         if not isinstance(wf, CurvedFrame):
             raise CurvedSetupError(f"wall {self.wall.name}: a curved wall draws a CurvedFrame (wall_node.curved)")
         bg = self.config.scene.background
-        parity = wf.frame.parity
+        parity = self.swap_lock.parity(wf.frame.parity)  # the hardware frame counter's, where one exists
         shown = self.output.eyes_shown(self.eyes, parity)
         self._scene_drawn = False
         for eye in self.eyes:
@@ -590,5 +593,6 @@ class CurvedRenderer:
             self._protect[1].release()
             self._protect[0].release()
         self.scene.release()
+        self.swap_lock.leave()
         self.output.close()
 
