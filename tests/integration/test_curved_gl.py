@@ -357,3 +357,28 @@ def test_the_screen_protector_draws_its_grid_on_the_surface_when_the_head_comes_
         assert np.abs(cols + 0.5 - want).min() <= 1.0, k
     assert s.radius == 3.0
     lw.close()
+
+
+def test_an_application_overlay_draws_in_the_output_pixels(ctx):
+    from tests.integration.test_app_gl import Box
+    from wall_node.app_host import WallAppHost
+    from wall_node.curved import CurvedComputer
+    from wall_node.gl.curved import CurvedRenderer
+
+    objects = [{"name": "o", "mesh": "builtin:sphere", "material": METAL}]
+    cfg = curved_config([("c", (-40.0, 40.0), (96, 72))], objects, lights=LIGHT)
+    items = gs.items_for(cfg, [sphere()])
+    fr = gs.frame(cfg, (-0.032, 1.5, 0.3), (0.032, 1.5, 0.3), [gs.translate(0.1, 1.3, -1.4, 0.3)])
+    host = WallAppHost(cfg, "c", Box())
+    r = CurvedRenderer(cfg, cfg.wall("c"), items, ctx=ctx, msaa=0)
+    r.attach_app(host)
+    host.receive(0, fr)
+    r.render(CurvedComputer(cfg, cfg.wall("c"), items).compute(0, fr))
+    for eye in ("left", "right"):  # as on a planar wall (tests/integration/test_app_gl.py)
+        img = r.image(eye)
+        ys, xs = np.nonzero(np.all(img == (255, 0, 0), axis=2))
+        assert (ys.min(), ys.max(), xs.min(), xs.max()) == (5, 12, 10, 29)
+        ys, xs = np.nonzero(np.all(img == (0, 255, 0), axis=2))
+        assert (ys.min(), ys.max(), xs.min(), xs.max()) == (30, 33, 40, 45)
+    r.close()
+    assert ctx.error == "GL_NO_ERROR"

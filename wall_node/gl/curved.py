@@ -20,8 +20,8 @@ The output images go to the wall's output as a planar wall's do (offscreen, PNG 
 projector outputs with their warp, blend and colour, a window). An application's wall side draws
 once per facet (:meth:`CurvedRenderer.attach_app`); crosstalk compensation (``wall_node.gl.post``)
 works on the output images; the screen protector draws its grid in the surface's coordinates;
-a window joins the swap group as a planar wall's does. Not on a curved wall (yet): an
-application's overlay.
+an application's overlay draws over each output image; a window joins the swap group as a
+planar wall's does.
 """
 
 from __future__ import annotations
@@ -280,6 +280,7 @@ class CurvedRenderer:
         self.eye_passes = 0
         self.app_host: Any = None  # the application's wall side (attach_app); None: the built-in scene only
         self.app_meshes: Any = None
+        self.overlay: Any = None
         self._scene_drawn = False
         # crosstalk compensation of the output images; the screen protector's grid is drawn here, on the surface
         self.post = EyePost(self.ctx, replace(config, viewer=replace(config.viewer, protect_distance=0.0)), wall)
@@ -297,12 +298,15 @@ class CurvedRenderer:
     def attach_app(self, host: Any) -> None:
         """Run an application's wall side here (as :meth:`wall_node.gl.renderer.GLRenderer.attach_app`):
         its ``gl_setup`` now, its ``draw`` once per facet of each eye (each with the facet's
-        projection, view and size), its ``gl_cleanup`` at close. Its ``overlay`` is not drawn on a
-        curved wall (its pixels would be a facet's, not the output's)."""
-        from wall_node.gl.app_draw import AppMeshes
+        projection, view and size), its ``overlay`` over each output image (in the output's
+        pixels), its ``gl_cleanup`` at close."""
+        from cave.app import Application
+        from wall_node.gl.app_draw import AppMeshes, Overlay
 
         self.app_host = host
         self.app_meshes = AppMeshes(self.config, self.ctx, False, True, True)
+        if type(host.app).overlay is not Application.overlay:  # no overlay pass for an app without one
+            self.overlay = Overlay(self.ctx)
         c = host.context
         c.ctx, c._mesh_factory, c._darkening = self.ctx, self.app_meshes.make, self.set_darkening
         host.call("gl_setup")
@@ -522,6 +526,9 @@ class CurvedRenderer:
             for key, v in self.views.items():
                 if v.eye == eye:
                     self._resample(key, vps, self.atlases[eye], (*bg, 1.0), self.targets[key])
+                    if self.overlay is not None:  # the application's 2-D drawing, in the output's pixels
+                        self.overlay.size, self.overlay.eye = self.targets[key].size, eye
+                        self.app_host.call("overlay", self.overlay)
         if self.app_host is not None and not self._scene_drawn:
             for fwf in wf.facets:  # an application that draws no walls.yaml scene: its classification is not needed
                 for ev in fwf.eyes:
@@ -572,6 +579,8 @@ class CurvedRenderer:
         if self.app_host is not None:
             self.app_host.call("gl_cleanup")
             self.app_meshes.release()
+            if self.overlay is not None:
+                self.overlay.release()
         for t in (*self.targets.values(), *self.atlases.values()):
             t.release()
         for tex in self.points.values():
