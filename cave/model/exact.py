@@ -79,7 +79,7 @@ import numpy as np
 from cave.model.saturation import _light_arrays, _material_arrays, _morton_order
 
 #: Faces per chunk of the first bound.
-CHUNK = 16
+CHUNK = 8
 #: Chunks per group (the bound before the chunks' own).
 GROUP = 16
 #: A sub-triangle whose bound is within this of its own sample (bound >= 0) counts as saturated.
@@ -97,7 +97,7 @@ FACE_SLACK = 1e-6
 #: Sub-triangles per split (each level divides a triangle's size by this).
 SPLIT = 2
 #: Bound sub-triangles by their spherical triangles of normals too (not only their cones).
-TRIANGLES = True
+TRIANGLES = False
 #: Squared length below which a direction is undefined (as :mod:`cave.model.saturation`).
 _TINY = 1e-24
 #: Faces per block when building the chunks / bounding faces (bounds the temporaries).
