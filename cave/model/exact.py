@@ -13,8 +13,11 @@ This module decides that *bound before you sample*:
    holding theirs). A group, then a chunk, whose upper bound of ``f`` (below) is negative is
    skipped.
 2. **Faces.** In the surviving chunks each face gets the same bound from its own sphere and
-   cone; faces that cannot reach 0 are dropped. The rest are sampled at their vertices and
-   centroid: a sample with ``f >= 0`` proves the face saturated.
+   cone, then a tighter one from its spherical triangle of normals (below); faces that cannot
+   reach 0 are dropped. The rest are sampled at their vertices, their centroid and, per light,
+   the points where the blended normal points along the half vector and along the light (from
+   the centroid; Cramer's rule on the three normals): a sample with ``f >= 0`` proves the face
+   saturated.
 3. **Branch and bound.** Each undecided face is split into 4 sub-triangles (edge midpoints),
    recursively; each sub-triangle is bounded and sampled at its centroid. A sub-triangle whose
    bound is negative is dropped; a face is saturated once a sample reaches 0, or once a
@@ -56,6 +59,11 @@ derived per light (position ``l``) and eye ``e``:
   asin(eps/|L_c + V_c|))``, ``eps = 2 sin(sigma_L/2) + 2 sin(sigma_V/2)``, where ``sin^2`` is
   smallest at an end. The smaller of the two specular bounds is used, clipped to [0, 1],
   raised to ``n`` (``0^0 = 1`` as the shader: with ``n = 0`` a lit point has specular 1).
+* *The spherical triangle* (faces; sub-triangles with :data:`TRIANGLES`): the angle from ``L_c``
+  (or ``H_c``) to any ``N`` of the region is at least its exact angle to the convex cone of the
+  three corner normals (:class:`_Triangle`: 0 inside, where the coefficients of Cramer's rule
+  are all >= 0; else the angle to the nearest edge arc or corner), less ``sigma_L`` (or
+  ``sigma_H``); the larger of this and the cone's lower bound is used.
 
 Then ``colour_c <= ka_c + sum_lights I_c (kd_c max(N.L)^+ + ks_c max(R.V)^n)`` per channel and
 ``f <= min_c(that) - 1``. Every angle is computed as ``atan2(|u x v|, u.v)`` (accurate near 0
