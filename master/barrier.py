@@ -59,6 +59,7 @@ class Barrier:
         self.frame = -1
         self._opened = 0.0
         self._waiting: set[str] = set()
+        self._pending: set[str] = set()  # waited for and not yet answered: complete() is O(1)
         self._arrivals: dict[str, float] = {}
         self._render: dict[str, float] = {}
         self._entries: dict[str, tuple] = {}
@@ -107,6 +108,7 @@ class Barrier:
         for old in [f for f in self._opened_at if f < frame - 3]:
             del self._opened_at[old]
         self._waiting = set(self.live)
+        self._pending = set(self.live)
         self._arrivals, self._render, self._entries = {}, {}, {}
 
     def ready(self, frame: int, body: Ready, now: float) -> bool:
@@ -132,6 +134,7 @@ class Barrier:
         self._arrivals[name] = now - self._opened
         self._render[name] = body.render_ms
         self._entries[name] = body.entries
+        self._pending.discard(name)
         if name in self.dropped:
             if now - self._opened <= self.timeout_s:
                 self._met(name, frame)
@@ -140,13 +143,13 @@ class Barrier:
         return True
 
     def complete(self, now: float) -> bool:
-        return self._waiting <= set(self._arrivals) or now - self._opened >= self.timeout_s
+        return not self._pending or now - self._opened >= self.timeout_s
 
     def remaining(self, now: float) -> float:
         return max(0.0, self.timeout_s - (now - self._opened))
 
     def close(self, now: float) -> BarrierResult:
-        late = sorted(self._waiting - set(self._arrivals))
+        late = sorted(self._pending)
         for name in late:
             self._drop(name)
         for name in list(self._need):  # long enough live: forgiven
@@ -175,14 +178,27 @@ class Barrier:
         self.live.discard(name)
         self.connected.discard(name)
         self._waiting.discard(name)  # not waited for in the frame now open either
+        self._pending.discard(name)
         self.dropped.discard(name)
         self._streak.pop(name, None)
 
     def _divergence(self) -> list[str]:
+        """One line per (object, eye) that two walls classified differently; one dict lookup per
+        entry while they agree (the usual case), the grouping only for the pairs that differ."""
+        first: dict[tuple[int, int], int] = {}
+        differ: set[tuple[int, int]] = set()
+        for entries in self._entries.values():
+            for obj, eye, digest in entries:
+                key = (obj, eye)
+                if first.setdefault(key, digest) != digest:
+                    differ.add(key)
+        if not differ:
+            return []
         seen: dict[tuple[int, int], dict[int, list[str]]] = {}
         for wall, entries in self._entries.items():
             for obj, eye, digest in entries:
-                seen.setdefault((obj, eye), {}).setdefault(digest, []).append(wall)
+                if (obj, eye) in differ:
+                    seen.setdefault((obj, eye), {}).setdefault(digest, []).append(wall)
         out = []
         for (obj, eye), digests in sorted(seen.items()):
             if len(digests) > 1:

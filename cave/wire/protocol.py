@@ -403,8 +403,8 @@ def decode(data: bytes) -> Message:
         (count,) = struct.unpack_from("<H", data, at)
         at += 2
         _check(len(data) == at + count * _ENTRY.size, f"READY: length does not match {count} entries")
-        entries = tuple(_ENTRY.unpack_from(data, at + k * _ENTRY.size) for k in range(count))
-        _check(all(e <= 2 for _, e, _ in entries), "READY: bad eye code")
+        entries = tuple(_ENTRY.iter_unpack(data[at : at + count * _ENTRY.size])) if count else ()
+        _check(not entries or max(e for _, e, _ in entries) <= 2, "READY: bad eye code")
         at += count * _ENTRY.size
         body = Ready(name, digest, render_ms, entries)
     elif kind == SAMPLE:
