@@ -59,10 +59,10 @@ highlight:                           # Watanabe & Makino's emphasised highlight 
   # hysteresis: 0.0                  # fraction of the threshold omega must fall below to stop
   # whole_steps: true                # switching lasts whole switch_steps
   # omega_tau: 0.0                   # s; exponential smoothing of omega, 0 = none
-
-# app:                               # the application (cave.app; docs/app-tutorial.md)
   # mode: switch                     # switch (the paper) | binocular | microdisparity | zero_disparity (docs/model.md)
   # microdisparity: 0.5              # mode microdisparity: fraction of the highlight's disparity kept
+
+# app:                               # the application (cave.app; docs/app-tutorial.md)
 #   name: ""                         # MODULE:CLASS or FILE.py:CLASS; "" = the built-in highlight viewer
 #   options: {}                      # free-form JSON values handed to the application
 #   max_payload_bytes: 65536         # bytes; largest application payload (state and events) per FRAME

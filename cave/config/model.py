@@ -184,6 +184,8 @@ class HighlightConfig:
     hysteresis: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.99))  # fraction of the threshold
     whole_steps: bool = True  # switching lasts whole switch_steps (see cave.model.switching)
     omega_tau: float = field(default=0.0, metadata=_m(lo=0.0, hi=5.0))  # s; smoothing of omega, 0 = none
+    mode: str = field(default="switch", metadata=_m(choices=HIGHLIGHT_MODES))  # where each eye's specular term comes from: switch (the paper: one eye loses the highlight above threshold_omega), binocular (each eye's own, never suppressed), microdisparity (a viewpoint toward the eyes' midpoint), zero_disparity (the midpoint for both) (cave.model.disparity)
+    microdisparity: float = field(default=0.5, metadata=_m(lo=0.0, hi=1.0))  # mode microdisparity: the fraction of the eyes' highlight disparity kept (0 = zero_disparity, 1 = binocular)
 
 
 @dataclass(frozen=True)
@@ -200,8 +202,6 @@ class Material:
 
 @dataclass(frozen=True)
 class SceneObject:
-    mode: str = field(default="switch", metadata=_m(choices=HIGHLIGHT_MODES))  # where each eye's specular term comes from: switch (the paper: one eye loses the highlight above threshold_omega), binocular (each eye's own, never suppressed), microdisparity (a viewpoint toward the eyes' midpoint), zero_disparity (the midpoint for both) (cave.model.disparity)
-    microdisparity: float = field(default=0.5, metadata=_m(lo=0.0, hi=1.0))  # mode microdisparity: the fraction of the eyes' highlight disparity kept (0 = zero_disparity, 1 = binocular)
     name: str  # unique; names the object in logs, stats and the FRAME
     mesh: str  # "builtin:torus" / "builtin:sphere" or a path resolved against the config file
     position: Vec3 = (0.0, 1.2, -0.5)  # m, CAVE frame
