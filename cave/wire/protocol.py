@@ -20,11 +20,24 @@ Bodies (all little-endian; ``str`` = u8 byte length + UTF-8, at most 64 bytes, p
             waits for walls
     BYE     str name
     SWAP    (empty)
+            flags bit0 (``SWAP_STATS``): f32 barrier_wait_ms (FRAME published -> this SWAP),
+            f32 ready_spread_ms (first to last READY of this frame), f32 swap_spread_ms (the
+            spread of the walls' swap times of the last frame whose swaps are known, on the
+            master's clock; -1 unknown), u8 n, then n bytes (n may be 0) UTF-8: the wall whose
+            READY came last (what a wall's statistics overlay shows)
     READY   u32 digest, f64 render_ms, str wall name, u16 n_entries, then per entry:
             u16 object index, u8 eye (0 left, 1 right, 2 centre), u32 classification digest
             (one entry per object and eye the wall classified: walls that both classified the
             same object for the same eye must agree). ``digest`` is the CRC-32 of the entries.
             flags bit0: a frustum was kept (an eye was unusable), bit1: the frame was stale
+            flags bit2 (``READY_TIMING``, set by the encoder when the READY has any of it): the
+            entries are followed by u8 mask (bit0 received_t, bit1 swap_t, bit2 gpu_t given),
+            f64 received_t (when the FRAME arrived), u64 swap_frame, f64 swap_t (when the
+            wall's swap of frame ``swap_frame`` returned), f64 gpu_t (when the GL finished
+            drawing that frame: a GL_TIMESTAMP query mapped onto the wall's clock), all on the
+            wall's own monotonic clock (0 where not given); with the header's send time they
+            are the wall's half of the master's clock exchange (``cluster.clock``). A READY
+            without the flag (an older wall) decodes as before, with these fields None
     SAMPLE  f64 t, f64 pos[3], f64 quat[4] (x, y, z, w), u32 buttons, u8 n_axes,
             f64 axes[n_axes], str sensor
     FRAME   f64 sample_time, f64 head_pos[3], f64 head_quat[4], f64 eye_left[3],
@@ -73,6 +86,10 @@ MAX_NAME = 64
 MAX_OBJECTS = 1024
 MAX_AXES = 16
 READY_KEPT_FRUSTUM, READY_STALE = 1, 2
+#: READY flag: the wall's timing block (FRAME arrival, last swap, GL completion) follows the entries.
+READY_TIMING = 4
+#: SWAP flag: the barrier's figures for the walls' statistics overlay follow the header.
+SWAP_STATS = 1
 HELLO_RECEIVING = 1
 #: BYE flag from the master: the run is finished, walls started for it may exit.
 SESSION_OVER = 1
@@ -91,6 +108,8 @@ _FRAME_FIXED = struct.Struct("<d3d4d3d3d3d4dIBBH")
 _OBJECT = struct.Struct("<16dBBHd")
 _READY = struct.Struct("<Id")
 _ENTRY = struct.Struct("<HBI")
+_TIMING = struct.Struct("<BdQdd")
+_SWAP_STATS = struct.Struct("<fffB")
 EYE_CODES = {"left": 0, "right": 1, "centre": 2}
 _SAMPLE = struct.Struct("<d3d4dIB")
 _NAV = struct.Struct("<16d")
@@ -191,11 +210,33 @@ class Ready:
     digest: int
     render_ms: float
     entries: tuple[tuple[int, int, int], ...] = ()  # (object index, eye 0/1/2, digest)
+    #: the timing block (``READY_TIMING``), on the wall's clock: when the FRAME arrived; when
+    #: the swap of frame ``swap_frame`` returned and when the GL finished drawing it
+    received_t: float | None = None
+    swap_frame: int = 0
+    swap_t: float | None = None
+    gpu_t: float | None = None
+
+    @property
+    def timed(self) -> bool:
+        return self.received_t is not None or self.swap_t is not None or self.gpu_t is not None
+
+
+@dataclass(frozen=True)
+class SwapStats:
+    """The barrier's figures a SWAP carries for the walls' statistics overlay (ms)."""
+
+    barrier_wait_ms: float
+    ready_spread_ms: float
+    swap_spread_ms: float = -1.0  # the last frame whose swaps are known; -1 unknown
+    last_wall: str = ""  # the wall whose READY came last
 
 
 @dataclass(frozen=True)
 class Swap:
-    pass
+    """Present the frame; with ``stats`` (``SWAP_STATS``) the barrier's figures for the overlay."""
+
+    stats: SwapStats | None = None
 
 
 @dataclass(frozen=True)
@@ -254,7 +295,7 @@ def encode(message: Message) -> bytes:
     elif isinstance(b, Bye):
         body = _str(b.name)
     elif isinstance(b, Swap):
-        body = b""
+        body = b"" if b.stats is None else _encode_swap_stats(b.stats)
     elif isinstance(b, Ready):
         _finite([b.render_ms], "READY render_ms")
         if len(b.entries) > MAX_OBJECTS * 3:
@@ -268,6 +309,8 @@ def encode(message: Message) -> bytes:
             + struct.pack("<H", len(b.entries))
             + entries
         )
+        if b.timed:
+            body += _encode_timing(b)
     elif isinstance(b, TrackerSample):
         try:
             b.validate()
@@ -287,7 +330,30 @@ def encode(message: Message) -> bytes:
     flags = message.flags
     if isinstance(b, Frame):
         flags = (flags | FRAME_EXTENDED) if b.extended else (flags & ~FRAME_EXTENDED)
+    elif isinstance(b, Ready):
+        flags = (flags | READY_TIMING) if b.timed else (flags & ~READY_TIMING)
+    elif isinstance(b, Swap):
+        flags = (flags | SWAP_STATS) if b.stats is not None else (flags & ~SWAP_STATS)
     return HEADER.pack(MAGIC, VERSION, message.kind, flags, message.frame, message.send_time) + body
+
+
+def _encode_timing(b: Ready) -> bytes:
+    values = (b.received_t, b.swap_t, b.gpu_t)
+    mask = sum(1 << k for k, v in enumerate(values) if v is not None)
+    r, s, g = (0.0 if v is None else float(v) for v in values)
+    _finite((r, s, g), "READY timing")
+    if not 0 <= b.swap_frame < 1 << 64:
+        raise ProtocolError(f"READY swap_frame {b.swap_frame} out of range")
+    return _TIMING.pack(mask, r, b.swap_frame, s, g)
+
+
+def _encode_swap_stats(s: SwapStats) -> bytes:
+    values = (s.barrier_wait_ms, s.ready_spread_ms, s.swap_spread_ms)
+    _finite(values, "SWAP stats")
+    raw = s.last_wall.encode("utf-8")
+    if len(raw) > MAX_NAME or not s.last_wall.isprintable():
+        raise ProtocolError(f"SWAP last wall {s.last_wall!r} must be 0..{MAX_NAME} printable UTF-8 bytes")
+    return _SWAP_STATS.pack(*values, len(raw)) + raw
 
 
 def _encode_frame(f: Frame) -> bytes:
@@ -392,7 +458,7 @@ def decode(data: bytes) -> Message:
         name, at = _read_str(data, at, what)
         body = Bye(name)
     elif kind == SWAP:
-        body = Swap()
+        body, at = _decode_swap(data, at, bool(flags & SWAP_STATS))
     elif kind == READY:
         if len(data) < at + _READY.size:
             raise ProtocolError(f"READY: body of {len(data) - at} bytes is too short")
@@ -402,11 +468,19 @@ def decode(data: bytes) -> Message:
         _check(len(data) >= at + 2, "READY: missing entry count")
         (count,) = struct.unpack_from("<H", data, at)
         at += 2
-        _check(len(data) == at + count * _ENTRY.size, f"READY: length does not match {count} entries")
+        timed = bool(flags & READY_TIMING)
+        _check(len(data) == at + count * _ENTRY.size + (_TIMING.size if timed else 0),
+               f"READY: length does not match {count} entries" + (" and the timing block" if timed else ""))  # fmt: skip
         entries = tuple(_ENTRY.iter_unpack(data[at : at + count * _ENTRY.size])) if count else ()
         _check(not entries or max(e for _, e, _ in entries) <= 2, "READY: bad eye code")
         at += count * _ENTRY.size
         body = Ready(name, digest, render_ms, entries)
+        if timed:
+            mask, r, swap_frame, sw, g = _TIMING.unpack_from(data, at)
+            at += _TIMING.size
+            _check(mask < 8 and all(map(math.isfinite, (r, sw, g))), "READY: bad timing block")
+            body = replace(body, received_t=r if mask & 1 else None, swap_frame=swap_frame,
+                           swap_t=sw if mask & 2 else None, gpu_t=g if mask & 4 else None)  # fmt: skip
     elif kind == SAMPLE:
         body, at = _decode_sample(data, at)
     else:
@@ -418,6 +492,23 @@ def decode(data: bytes) -> Message:
 def _check(ok: bool, text: str) -> None:
     if not ok:
         raise ProtocolError(text)
+
+
+def _decode_swap(data: bytes, at: int, stats: bool) -> tuple[Swap, int]:
+    if not stats:
+        return Swap(), at
+    _check(len(data) >= at + _SWAP_STATS.size, "SWAP: stats block too short")
+    wait, ready, spread, n = _SWAP_STATS.unpack_from(data, at)
+    at += _SWAP_STATS.size
+    _check(all(map(math.isfinite, (wait, ready, spread))), "SWAP: non-finite stats")
+    raw = data[at : at + n]
+    _check(n <= MAX_NAME and len(raw) == n, f"SWAP: bad wall name length {n}")
+    try:
+        last = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ProtocolError("SWAP: wall name is not UTF-8") from None
+    _check(last.isprintable(), "SWAP: wall name is not printable")
+    return Swap(SwapStats(wait, ready, spread, last)), at + n
 
 
 def _decode_sample(data: bytes, at: int) -> tuple[TrackerSample, int]:

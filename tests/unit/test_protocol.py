@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 from cave.geometry.samples import TrackerSample
 from cave.wire.protocol import (
     HEADER,
+    READY_TIMING,
+    SWAP_STATS,
     Bye,
     Frame,
     Hello,
@@ -101,7 +103,9 @@ def test_round_trip_small_messages(frame, t, flags, name, digest, ms):
         Ready(name, digest, ms, ((1, 2, digest),)),
     ):
         m = Message(body, frame=frame, send_time=t, flags=flags)
-        assert decode(encode(m)) == m
+        # the flags that say a block follows are the encoder's: set from the body, whatever was asked
+        owned = {Swap: SWAP_STATS, Ready: READY_TIMING}.get(type(body), 0)
+        assert decode(encode(m)) == Message(body, frame=frame, send_time=t, flags=flags & ~owned)
 
 
 @settings(max_examples=100, deadline=None)
