@@ -9,8 +9,11 @@ A wall may name a surface, exactly one of::
 and then may leave ``corners`` out: they become the plane touching the surface at its centre
 (:func:`cave.geometry.curved.proxy_corners`), which stands for the wall where a plane is asked
 for (the preview, the head-outside check). A curved wall takes no part in the planar walls'
-rules (facing the centre, seams). Every problem is one line naming its key. Registers its field
-readers when imported (:mod:`cave.config.load` imports it).
+rules (facing the centre, seams). An output of a curved wall may name ``surface_points``: a
+calibration's grid of the CAVE point each node over its pixels shows (a 3-channel PFM,
+:func:`cave.projectors.surface_points.read_point_nodes`), used instead of the surface and region. Every
+problem is one line naming its key. Registers its field readers and rules when imported
+(:mod:`cave.config.load` imports it).
 """
 
 from __future__ import annotations
@@ -20,8 +23,14 @@ from typing import Any
 
 from cave.config.model import Corners, CylinderSurface, MeshSurface, SphereSurface, Wall
 from cave.config.reader import Reader, show
-from cave.config.sections import _FIELD_WRITERS, _field, _read_value, _reads, _resolve, read_section
-from cave.geometry.curved import SurfaceError, check_surface, proxy_corners, read_screen_mesh
+from cave.config.sections import _FIELD_WRITERS, _checks, _field, _read_value, _reads, _resolve, read_section
+from cave.geometry.curved import (
+    SurfaceError,
+    check_surface,
+    proxy_corners,
+    read_screen_mesh,
+)
+from cave.projectors.surface_points import read_point_nodes
 
 KINDS = {"cylinder": CylinderSurface, "sphere": SphereSurface, "mesh": MeshSurface}
 Surface = CylinderSurface | SphereSurface | MeshSurface
@@ -91,3 +100,20 @@ def write_surface(value: Surface | None) -> Any:
 
 
 _FIELD_WRITERS[(Wall, "surface")] = write_surface
+
+
+@_checks(Wall)
+def _check_surface_points(r: Reader, wall: Wall, p: str) -> None:
+    """``outputs[].surface_points``: on a curved wall only, a grid of points (a 3-channel PFM)."""
+    for i, out in enumerate(wall.outputs):
+        if not out.surface_points:
+            continue
+        where = f"{p}.outputs[{i}].surface_points"
+        if wall.surface is None:
+            r.error(where, "a grid of surface points is for a curved wall: give the wall a surface "
+                    "(docs/curved-screens.md), or leave it out")  # fmt: skip
+            continue
+        try:
+            read_point_nodes(out.surface_points)
+        except SurfaceError as exc:
+            r.error(where, str(exc))

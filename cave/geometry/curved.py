@@ -667,3 +667,4 @@ def surface_seams(walls: list[tuple[str, Surface]], tol_deg: float = 1e-6) -> li
                 elif 0 < d < 5.0:
                     lines.append(f"{n0}.right and {n1}.left leave a gap of {d:.3g} deg (from {r0[1]:g} to {r1[0]:g} deg)")
     return lines
+

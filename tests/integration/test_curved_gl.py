@@ -382,3 +382,60 @@ def test_an_application_overlay_draws_in_the_output_pixels(ctx):
         assert (ys.min(), ys.max(), xs.min(), xs.max()) == (30, 33, 40, 45)
     r.close()
     assert ctx.error == "GL_NO_ERROR"
+
+
+def test_an_output_calibrated_to_the_screen_shows_the_points_its_grid_names(ctx, tmp_path):
+    """``outputs[].surface_points``: a grid of the CAVE point each node over the output shows. A
+    grid made from the surface and the region renders as the region does; a grid naming other
+    points of the cylinder puts a marker where the grid says."""
+    from cave.projectors.surface_points import write_point_nodes
+
+    s = CylinderSurface(3.0, (-40.0, 40.0), (0.0, 2.5))
+    nu, nv = 33, 17
+    uu, vv = np.meshgrid(np.linspace(0, 1, nu), np.linspace(0, 1, nv))
+    same = tmp_path / "same.pfm"
+    write_point_nodes(same, surface_points(s, 0.2 + 0.6 * uu, 0.1 + 0.8 * vv))  # the region [0.2, 0.1, 0.8, 0.9]
+    shifted = tmp_path / "shifted.pfm"
+    write_point_nodes(shifted, surface_points(s, 0.1 + 0.5 * uu, 0.2 + 0.6 * vv))  # other points of it
+    objects = [{"name": "m", "mesh": "builtin:sphere", "material": EMISSIVE}]
+    outputs = [{"name": "plain", "region": [0.2, 0.1, 0.8, 0.9], "resolution": [120, 90], "blend": "none"},
+               {"name": "calibrated", "region": [0.2, 0.1, 0.8, 0.9], "resolution": [120, 90], "blend": "none",
+                "surface_points": str(same)},
+               {"name": "moved", "region": [0.0, 0.0, 1.0, 1.0], "resolution": [120, 90], "blend": "none",
+                "surface_points": str(shifted)}]  # fmt: skip
+    cfg = curved_config([("c", (-40.0, 40.0), (200, 150), outputs)], objects)
+    v, f = icosphere(2, 0.03)
+    lw = local(ctx, cfg, "c", gs.items_for(cfg, [make_mesh(v, f)]), files=tmp_path / "png")
+    bg = 255 * max(cfg.scene.background)
+    head = np.array([0.3, 1.6, -0.2])
+    for u, t in ((0.5, 0.5), (0.3, 0.35), (0.55, 0.7)):
+        p = surface_points(s, np.array(u), np.array(t))
+        draw(lw, cfg, head - [0.032, 0, 0], head + [0.032, 0, 0], [gs.translate(*p)])
+        plain, calibrated = lw.renderer.view_image("plain/left"), lw.renderer.view_image("calibrated/left")
+        assert np.abs(centroid(plain, bg) - centroid(calibrated, bg)).max() <= 0.1
+        mu, mt = (u - 0.1) / 0.5, (t - 0.2) / 0.6  # where the moved grid has the point
+        want = np.array([mu * 120, (1 - mt) * 90])
+        assert np.abs(centroid(lw.renderer.view_image("moved/left"), bg) - want).max() <= 1.0, (u, t)
+    lw.close()
+
+
+def test_surface_points_are_refused_on_a_planar_wall_and_when_not_a_grid_of_points(tmp_path):
+    from cave.config import ConfigError
+    from cave.projectors.surface_points import write_point_nodes
+
+    grid = tmp_path / "g.pfm"
+    write_point_nodes(grid, np.zeros((3, 3, 3)))
+    d = yaml.safe_load((ROOT / "config" / "walls.yaml").read_text())
+    d["walls"][1]["outputs"] = [{"name": "a", "surface_points": str(grid)}]
+    with pytest.raises(ConfigError) as info:
+        parse_config(d, base=ROOT / "config")
+    assert info.value.errors == [f"<memory>: walls[1].outputs[0].surface_points: a grid of surface points is for a "
+                                 "curved wall: give the wall a surface (docs/curved-screens.md), or leave it out"]  # fmt: skip
+    d = yaml.safe_load((ROOT / "config" / "cylinder_270.yaml").read_text())
+    bad = tmp_path / "bad.pfm"
+    bad.write_bytes(b"Pf\n2 2\n-1.0\n" + np.zeros(4, "<f4").tobytes())
+    d["walls"][0]["outputs"] = [{"name": "a", "surface_points": str(bad)}]
+    with pytest.raises(ConfigError) as info:
+        parse_config(d, base=ROOT / "config")
+    assert info.value.errors[0].startswith("<memory>: walls[0].outputs[0].surface_points: ")
+    assert "3-channel" in info.value.errors[0]

@@ -298,6 +298,7 @@ def test_an_output_on_another_host_than_its_wall_is_one_clear_error_in_cave_chec
 def not_defaults(tmp_path: Path) -> dict:
     """A config that sets every key of the schema to a value other than its default."""
     (tmp_path / "cup.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "nodes.pfm").write_bytes(b"PF\n2 2\n-1.0\n" + bytes(48))  # outputs[].surface_points: 2x2 points
     walls = base()["walls"]
     for wall, stereo in zip(walls, ("frame_sequential", "side_by_side", "mono"), strict=True):
         wall.update(display="window", stereo=stereo, monitor=1, window=[10, 20, 640, 480])
@@ -307,7 +308,7 @@ def not_defaults(tmp_path: Path) -> dict:
         wall["outputs"] = [{"name": f"p{k}", "region": region, "resolution": [320, 240], "host": wall["host"], "monitor": 2,
                             "window": [0, 0, 320, 240], "warp": [[0.01, 0], [1, 0.02], [0.98, 1], [0, 0.97]],
                             "mirror": "x", "blend": "none", "blend_exponent": 2.0, "black_level": 0.01,
-                            "gain": [0.9, 0.8, 0.7], "gamma": 2.4}
+                            "gain": [0.9, 0.8, 0.7], "gamma": 2.4, "surface_points": "nodes.pfm"}
                            for k, region in enumerate(([0, 0, 0.6, 1], [0.4, 0, 1, 1]))]  # fmt: skip
     return {
         "version": 1,

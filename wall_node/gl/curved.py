@@ -51,6 +51,7 @@ from cave.geometry.curved import (
     viewpoint,
 )
 from cave.geometry.projection import reversed_infinite, with_depth_range
+from cave.projectors.surface_points import points_from_nodes, read_point_nodes
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.curved import CurvedFrame, screen_mesh
 from wall_node.gl import swapgroup
@@ -252,30 +253,26 @@ class CurvedRenderer:
                                    f"image, more than this OpenGL renders")  # fmt: skip
         self.atlases = {eye: self._atlas(self.msaa) for eye in self.eyes}  # each eye's facets, side by side
         n = len(self.facets)
-        self.grid = self.mesh is None if grid is None else grid and self.mesh is None  # parametric: cells in (u, v)
-        if self.grid:
-            self.program = self.ctx.program(vertex_shader=grid_vertex_source(n), fragment_shader=grid_fragment_source(n))
-        else:
-            self.program = self.ctx.program(vertex_shader=VERTEX, fragment_shader=fragment_source(n, True))
-        for name, unit in (("points", 0), ("atlas", 1)):
-            if name in self.program:
-                self.program[name] = unit
-        aw, ah = self.atlas_size
-        rect = np.array([(x / aw, y / ah, w / aw, h / ah) for x, y, w, h in self.rects], dtype="f4")
-        texel = np.array([(0.5 / w, 0.5 / h) for _x, _y, w, h in self.rects], dtype="f4")
-        for name, value in (("rect", rect), ("texel", texel)):
-            if name in self.program:
-                uniform(self.program, name).write(value.tobytes())
+        # per view: a grid of cells in (u, v) (a cylinder or sphere), or per pixel (a mesh, or an
+        # output with a calibration's surface points)
+        self.nodes = {o.name: read_point_nodes(o.surface_points) for o in wall.outputs if o.surface_points}
+        self.per_pixel = {key: self.mesh is not None or v.output in self.nodes or grid is False
+                          for key, v in self.views.items()}  # fmt: skip
+        self.grid = not any(self.per_pixel.values())
+        self.programs: dict[bool, moderngl.Program] = {}  # per_pixel -> its program
+        for per_pixel in sorted(set(self.per_pixel.values())):
+            self.programs[per_pixel] = self._program(n, per_pixel)
+        self.program = self.programs[next(iter(self.per_pixel.values()))]  # the first view's
         quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4")
         self.vbo = self.ctx.buffer(quad.tobytes())
         self.points: dict[str, moderngl.Texture] = {}
         self.vaos: dict[str, tuple[moderngl.VertexArray, moderngl.Buffer, moderngl.Buffer]] = {}
         for key, v in self.views.items():
-            if self.grid:
-                self.vaos[key] = self._grid_vao(v)
-            else:
+            if self.per_pixel[key]:
                 self.points[key] = self._points_texture(v)
-        self.vao = None if self.grid else self.ctx.vertex_array(self.program, [(self.vbo, "2f", "in_pos")])
+            else:
+                self.vaos[key] = self._grid_vao(v)
+        self.vao = self.ctx.vertex_array(self.programs[True], [(self.vbo, "2f", "in_pos")]) if True in self.programs else None
         self.last: CurvedFrame | None = None
         self.eye_passes = 0
         self.app_host: Any = None  # the application's wall side (attach_app); None: the built-in scene only
@@ -339,6 +336,22 @@ class CurvedRenderer:
         self._scene_drawn = self._scene_drawn or eye.scene_drawn
 
     # ------------------------------------------------------------------ set-up
+    def _program(self, n: int, per_pixel: bool) -> moderngl.Program:
+        if per_pixel:
+            prog = self.ctx.program(vertex_shader=VERTEX, fragment_shader=fragment_source(n, True))
+        else:
+            prog = self.ctx.program(vertex_shader=grid_vertex_source(n), fragment_shader=grid_fragment_source(n))
+        for name, unit in (("points", 0), ("atlas", 1)):
+            if name in prog:
+                prog[name] = unit
+        aw, ah = self.atlas_size
+        rect = np.array([(x / aw, y / ah, w / aw, h / ah) for x, y, w, h in self.rects], dtype="f4")
+        texel = np.array([(0.5 / w, 0.5 / h) for _x, _y, w, h in self.rects], dtype="f4")
+        for name, value in (("rect", rect), ("texel", texel)):
+            if name in prog:
+                uniform(prog, name).write(value.tobytes())
+        return prog
+
     def _atlas(self, samples: int, linear: bool = True) -> OffscreenTarget:
         t = OffscreenTarget(self.ctx, self.atlas_size, samples)
         t.texture.filter = (moderngl.LINEAR, moderngl.LINEAR) if linear else (moderngl.NEAREST, moderngl.NEAREST)
@@ -388,13 +401,16 @@ class CurvedRenderer:
         base = (np.arange(rows * cols, dtype="i4") * 4)[:, None]
         index = (base + np.array([0, 1, 2, 0, 2, 3], dtype="i4")).ravel()
         vbo, ibo = self.ctx.buffer(verts.tobytes()), self.ctx.buffer(index.tobytes())
-        vao = self.ctx.vertex_array(self.program, [(vbo, "3f 3f 1f", "in_pos", "in_point", "in_facet")],
+        vao = self.ctx.vertex_array(self.programs[False], [(vbo, "3f 3f 1f", "in_pos", "in_point", "in_facet")],
                                     index_buffer=ibo, index_element_size=4)  # fmt: skip
         return vao, vbo, ibo
 
     def _view_points(self, view: View) -> np.ndarray:
         """The surface point (H, W, 3; rows from the bottom; NaN on none) of each pixel of a view."""
         u, v = view_uv(view)
+        if view.output in self.nodes:  # a calibration: the point each node over the output's image shows
+            x0, y0, x1, y1 = next(o.region for o in self.wall.outputs if o.name == view.output)
+            return points_from_nodes(self.nodes[view.output], (u - x0) / (x1 - x0), (v - y0) / (y1 - y0))
         surface = self.wall.surface
         if isinstance(surface, MeshSurface):
             assert self.mesh is not None
@@ -500,15 +516,16 @@ class CurvedRenderer:
         self.ctx.viewport = (0, 0, *into.size)
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND | moderngl.CULL_FACE)
         atlas.texture.use(1)
-        uniform(self.program, "vp").write(np.concatenate([m.T.ravel() for m in vps]).astype("f4").tobytes())
-        if self.grid:
+        prog = self.programs[self.per_pixel[key]]
+        uniform(prog, "vp").write(np.concatenate([m.T.ravel() for m in vps]).astype("f4").tobytes())
+        if not self.per_pixel[key]:
             r, g, b, a = empty
             into.resolved.clear(r, g, b, a)  # outside the wall's (u, v) square: a keystone's corners
             self.vaos[key][0].render(moderngl.TRIANGLES)
             return
         assert self.vao is not None
         self.points[key].use(0)
-        self.program["empty"] = empty
+        prog["empty"] = empty
         self.vao.render(moderngl.TRIANGLE_STRIP)
 
     def render(self, wf: WallFrame) -> None:
@@ -592,7 +609,8 @@ class CurvedRenderer:
         if self.vao is not None:
             self.vao.release()
         self.vbo.release()
-        self.program.release()
+        for prog in self.programs.values():
+            prog.release()
         if self.classifier is not None:
             self.classifier.release()
         self.post.release()
