@@ -257,17 +257,28 @@ def test_a_mesh_screen_shows_its_points_where_its_texture_coordinates_say(ctx, t
     lw.close()
 
 
-def test_the_grid_of_cells_resamples_as_the_per_pixel_pass(ctx):
-    """A parametric surface's cells (facet coordinates linear across 8 px) against the per-pixel
-    pass a mesh takes, on the same facet images: the same pixels within 2/255 but on a few
-    silhouette pixels (a few hundredths of a pixel of shift on a 200-level edge)."""
+@pytest.mark.parametrize("kind", ["cylinder", "dome"])
+def test_the_grid_of_cells_resamples_as_the_per_pixel_pass(ctx, kind):
+    """A parametric surface's cells (facet coordinates linear across up to 8 px; on a dome
+    smaller toward the zenith) against the per-pixel pass a mesh takes, on the same facet images:
+    the same pixels within 2/255 but on a few silhouette pixels (a few hundredths of a pixel of
+    shift on a 200-level edge)."""
     from wall_node.curved import CurvedComputer
     from wall_node.gl.curved import CurvedRenderer
 
     objects = [{"name": "ball", "mesh": "builtin:sphere", "material": METAL}]
-    cfg = curved_config([("c", (-60.0, 30.0), (180, 120))], objects, lights=LIGHT)
+    if kind == "cylinder":
+        cfg = curved_config([("c", (-60.0, 30.0), (180, 120))], objects, lights=LIGHT)
+        model = gs.translate(-0.3, 1.3, -1.3, 0.4)
+    else:
+        d = yaml.safe_load((ROOT / "config" / "dome_half.yaml").read_text())
+        d["walls"] = [{"name": "c", "resolution": [192, 96], "surface": d["walls"][0]["surface"]}]
+        d["render"] = {"msaa": 0}
+        d["scene"] = dict(d["scene"], objects=objects, lights=LIGHT)
+        cfg = parse_config(d, base=ROOT / "config")
+        model = gs.translate(0.3, 2.6, -0.8, 0.4)  # high up the dome
     items = gs.items_for(cfg, [sphere(3)])
-    fr = gs.frame(cfg, (0.3, 1.5, 0.4), (0.36, 1.5, 0.4), [gs.translate(-0.3, 1.3, -1.3, 0.4)])
+    fr = gs.frame(cfg, (0.3, 1.5, 0.4), (0.36, 1.5, 0.4), [model])
     wf = CurvedComputer(cfg, cfg.wall("c"), items).compute(0, fr)
     cells, pixels = (CurvedRenderer(cfg, cfg.wall("c"), items, ctx=ctx, msaa=0, grid=g) for g in (True, False))
     assert cells.grid and not pixels.grid
@@ -276,9 +287,9 @@ def test_the_grid_of_cells_resamples_as_the_per_pixel_pass(ctx):
     for eye in ("left", "right"):
         d = np.abs(cells.image(eye).astype(int) - pixels.image(eye).astype(int)).max(axis=-1)
         assert d.max() <= 8 and (d > 2).mean() < 0.002
+        assert (pixels.image(eye) != pixels.image(eye)[0, 0]).any(axis=-1).sum() > 100  # the ball is there
     cells.close()
     pixels.close()
-
 
 def test_an_application_draws_once_per_facet_and_its_mesh_shows_as_the_scene_object(ctx):
     from cave.app import HighlightViewer
@@ -429,7 +440,7 @@ def test_surface_points_are_refused_on_a_planar_wall_and_when_not_a_grid_of_poin
     d["walls"][1]["outputs"] = [{"name": "a", "surface_points": str(grid)}]
     with pytest.raises(ConfigError) as info:
         parse_config(d, base=ROOT / "config")
-    assert info.value.errors == [f"<memory>: walls[1].outputs[0].surface_points: a grid of surface points is for a "
+    assert info.value.errors == ["<memory>: walls[1].outputs[0].surface_points: a grid of surface points is for a "
                                  "curved wall: give the wall a surface (docs/curved-screens.md), or leave it out"]  # fmt: skip
     d = yaml.safe_load((ROOT / "config" / "cylinder_270.yaml").read_text())
     bad = tmp_path / "bad.pfm"
@@ -439,3 +450,28 @@ def test_surface_points_are_refused_on_a_planar_wall_and_when_not_a_grid_of_poin
         parse_config(d, base=ROOT / "config")
     assert info.value.errors[0].startswith("<memory>: walls[0].outputs[0].surface_points: ")
     assert "3-channel" in info.value.errors[0]
+
+
+def test_a_point_on_the_dome_lands_at_its_predicted_pixel(ctx):
+    from cave.geometry.curved import SphereSurface
+
+    d = yaml.safe_load((ROOT / "config" / "dome_half.yaml").read_text())
+    d["walls"] = [{"name": "dome", "resolution": [192, 96], "surface": d["walls"][0]["surface"]}]
+    d["render"] = {"msaa": 0}
+    d["scene"]["objects"] = [{"name": "m", "mesh": "builtin:sphere", "material": EMISSIVE}]
+    cfg = parse_config(d, base=ROOT / "config")
+    s = cfg.wall("dome").surface
+    assert isinstance(s, SphereSurface)
+    v, f = icosphere(2, 0.04)
+    lw = local(ctx, cfg, "dome", gs.items_for(cfg, [make_mesh(v, f)]))
+    assert len(lw.renderer.facets) == 8
+    bg = 255 * max(cfg.scene.background)
+    for head in (np.array([0.0, 1.6, 0.0]), np.array([0.8, 1.3, -0.5]), np.array([-0.7, 1.8, 0.6])):
+        # up to 63 deg of elevation: nearer the zenith a row of pixels closes into a small circle and
+        # a 4 cm marker's image stretches over pixels of very unequal size (its centre is not its centroid)
+        for u, t in ((0.5, 0.3), (0.1, 0.1), (0.85, 0.6), (0.3, 0.7)):
+            p = surface_points(s, np.array(u), np.array(t))
+            draw(lw, cfg, head - [0.032, 0, 0], head + [0.032, 0, 0], [gs.translate(*p)])
+            got, want = centroid(lw.image("left"), bg), pixel_of(s, p, (192, 96))
+            assert np.abs(got - want).max() <= 1.0, (head, (u, t), got, want)
+    lw.close()

@@ -368,37 +368,57 @@ class CurvedRenderer:
         return w, h
 
     def _grid_vao(self, view: View) -> tuple[moderngl.VertexArray, moderngl.Buffer, moderngl.Buffer]:
-        """The view's cells: a grid of (u, v) over its part of the wall, broken at the facets'
-        boundaries (each cell in one home facet), every cell's four vertices its own."""
+        """The view's cells: rows of cells in (u, v) over its part of the wall, broken at the
+        facets' boundaries (each cell in one home facet), every cell's four vertices its own.
+
+        Cells are GRID_CELL_PX output pixels on a side; on a sphere they shrink with the cosine
+        of the elevation beyond 45 degrees (to 1 px near a pole, where a row of pixels closes
+        into a small circle and the facet coordinates bend within a few pixels)."""
         s = self.wall.surface
         assert isinstance(s, CylinderSurface | SphereSurface)
         nu, nv = facet_splits(s)
         w, h = self._density_size()
         u, v = view_uv(view)
-        ranges = []
-        for a, count, px in ((u, nu, w), (v, nv, h)):
-            lo, hi = max(0.0, float(a.min()) - 1.0 / px), min(1.0, float(a.max()) + 1.0 / px)
-            steps = np.arange(lo, hi, GRID_CELL_PX / px)
+        (u_lo, u_hi), (v_lo, v_hi) = ((max(0.0, float(a.min()) - 1.0 / px), min(1.0, float(a.max()) + 1.0 / px))
+                                      for a, px in ((u, w), (v, h)))  # fmt: skip
+
+        def cell_px(vv: float) -> float:
+            if not isinstance(s, SphereSurface):
+                return float(GRID_CELL_PX)
+            e0, e1 = s.elevation_range_deg
+            el = math.radians(e0 + vv * (e1 - e0))
+            return float(np.clip(GRID_CELL_PX * math.cos(el) / math.cos(math.pi / 4), 1.0, GRID_CELL_PX))
+
+        def steps(lo: float, hi: float, step: float, count: int) -> np.ndarray:
             breaks = np.arange(count + 1) / count
-            ranges.append(np.unique(np.concatenate([steps, [hi], breaks[(breaks > lo) & (breaks < hi)]])))
-        us, vs = ranges
-        uu, vv = np.meshgrid(us, vs)
-        pts = surface_points(s, uu, vv)
-        clip = np.stack([2.0 * uu - 1.0, 2.0 * vv - 1.0, np.ones_like(uu)], axis=-1)  # x, y, w
-        if view.crop is not None:
-            c = np.asarray(view.crop, dtype=np.float64)[np.ix_([0, 1, 3], [0, 1, 3])]
-            clip = clip @ c.T
-        uc, vc = 0.5 * (us[1:] + us[:-1]), 0.5 * (vs[1:] + vs[:-1])
-        home = (np.minimum((vc * nv).astype(np.int64), nv - 1)[:, None] * nu
-                + np.minimum((uc * nu).astype(np.int64), nu - 1)[None, :])  # fmt: skip
-        corners = [(0, 0), (0, 1), (1, 1), (1, 0)]  # (dj, di) around each cell
-        rows, cols = len(vs) - 1, len(us) - 1
-        verts = np.empty((rows, cols, 4, 7), dtype="f4")
-        for q, (dj, di) in enumerate(corners):
-            verts[:, :, q, 0:3] = clip[dj:dj + rows, di:di + cols]
-            verts[:, :, q, 3:6] = pts[dj:dj + rows, di:di + cols]
-            verts[:, :, q, 6] = home
-        base = (np.arange(rows * cols, dtype="i4") * 4)[:, None]
+            return np.unique(np.concatenate([np.arange(lo, hi, step), [hi], breaks[(breaks > lo) & (breaks < hi)]]))
+
+        vs = [v_lo]
+        while vs[-1] < v_hi - 1e-12:  # rows as tall as the cells at their nearer-the-pole edge
+            step = min(cell_px(vs[-1]), cell_px(min(v_hi, vs[-1] + GRID_CELL_PX / h))) / h
+            vs.append(min(v_hi, vs[-1] + step))
+        v_breaks = np.arange(nv + 1) / nv
+        vs_arr = np.unique(np.concatenate([vs, v_breaks[(v_breaks > v_lo) & (v_breaks < v_hi)]]))
+        cells = []
+        c = None if view.crop is None else np.asarray(view.crop, dtype=np.float64)[np.ix_([0, 1, 3], [0, 1, 3])]
+        for v0, v1 in zip(vs_arr[:-1], vs_arr[1:]):
+            us = steps(u_lo, u_hi, min(cell_px(v0), cell_px(v1)) / w, nu)
+            uu, vv = np.meshgrid(us, [v0, v1])
+            pts = surface_points(s, uu, vv)
+            clip = np.stack([2.0 * uu - 1.0, 2.0 * vv - 1.0, np.ones_like(uu)], axis=-1)  # x, y, w
+            if c is not None:
+                clip = clip @ c.T
+            uc, vc = 0.5 * (us[1:] + us[:-1]), 0.5 * (v0 + v1)
+            home = min(int(vc * nv), nv - 1) * nu + np.minimum((uc * nu).astype(np.int64), nu - 1)
+            n = len(us) - 1
+            row = np.empty((n, 4, 7), dtype="f4")
+            for q, (dj, di) in enumerate([(0, 0), (0, 1), (1, 1), (1, 0)]):  # (dj, di) around each cell
+                row[:, q, 0:3] = clip[dj, di:di + n]
+                row[:, q, 3:6] = pts[dj, di:di + n]
+                row[:, q, 6] = home
+            cells.append(row)
+        verts = np.concatenate(cells)
+        base = (np.arange(len(verts), dtype="i4") * 4)[:, None]
         index = (base + np.array([0, 1, 2, 0, 2, 3], dtype="i4")).ravel()
         vbo, ibo = self.ctx.buffer(verts.tobytes()), self.ctx.buffer(index.tobytes())
         vao = self.ctx.vertex_array(self.programs[False], [(vbo, "3f 3f 1f", "in_pos", "in_point", "in_facet")],
