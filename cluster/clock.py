@@ -16,8 +16,8 @@ and its delay with it, so the filter keeps, of each ``window`` consecutive excha
 least delay (NTP's clock filter), and fits a line through the kept points of the last
 ``history`` exchanges (least squares; a window whose best delay is still far above the least of
 all, :data:`CONGESTED_S`, is left out): its slope is the drift (remote seconds gained per local
-second), its value the offset at any time. With fewer than two kept points the offset is the
-least-delay sample's and the drift 0.
+second), its value the offset at any time. Until the kept points span :data:`MIN_DRIFT_SPAN_S` the drift
+is 0 and the offset is the least-delay sample's.
 
 :class:`ClockEstimate` is what a report shows; :meth:`RemoteClock.to_local` maps a remote time
 onto the local clock, :meth:`RemoteClock.to_remote` the other way. Work per exchange is O(1);
@@ -30,6 +30,9 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+#: the least span (s of local time) of kept points a drift is fitted over: over a shorter one the
+#: points' noise (a fraction of a ms) would make a drift of hundreds of ppm; until then the drift is 0
+MIN_DRIFT_SPAN_S = 10.0
 #: a filter window whose least delay exceeds twice the least of all by more than this (s) is not fitted
 CONGESTED_S = 0.5e-3
 
@@ -142,7 +145,11 @@ class RemoteClock:
         least = min(p[2] for p in self._points)
         # windows whose best exchange still waited long (the whole window was congested) are left out
         points = [p for p in self._points if p[2] <= 2.0 * least + CONGESTED_S]
-        a, slope, xm = fit_line([(p[0], p[1]) for p in points])
+        if points[-1][0] - points[0][0] < MIN_DRIFT_SPAN_S:
+            best = min(points, key=lambda p: p[2])
+            a, slope, xm = best[1], 0.0, best[0]
+        else:
+            a, slope, xm = fit_line([(p[0], p[1]) for p in points])
         self._estimate = ClockEstimate(a, slope, xm, max(0.0, least), self.count)
         return self._estimate
 

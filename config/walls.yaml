@@ -92,6 +92,7 @@ render:
   near: 0.05                         # m
   far: 100.0                         # m, beyond near
   # msaa: null                       # samples: 0, 1, 2, 4, 8 or 16; unset: 4, but 0 on a software GL renderer (llvmpipe) under cave run and cave replay --render
+  # overlay: false                   # the statistics overlay on every wall: frame number, fps, barrier wait, sample age, swap spread (cave run --overlay; a wall window's O key flips it)
 
 scene:
   objects:

@@ -12,7 +12,10 @@ the bound sockets (:class:`cluster.sockets.MasterLink`) and the :class:`~master.
 * one frame (:meth:`conduct`): publish at the send time, collect READY until every live wall
   answered or ``cluster.barrier_timeout_ms`` passed, SWAP; divergences are logged, late walls
   and divergences counted;
-* the session's end (:meth:`finish`: BYE flagged :data:`~cave.wire.protocol.SESSION_OVER`).
+* the session's end (:meth:`finish`: BYE flagged :data:`~cave.wire.protocol.SESSION_OVER`);
+* the walls' clocks and swap times (``timing``, :class:`master.timing.WallTiming`: each READY's
+  timing block is a clock exchange and the wall's previous swap); each SWAP carries the
+  barrier's figures for the walls' statistics overlay (:class:`~cave.wire.protocol.SwapStats`).
 
 Times are the injected clock's seconds.
 """
@@ -23,10 +26,21 @@ import logging
 from collections.abc import Callable
 
 from cave.config import Config
-from cave.wire.protocol import HELLO_RECEIVING, ROLE_MONITOR, SESSION_OVER, Bye, Hello, Message, Ready, Swap
+from cave.wire.protocol import (
+    HELLO_RECEIVING,
+    ROLE_MONITOR,
+    SESSION_OVER,
+    Bye,
+    Hello,
+    Message,
+    Ready,
+    Swap,
+    SwapStats,
+)
 from cluster.inbox import RateLimitedWarning
 from cluster.sockets import MasterLink
 from master.barrier import Barrier, BarrierResult
+from master.timing import WallTiming
 
 log = logging.getLogger("cave.master")
 
@@ -49,6 +63,7 @@ class Conductor:
         self.digests: dict[str, int] = {}
         self._open = -1
         self._impostor = RateLimitedWarning(logger)
+        self.timing = WallTiming(list(barrier.known))  # the walls' clocks and swap times
 
     @classmethod
     def configured(cls, link: MasterLink, config: Config, clock: Callable[[], float],
@@ -80,6 +95,7 @@ class Conductor:
         if isinstance(b, Hello):
             self.barrier.join(b.name, bool(m.flags & HELLO_RECEIVING))
         elif isinstance(b, Ready):
+            self.timing.ready(m.frame, b, m.send_time, now)
             if self.barrier.ready(m.frame, b, now) and m.frame == self._open:
                 self.digests[b.name] = b.digest
         elif isinstance(b, Bye):
@@ -120,10 +136,15 @@ class Conductor:
         sent = self.clock()
         publish(sent)
         self.barrier.open(number, sent)
+        self.timing.opened(number, sent)
         while not self.barrier.complete(self.clock()):
             self.drain(self.barrier.remaining(self.clock()))
         result = self.barrier.close(self.clock())
-        self.link.out.send(Message(Swap(), frame=number, send_time=self.clock()))
+        self.timing.closed(number)
+        a = result.arrivals
+        stats = SwapStats(result.wait_s * 1e3, result.skew_s * 1e3, self.timing.last_spread_ms,
+                          max(a, key=a.__getitem__) if a else "")  # fmt: skip
+        self.link.out.send(Message(Swap(stats), frame=number, send_time=self.clock()))
         for line in result.divergence:
             self.log.warning("divergence: %s", line)
         self.divergences += len(result.divergence)

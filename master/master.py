@@ -9,7 +9,8 @@ Per frame (DESIGN §1, §4):
 3. publish FRAME (the full state: a wall that joins late is right from its first FRAME);
 4. collect READY from every live wall, up to ``cluster.barrier_timeout_ms``; walls that miss it
    are reported and left out until they answer again; digests that disagree are reported;
-5. publish SWAP; write the frame's statistics as one JSON line (:mod:`master.stats`).
+5. publish SWAP; write the frame's statistics as one JSON line (:mod:`master.stats`), one frame
+   late: a wall reports frame N's swap time in its READY of frame N + 1 (:mod:`master.timing`).
 
 Tracking that fails never stops the frame clock: when no head sample has arrived for
 ``tracking.stale_s`` the master keeps the last good poses, flags every such FRAME
@@ -72,6 +73,7 @@ class Master:
         self.stats = Summary()
         self.interaction_log: collections.deque[dict] = collections.deque(maxlen=EVENTS_KEPT)
         self._writer = FrameStatsWriter(stats_path) if stats_path else None
+        self._pending: FrameStats | None = None  # the last frame's row, written once its swaps are known
         self.process_us: collections.deque[float] = collections.deque(maxlen=4096)  # bounded
         self._last_head_arrival: float | None = None
         self._outage_start: tuple[int, float] | None = None  # (first frame, when) of a running outage
@@ -184,10 +186,16 @@ class Master:
         self._count()
         self.process_us.append((sent - started) * 1e6)
         if self._writer:
-            self._writer.write(self._row(frame, number, sent, result, stale))
+            self._write_pending()  # the previous frame: its walls' swaps came with this frame's READYs
+            self._pending = self._row(frame, number, sent, result, stale)
         self.frame_number += 1
         self.stats.frames += 1
         return result
+
+    def _write_pending(self) -> None:
+        row, self._pending = self._pending, None
+        if row is not None and self._writer:
+            self._writer.write(replace(row, **self.conductor.timing.row(row.frame)))
 
     def _row(self, frame: Frame, number: int, sent: float, r: BarrierResult, stale: bool) -> FrameStats:
         valid = frame.head_valid
@@ -251,6 +259,7 @@ class Master:
         s.app_failed_updates = a.failed_updates
         # the composer's restarts and a replayed log's own jumps (it goes on at its pace)
         s.clock_restarts = c.clock_restarts + int(getattr(self.source, "clock_jumps", 0))
+        s.clocks = self.conductor.timing.estimates()
         s.switch_events = list(c.switch_events)
         s.interaction_events = list(self.interaction_log)
         problems = self.source.problems
@@ -269,4 +278,5 @@ class Master:
         """Tell the walls the session is over (BYE; kept up to 0.5 s to reach them)."""
         self.conductor.finish(self.frame_number)
         if self._writer:
+            self._write_pending()  # the last frame, without the swaps no READY will report
             self._writer.close()

@@ -45,6 +45,12 @@ class FrameStats:
     objects: list[ObjectStats]
     tracking_stale: bool = False  # the newest head sample is older than tracking.stale_s
     probation: list[str] = field(default_factory=list)  # dropped walls proving themselves
+    # the walls' own times, each mapped onto the master's clock (master.timing), ms after the
+    # FRAME was published; known once the next frame's READYs came (the row is written then)
+    swap_ms: dict[str, float] = field(default_factory=dict)  # wall -> its swap (present) returned
+    swap_spread_ms: float | None = None  # first to last swap across the walls; None with fewer than two
+    gpu_done_ms: dict[str, float] = field(default_factory=dict)  # wall -> its GL finished the frame (GL_TIMESTAMP)
+    frame_latency_ms: dict[str, float] = field(default_factory=dict)  # wall -> the FRAME reached it
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), allow_nan=False)
@@ -92,6 +98,8 @@ class Summary:
     app_dropped_messages: int = 0  # application messages dropped with those payloads
     app_failed_updates: int = 0  # updates that raised: their frames carried the last good state
     clock_restarts: int = 0  # tracking times that jumped back by more than CLOCK_RESTART_S (a restarted clock)
+    # wall -> its clock against the master's: offset_ms, drift_ppm, delay_ms, exchanges, same_clock
+    clocks: dict[str, dict] = field(default_factory=dict)
 
     def write(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(asdict(self), indent=1))

@@ -11,6 +11,10 @@
   handshake error (a rogue or misconfigured peer on the master's address), so a wall that only
   waited could never see the real master again.
 * A malformed message is logged at WARNING with a counter and dropped; the wall keeps running.
+* Timing: each READY carries when its FRAME arrived and when the wall's last swap returned (and
+  the GL's completion of that frame, where the renderer times it), on the wall's own clock: the
+  master maps them onto its clock (``master.timing``). The SWAP's stats block and the wall's own
+  frame rate feed the statistics overlay (:mod:`wall_node.overlay`), when the renderer has one.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ from cluster.sockets import WallLink
 from wall_node.app_host import WallAppHost
 from wall_node.compute import entries_digest
 from wall_node.local import LocalWall
+from wall_node.overlay import OverlayFeed
 from wall_node.renderer import Renderer
 
 log = logging.getLogger("cave.wall")
@@ -96,6 +101,8 @@ class WallNode:
             self._note({k: v for k, v in presented_header.items() if k != "frame"})
         self._rendered_t = 0.0
         self._latency = 0.0
+        self._swapped: tuple[int, float] | None = None  # (frame, when its swap returned), for the next READY
+        self.overlay = OverlayFeed(name)
 
     def _send(self, body, frame: int = 0, flags: int = 0) -> None:
         self.link.out.send(Message(body, frame=frame, send_time=self.clock(), flags=flags))
@@ -126,13 +133,21 @@ class WallNode:
         wf = self.computer.compute(m.frame, m.body, defer=True)  # classified after each main pass (compute.py)
         self.app.receive(m.frame, m.body)  # the application's state and events, before its eyes are drawn
         wf.received_t, wf.sent_t = received, m.send_time
+        if hasattr(self.renderer, "overlay_stats"):  # the statistics overlay's figures (GL renderers)
+            age = (m.send_time - m.body.sample_time) * 1e3 if m.body.head_valid else None
+            self.renderer.overlay_stats = self.overlay.stats(m.frame, age)
         self.renderer.render(wf)
         self._rendered_t, self._latency = self.clock(), received - m.send_time
         ms = (self.clock() - started) * 1e3
         self.drawn = m.frame
         flags = READY_KEPT_FRUSTUM if wf.kept_frustum else 0
         entries = wf.entries  # (each classification's digest computed once)
-        self._send(Ready(self.name, entries_digest(entries), ms, entries), frame=m.frame, flags=flags)
+        swap_frame, swap_t = self._swapped if self._swapped is not None else (0, None)
+        completed = getattr(self.renderer, "completed_at", None)
+        gpu_t = completed(swap_frame) if completed is not None and swap_t is not None else None
+        self._swapped = None
+        ready = Ready(self.name, entries_digest(entries), ms, entries, received, swap_frame, swap_t, gpu_t)
+        self._send(ready, frame=m.frame, flags=flags)
 
     def poll(self, timeout: float) -> bool:
         """Handle what arrives within ``timeout`` s; False when the session is over."""
@@ -185,9 +200,12 @@ class WallNode:
                 if m.frame == self.drawn:
                     worked = True
                     self.renderer.present(m.frame)
+                    swapped = self.clock()
+                    self._swapped = (m.frame, swapped)
+                    self.overlay.swapped(swapped, getattr(m.body, "stats", None))
                     self.presented += 1
                     lock = getattr(self.renderer, "swap_lock", None)  # GL: hardware or software swap lock
-                    self._note({"frame": m.frame, "t": self.clock(), "rendered_t": self._rendered_t,
+                    self._note({"frame": m.frame, "t": swapped, "rendered_t": self._rendered_t,
                                 "frame_latency_s": self._latency, **(lock.stats() if lock and self._log else {})})  # fmt: skip
                     self.drawn = None
                     if self.presented % PROGRESS_EVERY == 0:

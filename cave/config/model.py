@@ -288,6 +288,7 @@ class Render:
     near: float = field(default=0.05, metadata=_m(positive=True))  # m; the near plane's distance from the eye at most: it comes nearer, down to 1 mm, where a visible object does
     far: float = field(default=100.0, metadata=_m(positive=True))  # m; must exceed near; a far plane only on a GL without glClipControl (then moved out to the farthest visible object); with it there is none
     msaa: int | None = field(default=None, metadata=_m(lo=0))  # samples: 0, 1, 2, 4, 8 or 16
+    overlay: bool = False  # the statistics overlay on every wall (frame number, fps, barrier wait, sample age, swap spread); a wall window's O key flips it
 
 
 @dataclass(frozen=True)

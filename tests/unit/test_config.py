@@ -242,7 +242,7 @@ def test_allowed_keys_are_the_model_fields():
                                "walls", "render", "app", "navigation", "viewers")  # fmt: skip
     d = base()
     d["render"]["bogus"] = 1
-    assert errors_of(d) == ["t.yaml: render.bogus: unknown key (allowed: near, far, msaa)"]
+    assert errors_of(d) == ["t.yaml: render.bogus: unknown key (allowed: near, far, msaa, overlay)"]
 
 
 def test_bounds_in_the_model_metadata_are_applied():
@@ -347,7 +347,7 @@ def not_defaults(tmp_path: Path) -> dict:
             "background": [0.1, 0.2, 0.3],
         },
         "walls": walls,
-        "render": {"near": 0.1, "far": 50.0, "msaa": 8},
+        "render": {"near": 0.1, "far": 50.0, "msaa": 8, "overlay": True},
         "app": {"name": "cave.app:HighlightViewer", "options": {"level": 0.3, "menu": ["a", "b"]},
                 "max_payload_bytes": 4096},
         "navigation": {"mode": "walk", "speed": 2.5, "turn_rate": 30.0, "dead_zone": 0.2, "grab_world_button": 1,

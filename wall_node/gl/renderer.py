@@ -6,7 +6,9 @@ highlight: ``wall_node.gl.eye``; reversed-Z float depth with no far plane where 
 ``wall_node.gl.targets``); an *output* (``wall_node.gl.outputs``, ``wall_node.gl.window``) then
 presents the targets: kept for reading back, written as PNG files, or copied into a window by the
 wall's stereo table (``wall_node.gl.stereo``). :meth:`GLRenderer.render` draws (before READY),
-:meth:`GLRenderer.present` shows (on SWAP).
+:meth:`GLRenderer.present` shows (on SWAP). The statistics overlay (``render.overlay``, ``cave
+run --overlay``, the window's O key: :mod:`wall_node.overlay`) is drawn over the images last,
+and each frame's GL completion is timed (:mod:`wall_node.gl.stats_overlay`).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from wall_node.gl.eye import EyeRenderer
 from wall_node.gl.outputs import OffscreenOutput, Output, views_of
 from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
+from wall_node.gl.stats_overlay import FrameTimer, StatsOverlay
 from wall_node.gl.targets import OffscreenTarget
 from wall_node.host import configured_msaa
 
@@ -83,6 +86,10 @@ class GLRenderer:
         self.app_meshes: Any = None
         self.overlay: Any = None
         self._scene_drawn = False  # whether this frame's application drew the walls.yaml scene
+        self.overlay_on = config.render.overlay  # the statistics overlay (the window's O key flips it)
+        self.overlay_stats: Any = None  # wall_node.overlay.OverlayStats of the frame drawn next (the node's)
+        self._stats_overlay: StatsOverlay | None = None
+        self.timer = FrameTimer(self.ctx)  # GL_TIMESTAMP of each frame's completion
         self.classifier = None  # highlight.classify: gpu (wall_node.gl.classify)
         if config.highlight.classify == "gpu":
             from wall_node.gl.classify import EyeClassifier
@@ -167,11 +174,21 @@ class GLRenderer:
             for ev in wf.eyes:  # an application that draws no walls.yaml scene: its classification is not needed
                 ev.pending.clear()
         shown_targets = {key: self.targets[key] for key, v in self.views.items() if v.eye in shown}
-        self.output.show(self.post.apply(wf, shown_targets, self.targets, self.views), parity)
+        images = self.post.apply(wf, shown_targets, self.targets, self.views)
+        if self.overlay_stats is not None and self.overlay_on != bool(getattr(self.output, "overlay_flips", 0) % 2):
+            if self._stats_overlay is None:
+                self._stats_overlay = StatsOverlay(self.ctx)
+            self._stats_overlay.draw(images.values(), self.overlay_stats)
+        self.output.show(images, parity)
         self.last = wf
 
     def present(self, number: int) -> None:
+        self.timer.mark(number)  # after the frame's last command, before the swap
         self.output.present(number)
+
+    def completed_at(self, number: int) -> float | None:
+        """When the GL finished drawing frame ``number`` (monotonic s), None without a timer query."""
+        return self.timer.completed_at(number)
 
     def waiting(self, text: str) -> None:
         self.output.waiting(text)
@@ -203,6 +220,9 @@ class GLRenderer:
         if self.classifier is not None:
             self.classifier.release()
         self.post.release()
+        if self._stats_overlay is not None:
+            self._stats_overlay.release()
+        self.timer.release()
         self.scene.release()
         self.swap_lock.leave()
         self.output.close()
