@@ -100,7 +100,7 @@ class OverlayStats:
         """The small lines under the frame number, each with whether it is highlighted (amber)."""
 
         def ms(v: float | None) -> str:
-            return "-" if v is None else f"{v:.1f} MS"
+            return "-" if v is None else f"{v:.2f} MS" if abs(v) < 10 else f"{v:.1f} MS"
 
         fps = "-" if self.fps is None else f"{self.fps:.1f}"
         return [
@@ -116,7 +116,7 @@ class OverlayStats:
 def scales(height: int) -> tuple[int, int]:
     """(large, small) pixels per font pixel for an image ``height`` pixels high."""
     small = max(1, round(height / 250))
-    return max(2 * small, height // 90), small
+    return max(3 * small, height // 48), small
 
 
 def text_mask(text: str, scale: int) -> np.ndarray:
