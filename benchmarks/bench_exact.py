@@ -567,7 +567,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)  # fmt: skip
     p.add_argument("--quick", action="store_true", help="2 heads, 320x256, the cow and an 82k-face sphere")
-    p.add_argument("--heads", type=int, default=10, help="random head positions (fixed seed)")
+    p.add_argument("--heads", type=int, default=40, help="random head positions (fixed seed; the published table: 40)")
     p.add_argument("--rounds", type=int, default=2, help="timed rounds of every mode per head")
     p.add_argument("--msaa", type=int, nargs="+", default=[0, 4], choices=sorted(OFFSETS))
     p.add_argument("--resolution", default="1280x1024", help="the front wall's pixels, WxH")
