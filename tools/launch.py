@@ -39,6 +39,7 @@ class RunOptions:
     resolution: str | None = None
     window: bool = False
     stereo: str | None = None
+    overlay: bool = False  # every wall's statistics overlay (render.overlay) on for this run
     renderer: str = "gl"
     msaa: str | None = None  # each GL wall's --msaa: "auto", a number, or None = render.msaa
 
@@ -77,7 +78,8 @@ def run_config(config: Config, o: RunOptions, master: str = ANY_PORT[0], ready: 
     if o.stereo:
         walls = tuple(replace(w, stereo=type(w.stereo)(o.stereo)) for w in walls)
     tracking = replace(config.tracking, log=str(Path(o.log).resolve()) if o.log else config.tracking.log)
-    return replace(config, cluster=cluster, walls=walls, tracking=tracking)
+    render = replace(config.render, overlay=True) if o.overlay else config.render
+    return replace(config, cluster=cluster, walls=walls, tracking=tracking, render=render)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,9 @@ monotonic clock); latencies are milliseconds. A *blink* is a suppression episode
 state leaving ``none`` for ``left`` or ``right``; every change of state (back to ``none``
 included) is a state change. The *READY spread* is the time between a frame's first and last
 READY at the master (the master's ``swap_skew_ms``): how far apart the walls finished drawing,
-not a measurement of the displays' swaps.
+not a measurement of the displays' swaps. The *swap spread* is that: first to last of the times
+the walls' swaps returned (``swap_spread_ms``, each wall's time mapped onto the master's clock
+through its clock estimate, ``clocks``: :mod:`master.timing`).
 """
 
 from __future__ import annotations
@@ -440,6 +442,9 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         "publish_to_ready": _stats(v for r in rows for v in r.ready_ms.values()),
         "publish_to_swap": _stats(r.barrier_wait_ms for r in rows),
         "ready_spread": _stats(r.swap_skew_ms for r in rows),
+        "swap_spread": _stats(r.swap_spread_ms for r in rows),
+        "publish_to_wall": _stats(v for r in rows for v in r.frame_latency_ms.values()),
+        "publish_to_swapped": _stats(v for r in rows for v in r.swap_ms.values()),
         "render": _stats(v for r in rows for v in r.render_ms.values()),
     }
     span = rows[-1].publish_t - rows[0].publish_t if len(rows) > 1 else 0.0
@@ -470,6 +475,7 @@ def write_report(out: Path, config: Config, log_path: str, used: Mapping[str, An
         "divergences": summary.divergences,
         "bad_messages": summary.bad_messages,
         "impostors": summary.impostors,
+        "clocks": summary.clocks,
         "application": application,
         "latency_ms": latency,
         "first_head_t": _rel(summary.first_head_t, t0),
@@ -521,6 +527,7 @@ def _summary_table(out: Path, config: Config, used: Mapping[str, Any] | None, ro
         row("FRAME -> READY", latency["publish_to_ready"]),
         row("FRAME -> SWAP", latency["publish_to_swap"]),
         row("READY spread", latency["ready_spread"]),
+        row("swap spread", latency["swap_spread"]),
         row("wall compute + draw", latency["render"]),
         f"  blinks                  {sum(blink_count.values())} suppression episodes"
         + (f" ({per_object})" if per_object else "")

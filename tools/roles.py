@@ -75,6 +75,8 @@ def wall_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--presented", type=options.output_file, help="log each presented frame number here (JSON Lines)")
     p.add_argument("--max-frames", type=options.positive_int, help="exit after presenting this many frames")
     p.add_argument("--exit-on-bye", action="store_true", help="exit when the master ends its session")
+    p.add_argument("--overlay", action="store_true",
+                   help="show the statistics overlay (render.overlay; O in the window flips it)")  # fmt: skip
     p.add_argument("--master-endpoints", metavar="FILE", type=options.output_file,
                    help="connect to the addresses the master writes here (cave master --endpoints), "
                         "waiting for it after the scene is loaded, instead of walls.yaml's")  # fmt: skip

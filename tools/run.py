@@ -169,6 +169,8 @@ def parse_args(argv):
     p.add_argument("--msaa", type=int, choices=(0, 1, 2, 4, 8, 16),
                    help="MSAA samples of every wall (default: render.msaa if walls.yaml sets it, else "
                         "4 on a GPU and 0 on a software GL renderer such as llvmpipe)")  # fmt: skip
+    p.add_argument("--overlay", action="store_true",
+                   help="show the statistics overlay on every wall (render.overlay; O in a wall's window flips it)")  # fmt: skip
     p.add_argument("--record-session", metavar="FILE", type=output_file,
                    help="record the whole session (every FRAME, SWAP, READY) for cave replay (docs/sessions.md)")  # fmt: skip
     p.add_argument("--renderer", choices=("gl", "null"), default="gl", help=argparse.SUPPRESS)
@@ -197,7 +199,7 @@ def walls_msaa(a: argparse.Namespace) -> str | None:
 def options(a: argparse.Namespace) -> RunOptions:
     return RunOptions(out=Path(a.out), log=a.log, frames=a.frames, duration=a.duration, speed=a.speed,
                       every=a.every, resolution=a.resolution, window=a.window, stereo=a.stereo,
-                      renderer=a.renderer, msaa=walls_msaa(a))  # fmt: skip
+                      renderer=a.renderer, msaa=walls_msaa(a), overlay=a.overlay)  # fmt: skip
 
 
 def expected_seconds(o: RunOptions, log_path: str) -> float:

@@ -99,6 +99,8 @@ def run(a: argparse.Namespace) -> int:
     try:
         config = load_config(a.config)
         wall = config.wall(a.name)
+        if getattr(a, "overlay", False):  # --overlay: the statistics overlay (render.overlay)
+            config = replace(config, render=replace(config.render, overlay=True))
     except ConfigError as exc:
         for line in exc.errors:
             print(f"error: {line}", file=sys.stderr)

@@ -54,7 +54,7 @@ class StatsOverlay:
 
 
 def _gl_functions():
-    """glGenQueries, glDeleteQueries, glQueryCounter, glGetQueryObjectui64v, glGetInteger64v from
+    """glGenQueries, glDeleteQueries, glQueryCounter, glGetQueryObjectui64v, glGetInteger64v, glFlush from
     the GL library the current context dispatches through (libglvnd's libGL or libOpenGL)."""
     for name in ("libGL.so.1", "libOpenGL.so.0"):
         try:
@@ -63,14 +63,15 @@ def _gl_functions():
             continue
         try:
             gen, delete, counter = lib.glGenQueries, lib.glDeleteQueries, lib.glQueryCounter
-            result, integer = lib.glGetQueryObjectui64v, lib.glGetInteger64v
+            result, integer, flush = lib.glGetQueryObjectui64v, lib.glGetInteger64v, lib.glFlush
         except AttributeError:
             continue
         u, p_u, p64 = ctypes.c_uint, ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_uint64)
         gen.argtypes, delete.argtypes = [ctypes.c_int, p_u], [ctypes.c_int, p_u]
         counter.argtypes, result.argtypes = [u, u], [u, u, p64]
         integer.argtypes = [u, ctypes.POINTER(ctypes.c_int64)]
-        return gen, delete, counter, result, integer
+        flush.argtypes = []
+        return gen, delete, counter, result, integer, flush
     return None
 
 
@@ -110,6 +111,7 @@ class FrameTimer:
         for f in [f for f, s in self._slots.items() if s == slot]:
             del self._slots[f]
         self._gl[2](self._ids[slot], GL_TIMESTAMP)
+        self._gl[5]()  # glFlush: submitted now: a GL that runs commands lazily (llvmpipe) would time it later
         self._slots[frame] = slot
         self._marks += 1
         if self._marks % CALIBRATE_EVERY == 0:

@@ -91,6 +91,7 @@ class WindowOutput:
             self._gl = ctypes.CDLL("libGL.so.1")
             self._gl.glDrawBuffer.argtypes = [ctypes.c_uint]
         self.plans = plan_outputs(wall)
+        self.overlay_flips = 0  # presses of O: each flips the statistics overlay (render.overlay)
         owns = [bool(wall.outputs) and own_window(o) for o in wall.outputs] or [False]
         shared = tuple(p for p, own in zip(self.plans, owns, strict=True) if not own)
         self.surfaces: list[Surface] = []
@@ -132,6 +133,7 @@ class WindowOutput:
             raise DisplayError(f"{title}: the display refused an OpenGL 3.3 window of {w}x{h}")
         if monitor is None:
             glfw.set_window_pos(window, x, y)
+        glfw.set_key_callback(window, self.key)
         glfw.make_context_current(window)
         # vsync on the first window only: the others swap right after it, in the same vertical blank
         # (each with vsync would wait for a blank of its own: N windows, N blanks a frame)
@@ -251,6 +253,11 @@ class WindowOutput:
             glfw.destroy_window(surface.window)
         self.surfaces = []
         glfw.terminate()
+
+    def key(self, window: Any, key: int, scancode: int, action: int, mods: int) -> None:
+        """A key in one of the wall's windows: O flips the statistics overlay."""
+        if action == self.glfw.PRESS and key == self.glfw.KEY_O:
+            self.overlay_flips += 1
 
     # ------------------------------------------------------------------ helpers
     def _raw_gl(self) -> ctypes.CDLL:
