@@ -67,7 +67,9 @@ def table1(frames: int, window: bool, screenshot: Path | None, resolution: str) 
         env["DISPLAY"] = display
         argv += ["--window", "--overlay", "--stereo", "mono"]
     try:
-        run = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        run = subprocess.Popen(
+            argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
         if screenshot is not None and window:
             from PIL import ImageGrab
 
@@ -96,8 +98,12 @@ def table1(frames: int, window: bool, screenshot: Path | None, resolution: str) 
              ("swap spread", [r["swap_spread_ms"] for r in rows if r["swap_spread_ms"] is not None]),
              ("FRAME -> SWAP (barrier wait)", [r["barrier_wait_ms"] for r in rows])]  # fmt: skip
     for wall in walls:
-        lines.append((f"FRAME -> {wall} swap returned", [r["swap_ms"][wall] for r in rows if wall in r["swap_ms"]]))
-        lines.append((f"FRAME -> {wall} GL done", [r["gpu_done_ms"][wall] for r in rows if wall in r["gpu_done_ms"]]))
+        lines.append(
+            (f"FRAME -> {wall} swap returned", [r["swap_ms"][wall] for r in rows if wall in r["swap_ms"]])
+        )
+        lines.append(
+            (f"FRAME -> {wall} GL done", [r["gpu_done_ms"][wall] for r in rows if wall in r["gpu_done_ms"]])
+        )
     for name, values in lines:
         print(f"{name:<34}" + "".join(f"{x:>9}" for x in pct(values)))
     print("clocks: " + ", ".join(f"{w} {c['offset_ms']:+.3f} ms (same clock: {c['same_clock']})"
@@ -126,7 +132,11 @@ def table2(frames: int) -> None:
     cave = [sys.executable, "-m", "tools.cli"]
     procs = []
     for name in ("left", "front", "right"):
-        prefix = ["unshare", "--time", "--fork", "--kill-child", "--monotonic", str(AHEAD_S)] if name == "front" else []
+        prefix = (
+            ["unshare", "--time", "--fork", "--kill-child", "--monotonic", str(AHEAD_S)]
+            if name == "front"
+            else []
+        )
         procs.append(subprocess.Popen([*prefix, *cave, "wall", name, "--config", str(config), "--renderer", "null",
                                        "--exit-on-bye", "--presented", str(tmp / f"presented_{name}.jsonl")],
                                       cwd=ROOT, stderr=subprocess.DEVNULL))  # fmt: skip
@@ -139,13 +149,21 @@ def table2(frames: int) -> None:
         raise SystemExit(master.stderr[-2000:])
     rows = [json.loads(line) for line in (tmp / "stats.jsonl").read_text().splitlines()]
     summary = json.loads((tmp / "summary.json").read_text())
-    log = {r["frame"]: r for r in map(json.loads, (tmp / "presented_front.jsonl").read_text().splitlines()) if "frame" in r}
+    log = {
+        r["frame"]: r
+        for r in map(json.loads, (tmp / "presented_front.jsonl").read_text().splitlines())
+        if "frame" in r
+    }
     print(f"\nTable 2: master and 3 null walls, front in a time namespace {AHEAD_S} s ahead, {frames} frames")
-    print(f"{'wall':<8}{'true offset ms':>16}{'estimate ms':>16}{'error ms':>10}{'delay ms':>10}{'drift ppm':>11}")
+    print(
+        f"{'wall':<8}{'true offset ms':>16}{'estimate ms':>16}{'error ms':>10}{'delay ms':>10}{'drift ppm':>11}"
+    )
     for wall, c in summary["clocks"].items():
         true = AHEAD_S * 1e3 if wall == "front" else 0.0
         shown = c["offset_ms"] if not c["same_clock"] else 0.0
-        print(f"{wall:<8}{true:>16.3f}{shown:>16.3f}{shown - true:>10.4f}{c['delay_ms']:>10.3f}{c['drift_ppm']:>11.2f}")
+        print(
+            f"{wall:<8}{true:>16.3f}{shown:>16.3f}{shown - true:>10.4f}{c['delay_ms']:>10.3f}{c['drift_ppm']:>11.2f}"
+        )
     lat, swap = [], []
     for r in rows[20:-1]:
         truth = log.get(r["frame"])
@@ -165,7 +183,9 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="fewer frames")
     p.add_argument("--frames", type=int, default=300)
-    p.add_argument("--window", action="store_true", help="Table 1 in windows under a private Xvfb, overlay on")
+    p.add_argument(
+        "--window", action="store_true", help="Table 1 in windows under a private Xvfb, overlay on"
+    )
     p.add_argument("--screenshot", type=Path, help="with --window: save the screen half-way through here")
     p.add_argument("--resolution", default="480x384")
     a = p.parse_args()
