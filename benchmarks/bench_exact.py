@@ -394,7 +394,9 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
         slices[m] = (k, k + len(OFFSETS[m]))
         k += len(OFFSETS[m])
     # modes: (label, msaa it depends on or None, how it classifies)
-    runners: list[tuple[str, int | None]] = [(c, None) for c in (*CPU_CHOICES, "gpu-visible", "gpu-all")]
+    # the gpu modes classify with the display's samples (EyeClassifier(samples=)): one run per MSAA
+    runners: list[tuple[str, int | None]] = [(c, None) for c in CPU_CHOICES]
+    runners += [(g, m) for g in ("gpu-visible", "gpu-all") for m in msaas]
     notes: list[str] = []
     for e in exact_modes():  # a sample_points value: classify's own path where it takes it, else the pipeline's
         try:
@@ -405,17 +407,17 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             runners += [(e, m) for m in msaas]
     gpu = {cov: (config(resolution, f"gpu-{cov}", 0)) for cov in ("visible", "all")}
     computers = {cov: WallComputer(cfg, cfg.walls[0], [it]) for cov, cfg in gpu.items()}
-    classifiers = {cov: EyeClassifier(ctx, cfg, [it]) for cov, cfg in gpu.items()}
+    classifiers = {(cov, m): EyeClassifier(ctx, cfg, [it], samples=m) for cov, cfg in gpu.items() for m in msaas}
     exact = {}
     for e, dep in runners:
-        if dep is not None:
+        if dep is not None and not e.startswith("gpu"):
             cfg = config(resolution, e, dep)
             exact[(e, dep)] = (WallComputer(cfg, cfg.walls[0], [it]), EyeClassifier(ctx, cfg, [it]))
     probe_computer = WallComputer(base_cfg, wall, [it])
     face_id = GLRenderer(base_cfg, wall, [it], ctx=ctx) if 0 in msaas else None
 
     def classify_with(label: str, m: int | None, fr, ev0) -> np.ndarray:
-        if m is not None:  # the pipeline, configured with this MSAA
+        if m is not None and not label.startswith("gpu"):  # the pipeline, configured with this MSAA
             comp, cls = exact[(label, m)]
             wf = comp.compute(0, fr)
             ev = wf.eyes[0]
@@ -431,7 +433,7 @@ def run_mesh(ctx, name, mesh, resolution, n_heads: int, msaas: list[int], rounds
             ev_c = replace(ev, classes=[None], base=[None])
             if cov == "all":
                 ev_c.base = [classify(it.prepared, model, material, lights, ev.position, 1, "vertices+centroid")]
-            classifiers[cov].fill(wf, ev_c, wall.resolution)
+            classifiers[(cov, m or 0)].fill(wf, ev_c, wall.resolution)
             ctx.finish()
             done = ev_c.classes[0]
             assert done is not None
