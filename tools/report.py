@@ -352,6 +352,16 @@ def _walls_line(config: Config, used: Mapping[str, Any] | None) -> str:
     return "; ".join(f"{', '.join(ws)}: {text}" for text, ws in groups.items())
 
 
+def clocks_line(clocks: Mapping[str, Mapping[str, Any]]) -> str:
+    """``front +10800000.042 ms (round trip 0.52 ms, drift 0.00 ppm); left, right: the master's clock``."""
+    same = [w for w, c in clocks.items() if c.get("same_clock")]
+    parts = [f"{w} {c['offset_ms']:+.3f} ms (round trip {c['delay_ms']:.2f} ms, drift {c['drift_ppm']:.2f} ppm)"
+             for w, c in clocks.items() if not c.get("same_clock")]  # fmt: skip
+    if same:
+        parts.append(f"{', '.join(same)}: the master's clock")
+    return "; ".join(parts) or "no wall reported its times"
+
+
 def rendering_line(headers: Mapping[str, Mapping[str, Any]]) -> str:
     """``msaa 0 (software renderer llvmpipe; walls.yaml: 4); BLAS 1 thread``, per group of walls.
 
@@ -529,6 +539,7 @@ def _summary_table(out: Path, config: Config, used: Mapping[str, Any] | None, ro
         row("READY spread", latency["ready_spread"]),
         row("swap spread", latency["swap_spread"]),
         row("wall compute + draw", latency["render"]),
+        f"  clocks                  {clocks_line(summary.clocks)}",
         f"  blinks                  {sum(blink_count.values())} suppression episodes"
         + (f" ({per_object})" if per_object else "")
         + f"; {len(events)} state changes; omega up to {omega_max:.2f} rad/s, threshold "

@@ -187,3 +187,12 @@ def test_the_summary_names_the_resolution_and_stereo_mode_in_use(tmp_path, confi
     used = walls_used(run_config(config, o), o)
     assert used["front"].resolution == (320, 256) and used["front"].stereo == "side_by_side"
     assert used["front"].output == "window"
+
+
+def test_clocks_line_names_the_walls_off_the_masters_clock():
+    from tools.report import clocks_line
+
+    line = clocks_line({"front": {"offset_ms": 10800000.042, "drift_ppm": 0.0, "delay_ms": 0.52, "same_clock": False},
+                        "left": {"offset_ms": 0.01, "drift_ppm": 0.0, "delay_ms": 0.4, "same_clock": True}})  # fmt: skip
+    assert line == "front +10800000.042 ms (round trip 0.52 ms, drift 0.00 ppm); left: the master's clock"
+    assert clocks_line({}) == "no wall reported its times"
