@@ -4,7 +4,10 @@ Per frame the master calls :meth:`MasterAppHost.update` *before* it composes the
 the application moved, or where it navigated, is in that same frame), then :meth:`payload` for
 the FRAME's application payload: the application's ``state`` and this frame's events (the input
 events from every tracker sample since the last frame, then the application's messages), each
-numbered in session order (``seq``).
+numbered in session order (``seq``), and the frame's clock: the ``t`` and ``dt`` its update saw
+and the frame's random seed (:func:`cave.app.frame_seed` of the session's seed, ``app.seed`` or
+a new one per session, and the frame number), so every wall's ``frame.t``, ``frame.dt`` and
+``frame.rng()`` are the master's.
 
 Errors never stop the frame clock: an ``update`` that raises is logged (its exception type and
 where it was raised in the line, the traceback once, then counted in ``failed_updates``) and
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
+import secrets
 from typing import Any
 
 from cave.app import (
@@ -35,6 +39,7 @@ from cave.app import (
     check_schema,
     dump_state,
     encode_parts,
+    frame_seed,
     not_json,
 )
 from cave.config import Config
@@ -45,8 +50,14 @@ log = logging.getLogger("cave.master.app")
 
 
 class MasterAppHost:
-    def __init__(self, config: Config, app: Application, composer: Any):
+    def __init__(self, config: Config, app: Application, composer: Any, seed: int | None = None):
+        """``seed``: the session's random seed (default: walls.yaml's ``app.seed``; a new random
+        one when that is -1, logged at start so that a session can be run again with it)."""
         self.config, self.app = config, app
+        if seed is None:
+            seed = int(getattr(config.app, "seed", -1))
+        self.session_seed = seed if seed >= 0 else secrets.randbits(63)
+        self._clock: tuple[float, float, int] = (0.0, 0.0, frame_seed(self.session_seed, 0))
         self.context = MasterContext(config, composer, app.options)
         self.composer = composer
         self.inputs = InputEvents()
@@ -75,6 +86,8 @@ class MasterAppHost:
     def start(self) -> None:
         if not self.started:
             self.started = True
+            if not self.silent:
+                log.info("application %s: session seed %d (app.seed)", self.app.name, self.session_seed)
             self._call("start")
 
     def stop(self) -> None:
@@ -109,11 +122,12 @@ class MasterAppHost:
         t = float(head.t) if head is not None else 0.0
         dt = 0.0 if self._last_t is None or not math.isfinite(t - self._last_t) else max(0.0, t - self._last_t)
         self._last_t = t
+        self._clock = (t, dt, frame_seed(self.session_seed, frame))
         inputs = self._number(self.inputs.take(), frame)
         self._events = inputs
         newest = {**self.latest, **samples}  # the composer's (normalised) head and wand win
         before = self._poses()
-        self._failed = not self._call("update", Update(frame, t, dt, newest, list(inputs)))
+        self._failed = not self._call("update", Update(frame, t, dt, newest, list(inputs), self._clock[2]))
         if self._failed:
             self.failed_updates += 1
             self._put_back(before)
@@ -159,7 +173,7 @@ class MasterAppHost:
         try:
             check_schema(state, self.app.state_schema, name, frame)
             text = dump_state(state, name, frame)
-            raw = encode_parts(name, version, text, inputs + messages, limit, frame, state)
+            raw = encode_parts(name, version, text, inputs + messages, limit, frame, state, self._clock)
             self._last_state = text  # the JSON text is its own copy: the application may change state in place
             return raw
         except PayloadError as exc:
@@ -171,11 +185,11 @@ class MasterAppHost:
     def _last_good(self, name: str, version: int, inputs: list[Event], limit: int, frame: int) -> bytes:
         """The last state that was published whole, with this frame's input events if they fit."""
         try:
-            return encode_parts(name, version, self._last_state, inputs, limit, frame)
+            return encode_parts(name, version, self._last_state, inputs, limit, frame, clock=self._clock)
         except PayloadError as exc:  # even the input events do not fit: the state alone
             self._error("inputs", f"{exc}; sending the last state without this frame's input events")
         try:
-            return encode_parts(name, version, self._last_state, [], limit, frame)
+            return encode_parts(name, version, self._last_state, [], limit, frame, clock=self._clock)
         except PayloadError:
             return b""  # nothing fits: the walls keep the state they have
 

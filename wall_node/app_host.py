@@ -30,7 +30,10 @@ from cave.app import (
     PayloadError,
     check_schema,
     decode_payload,
+    frame_seed,
     load_application,
+    payload_clock,
+    seeded_rng,
 )
 from cave.config import Config
 from cave.wire.protocol import Frame
@@ -41,7 +44,8 @@ log = logging.getLogger("cave.wall.app")
 class WallContext:
     """What a wall gives its application: ``name``, ``wall`` (config), ``config``, ``options``,
     ``ctx`` (the moderngl context, set before ``gl_setup``), ``state`` (the newest frame's),
-    ``frame`` (its number), and GL helpers once the renderer is attached: ``mesh(...)`` makes a
+    ``frame`` (its number), ``t``, ``dt``, ``seed`` and ``rng(*streams)`` (that frame's clock and
+    seeded generator, the master's: :class:`cave.app.AppFrame`), and GL helpers once the renderer is attached: ``mesh(...)`` makes a
     mesh drawn with the emphasised highlight model (``eye.draw_mesh``), ``set_darkening(object,
     fraction)`` changes a walls.yaml object's neighbour darkening (None: back to walls.yaml's)."""
 
@@ -51,6 +55,7 @@ class WallContext:
         self.ctx: Any = None
         self.state: dict[str, Any] = {}
         self.frame = -1
+        self.t, self.dt, self.seed = 0.0, 0.0, 0
         self.navigation = np.eye(4)
         self._mesh_factory: Callable[..., Any] | None = None
         self._darkening: Callable[[str, float | None], None] | None = None
@@ -62,6 +67,10 @@ class WallContext:
         if self._mesh_factory is None:
             raise RuntimeError("wall.mesh() needs the GL renderer: call it in gl_setup or later")
         return self._mesh_factory(vertices, faces, material, name)
+
+    def rng(self, *streams: int) -> np.random.Generator:
+        """The drawn frame's seeded generator (as ``frame.rng(*streams)``): for ``draw``."""
+        return seeded_rng(self.seed, *streams)
 
     def set_darkening(self, object_name: str, fraction: float | None) -> None:
         if self._darkening is None:
@@ -85,20 +94,21 @@ class WallAppHost:
         self.delivered = 0  # events handed to the application (tests)
 
     # ------------------------------------------------------------------ payload
-    def _parse(self, number: int, frame: Frame) -> tuple[dict | None, list[Event]]:
+    def _parse(self, number: int, frame: Frame) -> tuple[dict | None, list[Event], tuple[float, float, int] | None]:
+        """(state, events, clock) of the FRAME's payload; (None, [], None) without a usable one."""
         if not frame.app:
-            return None, []
+            return None, [], None
         try:
             state, events = decode_payload(frame.app_data, self.app.name, self.app.payload_version, number)
             check_schema(state, self.app.state_schema, self.app.name, number)
-            return state, events
+            return state, events, payload_clock(frame.app_data, number)
         except PayloadError as exc:
             self.ignored_payloads += 1
             kind = str(exc).split(": ", 1)[-1][:60]
             if kind not in self._said:
                 self._said.add(kind)
                 log.warning("wall %s: application payload ignored: %s", self.context.name, exc)
-            return None, []
+            return None, [], None
 
     def _new_events(self, number: int, events: list[Event]) -> list[Event]:
         if number < self._last_frame:  # a restarted master numbers its events from 0 again
@@ -111,12 +121,12 @@ class WallAppHost:
 
     def skipped(self, number: int, frame: Frame) -> None:
         """A FRAME this wall will not draw: keep its events for the next frame it draws."""
-        _, events = self._parse(number, frame)
+        _, events, _ = self._parse(number, frame)
         self._queued.extend(self._new_events(number, events))
 
     def receive(self, number: int, frame: Frame) -> AppFrame:
         """The AppFrame of a FRAME the wall draws; the application's ``frame`` callback has run."""
-        state, events = self._parse(number, frame)
+        state, events, clock = self._parse(number, frame)
         events = self._queued + self._new_events(number, events)
         self._queued = []
         c = self.context
@@ -124,7 +134,10 @@ class WallAppHost:
             c.state = state
         c.frame = number
         c.navigation = frame.navigation_matrix
-        app_frame = AppFrame(number, c.state, tuple(events), c.navigation, frame.sample_time)
+        # the master's clock; without one (the built-in viewer, a payload of an older master, one
+        # ignored) the FRAME's sample time, no dt, and the seed of session seed 0: still the same on every wall
+        c.t, c.dt, c.seed = clock if clock is not None else (frame.sample_time, 0.0, frame_seed(0, number))
+        app_frame = AppFrame(number, c.state, tuple(events), c.navigation, c.t, c.dt, c.seed)
         self.delivered += len(events)
         self.call("frame", app_frame)
         return app_frame

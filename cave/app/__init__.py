@@ -65,6 +65,8 @@ from cave.app.api import (
     HighlightViewer,
     MasterContext,
     Update,
+    frame_seed,
+    seeded_rng,
 )
 from cave.app.events import (
     AXIS_STEP,
@@ -90,6 +92,7 @@ from cave.app.payload import (
     encode_parts,
     encode_payload,
     not_json,
+    payload_clock,
 )
 
 __all__ = [
@@ -113,8 +116,11 @@ __all__ = [
     "dump_state",
     "encode_parts",
     "encode_payload",
+    "frame_seed",
     "load_application",
     "not_json",
+    "payload_clock",
     "raised_at",
+    "seeded_rng",
     "with_app",
 ]

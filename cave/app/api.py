@@ -7,7 +7,9 @@ derive from, the built-in :class:`HighlightViewer`, the master's :class:`MasterC
 
 from __future__ import annotations
 
+import hashlib
 import math
+import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -16,6 +18,27 @@ import numpy as np
 
 from cave.app.events import AppError, Event
 from cave.geometry.samples import TrackerSample
+
+#: Seeds are below this (63 bits): a JSON integer every reader keeps exactly as Python does.
+SEED_LIMIT = 1 << 63
+
+
+def frame_seed(session_seed: int, frame: int) -> int:
+    """The random seed of FRAME ``frame`` in the session seeded ``session_seed``: a hash of the two
+    (BLAKE2b, 63 bits), the same in every process, so every wall draws the same numbers."""
+    digest = hashlib.blake2b(struct.pack("<QQ", session_seed % (1 << 64), frame % (1 << 64)), digest_size=8,
+                             person=b"cave.frame.seed").digest()  # fmt: skip
+    return int.from_bytes(digest, "little") % SEED_LIMIT
+
+
+def seeded_rng(seed: int, *streams: int) -> np.random.Generator:
+    """A numpy Generator (PCG64) seeded by ``seed`` and the optional non-negative integers
+    ``streams`` (one independent stream each: ``rng(3)`` for object 3); a new one per call, so
+    every call with the same arguments draws the same numbers in every process."""
+    for s in streams:
+        if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0:
+            raise AppError(f"rng streams are non-negative integers, got {s!r}")
+    return np.random.default_rng([int(seed), *(int(s) for s in streams)])
 
 
 @dataclass
@@ -27,6 +50,11 @@ class Update:
     dt: float  # s since the previous update's t (0 on the first frame and when time stood still)
     samples: Mapping[str, TrackerSample]  # the newest usable sample per sensor ("head", "wand", ...)
     events: list[Event]  # press / release / axis events since the previous update, oldest first
+    seed: int = 0  # this frame's random seed (frame_seed of the session's seed and the frame number)
+
+    def rng(self, *streams: int) -> np.random.Generator:
+        """This frame's seeded generator: the same draws as every wall's ``frame.rng(*streams)``."""
+        return seeded_rng(self.seed, *streams)
 
     @property
     def head(self) -> TrackerSample | None:
@@ -147,7 +175,13 @@ class AppFrame:
     state: Mapping[str, Any]  # the master's ``state`` for this frame ({} when none)
     events: tuple[Event, ...]  # this frame's events, and those of frames the wall skipped
     navigation: np.ndarray = field(default_factory=lambda: np.eye(4))  # world -> CAVE
-    t: float = 0.0  # the frame's sample time
+    t: float = 0.0  # the master's frame time: its Update.t (the newest head sample's time)
+    dt: float = 0.0  # the master's Update.dt for this frame (also after frames this wall skipped)
+    seed: int = 0  # this frame's random seed, the master's Update.seed
+
+    def rng(self, *streams: int) -> np.random.Generator:
+        """This frame's seeded generator: the same draws on every wall and in the master's update."""
+        return seeded_rng(self.seed, *streams)
 
 
 class Application:

@@ -1,7 +1,7 @@
 """The application payload of a FRAME: one strict JSON object, bounded, checked against a schema.
 
-``{"app": NAME, "v": payload_version, "state": {...}, "events": [...]}`` of at most
-``app.max_payload_bytes`` (the wire: :mod:`cave.wire.protocol`'s FRAME extension); never pickle.
+``{"app": NAME, "v": payload_version, "clock": {"t", "dt", "seed"}, "state": {...}, "events":
+[...]}`` of at most ``app.max_payload_bytes`` (the wire: :mod:`cave.wire.protocol`'s FRAME extension); never pickle.
 A payload that does not fit is a :class:`~cave.app.events.PayloadError` naming the application,
 the frame, the size, the limit and the largest parts of the state.
 """
@@ -15,11 +15,15 @@ from typing import Any
 
 from cave.app.events import Event, PayloadError
 
+#: (t, dt, seed): the master's frame time and delta time (s) and the frame's random seed
+Clock = tuple[float, float, int]
+_SEED_LIMIT = 1 << 63
+
 
 def encode_payload(app_name: str, version: int, state: Mapping[str, Any], events: list[Event],
-                   limit: int, frame: int = -1) -> bytes:  # fmt: skip
+                   limit: int, frame: int = -1, clock: Clock | None = None) -> bytes:  # fmt: skip
     """The payload bytes; :class:`PayloadError` when not strict JSON or longer than ``limit``."""
-    return encode_parts(app_name, version, dump_state(state, app_name, frame), events, limit, frame, state)
+    return encode_parts(app_name, version, dump_state(state, app_name, frame), events, limit, frame, state, clock)
 
 
 def dump_state(state: Mapping[str, Any], app_name: str = "", frame: int = -1) -> str:
@@ -51,14 +55,23 @@ def not_json(value: Any, path: str) -> str | None:
 
 
 def encode_parts(app_name: str, version: int, state_json: str, events: list[Event], limit: int, frame: int = -1,
-                 state: Mapping[str, Any] | None = None) -> bytes:  # fmt: skip
-    """The payload from the state's JSON text (:func:`dump_state`) and the events."""
+                 state: Mapping[str, Any] | None = None, clock: Clock | None = None) -> bytes:  # fmt: skip
+    """The payload from the state's JSON text (:func:`dump_state`) and the events; ``clock``: the
+    frame's (t, dt, seed), written as ``"clock"`` (floats as ``repr`` writes them: every wall reads
+    back the master's exact values)."""
     try:
         events_json = json.dumps([e.as_json() for e in events], allow_nan=False, separators=(",", ":"),
                                  ensure_ascii=False)  # fmt: skip
     except (TypeError, ValueError) as exc:
         raise PayloadError(f"application {app_name!r}, frame {frame}: a message is not strict JSON: {exc}") from None
-    head = json.dumps({"app": app_name, "v": version}, ensure_ascii=False, separators=(",", ":"))[:-1]
+    head_values: dict[str, Any] = {"app": app_name, "v": version}
+    if clock is not None:
+        t, dt, seed = clock
+        head_values["clock"] = {"t": float(t), "dt": float(dt), "seed": int(seed)}
+    try:
+        head = json.dumps(head_values, ensure_ascii=False, separators=(",", ":"), allow_nan=False)[:-1]
+    except ValueError:
+        raise PayloadError(f"application {app_name!r}, frame {frame}: non-finite frame time {clock}") from None
     raw = f'{head},"state":{state_json},"events":{events_json}}}'.encode()
     if len(raw) > limit:
         state = state if state is not None else json.loads(state_json)
@@ -105,6 +118,23 @@ def check_schema(state: Mapping[str, Any], schema: Mapping[str, Any] | None, app
             want = " or ".join(_JSON_TYPES.get(k, str(k)) for k in kinds)
             raise PayloadError(f"application {app_name!r}, frame {frame}: state.{key} must be {want} "
                                f"(state_schema), got {type(value).__name__}", f"schema {key}")  # fmt: skip
+
+
+def payload_clock(data: Any, frame: int) -> Clock | None:
+    """The payload's ``clock`` (t, dt, seed), None when it has none (a payload of a master before
+    issue 24); :class:`PayloadError` when it is malformed."""
+    if not isinstance(data, dict) or "clock" not in data:
+        return None
+    c = data["clock"]
+    ok = isinstance(c, dict) and set(c) == {"t", "dt", "seed"}
+    if ok:
+        t, dt, seed = c["t"], c["dt"], c["seed"]
+        ok = (all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in (t, dt))
+              and dt >= 0 and isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed < _SEED_LIMIT)  # fmt: skip
+    if not ok:
+        raise PayloadError(f"frame {frame}: payload clock must be {{t, dt >= 0, seed (0 <= seed < 2**63)}}, "
+                           f"got {str(c)[:80]}")  # fmt: skip
+    return float(t), float(dt), int(seed)
 
 
 def decode_payload(data: Any, app_name: str, version: int, frame: int) -> tuple[dict, list[Event]]:

@@ -315,6 +315,7 @@ class Navigation:
     scale_min: float = field(default=0.01, metadata=_m(lo=1e-6, hi=1e6))  # smallest scale the scale tool reaches (CAVE metres per world unit)
     scale_max: float = field(default=100.0, metadata=_m(lo=1e-6, hi=1e6))  # largest scale the scale tool reaches
     translate: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_m(lo=-1e9, hi=1e9))  # m; initial transform: where the world's origin sits in the CAVE frame
+    seed: int = field(default=-1, metadata=_m(lo=-1, hi=(1 << 63) - 1))  # the session's random seed: each frame's seed (Update.rng, AppFrame.rng) is a hash of it and the frame number; -1 = a new one per session (logged)
     rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees; initial rotation [x, y, z] of the world in the CAVE frame, R = Rz Ry Rx
     scale: float = field(default=1.0, metadata=_m(lo=1e-6, hi=1e6))  # initial scale: CAVE metres per world unit (world -> CAVE = T(translate) R S(scale))
 

@@ -56,8 +56,13 @@ Bodies (all little-endian; ``str`` = u8 byte length + UTF-8, at most 64 bytes, p
                 f64 eye_right[3], then per object (n_objects of them): u8 suppressed,
                 u8 flags (bit0 switching), u16 reserved (0), f64 omega
               u32 n, then n bytes of application payload: UTF-8 JSON, one object
-                (``cave.app``: {"app", "v", "state", "events"}), at most ``MAX_PAYLOAD`` bytes;
-                strict JSON (no NaN or Infinity), empty (n = 0) when there is no application
+                (``cave.app``: {"app", "v", "clock", "state", "events"}), at most ``MAX_PAYLOAD``
+                bytes; strict JSON (no NaN or Infinity), empty (n = 0) when there is no
+                application. ``clock`` (issue 24; a payload without it, from an older master,
+                still decodes: the walls then use ``sample_time``, dt 0 and the seed of session
+                seed 0) is {"t": the master's frame time, "dt": its delta time (s, >= 0),
+                "seed": the frame's random seed, 0 <= seed < 2**63}: every wall's application
+                sees the same t, dt and random draws (``cave.app.AppFrame.rng``)
 
 The decoder rejects wrong magic, version, type or length, non-finite numbers, non-unit
 quaternions, bad strings and out-of-range enums with :class:`ProtocolError`; it never uses

@@ -349,7 +349,7 @@ def not_defaults(tmp_path: Path) -> dict:
         "walls": walls,
         "render": {"near": 0.1, "far": 50.0, "msaa": 8, "overlay": True},
         "app": {"name": "cave.app:HighlightViewer", "options": {"level": 0.3, "menu": ["a", "b"]},
-                "max_payload_bytes": 4096},
+                "max_payload_bytes": 4096, "seed": 42},
         "navigation": {"mode": "walk", "speed": 2.5, "turn_rate": 30.0, "dead_zone": 0.2, "grab_world_button": 1,
                        "scale_button": 2, "reset_button": 3, "scale_rate": 1.5, "scale_min": 0.1, "scale_max": 10.0,
                        "translate": [0.5, 0.0, -1.0], "rotate_deg": [0, 90, 0], "scale": 2.0},
