@@ -136,6 +136,7 @@ class FaceChunks:
     face_radius: np.ndarray  # (F,) float32
     face_axis: np.ndarray  # (F, 3) float32
     face_cone: np.ndarray  # (F,) float32
+    rank: np.ndarray  # (F,) each face's row in ``order``
 
 
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -283,7 +284,13 @@ def build(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray) -> FaceC
     zero = (normals == 0).all(axis=1)
     dead = zero[f].all(axis=1) if nf else np.zeros(0, dtype=bool)
     return FaceChunks(v, normals, f, order, centre, radius, axis, cone, dead, _groups(centre, radius, axis, cone),
-                      fc, fr, fa, fk)  # fmt: skip
+                      fc, fr, fa, fk, _rank(order))  # fmt: skip
+
+
+def _rank(order: np.ndarray) -> np.ndarray:
+    rank = np.empty(len(order), dtype=order.dtype)
+    rank[order] = np.arange(len(order), dtype=order.dtype)
+    return rank
 
 
 def _groups(centre, radius, axis, cone) -> tuple[np.ndarray, ...]:
@@ -410,6 +417,50 @@ def margin(points, normals, eye, lpos, lint, kd, ks, ka, n) -> np.ndarray:
     return np.minimum(np.minimum(colour[:, 0], colour[:, 1]), colour[:, 2]) - 1.0
 
 
+@dataclass(frozen=True, eq=False)
+class Reuse:
+    """One full classification, kept for the eyes that come near it (:func:`saturated_faces`).
+
+    ``cert`` (float32, in chunk order, shrunk toward 0 by 1e-6 for its rounding) holds per face
+    what decided it: the best sample's margin (> 0: saturated), the largest bound of the pieces
+    it was dropped in (< 0: not saturated), or 0 (a tie, the depth limit: recomputed each time).
+    """
+
+    key: bytes  # material and lights
+    eye: np.ndarray
+    reach: float  # the eye's least distance to the object (its group spheres)
+    cert: np.ndarray
+    result: np.ndarray
+
+
+#: Reuse a kept classification while at most this share of the faces must be recomputed.
+REUSE_MAX = 0.05
+#: Classifications kept per mesh (both eyes of a wall and a little more).
+REUSE_KEPT = 4
+#: Meshes above this many faces keep none: writing and scanning the certificates costs what the
+#: reuse saves (the 1.3M-face icosphere: 5.4 ms a frame either way at 2 mm a frame).
+REUSE_MAX_FACES = 200_000
+
+
+def _motion_bound(ks: np.ndarray, lint: np.ndarray, n: float, delta: float, reach: float) -> float:
+    """How far ``min_c colour_c - 1`` can move at any point when the eye moves by ``delta``.
+
+    V turns by at most ``asin(delta/reach)``; R.V (R fixed: the eye is not in it) moves by at most
+    that angle (|V - V'| <= the angle), ``max(x, 0)^n`` by ``n`` times as much for ``n >= 1``, by
+    at most its ``n``-th power for ``0 < n < 1``, not at all for ``n = 0``; diffuse and ambient do
+    not depend on the eye. So each channel moves by at most ``sum_lights ks_c I_c`` times that.
+    """
+    if delta == 0.0:
+        return 0.0
+    if delta >= reach:
+        return np.inf
+    turn = float(np.arcsin(delta / reach)) * (1 + 1e-9) + ANGLE_SLACK
+    k = float((np.maximum(ks, 0.0) * lint).sum(axis=0).max())
+    if n == 0:
+        return 0.0
+    return k * (n * turn if n >= 1 else turn**n)
+
+
 @dataclass
 class Stats:
     """What one classification did (for the benchmark and the tests)."""
@@ -423,6 +474,7 @@ class Stats:
     nodes: int = 0
     depth: int = 0
     at_limit: int = 0
+    reused: int = 0  # faces whose answer a kept classification proved
 
 
 def _lattice(k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -447,6 +499,7 @@ def saturated_faces(
     lights,
     transform: tuple[np.ndarray, np.ndarray] | None = None,
     stats: Stats | None = None,
+    reuse: list[Reuse] | None = None,
 ) -> np.ndarray:
     """Boolean ``(F,)``: faces with a point whose unclamped Phong colour reaches 1 in r, g and b.
 
@@ -454,6 +507,11 @@ def saturated_faces(
     places the object by a non-similarity affine map instead (``eye``, lights in the world):
     points ``A p + t`` and normals ``A^-T n`` (unnormalised, as the vertex shader passes them),
     bounded per face without the chunks.
+
+    ``reuse`` (a list the caller keeps per mesh, similarity frames only): the nearest kept
+    classification with the same material and lights answers every face whose certificate is
+    further from 0 than :func:`_motion_bound` for the eye's move; the others are classified
+    again. Where more than :data:`REUSE_MAX` of the faces would be, the whole mesh is, and kept.
     """
     st = stats if stats is not None else Stats()
     kd, ks, ka, n = _material_arrays(material)
@@ -475,17 +533,42 @@ def saturated_faces(
     best = ka + lint.sum(axis=0) * (np.maximum(kd, 0.0) + np.maximum(ks, 0.0))
     if (best < 1.0).any():
         return out
+    cert: np.ndarray | None = None
+    if reuse is not None and transform is None and nf <= REUSE_MAX_FACES:
+        key = b"".join(np.ascontiguousarray(x, dtype=np.float64).tobytes() for x in (kd, ks, ka, [n], lpos, lint))
+        kept = [r for r in reuse if r.key == key]
+        if kept:
+            near = min(kept, key=lambda r: float(np.linalg.norm(eye - r.eye)))
+            move = _motion_bound(ks, lint, n, float(np.linalg.norm(eye - near.eye)), near.reach)
+            if np.isfinite(move):
+                unsure = np.flatnonzero(np.abs(near.cert) <= move)
+                if len(unsure) <= REUSE_MAX * nf:
+                    faces = chunks.order[unsure]
+                    faces = faces[~chunks.dead[faces]]
+                    out = near.result.copy()
+                    out[faces] = False
+                    st.reused = nf - len(faces)
+                    for s in range(0, len(faces), _BLOCK):
+                        out[_faces_block(chunks, faces[s : s + _BLOCK], None, args, st)] = True
+                    return out
+        cert = np.zeros(nf, dtype=np.float32)
     if transform is None:
         gc, gr, ga, gk = chunks.groups
-        g = np.flatnonzero(upper_margin(gc, gr, ga, gk, *args) >= 0.0)
+        gub = upper_margin(gc, gr, ga, gk, *args)
+        if cert is not None:
+            cert[:] = np.repeat(_shrunk(gub), GROUP * CHUNK)[:nf]
+        g = np.flatnonzero(gub >= 0.0)
         ids = (g[:, None] * GROUP + np.arange(GROUP)).ravel()
         ids = ids[ids < len(chunks.radius)]
         st.chunks = len(ids)
-        keep = ids[upper_margin(chunks.centre[ids], chunks.radius[ids], chunks.axis[ids], chunks.cone[ids], *args) >= 0.0]
+        cub = upper_margin(chunks.centre[ids], chunks.radius[ids], chunks.axis[ids], chunks.cone[ids], *args)
+        if cert is not None:
+            rows = (ids[:, None] * CHUNK + np.arange(CHUNK)).ravel()
+            inside = rows < nf
+            cert[rows[inside]] = np.repeat(_shrunk(cub), CHUNK)[inside]
+        keep = ids[cub >= 0.0]
         st.chunks_kept = len(keep)
         starts = keep * CHUNK
-        if len(starts) == 0:
-            return out
         rows = (starts[:, None] + np.arange(CHUNK)).ravel()
         faces = chunks.order[rows[rows < nf]]
     else:
@@ -493,19 +576,37 @@ def saturated_faces(
     faces = faces[~chunks.dead[faces]]
     found: list[np.ndarray] = []
     for s in range(0, len(faces), _BLOCK):
-        found.append(_faces_block(chunks, faces[s : s + _BLOCK], transform, args, st))
+        found.append(_faces_block(chunks, faces[s : s + _BLOCK], transform, args, st, cert))
     if found:
         out[np.concatenate(found)] = True
+    if reuse is not None and cert is not None:
+        reach = float(np.min(_norm(eye - chunks.groups[0]) - chunks.groups[1]))
+        if reach > 0.0:
+            reuse.append(Reuse(key, eye.copy(), reach, cert, out.copy()))
+            del reuse[:-REUSE_KEPT]
     return out
 
 
-def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Stats) -> np.ndarray:
-    """Saturated ones among ``faces`` (ids), by the per-face bound, samples and refinement."""
+def _shrunk(values: np.ndarray) -> np.ndarray:
+    """float32 of certificates, moved toward 0 by more than their rounding."""
+    return (np.asarray(values, dtype=np.float64) * (1.0 - 1e-6)).astype(np.float32)
+
+
+def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Stats,
+                 cert: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """Saturated ones among ``faces`` (ids), by the per-face bound, samples and refinement
+    (``cert``: each face's certificate written at its row, see :class:`Reuse`)."""
+
+    def note(ids: np.ndarray, values) -> None:
+        if cert is not None:
+            cert[chunks.rank[ids]] = _shrunk(values)
+
     st.faces_bounded += len(faces)
     if transform is None:
         ub = upper_margin(chunks.face_centre[faces].astype(np.float64), chunks.face_radius[faces].astype(np.float64),
                           chunks.face_axis[faces].astype(np.float64), chunks.face_cone[faces].astype(np.float64),
                           *args)  # fmt: skip
+        note(faces, ub)
         faces, ub = faces[ub >= 0.0], ub[ub >= 0.0]
         if len(faces) == 0:
             return faces
@@ -524,6 +625,7 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
     # the faces' own spherical triangles of normals (tighter than their cones)
     tight = _region_margin(p, m, args, True)
     ub = np.minimum(ub, tight)
+    note(faces, ub)
     live = ub >= 0.0
     faces, p, m, ub = faces[live], p[live], m[live], ub[live]
     if len(faces) == 0:
@@ -545,6 +647,7 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
     s = margin(pts, nrm, *args).reshape(len(faces), -1).max(axis=1)
     sat = (s >= 0.0) | (ub - s < TIE)
     st.proven_by_samples += int((s >= 0.0).sum())
+    note(faces[sat], np.maximum(s[sat], 0.0))  # a tie: 0
     done = [faces[sat]]
     todo = np.flatnonzero(~sat)
     st.refined += len(todo)
@@ -554,6 +657,7 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
     owner = todo
     cp, cm, parent = p[todo], m[todo], ub[todo]
     decided = np.zeros(len(faces), dtype=bool)
+    best = np.full(len(faces), -np.inf)  # saturated: the best hit; else the largest dropped bound
     lattice, tris = _lattice(SPLIT)
     kids = len(tris)
     depth = 0
@@ -568,12 +672,16 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
         sample = margin((cp[:, 0] + cp[:, 1] + cp[:, 2]) / 3.0, cm[:, 0] + cm[:, 1] + cm[:, 2], *args)
         hit = (sample >= 0.0) | ((bound >= 0.0) & (bound - sample < TIE))
         decided[owner[hit]] = True
+        if cert is not None:
+            np.maximum.at(best, owner[bound < 0.0], bound[bound < 0.0])
+            np.maximum.at(best, owner[hit], np.maximum(sample[hit], 0.0))
         keep = (bound >= 0.0) & ~decided[owner]
         owner, cp, cm, parent = owner[keep], cp[keep], cm[keep], bound[keep]
         crowded = np.bincount(owner, minlength=len(faces)) > FACE_NODES
         if crowded.any():  # a face whose normals nearly cancel along a line: counted saturated
             st.at_limit += int(crowded.sum())
             decided |= crowded
+            best[crowded] = 0.0
             keep = ~crowded[owner]
             owner, cp, cm, parent = owner[keep], cp[keep], cm[keep], parent[keep]
     st.depth = max(st.depth, depth)
@@ -581,5 +689,7 @@ def _faces_block(chunks: FaceChunks, faces: np.ndarray, transform, args, st: Sta
         left = np.unique(owner)
         st.at_limit += len(left)
         decided[left] = True
+        best[left] = 0.0
+    note(faces[todo], best[todo])
     done.append(faces[decided])
     return np.concatenate(done)

@@ -35,7 +35,7 @@ from typing import Protocol
 import numpy as np
 
 from cave.geometry.meshes import Mesh
-from cave.model.exact import FaceChunks, saturated_faces
+from cave.model.exact import FaceChunks, Reuse, saturated_faces
 from cave.model.exact import build as build_exact
 from cave.model.saturation import (  # noqa: F401  (barycentric_grid, phong_colour, saturated_points: re-exported)
     SamplePoints,
@@ -129,6 +129,8 @@ class PreparedMesh:
         del by_vertex
         self._sets: dict[str, SamplePoints] = {}
         self._exact: FaceChunks | None = None
+        #: The exact classifier's last classifications, for the next eyes near them (cave.model.exact.Reuse).
+        self.exact_kept: list[Reuse] = []
         self._csr: tuple[np.ndarray, np.ndarray] | None = None
 
     def _area_normals(self) -> np.ndarray:
@@ -419,5 +421,5 @@ def _exact_faces(prepared: PreparedMesh, model: np.ndarray, material, lpos, lint
         inverse = np.linalg.inv(model)
         eye_o = inverse[:3, :3] @ eye + inverse[:3, 3]
         light_o = lpos @ inverse[:3, :3].T + inverse[:3, 3]
-        return saturated_faces(prepared.exact, eye_o, material, (light_o, lint))
+        return saturated_faces(prepared.exact, eye_o, material, (light_o, lint), reuse=prepared.exact_kept)
     return saturated_faces(prepared.exact, eye, material, (lpos, lint), transform=(model[:3, :3], model[:3, 3]))

@@ -265,3 +265,74 @@ def test_config_accepts_exact():
     assert parse_config(data, base=root / "config").highlight.sample_points == "exact"
     m = make_mesh(*icosphere(2))
     assert prepare(m).warm("exact").exact is prepare(m).exact
+
+
+def test_reuse_of_a_kept_classification_gives_the_fresh_answer():
+    """The eye walks in steps of 0 to 5 mm (and jumps): the kept classification answers most
+    faces, and the answer is the fresh one (a disagreement only on a float32 tie)."""
+    mesh = load_mesh(str(shared_mesh("cow.obj")))
+    p = prepare(mesh)
+    rng = np.random.default_rng(12)
+    mat = Material(diffuse=(0.3, 0.3, 0.3), specular=(1, 1, 1), shininess=60)
+    c, r = mesh.bounding_sphere
+    lights = (np.array([c + np.array([0.5, 2.0, 1.0]) * 3 * r]), np.ones((1, 3)))
+    kept: list = []
+    reused = 0
+    eye = c + np.array([1.0, 0.5, 2.0]) * 3 * r
+    for k in range(40):
+        eye = eye + rng.normal(size=3) * (r * (0.5 if k % 13 == 12 else 0.002))  # a jump every 13th
+        st = exact.Stats()
+        got = exact.saturated_faces(p.exact, eye, mat, lights, reuse=kept, stats=st)
+        fresh = exact.saturated_faces(p.exact, eye, mat, lights)
+        for i in np.flatnonzero(got != fresh):
+            assert abs(true_max(mesh.vertices, p.vertex_normals, mesh.faces[i], eye, mat, lights, rng)) < 1e-3
+        reused += st.reused
+    assert reused > 0.5 * 40 * len(mesh.faces)
+    assert len(kept) <= exact.REUSE_KEPT
+
+
+def test_reuse_only_for_the_same_material_and_lights_and_a_small_move():
+    rng = np.random.default_rng(2)
+    v, n, f, mat, lights, eye = random_case(rng)
+    mat.shininess = 20.0
+    chunks = exact.build(v, n, f)
+    kept: list = []
+    exact.saturated_faces(chunks, eye, mat, lights, reuse=kept)
+    st = exact.Stats()
+    exact.saturated_faces(chunks, eye, mat, (lights[0] + 0.01, lights[1]), reuse=kept, stats=st)
+    assert st.reused == 0  # another light position: a full classification, kept as well
+    assert len(kept) == 2
+    st = exact.Stats()
+    exact.saturated_faces(chunks, eye + 10.0, mat, lights, reuse=kept, stats=st)
+    assert st.reused == 0  # moved far: every certificate is within the motion bound
+    for _ in range(20):  # small moves on random meshes: never a missed face, never a gross addition
+        v, n, f, mat, lights, eye = random_case(rng)
+        chunks, kept = exact.build(v, n, f), []
+        exact.saturated_faces(chunks, eye, mat, lights, reuse=kept)
+        moved = eye + rng.normal(size=3) * 1e-3
+        got = exact.saturated_faces(chunks, moved, mat, lights, reuse=kept)
+        m = margins(v, n, f, dense_weights(rng), moved, mat, lights)
+        assert not ((m >= 0).any(axis=1) & ~got).any()
+        for i in np.flatnonzero(got & ~(m >= 0).any(axis=1)):
+            assert true_max(v, n, f[i], moved, mat, lights, rng) >= -1e-3
+
+
+def test_motion_bound():
+    ks, lint = np.array([1.0, 0.5, 0.2]), np.array([[1.0, 1.0, 1.0], [0.5, 0.5, 0.5]])
+    assert exact._motion_bound(ks, lint, 60.0, 0.0, 1.0) == 0.0
+    assert exact._motion_bound(ks, lint, 60.0, 2.0, 1.0) == np.inf
+    assert exact._motion_bound(ks, lint, 0.0, 0.1, 1.0) == 0.0
+    b = exact._motion_bound(ks, lint, 60.0, 0.01, 1.0)
+    assert b == pytest.approx(1.5 * 60 * np.arcsin(0.01), rel=1e-6) and b >= 1.5 * 60 * np.arcsin(0.01)
+    # the bound holds at random points: the margin moves by no more
+    rng = np.random.default_rng(3)
+    mat = SimpleNamespace(diffuse=(0.3, 0.3, 0.3), specular=(1.0, 0.5, 0.2), ambient=(0, 0, 0), shininess=60.0)
+    pts, nrm = rng.normal(size=(2000, 3)) * 0.1, rng.normal(size=(2000, 3))
+    eye = np.array([0.0, 0.0, 2.0])
+    for _ in range(20):
+        moved = eye + rng.normal(size=3) * 0.01
+        delta = float(np.linalg.norm(moved - eye))
+        change = np.abs(exact.margin(pts, nrm, moved, np.array([[1.0, 1, 1]]), lint[:1], *exact._material_arrays(mat))
+                        - exact.margin(pts, nrm, eye, np.array([[1.0, 1, 1]]), lint[:1], *exact._material_arrays(mat)))  # fmt: skip
+        reach = float(np.linalg.norm(pts - eye, axis=1).min())
+        assert change.max() <= exact._motion_bound(np.array(mat.specular), lint[:1], 60.0, delta, reach)
