@@ -16,7 +16,7 @@ viewer:
   # protect_distance: 0.0            # m; a wall shows a grid while the head or wand is this close (0 = off)
 
 tracking:
-  source: replay                     # replay | fastrak | isense | flock | dtrack | vrpn | server | simulator
+  source: replay                     # replay | fastrak | isense | flock | dtrack | vrpn | natnet | server | simulator
   log: demo_tracklog.jsonl           # the bundled recorded session (relative to this file)
   port: /dev/ttyUSB0                 # any pyserial URL: /dev/..., loop://, socket://host:port
   baudrate: 115200
@@ -29,6 +29,8 @@ tracking:
   # udp_port: 5000                   # source dtrack: the UDP port DTrack sends to
   # vrpn: Tracker0@127.0.0.1:3883    # source vrpn: DEVICE@HOST[:PORT], or a mapping of address
   #                                  # and the head, wand, buttons and axes device names
+  # natnet: {server: 127.0.0.1, mode: multicast}  # source natnet: Motive's host and Transmission Type
+  #                                  # (and multicast_group, ports, interface, version: docs/tracking.md)
   # predict_s: 0.0                   # s of pose prediction, 0..0.2
   # watchdog_s: 1.0                  # s; a serial tracker silent this long is reopened
   # stale_s: 0.5                     # s; a frame whose newest head sample is older is flagged stale

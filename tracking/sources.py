@@ -172,7 +172,7 @@ class CalibratedSource:
 
 # ---------------------------------------------------------------------------------- sources
 class RecordSource:
-    """Adapts a network receiver (DTrack, VRPN) that yields ``(arrival, Record)`` pairs.
+    """Adapts a network receiver (DTrack, VRPN, NatNet) that yields ``(arrival, Record)`` pairs.
 
     ``status`` and ``problems`` are the receiver's when it has them ("running" and [] when
     not). A receiver that raises a tracking or socket error is reported, not passed on: this
@@ -480,6 +480,23 @@ def _open_vrpn(t: Tracking, o: SourceOptions) -> Opened:
     return RecordSource(receiver, receiver.roles, receiver.name), Stages()
 
 
+def _open_natnet(t: Tracking, o: SourceOptions) -> Opened:
+    """``--port HOST[:COMMAND_PORT]`` overrides ``tracking.natnet``'s server (and command port)."""
+    from tracking.natnet import NatNetReceiver, parse_version
+
+    n = t.natnet
+    server, command_port = n.server, n.command_port
+    if o.port:
+        host, colon, port = o.port.rpartition(":") if ":" in o.port else (o.port, "", "")
+        if colon and not (port.isdigit() and 0 < int(port) < 65536):
+            raise SourceError(f"NatNet --port must be HOST or HOST:COMMAND_PORT (1-65535), got {o.port!r}")
+        server, command_port = host, int(port) if colon else command_port
+    receiver = NatNetReceiver(server, n.mode, n.multicast_group, command_port, n.data_port, n.interface,
+                              parse_version(n.version), n.stamp, silent_warn_s=t.silent_warn_s,
+                              reconnect_max_s=t.reconnect_max_s)  # fmt: skip
+    return RecordSource(receiver, _roles(t), receiver.name), Stages()
+
+
 def _open_simulator(t: Tracking, o: SourceOptions) -> Opened:
     from tracking.simulator import SimulatorSource
 
@@ -494,6 +511,7 @@ SOURCES: dict[str, SourceKind] = {
     "flock": SourceKind(_serial("flock")),
     "dtrack": SourceKind(_open_dtrack),
     "vrpn": SourceKind(_open_vrpn),
+    "natnet": SourceKind(_open_natnet),
     "server": SourceKind(_open_server, remote=True),
     "simulator": SourceKind(_open_simulator),
 }

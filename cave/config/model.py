@@ -33,7 +33,7 @@ Vec3 = tuple[float, float, float]
 
 #: The most lights the renderer draws (its shaders' light arrays have this size); more are refused.
 MAX_LIGHTS = 8
-SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "server", "simulator")
+SOURCES = ("replay", "fastrak", "isense", "flock", "dtrack", "vrpn", "natnet", "server", "simulator")
 DISPLAYS = ("window", "headless")
 MIRRORS = ("none", "x", "y", "xy")
 FILTER_KINDS = ("none", "one_euro")
@@ -121,6 +121,20 @@ class Vrpn:
 
 
 @dataclass(frozen=True)
+class Natnet:
+    """OptiTrack Motive's NatNet stream (3.x and 4.x); rigid bodies are sensors by their streaming id (docs/tracking.md)."""
+
+    server: str = "127.0.0.1"  # Motive's host: NAT_CONNECT goes to its command port (unicast: the stream follows; multicast: its version and clock only); "" = none (multicast only, the layout found from the frames)
+    mode: str = field(default="multicast", metadata=_m(choices=("multicast", "unicast")))  # Motive's Streaming setting "Transmission Type"
+    multicast_group: str = "239.255.42.99"  # multicast: the group Motive sends to (its default)
+    command_port: int = field(default=1510, metadata=_m(lo=1))  # Motive's command port (its default)
+    data_port: int = field(default=1511, metadata=_m(lo=1))  # multicast: the data port (Motive's default)
+    interface: str = "0.0.0.0"  # the local address on Motive's network: the group is joined and the command socket bound there
+    version: str = field(default="auto", metadata=_m(choices=("auto", "3.0", "3.1", "4.0", "4.1", "4.2", "4.3", "4.4")))  # the bitstream version; auto = from SERVERINFO, else found from the frames' layout
+    stamp: str = field(default="exposure", metadata=_m(choices=("exposure", "arrival")))  # sample time: the cameras' mid-exposure (arrival minus Motive's latency) or the arrival
+
+
+@dataclass(frozen=True)
 class Tracking:
     source: str = field(default="replay", metadata=_m(choices=SOURCES))  # where poses come from
     port: str = "/dev/ttyUSB0"  # any pyserial URL: /dev/..., loop://, socket://host:port
@@ -130,6 +144,7 @@ class Tracking:
     server: str = "tcp://127.0.0.1:5560"  # the tracking server's SAMPLE publisher
     udp_port: int = field(default=5000, metadata=_m(lo=1))  # DTrack's UDP port
     vrpn: Vrpn = Vrpn()
+    natnet: Natnet = Natnet()
     sensors: dict[str, int] = field(default_factory=lambda: {"head": 1, "wand": 2})  # role -> station
     tracker_to_cave: Calibration = Calibration()
     wand_to_tip: Vec3 = (0.0, 0.0, 0.0)  # tip in the wand sensor's frame, m

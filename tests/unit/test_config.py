@@ -319,6 +319,8 @@ def not_defaults(tmp_path: Path) -> dict:
             "source": "fastrak", "port": "loop://", "baudrate": 9600, "format": "ascii", "log": "session.jsonl",
             "server": "tcp://10.0.0.2:5600", "udp_port": 5001,
             "vrpn": {"address": "Head@tracker:3883", "head": "Head", "wand": "Wand", "buttons": "Btn", "axes": "Ax"},
+            "natnet": {"server": "10.0.0.9", "mode": "unicast", "multicast_group": "239.1.2.3", "command_port": 1600,
+                       "data_port": 1601, "interface": "10.0.0.2", "version": "4.1", "stamp": "arrival"},
             "sensors": {"head": 3, "wand": 4, "prop": 5},
             "tracker_to_cave": {"translate": [0.1, 0.2, 0.3], "rotate_deg": [1, 2, 3], "scale": 0.0254},
             "wand_to_tip": [0.0, 0.0, -0.2],
