@@ -54,7 +54,7 @@ highlight:                           # Watanabe & Makino's emphasised highlight 
   switch_step: 0.2                   # s: the suppressed eye alternates every step
   darkening: auto                    # fraction 0..1, auto = the paper's Table 2, or {from_study: FILE} (cave study report)
   neighbour_rings: 1                 # edge-adjacency rings darkened around highlighted faces
-  # sample_points: vertices+centroid # centroid | vertices | vertices+centroid | grid:K (K 1..16)
+  # sample_points: vertices+centroid # centroid | vertices | vertices+centroid | exact (any point of a face: docs/model.md) | grid:K (K 1..16)
   # classify: cpu                    # cpu: at sample_points | gpu: every visible fragment, display shader
   # coverage: visible                # gpu: visible = faces the eye sees | all = plus cpu pass at sample_points
   # omega_min_dt: 0.005              # s; shorter intervals are accumulated

@@ -167,8 +167,8 @@ def _read_sample_points(r: Reader, m: dict, p: str, base: Path) -> str:
     f = _field(HighlightConfig, "sample_points")
     text = r.string(m, "sample_points", p, default_of(f))
     if text and text not in f.metadata["choices"]:
-        r.error(f"{p}.sample_points", f"expected one of vertices+centroid, vertices, centroid or grid:K with K an integer "
-                f"1..16, got {text!r}")  # fmt: skip
+        r.error(f"{p}.sample_points", f"expected one of vertices+centroid, vertices, centroid, exact or grid:K with K an "
+                f"integer 1..16, got {text!r}")  # fmt: skip
     return text
 
 

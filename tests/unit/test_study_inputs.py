@@ -204,8 +204,8 @@ def test_darkening_table_key_given_twice_and_empty_file(tmp_path):
     # was: "expected a number", which hides auto and from_study
     ("darkening", "sometimes", "highlight.darkening: expected a fraction in [0, 1], auto or {from_study: FILE}, got 'sometimes'"),
     # was: 19 choices and "did you mean 'grid:10'?" for grid:0 ('grid:7' for grid:17)
-    ("sample_points", "grid:0", "highlight.sample_points: expected one of vertices+centroid, vertices, centroid or grid:K "
-                                "with K an integer 1..16, got 'grid:0'"),
+    ("sample_points", "grid:0", "highlight.sample_points: expected one of vertices+centroid, vertices, centroid, exact or "
+                                "grid:K with K an integer 1..16, got 'grid:0'"),
     ("sample_points", "grid:17", "with K an integer 1..16, got 'grid:17'"),
     ("sample_points", "grid:x", "with K an integer 1..16, got 'grid:x'"),
     ("classify", "maybe", "highlight.classify: expected one of cpu, gpu, got 'maybe'"),
