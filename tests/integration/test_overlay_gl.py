@@ -81,3 +81,20 @@ def test_other_numbers_draw_other_pixels_and_the_key_flips_it_off(ctx, tmp_path)
     import time
 
     assert done is not None and abs(done - time.monotonic()) < 60
+
+
+def test_the_overlay_is_in_the_window_and_o_flips_it(display):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from tests.integration.helpers import ROOT
+    from tests.timing import scaled
+
+    r = subprocess.run([sys.executable, str(ROOT / "tests" / "integration" / "overlay_window_check.py")],
+                       capture_output=True, text=True, timeout=scaled(120), env=dict(os.environ, DISPLAY=display))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["configured"]["digits_exact"] and out["configured"]["white"] > 100, out
+    assert not out["after O"]["digits_exact"] and out["after O"]["white"] < out["configured"]["white"] // 4, out
