@@ -15,7 +15,10 @@ It shows the API's parts:
   the world (the navigation moves them), after the walls.yaml scene (``super().draw``);
 * the paper's eye switch runs for every gate (``master.eye_switch``; ``draw_mesh(..., switch=)``):
   a gate that sweeps fast across the line of sight loses its highlight in one eye, alternating;
-* the overlay is drawn on one wall only (``options.hud_wall``).
+* the overlay is drawn on one wall only (``options.hud_wall``); its flash after a gate lasts
+  0.4 s of the master's time (``frame.dt``, the same on every wall even when one skips frames)
+  and its sparkles are drawn from the frame's seeded generator (``wall.rng``), so a replay or a
+  second wall shows the same ones.
 
 Run it: ``cave sim --config examples/flythrough.yaml`` (arrow up flies), ``cave run --config
 examples/flythrough.yaml``, or on the cluster with that file on every host.
@@ -99,11 +102,12 @@ class Flythrough(HighlightViewer):
         self.metal = wall.mesh("builtin:ring", material=METAL, name="gate")
         self.gold = wall.mesh("builtin:ring", material=GOLD, name="gate passed")
         self.models = [gate_model(c, self.radius) for c in self.gates]
-        self.flash = 0
+        self.flash = 0.0
 
     def frame(self, wall, frame):
+        self.flash = max(0.0, self.flash - frame.dt)  # the master's dt: never the wall's own clock
         if any(e.kind == "message" and isinstance(e.data, dict) and "gate" in e.data for e in frame.events):
-            self.flash = 20  # frames the progress bar flashes after a gate
+            self.flash = 0.4  # s the progress bar flashes after a gate
 
     def draw(self, wall, eye):
         super().draw(wall, eye)  # the walls.yaml scene
@@ -119,5 +123,6 @@ class Flythrough(HighlightViewer):
         overlay.rect(20, 14, w - 40, 10, (0.2, 0.2, 0.25, 0.8))
         colour = (1.0, 1.0, 0.6, 1.0) if self.flash > 0 else (0.9, 0.7, 0.2, 0.9)
         overlay.rect(20, 14, (w - 40) * done, 10, colour)
-        if overlay.eye != "right":
-            self.flash = max(0, self.flash - 1)
+        if self.flash > 0:  # sparkles along the bar: the frame's seeded draws, the same in both eyes
+            for x, y in wall.rng(0).random((8, 2)):
+                overlay.rect(20 + (w - 40) * done * x, 8 + 22 * y, 3, 3, (1.0, 1.0, 0.8, 1.0))
