@@ -22,6 +22,9 @@ others right after it with interval 0: with vsync on each, N windows could wait 
 blanks a frame (frame-sequential stereo would lose its eye order); without it on all, nothing
 would pace the frame.
 
+The O key in any of the wall's windows flips the statistics overlay (``overlay_flips`` counts the
+presses; the renderer shows it when that count's parity differs from ``render.overlay``).
+
 Quad-buffer stereo selects ``GL_BACK_LEFT``/``GL_BACK_RIGHT`` with a raw ``glDrawBuffer`` call
 (moderngl has no call for the default framebuffer's draw buffer); that raw GL stays in this
 module.
