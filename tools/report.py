@@ -127,10 +127,13 @@ def latency_series(rows: list[FrameStats]) -> list[tuple[str, list[float]]]:
         ("FRAME -> last READY", [max(r.ready_ms.values(), default=nan) for r in rows]),
         ("FRAME -> SWAP", [r.barrier_wait_ms for r in rows]),
         ("READY spread (first to last READY)", [r.swap_skew_ms for r in rows]),
+        ("swap spread (first to last swap returned)", [nan if r.swap_spread_ms is None else r.swap_spread_ms
+                                                       for r in rows]),  # fmt: skip
     ]
 
 
-STYLES = (("tab:blue", "-", "o"), ("tab:orange", "--", "s"), ("tab:green", "-.", "^"), ("tab:red", ":", "D"))
+STYLES = (("tab:blue", "-", "o"), ("tab:orange", "--", "s"), ("tab:green", "-.", "^"), ("tab:red", ":", "D"),
+          ("tab:purple", "-", "v"))  # fmt: skip
 
 
 def latency_figure(t: np.ndarray, rows: list[FrameStats]):

@@ -169,10 +169,10 @@ def test_latency_plot_gives_every_series_its_own_panel(tmp_path, config):
     rows = read_frame_stats(tmp_path / "logs" / "frames.jsonl")
     t = np.array([r.publish_t - ORIGIN for r in rows])
     fig = latency_figure(t, rows)
-    assert len(fig.axes) == 4
+    assert len(fig.axes) == 5
     labels = [[line.get_label() for line in ax.get_lines()] for ax in fig.axes]
-    assert all(len(x) == 1 for x in labels) and len({x[0] for x in labels}) == 4
-    assert any("READY spread" in x[0] for x in labels)
+    assert all(len(x) == 1 for x in labels) and len({x[0] for x in labels}) == 5
+    assert any("READY spread" in x[0] for x in labels) and any("swap spread" in x[0] for x in labels)
     write_report(tmp_path, config, "demo.jsonl")
     assert (tmp_path / "latency.png").is_file()
 
