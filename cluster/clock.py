@@ -19,6 +19,10 @@ all, :data:`CONGESTED_S`, is left out): its slope is the drift (remote seconds g
 second), its value the offset at any time. Until the kept points span :data:`MIN_DRIFT_SPAN_S` the drift
 is 0 and the offset is the least-delay sample's.
 
+A clock that steps (the remote host rebooted, a wall restarted on another host under the same
+name) shows as exchanges the estimate cannot explain within their delay bounds; after
+:data:`STEP_RUN` of them in a row the estimate starts over (``steps`` counts it).
+
 :class:`ClockEstimate` is what a report shows; :meth:`RemoteClock.to_local` maps a remote time
 onto the local clock, :meth:`RemoteClock.to_remote` the other way. Work per exchange is O(1);
 the fit runs once per completed window.
@@ -28,8 +32,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+#: exchanges in a row off the estimate by more than their delay bounds (+ STEP_SLACK_S) that mean
+#: the remote clock stepped; the estimate then starts over from the next exchange
+STEP_RUN, STEP_SLACK_S = 3, 2e-3
 #: the least span (s of local time) of kept points a drift is fitted over: over a shorter one the
 #: points' noise (a fraction of a ms) would make a drift of hundreds of ppm; until then the drift is 0
 MIN_DRIFT_SPAN_S = 10.0
@@ -111,12 +118,32 @@ class RemoteClock:
         # (local mid, offset, delay) of each window's least-delay exchange
         self._points: deque[tuple[float, float, float]] = deque(maxlen=max(2, history // window))
         self._estimate: ClockEstimate | None = None
+        self._odd: list[Exchange] = []  # the latest exchanges in a row that the estimate cannot explain
+        self.steps = 0  # times the remote clock was found to have stepped (the estimate started over)
+
+    def _stepped(self, e: Exchange) -> bool:
+        """Whether ``e`` and the :data:`STEP_RUN` - 1 before it all lie off the estimate by more
+        than their own delay bound allows (the remote clock stepped: its host rebooted, or was set)."""
+        est = self.estimate()
+        if est is None:
+            return False
+        off = abs(e.offset - self.offset_at(e.local_mid))
+        if off <= e.delay / 2 + est.delay_s / 2 + STEP_SLACK_S:
+            self._odd.clear()
+            return False
+        self._odd.append(e)
+        return len(self._odd) >= STEP_RUN
 
     def add(self, t0: float, t1: float, t2: float, t3: float) -> None:
         """One exchange; ignored when its times are not finite or its delay is negative beyond rounding."""
         e = Exchange(t0, t1, t2, t3)
         if not all(map(math.isfinite, (t0, t1, t2, t3))) or e.delay < -1e-3:
             return
+        if self._stepped(e):
+            self.steps += 1
+            self._best, self._in_window, self._estimate = None, 0, None
+            self._points.clear()
+            self._odd.clear()
         self.count += 1
         if self._best is None or e.delay < self._best.delay:
             self._best = e
@@ -135,6 +162,8 @@ class RemoteClock:
     def estimate(self) -> ClockEstimate | None:
         """The offset and drift now; None before the first exchange."""
         if self._estimate is not None:
+            if self._estimate.exchanges != self.count:  # the fit is redone per window; the count is now
+                self._estimate = replace(self._estimate, exchanges=self.count)
             return self._estimate
         if not self._points:
             b = self._best

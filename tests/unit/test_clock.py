@@ -135,3 +135,20 @@ def test_swap_stats_round_trip_and_an_empty_swap_is_unchanged():
     assert decode(encode(Message(Swap(SwapStats(1.0, 0.0)), frame=1))).body.stats.last_wall == ""
     with pytest.raises(ProtocolError):
         decode(encode(Message(Swap(s), frame=3))[:-2])
+
+
+def test_a_clock_that_steps_is_followed_after_a_few_exchanges():
+    rng = random.Random(5)
+    clock = RemoteClock()
+    for s in exchanges(3600.0, 0.0, 300, rng):
+        clock.add(*s)
+    assert clock.estimate().offset_s == pytest.approx(3600.0, abs=0.1e-3) and clock.steps == 0
+    # the wall's host rebooted: its clock now reads 12 s
+    after = exchanges(12.0 - 100.0 - 300 / 60, 0.0, 300, rng, start=100.0 + 300 / 60)
+    for s in after[:2]:
+        clock.add(*s)
+    assert clock.steps == 0  # two odd exchanges are not yet a step
+    for s in after[2:]:
+        clock.add(*s)
+    assert clock.steps == 1
+    assert clock.offset_at(after[-1][0]) == pytest.approx(12.0 - 100.0 - 300 / 60, abs=0.1e-3)
