@@ -127,31 +127,80 @@ class _Source:
         return []
 
 
-def master_per_frame(n: int, frames: int, profile: bool = False) -> tuple[list[float], str]:
-    """The master's Python per frame (us) with ``n`` fake walls; cProfile's top lines if asked."""
-    from cluster.sockets import MasterLink
+class _SocketOut:
+    """The real master PUB, and N real PUSH sockets in this process that send their READYs as
+    soon as a FRAME is published (the time they take is kept apart: it is not the master's)."""
+
+    def __init__(self, out, walls: _Walls, pushes):
+        self.out, self.walls, self.pushes = out, walls, pushes
+        self.dropped = 0
+        self.pushing = 0.0
+
+    def send(self, message: Message) -> bool:
+        ok = self.out.send(message)
+        if message.kind == FRAME:
+            t = time.perf_counter()
+            for push, raw in zip(self.pushes, self.walls.raw[message.frame], strict=True):
+                push.send(raw)
+            self.pushing += time.perf_counter() - t
+        return ok
+
+    def send_last(self, message: Message, linger_s: float = 0.5) -> None:
+        self.out.send_last(message, linger_s)
+
+    def close(self) -> None:
+        self.out.close()
+
+
+def master_per_frame(n: int, frames: int, profile: bool = False, sockets: bool = False) -> tuple[list[float], str]:
+    """The master's Python per frame (us) with ``n`` fake walls; cProfile's top lines if asked.
+    ``sockets``: the master's real sockets on loopback and the walls' PUSH sockets in this process."""
+    import zmq
+
+    from cluster.sockets import MasterLink, master_link
     from master.master import Master
 
     tmp = Path(tempfile.mkdtemp(prefix="cave-scale-"))
     config = load_config(config_for(tmp, n, RATE))
-    walls = _Walls([w.name for w in config.walls], frames)
-    link = MasterLink(_Out(walls), _Inbox(walls))  # type: ignore[arg-type]
+    warm = 20 if sockets else 0
+    walls = _Walls([w.name for w in config.walls], frames + warm)
+    ctx = zmq.Context()
+    pushes = []
+    if sockets:
+        link = master_link(ctx, config.cluster)
+        for _ in range(n):
+            push = ctx.socket(zmq.PUSH)
+            push.connect(link.endpoints[1])
+            pushes.append(push)
+        out = _SocketOut(link.out, walls, pushes)
+        link.out = out  # type: ignore[assignment]
+    else:
+        link = MasterLink(_Out(walls), _Inbox(walls))  # type: ignore[arg-type]
     master = Master(config, _Source(), link, stats_path=str(tmp / "stats.jsonl"))
     for w in config.walls:
         master.barrier.join(w.name)
+    for _ in range(warm):  # the PUSH connections come up (their first READYs may miss a frame)
+        master.step(0.0)
+    late = sum(master.stats.late.values())
     times = []
     prof = cProfile.Profile() if profile else None
     clock = time.perf_counter
     for _ in range(frames):
+        pushing = out.pushing if sockets else 0.0
         t0 = clock()
         if prof:
             prof.enable()
         master.step(0.0)
         if prof:
             prof.disable()
-        times.append((clock() - t0) * 1e6)
-    assert not master.stats.late and not master.stats.divergences, "the fake walls must all meet the barrier"
+        times.append((clock() - t0 - ((out.pushing - pushing) if sockets else 0.0)) * 1e6)
+    assert sum(master.stats.late.values()) == late and not master.stats.divergences, "every wall met the barrier"
     master.close()
+    for push in pushes:
+        push.close(linger=0)
+    if sockets:
+        link.inbox.close()
+    ctx.destroy(linger=0)
     text = ""
     if prof:
         s = io.StringIO()
@@ -160,14 +209,19 @@ def master_per_frame(n: int, frames: int, profile: bool = False) -> tuple[list[f
     return times[frames // 10:], text  # the first tenth warms the caches
 
 
-def table_master(walls: tuple[int, ...], frames: int, rounds: int) -> dict[int, float]:
-    print(f"\nTable 1. The master's Python per frame, in process: N fake walls answering READY at once, "
-          f"one READY per drain, {frames} frames, {rounds} interleaved rounds")  # fmt: skip
+def table_master(walls: tuple[int, ...], frames: int, rounds: int, sockets: bool = False) -> dict[int, float]:
+    if sockets:
+        print(f"\nTable 1b. As Table 1 over the master's real sockets: its PUB and PULL on loopback, the N "
+              f"walls' PUSH sockets in this process sending their READYs once FRAME is out (their send time "
+              f"subtracted), {frames} frames, {rounds} interleaved rounds")  # fmt: skip
+    else:
+        print(f"\nTable 1. The master's Python per frame, in process: N fake walls answering READY at once, "
+              f"one READY per drain, {frames} frames, {rounds} interleaved rounds")  # fmt: skip
     print(f"{'walls':>5} {'master us p50':>14} {'p99':>7} {'round p50s':>24} {'per wall us':>12}")
     got: dict[int, list[list[float]]] = {n: [] for n in walls}
     for _ in range(rounds):
         for n in walls:
-            got[n].append(master_per_frame(n, frames)[0])
+            got[n].append(master_per_frame(n, frames, sockets=sockets)[0])
     p50 = {n: pct([v for r in got[n] for v in r], 0.5) for n in walls}
     base = min(walls)
     for n in walls:
@@ -181,6 +235,17 @@ def table_master(walls: tuple[int, ...], frames: int, rounds: int) -> dict[int, 
 
 # ---------------------------------------------------------------------- Table 2: processes
 def run_walls(tmp: Path, n: int, frames: int) -> tuple[list[dict], float]:
+    """:func:`run_walls_once`, tried again once if the master failed (its log's end is printed):
+    the ports are probed free before the processes bind them, and another program may take one."""
+    try:
+        return run_walls_once(tmp, n, frames)
+    except subprocess.CalledProcessError:
+        log = (tmp / f"master{n}.log").read_text(errors="replace").splitlines()
+        print(f"({n} walls: the master failed, trying again; its log ended: {' | '.join(log[-3:])})", flush=True)
+        return run_walls_once(tmp, n, frames)
+
+
+def run_walls_once(tmp: Path, n: int, frames: int) -> tuple[list[dict], float]:
     """A master and ``n`` null walls as processes, at 120 Hz; the master's stats rows, start-up s."""
     config = config_for(tmp, n, RATE)
     data = yaml.safe_load(config.read_text())
@@ -196,7 +261,7 @@ def run_walls(tmp: Path, n: int, frames: int) -> tuple[list[dict], float]:
     try:
         subprocess.run([sys.executable, "-m", "tools.cli", "master", "--config", str(config), "--frames", str(frames),
                         "--wait-walls", "600", "--stats", str(stats)], cwd=ROOT, env=env,
-                       stderr=subprocess.DEVNULL, check=True, timeout=900)  # fmt: skip
+                       stderr=(tmp / f"master{n}.log").open("w"), check=True, timeout=900)  # fmt: skip
     finally:
         for w in walls:
             try:
@@ -242,6 +307,7 @@ def main() -> int:
         print(text)
         return 0
     master_p50 = table_master(walls, 300 if a.quick else 1200, 2 if a.quick else 4)
+    table_master(walls, 300 if a.quick else 1200, 2 if a.quick else 4, sockets=True)
     if not a.only_master:
         table_processes(walls, 240 if a.quick else 1200, master_p50)
     return 0
