@@ -35,10 +35,12 @@ The built-in emphasised-highlight viewer is :class:`HighlightViewer`: its ``draw
 calls ``super().draw(wall, eye)``.
 
 The payload (wire: ``cave.wire.protocol`` FRAME extension) is one strict JSON object
-``{"app": NAME, "v": payload_version, "state": {...}, "events": [...]}`` of at most
-``app.max_payload_bytes``; never pickle. A payload that does not fit is a :class:`PayloadError`
-naming the application, the frame, the size, the limit and the largest parts of the state; the
-master then sends the last state that fitted with this frame's input events (application
+``{"app": NAME, "v": payload_version, "clock": {"t", "dt", "seed"}, "state": {...}, "events":
+[...]}`` of at most ``app.max_payload_bytes``; never pickle. The ``clock`` is the master's frame
+time, delta time and the frame's random seed (:func:`frame_seed` of the session's seed and the
+frame number), so every wall's ``AppFrame.t``, ``dt`` and ``rng()`` are the master's. A
+payload that does not fit is a :class:`PayloadError` naming the application, the frame, the
+size, the limit and the largest parts of the state; the master then sends the last state that fitted with this frame's input events (application
 messages of that frame are dropped and counted), so the walls lose nothing that was already good.
 A wall that receives a payload of another application or version ignores its state and says so
 once.
