@@ -1,8 +1,9 @@
 """Applications the integration tests run in real master and wall processes (``cave.app``).
 
 ``EventLog`` writes, on every wall, one JSON line per frame the wall handles: the frame number,
-the events' (seq, kind, button, data) and the state, into ``options.out/app_<wall>.jsonl``; on
-the master it sends a message every ``every`` frames and keeps a counter in its state.
+the events' (seq, kind, button, data), the state, the frame's clock (t, dt, seed) and two draws
+of ``frame.rng()``, into ``options.out/app_<wall>.jsonl``; on the master it sends a message every
+``every`` frames and keeps a counter, the update's dt and two draws of ``update.rng()`` in its state.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ class EventLog(HighlightViewer):
 
     def update(self, master, update):
         master.state["count"] += 1
+        master.state["dt"], master.state["noise"] = update.dt, update.rng().random(2).tolist()
         master.state["presses"] = master.state.get("presses", 0) + sum(e.kind == "press" for e in update.events)
         every = int(self.options.get("every", 7))
         if update.frame % every == 0:
@@ -35,7 +37,8 @@ class EventLog(HighlightViewer):
     def frame(self, wall, frame):
         out = Path(self.options["out"]) / f"app_{wall.name}.jsonl"
         row = {"frame": frame.number, "state": {k: v for k, v in frame.state.items() if k != "blob"},
-               "events": [[e.seq, e.kind, e.button, e.frame, e.data] for e in frame.events]}
+               "events": [[e.seq, e.kind, e.button, e.frame, e.data] for e in frame.events],
+               "t": frame.t, "dt": frame.dt, "seed": frame.seed, "noise": frame.rng().random(2).tolist()}
         with out.open("a", encoding="utf-8") as f:
             f.write(json.dumps(row) + "\n")
 

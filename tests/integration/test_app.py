@@ -50,10 +50,14 @@ def test_every_wall_sees_every_event_in_the_same_frame(procs, tmp_path):
     by_frame = {n: {r["frame"]: r for r in rows[n]} for n in WALLS}
     common = set.intersection(*(set(v) for v in by_frame.values()))
     assert len(common) >= 140
+    assert len({by_frame["left"][f]["seed"] for f in common}) == len(common)  # a seed per frame
+    assert sum(by_frame["left"][f]["dt"] > 0 for f in common) >= 100  # the replayed log's 60 Hz steps
     for f in sorted(common):
         first = by_frame["left"][f]
         assert by_frame["front"][f] == first == by_frame["right"][f], f"frame {f} differs between walls"
         assert first["state"]["count"] == f + 1  # the update of frame f set this frame's state
+        # the master's dt and random draws, the same bits on every wall (issue 24)
+        assert first["dt"] == first["state"]["dt"] and first["noise"] == first["state"]["noise"]
     events = [e for r in rows["front"] for e in r["events"]]
     seqs = [e[0] for e in events]
     assert seqs == sorted(seqs) and len(seqs) == len(set(seqs))  # each once, in order
