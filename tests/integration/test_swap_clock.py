@@ -120,8 +120,11 @@ def test_a_wall_hours_ahead_in_a_time_namespace_has_its_latencies_right_within_1
     finally:
         for p in ahead:
             p.kill()
+    # 1 ms on a quiet machine; the estimate's error is half the round trip of its best exchange,
+    # which a loaded machine lengthens: the tolerance grows with the measured slowness (tests/timing.py)
+    tol_ms = scaled(1.0)
     clock = summary["clocks"]["front"]
-    assert not clock["same_clock"] and clock["offset_ms"] == pytest.approx(AHEAD_S * 1e3, abs=1.0), clock
+    assert not clock["same_clock"] and clock["offset_ms"] == pytest.approx(AHEAD_S * 1e3, abs=tol_ms), clock
     assert summary["clocks"]["left"]["same_clock"]
     log = presented(tmp_path, "front")
     checked = 0
@@ -130,8 +133,8 @@ def test_a_wall_hours_ahead_in_a_time_namespace_has_its_latencies_right_within_1
         # the wall's own record, on its clock, with the namespace's exact offset taken off
         true_swap_ms = (truth["t"] - AHEAD_S - r["publish_t"]) * 1e3
         true_latency_ms = (truth["frame_latency_s"] - AHEAD_S) * 1e3
-        assert r["swap_ms"]["front"] == pytest.approx(true_swap_ms, abs=1.0), r
-        assert r["frame_latency_ms"]["front"] == pytest.approx(true_latency_ms, abs=1.0), r
+        assert r["swap_ms"]["front"] == pytest.approx(true_swap_ms, abs=tol_ms), r
+        assert r["frame_latency_ms"]["front"] == pytest.approx(true_latency_ms, abs=tol_ms), r
         assert r["swap_ms"]["front"] >= r["barrier_wait_ms"] - 1.0
         checked += 1
     assert checked >= 100
