@@ -63,7 +63,7 @@ class Conductor:
         self.digests: dict[str, int] = {}
         self._open = -1
         self._impostor = RateLimitedWarning(logger)
-        self.timing = WallTiming(list(barrier.known))  # the walls' clocks and swap times
+        self.timing = WallTiming(list(barrier.known) if barrier is not None else [])  # the walls' clocks and swap times
 
     @classmethod
     def configured(cls, link: MasterLink, config: Config, clock: Callable[[], float],
