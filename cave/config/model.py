@@ -313,6 +313,7 @@ class App:
     name: str = ""  # "MODULE:CLASS" or "FILE.py:CLASS" (a path resolved against the config file); "" = the built-in highlight viewer
     options: dict[str, Any] = field(default_factory=dict)  # free-form JSON values handed to the application as app.options
     max_payload_bytes: int = field(default=65536, metadata=_m(lo=256, hi=1 << 19))  # bytes; largest application payload (state and events) one FRAME carries
+    seed: int = field(default=-1, metadata=_m(lo=-1, hi=(1 << 63) - 1))  # the session's random seed: each frame's seed (Update.rng, AppFrame.rng) is a hash of it and the frame number; -1 = a new one per session (logged)
 
 
 @dataclass(frozen=True)
@@ -330,7 +331,6 @@ class Navigation:
     scale_min: float = field(default=0.01, metadata=_m(lo=1e-6, hi=1e6))  # smallest scale the scale tool reaches (CAVE metres per world unit)
     scale_max: float = field(default=100.0, metadata=_m(lo=1e-6, hi=1e6))  # largest scale the scale tool reaches
     translate: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=_m(lo=-1e9, hi=1e9))  # m; initial transform: where the world's origin sits in the CAVE frame
-    seed: int = field(default=-1, metadata=_m(lo=-1, hi=(1 << 63) - 1))  # the session's random seed: each frame's seed (Update.rng, AppFrame.rng) is a hash of it and the frame number; -1 = a new one per session (logged)
     rotate_deg: Vec3 = (0.0, 0.0, 0.0)  # degrees; initial rotation [x, y, z] of the world in the CAVE frame, R = Rz Ry Rx
     scale: float = field(default=1.0, metadata=_m(lo=1e-6, hi=1e6))  # initial scale: CAVE metres per world unit (world -> CAVE = T(translate) R S(scale))
 
