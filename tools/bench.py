@@ -1,4 +1,4 @@
-"""``cave bench [core|tracking|cluster|render|classify|warp|crosstalk|memory|app|session|fuzz|soak|startup|depth|study|all] [--quick]``: run the benchmark scripts.
+"""``cave bench [core|tracking|cluster|scale|render|classify|warp|crosstalk|memory|app|session|fuzz|soak|startup|depth|study|all] [--quick]``: run the benchmark scripts.
 
 The benchmarks are scripts in ``benchmarks/`` that print tables (they are never timed tests);
 this command runs them from a checkout, one after another.
@@ -12,7 +12,7 @@ from pathlib import Path
 
 from tools.options import parser as options_parser
 
-PARTS = ("core", "tracking", "cluster", "render", "classify", "warp", "crosstalk", "memory", "app", "session", "fuzz", "soak",
+PARTS = ("core", "tracking", "cluster", "scale", "render", "classify", "warp", "crosstalk", "memory", "app", "session", "fuzz", "soak",
          "startup", "depth", "study")
 
 
