@@ -56,6 +56,7 @@ from cave.config.model import (
     Keystone,
     Light,
     Material,
+    MpcdiRegion,
     Navigation,
     Output,
     Render,
@@ -75,7 +76,7 @@ from cave.config.model import (
 __all__ = [
     "BUILTIN_MESHES", "BUNDLED_PACKAGE", "DISPLAYS", "FILTER_KINDS", "MAX_LIGHTS", "SAMPLE_POINTS", "SOURCES",
     "STEREO_MODES", "TOP_KEYS", "App", "Calibration", "Cluster", "Config", "ConfigError", "Corners", "ExtraViewer", "Eye",
-    "FilterConfig", "HighlightConfig", "Keystone", "Light", "Material", "Navigation", "Output", "Render", "Scene", "SceneObject", "Security",
+    "FilterConfig", "HighlightConfig", "Keystone", "Light", "Material", "MpcdiRegion", "Navigation", "Output", "Render", "Scene", "SceneObject", "Security",
     "StereoMode", "Tracking", "Vec3", "Viewer", "Vrpn", "Wall", "Warp", "WarpMap", "bundled_path", "config_data",
     "default_config_path", "demo_log_path", "dump_config", "load_config", "load_config_or_report", "parse_config",
 ]  # fmt: skip

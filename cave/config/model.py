@@ -27,6 +27,7 @@ from cave.geometry.curved import CylinderSurface, MeshSurface, SphereSurface
 from cave.geometry.screens import ScreenBasis, screen_basis
 from cave.model.disparity import MODES as HIGHLIGHT_MODES
 from cave.projectors.keystone import Keystone
+from cave.projectors.mpcdi import MpcdiRegion
 from cave.projectors.warpmap import WarpMap
 
 Vec3 = tuple[float, float, float]
@@ -248,8 +249,9 @@ class Corners:
     upper_left: Vec3  # m; corner pc
 
 
-#: ``outputs[].warp``: keystone corners, a warp map file, or none (None; ``""`` or absent in YAML)
-Warp = Keystone | WarpMap | None
+#: ``outputs[].warp``: keystone corners, a warp map file, a region of an MPCDI package, or none
+#: (None; ``""`` or absent in YAML)
+Warp = Keystone | WarpMap | MpcdiRegion | None
 
 
 @dataclass(frozen=True)
@@ -262,7 +264,7 @@ class Output:
     host: str = ""  # the render node that drives this output ("" = the wall's host; another host is refused: not supported yet)
     monitor: int = field(default=-1, metadata=_m(lo=-1))  # the monitor (glfw index) of a full-screen window of its own (-1 = none: a part of the wall's window unless window is set)
     window: tuple[int, int, int, int] | None = None  # x, y, width, height (pixels) of a window of its own, on the desktop from its top-left; None = full screen on monitor, or the region's part of the wall's window
-    warp: Keystone | WarpMap | None = None  # keystone: four [u, v] output positions (fractions, lower-left origin) of the image's lower-left, lower-right, upper-right, upper-left corners; or an MPCDI warp map (PFM) path; "" or absent = none
+    warp: Keystone | WarpMap | MpcdiRegion | None = None  # keystone: four [u, v] output positions (fractions, lower-left origin) of the image's lower-left, lower-right, upper-right, upper-left corners; or an MPCDI warp map (PFM) path (layout: cave, the default, or mpcdi); or a region of an MPCDI package (its warp, alpha and beta maps; docs/projectors.md); "" or absent = none
     mirror: str = field(default="none", metadata=_m(choices=MIRRORS))  # flip the output for rear projection: none, x, y or xy
     blend: str = "auto"  # auto: ramps made from the overlaps with the other outputs; none; or a grey PNG of weights in light
     blend_exponent: float = field(default=1.0, metadata=_m(positive=True))  # shape of the auto ramps (1 = linear in light)

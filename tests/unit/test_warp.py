@@ -201,7 +201,8 @@ def test_the_reference_names_the_warp_variants():
     from tools.reference import rows
 
     row = next(r for _, _, table in rows() for r in table if r.path == "walls[].outputs[].warp")
-    assert row.type == "keystone: list of 4 [u, v] or warp map: text (PFM path) or null"
+    assert row.type == ("keystone: list of 4 [u, v] or warp map: text (PFM path) or {map: PFM path, layout: cave | "
+                        "mpcdi} or MPCDI package: {mpcdi: FILE.mpcdi, region: ID, layout: mpcdi | cave} or null")
     assert row.default == '`""`'
 
 
