@@ -285,3 +285,37 @@ class Overlay:
         self.vao.release()
         self.vbo.release()
         self.prog.release()
+
+
+def attach_app_host(renderer: Any, host: Any, per_vertex: bool, emphasis: bool, cull: bool) -> None:
+    """Run an application's wall side in ``renderer`` (a planar or a curved wall's): its meshes
+    drawn through the renderer's passes, its overlay pass where the application has one, its
+    context's GL handles, and its ``gl_setup`` now."""
+    from cave.app import Application
+
+    renderer.app_host = host
+    renderer.app_meshes = AppMeshes(renderer.config, renderer.ctx, per_vertex, emphasis, cull)
+    if type(host.app).overlay is not Application.overlay:  # no overlay pass for an app without one
+        renderer.overlay = Overlay(renderer.ctx)
+    c = host.context
+    c.ctx, c._mesh_factory, c._darkening = renderer.ctx, renderer.app_meshes.make, renderer.set_darkening
+    host.call("gl_setup")
+
+
+def set_item_darkening(items: list, config: Any, wall_name: str, name: str, fraction: float | None,
+                       error: type[Exception]) -> None:  # fmt: skip
+    """Set walls.yaml object ``name``'s neighbour darkening in ``items`` (None: walls.yaml's own);
+    ``error`` (the renderer's setup error) for an unknown name or a fraction outside 0..1."""
+    from dataclasses import replace
+
+    from cave.model.highlight import object_darkening
+
+    index = next((k for k, item in enumerate(items) if item.spec.name == name), None)
+    if index is None:
+        raise error(f"wall {wall_name}: no scene object named {name!r}")
+    item = items[index]
+    if fraction is None:
+        fraction = object_darkening(config.highlight.darkening, item.spec.material.diffuse)
+    elif not 0.0 <= float(fraction) <= 1.0:
+        raise error(f"wall {wall_name}: darkening of {name!r} must be in 0..1, got {fraction}")
+    items[index] = replace(item, darkening=float(fraction))

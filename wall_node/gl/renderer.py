@@ -99,33 +99,15 @@ class GLRenderer:
     def attach_app(self, host: Any) -> None:
         """Run an application's wall side here (:class:`wall_node.app_host.WallAppHost`): its
         ``gl_setup`` now, its ``draw`` and ``overlay`` per eye, its ``gl_cleanup`` at close."""
-        from cave.app import Application
-        from wall_node.gl.app_draw import AppMeshes, Overlay
+        from wall_node.gl.app_draw import attach_app_host
 
-        self.app_host = host
-        self.app_meshes = AppMeshes(self.config, self.ctx, self.per_vertex, self.emphasis, self.cull)
-        if type(host.app).overlay is not Application.overlay:  # no overlay pass for an app without one
-            self.overlay = Overlay(self.ctx)
-        c = host.context
-        c.ctx, c._mesh_factory, c._darkening = self.ctx, self.app_meshes.make, self.set_darkening
-        host.call("gl_setup")
+        attach_app_host(self, host, self.per_vertex, self.emphasis, self.cull)
 
     def set_darkening(self, name: str, fraction: float | None) -> None:
         """Change a walls.yaml object's neighbour darkening (None: walls.yaml's own)."""
-        from dataclasses import replace
+        from wall_node.gl.app_draw import set_item_darkening
 
-        from cave.model.highlight import object_darkening
-
-        index = next((k for k, item in enumerate(self.items) if item.spec.name == name), None)
-        if index is None:
-            raise RendererSetupError(f"wall {self.wall.name}: no scene object named {name!r}")
-        item = self.items[index]
-        if fraction is None:
-            fraction = object_darkening(self.config.highlight.darkening, item.spec.material.diffuse)
-        elif not 0.0 <= float(fraction) <= 1.0:
-            raise RendererSetupError(f"wall {self.wall.name}: darkening of {name!r} must be in 0..1, got {fraction}")
-        self.items[index] = replace(item, darkening=float(fraction))
-
+        set_item_darkening(self.items, self.config, self.wall.name, name, fraction, RendererSetupError)
     def _draw_eye(self, wf: WallFrame, view, size: tuple[int, int]) -> None:
         host = self.app_host
         if host is None:
