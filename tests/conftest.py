@@ -47,7 +47,7 @@ def shared_mesh(name: str) -> Path:
 
 
 @pytest.fixture(scope="module")
-def ctx():
+def _module_gl_context():
     """A headless OpenGL 3.3 context through EGL, one per test module; skips only without EGL."""
     moderngl = pytest.importorskip("moderngl")
     try:
@@ -56,8 +56,18 @@ def ctx():
         pytest.skip(f"no headless OpenGL through EGL: {exc}")
     assert c.error == "GL_NO_ERROR"
     yield c
+    c.mglo.__enter__()  # current again (see ctx) before its errors are read
     assert c.error == "GL_NO_ERROR"
     c.release()
+
+
+@pytest.fixture
+def ctx(_module_gl_context):
+    """The module's GL context, made current for this test: a test that ran a tool in process
+    (``cave render``, ``cave pattern``) had that tool's own context made current and released,
+    and GL calls go to the current context (they failed with GL_INVALID_OPERATION)."""
+    _module_gl_context.mglo.__enter__()
+    return _module_gl_context
 
 
 @pytest.fixture(scope="module")
