@@ -113,8 +113,9 @@ def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: Resu
         folder = Path(a.out) / a.participant / f"{track}_t{k}"
         for i, level in enumerate(levels, 1):
             shown = show(replace(condition, darkening=level), folder / f"interval{i}" if target else folder)
-            if shown is not None:
-                writer.showing({**common, "interval": i, **shown})
+            if shown is not None:  # the factors of what this interval showed (2AFC: the level or the reference)
+                writer.showing({**common, "factors": factors_of(study, replace(condition, darkening=level)),
+                                "interval": i, **shown})  # fmt: skip
         if not observer:
             print(f"[{track} trial {k}] level {st.level:g}", flush=True)
         if observer:

@@ -322,3 +322,46 @@ def test_the_participants_eyes_and_the_viewing_distance_are_recorded(setup, caps
     with pytest.raises(SystemExit) as exit_:
         study_main(["run", str(d / "study.yaml"), "--participant", "P2", "--ipd", "63"])
     assert exit_.value.code == 2 and "metres, not millimetres?" in capsys.readouterr().err
+
+
+def test_a_2afc_staircase_runs_through_the_cluster_with_the_wand(setup, capsys):
+    """Issue 25's must-show: a 2AFC design end to end through ``cave run``'s cluster with scripted
+    wand input. Each trial shows two intervals (the staircase's level and the reference, in the
+    seeded order), then the wand answers which one (scale 1..2: the selection starts at 1, the
+    joystick steps it to 2, the confirm button answers); the staircase moves on the answers."""
+    d = setup
+    study = yaml.safe_load((d / "study.yaml").read_text())
+    study["conditions"] = {"object": ["A"]}
+    study["questions"] = [{"id": "which", "text": "Which interval looked more emphasised?", "scale": {"min": 1, "max": 2}}]
+    study.pop("report")
+    study.update(answer_timeout_s=30, answer_buttons={"yes": 3, "no": 4, "confirm": 5},
+                 procedure={"kind": "staircase", "question": "which", "task": "2afc", "reference": 0.0,
+                            "start": 0.3, "steps": [0.1], "rule": "1-up-1-down", "max_trials": 3, "reversals": 9})  # fmt: skip
+    path = d / "afc.yaml"
+    path.write_text(yaml.safe_dump(study))
+    choose_two = [wand(0), wand(0, 0.9), wand(0, 0.0), wand(0b100000)]  # step to 2, confirm
+    ctx = new_context()
+    try:
+        with WandPublisher(ctx, [choose_two] * 3) as pub:
+            rc = study_main(["run", str(path), "--participant", "P1", "--config", str(d / "walls.yaml"),
+                             "--answer-with", "wand", "--wand-from", pub.address, "--out", str(d / "out"),
+                             "--renderer", "null"])  # fmt: skip
+            assert rc == 0 and pub.served == 3
+    finally:
+        ctx.term()
+    res = read_results(d / "out" / "results.jsonl")
+    assert [a["answer"] for a in res.answers] == [2, 2, 2]
+    targets = [a["procedure"]["target"] for a in res.answers]
+    levels = [a["procedure"]["level"] for a in res.answers]
+    # 1-up-1-down: a correct choice (target 2) lowers the level by 0.1, a wrong one raises it
+    expected = [0.3]
+    for t in targets[:-1]:
+        expected.append(round(min(max(expected[-1] + (-0.1 if t == 2 else 0.1), 0.0), 0.4), 12))
+    assert levels == pytest.approx(expected)
+    shown = [(s["repetition"], s["interval"], s["factors"]["darkening"]) for s in res.showings]
+    assert len(shown) == 6 and all(s[0] in (1, 2, 3) for s in shown)
+    for k, (t, level) in enumerate(zip(targets, levels, strict=True), 1):
+        by_interval = {i: dark for rep, i, dark in shown if rep == k}
+        assert by_interval == {t: pytest.approx(level), 3 - t: 0.0}  # the level in the target interval, else the reference
+    assert all(a["shown_to"] >= a["shown_from"] for a in res.showings)
+    assert "Which interval" in capsys.readouterr().out
