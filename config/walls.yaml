@@ -125,7 +125,8 @@ scene:
 # optionally a resolution, host (only the wall's own for now), monitor or window (a window of
 # its own: full screen on that monitor, or at [x, y, w, h]; else a part of the wall's), a warp (four
 # keystone corners or an MPCDI warp map .pfm), mirror (none | x | y | xy), blend (auto | none |
-# a PNG), blend_exponent, black_level, gain and gamma. No outputs: one output covers the wall.
+# a PNG), blend_exponent, black_level, gain, gamma and luminance ([peak, black] cd/m², measured by
+# cave calibrate photometric). No outputs: one output covers the wall.
 walls:
   - name: left
     corners: {lower_left: [-1.5, 0.0, 1.5], lower_right: [-1.5, 0.0, -1.5], upper_left: [-1.5, 2.4, 1.5]}

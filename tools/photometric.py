@@ -11,8 +11,9 @@ grey steps of every output with a photometer, and write them into a readings fil
 ``cave calibrate photometric --readings FILE [--write NEW.yaml]`` fits each output's transfer
 curve (:func:`cave.projectors.photometric.fit_transfer`), prints gamma, peak, black, contrast
 and the fit's residual per output, and with ``--write`` writes a copy of the configuration
-with every measured output's ``gamma`` set (a wall without ``outputs`` gets its one output,
-``main``, written out), so blending and the colour maths work in the display's own light.
+with every measured output's ``gamma`` and ``luminance`` (peak white, black; cd/m²) set (a wall
+without ``outputs`` gets its one output, ``main``, written out), so blending and the colour maths
+work in the display's own light, and study results record the display (``display`` in their header).
 """
 
 from __future__ import annotations
@@ -85,8 +86,9 @@ def with_gammas(config: Config, fits: dict[tuple[str, str], Transfer]) -> Config
     walls = []
     for w in config.walls:
         outputs = list(w.outputs) or ([Output(WHOLE_WALL)] if (w.name, WHOLE_WALL) in fits else [])
-        outputs = [replace(o, gamma=round(fits[(w.name, o.name)].gamma, 4)) if (w.name, o.name) in fits else o
-                   for o in outputs]  # fmt: skip
+        outputs = [replace(o, gamma=round(fits[(w.name, o.name)].gamma, 4),
+                           luminance=(round(fits[(w.name, o.name)].peak, 3), round(fits[(w.name, o.name)].black, 4)))
+                   if (w.name, o.name) in fits else o for o in outputs]  # fmt: skip
         walls.append(replace(w, outputs=tuple(outputs)))
     return replace(config, walls=tuple(walls))
 

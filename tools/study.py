@@ -63,6 +63,7 @@ from cave.study import (
     remaining,
 )
 from cave.study.psychometric import Observer
+from cave.study.results import display_of
 from cave.wire.tracklog import TrackLogError, iter_log
 from cluster.sockets import free_port
 from master.stats import read_frame_stats
@@ -383,7 +384,7 @@ def run_main(argv: list[str]) -> int:
             answers.check(study)
     replay_log = str(Path(a.log).resolve()) if a.log else base.tracking.log
     try:
-        writer = ResultsWriter(results_path, study)
+        writer = ResultsWriter(results_path, study, display_of(base))
     except BaseException:
         if context is not None:
             context.term()

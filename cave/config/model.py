@@ -271,6 +271,7 @@ class Output:
     black_level: float = field(default=0.0, metadata=_m(lo=0.0, hi=0.5))  # fraction of full light added where this output overlaps no other (matches the overlaps' doubled black)
     gain: Vec3 = field(default=(1.0, 1.0, 1.0), metadata=_m(lo=0.0, hi=4.0))  # linear RGB; light multiplier per channel, to match projectors' brightness
     gamma: float = field(default=2.2, metadata=_m(lo=1.0, hi=4.0))  # the projector's own display gamma (values are made for 2.2)
+    luminance: tuple[float, float] | None = field(default=None, metadata=_m(lo=0.0))  # cd/m²; measured peak white and black of this output (cave calibrate photometric), recorded in study results; None = not measured
     surface_points: str = field(default="", metadata=_m(path=True))  # a curved wall's output calibrated to its screen: a PFM grid of the CAVE point each node over the output's image shows (docs/curved-screens.md); "" = from the surface and the region
 
 

@@ -170,6 +170,19 @@ def _write_warp(value: Warp) -> Any:
 _FIELD_WRITERS[(Output, "warp")] = _write_warp
 
 
+@_reads(Output, "luminance")
+def _read_luminance(r: Reader, o: dict, p: str, base: Path) -> tuple[float, float] | None:
+    """``[peak, black]`` cd/m², as ``cave calibrate photometric`` measures them; null or absent: not measured."""
+    raw = o.get("luminance")
+    if raw is None:
+        return None
+    values = [finite(v) for v in raw] if isinstance(raw, list) and len(raw) == 2 else None
+    if values is None or None in values or not 0.0 <= values[1] < values[0]:  # type: ignore[operator]
+        r.error(f"{p}.luminance", f"expected [peak, black] in cd/m² with 0 <= black < peak, got {show(raw)}")
+        return None
+    return (float(values[0]), float(values[1]))  # type: ignore[arg-type]
+
+
 @_reads(Output, "blend")
 def _read_blend(r: Reader, o: dict, p: str, base: Path) -> str:
     """A mask's path resolves against the config file's folder."""

@@ -190,12 +190,14 @@ class ResultsWriter:
     last line first (it never finished, so nothing relied on it).
     """
 
-    def __init__(self, path: str | Path, study: Study):
+    def __init__(self, path: str | Path, study: Study, display: dict[str, Any] | None = None):
         self.path = Path(path)
         header = {"format": RESULTS_FORMAT, "version": VERSION, "study": study.name, "design": study.digest,
                   "darkening_from": study.darkening_from, "study_file": str(Path(study.path).resolve()) if study.path != "<memory>" else study.path}  # fmt: skip
         if study.procedure is not None:  # what cave study report fits (tools/study_adaptive.py)
             header["procedure"] = study.procedure.describe()
+        if display is not None:  # the walls the answers were given on (display_of)
+            header["display"] = display
         if self.path.exists() and self.path.stat().st_size > 0:
             old = read_results(self.path)
             if old.header.get("study") != study.name or old.header.get("design") != study.digest:
@@ -232,6 +234,26 @@ class ResultsWriter:
 
     def close(self) -> None:
         self._f.close()
+
+
+def display_of(config: Any) -> dict[str, Any]:
+    """What a results header records of the display: per wall its stereo mode, resolution and
+    measured crosstalk, and per output its gamma and, where measured (cave calibrate
+    photometric), peak white and black (cd/m²) and their contrast. Gloss and the visibility of
+    a highlight's crosstalk both depend on them."""
+    walls = {}
+    for w in config.walls:
+        outputs = {}
+        for o in w.outputs or ():
+            entry: dict[str, Any] = {"gamma": o.gamma}
+            if o.luminance is not None:
+                peak, black = o.luminance
+                entry |= {"peak_cd_m2": peak, "black_cd_m2": black,
+                          "contrast": round(peak / black, 1) if black > 0 else None}  # fmt: skip
+            outputs[o.name] = entry
+        walls[w.name] = {"stereo": str(w.stereo.value), "resolution": list(w.resolution),
+                         "crosstalk": list(w.crosstalk), "outputs": outputs}  # fmt: skip
+    return {"walls": walls, "eye_separation": config.viewer.eye_separation}
 
 
 def remaining(study: Study, participant: str, results: Results) -> list[tuple[Trial, tuple[Question, ...]]]:

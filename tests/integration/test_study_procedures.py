@@ -72,6 +72,9 @@ def test_the_same_seeds_give_the_same_results_file_and_a_cut_session_goes_on(tmp
         run_all(study, tmp_path / name, 0.12, n=3)
         files.append((tmp_path / name / "results.jsonl").read_bytes())
     assert files[0] == files[1]
+    header = json.loads(files[0].split(b"\n")[0])
+    assert set(header["display"]["walls"]) == {"front", "left", "right"}  # the bundled CAVE the answers were given on
+    assert header["display"]["walls"]["front"]["stereo"] == "quad_buffer"
     lines = files[0].split(b"\n")
     cut = tmp_path / "c" / "results.jsonl"
     cut.parent.mkdir()

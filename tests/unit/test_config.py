@@ -308,7 +308,8 @@ def not_defaults(tmp_path: Path) -> dict:
         wall["outputs"] = [{"name": f"p{k}", "region": region, "resolution": [320, 240], "host": wall["host"], "monitor": 2,
                             "window": [0, 0, 320, 240], "warp": [[0.01, 0], [1, 0.02], [0.98, 1], [0, 0.97]],
                             "mirror": "x", "blend": "none", "blend_exponent": 2.0, "black_level": 0.01,
-                            "gain": [0.9, 0.8, 0.7], "gamma": 2.4, "surface_points": "nodes.pfm"}
+                            "gain": [0.9, 0.8, 0.7], "gamma": 2.4, "surface_points": "nodes.pfm",
+                            "luminance": [180.0, 0.3]}
                            for k, region in enumerate(([0, 0, 0.6, 1], [0.4, 0, 1, 1]))]  # fmt: skip
     return {
         "version": 1,

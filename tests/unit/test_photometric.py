@@ -58,6 +58,13 @@ def test_calibrate_photometric_writes_each_measured_outputs_gamma(tmp_path, caps
     cfg = load_config(new)
     assert [o.gamma for o in cfg.wall("front").outputs] == [2.4, 2.6]
     assert [(o.name, o.gamma) for o in cfg.wall("left").outputs] == [("main", 2.2)]
+    assert cfg.wall("front").outputs[1].luminance == (150.0, 0.5)  # peak and black, cd/m²
+    from cave.study.results import display_of
+
+    shown = display_of(cfg)["walls"]
+    assert shown["front"]["outputs"][names[1]] == {"gamma": 2.6, "peak_cd_m2": 150.0, "black_cd_m2": 0.5, "contrast": 300.0}
+    assert shown["left"]["outputs"]["main"]["contrast"] == 600.0 and shown["right"]["outputs"] == {}
+    assert shown["front"]["crosstalk"] == list(cfg.wall("front").crosstalk)
     assert cfg.wall("right").outputs == ()  # not measured: unchanged
     old = load_config(config)
     assert [o.region for o in cfg.wall("front").outputs] == [o.region for o in old.wall("front").outputs]
