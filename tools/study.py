@@ -62,6 +62,7 @@ from cave.study import (
     read_results,
     remaining,
 )
+from cave.study.design import between_level
 from cave.study.psychometric import Observer
 from cave.study.results import display_of
 from cave.wire.tracklog import TrackLogError, iter_log
@@ -390,6 +391,9 @@ def run_main(argv: list[str]) -> int:
             context.term()
         raise
     missed = 0
+    level = _between(study, a.participant, writer)
+    factor = study.between[0] if study.between is not None else ""
+    a.keep = lambda cid: level is None or study.condition(cid).factor(factor) == level
     if study.procedure is not None:
         stop = [False]
 
@@ -403,7 +407,7 @@ def run_main(argv: list[str]) -> int:
             if context is not None:
                 context.term()
     try:
-        todo = remaining(study, a.participant, writer.results)
+        todo = [(t, qs) for t, qs in remaining(study, a.participant, writer.results) if a.keep(t.condition)]
         total = len(todo)
         print(f"cave study: {study.name}, participant {a.participant}: {total} showing(s) to go, "
               f"{study.duration_s:g} s each; results in {results_path}")  # fmt: skip
@@ -501,6 +505,22 @@ def report_main(argv: list[str]) -> int:
             (out / "darkening.yaml").write_text(table, encoding="utf-8")
             print(f"wrote {out / 'darkening.yaml'}: use it with highlight.darkening: {{from_study: FILE}}")
     return 0
+
+
+def _between(study: Study, participant: str, writer: ResultsWriter) -> Any:
+    """The level of ``between.factor`` the participant sees (said once), or None without ``between``."""
+    if study.between is None:
+        return None
+    factor = study.between[0]
+    taken: dict[str, Any] = {}
+    for rec in (*writer.results.showings, *writer.results.answers):
+        f = rec.get("factors")
+        if isinstance(f, dict) and factor in f:
+            taken.setdefault(rec["participant"], f[factor])
+    level = between_level(study, participant, taken)
+    print(f"cave study: participant {participant} sees {factor} = {level} "
+          f"({sum(1 for v in taken.values() if v == level) + (participant not in taken)} of at most {study.between[1]})")  # fmt: skip
+    return level
 
 
 def _report_thresholds(results: Results, a: argparse.Namespace) -> int:

@@ -89,8 +89,9 @@ def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: Resu
     p = study.procedure
     question = next(q for q in study.questions if q.id == p.question)
     order: list[str] = []
+    keep = getattr(a, "keep", lambda cid: True)  # between-subject: only the participant's level
     for t in design(study, a.participant):
-        if t.condition not in order:
+        if t.condition not in order and keep(t.condition):
             order.append(t.condition)
     hist, last = histories(p, writer.results, a.participant)
     states: dict[str, TrackState] = {t: state(p, hist.setdefault(t, [])) for t in order}

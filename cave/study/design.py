@@ -99,3 +99,25 @@ def factors_of(study: Study, condition: Condition) -> dict[str, Any]:
     return {"object": condition.object, "reflectivity": study.objects[condition.object].reflectivity,
             "darkening": condition.darkening, "switching": condition.switching,
             "threshold_omega": condition.threshold_omega, "mode": condition.mode}  # fmt: skip
+
+
+def between_level(study: Study, participant: str, taken: dict[str, Any]) -> Any:
+    """The level of the study's between-subject factor ``participant`` sees: the one they were
+    given before (in ``taken``: participant -> level, from the results), else the level with the
+    fewest participants so far (ties: the first in the conditions' order); :class:`StudyError`
+    when every level has its cap of participants. None for a study without ``between``."""
+    if study.between is None:
+        return None
+    factor, cap = study.between
+    if participant in taken:
+        return taken[participant]
+    levels: list[Any] = []
+    for c in study.conditions:
+        if c.factor(factor) not in levels:
+            levels.append(c.factor(factor))
+    counts = {lv: sum(1 for v in taken.values() if v == lv) for lv in levels}
+    open_ = [lv for lv in levels if counts[lv] < cap]
+    if not open_:
+        raise StudyError([f"{study.path}: between: every level of {factor} has its {cap} participants "
+                          f"({', '.join(f'{lv}: {counts[lv]}' for lv in levels)}); raise between.cap to add more"])  # fmt: skip
+    return min(open_, key=lambda lv: (counts[lv], levels.index(lv)))

@@ -156,6 +156,7 @@ class Study:
     answer_buttons: AnswerButtons = AnswerButtons()  # wand buttons that answer (cave.study.answering)
     answer_timeout_s: float | None = None  # s a wand question waits for its answer; None = no limit
     procedure: Any = None  # cave.study.procedures.Procedure: an adaptive procedure varies a factor; None: fixed levels
+    between: tuple[str, int] | None = None  # (factor, cap): each participant sees one level of it, at most cap per level
 
     def condition(self, cid: str) -> Condition:
         return next(c for c in self.conditions if c.id == cid)
@@ -166,7 +167,7 @@ class Study:
 
 _TOP_KEYS = ("kind", "version", "name", "duration_s", "repetitions", "order", "seed", "participants",
              "objects", "conditions", "questions", "report", "answer_buttons", "answer_timeout_s",
-             "procedure")  # fmt: skip
+             "procedure", "between")  # fmt: skip
 _OBJECT_KEYS = tuple(f.name for f in dataclasses.fields(StudyObject) if f.name != "label")
 _CONDITION_KEYS = ("label", *FACTORS)
 _QUESTION_KEYS = ("id", "text", "scale", "when")
@@ -412,6 +413,7 @@ def parse_study(data: Any, path: str = "<memory>", base: Path | str = ".") -> St
     procedure = read_procedure(r, top.get("procedure"), {q.id: q for q in questions})
     if procedure is not None and _lists_factor(top.get("conditions"), procedure.factor):
         r.error("conditions", f"{procedure.factor} is varied by the procedure: leave it out of conditions")
+    between = _read_between(r, top.get("between"), conditions)
     buttons = _read_buttons(r, top.get("answer_buttons"))
     timeout = None if top.get("answer_timeout_s") is None else r.number(top, "answer_timeout_s", "study", positive=True)
     if r.errors:
@@ -421,10 +423,24 @@ def parse_study(data: Any, path: str = "<memory>", base: Path | str = ".") -> St
                                [(q.id, q.scale.kind, q.scale.lo, q.scale.hi) for q in questions]]  # fmt: skip
     if procedure is not None:  # a study without one keeps the digest its results files name
         design_parts.append(dataclasses.astuple(procedure))
+    if between is not None:
+        design_parts.append(["between", *between])
     digest_src = json.dumps(design_parts)
     return Study(name, path, duration, repetitions, order, seed, participants, objects, tuple(conditions),
                  tuple(questions), darkening_from, hashlib.sha256(digest_src.encode()).hexdigest()[:16],
-                 buttons, timeout, procedure)  # fmt: skip
+                 buttons, timeout, procedure, between)  # fmt: skip
+
+
+def _read_between(r: Reader, raw: Any, conditions: list[Condition]) -> tuple[str, int] | None:
+    """``between: {factor: NAME, cap: N}``: a factor the conditions vary, shown between subjects."""
+    if raw is None:
+        return None
+    m = r.mapping(raw, "between", ("factor", "cap"))
+    factor = r.string(m, "factor", "between", choices=FACTORS)
+    cap = r.integer(m, "cap", "between", lo=1, hi=1_000_000)
+    if factor in FACTORS and conditions and len({c.factor(factor) for c in conditions}) < 2:
+        r.error("between.factor", f"the conditions do not vary {factor}: nothing to counterbalance between participants")
+    return (factor, cap) if factor in FACTORS else None
 
 
 def _lists_factor(raw: Any, factor: str) -> bool:

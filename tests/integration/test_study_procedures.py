@@ -117,3 +117,51 @@ def test_observer_options_are_checked_before_anything_runs(tmp_path, capsys):
                            "threshold=0.1,slope=3", "--show", "none"]) == 2  # fmt: skip
     assert "has no procedure: section" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_between_subjects_levels_are_balanced_capped_and_kept(tmp_path, capsys):
+    """``between: {factor: mode, cap: 2}``: each participant sees one highlight model, given to the
+    level with the fewest participants so far; a fifth participant is refused; a participant
+    who comes back keeps their level."""
+    study = study_file(tmp_path, "quest_plus")
+    data = yaml.safe_load(study.read_text())
+    data["conditions"] = {"object": ["C"], "mode": ["switch", "binocular"]}
+    data["between"] = {"factor": "mode", "cap": 2}
+    data["procedure"]["trials"] = 5
+    study.write_text(yaml.safe_dump(data))
+    results = tmp_path / "out" / "results.jsonl"
+    (tmp_path / "out").mkdir()
+
+    def run(p: str) -> int:
+        return study_cli.main(["run", str(study), "--participant", p, "--answer-with", "observer", "--observer",
+                               "threshold=0.12,slope=3,seed=1", "--show", "none", "--out", str(tmp_path / "out"),
+                               "--results", str(results)])  # fmt: skip
+
+    for p in ("P1", "P2", "P3", "P4"):
+        assert run(p) == 0
+    lines = [json.loads(x) for x in results.read_text().splitlines()[1:]]
+    seen = {p: {rec["factors"]["mode"] for rec in lines if rec["participant"] == p} for p in ("P1", "P2", "P3", "P4")}
+    assert seen == {"P1": {"switch"}, "P2": {"binocular"}, "P3": {"switch"}, "P4": {"binocular"}}
+    assert all(len([r for r in lines if r["participant"] == p]) == 5 for p in seen)  # one track each
+    capsys.readouterr()
+    assert run("P5") == 2
+    assert "every level of mode has its 2 participants (switch: 2, binocular: 2)" in capsys.readouterr().err
+    assert run("P1") == 0  # back again: the same level, nothing left to ask
+    assert "participant P1 sees mode = switch" in capsys.readouterr().out
+    assert len(results.read_text().splitlines()) == 1 + 20
+
+
+@pytest.mark.parametrize("between, message", [
+    ({"factor": "mode", "cap": 0}, "between.cap: must be at least 1"),
+    ({"factor": "object", "cap": 3}, "the conditions do not vary object"),
+    ({"factor": "colour", "cap": 3}, "between.factor: expected one of object"),
+])  # fmt: skip
+def test_a_bad_between_section_is_one_line(tmp_path, between, message):
+    from cave.study import StudyError, parse_study
+
+    data = yaml.safe_load(study_file(tmp_path, "quest_plus").read_text())
+    data["conditions"] = {"object": ["C"], "mode": ["switch", "binocular"]}
+    data["between"] = between
+    with pytest.raises(StudyError) as err:
+        parse_study(data, "s.yaml")
+    assert len(err.value.errors) == 1 and message in err.value.errors[0]
