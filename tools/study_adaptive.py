@@ -29,6 +29,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from cave.files.numbers import finite
 from cave.model.darkening import darkening_table_text
 from cave.study import Question, Results, ResultsWriter, Study, StudyError, Trial, design, factors_of
@@ -55,19 +57,34 @@ class ObserverAnswers:
     def ask(self, trial: Trial, question: Question) -> bool | int:
         level, target = self.current
         key = f"{self.participant}/{trial.condition}/{trial.repetition}"
+        if self.procedure.task == "adjust":  # steps toward where it sees the match, with a seeded jitter
+            import zlib
+
+            o, step = self.observer, self.procedure.steps[0]
+            jitter = np.random.default_rng([o.seed, zlib.crc32(key.encode())]).normal(0.0, 0.5 * o.threshold / o.slope)
+            steps = round((o.threshold + jitter - level) / step)
+            return int(min(max(steps, question.scale.lo), question.scale.hi))
         yes = self.observer.answer(level, self.procedure.guess, key)
         if target is None:
             return yes
         return target if yes else 3 - target
 
 
-def _correct(p: Procedure, rec: dict[str, Any]) -> bool:
+def _correct(p: Procedure, rec: dict[str, Any]) -> Any:
+    """What a track's history holds of an answer: yes / correct, or an adjustment's steps."""
+    if p.task == "adjust":
+        return int(rec["answer"])
     return bool(rec["answer"]) if p.task == "yes_no" else rec["answer"] == rec["procedure"]["target"]
 
 
-def histories(p: Procedure, results: Results, participant: str) -> tuple[dict[str, list[tuple[float, bool]]], str | None]:
+def track_seed(participant: str, track: str) -> int:
+    """The seed of a track's random starts (an adjustment's)."""
+    return zlib.crc32(f"{participant}/{track}".encode())
+
+
+def histories(p: Procedure, results: Results, participant: str) -> tuple[dict[str, list[tuple[float, Any]]], str | None]:
     """Per track (condition id): its (level, correct) answers in trial order; and the last track answered."""
-    hist: dict[str, list[tuple[int, float, bool]]] = {}
+    hist: dict[str, list[tuple[int, float, Any]]] = {}
     last = None
     for rec in results.answers:
         if rec["participant"] != participant or rec["question"] != p.question or "procedure" not in rec:
@@ -94,7 +111,7 @@ def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: Resu
         if t.condition not in order and keep(t.condition):
             order.append(t.condition)
     hist, last = histories(p, writer.results, a.participant)
-    states: dict[str, TrackState] = {t: state(p, hist.setdefault(t, [])) for t in order}
+    states: dict[str, TrackState] = {t: state(p, hist.setdefault(t, []), track_seed(a.participant, t)) for t in order}
     observer = isinstance(answers, ObserverAnswers)
     print(f"cave study: {study.name}, participant {a.participant}: {p.kind} on {p.factor}, {len(order)} track(s), "
           f"{sum(s.trials for s in states.values())} trial(s) answered")  # fmt: skip
@@ -135,7 +152,7 @@ def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: Resu
         rec = {**common, "question": question.id, "answer": value, "scale": scale, **times}
         writer.answer(rec)
         hist[track].append((st.level, _correct(p, {**rec, "type": "answer"})))
-        states[track] = state(p, hist[track])
+        states[track] = state(p, hist[track], track_seed(a.participant, track))
         last = track
         if states[track].done:
             print(f"  track {track}: done after {states[track].trials} trials", flush=True)
@@ -177,6 +194,11 @@ def threshold_rows(results: Results, where: str) -> tuple[Procedure, list[dict[s
         meta[key] = rec["factors"]
     rows = []
     for key in sorted(trials):
+        if p.task == "adjust":
+            row = _adjustment_row(key, trials[key], meta[key])
+            if row is not None:
+                rows.append(row)
+            continue
         levels, yes = zip(*trials[key], strict=True)
         best = fit(levels, yes, *p.range, p.guess, p.lapse, p.function)
         seed = zlib.crc32("/".join(key).encode())
@@ -186,6 +208,22 @@ def threshold_rows(results: Results, where: str) -> tuple[Procedure, list[dict[s
                      "ci95": [round(lo, 6), round(hi, 6)], "slope": round(best.slope, 4), "trials": len(levels),
                      "levels": [round(v, 6) for v in levels], "answers": list(yes)})  # fmt: skip
     return p, rows
+
+
+def _adjustment_row(key: tuple[str, str], trials: list[tuple[float, Any]], factors: dict[str, Any]) -> dict[str, Any] | None:
+    """An adjustment track's matches (the levels answered 0): their mean and a 95 % bootstrap
+    interval of the mean (2000 resamples, seeded by the track); None without a match."""
+    matches = [lv for lv, steps in trials if int(steps) == 0]
+    if not matches:
+        return None
+    m = np.asarray(matches)
+    rng = np.random.default_rng(zlib.crc32("/".join(key).encode()))
+    means = m[rng.integers(0, len(m), (2000, len(m)))].mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return {"participant": key[0], "condition": key[1], "object": factors.get("object"),
+            "reflectivity": factors.get("reflectivity"), "threshold": round(float(m.mean()), 6),
+            "ci95": [round(float(lo), 6), round(float(hi), 6)], "slope": None, "trials": len(trials),
+            "levels": [round(v, 6) for v, _ in trials], "answers": [int(st) for _, st in trials], "matches": matches}  # fmt: skip
 
 
 def threshold_points(rows: list[dict[str, Any]]) -> tuple[tuple[float, float], ...]:
@@ -202,7 +240,7 @@ def threshold_text(p: Procedure, rows: list[dict[str, Any]]) -> str:
     lines = [f"# {p.kind} on {p.factor}, question {p.question!r} ({p.task}; {p.function}, lapse {p.lapse:g})", "",
              "| participant | condition | threshold | 95 % interval | slope | trials |", "|---|---|---:|---:|---:|---:|"]
     lines += [f"| {r['participant']} | {r['condition']} | {r['threshold']:.4f} | {r['ci95'][0]:.4f} … {r['ci95'][1]:.4f} "
-              f"| {r['slope']:.2f} | {r['trials']} |" for r in rows]  # fmt: skip
+              f"| {'–' if r['slope'] is None else format(r['slope'], '.2f')} | {r['trials']} |" for r in rows]  # fmt: skip
     points = threshold_points(rows)
     if points:
         lines += ["", "## Table 2 from thresholds (mean threshold per reflectivity)", "",
@@ -219,6 +257,18 @@ def plot_fit(p: Procedure, row: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    if row["slope"] is None:  # an adjustment: the level cycle by cycle, the matches and their mean
+        fig, ax = plt.subplots(figsize=(5, 3.4), dpi=100)
+        ax.plot(range(1, len(row["levels"]) + 1), row["levels"], marker=".", color="C0")
+        hits = [k + 1 for k, st in enumerate(row["answers"]) if st == 0]
+        ax.scatter(hits, [row["levels"][k - 1] for k in hits], color="C1", zorder=3, label="match")
+        ax.axhspan(*row["ci95"], color="C1", alpha=0.15, label="95 % interval of the mean")
+        ax.set(xlabel="cycle", ylabel=p.factor, title=f"{row['participant']} {row['condition']}: {row['threshold']:.3f}")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(path)
+        plt.close(fig)
+        return
     counts: dict[float, list[bool]] = {}
     for lv, ok in zip(row["levels"], row["answers"], strict=True):
         counts.setdefault(lv, []).append(ok)

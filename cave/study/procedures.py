@@ -20,6 +20,9 @@
       # quest_plus: QUEST+ (Watson 2017) over a grid of thresholds and slopes
       trials: 40
       stimuli: 41                # levels the range is split into
+      # adjustment (task adjust): the method of adjustment in show-and-adjust cycles: the question's
+      # scale is -K..K steps to move the level (steps[0] each), 0 = it matches; start: random gives
+      # each setting a seeded random start; trials: settings per track; max_trials: cycles at most
 
 Each condition of the study (without the varied factor) is one **track**; a participant's
 tracks are interleaved (:func:`next_track`: the next unfinished one in the design's order, round
@@ -44,8 +47,10 @@ from cave.config.reader import Reader, show
 from cave.files.numbers import finite
 from cave.study.psychometric import FUNCTIONS, psi
 
-KINDS = ("staircase", "quest_plus")
-TASKS = ("yes_no", "2afc")
+KINDS = ("staircase", "quest_plus", "adjustment")
+TASKS = ("yes_no", "2afc", "adjust")
+#: ``start: random``: each adjustment setting starts at a seeded random level of the range
+RANDOM_START = -1.0
 #: the factors a procedure may vary
 VARIED = ("darkening",)
 _KEYS = ("kind", "factor", "question", "task", "reference", "range", "function", "lapse", "start", "rule",
@@ -105,11 +110,41 @@ class TrackState:
     reversals: int = 0
 
 
-def state(p: Procedure, history: list[tuple[float, bool]]) -> TrackState:
-    """The track's state after ``history`` (level, yes-or-correct) in order."""
+def state(p: Procedure, history: list[tuple[float, Any]], seed: int = 0) -> TrackState:
+    """The track's state after ``history`` in order: (level, yes-or-correct) for a staircase and
+    QUEST+, (level, steps) for an adjustment (``seed``: its random starts)."""
     if p.kind == "staircase":
         return _staircase(p, history)
+    if p.kind == "adjustment":
+        return _adjustment(p, history, seed)
     return _quest_plus(p, history)
+
+
+def adjustment_start(p: Procedure, seed: int, setting: int) -> float:
+    """Where adjustment setting ``setting`` starts: ``start``, or a seeded random level of the range."""
+    if p.start != RANDOM_START:
+        return p.start
+    lo, hi = p.range
+    step = p.steps[0]
+    k = np.random.default_rng([seed, setting]).integers(0, int(round((hi - lo) / step)) + 1)
+    return round(lo + float(k) * step, 12)
+
+
+def _adjustment(p: Procedure, history: list[tuple[float, Any]], seed: int) -> TrackState:
+    """The method of adjustment in show-and-adjust cycles: each answer moves the level by that many
+    steps (``steps[0]`` each), 0 says it matches; after a match the next setting starts afresh;
+    done after ``trials`` matches or ``max_trials`` cycles. ``reversals`` counts the matches."""
+    lo, hi = p.range
+    setting, matches = 0, 0
+    level = adjustment_start(p, seed, 0)
+    for _, steps in history:
+        if int(steps) == 0:
+            matches += 1
+            setting += 1
+            level = adjustment_start(p, seed, setting)
+        else:
+            level = min(max(round(level + int(steps) * p.steps[0], 12), lo), hi)
+    return TrackState(level, matches >= p.trials or len(history) >= p.max_trials, len(history), matches)
 
 
 def _staircase(p: Procedure, history: list[tuple[float, bool]]) -> TrackState:
@@ -203,6 +238,11 @@ def read_procedure(r: Reader, raw: Any, questions: dict[str, Any] | None) -> Pro
         r.error(f"{where}.question", f"question {qid!r} must be yes_no for task yes_no")
     elif task == "2afc" and (q.scale.kind, q.scale.lo, q.scale.hi) != ("score", 1, 2):
         r.error(f"{where}.question", f"question {qid!r} must have scale {{min: 1, max: 2}} (which interval) for task 2afc")
+    elif task == "adjust" and not (q.scale.kind == "score" and q.scale.lo < 0 < q.scale.hi):
+        r.error(f"{where}.question", f"question {qid!r} must have a scale from -K to K (steps to move; 0: it matches) "
+                                     "for task adjust")  # fmt: skip
+    if (kind == "adjustment") != (task == "adjust"):
+        r.error(f"{where}.task", f"kind adjustment goes with task adjust (and only it), got kind {kind}, task {task}")
     rng = m.get("range", [0.0, 0.4])
     ends = [finite(v) for v in rng] if isinstance(rng, list) and len(rng) == 2 else [None, None]
     lo, hi = 0.0, 0.4
@@ -214,7 +254,10 @@ def read_procedure(r: Reader, raw: Any, questions: dict[str, Any] | None) -> Pro
     function = r.string(m, "function", where, d.function, FUNCTIONS)
     lapse = r.number(m, "lapse", where, d.lapse, lo=0.0, hi=0.2)
     reference = r.number(m, "reference", where, d.reference, lo=0.0, hi=1.0)
-    start = r.number(m, "start", where, min(max(d.start, lo), hi), lo=lo, hi=hi)
+    if m.get("start") in ("random", RANDOM_START):  # adjustment: every setting from a seeded random level
+        start = RANDOM_START
+    else:
+        start = r.number(m, "start", where, min(max(d.start, lo), hi), lo=lo, hi=hi)
     down = _rule(r, m.get("rule", "1-up-2-down"), f"{where}.rule")
     steps = m.get("steps", list(d.steps))
     if not (isinstance(steps, list) and steps and all((f := finite(s)) is not None and 0 < f <= hi - lo for s in steps)):

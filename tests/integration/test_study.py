@@ -365,3 +365,39 @@ def test_a_2afc_staircase_runs_through_the_cluster_with_the_wand(setup, capsys):
         assert by_interval == {t: pytest.approx(level), 3 - t: 0.0}  # the level in the target interval, else the reference
     assert all(a["shown_to"] >= a["shown_from"] for a in res.showings)
     assert "Which interval" in capsys.readouterr().out
+
+
+def test_an_adjustment_runs_through_the_cluster_with_the_wand(setup):
+    """Issue 25's must-show: the method of adjustment end to end through ``cave run``'s cluster with
+    scripted wand input. Each cycle shows the level, then the joystick says how many steps to
+    move it (scale -3..3, the selection starts at 0) and the confirm button answers; 0 says it
+    matches. Here: +2 steps of 0.05 from 0.2, then a match at 0.3."""
+    d = setup
+    study = yaml.safe_load((d / "study.yaml").read_text())
+    study["conditions"] = {"object": ["A"]}
+    study["questions"] = [{"id": "move", "text": "Steps to move the darkening (0: it matches)?",
+                           "scale": {"min": -3, "max": 3}}]  # fmt: skip
+    study.pop("report")
+    study.update(answer_timeout_s=30, answer_buttons={"yes": 3, "no": 4, "confirm": 5},
+                 procedure={"kind": "adjustment", "task": "adjust", "question": "move", "start": 0.2,
+                            "steps": [0.05], "trials": 1, "max_trials": 5})  # fmt: skip
+    path = d / "adjust.yaml"
+    path.write_text(yaml.safe_dump(study))
+    up_two = [wand(0), wand(0, 0.9), wand(0, 0.0), wand(0, 0.9), wand(0, 0.0), wand(0b100000)]
+    match = [wand(0), wand(0b100000)]
+    ctx = new_context()
+    try:
+        with WandPublisher(ctx, [up_two, match]) as pub:
+            rc = study_main(["run", str(path), "--participant", "P1", "--config", str(d / "walls.yaml"),
+                             "--answer-with", "wand", "--wand-from", pub.address, "--out", str(d / "out"),
+                             "--renderer", "null"])  # fmt: skip
+            assert rc == 0 and pub.served == 2
+    finally:
+        ctx.term()
+    res = read_results(d / "out" / "results.jsonl")
+    assert [a["answer"] for a in res.answers] == [2, 0]
+    assert [a["procedure"]["level"] for a in res.answers] == pytest.approx([0.2, 0.3])
+    assert [s["factors"]["darkening"] for s in res.showings] == pytest.approx([0.2, 0.3])  # what each cycle showed
+    assert study_main(["report", str(d / "out" / "results.jsonl"), "--out", str(d / "report")]) == 0
+    (row,) = json.loads((d / "report" / "report.json").read_text())
+    assert row["threshold"] == pytest.approx(0.3) and row["trials"] == 2 and row["slope"] is None

@@ -4,6 +4,7 @@ cave.study.psychometric), without walls."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -132,3 +133,35 @@ def test_the_varied_factor_is_not_also_a_condition_and_a_procedure_changes_the_d
     assert Procedure.from_header(p.describe()) == p  # what a results header records reads back equal
     assert Procedure.from_header({"kind": "staircase"}) is None and Procedure.from_header("x") is None
     assert read_procedure(Reader(), None, {}) is None
+
+
+def test_an_adjustment_moves_by_the_answered_steps_and_counts_matches():
+    from cave.study.procedures import RANDOM_START, adjustment_start
+
+    p = Procedure("adjustment", "darkening", "q", task="adjust", start=0.2, steps=(0.05,), trials=2, max_trials=9,
+                  range=(0.0, 0.4))  # fmt: skip
+    h: list = []
+    seen = []
+    for steps in (2, -1, 0, 5, 0):
+        st = state(p, h)
+        seen.append((round(st.level, 6), st.reversals, st.done))
+        h.append((st.level, steps))
+    # 0.2 +2 steps -> 0.3, -1 -> 0.25, a match; the next setting starts at 0.2 again, +5 is clamped at 0.4
+    assert seen == [(0.2, 0, False), (0.3, 0, False), (0.25, 0, False), (0.2, 1, False), (0.4, 1, False)]
+    assert state(p, h).done and state(p, h).reversals == 2
+    assert state(replace(p, max_trials=3), h[:3]).done  # the cycle cap
+    r = replace(p, start=RANDOM_START)
+    starts = [adjustment_start(r, 7, k) for k in range(50)]
+    assert starts == [adjustment_start(r, 7, k) for k in range(50)] and len(set(starts)) > 5
+    assert all(0.0 <= v <= 0.4 and abs(v / 0.05 - round(v / 0.05)) < 1e-9 for v in starts)  # on the step grid
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"kind": "adjustment"}, "kind adjustment goes with task adjust"),
+    ({"kind": "adjustment", "task": "adjust", "question": "which"}, "must have a scale from -K to K"),
+])  # fmt: skip
+def test_a_bad_adjustment_is_one_line(change, message):
+    data = {**STUDY, "procedure": {**STUDY["procedure"], **change}}
+    with pytest.raises(StudyError) as err:
+        parse_study(data, "s.yaml")
+    assert message in "\n".join(err.value.errors)
