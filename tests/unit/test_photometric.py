@@ -75,3 +75,34 @@ def test_calibrate_photometric_writes_each_measured_outputs_gamma(tmp_path, caps
         (tmp_path / "bad.yaml").write_text(yaml.safe_dump(bad))
         assert calibrate_main(["photometric", "--readings", str(tmp_path / "bad.yaml"), "--config", str(config)]) == 1
         assert message in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("measured", [2.2, 2.6])
+def test_crosstalk_is_cancelled_in_the_projectors_own_light_once_its_gamma_is_measured(measured):
+    """The wall compensates crosstalk on values made for gamma 2.2, and the output pass re-encodes
+    them for the projector's own gamma (outputs[].gamma): so once the photometric calibration has
+    measured that gamma, what each eye sees through leaky glasses, in the projector's real light,
+    is the target black + gain * L. With the gamma left at 2.2 on a 2.6 projector a ghost stays."""
+    from cave.projectors import present_colour
+    from cave.projectors.crosstalk import compensate, levels
+
+    a = c = 0.05
+    rng = np.random.default_rng(4)
+    left, right = rng.random((64, 3)), rng.random((64, 3))
+    left[:8] = 1.0  # the highlight in one eye ...
+    right[:8] = 0.0  # ... where the other eye's image is dark: the ghost that matters
+    fit = fit_transfer(RAMP_LEVELS, readings(measured, noise=0.005, seed=1))
+    lv = levels(a, c)
+
+    def seen(configured_gamma: float) -> tuple[np.ndarray, np.ndarray]:
+        dl, dr = compensate(left, right, a, c)  # the wall's pass, on values made for 2.2
+        light_l = present_colour(dl, gamma=configured_gamma) ** measured  # the projector's own light
+        light_r = present_colour(dr, gamma=configured_gamma) ** measured
+        return light_l + c * light_r, light_r + a * light_l
+
+    target_l, target_r = lv.black + lv.gain * left**2.2, lv.black + lv.gain * right**2.2
+    pl, pr = seen(fit.gamma)
+    assert np.abs(pl - target_l).max() < 0.01 and np.abs(pr - target_r).max() < 0.01
+    if measured != 2.2:
+        ghost_l, _ = seen(2.2)
+        assert np.abs(ghost_l - target_l).max() > 0.03  # unmeasured: the compensation misses
