@@ -53,7 +53,12 @@ class FrameStats:
     frame_latency_ms: dict[str, float] = field(default_factory=dict)  # wall -> the FRAME reached it
 
     def to_json(self) -> str:
-        return json.dumps(asdict(self), allow_nan=False)
+        """The row as one JSON line: the fields in their order, each object as its fields (what
+        ``json.dumps(asdict(self))`` writes, without asdict's deep copy: 3.4 µs per wall of a
+        64-wall frame went to it, bench_scale)."""
+        row = {name: getattr(self, name) for name in _FRAME_FIELDS}
+        row["objects"] = [{name: getattr(o, name) for name in _OBJECT_FIELDS} for o in self.objects]
+        return json.dumps(row, allow_nan=False)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FrameStats:
@@ -61,6 +66,10 @@ class FrameStats:
         values = {k: v for k, v in d.items() if k in known}
         values["objects"] = [ObjectStats(**o) for o in d.get("objects", [])]
         return cls(**values)
+
+
+_FRAME_FIELDS = tuple(f.name for f in fields(FrameStats))
+_OBJECT_FIELDS = tuple(f.name for f in fields(ObjectStats))
 
 
 @dataclass(frozen=True)

@@ -196,3 +196,27 @@ def test_clocks_line_names_the_walls_off_the_masters_clock():
                         "left": {"offset_ms": 0.01, "drift_ppm": 0.0, "delay_ms": 0.4, "same_clock": True}})  # fmt: skip
     assert line == "front +10800000.042 ms (round trip 0.52 ms, drift 0.00 ppm); left: the master's clock"
     assert clocks_line({}) == "no wall reported its times"
+
+
+def test_a_stats_row_is_written_as_asdict_would_and_reads_back():
+    """FrameStats.to_json builds the row by hand (no deep copy): the same bytes as
+    json.dumps(asdict(row)) for rows with every field set, and from_dict reads them back equal."""
+    from dataclasses import asdict
+
+    rng = np.random.default_rng(2)
+    for k in range(20):
+        walls = [f"w{i}" for i in range(int(rng.integers(0, 6)))]
+        row = FrameStats(
+            frame=k, publish_t=float(rng.random()), sample_t=None if k % 3 == 0 else float(rng.random()),
+            sample_age_ms=float(rng.random()), master_us=float(rng.random()), barrier_wait_ms=float(rng.random()),
+            swap_skew_ms=float(rng.random()), ready_ms={w: float(rng.random()) for w in walls},
+            render_ms={w: float(rng.random()) for w in walls}, late=walls[:1], rejoined=walls[1:2], live=walls,
+            divergence=walls[2:3], objects=[ObjectStats(f"o{j}", float(rng.random()), "left", bool(j % 2), False)
+                                            for j in range(int(rng.integers(0, 3)))],
+            tracking_stale=bool(k % 2), probation=walls[3:], swap_ms={w: float(rng.random()) for w in walls},
+            swap_spread_ms=None if k % 4 == 0 else float(rng.random()),
+            gpu_done_ms={w: float(rng.random()) for w in walls[:2]}, frame_latency_ms={w: 0.5 for w in walls},
+        )  # fmt: skip
+        text = row.to_json()
+        assert text == json.dumps(asdict(row), allow_nan=False)
+        assert FrameStats.from_dict(json.loads(text)) == row
