@@ -241,7 +241,9 @@ def test_a_flapping_wall_cannot_throttle_the_cave(procs, tmp_path):
     assert 1 <= drops <= 4, drops
     # the CAVE waited out the barrier timeout only at those drops: while the wall is on probation
     # its stalls cost the others nothing (judged per frame, not by a frame rate the load can move)
-    timed_out = [r["frame"] for r in rough if r["barrier_wait_ms"] >= 0.75 * BARRIER_MS]
+    # (frame 0 aside: its barrier waits for every wall's first compute, 0.35 s before the first stall;
+    # a clean-clone run had it at the timeout once, at load 1)
+    timed_out = [r["frame"] for r in rough if r["frame"] > 0 and r["barrier_wait_ms"] >= 0.75 * BARRIER_MS]
     assert len(timed_out) <= drops, (timed_out, drops)
     assert any(r["probation"] == ["left"] for r in rough)
     summary = json.loads((tmp_path / "summaryrough.json").read_text())
