@@ -110,8 +110,16 @@ LINUX = pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="needs 
 
 
 def _sh(script: str, shell: tuple[str, ...] = ("sh", "-c")) -> subprocess.CompletedProcess:
-    return subprocess.run([*shell, script], stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                          timeout=scaled(30))  # fmt: skip
+    """Run ``script`` with a stdin that stays open until it ends, as ssh's does: the start script's
+    watcher stops the node when its stdin ends (a launcher that died), so /dev/null there raced
+    the node (exit 143 instead of the node's own, under fish, in a clean-clone run)."""
+    keep, hold = os.pipe()
+    try:
+        return subprocess.run([*shell, script], stdin=keep, capture_output=True, text=True,
+                              timeout=scaled(30))  # fmt: skip
+    finally:
+        os.close(keep)
+        os.close(hold)
 
 
 def _identity(pid: int) -> str:
