@@ -51,7 +51,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from cave.files.problems import Problems
-from tracking.links import Backoff, SilenceWatch, wait_for
+from tracking.links import Backoff, ProblemLog, SilenceWatch, wait_for
 from tracking.records import LinkError, Record, TrackerError
 
 log = logging.getLogger("cave.tracking")
@@ -357,8 +357,6 @@ def _frame_line(kind: str, line: str, out: DTrackFrame) -> None:
 
 # --------------------------------------------------------------------------- the UDP receiver
 MAX_PROBLEMS = 64  # problems kept in full (the first ones); all are counted in ``problems.total``
-LOG_FIRST = 5  # problems logged in full before the log is rate-limited
-LOG_EVERY_S = 60.0  # after that, one summary line at most this often
 MAX_DATAGRAMS_PER_READ = 1024
 _FATAL_ERRNOS = {errno.EBADF, errno.ENOTSOCK, errno.EINVAL}
 
@@ -406,9 +404,7 @@ class DTrackReceiver:
         self._broken = False  # the socket is unusable and must be reopened
         self._closed = False
         self._held: dict[int, tuple[tuple[float, float, float], tuple[float, float, float, float]]] = {}
-        self._logged = 0
-        self._suppressed = 0
-        self._next_summary = 0.0
+        self._problem_log = ProblemLog(self.log, self.name, lambda: self.clock())  # the clock a test may swap
 
     @staticmethod
     def _open(host: str, port: int) -> socket.socket:
@@ -446,23 +442,7 @@ class DTrackReceiver:
         """Keep a problem (bounded) and log it, the first few in full, then a summary a minute."""
         self.problems.add(problem)
         self.last_error = problem
-        now = self.clock()
-        if self._logged < LOG_FIRST:
-            self._logged += 1
-            self.log.warning(
-                "%s%s",
-                problem,
-                "" if self._logged < LOG_FIRST else " (further problems: one summary a minute)",
-            )
-            self._next_summary = now + LOG_EVERY_S
-            return
-        self._suppressed += 1
-        if now >= self._next_summary:
-            self.log.warning(
-                "%s: %d more problems in the last minute (latest: %s)", self.name, self._suppressed, problem
-            )
-            self._suppressed = 0
-            self._next_summary = now + LOG_EVERY_S
+        self._problem_log.note(problem)
 
     # ------------------------------------------------------------------ decoding
     def feed(self, datagram: bytes, stamp: float) -> list[tuple[float, Record]]:

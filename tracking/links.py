@@ -10,6 +10,8 @@ default).
   ``still_trying(now)`` says, at most once per ``remind_s`` (60 s), that it is still trying.
 * ``SilenceWatch`` warns once (one line) when a source has delivered nothing for ``limit_s``
   (config ``tracking.silent_warn_s``) and once more when data comes back.
+* ``ProblemLog`` logs a receiver's problems: the first ``LOG_FIRST`` in full, then one summary
+  line a minute (``LOG_EVERY_S``) counting the rest.
 
 Typical use in a source's ``read()``::
 
@@ -136,3 +138,35 @@ def wait_for(sock, timeout: float, write: bool = False) -> int:
     p.register(sock, select.POLLOUT if write else select.POLLIN)
     events = p.poll(max(0, int(timeout * 1000)))
     return events[0][1] if events else 0
+
+
+#: problems a receiver logs in full before its log is rate-limited
+LOG_FIRST = 5
+#: after those, one summary line at most this often (s)
+LOG_EVERY_S = 60.0
+
+
+class ProblemLog:
+    """Logs a receiver's problems: the first :data:`LOG_FIRST` in full, then at most one summary
+    line per :data:`LOG_EVERY_S` counting the rest (a stream of garbage never floods the log)."""
+
+    def __init__(self, log: logging.Logger, name: str, clock: Clock = time.monotonic):
+        self.log, self.name, self.clock = log, name, clock
+        self.logged = 0
+        self.suppressed = 0
+        self.next_summary = 0.0
+
+    def note(self, problem: str) -> None:
+        now = self.clock()
+        if self.logged < LOG_FIRST:
+            self.logged += 1
+            self.log.warning("%s%s", problem,
+                             "" if self.logged < LOG_FIRST else " (further problems: one summary a minute)")  # fmt: skip
+            self.next_summary = now + LOG_EVERY_S
+            return
+        self.suppressed += 1
+        if now >= self.next_summary:
+            self.log.warning("%s: %d more problems in the last minute (latest: %s)", self.name, self.suppressed,
+                             problem)  # fmt: skip
+            self.suppressed = 0
+            self.next_summary = now + LOG_EVERY_S

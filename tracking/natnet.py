@@ -74,7 +74,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from cave.files.problems import Problems
-from tracking.links import Backoff, SilenceWatch
+from tracking.links import Backoff, ProblemLog, SilenceWatch
 from tracking.records import LinkError, Record
 
 log = logging.getLogger("cave.tracking")
@@ -628,8 +628,6 @@ KEEPALIVE = _HEADER.pack(NAT_KEEPALIVE, 0)
 
 # --------------------------------------------------------------------------------- the receiver
 MAX_PROBLEMS = 64
-LOG_FIRST = 5
-LOG_EVERY_S = 60.0
 MAX_DATAGRAMS_PER_READ = 1024
 REORDER_WINDOW = 64  # frames: a frame number this far back is a late datagram, further back a restart
 RESTART_BEHIND = 3  # this many older frame numbers in a row are a restart, not reordering
@@ -708,9 +706,7 @@ class NatNetReceiver:
         self._link_ok = True
         self._closed = False
         self._next_keepalive = 0.0
-        self._logged = 0
-        self._suppressed = 0
-        self._next_summary = 0.0
+        self._problem_log = ProblemLog(self.log, self.name, lambda: self.clock())  # the clock a test may swap
         self._connect()
 
     # ------------------------------------------------------------------ sockets
@@ -766,21 +762,10 @@ class NatNetReceiver:
         return "lost" if self.watch.silent else "running"
 
     def _note(self, problem: str) -> None:
+        """Keep a problem (bounded) and log it, the first few in full, then a summary a minute."""
         self.problems.add(problem)
         self.last_error = problem
-        now = self.clock()
-        if self._logged < LOG_FIRST:
-            self._logged += 1
-            self.log.warning("%s%s", problem,
-                             "" if self._logged < LOG_FIRST else " (further problems: one summary a minute)")  # fmt: skip
-            self._next_summary = now + LOG_EVERY_S
-            return
-        self._suppressed += 1
-        if now >= self._next_summary:
-            self.log.warning("%s: %d more problems in the last minute (latest: %s)", self.name, self._suppressed,
-                             problem)  # fmt: skip
-            self._suppressed = 0
-            self._next_summary = now + LOG_EVERY_S
+        self._problem_log.note(problem)
 
     # ------------------------------------------------------------------ decoding
     def feed(self, datagram: bytes, arrival: float) -> list[tuple[float, Record]]:

@@ -302,6 +302,16 @@ def attach_app_host(renderer: Any, host: Any, per_vertex: bool, emphasis: bool, 
     host.call("gl_setup")
 
 
+def release_app_host(renderer: Any) -> None:
+    """The application's ``gl_cleanup`` and what :func:`attach_app_host` made (nothing without one)."""
+    if renderer.app_host is None:
+        return
+    renderer.app_host.call("gl_cleanup")
+    renderer.app_meshes.release()
+    if renderer.overlay is not None:
+        renderer.overlay.release()
+
+
 def set_item_darkening(items: list, config: Any, wall_name: str, name: str, fraction: float | None,
                        error: type[Exception]) -> None:  # fmt: skip
     """Set walls.yaml object ``name``'s neighbour darkening in ``items`` (None: walls.yaml's own);

@@ -55,13 +55,14 @@ from cave.projectors.surface_points import points_from_nodes, read_point_nodes
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.curved import CurvedFrame, screen_mesh
 from wall_node.gl import swapgroup
+from wall_node.gl.app_draw import release_app_host
 from wall_node.gl.context import largest_image, standalone_context, uniform
 from wall_node.gl.depth import depth_mode
 from wall_node.gl.eye import EyeRenderer
 from wall_node.gl.outputs import OffscreenOutput, Output, View, views_of
 from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
-from wall_node.gl.targets import OffscreenTarget
+from wall_node.gl.targets import OffscreenTarget, decode_face_ids
 from wall_node.host import configured_msaa
 
 log = logging.getLogger("cave.wall")
@@ -465,16 +466,9 @@ class CurvedRenderer:
     def _protector(self, wf: WallFrame, shown: dict[str, OffscreenTarget]) -> None:
         """While a tracked point is within ``viewer.protect_distance`` of the surface, its grid
         over the output images (``cave.frame.protector``; the planar walls' ``wall_node.gl.post``)."""
-        from cave.frame import protector
-        from wall_node.gl.post import GRID_COLOUR
+        from wall_node.gl.post import GRID_COLOUR, protector_switch
 
-        on = protector.protecting(self.config, self.wall, wf.frame)
-        if on != self.protecting:
-            near = protector.closest(self.config, self.wall, wf.frame)
-            what = f"{near[0]} {near[1]:.2f} m from the screen" if near else "nothing tracked"
-            log.info("wall %s: screen protector %s (%s; limit %.2f m)", self.wall.name, "on" if on else "off",
-                     what, self.config.viewer.protect_distance)  # fmt: skip
-            self.protecting = on
+        self.protecting = on = protector_switch(self.config, self.wall, wf.frame, self.protecting)
         if not on:
             return
         if self._protect is None:
@@ -589,19 +583,13 @@ class CurvedRenderer:
         vps = self._facets(wf, eye, atlas, face_ids=True)
         into = OffscreenTarget(self.ctx, self.views[key].size, 0)
         self._resample(key, vps, atlas, (0.0, 0.0, 0.0, 0.0), into)
-        rgba = into.read(4).astype(np.int64)
+        rgba = into.read(4)
         for t in (atlas, into):
             t.release()
-        face = rgba[..., 0] | (rgba[..., 1] << 8) | (rgba[..., 2] << 16)
-        obj = rgba[..., 3] - 1
-        return np.where(face > 0, obj, -1), face - 1
+        return decode_face_ids(rgba)
 
     def close(self) -> None:
-        if self.app_host is not None:
-            self.app_host.call("gl_cleanup")
-            self.app_meshes.release()
-            if self.overlay is not None:
-                self.overlay.release()
+        release_app_host(self)
         for t in (*self.targets.values(), *self.atlases.values()):
             t.release()
         for tex in self.points.values():

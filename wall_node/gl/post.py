@@ -88,6 +88,18 @@ def image_on_screen(wall: Wall, projection: np.ndarray, view: np.ndarray
     return o, du, dv, homography(corners, [[0.0, 0.0], [1.0, 0.0], [a, b], [0.0, 1.0]])
 
 
+def protector_switch(config, wall, frame, was_on: bool) -> bool:
+    """Whether the screen protector shows this frame (``cave.frame.protector``); a change from
+    ``was_on`` is one log line naming what came near and how far."""
+    on = protector.protecting(config, wall, frame)
+    if on != was_on:
+        near = protector.closest(config, wall, frame)
+        what = f"{near[0]} {near[1]:.2f} m from the screen" if near else "nothing tracked"
+        log.info("wall %s: screen protector %s (%s; limit %.2f m)", wall.name, "on" if on else "off",
+                 what, config.viewer.protect_distance)  # fmt: skip
+    return on
+
+
 class EyePost:
     """The protector grid and the crosstalk pass of one wall, between render and output."""
 
@@ -127,13 +139,7 @@ class EyePost:
         return self.crosstalk.apply(shown, targets, eye_of, partner)
 
     def _protector(self, wf: WallFrame, shown: Mapping[str, OffscreenTarget], eye_of, views) -> None:
-        on = protector.protecting(self.config, self.wall, wf.frame)
-        if on != self.protecting:
-            near = protector.closest(self.config, self.wall, wf.frame)
-            what = f"{near[0]} {near[1]:.2f} m from the screen" if near else "nothing tracked"
-            log.info("wall %s: screen protector %s (%s; limit %.2f m)", self.wall.name, "on" if on else "off",
-                     what, self.config.viewer.protect_distance)  # fmt: skip
-            self.protecting = on
+        self.protecting = on = protector_switch(self.config, self.wall, wf.frame, self.protecting)
         if not on:
             return
         if self.grid is None:

@@ -24,6 +24,7 @@ from cave.errors import CaveError
 from cave.geometry.projection import reversed_infinite, with_depth_range
 from wall_node.compute import EyeView, SceneItem, WallFrame
 from wall_node.gl import swapgroup
+from wall_node.gl.app_draw import release_app_host
 from wall_node.gl.context import standalone_context
 from wall_node.gl.depth import depth_mode
 from wall_node.gl.eye import EyeRenderer
@@ -31,7 +32,7 @@ from wall_node.gl.outputs import OffscreenOutput, Output, views_of
 from wall_node.gl.post import EyePost
 from wall_node.gl.scene import GLScene
 from wall_node.gl.stats_overlay import FrameTimer, StatsOverlay
-from wall_node.gl.targets import OffscreenTarget
+from wall_node.gl.targets import OffscreenTarget, decode_face_ids
 from wall_node.host import configured_msaa
 
 
@@ -185,18 +186,12 @@ class GLRenderer:
         target = OffscreenTarget(self.ctx, self.targets[eye].size, 0)
         target.begin((0.0, 0.0, 0.0), self.depth.clear_depth)
         self.eye_renderer.draw(wf, ev, face_ids=True)
-        rgba = target.read(4).astype(np.int64)
+        rgba = target.read(4)
         target.release()
-        face = rgba[..., 0] | (rgba[..., 1] << 8) | (rgba[..., 2] << 16)
-        obj = rgba[..., 3] - 1
-        return np.where(face > 0, obj, -1), face - 1
+        return decode_face_ids(rgba)
 
     def close(self) -> None:
-        if self.app_host is not None:
-            self.app_host.call("gl_cleanup")
-            self.app_meshes.release()
-            if self.overlay is not None:
-                self.overlay.release()
+        release_app_host(self)
         for t in self.targets.values():
             t.release()
         if self.classifier is not None:

@@ -61,3 +61,11 @@ class OffscreenTarget:
                     if a is not None:
                         a.release()
                 fbo.release()
+
+
+def decode_face_ids(rgba: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(object, face) index images from a face-id pass's RGBA (the face + 1 in r, g, b, the object
+    + 1 in a; :data:`wall_node.shaders` FACE_ID): -1 where no object."""
+    rgba = rgba.astype(np.int64)
+    face = rgba[..., 0] | (rgba[..., 1] << 8) | (rgba[..., 2] << 16)
+    return np.where(face > 0, rgba[..., 3] - 1, -1), face - 1
