@@ -365,7 +365,7 @@ def run_main(argv: list[str]) -> int:
         return 2
     if a.ipd is not None:  # the participant's own eyes (recorded with every answer: viewer_of)
         base = replace(base, viewer=replace(base.viewer, eye_separation=a.ipd))
-    a.viewer = viewer_of(base, a)
+    viewer = viewer_of(base, a)
     check_meshes(study)
     out = Path(a.out)
     results_path = Path(a.results) if a.results else out / "results.jsonl"
@@ -393,7 +393,10 @@ def run_main(argv: list[str]) -> int:
     missed = 0
     level = _between(study, a.participant, writer)
     factor = study.between[0] if study.between is not None else ""
-    a.keep = lambda cid: level is None or study.condition(cid).factor(factor) == level
+
+    def keep(cid: str) -> bool:  # between subjects: only the participant's level
+        return level is None or study.condition(cid).factor(factor) == level
+
     if study.procedure is not None:
         stop = [False]
 
@@ -401,13 +404,13 @@ def run_main(argv: list[str]) -> int:
             return None if a.show == "none" else show_condition(base, study, condition, folder, a, stop)
 
         try:
-            return run_adaptive(study, a, answers, writer, show)
+            return run_adaptive(study, a, answers, writer, show, viewer, keep)
         finally:
             writer.close()
             if context is not None:
                 context.term()
     try:
-        todo = [(t, qs) for t, qs in remaining(study, a.participant, writer.results) if a.keep(t.condition)]
+        todo = [(t, qs) for t, qs in remaining(study, a.participant, writer.results) if keep(t.condition)]
         total = len(todo)
         print(f"cave study: {study.name}, participant {a.participant}: {total} showing(s) to go, "
               f"{study.duration_s:g} s each; results in {results_path}")  # fmt: skip
@@ -418,7 +421,7 @@ def run_main(argv: list[str]) -> int:
             folder = out / a.participant / f"{trial.condition}_r{trial.repetition}"
             shown = show_condition(base, study, condition, folder, a, stop)
             common = {"participant": a.participant, "condition": trial.condition, "repetition": trial.repetition,
-                      "factors": factors_of(study, condition), "viewer": a.viewer, **shown}  # fmt: skip
+                      "factors": factors_of(study, condition), "viewer": viewer, **shown}  # fmt: skip
             writer.showing(common)
             if not questions:
                 continue

@@ -100,13 +100,15 @@ def target_interval(study: Study, participant: str, track: str, trial: int) -> i
     return random.Random(seed).choice((1, 2))
 
 
-def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: ResultsWriter, show) -> int:
+def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: ResultsWriter, show,
+                 viewer: dict[str, Any] | None = None, keep=lambda cid: True) -> int:  # fmt: skip
     """The participant's tracks to the end of the procedure; ``show(condition, folder)`` runs one
-    showing on the walls and returns its record (None: ``--show none``). Returns the exit status."""
+    showing on the walls and returns its record (None: ``--show none``); ``viewer`` goes into
+    every line; ``keep(condition id)`` says which conditions are the participant's (between
+    subjects). Returns the exit status."""
     p = study.procedure
     question = next(q for q in study.questions if q.id == p.question)
     order: list[str] = []
-    keep = getattr(a, "keep", lambda cid: True)  # between-subject: only the participant's level
     for t in design(study, a.participant):
         if t.condition not in order and keep(t.condition):
             order.append(t.condition)
@@ -127,7 +129,7 @@ def run_adaptive(study: Study, a: argparse.Namespace, answers: Any, writer: Resu
             proc["target"] = target
         common = {"participant": a.participant, "condition": track, "repetition": k,
                   "factors": factors_of(study, replace(condition, darkening=st.level)), "procedure": proc,
-                  "viewer": getattr(a, "viewer", None)}  # fmt: skip
+                  "viewer": viewer}  # fmt: skip
         folder = Path(a.out) / a.participant / f"{track}_t{k}"
         for i, level in enumerate(levels, 1):
             shown = show(replace(condition, darkening=level), folder / f"interval{i}" if target else folder)
